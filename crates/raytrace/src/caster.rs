@@ -1,0 +1,49 @@
+//! The batch ray-casting interface every traversal backend implements.
+
+use glam::Vec3;
+
+/// A ray segment `origin + t·direction` for `t` in `[t_min, t_max]`.
+/// `direction` need not be unit length; `t` is in units of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ray {
+    pub origin: Vec3,
+    pub direction: Vec3,
+    pub t_min: f32,
+    pub t_max: f32,
+}
+
+/// The closest intersection of a ray with the mesh.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hit {
+    /// Ray parameter of the hit.
+    pub t: f32,
+    /// Index of the element (triangle) hit, as in `Mesh::elements`.
+    pub element: u32,
+    /// Barycentric weights of the element's second and third vertex; the first gets `1 − u − v`.
+    pub u: f32,
+    pub v: f32,
+}
+
+/// What a batch of rays looks like, so a backend can pick its traversal mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Coherence {
+    /// Neighbouring rays have nearby origins and directions (camera rays).
+    Coherent,
+    /// No such structure (visibility rays, bounces).
+    Incoherent,
+}
+
+/// A traversal backend: closest hit and occlusion over batches of rays.
+///
+/// Implementations must be deterministic (the same ray gives the same answer
+/// whatever the batch or thread) and safe to call from many threads at once.
+pub trait RayCaster: Send + Sync {
+    /// Short name for reports (`"embree"`).
+    fn name(&self) -> &'static str;
+
+    /// Finds the closest hit of each ray. Precondition: `hits.len() == rays.len()`.
+    fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]);
+
+    /// Whether each ray meets anything in `[t_min, t_max]`. Precondition: `occluded.len() == rays.len()`.
+    fn occluded(&self, rays: &[Ray], occluded: &mut [bool]);
+}

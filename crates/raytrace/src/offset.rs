@@ -1,0 +1,85 @@
+//! Robust ray spawning: offsets from floating-point error bounds, not fixed epsilons.
+//!
+//! The mesh is exact in f64 but Embree stores it and intersects it in f32. A
+//! point on an element, as Embree sees the element, is therefore uncertain by
+//! the rounding of the element's corners to f32 plus the rounding in Embree's
+//! own triangle test. Following pbrt-v4 (§6.8), the bound is `γ_n · s` where
+//! `s` is the largest coordinate magnitude of the element's corners and
+//! `γ_n = nε/(1 − nε)` with ε = 2⁻²⁴ the f32 unit roundoff. n = 16 covers the
+//! corner rounding (1), the ray origin's rounding (1), Embree's watertight test
+//! (pbrt bounds its own at 7) and leaves a margin of two.
+
+use glam::DVec3;
+
+use crate::caster::Ray;
+
+/// γ_n = nε/(1 − nε) for the f32 unit roundoff ε = 2⁻²⁴ (pbrt-v4, Eq. 6.31).
+pub const fn gamma_f32(n: u32) -> f64 {
+    let eps = 1.0 / (1u64 << 24) as f64;
+    (n as f64 * eps) / (1.0 - n as f64 * eps)
+}
+
+/// Relative error bound on a point of an element as Embree sees it.
+pub const RELATIVE_POINT_ERROR: f64 = gamma_f32(16);
+
+/// The error bound of a point on an element whose corners' largest coordinate magnitude is `scale`.
+pub fn point_error(scale: f64) -> f64 {
+    RELATIVE_POINT_ERROR * scale.max(f64::MIN_POSITIVE)
+}
+
+/// Largest coordinate magnitude of a set of points (the `scale` of the functions here).
+pub fn coordinate_scale(points: &[DVec3]) -> f64 {
+    points
+        .iter()
+        .map(|p| p.abs().max_element())
+        .fold(0.0, f64::max)
+}
+
+/// A point on a surface from which a ray leaves (or at which it arrives).
+#[derive(Debug, Clone, Copy)]
+pub struct SurfacePoint {
+    pub position: DVec3,
+    /// Unit normal on the side the ray is on.
+    pub normal: DVec3,
+    /// Largest coordinate magnitude of the element the point lies on.
+    pub scale: f64,
+}
+
+impl SurfacePoint {
+    /// The point pushed off its surface, along its normal, by twice its error bound.
+    pub fn offset(&self) -> DVec3 {
+        self.position + self.normal * (2.0 * point_error(self.scale))
+    }
+}
+
+/// A segment between two surface points that cannot hit either end's own surface.
+///
+/// Both ends are pushed off their surfaces by their error bounds, and the
+/// segment stops short of each end by four times its bound: intersections
+/// that close to an end (a neighbouring surface meeting at a corner) are within
+/// rounding of the end itself and cannot be told apart from touching it.
+pub fn segment_between(from: &SurfacePoint, to: &SurfacePoint) -> Ray {
+    let origin = from.offset();
+    let target = to.offset();
+    let d = target - origin;
+    let length = d.length();
+    let t_min = 4.0 * point_error(from.scale) / length;
+    let t_max = 1.0 - 4.0 * point_error(to.scale) / length;
+    Ray {
+        origin: origin.as_vec3(),
+        direction: d.as_vec3(),
+        t_min: t_min as f32,
+        t_max: (t_max as f32).max(t_min as f32),
+    }
+}
+
+/// A ray leaving a surface point in `direction` (which must point to the normal's side).
+pub fn ray_from(from: &SurfacePoint, direction: DVec3) -> Ray {
+    let d = direction.normalize();
+    Ray {
+        origin: from.offset().as_vec3(),
+        direction: d.as_vec3(),
+        t_min: (4.0 * point_error(from.scale)) as f32,
+        t_max: f32::INFINITY,
+    }
+}

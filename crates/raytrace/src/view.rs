@@ -1,0 +1,296 @@
+//! The second pass: eye rays through jittered pixel samples, reflected off
+//! mirrors, ending on diffuse surfaces where they take the radiance
+//! interpolated from the element's vertices (shared/method.md, "Second pass").
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use espelho_scene::{MaterialKind, Mesh, Scene};
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::camera::PinholeCamera;
+use crate::caster::{Coherence, Hit, Ray, RayCaster};
+use crate::offset::{coordinate_scale, ray_from, SurfacePoint};
+use crate::sampling::Sampler;
+
+/// Linear radiance per pixel, rows from the top.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    pub width: u32,
+    pub height: u32,
+    pub pixels: Vec<[f32; 3]>,
+}
+
+impl Image {
+    pub fn pixel(&self, x: u32, y: u32) -> [f32; 3] {
+        self.pixels[(y * self.width + x) as usize]
+    }
+}
+
+/// What the view pass does at a mirror.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewMode {
+    /// Eye rays stop at the first hit; mirrors show black (the one-pass image).
+    FirstHit,
+    /// Eye rays reflect off mirrors up to the depth cap (the two-pass image).
+    ReflectMirrors,
+}
+
+/// Settings of the view pass.
+#[derive(Debug, Clone, Copy)]
+pub struct ViewSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel (box filter). A perfect square is stratified.
+    pub spp: u32,
+    pub seed: u64,
+    /// Most mirror reflections along one eye path.
+    pub max_depth: u32,
+    pub mode: ViewMode,
+}
+
+/// Counts of the view pass, for the report.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ViewStats {
+    pub camera_rays: u64,
+    pub reflected_rays: u64,
+    /// Paths that met a mirror after `max_depth` reflections (their contribution is dropped).
+    pub depth_cap_hits: u64,
+    pub seconds: f64,
+}
+
+/// Per-element data the view pass reads, built once.
+#[derive(Debug)]
+pub struct ViewScene<'a> {
+    mesh: &'a Mesh,
+    /// Linear radiance of each vertex (L = B/π, emission included).
+    vertex_radiance: &'a [[f64; 3]],
+    element_normal: Vec<DVec3>,
+    element_scale: Vec<f64>,
+    /// `Some(ρ_s)` for mirror elements.
+    element_mirror: Vec<Option<[f64; 3]>>,
+}
+
+impl<'a> ViewScene<'a> {
+    /// Precondition: `vertex_radiance.len() == mesh.positions.len()`.
+    pub fn new(scene: &Scene, mesh: &'a Mesh, vertex_radiance: &'a [[f64; 3]]) -> ViewScene<'a> {
+        assert_eq!(
+            vertex_radiance.len(),
+            mesh.positions.len(),
+            "one radiance per vertex"
+        );
+        let surface_of = |e: &espelho_scene::Element| &scene.surfaces[e.surface as usize];
+        ViewScene {
+            mesh,
+            vertex_radiance,
+            element_normal: mesh.elements.iter().map(|e| surface_of(e).normal).collect(),
+            element_scale: mesh
+                .elements
+                .iter()
+                .map(|e| coordinate_scale(&mesh.corners(e)))
+                .collect(),
+            element_mirror: mesh
+                .elements
+                .iter()
+                .map(|e| {
+                    let m = scene.material_of(surface_of(e));
+                    (m.kind == MaterialKind::Mirror).then_some(m.reflectance)
+                })
+                .collect(),
+        }
+    }
+
+    /// Radiance at a hit on a diffuse element, interpolated from its vertices (barycentric).
+    pub fn interpolated_radiance(&self, hit: &Hit) -> [f64; 3] {
+        let [a, b, c] = self.mesh.elements[hit.element as usize].vertices;
+        let (u, v) = (hit.u as f64, hit.v as f64);
+        let w = [1.0 - u - v, u, v];
+        let mut l = [0.0; 3];
+        for (weight, vertex) in w.iter().zip([a, b, c]) {
+            for (channel, value) in l.iter_mut().zip(self.vertex_radiance[vertex as usize]) {
+                *channel += weight * value;
+            }
+        }
+        l
+    }
+
+    fn hit_point(&self, hit: &Hit) -> DVec3 {
+        let [a, b, c] = self.mesh.corners(&self.mesh.elements[hit.element as usize]);
+        let (u, v) = (hit.u as f64, hit.v as f64);
+        (1.0 - u - v) * a + u * b + v * c
+    }
+}
+
+const TILE: u32 = 16;
+
+struct PathState {
+    pixel: u32,
+    throughput: [f64; 3],
+}
+
+/// Renders the view pass. `progress(done, total)` is called as tiles finish.
+pub fn render_view(
+    view: &ViewScene,
+    camera: &PinholeCamera,
+    caster: &dyn RayCaster,
+    settings: &ViewSettings,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> (Image, ViewStats) {
+    let start = Instant::now();
+    let tiles_x = settings.width.div_ceil(TILE);
+    let tiles_y = settings.height.div_ceil(TILE);
+    let total = (tiles_x * tiles_y) as usize;
+    let done = AtomicUsize::new(0);
+    let results: Vec<(Vec<[f64; 3]>, ViewStats)> = (0..tiles_x * tiles_y)
+        .into_par_iter()
+        .map(|tile| {
+            let x0 = (tile % tiles_x) * TILE;
+            let y0 = (tile / tiles_x) * TILE;
+            let result = render_tile(view, camera, caster, settings, x0, y0);
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
+            result
+        })
+        .collect();
+
+    let mut image = Image {
+        width: settings.width,
+        height: settings.height,
+        pixels: vec![[0.0; 3]; (settings.width * settings.height) as usize],
+    };
+    let mut stats = ViewStats::default();
+    for (tile, (pixels, tile_stats)) in results.into_iter().enumerate() {
+        let x0 = (tile as u32 % tiles_x) * TILE;
+        let y0 = (tile as u32 / tiles_x) * TILE;
+        let w = TILE.min(settings.width - x0);
+        for (i, value) in pixels.iter().enumerate() {
+            let (x, y) = (x0 + i as u32 % w, y0 + i as u32 / w);
+            image.pixels[(y * settings.width + x) as usize] = value.map(|c| c as f32);
+        }
+        stats.camera_rays += tile_stats.camera_rays;
+        stats.reflected_rays += tile_stats.reflected_rays;
+        stats.depth_cap_hits += tile_stats.depth_cap_hits;
+    }
+    stats.seconds = start.elapsed().as_secs_f64();
+    (image, stats)
+}
+
+/// The camera rays of one tile, pixel by pixel, with the pixel (within the tile) each belongs to.
+fn camera_rays(
+    camera: &PinholeCamera,
+    settings: &ViewSettings,
+    x0: u32,
+    y0: u32,
+) -> (Vec<Ray>, Vec<u32>) {
+    let w = TILE.min(settings.width - x0);
+    let h = TILE.min(settings.height - y0);
+    let spp = settings.spp;
+    let strata = (spp as f64).sqrt() as u32;
+    let stratified = strata * strata == spp;
+    let mut rays = Vec::with_capacity((w * h * spp) as usize);
+    let mut owners = Vec::with_capacity(rays.capacity());
+    for j in 0..h {
+        for i in 0..w {
+            let (x, y) = (x0 + i, y0 + j);
+            let mut rng = Sampler::new(settings.seed, 0x5649_4557, (y * settings.width + x) as u64);
+            for s in 0..spp {
+                let (jx, jy) = if stratified {
+                    (
+                        ((s % strata) as f64 + rng.uniform()) / strata as f64,
+                        ((s / strata) as f64 + rng.uniform()) / strata as f64,
+                    )
+                } else {
+                    (rng.uniform(), rng.uniform())
+                };
+                let d = camera.direction(x as f64 + jx, y as f64 + jy);
+                rays.push(Ray {
+                    origin: camera.eye().as_vec3(),
+                    direction: d.as_vec3(),
+                    t_min: 0.0,
+                    t_max: f32::INFINITY,
+                });
+                owners.push(j * w + i);
+            }
+        }
+    }
+    (rays, owners)
+}
+
+fn render_tile(
+    view: &ViewScene,
+    camera: &PinholeCamera,
+    caster: &dyn RayCaster,
+    settings: &ViewSettings,
+    x0: u32,
+    y0: u32,
+) -> (Vec<[f64; 3]>, ViewStats) {
+    let (mut rays, owners) = camera_rays(camera, settings, x0, y0);
+    let mut paths: Vec<PathState> = owners
+        .into_iter()
+        .map(|pixel| PathState {
+            pixel,
+            throughput: [1.0; 3],
+        })
+        .collect();
+    let pixel_count = (TILE.min(settings.width - x0) * TILE.min(settings.height - y0)) as usize;
+    let mut sums = vec![[0.0f64; 3]; pixel_count];
+    let mut stats = ViewStats {
+        camera_rays: rays.len() as u64,
+        ..Default::default()
+    };
+    let mut hits = Vec::new();
+    let mut coherence = Coherence::Coherent;
+    let mut depth = 0;
+    while !rays.is_empty() {
+        hits.clear();
+        hits.resize(rays.len(), None);
+        caster.closest_hits(&rays, coherence, &mut hits);
+        let mut next_rays = Vec::new();
+        let mut next_paths = Vec::new();
+        for ((ray, path), hit) in rays.iter().zip(&paths).zip(&hits) {
+            let Some(hit) = hit else { continue };
+            let e = hit.element as usize;
+            let normal = view.element_normal[e];
+            let incoming = ray.direction.as_dvec3();
+            // One-sided surfaces: the back of a face is black.
+            if incoming.dot(normal) >= 0.0 {
+                continue;
+            }
+            match view.element_mirror[e] {
+                None => {
+                    let l = view.interpolated_radiance(hit);
+                    let sum = &mut sums[path.pixel as usize];
+                    for c in 0..3 {
+                        sum[c] += path.throughput[c] * l[c];
+                    }
+                }
+                Some(_) if settings.mode == ViewMode::FirstHit => {}
+                Some(_) if depth == settings.max_depth => stats.depth_cap_hits += 1,
+                Some(rho) => {
+                    let d = incoming.normalize();
+                    let reflected = d - 2.0 * d.dot(normal) * normal;
+                    let from = SurfacePoint {
+                        position: view.hit_point(hit),
+                        normal,
+                        scale: view.element_scale[e],
+                    };
+                    next_rays.push(ray_from(&from, reflected));
+                    next_paths.push(PathState {
+                        pixel: path.pixel,
+                        throughput: [0, 1, 2].map(|c| path.throughput[c] * rho[c]),
+                    });
+                }
+            }
+        }
+        stats.reflected_rays += next_rays.len() as u64;
+        rays = next_rays;
+        paths = next_paths;
+        coherence = Coherence::Incoherent;
+        depth += 1;
+    }
+    let inv = 1.0 / settings.spp as f64;
+    (
+        sums.into_iter().map(|s| s.map(|c| c * inv)).collect(),
+        stats,
+    )
+}

@@ -1,0 +1,519 @@
+//! Scene loading for espelho: a TOML description naming an OBJ/MTL mesh and a
+//! camera, every value checked, polygons split where they are not planar, and
+//! the surfaces meshed into elements for the radiosity pass.
+//!
+//! Units are whatever the files use; nothing here assumes metres.
+
+mod config;
+mod error;
+pub mod mesh;
+pub mod obj;
+pub mod polygon;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+
+pub use error::SceneError;
+pub use mesh::{Element, Mesh, MeshSettings};
+
+/// How a surface reflects light.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MaterialKind {
+    /// Lambertian: reflectance `Kd`, optional one-sided emission `Ke`.
+    Diffuse,
+    /// A pure mirror: specular reflectance `Ks`, no diffuse part, no emission (MTL `illum 3` or `5`).
+    Mirror,
+}
+
+/// A material, with values in the conventions of `shared/method.md`.
+#[derive(Debug, Clone)]
+pub struct Material {
+    pub name: String,
+    pub kind: MaterialKind,
+    /// Diffuse reflectance ρ (Kd) or, for a mirror, specular reflectance ρ_s (Ks); per RGB channel.
+    pub reflectance: [f64; 3],
+    /// Emitted radiance L_e (Ke), one-sided on the front face; zero for mirrors.
+    pub emitted_radiance: [f64; 3],
+}
+
+impl Material {
+    /// Whether the material emits in any channel.
+    pub fn is_emitter(&self) -> bool {
+        self.emitted_radiance.iter().any(|&l| l > 0.0)
+    }
+}
+
+/// A planar polygon of the scene with one material: what the mesher subdivides.
+#[derive(Debug, Clone)]
+pub struct Surface {
+    /// Corners in counter-clockwise order seen from the front.
+    pub corners: Vec<DVec3>,
+    /// Triangulation of the corners (indices into `corners`); used unless the surface is a convex quad.
+    pub triangles: Vec<[usize; 3]>,
+    /// Unit normal of the front face.
+    pub normal: DVec3,
+    pub area: f64,
+    pub material: u32,
+    /// Object or group name and OBJ line, for messages and reports.
+    pub object: String,
+    pub line: usize,
+}
+
+impl Surface {
+    /// Whether the mesher may lay a grid over it (a convex quadrilateral).
+    pub fn is_convex_quad(&self) -> bool {
+        self.corners.len() == 4 && polygon::is_convex(&self.corners, self.normal)
+    }
+}
+
+/// A pinhole camera.
+#[derive(Debug, Clone, Copy)]
+pub struct Camera {
+    pub eye: DVec3,
+    pub target: DVec3,
+    pub up: DVec3,
+    /// Vertical field of view in degrees.
+    pub fov_y_degrees: f64,
+}
+
+/// Settings a scene file may give; the command line overrides them, and what
+/// neither gives takes the program's defaults.
+#[derive(Debug, Clone, Default)]
+pub struct FileSettings {
+    pub width: Option<u32>,
+    pub height: Option<u32>,
+    pub spp: Option<u32>,
+    pub exposure: Option<f64>,
+    pub max_edge: Option<f64>,
+    pub mirror_max_edge: Option<f64>,
+    pub samples: Option<u32>,
+    pub residual: Option<f64>,
+    pub max_shots: Option<u64>,
+    pub max_seconds: Option<f64>,
+    pub mode: Option<String>,
+    pub max_depth: Option<u32>,
+    pub seed: Option<u64>,
+}
+
+/// A loaded, validated scene.
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// Where it came from (a path, or `built-in:cornell`).
+    pub source: String,
+    pub materials: Vec<Material>,
+    pub surfaces: Vec<Surface>,
+    pub camera: Camera,
+    pub settings: FileSettings,
+    /// Non-fatal findings (degenerate faces dropped, non-planar faces split), one line each.
+    pub warnings: Vec<String>,
+}
+
+/// Where scene files are read from: the file system or the strings built into the binary.
+trait Source {
+    fn read(&self, path: &Path) -> Result<String, SceneError>;
+}
+
+struct FileSystem;
+
+impl Source for FileSystem {
+    fn read(&self, path: &Path) -> Result<String, SceneError> {
+        let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        String::from_utf8(bytes).map_err(|e| {
+            SceneError::invalid(
+                path,
+                format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+            )
+        })
+    }
+}
+
+struct Embedded(&'static [(&'static str, &'static str)]);
+
+impl Source for Embedded {
+    fn read(&self, path: &Path) -> Result<String, SceneError> {
+        self.0
+            .iter()
+            .find(|(name, _)| Path::new(name) == path)
+            .map(|(_, text)| text.to_string())
+            .ok_or_else(|| SceneError::Io {
+                path: path.to_path_buf(),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    "not among the built-in files",
+                ),
+            })
+    }
+}
+
+/// The built-in scene's files, also under `scenes/cornell/`.
+const BUILTIN_FILES: &[(&str, &str)] = &[
+    (
+        "cornell.toml",
+        include_str!("../../../scenes/cornell/cornell.toml"),
+    ),
+    (
+        "cornell.obj",
+        include_str!("../../../scenes/cornell/cornell.obj"),
+    ),
+    (
+        "cornell.mtl",
+        include_str!("../../../scenes/cornell/cornell.mtl"),
+    ),
+];
+
+impl Scene {
+    /// Loads a TOML scene file and the OBJ/MTL files it names (paths relative to it).
+    pub fn load(path: &Path) -> Result<Scene, SceneError> {
+        load_from(&FileSystem, path, path.display().to_string())
+    }
+
+    /// The built-in scene: the original Cornell box (millimetres) with a floor mirror.
+    pub fn builtin() -> Scene {
+        load_from(
+            &Embedded(BUILTIN_FILES),
+            Path::new("cornell.toml"),
+            "built-in:cornell".into(),
+        )
+        .expect("the built-in scene is valid (checked by a test)")
+    }
+
+    /// Whether any surface is a mirror.
+    pub fn has_mirrors(&self) -> bool {
+        self.surfaces
+            .iter()
+            .any(|s| self.material_of(s).kind == MaterialKind::Mirror)
+    }
+
+    /// The material of a surface.
+    pub fn material_of(&self, surface: &Surface) -> &Material {
+        &self.materials[surface.material as usize]
+    }
+
+    /// Axis-aligned bounds of all surfaces: (min, max).
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for p in self.surfaces.iter().flat_map(|s| s.corners.iter()) {
+            lo = lo.min(*p);
+            hi = hi.max(*p);
+        }
+        (lo, hi)
+    }
+}
+
+fn toml_error(path: &Path, e: impl std::fmt::Display) -> SceneError {
+    SceneError::Toml {
+        path: path.to_path_buf(),
+        message: e.to_string().trim_end().to_string(),
+    }
+}
+
+fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scene, SceneError> {
+    let text = source.read(toml_path)?;
+    let file: config::SceneFile = toml::from_str(&text).map_err(|e| toml_error(toml_path, e))?;
+    let camera = check_camera(toml_path, &file.camera)?;
+    let settings = check_settings(toml_path, &file)?;
+
+    let base = toml_path.parent().unwrap_or(Path::new(""));
+    let obj_path = base.join(&file.mesh);
+    let obj = obj::parse_obj(&obj_path, &source.read(&obj_path)?)?;
+
+    // Materials from every mtllib, names unique across them.
+    let mut materials: Vec<Material> = Vec::new();
+    let mut by_name: HashMap<String, u32> = HashMap::new();
+    let obj_dir = obj_path.parent().unwrap_or(Path::new(""));
+    for (lib, line) in &obj.material_libraries {
+        let mtl_path: PathBuf = obj_dir.join(lib);
+        let text = source.read(&mtl_path).map_err(|e| match e {
+            SceneError::Io { path, source } => SceneError::line(
+                &obj_path,
+                *line,
+                format!("mtllib {}: {source}", path.display()),
+            ),
+            other => other,
+        })?;
+        for m in obj::parse_mtl(&mtl_path, &text)? {
+            let material = check_material(&mtl_path, &m)?;
+            if by_name.contains_key(&material.name) {
+                return Err(SceneError::line(
+                    &mtl_path,
+                    m.line,
+                    format!("material `{}` is defined in two material libraries", m.name),
+                ));
+            }
+            by_name.insert(material.name.clone(), materials.len() as u32);
+            materials.push(material);
+        }
+    }
+
+    let mut warnings = Vec::new();
+    let mut surfaces = Vec::new();
+    for face in &obj.faces {
+        let material = *by_name.get(&face.material).ok_or_else(|| {
+            SceneError::line(
+                &obj_path,
+                face.line,
+                format!(
+                    "usemtl `{}`: no such material in the mtllib files",
+                    face.material
+                ),
+            )
+        })?;
+        let corners: Vec<DVec3> = face.indices.iter().map(|&i| obj.positions[i]).collect();
+        add_face(
+            &obj_path,
+            face,
+            material,
+            corners,
+            &mut surfaces,
+            &mut warnings,
+        );
+    }
+    if surfaces.is_empty() {
+        return Err(SceneError::invalid(
+            &obj_path,
+            "the mesh has no faces with area",
+        ));
+    }
+    let has_emitter = surfaces
+        .iter()
+        .any(|s: &Surface| materials[s.material as usize].is_emitter());
+    if !has_emitter {
+        return Err(SceneError::invalid(
+            &obj_path,
+            "the scene has no emitter (no face uses a material with Ke > 0)",
+        ));
+    }
+    Ok(Scene {
+        source: name,
+        materials,
+        surfaces,
+        camera,
+        settings,
+        warnings,
+    })
+}
+
+/// Adds one OBJ face as one surface, or as one surface per triangle when it is not planar.
+fn add_face(
+    path: &Path,
+    face: &obj::ObjFace,
+    material: u32,
+    corners: Vec<DVec3>,
+    surfaces: &mut Vec<Surface>,
+    warnings: &mut Vec<String>,
+) {
+    let newell = polygon::newell_normal(&corners);
+    let size = polygon::diameter(&corners);
+    // A face whose area is below rounding of its own size is degenerate.
+    if newell.length() <= 1e-12 * size * size || size == 0.0 {
+        warnings.push(format!(
+            "{}:{}: degenerate face (zero area) dropped",
+            path.display(),
+            face.line
+        ));
+        return;
+    }
+    let normal = newell.normalize();
+    if polygon::is_planar(&corners, normal) {
+        let triangles = if corners.len() == 3 {
+            vec![[0, 1, 2]]
+        } else {
+            polygon::ear_clip(&corners, normal)
+        };
+        surfaces.push(Surface {
+            area: newell.length() / 2.0,
+            corners,
+            triangles,
+            normal,
+            material,
+            object: face.object.clone(),
+            line: face.line,
+        });
+        return;
+    }
+    // Not planar: split into triangles, each its own surface. A quad is cut along its shorter diagonal.
+    let triangles = if corners.len() == 4 {
+        if corners[0].distance(corners[2]) <= corners[1].distance(corners[3]) {
+            vec![[0, 1, 2], [0, 2, 3]]
+        } else {
+            vec![[0, 1, 3], [1, 2, 3]]
+        }
+    } else {
+        polygon::ear_clip(&corners, normal)
+    };
+    warnings.push(format!(
+        "{}:{}: non-planar face split into {} triangles",
+        path.display(),
+        face.line,
+        triangles.len()
+    ));
+    for t in triangles {
+        let tri: Vec<DVec3> = t.iter().map(|&i| corners[i]).collect();
+        let n = polygon::newell_normal(&tri);
+        if n.length() <= 1e-12 * size * size {
+            continue;
+        }
+        surfaces.push(Surface {
+            area: n.length() / 2.0,
+            corners: tri,
+            triangles: vec![[0, 1, 2]],
+            normal: n.normalize(),
+            material,
+            object: face.object.clone(),
+            line: face.line,
+        });
+    }
+}
+
+fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneError> {
+    let at = |msg: String| SceneError::line(path, m.line, format!("material `{}`: {msg}", m.name));
+    let mirror = matches!(m.illum, Some(3) | Some(5));
+    let emitted = m.ke.unwrap_or([0.0; 3]);
+    if emitted.iter().any(|&l| l < 0.0) {
+        return Err(at(format!(
+            "Ke {emitted:?} is negative; emitted radiance must be >= 0"
+        )));
+    }
+    if mirror {
+        let ks = m.ks.ok_or_else(|| {
+            at(format!(
+                "illum {} makes a mirror, which needs Ks",
+                m.illum.unwrap_or(0)
+            ))
+        })?;
+        if ks.iter().any(|&r| !(0.0..=1.0).contains(&r)) {
+            return Err(at(format!("mirror Ks {ks:?} is outside [0, 1]")));
+        }
+        if emitted.iter().any(|&l| l > 0.0) {
+            return Err(at("a mirror (illum 3 or 5) cannot emit (Ke > 0)".into()));
+        }
+        return Ok(Material {
+            name: m.name.clone(),
+            kind: MaterialKind::Mirror,
+            reflectance: ks,
+            emitted_radiance: [0.0; 3],
+        });
+    }
+    let kd =
+        m.kd.ok_or_else(|| at("Kd (diffuse reflectance) is missing".into()))?;
+    if kd.iter().any(|&r| !(0.0..1.0).contains(&r)) {
+        return Err(at(format!("Kd {kd:?} is outside [0, 1)")));
+    }
+    Ok(Material {
+        name: m.name.clone(),
+        kind: MaterialKind::Diffuse,
+        reflectance: kd,
+        emitted_radiance: emitted,
+    })
+}
+
+fn check_camera(path: &Path, c: &config::CameraFile) -> Result<Camera, SceneError> {
+    let bad = |key: &str, msg: &str| SceneError::invalid(path, format!("camera.{key}: {msg}"));
+    for (key, v) in [("eye", c.eye), ("target", c.target), ("up", c.up)] {
+        if v.iter().any(|x| !x.is_finite()) {
+            return Err(bad(key, "expected three finite numbers"));
+        }
+    }
+    let (eye, target, up) = (DVec3::from(c.eye), DVec3::from(c.target), DVec3::from(c.up));
+    let forward = target - eye;
+    if forward.length() == 0.0 {
+        return Err(bad("target", "must differ from camera.eye"));
+    }
+    if up.length() == 0.0 || forward.normalize().cross(up.normalize()).length() < 1e-6 {
+        return Err(bad(
+            "up",
+            "must be non-zero and not parallel to the view direction",
+        ));
+    }
+    if !(c.fov_y > 0.0 && c.fov_y < 180.0) {
+        return Err(bad(
+            "fov_y",
+            &format!("expected degrees in (0, 180), found {}", c.fov_y),
+        ));
+    }
+    Ok(Camera {
+        eye,
+        target,
+        up,
+        fov_y_degrees: c.fov_y,
+    })
+}
+
+fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, SceneError> {
+    let bad = |key: &str, msg: String| SceneError::invalid(path, format!("{key}: {msg}"));
+    for (key, v) in [
+        ("image.width", f.image.width),
+        ("image.height", f.image.height),
+    ] {
+        if let Some(v) = v {
+            if v == 0 || v > 16384 {
+                return Err(bad(key, format!("expected 1 to 16384 pixels, found {v}")));
+            }
+        }
+    }
+    if f.image.spp == Some(0) {
+        return Err(bad("image.spp", "expected at least 1".into()));
+    }
+    if f.solver.samples == Some(0) {
+        return Err(bad("solver.samples", "expected at least 1".into()));
+    }
+    for (key, v) in [
+        ("meshing.max_edge", f.meshing.max_edge),
+        ("meshing.mirror_max_edge", f.meshing.mirror_max_edge),
+        ("solver.max_seconds", f.solver.max_seconds),
+    ] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(
+                    key,
+                    format!("expected a positive finite number, found {v}"),
+                ));
+            }
+        }
+    }
+    if let Some(r) = f.solver.residual {
+        if !(r.is_finite() && (0.0..1.0).contains(&r)) {
+            return Err(bad(
+                "solver.residual",
+                format!("expected a fraction in [0, 1), found {r}"),
+            ));
+        }
+    }
+    if let Some(e) = f.image.exposure {
+        if !e.is_finite() {
+            return Err(bad(
+                "image.exposure",
+                format!("expected a finite number of stops, found {e}"),
+            ));
+        }
+    }
+    if let Some(mode) = &f.render.mode {
+        if mode != "two-pass" && mode != "radiosity" {
+            return Err(bad(
+                "render.mode",
+                format!("expected \"two-pass\" or \"radiosity\", found \"{mode}\""),
+            ));
+        }
+    }
+    Ok(FileSettings {
+        width: f.image.width,
+        height: f.image.height,
+        spp: f.image.spp,
+        exposure: f.image.exposure,
+        max_edge: f.meshing.max_edge,
+        mirror_max_edge: f.meshing.mirror_max_edge,
+        samples: f.solver.samples,
+        residual: f.solver.residual,
+        max_shots: f.solver.max_shots,
+        max_seconds: f.solver.max_seconds,
+        mode: f.render.mode.clone(),
+        max_depth: f.render.max_depth,
+        seed: f.render.seed,
+    })
+}

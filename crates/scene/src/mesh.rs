@@ -1,0 +1,224 @@
+//! Subdivision of surfaces into triangular elements no longer than a target edge.
+//!
+//! Within a surface the mesh is conforming (no T-junctions) and vertices are
+//! shared; across surfaces nothing is shared, since a vertex carries one
+//! surface's normal and reflectance. Elements are also the shooting patches
+//! (no separate coarser patch level).
+
+use std::collections::HashMap;
+use std::ops::Range;
+
+use glam::DVec3;
+
+use crate::{MaterialKind, Scene, Surface};
+
+/// Target edge lengths, in scene units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeshSettings {
+    /// Longest element edge on diffuse surfaces.
+    pub max_edge: f64,
+    /// Longest element edge on mirrors.
+    pub mirror_max_edge: f64,
+}
+
+impl MeshSettings {
+    /// Defaults scaled to the scene: a twentieth of the bounding-box diagonal for
+    /// diffuse surfaces, half that on mirrors (mirror patches must be small
+    /// compared with the distances involved).
+    pub fn for_scene(scene: &Scene) -> MeshSettings {
+        let (lo, hi) = scene.bounds();
+        let diagonal = (hi - lo).length();
+        MeshSettings {
+            max_edge: diagonal / 20.0,
+            mirror_max_edge: diagonal / 40.0,
+        }
+    }
+}
+
+/// A triangular element: corners in counter-clockwise order seen from the front.
+#[derive(Debug, Clone, Copy)]
+pub struct Element {
+    pub vertices: [u32; 3],
+    pub surface: u32,
+    pub area: f64,
+}
+
+/// The meshed scene.
+#[derive(Debug, Clone, Default)]
+pub struct Mesh {
+    pub positions: Vec<DVec3>,
+    /// The surface each vertex lies on.
+    pub vertex_surface: Vec<u32>,
+    pub elements: Vec<Element>,
+    /// Each surface's elements, contiguous.
+    pub surface_elements: Vec<Range<u32>>,
+    /// Each surface's vertices, contiguous.
+    pub surface_vertices: Vec<Range<u32>>,
+}
+
+impl Mesh {
+    /// Meshes every surface of the scene.
+    ///
+    /// Precondition: both edge lengths are positive and finite.
+    pub fn build(scene: &Scene, settings: &MeshSettings) -> Mesh {
+        let mut mesh = Mesh::default();
+        for (index, surface) in scene.surfaces.iter().enumerate() {
+            let target = match scene.material_of(surface).kind {
+                MaterialKind::Diffuse => settings.max_edge,
+                MaterialKind::Mirror => settings.mirror_max_edge,
+            };
+            let first_vertex = mesh.positions.len() as u32;
+            let first_element = mesh.elements.len() as u32;
+            if surface.is_convex_quad() {
+                mesh.add_quad_grid(index as u32, surface, target);
+            } else {
+                mesh.add_triangulated(index as u32, surface, target);
+            }
+            mesh.surface_vertices
+                .push(first_vertex..mesh.positions.len() as u32);
+            mesh.surface_elements
+                .push(first_element..mesh.elements.len() as u32);
+        }
+        mesh
+    }
+
+    /// The three corner positions of an element.
+    pub fn corners(&self, element: &Element) -> [DVec3; 3] {
+        element.vertices.map(|v| self.positions[v as usize])
+    }
+
+    fn push_vertex(&mut self, surface: u32, p: DVec3) -> u32 {
+        self.positions.push(p);
+        self.vertex_surface.push(surface);
+        (self.positions.len() - 1) as u32
+    }
+
+    fn push_element(&mut self, surface: u32, vertices: [u32; 3]) {
+        let [a, b, c] = vertices.map(|v| self.positions[v as usize]);
+        let area = 0.5 * (b - a).cross(c - a).length();
+        if area > 0.0 {
+            self.elements.push(Element {
+                vertices,
+                surface,
+                area,
+            });
+        }
+    }
+
+    /// A convex quad: a bilinear grid of nu × nv cells, each cut into two triangles.
+    fn add_quad_grid(&mut self, surface_index: u32, surface: &Surface, target: f64) {
+        let [p0, p1, p2, p3] = [0, 1, 2, 3].map(|i| surface.corners[i]);
+        let nu = segments(p0.distance(p1).max(p3.distance(p2)), target);
+        let nv = segments(p1.distance(p2).max(p0.distance(p3)), target);
+        let mut ids = Vec::with_capacity((nu + 1) * (nv + 1));
+        for j in 0..=nv {
+            let t = j as f64 / nv as f64;
+            for i in 0..=nu {
+                let s = i as f64 / nu as f64;
+                let p = (1.0 - s) * (1.0 - t) * p0
+                    + s * (1.0 - t) * p1
+                    + s * t * p2
+                    + (1.0 - s) * t * p3;
+                ids.push(self.push_vertex(surface_index, p));
+            }
+        }
+        let id = |i: usize, j: usize| ids[j * (nu + 1) + i];
+        for j in 0..nv {
+            for i in 0..nu {
+                let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                // Cut each cell along its shorter diagonal: better-shaped triangles on skewed quads.
+                let (pa, pb, pc, pd) = (
+                    self.positions[a as usize],
+                    self.positions[b as usize],
+                    self.positions[c as usize],
+                    self.positions[d as usize],
+                );
+                if pa.distance(pc) <= pb.distance(pd) {
+                    self.push_element(surface_index, [a, b, c]);
+                    self.push_element(surface_index, [a, c, d]);
+                } else {
+                    self.push_element(surface_index, [a, b, d]);
+                    self.push_element(surface_index, [b, c, d]);
+                }
+            }
+        }
+    }
+
+    /// Any other polygon: its triangulation, every triangle cut uniformly into
+    /// n² triangles with the same n, so that points on shared edges coincide.
+    /// Edge points are computed from the edge's lower-numbered corner, so both
+    /// triangles on an edge get the same vertex.
+    fn add_triangulated(&mut self, surface_index: u32, surface: &Surface, target: f64) {
+        let corners = &surface.corners;
+        let longest = surface
+            .triangles
+            .iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+            .map(|(a, b)| corners[a].distance(corners[b]))
+            .fold(0.0, f64::max);
+        let n = segments(longest, target);
+        #[derive(Hash, PartialEq, Eq)]
+        enum Key {
+            Corner(usize),
+            Edge(usize, usize, usize),
+        }
+        let mut shared: HashMap<Key, u32> = HashMap::new();
+        for t in &surface.triangles {
+            // Grid point (i, j) is corner t[0] + i/n (t[1]-t[0]) + j/n (t[2]-t[0]).
+            let mut grid = vec![0u32; (n + 1) * (n + 1)];
+            for j in 0..=n {
+                for i in 0..=(n - j) {
+                    let k = n - i - j;
+                    // Barycentric weights (k, i, j)/n on corners (t0, t1, t2).
+                    let weights = [(t[0], k), (t[1], i), (t[2], j)];
+                    let nonzero: Vec<(usize, usize)> =
+                        weights.iter().copied().filter(|w| w.1 > 0).collect();
+                    let key = match nonzero.as_slice() {
+                        [(c, _)] => Some(Key::Corner(*c)),
+                        [(a, wa), (b, wb)] => {
+                            let (lo, hi, w_hi) = if a < b { (*a, *b, *wb) } else { (*b, *a, *wa) };
+                            Some(Key::Edge(lo, hi, w_hi))
+                        }
+                        _ => None,
+                    };
+                    let p = match &key {
+                        Some(Key::Corner(c)) => corners[*c],
+                        Some(Key::Edge(lo, hi, w)) => {
+                            corners[*lo].lerp(corners[*hi], *w as f64 / n as f64)
+                        }
+                        None => {
+                            (k as f64 * corners[t[0]]
+                                + i as f64 * corners[t[1]]
+                                + j as f64 * corners[t[2]])
+                                / n as f64
+                        }
+                    };
+                    let id = match key {
+                        Some(key) => *shared
+                            .entry(key)
+                            .or_insert_with(|| self.push_vertex(surface_index, p)),
+                        None => self.push_vertex(surface_index, p),
+                    };
+                    grid[j * (n + 1) + i] = id;
+                }
+            }
+            let g = |i: usize, j: usize| grid[j * (n + 1) + i];
+            for j in 0..n {
+                for i in 0..(n - j) {
+                    self.push_element(surface_index, [g(i, j), g(i + 1, j), g(i, j + 1)]);
+                    if i + j + 1 < n {
+                        self.push_element(
+                            surface_index,
+                            [g(i + 1, j), g(i + 1, j + 1), g(i, j + 1)],
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Number of segments that make pieces of `length` no longer than `target`.
+fn segments(length: f64, target: f64) -> usize {
+    ((length / target).ceil() as usize).clamp(1, 1 << 12)
+}

@@ -1,0 +1,368 @@
+//! A line-oriented reader for the OBJ and MTL subset a radiosity scene needs.
+//!
+//! Written here rather than taken from `tobj` because every error must name its
+//! line (tobj's `LoadError` carries no location), and because values must be
+//! checked as they are read (NaN, Inf, repeated indices). See ARCHITECTURE.md.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use glam::DVec3;
+
+use crate::SceneError;
+
+/// One polygon of an OBJ file, as written (indices resolved to 0-based positions).
+#[derive(Debug, Clone)]
+pub struct ObjFace {
+    /// 0-based indices into [`ObjData::positions`], at least three, none repeated.
+    pub indices: Vec<usize>,
+    /// The material named by the last `usemtl` before this face.
+    pub material: String,
+    /// The object or group name in force (`o` or `g`), for messages.
+    pub object: String,
+    /// 1-based line of the `f` statement.
+    pub line: usize,
+}
+
+/// What an OBJ file holds that the renderer uses.
+#[derive(Debug, Clone, Default)]
+pub struct ObjData {
+    pub positions: Vec<DVec3>,
+    pub faces: Vec<ObjFace>,
+    /// `mtllib` file names with the line that names them.
+    pub material_libraries: Vec<(String, usize)>,
+}
+
+/// One `newmtl` block of an MTL file.
+#[derive(Debug, Clone, Default)]
+pub struct MtlMaterial {
+    pub name: String,
+    /// 1-based line of `newmtl`.
+    pub line: usize,
+    pub kd: Option<[f64; 3]>,
+    pub ks: Option<[f64; 3]>,
+    pub ke: Option<[f64; 3]>,
+    pub illum: Option<u32>,
+}
+
+/// OBJ statements that are valid but carry nothing a Lambertian/mirror radiosity scene uses.
+const OBJ_IGNORED: &[&str] = &[
+    "vn",
+    "vt",
+    "vp",
+    "s",
+    "l",
+    "p",
+    "mg",
+    "lod",
+    "bevel",
+    "c_interp",
+    "d_interp",
+    "shadow_obj",
+    "trace_obj",
+];
+/// MTL statements that are valid but carry nothing the renderer uses.
+const MTL_IGNORED: &[&str] = &[
+    "Ka",
+    "Ns",
+    "Ni",
+    "d",
+    "Tr",
+    "Tf",
+    "sharpness",
+    "Pr",
+    "Pm",
+    "Ps",
+    "Pc",
+    "Pcr",
+    "aniso",
+    "anisor",
+    "map_Ka",
+    "map_Kd",
+    "map_Ks",
+    "map_Ke",
+    "map_Ns",
+    "map_d",
+    "map_Bump",
+    "map_bump",
+    "bump",
+    "disp",
+    "decal",
+    "refl",
+    "norm",
+];
+
+fn parse_f64(path: &Path, line: usize, what: &str, word: Option<&str>) -> Result<f64, SceneError> {
+    let word =
+        word.ok_or_else(|| SceneError::line(path, line, format!("{what}: missing number")))?;
+    let value: f64 = word.parse().map_err(|_| {
+        SceneError::line(
+            path,
+            line,
+            format!("{what}: expected a number, found `{word}`"),
+        )
+    })?;
+    if !value.is_finite() {
+        return Err(SceneError::line(
+            path,
+            line,
+            format!("{what}: expected a finite number, found `{word}`"),
+        ));
+    }
+    Ok(value)
+}
+
+fn parse_f64x3<'a>(
+    path: &Path,
+    line: usize,
+    what: &str,
+    words: &mut impl Iterator<Item = &'a str>,
+) -> Result<[f64; 3], SceneError> {
+    let mut v = [0.0; 3];
+    for slot in &mut v {
+        *slot = parse_f64(path, line, what, words.next())?;
+    }
+    Ok(v)
+}
+
+/// Parses the text of an OBJ file; `path` is used in messages only.
+pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
+    let mut data = ObjData::default();
+    let mut material = String::new();
+    let mut object = String::from("(unnamed)");
+    for (number, raw) in text.lines().enumerate() {
+        let line = number + 1;
+        let content = raw.split('#').next().unwrap_or("");
+        let mut words = content.split_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        match keyword {
+            "v" => {
+                let p = parse_f64x3(path, line, "vertex position", &mut words)?;
+                // An optional fourth (w) coordinate is allowed by the format; it must be 1 for a plain point.
+                if let Some(w) = words.next() {
+                    let w = parse_f64(path, line, "vertex w", Some(w))?;
+                    if w != 1.0 {
+                        return Err(SceneError::line(path, line, format!("vertex w must be 1 (rational vertices are not supported), found {w}")));
+                    }
+                }
+                data.positions.push(DVec3::from_array(p));
+            }
+            "f" => {
+                let mut indices = Vec::new();
+                for word in words.by_ref() {
+                    let first = word.split('/').next().unwrap_or("");
+                    let index: i64 = first.parse().map_err(|_| {
+                        SceneError::line(
+                            path,
+                            line,
+                            format!("face: expected a vertex index, found `{word}`"),
+                        )
+                    })?;
+                    let count = data.positions.len() as i64;
+                    let resolved = if index > 0 { index - 1 } else { count + index };
+                    if index == 0 || resolved < 0 || resolved >= count {
+                        return Err(SceneError::line(
+                            path,
+                            line,
+                            format!("face: vertex index {index} is out of range (the file has {count} vertices so far)"),
+                        ));
+                    }
+                    let resolved = resolved as usize;
+                    if indices.contains(&resolved) {
+                        return Err(SceneError::line(
+                            path,
+                            line,
+                            format!("face: vertex {} is repeated", resolved + 1),
+                        ));
+                    }
+                    indices.push(resolved);
+                }
+                if indices.len() < 3 {
+                    return Err(SceneError::line(
+                        path,
+                        line,
+                        format!("face: needs at least 3 vertices, found {}", indices.len()),
+                    ));
+                }
+                if material.is_empty() {
+                    return Err(SceneError::line(
+                        path,
+                        line,
+                        "face: no material in force (add `usemtl NAME` before it)",
+                    ));
+                }
+                data.faces.push(ObjFace {
+                    indices,
+                    material: material.clone(),
+                    object: object.clone(),
+                    line,
+                });
+            }
+            "usemtl" => {
+                material = words.collect::<Vec<_>>().join(" ");
+                if material.is_empty() {
+                    return Err(SceneError::line(
+                        path,
+                        line,
+                        "usemtl: missing material name",
+                    ));
+                }
+            }
+            "mtllib" => {
+                let name = words.collect::<Vec<_>>().join(" ");
+                if name.is_empty() {
+                    return Err(SceneError::line(path, line, "mtllib: missing file name"));
+                }
+                data.material_libraries.push((name, line));
+            }
+            "o" | "g" => {
+                let name = words.collect::<Vec<_>>().join(" ");
+                object = if name.is_empty() {
+                    String::from("(unnamed)")
+                } else {
+                    name
+                };
+            }
+            k if OBJ_IGNORED.contains(&k) => {}
+            other => {
+                return Err(SceneError::line(
+                    path,
+                    line,
+                    format!("unknown OBJ statement `{}`", truncate(other)),
+                ));
+            }
+        }
+    }
+    Ok(data)
+}
+
+/// Parses the text of an MTL file; `path` is used in messages only.
+pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError> {
+    let mut materials: Vec<MtlMaterial> = Vec::new();
+    let mut seen: HashMap<String, usize> = HashMap::new();
+    for (number, raw) in text.lines().enumerate() {
+        let line = number + 1;
+        let content = raw.split('#').next().unwrap_or("");
+        let mut words = content.split_whitespace();
+        let Some(keyword) = words.next() else {
+            continue;
+        };
+        if keyword == "newmtl" {
+            let name = words.collect::<Vec<_>>().join(" ");
+            if name.is_empty() {
+                return Err(SceneError::line(
+                    path,
+                    line,
+                    "newmtl: missing material name",
+                ));
+            }
+            if let Some(previous) = seen.insert(name.clone(), line) {
+                return Err(SceneError::line(
+                    path,
+                    line,
+                    format!("material `{name}` is defined again (first at line {previous})"),
+                ));
+            }
+            materials.push(MtlMaterial {
+                name,
+                line,
+                ..Default::default()
+            });
+            continue;
+        }
+        if MTL_IGNORED.contains(&keyword) {
+            continue;
+        }
+        let Some(current) = materials.last_mut() else {
+            return Err(SceneError::line(
+                path,
+                line,
+                format!("`{}` before any `newmtl`", truncate(keyword)),
+            ));
+        };
+        match keyword {
+            "Kd" => current.kd = Some(parse_f64x3(path, line, "Kd", &mut words)?),
+            "Ks" => current.ks = Some(parse_f64x3(path, line, "Ks", &mut words)?),
+            "Ke" => current.ke = Some(parse_f64x3(path, line, "Ke", &mut words)?),
+            "illum" => {
+                let word = words.next().unwrap_or("");
+                current.illum = Some(word.parse().map_err(|_| {
+                    SceneError::line(
+                        path,
+                        line,
+                        format!("illum: expected an integer 0..10, found `{word}`"),
+                    )
+                })?);
+            }
+            other => {
+                return Err(SceneError::line(
+                    path,
+                    line,
+                    format!("unknown MTL statement `{}`", truncate(other)),
+                ))
+            }
+        }
+        if let Some(extra) = words.next() {
+            return Err(SceneError::line(
+                path,
+                line,
+                format!("{keyword}: unexpected extra value `{}`", truncate(extra)),
+            ));
+        }
+    }
+    Ok(materials)
+}
+
+/// Shortens hostile input before it goes into a message.
+fn truncate(word: &str) -> String {
+    let mut s: String = word.chars().take(40).collect();
+    if s.len() < word.len() {
+        s.push('…');
+    }
+    s.escape_debug().to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p() -> &'static Path {
+        Path::new("t.obj")
+    }
+
+    #[test]
+    fn negative_and_slashed_indices_resolve() {
+        let d = parse_obj(
+            p(),
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf -3/1/1 2//1 3\n",
+        )
+        .unwrap();
+        assert_eq!(d.faces[0].indices, vec![0, 1, 2]);
+        assert_eq!(d.faces[0].line, 5);
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 nan\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.obj:2:"), "{e}");
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 4\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("t.obj:5:") && e.contains("out of range"),
+            "{e}"
+        );
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 2\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("repeated"), "{e}");
+        let e = parse_mtl(Path::new("t.mtl"), "newmtl a\nKd 0.5 0.5\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("t.mtl:2:") && e.contains("Kd"), "{e}");
+    }
+}

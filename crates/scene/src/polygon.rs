@@ -1,0 +1,126 @@
+//! Planar-polygon geometry: normals, planarity, convexity and ear clipping.
+
+use glam::DVec3;
+
+/// The Newell normal of a closed polygon: its direction is the polygon's normal
+/// (counter-clockwise winding), its length twice the polygon's area.
+pub fn newell_normal(points: &[DVec3]) -> DVec3 {
+    let centroid = points.iter().copied().sum::<DVec3>() / points.len() as f64;
+    let mut n = DVec3::ZERO;
+    for (i, &a) in points.iter().enumerate() {
+        let b = points[(i + 1) % points.len()];
+        n += (a - centroid).cross(b - centroid);
+    }
+    n
+}
+
+/// The largest distance between two corners of the polygon.
+pub fn diameter(points: &[DVec3]) -> f64 {
+    let mut d: f64 = 0.0;
+    for (i, a) in points.iter().enumerate() {
+        for b in &points[i + 1..] {
+            d = d.max(a.distance(*b));
+        }
+    }
+    d
+}
+
+/// Relative tolerance for planarity: a corner farther than this times the
+/// polygon's diameter from its mean plane makes the polygon non-planar.
+/// 1e-6 is far above f64 rounding of millimetre or metre coordinates and far
+/// below the 3.2 mm in 556 mm (6e-3) of the Cornell box's red wall.
+pub const PLANARITY_TOLERANCE: f64 = 1e-6;
+
+/// Whether all corners lie on the plane through their centroid with unit normal `normal`.
+pub fn is_planar(points: &[DVec3], normal: DVec3) -> bool {
+    let centroid = points.iter().copied().sum::<DVec3>() / points.len() as f64;
+    let tolerance = PLANARITY_TOLERANCE * diameter(points);
+    points
+        .iter()
+        .all(|p| (*p - centroid).dot(normal).abs() <= tolerance)
+}
+
+/// Whether a planar polygon is strictly convex with respect to its normal.
+pub fn is_convex(points: &[DVec3], normal: DVec3) -> bool {
+    let n = points.len();
+    (0..n).all(|i| {
+        let a = points[i];
+        let b = points[(i + 1) % n];
+        let c = points[(i + 2) % n];
+        (b - a).cross(c - b).dot(normal) > 0.0
+    })
+}
+
+/// Splits a simple polygon (planar or nearly so) into triangles by ear clipping
+/// in the plane of `normal`, keeping the winding. Returns corner-index triples.
+///
+/// Precondition: the polygon does not intersect itself. A polygon for which no
+/// ear can be found (self-intersecting) is finished with a fan, which keeps
+/// every input corner and never loops forever.
+pub fn ear_clip(points: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
+    let mut remaining: Vec<usize> = (0..points.len()).collect();
+    let mut triangles = Vec::with_capacity(points.len().saturating_sub(2));
+    let area2 = |a: usize, b: usize, c: usize| {
+        (points[b] - points[a])
+            .cross(points[c] - points[a])
+            .dot(normal)
+    };
+    while remaining.len() > 3 {
+        let m = remaining.len();
+        let ear = (0..m).find(|&i| {
+            let (a, b, c) = (
+                remaining[(i + m - 1) % m],
+                remaining[i],
+                remaining[(i + 1) % m],
+            );
+            if area2(a, b, c) <= 0.0 {
+                return false;
+            }
+            remaining.iter().all(|&p| {
+                p == a
+                    || p == b
+                    || p == c
+                    || !(area2(a, b, p) >= 0.0 && area2(b, c, p) >= 0.0 && area2(c, a, p) >= 0.0)
+            })
+        });
+        match ear {
+            Some(i) => {
+                triangles.push([
+                    remaining[(i + m - 1) % m],
+                    remaining[i],
+                    remaining[(i + 1) % m],
+                ]);
+                remaining.remove(i);
+            }
+            None => break,
+        }
+    }
+    for k in 1..remaining.len().saturating_sub(1) {
+        triangles.push([remaining[0], remaining[k], remaining[k + 1]]);
+    }
+    triangles
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ear_clip_covers_a_concave_polygon() {
+        // An L shape of area 3.
+        let pts: Vec<DVec3> = [[0., 0.], [2., 0.], [2., 1.], [1., 1.], [1., 2.], [0., 2.]]
+            .iter()
+            .map(|p| DVec3::new(p[0], p[1], 0.0))
+            .collect();
+        let n = newell_normal(&pts);
+        assert!((n.length() / 2.0 - 3.0).abs() < 1e-12);
+        assert!(!is_convex(&pts, n.normalize()));
+        let tris = ear_clip(&pts, n.normalize());
+        assert_eq!(tris.len(), 4);
+        let area: f64 = tris
+            .iter()
+            .map(|t| 0.5 * (pts[t[1]] - pts[t[0]]).cross(pts[t[2]] - pts[t[0]]).z)
+            .sum();
+        assert!((area - 3.0).abs() < 1e-12, "area {area}");
+    }
+}
