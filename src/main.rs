@@ -1,1 +1,129 @@
-fn main() {}
+//! `espelho`: the command-line program. Parse, load, run, write; the work is in the crates.
+
+mod bench;
+mod progress;
+mod render;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "espelho",
+    version,
+    about = "Two-pass radiosity with pure mirrors (Ferreira et al.), Embree view pass"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Render a scene (the built-in Cornell box when none is given).
+    Render(RenderArgs),
+    /// Measure ray rates of both passes against bare Embree loops (use a release build).
+    Bench(BenchArgs),
+}
+
+/// How eye rays treat mirrors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Mode {
+    /// Eye rays reflect off mirrors (the second pass of the two-pass method).
+    TwoPass,
+    /// Eye rays stop at the first hit: the first pass seen directly, mirrors black.
+    Radiosity,
+}
+
+/// Options shared by every command that solves a scene; each overrides the scene file.
+#[derive(Args, Debug, Clone, Default)]
+pub struct SceneArgs {
+    /// Scene TOML file; the built-in Cornell box when omitted.
+    pub scene: Option<PathBuf>,
+    /// Longest element edge on diffuse surfaces, in scene units.
+    #[arg(long)]
+    pub max_edge: Option<f64>,
+    /// Longest element edge on mirrors, in scene units.
+    #[arg(long)]
+    pub mirror_max_edge: Option<f64>,
+    /// Sample points per shooter in the form factor (a perfect square is best).
+    #[arg(long)]
+    pub samples: Option<u32>,
+    /// Stop the first pass when unshot power is this fraction of emitted power.
+    #[arg(long)]
+    pub residual: Option<f64>,
+    /// Stop the first pass after this many shots.
+    #[arg(long)]
+    pub max_shots: Option<u64>,
+    /// Stop the first pass after this many seconds.
+    #[arg(long)]
+    pub max_seconds: Option<f64>,
+    /// Image width in pixels.
+    #[arg(long)]
+    pub width: Option<u32>,
+    /// Image height in pixels.
+    #[arg(long)]
+    pub height: Option<u32>,
+    /// Samples per pixel in the view pass.
+    #[arg(long)]
+    pub spp: Option<u32>,
+    /// Seed of every random choice; the same seed gives the same result whatever the thread count.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Most mirror reflections along one eye ray.
+    #[arg(long)]
+    pub max_depth: Option<u32>,
+    /// Ray-casting backend.
+    #[arg(long, default_value = "embree")]
+    pub backend: String,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Output directory.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+    /// `two-pass` reflects eye rays off mirrors; `radiosity` stops them at the first hit.
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
+    /// Exposure of the PNG and PLY colours, in stops (linear values are scaled by 2^exposure).
+    #[arg(long)]
+    pub exposure: Option<f64>,
+}
+
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Shots of the first pass to time.
+    #[arg(long, default_value_t = 200)]
+    pub shots: u64,
+    /// Repetitions of each measurement (the best is reported).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: u32,
+    /// Also write the table as JSON to this file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(args) => render::run(&args),
+        Command::Bench(args) => bench::run(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("espelho: error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,446 @@
+//! `espelho render`: load, mesh, solve, view, write.
+
+use std::path::Path;
+use std::time::Instant;
+
+use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
+use espelho_radiosity::{Solution, Solver, SolverSettings};
+use espelho_raytrace::camera::PinholeCamera;
+use espelho_raytrace::view::{render_view, ViewMode, ViewScene, ViewSettings, ViewStats};
+use espelho_raytrace::{Backend, RayCaster};
+use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
+use serde::Serialize;
+
+use crate::progress::Progress;
+use crate::{Mode, RenderArgs, SceneArgs};
+
+/// Time and rays of one stage, for the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Phase {
+    pub name: &'static str,
+    pub seconds: f64,
+    pub rays: u64,
+}
+
+/// A loaded and meshed scene with every setting resolved and the backend built.
+pub struct Prepared {
+    pub scene: Scene,
+    pub mesh: Mesh,
+    pub mesh_settings: MeshSettings,
+    pub solver: SolverSettings,
+    pub view: ViewSettings,
+    pub backend: Backend,
+    pub caster: Box<dyn RayCaster>,
+    pub phases: Vec<Phase>,
+    pub threads: usize,
+}
+
+fn check_positive(name: &str, value: Option<f64>) -> Result<Option<f64>, String> {
+    match value {
+        Some(v) if !(v.is_finite() && v > 0.0) => Err(format!(
+            "--{name}: expected a positive finite number, found {v}"
+        )),
+        _ => Ok(value),
+    }
+}
+
+fn check_nonzero<T: Copy + PartialEq + Default + std::fmt::Display>(
+    name: &str,
+    value: Option<T>,
+) -> Result<Option<T>, String> {
+    match value {
+        Some(v) if v == T::default() => Err(format!("--{name}: expected at least 1, found {v}")),
+        _ => Ok(value),
+    }
+}
+
+/// Loads and meshes the scene, resolves settings (command line over scene file over defaults), builds the backend.
+pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<Prepared, String> {
+    if let Some(threads) = args.threads {
+        if threads == 0 {
+            return Err("--threads: expected at least 1".into());
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .map_err(|e| format!("--threads: {e}"))?;
+    }
+    let backend = Backend::from_name(&args.backend).ok_or_else(|| {
+        let names: Vec<&str> = Backend::ALL.iter().map(|b| b.name()).collect();
+        format!(
+            "--backend: unknown backend `{}` (expected one of: {})",
+            args.backend,
+            names.join(", ")
+        )
+    })?;
+    let mut phases = Vec::new();
+
+    let t = Instant::now();
+    let scene = match &args.scene {
+        Some(path) => Scene::load(path).map_err(|e| e.to_string())?,
+        None => Scene::builtin(),
+    };
+    for w in &scene.warnings {
+        eprintln!("espelho: warning: {w}");
+    }
+    phases.push(Phase {
+        name: "load",
+        seconds: t.elapsed().as_secs_f64(),
+        rays: 0,
+    });
+    progress.stage(&format!(
+        "loaded {} ({} surfaces, {} materials)",
+        scene.source,
+        scene.surfaces.len(),
+        scene.materials.len()
+    ));
+
+    let f = &scene.settings;
+    let defaults = MeshSettings::for_scene(&scene);
+    let max_edge = check_positive("max-edge", args.max_edge)?
+        .or(f.max_edge)
+        .unwrap_or(defaults.max_edge);
+    let mesh_settings = MeshSettings {
+        max_edge,
+        mirror_max_edge: check_positive("mirror-max-edge", args.mirror_max_edge)?
+            .or(f.mirror_max_edge)
+            .unwrap_or(max_edge / 2.0),
+    };
+    let solver_defaults = SolverSettings::default();
+    let residual = args
+        .residual
+        .or(f.residual)
+        .unwrap_or(solver_defaults.residual);
+    if !(residual.is_finite() && (0.0..1.0).contains(&residual)) {
+        return Err(format!(
+            "--residual: expected a fraction in [0, 1), found {residual}"
+        ));
+    }
+    let seed = args.seed.or(f.seed).unwrap_or(0);
+    let solver = SolverSettings {
+        samples: check_nonzero("samples", args.samples)?
+            .or(f.samples)
+            .unwrap_or(solver_defaults.samples),
+        residual,
+        max_shots: args
+            .max_shots
+            .or(f.max_shots)
+            .unwrap_or(solver_defaults.max_shots),
+        max_seconds: check_positive("max-seconds", args.max_seconds)?
+            .or(f.max_seconds)
+            .unwrap_or(solver_defaults.max_seconds),
+        seed,
+    };
+    let view = ViewSettings {
+        width: check_nonzero("width", args.width)?
+            .or(f.width)
+            .unwrap_or(512),
+        height: check_nonzero("height", args.height)?
+            .or(f.height)
+            .unwrap_or(512),
+        spp: check_nonzero("spp", args.spp)?.or(f.spp).unwrap_or(16),
+        seed,
+        max_depth: args.max_depth.or(f.max_depth).unwrap_or(8),
+        mode,
+    };
+    if view.width > 16384 || view.height > 16384 {
+        return Err(format!(
+            "--width/--height: at most 16384 pixels, found {}x{}",
+            view.width, view.height
+        ));
+    }
+
+    let t = Instant::now();
+    let mesh = Mesh::build(&scene, &mesh_settings);
+    phases.push(Phase {
+        name: "mesh",
+        seconds: t.elapsed().as_secs_f64(),
+        rays: 0,
+    });
+    progress.stage(&format!(
+        "meshed: {} elements, {} vertices (max edge {}, mirrors {})",
+        mesh.elements.len(),
+        mesh.positions.len(),
+        mesh_settings.max_edge,
+        mesh_settings.mirror_max_edge
+    ));
+
+    let t = Instant::now();
+    let caster = backend.build(&mesh)?;
+    phases.push(Phase {
+        name: "build_bvh",
+        seconds: t.elapsed().as_secs_f64(),
+        rays: 0,
+    });
+    progress.stage(&format!("built the {} scene", backend.name()));
+    Ok(Prepared {
+        scene,
+        mesh,
+        mesh_settings,
+        solver,
+        view,
+        backend,
+        caster,
+        phases,
+        threads: rayon::current_num_threads(),
+    })
+}
+
+/// Runs the first pass with progress.
+pub fn solve(p: &Prepared, progress: &Progress) -> Solution {
+    let solver = Solver::new(&p.scene, &p.mesh, p.solver);
+    let spinner = progress.spinner("first pass");
+    let solution = solver.solve(p.caster.as_ref(), &mut |shots, residual| {
+        if shots % 16 == 0 {
+            spinner.set_message(format!("{shots} shots, residual {residual:.2e}"));
+            spinner.tick();
+        }
+    });
+    spinner.finish_and_clear();
+    progress.stage(&format!(
+        "first pass: {} shots, residual {:.3e}, stopped by {:?}, {} rays in {:.2}s",
+        solution.stats.shots,
+        solution.residual,
+        solution.stop,
+        solution.stats.visibility_rays,
+        solution.stats.seconds
+    ));
+    solution
+}
+
+/// Runs the view pass with progress.
+pub fn view(
+    p: &Prepared,
+    radiance: &[[f64; 3]],
+    progress: &Progress,
+) -> (espelho_raytrace::view::Image, ViewStats) {
+    let view_scene = ViewScene::new(&p.scene, &p.mesh, radiance);
+    let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
+    let bar = progress.bar(0, "view pass");
+    let (image, stats) = render_view(
+        &view_scene,
+        &camera,
+        p.caster.as_ref(),
+        &p.view,
+        &|done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+    );
+    bar.finish_and_clear();
+    progress.stage(&format!(
+        "view pass: {}x{} at {} spp, {} camera + {} reflected rays, {} at the depth cap, {:.2}s",
+        p.view.width,
+        p.view.height,
+        p.view.spp,
+        stats.camera_rays,
+        stats.reflected_rays,
+        stats.depth_cap_hits,
+        stats.seconds
+    ));
+    (image, stats)
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    scene: &'a str,
+    backend: &'a str,
+    threads: usize,
+    settings: ReportSettings<'a>,
+    mesh: ReportMesh,
+    first_pass: ReportFirstPass,
+    view_pass: ReportView,
+    phases: &'a [Phase],
+    warnings: &'a [String],
+}
+
+#[derive(Serialize)]
+struct ReportSettings<'a> {
+    mode: &'a str,
+    max_edge: f64,
+    mirror_max_edge: f64,
+    solver: &'a SolverSettings,
+    width: u32,
+    height: u32,
+    spp: u32,
+    max_depth: u32,
+    seed: u64,
+    exposure: f64,
+    mirrors_in_first_pass: &'static str,
+}
+
+#[derive(Serialize)]
+struct ReportMesh {
+    surfaces: usize,
+    elements: usize,
+    vertices: usize,
+    diffuse_elements: usize,
+    mirror_elements: usize,
+    receiver_vertices: usize,
+}
+
+#[derive(Serialize)]
+struct ReportFirstPass {
+    shots: u64,
+    residual: f64,
+    stop_reason: espelho_radiosity::StopReason,
+    visibility_rays: u64,
+    seconds: f64,
+}
+
+#[derive(Serialize)]
+struct ReportView {
+    camera_rays: u64,
+    reflected_rays: u64,
+    depth_cap_hits: u64,
+    seconds: f64,
+}
+
+/// `espelho render`.
+pub fn run(args: &RenderArgs) -> Result<(), String> {
+    let progress = Progress::new();
+    let mode = args.mode.unwrap_or(Mode::TwoPass);
+    let view_mode = match mode {
+        Mode::TwoPass => ViewMode::ReflectMirrors,
+        Mode::Radiosity => ViewMode::FirstHit,
+    };
+    // Fail on an unwritable output directory before any work is done.
+    std::fs::create_dir_all(&args.out).map_err(|e| {
+        format!(
+            "{}: cannot create the output directory: {e}",
+            args.out.display()
+        )
+    })?;
+    let mut p = prepare(&args.scene, view_mode, &progress)?;
+    // The scene file's mode applies when the command line gives none.
+    if args.mode.is_none() && p.scene.settings.mode.as_deref() == Some("radiosity") {
+        p.view.mode = ViewMode::FirstHit;
+    }
+    let exposure = args.exposure.or(p.scene.settings.exposure).unwrap_or(0.0);
+    if !exposure.is_finite() {
+        return Err(format!(
+            "--exposure: expected a finite number of stops, found {exposure}"
+        ));
+    }
+
+    let solution = solve(&p, &progress);
+    p.phases.push(Phase {
+        name: "first_pass",
+        seconds: solution.stats.seconds,
+        rays: solution.stats.visibility_rays,
+    });
+    let radiance = solution.vertex_radiance();
+    let (image, view_stats) = view(&p, &radiance, &progress);
+    p.phases.push(Phase {
+        name: "view_pass",
+        seconds: view_stats.seconds,
+        rays: view_stats.camera_rays + view_stats.reflected_rays,
+    });
+
+    let t = Instant::now();
+    let out = &args.out;
+    let io =
+        |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
+    write_exr(
+        &out.join("image.exr"),
+        image.width,
+        image.height,
+        &image.pixels,
+    )
+    .map_err(|e| io("image.exr", e))?;
+    write_png(
+        &out.join("image.png"),
+        image.width,
+        image.height,
+        &image.pixels,
+        exposure,
+    )
+    .map_err(|e| io("image.png", e))?;
+    write_mesh(&out.join("mesh.ply"), &p, &radiance, exposure).map_err(|e| io("mesh.ply", e))?;
+    p.phases.push(Phase {
+        name: "write",
+        seconds: t.elapsed().as_secs_f64(),
+        rays: 0,
+    });
+
+    let mirror_elements = p
+        .mesh
+        .elements
+        .iter()
+        .filter(|e| {
+            p.scene
+                .material_of(&p.scene.surfaces[e.surface as usize])
+                .kind
+                == MaterialKind::Mirror
+        })
+        .count();
+    let report = Report {
+        scene: &p.scene.source,
+        backend: p.backend.name(),
+        threads: p.threads,
+        settings: ReportSettings {
+            mode: match p.view.mode {
+                ViewMode::ReflectMirrors => "two-pass",
+                ViewMode::FirstHit => "radiosity",
+            },
+            max_edge: p.mesh_settings.max_edge,
+            mirror_max_edge: p.mesh_settings.mirror_max_edge,
+            solver: &p.solver,
+            width: p.view.width,
+            height: p.view.height,
+            spp: p.view.spp,
+            max_depth: p.view.max_depth,
+            seed: p.view.seed,
+            exposure,
+            mirrors_in_first_pass: "block and absorb",
+        },
+        mesh: ReportMesh {
+            surfaces: p.scene.surfaces.len(),
+            elements: p.mesh.elements.len(),
+            vertices: p.mesh.positions.len(),
+            diffuse_elements: p.mesh.elements.len() - mirror_elements,
+            mirror_elements,
+            receiver_vertices: Solver::new(&p.scene, &p.mesh, p.solver).receiver_count(),
+        },
+        first_pass: ReportFirstPass {
+            shots: solution.stats.shots,
+            residual: solution.residual,
+            stop_reason: solution.stop,
+            visibility_rays: solution.stats.visibility_rays,
+            seconds: solution.stats.seconds,
+        },
+        view_pass: ReportView {
+            camera_rays: view_stats.camera_rays,
+            reflected_rays: view_stats.reflected_rays,
+            depth_cap_hits: view_stats.depth_cap_hits,
+            seconds: view_stats.seconds,
+        },
+        phases: &p.phases,
+        warnings: &p.scene.warnings,
+    };
+    write_json(&out.join("report.json"), &report).map_err(|e| io("report.json", e))?;
+    progress.stage(&format!(
+        "wrote image.exr, image.png, mesh.ply and report.json in {}",
+        out.display()
+    ));
+    Ok(())
+}
+
+fn write_mesh(
+    path: &Path,
+    p: &Prepared,
+    radiance: &[[f64; 3]],
+    exposure: f64,
+) -> std::io::Result<()> {
+    let vertices: Vec<PlyVertex> = (0..p.mesh.positions.len())
+        .map(|v| PlyVertex {
+            position: p.mesh.positions[v].to_array(),
+            normal: p.scene.surfaces[p.mesh.vertex_surface[v] as usize]
+                .normal
+                .to_array(),
+            radiance: radiance[v],
+        })
+        .collect();
+    let faces: Vec<[u32; 3]> = p.mesh.elements.iter().map(|e| e.vertices).collect();
+    write_ply(path, &vertices, &faces, exposure)
+}
