@@ -105,35 +105,46 @@ impl Mesh {
         }
     }
 
-    /// A convex quad: a bilinear grid of nu × nv cells, each cut into two triangles.
+    /// A convex quad: a bilinear grid of nu × nv cells, each cut into two
+    /// triangles along its shorter diagonal. The grid is refined until every
+    /// triangle edge, diagonals included, is no longer than `target`.
     fn add_quad_grid(&mut self, surface_index: u32, surface: &Surface, target: f64) {
         let [p0, p1, p2, p3] = [0, 1, 2, 3].map(|i| surface.corners[i]);
-        let nu = segments(p0.distance(p1).max(p3.distance(p2)), target);
-        let nv = segments(p1.distance(p2).max(p0.distance(p3)), target);
+        let at = |s: f64, t: f64| (1.0 - s) * (1.0 - t) * p0 + s * (1.0 - t) * p1 + s * t * p2 + (1.0 - s) * t * p3;
+        // Start from cells whose diagonal fits a square of side target/√2, then refine.
+        let side = target / std::f64::consts::SQRT_2;
+        let mut nu = segments(p0.distance(p1).max(p3.distance(p2)), side);
+        let mut nv = segments(p1.distance(p2).max(p0.distance(p3)), side);
+        let cells = loop {
+            let point = |i: usize, j: usize| at(i as f64 / nu as f64, j as f64 / nv as f64);
+            let mut cells = Vec::with_capacity(nu * nv);
+            let mut longest: f64 = 0.0;
+            for j in 0..nv {
+                for i in 0..nu {
+                    let (a, b, c, d) = (point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1));
+                    let cut_ac = a.distance(c) <= b.distance(d);
+                    let diagonal = if cut_ac { a.distance(c) } else { b.distance(d) };
+                    longest = longest.max(diagonal).max(a.distance(b)).max(b.distance(c)).max(c.distance(d)).max(d.distance(a));
+                    cells.push(cut_ac);
+                }
+            }
+            if longest <= target || nu.max(nv) >= MAX_SEGMENTS {
+                break cells;
+            }
+            nu = (nu + 1).min(MAX_SEGMENTS);
+            nv = (nv + 1).min(MAX_SEGMENTS);
+        };
         let mut ids = Vec::with_capacity((nu + 1) * (nv + 1));
         for j in 0..=nv {
-            let t = j as f64 / nv as f64;
             for i in 0..=nu {
-                let s = i as f64 / nu as f64;
-                let p = (1.0 - s) * (1.0 - t) * p0
-                    + s * (1.0 - t) * p1
-                    + s * t * p2
-                    + (1.0 - s) * t * p3;
-                ids.push(self.push_vertex(surface_index, p));
+                ids.push(self.push_vertex(surface_index, at(i as f64 / nu as f64, j as f64 / nv as f64)));
             }
         }
         let id = |i: usize, j: usize| ids[j * (nu + 1) + i];
         for j in 0..nv {
             for i in 0..nu {
                 let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
-                // Cut each cell along its shorter diagonal: better-shaped triangles on skewed quads.
-                let (pa, pb, pc, pd) = (
-                    self.positions[a as usize],
-                    self.positions[b as usize],
-                    self.positions[c as usize],
-                    self.positions[d as usize],
-                );
-                if pa.distance(pc) <= pb.distance(pd) {
+                if cells[j * nu + i] {
                     self.push_element(surface_index, [a, b, c]);
                     self.push_element(surface_index, [a, c, d]);
                 } else {
@@ -220,5 +231,8 @@ impl Mesh {
 
 /// Number of segments that make pieces of `length` no longer than `target`.
 fn segments(length: f64, target: f64) -> usize {
-    ((length / target).ceil() as usize).clamp(1, 1 << 12)
+    ((length / target).ceil() as usize).clamp(1, MAX_SEGMENTS)
 }
+
+/// Most segments along one side of a surface: a guard against absurd settings, not a limit a scene should reach.
+const MAX_SEGMENTS: usize = 1 << 12;
