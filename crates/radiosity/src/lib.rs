@@ -5,6 +5,7 @@
 //! quantity is accumulated in f64 per RGB channel. Mirrors (in this version)
 //! only block and absorb: they never shoot and never receive.
 
+pub mod analytic;
 pub mod form_factor;
 pub mod sampling;
 
@@ -25,6 +26,9 @@ use form_factor::{disk_term, emitted_radiosity, radiance_from_radiosity, vertex_
 pub struct SolverSettings {
     /// Sample points (delta-areas) per shooter; a perfect square is best.
     pub samples: u32,
+    /// For receivers in the shooter's near field (closer to its centroid than
+    /// [`NEAR_FIELD_DIAMETERS`] of its diameters), `samples` times this many points.
+    pub near_field_factor: u32,
     /// Stop when unshot power falls to this fraction of emitted power.
     pub residual: f64,
     /// Stop after this many shots.
@@ -38,6 +42,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             samples: 16,
+            near_field_factor: 16,
             residual: 1e-3,
             max_shots: 1_000_000,
             max_seconds: 600.0,
@@ -89,6 +94,35 @@ impl Solution {
     }
 }
 
+/// How far towards the centroid of its elements a vertex on a surface's boundary,
+/// where another surface abuts it, is
+/// moved before its form factors are evaluated, as a fraction of the distance
+/// (1: at the centroid of the elements that share it).
+///
+/// At a boundary where another surface abuts (a floor meeting a wall), the vertex
+/// lies in the plane of the abutting surface, so every point of that surface sees
+/// it at grazing incidence and the point form factor to it is exactly zero, while
+/// the limit from inside the surface (what interpolation over the element needs)
+/// is not: in a unit cube an edge vertex would see half the hemisphere, a corner
+/// vertex a quarter. Evaluating inside recovers the limit, but only once the point
+/// is about as far from the boundary as the abutting surface's near-field samples
+/// are apart: in the unit-cube furnace (edges of 1/4) the row sums of such
+/// vertices are off by up to 24% at a tenth of the way in, 5% at a quarter and
+/// 0.4% at the centroid. The price is a shift of the boundary value by a third of
+/// an element, the order of the interpolation error.
+pub const BOUNDARY_INSET: f64 = 1.0;
+
+/// The near field of a shooter, in shooter diameters from its centroid.
+///
+/// Where the receiver is as close to the shooter as the shooter is large, the
+/// kernel cos θ₁ cos θ₂ / (π r²) varies by a large factor across each delta-area
+/// and the few samples of the far field leave errors of several percent (10% is
+/// common for a vertex next to an abutting wall). [WEH89] varies the number of
+/// samples with distance for this reason; here near receivers get
+/// `near_field_factor` times more strata, so a shot's cost grows only by the
+/// handful of vertices around the shooter.
+pub const NEAR_FIELD_DIAMETERS: f64 = 2.0;
+
 /// Per-element and per-vertex data the solver reads on every shot.
 #[derive(Debug)]
 pub struct Solver<'a> {
@@ -127,6 +161,26 @@ impl<'a> Solver<'a> {
                 vertex_scale[v as usize] = vertex_scale[v as usize].max(element_scale[e]);
             }
         }
+        // Where each vertex's form factors are evaluated: at the vertex, except where
+        // its surface's boundary abuts another surface (see `BOUNDARY_INSET`).
+        let boundary = mesh.abutting_vertices(scene);
+        let mut centroid_sum = vec![(DVec3::ZERO, 0u32); mesh.positions.len()];
+        for element in &mesh.elements {
+            let c = mesh.corners(element).iter().copied().sum::<DVec3>() / 3.0;
+            for v in element.vertices {
+                centroid_sum[v as usize].0 += c;
+                centroid_sum[v as usize].1 += 1;
+            }
+        }
+        let evaluation_point = |v: usize| {
+            let p = mesh.positions[v];
+            let (sum, count) = centroid_sum[v];
+            if boundary[v] && count > 0 {
+                p + BOUNDARY_INSET * (sum / count as f64 - p)
+            } else {
+                p
+            }
+        };
         let receivers = (0..mesh.positions.len() as u32)
             .filter_map(|v| {
                 let s = surface(mesh.vertex_surface[v as usize]);
@@ -134,7 +188,7 @@ impl<'a> Solver<'a> {
                 (m.kind == MaterialKind::Diffuse).then_some(Receiver {
                     vertex: v,
                     point: SurfacePoint {
-                        position: mesh.positions[v as usize],
+                        position: evaluation_point(v as usize),
                         normal: s.normal,
                         scale: vertex_scale[v as usize],
                     },
@@ -271,23 +325,40 @@ impl<'a> Solver<'a> {
         let corners = self.mesh.corners(element);
         let n_s = self.element_normal[shooter];
         let mut rng = Sampler::new(self.settings.seed, 0x5348_4f54, shot_index);
-        let samples: Vec<SurfacePoint> =
-            sampling::stratified_triangle_points(corners, self.settings.samples, &mut rng)
+        let to_points = |points: Vec<DVec3>| -> Vec<SurfacePoint> {
+            points
                 .into_iter()
                 .map(|p| SurfacePoint {
                     position: p,
                     normal: n_s,
                     scale: self.element_scale[shooter],
                 })
-                .collect();
-        let delta_area = element.area / self.settings.samples as f64;
+                .collect()
+        };
+        let far = to_points(sampling::stratified_triangle_points(
+            corners,
+            self.settings.samples,
+            &mut rng,
+        ));
+        let near_count = self.settings.samples * self.settings.near_field_factor.max(1);
+        let near = to_points(sampling::stratified_triangle_points(
+            corners, near_count, &mut rng,
+        ));
+        let far_area = element.area / far.len() as f64;
+        let near_area = element.area / near.len() as f64;
+        let centroid = corners.iter().copied().sum::<DVec3>() / 3.0;
+        let diameter = corners[0]
+            .distance(corners[1])
+            .max(corners[1].distance(corners[2]))
+            .max(corners[2].distance(corners[0]));
+        let near_distance_squared = (NEAR_FIELD_DIAMETERS * diameter).powi(2);
         let plane_point = corners[0];
         const CHUNK: usize = 64;
         let results: Vec<(Vec<[f64; 3]>, u64)> = self
             .receivers
             .par_chunks(CHUNK)
             .map(|chunk| {
-                let mut rays: Vec<Ray> = Vec::with_capacity(chunk.len() * samples.len());
+                let mut rays: Vec<Ray> = Vec::with_capacity(chunk.len() * far.len());
                 let mut terms: Vec<(u32, f64)> = Vec::with_capacity(rays.capacity());
                 for (i, r) in chunk.iter().enumerate() {
                     let p = r.point.position;
@@ -297,7 +368,13 @@ impl<'a> Solver<'a> {
                     {
                         continue;
                     }
-                    for s in &samples {
+                    let (samples, delta_area) =
+                        if (p - centroid).length_squared() < near_distance_squared {
+                            (&near, near_area)
+                        } else {
+                            (&far, far_area)
+                        };
+                    for s in samples {
                         let d = s.position - p;
                         let r2 = d.length_squared();
                         let dir = d / r2.sqrt();

@@ -132,9 +132,9 @@ impl Source for FileSystem {
     }
 }
 
-struct Embedded(&'static [(&'static str, &'static str)]);
+struct Embedded<'a>(&'a [(&'a str, &'a str)]);
 
-impl Source for Embedded {
+impl Source for Embedded<'_> {
     fn read(&self, path: &Path) -> Result<String, SceneError> {
         self.0
             .iter()
@@ -180,6 +180,12 @@ impl Scene {
             "built-in:cornell".into(),
         )
         .expect("the built-in scene is valid (checked by a test)")
+    }
+
+    /// Loads a scene from files held in memory as `(name, text)` pairs; `toml` names the
+    /// scene description among them. For tests and generated scenes.
+    pub fn from_memory(files: &[(&str, &str)], toml: &str) -> Result<Scene, SceneError> {
+        load_from(&Embedded(files), Path::new(toml), format!("memory:{toml}"))
     }
 
     /// Whether any surface is a mirror.

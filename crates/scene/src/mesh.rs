@@ -87,6 +87,76 @@ impl Mesh {
         element.vertices.map(|v| self.positions[v as usize])
     }
 
+    /// Whether each vertex lies on the boundary of its surface (on an edge that only one element uses).
+    pub fn boundary_vertices(&self) -> Vec<bool> {
+        let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
+        for e in &self.elements {
+            for k in 0..3 {
+                let (a, b) = (e.vertices[k], e.vertices[(k + 1) % 3]);
+                *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        let mut boundary = vec![false; self.positions.len()];
+        for ((a, b), count) in uses {
+            if count == 1 {
+                boundary[a as usize] = true;
+                boundary[b as usize] = true;
+            }
+        }
+        boundary
+    }
+
+    /// Whether each vertex lies on its surface's boundary *and* on another surface
+    /// that is not coplanar with its own (a floor vertex where a wall stands on it).
+    /// There, the point form factor to the abutting surface degenerates (see the solver).
+    ///
+    /// Cost: boundary vertices times surfaces, with a bounding-box rejection.
+    pub fn abutting_vertices(&self, scene: &Scene) -> Vec<bool> {
+        let boundary = self.boundary_vertices();
+        let boxes: Vec<(DVec3, DVec3, f64)> = scene
+            .surfaces
+            .iter()
+            .map(|s| {
+                let lo = s
+                    .corners
+                    .iter()
+                    .copied()
+                    .fold(DVec3::splat(f64::INFINITY), DVec3::min);
+                let hi = s
+                    .corners
+                    .iter()
+                    .copied()
+                    .fold(DVec3::splat(f64::NEG_INFINITY), DVec3::max);
+                (
+                    lo,
+                    hi,
+                    crate::polygon::PLANARITY_TOLERANCE * crate::polygon::diameter(&s.corners),
+                )
+            })
+            .collect();
+        (0..self.positions.len())
+            .map(|v| {
+                if !boundary[v] {
+                    return false;
+                }
+                let p = self.positions[v];
+                let own = self.vertex_surface[v] as usize;
+                let normal = scene.surfaces[own].normal;
+                scene.surfaces.iter().enumerate().any(|(t, surface)| {
+                    let (lo, hi, tolerance) = boxes[t];
+                    t != own
+                        && surface.normal.dot(normal).abs() < 1.0 - 1e-9
+                        && p.cmpge(lo - tolerance).all()
+                        && p.cmple(hi + tolerance).all()
+                        && surface.triangles.iter().any(|tri| {
+                            let [a, b, c] = tri.map(|i| surface.corners[i]);
+                            crate::polygon::distance_to_triangle(p, a, b, c) <= tolerance
+                        })
+                })
+            })
+            .collect()
+    }
+
     fn push_vertex(&mut self, surface: u32, p: DVec3) -> u32 {
         self.positions.push(p);
         self.vertex_surface.push(surface);
@@ -110,7 +180,9 @@ impl Mesh {
     /// triangle edge, diagonals included, is no longer than `target`.
     fn add_quad_grid(&mut self, surface_index: u32, surface: &Surface, target: f64) {
         let [p0, p1, p2, p3] = [0, 1, 2, 3].map(|i| surface.corners[i]);
-        let at = |s: f64, t: f64| (1.0 - s) * (1.0 - t) * p0 + s * (1.0 - t) * p1 + s * t * p2 + (1.0 - s) * t * p3;
+        let at = |s: f64, t: f64| {
+            (1.0 - s) * (1.0 - t) * p0 + s * (1.0 - t) * p1 + s * t * p2 + (1.0 - s) * t * p3
+        };
         // Start from cells whose diagonal fits a square of side target/√2, then refine.
         let side = target / std::f64::consts::SQRT_2;
         let mut nu = segments(p0.distance(p1).max(p3.distance(p2)), side);
@@ -121,10 +193,20 @@ impl Mesh {
             let mut longest: f64 = 0.0;
             for j in 0..nv {
                 for i in 0..nu {
-                    let (a, b, c, d) = (point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1));
+                    let (a, b, c, d) = (
+                        point(i, j),
+                        point(i + 1, j),
+                        point(i + 1, j + 1),
+                        point(i, j + 1),
+                    );
                     let cut_ac = a.distance(c) <= b.distance(d);
                     let diagonal = if cut_ac { a.distance(c) } else { b.distance(d) };
-                    longest = longest.max(diagonal).max(a.distance(b)).max(b.distance(c)).max(c.distance(d)).max(d.distance(a));
+                    longest = longest
+                        .max(diagonal)
+                        .max(a.distance(b))
+                        .max(b.distance(c))
+                        .max(c.distance(d))
+                        .max(d.distance(a));
                     cells.push(cut_ac);
                 }
             }
@@ -137,7 +219,10 @@ impl Mesh {
         let mut ids = Vec::with_capacity((nu + 1) * (nv + 1));
         for j in 0..=nv {
             for i in 0..=nu {
-                ids.push(self.push_vertex(surface_index, at(i as f64 / nu as f64, j as f64 / nv as f64)));
+                ids.push(self.push_vertex(
+                    surface_index,
+                    at(i as f64 / nu as f64, j as f64 / nv as f64),
+                ));
             }
         }
         let id = |i: usize, j: usize| ids[j * (nu + 1) + i];
