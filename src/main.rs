@@ -51,6 +51,9 @@ pub struct SceneArgs {
     /// Sample points per shooter in the form factor (a perfect square is best).
     #[arg(long)]
     pub samples: Option<u32>,
+    /// Sample multiplier for receivers in a shooter's near field (within two of its diameters).
+    #[arg(long)]
+    pub near_field_factor: Option<u32>,
     /// Stop the first pass when unshot power is this fraction of emitted power.
     #[arg(long)]
     pub residual: Option<f64>,

@@ -121,6 +121,9 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
         samples: check_nonzero("samples", args.samples)?
             .or(f.samples)
             .unwrap_or(solver_defaults.samples),
+        near_field_factor: check_nonzero("near-field-factor", args.near_field_factor)?
+            .or(f.near_field_factor)
+            .unwrap_or(solver_defaults.near_field_factor),
         residual,
         max_shots: args
             .max_shots

@@ -46,6 +46,7 @@ pub(crate) struct MeshingFile {
 #[serde(deny_unknown_fields)]
 pub(crate) struct SolverFile {
     pub samples: Option<u32>,
+    pub near_field_factor: Option<u32>,
     pub residual: Option<f64>,
     pub max_shots: Option<u64>,
     pub max_seconds: Option<f64>,

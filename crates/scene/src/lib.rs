@@ -89,6 +89,7 @@ pub struct FileSettings {
     pub max_edge: Option<f64>,
     pub mirror_max_edge: Option<f64>,
     pub samples: Option<u32>,
+    pub near_field_factor: Option<u32>,
     pub residual: Option<f64>,
     pub max_shots: Option<u64>,
     pub max_seconds: Option<f64>,
@@ -469,6 +470,9 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
     if f.solver.samples == Some(0) {
         return Err(bad("solver.samples", "expected at least 1".into()));
     }
+    if f.solver.near_field_factor == Some(0) {
+        return Err(bad("solver.near_field_factor", "expected at least 1".into()));
+    }
     for (key, v) in [
         ("meshing.max_edge", f.meshing.max_edge),
         ("meshing.mirror_max_edge", f.meshing.mirror_max_edge),
@@ -515,6 +519,7 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
         max_edge: f.meshing.max_edge,
         mirror_max_edge: f.meshing.mirror_max_edge,
         samples: f.solver.samples,
+        near_field_factor: f.solver.near_field_factor,
         residual: f.solver.residual,
         max_shots: f.solver.max_shots,
         max_seconds: f.solver.max_seconds,
