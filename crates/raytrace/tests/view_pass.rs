@@ -14,11 +14,26 @@ fn scene(obj_body: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Scene {
         "mesh = \"s.obj\"\n[camera]\neye = {eye:?}\ntarget = {target:?}\nup = [0.0, 1.0, 0.0]\nfov_y = {fov:?}\n"
     );
     let obj = format!("mtllib s.mtl\n{obj_body}");
-    Scene::from_memory(&[("s.toml", &toml), ("s.obj", &obj), ("s.mtl", MTL)], "s.toml").unwrap()
+    Scene::from_memory(
+        &[("s.toml", &toml), ("s.obj", &obj), ("s.mtl", MTL)],
+        "s.toml",
+    )
+    .unwrap()
 }
 
-fn render(scene: &Scene, max_edge: f64, radiance: impl Fn(DVec3) -> [f64; 3], settings: ViewSettings) -> (Mesh, Image, ViewStats) {
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+fn render(
+    scene: &Scene,
+    max_edge: f64,
+    radiance: impl Fn(DVec3) -> [f64; 3],
+    settings: ViewSettings,
+) -> (Mesh, Image, ViewStats) {
+    let mesh = Mesh::build(
+        scene,
+        &MeshSettings {
+            max_edge,
+            mirror_max_edge: max_edge,
+        },
+    );
     let vertex_radiance: Vec<[f64; 3]> = mesh.positions.iter().map(|p| radiance(*p)).collect();
     let caster = Backend::Embree.build(&mesh).unwrap();
     let view = ViewScene::new(scene, &mesh, &vertex_radiance);
@@ -28,7 +43,14 @@ fn render(scene: &Scene, max_edge: f64, radiance: impl Fn(DVec3) -> [f64; 3], se
 }
 
 fn settings(mode: ViewMode, spp: u32) -> ViewSettings {
-    ViewSettings { width: 32, height: 32, spp, seed: 7, max_depth: 8, mode }
+    ViewSettings {
+        width: 32,
+        height: 32,
+        spp,
+        seed: 7,
+        max_depth: 8,
+        mode,
+    }
 }
 
 /// A wall in the plane z = 0 facing +z, seen straight on from z = 5, with radiance
@@ -40,7 +62,12 @@ fn settings(mode: ViewMode, spp: u32) -> ViewSettings {
 /// each axis: the tolerance is |∂L/∂x| + |∂L/∂y| (per pixel) times 1/(2k), plus f32 rounding.
 #[test]
 fn flat_element_shows_the_interpolated_vertex_radiance() {
-    let s = scene("usemtl wall\nv -4 -4 0\nv 4 -4 0\nv 4 4 0\nv -4 4 0\nf 1 2 3 4\n", [0.0, 0.0, 5.0], [0.0, 0.0, 0.0], 40.0);
+    let s = scene(
+        "usemtl wall\nv -4 -4 0\nv 4 -4 0\nv 4 4 0\nv -4 4 0\nf 1 2 3 4\n",
+        [0.0, 0.0, 5.0],
+        [0.0, 0.0, 0.0],
+        40.0,
+    );
     let l = |p: DVec3| [2.0 + 0.3 * p.x, 1.0 + 0.1 * p.y, 0.5 + 0.05 * (p.x - p.y)];
     let spp = 16;
     let (_, image, _) = render(&s, 1.3, l, settings(ViewMode::ReflectMirrors, spp));
@@ -57,7 +84,12 @@ fn flat_element_shows_the_interpolated_vertex_radiance() {
             let got = image.pixel(x, y);
             for c in 0..3 {
                 let tolerance = gradients[c] * pixel / (2.0 * k) + 1e-5 * expected[c];
-                assert!((got[c] as f64 - expected[c]).abs() <= tolerance, "pixel ({x},{y}) channel {c}: {} vs {}", got[c], expected[c]);
+                assert!(
+                    (got[c] as f64 - expected[c]).abs() <= tolerance,
+                    "pixel ({x},{y}) channel {c}: {} vs {}",
+                    got[c],
+                    expected[c]
+                );
             }
         }
     }
@@ -76,7 +108,11 @@ fn mirror_shows_rho_s_times_a_constant_wall() {
     for (i, p) in image.pixels.iter().enumerate() {
         for c in 0..3 {
             let expected = rho_s[c] * wall[c];
-            assert!((p[c] as f64 - expected).abs() <= 1e-6 * expected, "pixel {i} channel {c}: {} vs {expected}", p[c]);
+            assert!(
+                (p[c] as f64 - expected).abs() <= 1e-6 * expected,
+                "pixel {i} channel {c}: {} vs {expected}",
+                p[c]
+            );
         }
     }
     assert_eq!(stats.camera_rays, 32 * 32 * 4);
@@ -106,10 +142,19 @@ fn facing_mirrors_stop_at_the_depth_cap() {
 /// The same seed gives the same image whatever the thread count.
 #[test]
 fn view_pass_is_deterministic_across_thread_counts() {
-    let s = scene("usemtl wall\nv -4 -4 0\nv 4 -4 0\nv 4 4 0\nv -4 4 0\nf 1 2 3 4\n", [0.0, 0.0, 5.0], [0.3, 0.0, 0.0], 60.0);
+    let s = scene(
+        "usemtl wall\nv -4 -4 0\nv 4 -4 0\nv 4 4 0\nv -4 4 0\nf 1 2 3 4\n",
+        [0.0, 0.0, 5.0],
+        [0.3, 0.0, 0.0],
+        60.0,
+    );
     let l = |p: DVec3| [p.x.abs(), p.y * p.y, 1.0];
     let run = |threads| {
-        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| render(&s, 0.9, l, settings(ViewMode::ReflectMirrors, 3)).1)
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| render(&s, 0.9, l, settings(ViewMode::ReflectMirrors, 3)).1)
     };
     assert_eq!(run(1), run(2));
     assert_eq!(run(2), run(3));

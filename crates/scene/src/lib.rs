@@ -379,26 +379,39 @@ fn add_face(
 }
 
 fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneError> {
-    let at = |msg: String| SceneError::line(path, m.line, format!("material `{}`: {msg}", m.name));
+    let at = |key: &str, msg: String| {
+        SceneError::line(
+            path,
+            m.line_of(key),
+            format!("material `{}`: {msg}", m.name),
+        )
+    };
     let mirror = matches!(m.illum, Some(3) | Some(5));
     let emitted = m.ke.unwrap_or([0.0; 3]);
     if emitted.iter().any(|&l| l < 0.0) {
-        return Err(at(format!(
-            "Ke {emitted:?} is negative; emitted radiance must be >= 0"
-        )));
+        return Err(at(
+            "Ke",
+            format!("Ke {emitted:?} is negative; emitted radiance must be >= 0"),
+        ));
     }
     if mirror {
         let ks = m.ks.ok_or_else(|| {
-            at(format!(
-                "illum {} makes a mirror, which needs Ks",
-                m.illum.unwrap_or(0)
-            ))
+            at(
+                "illum",
+                format!(
+                    "illum {} makes a mirror, which needs Ks",
+                    m.illum.unwrap_or(0)
+                ),
+            )
         })?;
         if ks.iter().any(|&r| !(0.0..=1.0).contains(&r)) {
-            return Err(at(format!("mirror Ks {ks:?} is outside [0, 1]")));
+            return Err(at("Ks", format!("mirror Ks {ks:?} is outside [0, 1]")));
         }
         if emitted.iter().any(|&l| l > 0.0) {
-            return Err(at("a mirror (illum 3 or 5) cannot emit (Ke > 0)".into()));
+            return Err(at(
+                "Ke",
+                "a mirror (illum 3 or 5) cannot emit (Ke > 0)".into(),
+            ));
         }
         return Ok(Material {
             name: m.name.clone(),
@@ -408,9 +421,9 @@ fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneEr
         });
     }
     let kd =
-        m.kd.ok_or_else(|| at("Kd (diffuse reflectance) is missing".into()))?;
+        m.kd.ok_or_else(|| at("Kd", "Kd (diffuse reflectance) is missing".into()))?;
     if kd.iter().any(|&r| !(0.0..1.0).contains(&r)) {
-        return Err(at(format!("Kd {kd:?} is outside [0, 1)")));
+        return Err(at("Kd", format!("Kd {kd:?} is outside [0, 1)")));
     }
     Ok(Material {
         name: m.name.clone(),
@@ -471,7 +484,10 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
         return Err(bad("solver.samples", "expected at least 1".into()));
     }
     if f.solver.near_field_factor == Some(0) {
-        return Err(bad("solver.near_field_factor", "expected at least 1".into()));
+        return Err(bad(
+            "solver.near_field_factor",
+            "expected at least 1".into(),
+        ));
     }
     for (key, v) in [
         ("meshing.max_edge", f.meshing.max_edge),

@@ -43,6 +43,15 @@ pub struct MtlMaterial {
     pub ks: Option<[f64; 3]>,
     pub ke: Option<[f64; 3]>,
     pub illum: Option<u32>,
+    /// 1-based line of each of the statements above that was given, for messages.
+    pub lines: HashMap<&'static str, usize>,
+}
+
+impl MtlMaterial {
+    /// The line of statement `key` (`"Kd"`, `"Ks"`, `"Ke"`, `"illum"`), or of `newmtl` when it was not given.
+    pub fn line_of(&self, key: &str) -> usize {
+        self.lines.get(key).copied().unwrap_or(self.line)
+    }
 }
 
 /// OBJ statements that are valid but carry nothing a Lambertian/mirror radiosity scene uses.
@@ -282,6 +291,12 @@ pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError
                 format!("`{}` before any `newmtl`", truncate(keyword)),
             ));
         };
+        if let Some(k) = ["Kd", "Ks", "Ke", "illum"]
+            .into_iter()
+            .find(|k| *k == keyword)
+        {
+            current.lines.insert(k, line);
+        }
         match keyword {
             "Kd" => current.kd = Some(parse_f64x3(path, line, "Kd", &mut words)?),
             "Ks" => current.ks = Some(parse_f64x3(path, line, "Ks", &mut words)?),
