@@ -1,4 +1,220 @@
+//! `espelho bench`: ray rates of both passes beside bare Embree loops over the
+//! very same rays, at one thread and at every core.
+
+use std::time::Instant;
+
+use espelho_radiosity::Solver;
+use espelho_raytrace::camera::PinholeCamera;
+use espelho_raytrace::embree::{to_embree, EmbreeCaster};
+use espelho_raytrace::record::{Query, RecordingCaster};
+use espelho_raytrace::view::{render_view, ViewMode, ViewScene};
+use espelho_raytrace::{Coherence, Ray};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::progress::Progress;
+use crate::render::prepare;
 use crate::BenchArgs;
-pub fn run(_args: &BenchArgs) -> Result<(), String> {
-    Err("not yet".into())
+
+#[derive(Debug, Serialize)]
+struct Row {
+    pass: &'static str,
+    threads: usize,
+    rays: u64,
+    renderer_rays_per_second: f64,
+    bare_embree_rays_per_second: f64,
+    /// renderer / bare: the share of Embree's rate the renderer keeps.
+    ratio: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct BenchReport {
+    scene: String,
+    machine: String,
+    elements: usize,
+    shots: u64,
+    view: String,
+    rows: Vec<Row>,
+    /// Renderer rate at the most threads over its rate at one thread, per pass.
+    first_pass_scaling: f64,
+    view_pass_scaling: f64,
+}
+
+/// The best (shortest) of `repeat` timings of `work`, in seconds.
+fn best_of(repeat: u32, mut work: impl FnMut()) -> f64 {
+    (0..repeat.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            work();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!("{cpu}, {} logical cores", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
+}
+
+pub fn run(args: &BenchArgs) -> Result<(), String> {
+    if args.scene.threads.is_some() {
+        return Err("--threads: bench measures one thread and every core itself".into());
+    }
+    let progress = Progress::new();
+    let p = prepare(&args.scene, ViewMode::ReflectMirrors, &progress)?;
+    let embree = EmbreeCaster::new(&p.mesh).map_err(|e| e.to_string())?;
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mut thread_counts = vec![1];
+    if cores > 1 {
+        thread_counts.push(cores);
+    }
+    let pools: Vec<rayon::ThreadPool> = thread_counts
+        .iter()
+        .map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| e.to_string()))
+        .collect::<Result<_, _>>()?;
+
+    // First pass: a fixed number of shots, recorded once, then timed.
+    let mut settings = p.solver;
+    settings.max_shots = args.shots;
+    settings.residual = 0.0;
+    settings.max_seconds = f64::INFINITY;
+    let solver = Solver::new(&p.scene, &p.mesh, settings);
+    let recorder = RecordingCaster::new(&embree);
+    let solution = solver.solve(&recorder, &mut |_, _| {});
+    let shadow_batches: Vec<Vec<Ray>> = recorder.into_batches().into_iter().map(|(_, rays)| rays).collect();
+    let shadow_rays: u64 = shadow_batches.iter().map(|b| b.len() as u64).sum();
+    progress.stage(&format!("recorded {} shots: {shadow_rays} visibility rays", solution.stats.shots));
+
+    // View pass: recorded once, then timed.
+    let radiance = solution.vertex_radiance();
+    let view_scene = ViewScene::new(&p.scene, &p.mesh, &radiance);
+    let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
+    let recorder = RecordingCaster::new(&embree);
+    render_view(&view_scene, &camera, &recorder, &p.view, &|_, _| {});
+    let view_batches: Vec<(Coherence, Vec<Ray>)> = recorder
+        .into_batches()
+        .into_iter()
+        .map(|(q, rays)| (if let Query::ClosestHit(c) = q { c } else { Coherence::Incoherent }, rays))
+        .collect();
+    let view_rays: u64 = view_batches.iter().map(|b| b.1.len() as u64).sum();
+    progress.stage(&format!("recorded the view pass: {view_rays} rays"));
+
+    let mut rows = Vec::new();
+    for (pool, &threads) in pools.iter().zip(&thread_counts) {
+        let renderer = pool.install(|| {
+            best_of(args.repeat, || {
+                solver.solve(&embree, &mut |_, _| {});
+            })
+        });
+        let bare = pool.install(|| {
+            let mut total = 0.0;
+            for _ in 0..args.repeat.max(1) {
+                let mut converted: Vec<Vec<embree3::Ray>> = shadow_batches.iter().map(|b| b.iter().map(to_embree).collect()).collect();
+                let t = Instant::now();
+                let hits: usize = converted.par_iter_mut().map(|b| embree.bare_occluded(b)).sum();
+                let s = t.elapsed().as_secs_f64();
+                std::hint::black_box(hits);
+                total = if total == 0.0 { s } else { f64::min(total, s) };
+            }
+            total
+        });
+        if std::env::var_os("ESPELHO_BENCH_TRAIT").is_some() {
+            let via_trait = pool.install(|| {
+                best_of(args.repeat, || {
+                    let n: usize = shadow_batches
+                        .par_iter()
+                        .map(|b| {
+                            let mut out = vec![false; b.len()];
+                            espelho_raytrace::RayCaster::occluded(&embree, b, &mut out);
+                            out.iter().filter(|x| **x).count()
+                        })
+                        .sum();
+                    std::hint::black_box(n);
+                })
+            });
+            progress.stage(&format!("first pass replayed through the RayCaster trait: {via_trait:.3}s"));
+        }
+        rows.push(Row {
+            pass: "first pass (visibility)",
+            threads,
+            rays: shadow_rays,
+            renderer_rays_per_second: shadow_rays as f64 / renderer,
+            bare_embree_rays_per_second: shadow_rays as f64 / bare,
+            ratio: bare / renderer,
+        });
+        progress.stage(&format!("first pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"));
+
+        let renderer = pool.install(|| {
+            best_of(args.repeat, || {
+                render_view(&view_scene, &camera, &embree, &p.view, &|_, _| {});
+            })
+        });
+        let bare = pool.install(|| {
+            let mut best = f64::INFINITY;
+            for _ in 0..args.repeat.max(1) {
+                let mut converted: Vec<(Coherence, Vec<embree3::RayHit>)> = view_batches
+                    .iter()
+                    .map(|(c, b)| (*c, b.iter().map(|r| embree3::RayHit::from_ray(to_embree(r))).collect()))
+                    .collect();
+                let t = Instant::now();
+                let hits: usize = converted.par_iter_mut().map(|(c, b)| embree.bare_intersect(b, *c)).sum();
+                best = best.min(t.elapsed().as_secs_f64());
+                std::hint::black_box(hits);
+            }
+            best
+        });
+        rows.push(Row {
+            pass: "view pass (closest hit)",
+            threads,
+            rays: view_rays,
+            renderer_rays_per_second: view_rays as f64 / renderer,
+            bare_embree_rays_per_second: view_rays as f64 / bare,
+            ratio: bare / renderer,
+        });
+        progress.stage(&format!("view pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"));
+    }
+    let scaling = |pass: &str| {
+        let rates: Vec<f64> = rows.iter().filter(|r| r.pass == pass).map(|r| r.renderer_rays_per_second).collect();
+        rates.last().copied().unwrap_or(0.0) / rates[0]
+    };
+    let report = BenchReport {
+        scene: p.scene.source.clone(),
+        machine: machine(),
+        elements: p.mesh.elements.len(),
+        shots: solution.stats.shots,
+        view: format!("{}x{} at {} spp", p.view.width, p.view.height, p.view.spp),
+        first_pass_scaling: scaling("first pass (visibility)"),
+        view_pass_scaling: scaling("view pass (closest hit)"),
+        rows,
+    };
+    println!("espelho bench: {} ({} elements; {} shots; view {})", report.scene, report.elements, report.shots, report.view);
+    println!("machine: {}", report.machine);
+    println!();
+    println!("| pass | threads | rays | renderer (Mrays/s) | bare Embree (Mrays/s) | renderer / bare |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for r in &report.rows {
+        println!(
+            "| {} | {} | {} | {:.2} | {:.2} | {:.2} |",
+            r.pass,
+            r.threads,
+            r.rays,
+            r.renderer_rays_per_second / 1e6,
+            r.bare_embree_rays_per_second / 1e6,
+            r.ratio
+        );
+    }
+    println!();
+    println!(
+        "scaling, {} threads over 1: first pass {:.2}x, view pass {:.2}x",
+        thread_counts.last().unwrap(),
+        report.first_pass_scaling,
+        report.view_pass_scaling
+    );
+    if let Some(path) = &args.json {
+        espelho_output::write_json(path, &report).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    }
+    Ok(())
 }

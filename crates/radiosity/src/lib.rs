@@ -11,7 +11,7 @@ pub mod sampling;
 
 use std::time::Instant;
 
-use espelho_raytrace::offset::{coordinate_scale, segment_between, SurfacePoint};
+use espelho_raytrace::offset::{coordinate_scale, segment, Endpoint, SurfacePoint};
 use espelho_raytrace::sampling::Sampler;
 use espelho_raytrace::{Ray, RayCaster};
 use espelho_scene::{MaterialKind, Mesh, Scene};
@@ -123,6 +123,15 @@ pub const BOUNDARY_INSET: f64 = 1.0;
 /// handful of vertices around the shooter.
 pub const NEAR_FIELD_DIAMETERS: f64 = 2.0;
 
+/// Scratch space a worker thread reuses from chunk to chunk of a shot.
+#[derive(Debug, Default)]
+struct ShotBuffers {
+    rays: Vec<Ray>,
+    /// (receiver within the chunk, form-factor term) for each ray.
+    terms: Vec<(u32, f64)>,
+    blocked: Vec<bool>,
+}
+
 /// Per-element and per-vertex data the solver reads on every shot.
 #[derive(Debug)]
 pub struct Solver<'a> {
@@ -134,8 +143,10 @@ pub struct Solver<'a> {
     /// `None` for mirrors.
     element_reflectance: Vec<Option<[f64; 3]>>,
     element_emission: Vec<[f64; 3]>,
-    /// Diffuse vertices, the receivers.
+    /// Diffuse vertices, the receivers, in vertex order.
     receivers: Vec<Receiver>,
+    /// For each diffuse element, its vertices' indices in `receivers`.
+    element_receivers: Vec<Option<[u32; 3]>>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -143,6 +154,8 @@ struct Receiver {
     vertex: u32,
     point: SurfacePoint,
     reflectance: [f64; 3],
+    /// Emitted radiosity E = π L_e of the vertex's surface.
+    emission: [f64; 3],
 }
 
 impl<'a> Solver<'a> {
@@ -193,11 +206,25 @@ impl<'a> Solver<'a> {
                         scale: vertex_scale[v as usize],
                     },
                     reflectance: m.reflectance,
+                    emission: emitted_radiosity(m.emitted_radiance),
                 })
+            })
+            .collect::<Vec<Receiver>>();
+        let mut vertex_receiver = vec![u32::MAX; mesh.positions.len()];
+        for (i, r) in receivers.iter().enumerate() {
+            vertex_receiver[r.vertex as usize] = i as u32;
+        }
+        let element_receivers = mesh
+            .elements
+            .iter()
+            .map(|e| {
+                let ids = e.vertices.map(|v| vertex_receiver[v as usize]);
+                ids.iter().all(|&i| i != u32::MAX).then_some(ids)
             })
             .collect();
         Solver {
             mesh,
+            element_receivers,
             settings,
             element_normal: mesh
                 .elements
@@ -232,43 +259,17 @@ impl<'a> Solver<'a> {
     pub fn solve(&self, caster: &dyn RayCaster, progress: &mut dyn FnMut(u64, f64)) -> Solution {
         let start = Instant::now();
         let mesh = self.mesh;
-        let mut vertex_radiosity = vec![[0.0f64; 3]; mesh.positions.len()];
-        for (e, element) in mesh.elements.iter().enumerate() {
-            if self.element_reflectance[e].is_some() {
-                for v in element.vertices {
-                    vertex_radiosity[v as usize] = self.element_emission[e];
-                }
-            }
-        }
+        // Per receiver (dense): radiosity, and the gain of the last shot.
+        let mut radiosity: Vec<[f64; 3]> = self.receivers.iter().map(|r| r.emission).collect();
+        let mut gains = vec![[0.0f64; 3]; self.receivers.len()];
         let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
-            .map(|e| {
-                if self.element_reflectance[e].is_some() {
-                    self.element_emission[e]
-                } else {
-                    [0.0; 3]
-                }
-            })
+            .map(|e| if self.element_reflectance[e].is_some() { self.element_emission[e] } else { [0.0; 3] })
             .collect();
-        let power = |e: usize, b: &[f64; 3]| (b[0] + b[1] + b[2]) * mesh.elements[e].area;
-        let emitted: f64 = unshot.iter().enumerate().map(|(e, b)| power(e, b)).sum();
+        let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
         let mut stats = SolverStats::default();
-        let mut gains = vec![[0.0f64; 3]; mesh.positions.len()];
         let (residual, stop) = loop {
-            // The shooter: largest unshot power, lowest index on ties (deterministic).
-            let (mut best, mut best_power, mut unshot_power) = (0usize, -1.0f64, 0.0f64);
-            for (e, b) in unshot.iter().enumerate() {
-                let p = power(e, b);
-                unshot_power += p;
-                if p > best_power {
-                    best = e;
-                    best_power = p;
-                }
-            }
-            let residual = if emitted > 0.0 {
-                unshot_power / emitted
-            } else {
-                0.0
-            };
+            let (unshot_power, best) = self.gather_unshot(&mut unshot, &gains);
+            let residual = if emitted > 0.0 { unshot_power / emitted } else { 0.0 };
             if residual <= self.settings.residual {
                 break (residual, StopReason::Residual);
             }
@@ -279,29 +280,15 @@ impl<'a> Solver<'a> {
                 break (residual, StopReason::TimeBudget);
             }
             let shot_radiosity = std::mem::take(&mut unshot[best]);
-            stats.visibility_rays +=
-                self.shoot(caster, best, shot_radiosity, stats.shots, &mut gains);
+            stats.visibility_rays += self.shoot(caster, best, shot_radiosity, stats.shots, &mut gains, &mut radiosity);
             stats.shots += 1;
-            for r in &self.receivers {
-                let v = r.vertex as usize;
-                for c in 0..3 {
-                    vertex_radiosity[v][c] += gains[v][c];
-                }
-            }
-            // A receiving element's unshot radiosity grows by the mean gain of its
-            // vertices: the area-weighted mean of the linear interpolant over a triangle.
-            for (e, element) in mesh.elements.iter().enumerate() {
-                if self.element_reflectance[e].is_none() {
-                    continue;
-                }
-                let [a, b, c] = element.vertices.map(|v| gains[v as usize]);
-                for ch in 0..3 {
-                    unshot[e][ch] += (a[ch] + b[ch] + c[ch]) / 3.0;
-                }
-            }
             progress(stats.shots, residual);
         };
         stats.seconds = start.elapsed().as_secs_f64();
+        let mut vertex_radiosity = vec![[0.0f64; 3]; mesh.positions.len()];
+        for (r, b) in self.receivers.iter().zip(radiosity) {
+            vertex_radiosity[r.vertex as usize] = b;
+        }
         Solution {
             vertex_radiosity,
             element_unshot: unshot,
@@ -311,8 +298,54 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// Shoots element `shooter`'s unshot radiosity to every receiver vertex;
-    /// writes each vertex's gain into `gains` and returns the rays cast.
+    /// Adds the last shot's gains to every receiving element's unshot radiosity and
+    /// picks the next shooter. Returns the unshot power (summed over channels) and
+    /// the element with the most, the lowest index on ties.
+    ///
+    /// A receiving element gains the mean gain of its vertices: the area-weighted
+    /// mean of the linear interpolant over a triangle. Parallel over fixed blocks
+    /// whose partial sums are added in order, so the result is the same whatever
+    /// the thread count.
+    fn gather_unshot(&self, unshot: &mut [[f64; 3]], gains: &[[f64; 3]]) -> (f64, usize) {
+        const BLOCK: usize = 512;
+        let elements = &self.mesh.elements;
+        let partial: Vec<(f64, f64, usize)> = unshot
+            .par_chunks_mut(BLOCK)
+            .enumerate()
+            .map(|(block, chunk)| {
+                let (mut sum, mut best_power, mut best) = (0.0, -1.0, 0);
+                for (k, b) in chunk.iter_mut().enumerate() {
+                    let e = block * BLOCK + k;
+                    if let Some([x, y, z]) = self.element_receivers[e] {
+                        let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+                        for c in 0..3 {
+                            b[c] += (gx[c] + gy[c] + gz[c]) / 3.0;
+                        }
+                    }
+                    let power = (b[0] + b[1] + b[2]) * elements[e].area;
+                    sum += power;
+                    if power > best_power {
+                        best_power = power;
+                        best = e;
+                    }
+                }
+                (sum, best_power, best)
+            })
+            .collect();
+        let mut total = 0.0;
+        let (mut best_power, mut best) = (-1.0, 0);
+        for (sum, power, e) in partial {
+            total += sum;
+            if power > best_power {
+                best_power = power;
+                best = e;
+            }
+        }
+        (total, best)
+    }
+
+    /// Shoots element `shooter`'s unshot radiosity to every receiver: writes each
+    /// receiver's gain into `gains`, adds it to `radiosity`, returns the rays cast.
     fn shoot(
         &self,
         caster: &dyn RayCaster,
@@ -320,30 +353,22 @@ impl<'a> Solver<'a> {
         shot: [f64; 3],
         shot_index: u64,
         gains: &mut [[f64; 3]],
+        radiosity: &mut [[f64; 3]],
     ) -> u64 {
         let element = &self.mesh.elements[shooter];
         let corners = self.mesh.corners(element);
         let n_s = self.element_normal[shooter];
         let mut rng = Sampler::new(self.settings.seed, 0x5348_4f54, shot_index);
-        let to_points = |points: Vec<DVec3>| -> Vec<SurfacePoint> {
+        let scale = self.element_scale[shooter];
+        let to_endpoints = |points: Vec<DVec3>| -> Vec<Endpoint> {
             points
                 .into_iter()
-                .map(|p| SurfacePoint {
-                    position: p,
-                    normal: n_s,
-                    scale: self.element_scale[shooter],
-                })
+                .map(|p| SurfacePoint { position: p, normal: n_s, scale }.endpoint())
                 .collect()
         };
-        let far = to_points(sampling::stratified_triangle_points(
-            corners,
-            self.settings.samples,
-            &mut rng,
-        ));
+        let far = to_endpoints(sampling::stratified_triangle_points(corners, self.settings.samples, &mut rng));
         let near_count = self.settings.samples * self.settings.near_field_factor.max(1);
-        let near = to_points(sampling::stratified_triangle_points(
-            corners, near_count, &mut rng,
-        ));
+        let near = to_endpoints(sampling::stratified_triangle_points(corners, near_count, &mut rng));
         let far_area = element.area / far.len() as f64;
         let near_area = element.area / near.len() as f64;
         let centroid = corners.iter().copied().sum::<DVec3>() / 3.0;
@@ -353,13 +378,15 @@ impl<'a> Solver<'a> {
             .max(corners[2].distance(corners[0]));
         let near_distance_squared = (NEAR_FIELD_DIAMETERS * diameter).powi(2);
         let plane_point = corners[0];
-        const CHUNK: usize = 64;
-        let results: Vec<(Vec<[f64; 3]>, u64)> = self
-            .receivers
+        const CHUNK: usize = 32;
+        self.receivers
             .par_chunks(CHUNK)
-            .map(|chunk| {
-                let mut rays: Vec<Ray> = Vec::with_capacity(chunk.len() * far.len());
-                let mut terms: Vec<(u32, f64)> = Vec::with_capacity(rays.capacity());
+            .zip(gains.par_chunks_mut(CHUNK))
+            .zip(radiosity.par_chunks_mut(CHUNK))
+            .map_init(ShotBuffers::default, |buffers, ((chunk, chunk_gains), chunk_radiosity)| {
+                let ShotBuffers { rays, terms, blocked } = buffers;
+                rays.clear();
+                terms.clear();
                 for (i, r) in chunk.iter().enumerate() {
                     let p = r.point.position;
                     // Only vertices in front of the shooter, with part of the shooter in front of them.
@@ -374,41 +401,37 @@ impl<'a> Solver<'a> {
                         } else {
                             (&far, far_area)
                         };
+                    let origin = r.point.endpoint();
                     for s in samples {
-                        let d = s.position - p;
+                        let d = s.point - origin.point;
                         let r2 = d.length_squared();
-                        let dir = d / r2.sqrt();
-                        let term =
-                            disk_term(dir.dot(r.point.normal), -dir.dot(n_s), r2, delta_area);
+                        let inverse_length = 1.0 / r2.sqrt();
+                        let cos_receiver = d.dot(r.point.normal) * inverse_length;
+                        let cos_shooter = -d.dot(n_s) * inverse_length;
+                        let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
                         if term > 0.0 {
-                            rays.push(segment_between(&r.point, s));
+                            rays.push(segment(&origin, s, d, inverse_length));
                             terms.push((i as u32, term));
                         }
                     }
                 }
-                let mut blocked = vec![false; rays.len()];
-                caster.occluded(&rays, &mut blocked);
+                blocked.clear();
+                blocked.resize(rays.len(), false);
+                caster.occluded(rays, blocked);
                 let mut form_factors = vec![0.0f64; chunk.len()];
-                for ((i, term), blocked) in terms.iter().zip(&blocked) {
+                for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
                     if !blocked {
                         form_factors[*i as usize] += term;
                     }
                 }
-                let chunk_gains = chunk
-                    .iter()
-                    .zip(&form_factors)
-                    .map(|(r, &f)| vertex_gain(r.reflectance, shot, f))
-                    .collect();
-                (chunk_gains, rays.len() as u64)
+                for (((r, &f), gain), b) in chunk.iter().zip(&form_factors).zip(chunk_gains.iter_mut()).zip(chunk_radiosity.iter_mut()) {
+                    *gain = vertex_gain(r.reflectance, shot, f);
+                    for c in 0..3 {
+                        b[c] += gain[c];
+                    }
+                }
+                rays.len() as u64
             })
-            .collect();
-        let mut rays = 0;
-        for (chunk, (chunk_gains, chunk_rays)) in self.receivers.chunks(CHUNK).zip(results) {
-            rays += chunk_rays;
-            for (r, g) in chunk.iter().zip(chunk_gains) {
-                gains[r.vertex as usize] = g;
-            }
-        }
-        rays
+            .sum()
     }
 }

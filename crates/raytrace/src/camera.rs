@@ -11,8 +11,9 @@ pub struct PinholeCamera {
     /// Image-plane vectors at unit distance, scaled to half the image's extent.
     right: DVec3,
     up: DVec3,
-    width: u32,
-    height: u32,
+    /// 2/width and 2/height: image to screen coordinates without a division per ray.
+    x_scale: f64,
+    y_scale: f64,
 }
 
 impl PinholeCamera {
@@ -28,8 +29,8 @@ impl PinholeCamera {
             forward,
             right: right * half_width,
             up: up * half_height,
-            width,
-            height,
+            x_scale: 2.0 / width as f64,
+            y_scale: 2.0 / height as f64,
         }
     }
 
@@ -39,8 +40,15 @@ impl PinholeCamera {
 
     /// Unit direction through image point (x, y) in pixels, (0, 0) the top-left corner.
     pub fn direction(&self, x: f64, y: f64) -> DVec3 {
-        let sx = 2.0 * x / self.width as f64 - 1.0;
-        let sy = 1.0 - 2.0 * y / self.height as f64;
-        (self.forward + sx * self.right + sy * self.up).normalize()
+        self.ray_direction(x, y).normalize()
+    }
+
+    /// Direction through image point (x, y), not normalised: its component along
+    /// the view axis is one. What eye rays use (Embree needs no unit direction).
+    #[inline]
+    pub fn ray_direction(&self, x: f64, y: f64) -> DVec3 {
+        let sx = x * self.x_scale - 1.0;
+        let sy = 1.0 - y * self.y_scale;
+        self.forward + sx * self.right + sy * self.up
     }
 }

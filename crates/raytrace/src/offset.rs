@@ -52,6 +52,24 @@ impl SurfacePoint {
     }
 }
 
+/// One end of a segment, ready for many segments: the point pushed off its
+/// surface, and how far from it (in distance) intersections are ignored.
+#[derive(Debug, Clone, Copy)]
+pub struct Endpoint {
+    pub point: DVec3,
+    pub guard: f64,
+}
+
+impl SurfacePoint {
+    /// This point as a segment end (see [`segment_between`]).
+    pub fn endpoint(&self) -> Endpoint {
+        Endpoint {
+            point: self.offset(),
+            guard: 4.0 * point_error(self.scale),
+        }
+    }
+}
+
 /// A segment between two surface points that cannot hit either end's own surface.
 ///
 /// Both ends are pushed off their surfaces by their error bounds, and the
@@ -59,17 +77,22 @@ impl SurfacePoint {
 /// that close to an end (a neighbouring surface meeting at a corner) are within
 /// rounding of the end itself and cannot be told apart from touching it.
 pub fn segment_between(from: &SurfacePoint, to: &SurfacePoint) -> Ray {
-    let origin = from.offset();
-    let target = to.offset();
-    let d = target - origin;
-    let length = d.length();
-    let t_min = 4.0 * point_error(from.scale) / length;
-    let t_max = 1.0 - 4.0 * point_error(to.scale) / length;
+    let (a, b) = (from.endpoint(), to.endpoint());
+    let d = b.point - a.point;
+    segment(&a, &b, d, 1.0 / d.length())
+}
+
+/// [`segment_between`] for ends prepared once, given `d = to.point − from.point`
+/// and `inverse_length = 1/|d|` (which callers usually have already).
+#[inline]
+pub fn segment(from: &Endpoint, to: &Endpoint, d: DVec3, inverse_length: f64) -> Ray {
+    let t_min = (from.guard * inverse_length) as f32;
+    let t_max = (1.0 - to.guard * inverse_length) as f32;
     Ray {
-        origin: origin.as_vec3(),
+        origin: from.point.as_vec3(),
         direction: d.as_vec3(),
-        t_min: t_min as f32,
-        t_max: (t_max as f32).max(t_min as f32),
+        t_min,
+        t_max: t_max.max(t_min),
     }
 }
 

@@ -187,6 +187,8 @@ fn camera_rays(
     let spp = settings.spp;
     let strata = (spp as f64).sqrt() as u32;
     let stratified = strata * strata == spp;
+    let inverse_strata = 1.0 / strata as f64;
+    let origin = camera.eye().as_vec3();
     let mut rays = Vec::with_capacity((w * h * spp) as usize);
     let mut owners = Vec::with_capacity(rays.capacity());
     for j in 0..h {
@@ -195,17 +197,13 @@ fn camera_rays(
             let mut rng = Sampler::new(settings.seed, 0x5649_4557, (y * settings.width + x) as u64);
             for s in 0..spp {
                 let (jx, jy) = if stratified {
-                    (
-                        ((s % strata) as f64 + rng.uniform()) / strata as f64,
-                        ((s / strata) as f64 + rng.uniform()) / strata as f64,
-                    )
+                    (((s % strata) as f64 + rng.uniform()) * inverse_strata, ((s / strata) as f64 + rng.uniform()) * inverse_strata)
                 } else {
                     (rng.uniform(), rng.uniform())
                 };
-                let d = camera.direction(x as f64 + jx, y as f64 + jy);
                 rays.push(Ray {
-                    origin: camera.eye().as_vec3(),
-                    direction: d.as_vec3(),
+                    origin,
+                    direction: camera.ray_direction(x as f64 + jx, y as f64 + jy).as_vec3(),
                     t_min: 0.0,
                     t_max: f32::INFINITY,
                 });

@@ -1,0 +1,56 @@
+//! A caster that records every batch it is given, for benchmarks that replay
+//! the renderer's exact rays through a bare loop.
+
+use std::sync::Mutex;
+
+use crate::caster::{Coherence, Hit, Ray, RayCaster};
+
+/// What kind of query a recorded batch was.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Query {
+    Occluded,
+    ClosestHit(Coherence),
+}
+
+/// Wraps a caster and keeps a copy of every batch.
+pub struct RecordingCaster<'a> {
+    inner: &'a dyn RayCaster,
+    batches: Mutex<Vec<(Query, Vec<Ray>)>>,
+}
+
+impl std::fmt::Debug for RecordingCaster<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordingCaster").field("inner", &self.inner.name()).finish_non_exhaustive()
+    }
+}
+
+impl<'a> RecordingCaster<'a> {
+    pub fn new(inner: &'a dyn RayCaster) -> RecordingCaster<'a> {
+        RecordingCaster { inner, batches: Mutex::new(Vec::new()) }
+    }
+
+    /// The recorded batches, in the order they arrived (which depends on scheduling).
+    pub fn into_batches(self) -> Vec<(Query, Vec<Ray>)> {
+        self.batches.into_inner().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn keep(&self, query: Query, rays: &[Ray]) {
+        self.batches.lock().unwrap_or_else(|e| e.into_inner()).push((query, rays.to_vec()));
+    }
+}
+
+impl RayCaster for RecordingCaster<'_> {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+
+    fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]) {
+        self.keep(Query::ClosestHit(coherence), rays);
+        self.inner.closest_hits(rays, coherence, hits);
+    }
+
+    fn occluded(&self, rays: &[Ray], occluded: &mut [bool]) {
+        self.keep(Query::Occluded, rays);
+        self.inner.occluded(rays, occluded);
+    }
+}
