@@ -33,6 +33,7 @@ pub struct Prepared {
     pub caster: Box<dyn RayCaster>,
     pub phases: Vec<Phase>,
     pub threads: usize,
+    pub pool: rayon::ThreadPool,
 }
 
 fn check_positive(name: &str, value: Option<f64>) -> Result<Option<f64>, String> {
@@ -56,15 +57,15 @@ fn check_nonzero<T: Copy + PartialEq + Default + std::fmt::Display>(
 
 /// Loads and meshes the scene, resolves settings (command line over scene file over defaults), builds the backend.
 pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<Prepared, String> {
-    if let Some(threads) = args.threads {
-        if threads == 0 {
-            return Err("--threads: expected at least 1".into());
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build_global()
-            .map_err(|e| format!("--threads: {e}"))?;
+    if args.threads == Some(0) {
+        return Err("--threads: expected at least 1".into());
     }
+    // All parallel work runs inside this pool (`install`), so the passes are
+    // driven from a worker thread rather than injected from outside at every step.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| format!("--threads: {e}"))?;
     let backend = Backend::from_name(&args.backend).ok_or_else(|| {
         let names: Vec<&str> = Backend::ALL.iter().map(|b| b.name()).collect();
         format!(
@@ -185,7 +186,8 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
         backend,
         caster,
         phases,
-        threads: rayon::current_num_threads(),
+        threads: pool.current_num_threads(),
+        pool,
     })
 }
 
@@ -193,11 +195,13 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
 pub fn solve(p: &Prepared, progress: &Progress) -> Solution {
     let solver = Solver::new(&p.scene, &p.mesh, p.solver);
     let spinner = progress.spinner("first pass");
-    let solution = solver.solve(p.caster.as_ref(), &mut |shots, residual| {
-        if shots % 16 == 0 {
-            spinner.set_message(format!("{shots} shots, residual {residual:.2e}"));
-            spinner.tick();
-        }
+    let solution = p.pool.install(|| {
+        solver.solve(p.caster.as_ref(), &mut |shots, residual| {
+            if shots % 16 == 0 {
+                spinner.set_message(format!("{shots} shots, residual {residual:.2e}"));
+                spinner.tick();
+            }
+        })
     });
     spinner.finish_and_clear();
     progress.stage(&format!(

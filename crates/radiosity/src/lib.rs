@@ -263,13 +263,27 @@ impl<'a> Solver<'a> {
         let mut radiosity: Vec<[f64; 3]> = self.receivers.iter().map(|r| r.emission).collect();
         let mut gains = vec![[0.0f64; 3]; self.receivers.len()];
         let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
-            .map(|e| if self.element_reflectance[e].is_some() { self.element_emission[e] } else { [0.0; 3] })
+            .map(|e| {
+                if self.element_reflectance[e].is_some() {
+                    self.element_emission[e]
+                } else {
+                    [0.0; 3]
+                }
+            })
             .collect();
-        let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
+        let emitted: f64 = unshot
+            .iter()
+            .zip(&mesh.elements)
+            .map(|(b, e)| (b[0] + b[1] + b[2]) * e.area)
+            .sum();
         let mut stats = SolverStats::default();
         let (residual, stop) = loop {
             let (unshot_power, best) = self.gather_unshot(&mut unshot, &gains);
-            let residual = if emitted > 0.0 { unshot_power / emitted } else { 0.0 };
+            let residual = if emitted > 0.0 {
+                unshot_power / emitted
+            } else {
+                0.0
+            };
             if residual <= self.settings.residual {
                 break (residual, StopReason::Residual);
             }
@@ -280,7 +294,14 @@ impl<'a> Solver<'a> {
                 break (residual, StopReason::TimeBudget);
             }
             let shot_radiosity = std::mem::take(&mut unshot[best]);
-            stats.visibility_rays += self.shoot(caster, best, shot_radiosity, stats.shots, &mut gains, &mut radiosity);
+            stats.visibility_rays += self.shoot(
+                caster,
+                best,
+                shot_radiosity,
+                stats.shots,
+                &mut gains,
+                &mut radiosity,
+            );
             stats.shots += 1;
             progress(stats.shots, residual);
         };
@@ -317,7 +338,8 @@ impl<'a> Solver<'a> {
                 for (k, b) in chunk.iter_mut().enumerate() {
                     let e = block * BLOCK + k;
                     if let Some([x, y, z]) = self.element_receivers[e] {
-                        let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+                        let (gx, gy, gz) =
+                            (gains[x as usize], gains[y as usize], gains[z as usize]);
                         for c in 0..3 {
                             b[c] += (gx[c] + gy[c] + gz[c]) / 3.0;
                         }
@@ -363,12 +385,25 @@ impl<'a> Solver<'a> {
         let to_endpoints = |points: Vec<DVec3>| -> Vec<Endpoint> {
             points
                 .into_iter()
-                .map(|p| SurfacePoint { position: p, normal: n_s, scale }.endpoint())
+                .map(|p| {
+                    SurfacePoint {
+                        position: p,
+                        normal: n_s,
+                        scale,
+                    }
+                    .endpoint()
+                })
                 .collect()
         };
-        let far = to_endpoints(sampling::stratified_triangle_points(corners, self.settings.samples, &mut rng));
+        let far = to_endpoints(sampling::stratified_triangle_points(
+            corners,
+            self.settings.samples,
+            &mut rng,
+        ));
         let near_count = self.settings.samples * self.settings.near_field_factor.max(1);
-        let near = to_endpoints(sampling::stratified_triangle_points(corners, near_count, &mut rng));
+        let near = to_endpoints(sampling::stratified_triangle_points(
+            corners, near_count, &mut rng,
+        ));
         let far_area = element.area / far.len() as f64;
         let near_area = element.area / near.len() as f64;
         let centroid = corners.iter().copied().sum::<DVec3>() / 3.0;
@@ -378,60 +413,105 @@ impl<'a> Solver<'a> {
             .max(corners[2].distance(corners[0]));
         let near_distance_squared = (NEAR_FIELD_DIAMETERS * diameter).powi(2);
         let plane_point = corners[0];
-        const CHUNK: usize = 32;
-        self.receivers
-            .par_chunks(CHUNK)
-            .zip(gains.par_chunks_mut(CHUNK))
-            .zip(radiosity.par_chunks_mut(CHUNK))
-            .map_init(ShotBuffers::default, |buffers, ((chunk, chunk_gains), chunk_radiosity)| {
-                let ShotBuffers { rays, terms, blocked } = buffers;
-                rays.clear();
-                terms.clear();
-                for (i, r) in chunk.iter().enumerate() {
-                    let p = r.point.position;
-                    // Only vertices in front of the shooter, with part of the shooter in front of them.
-                    if (p - plane_point).dot(n_s) <= 0.0
-                        || corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0)
-                    {
-                        continue;
-                    }
-                    let (samples, delta_area) =
-                        if (p - centroid).length_squared() < near_distance_squared {
-                            (&near, near_area)
-                        } else {
-                            (&far, far_area)
+        // Which samples each receiver takes: none (culled: behind the shooter, or
+        // the shooter wholly behind it), the near field's or the far field's.
+        let choice: Vec<Option<bool>> = self
+            .receivers
+            .iter()
+            .map(|r| {
+                let p = r.point.position;
+                if (p - plane_point).dot(n_s) <= 0.0
+                    || corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0)
+                {
+                    None
+                } else {
+                    Some((p - centroid).length_squared() < near_distance_squared)
+                }
+            })
+            .collect();
+        // Chunks of about equal ray counts, so that no worker is left with the
+        // near-field receivers (16 times the rays) while the other idles.
+        const CHUNK_RAYS: usize = 256;
+        let mut bounds = vec![0usize];
+        let mut in_chunk = 0;
+        for (i, c) in choice.iter().enumerate() {
+            in_chunk += match c {
+                None => 1,
+                Some(true) => near.len(),
+                Some(false) => far.len(),
+            };
+            if in_chunk >= CHUNK_RAYS {
+                bounds.push(i + 1);
+                in_chunk = 0;
+            }
+        }
+        if *bounds.last().unwrap_or(&0) != choice.len() {
+            bounds.push(choice.len());
+        }
+        let mut work = Vec::with_capacity(bounds.len());
+        let (mut rest_gains, mut rest_radiosity) = (gains, radiosity);
+        for w in bounds.windows(2) {
+            let (g, gr) = std::mem::take(&mut rest_gains).split_at_mut(w[1] - w[0]);
+            let (b, br) = std::mem::take(&mut rest_radiosity).split_at_mut(w[1] - w[0]);
+            rest_gains = gr;
+            rest_radiosity = br;
+            work.push((w[0]..w[1], g, b));
+        }
+        work.into_par_iter()
+            .map_init(
+                ShotBuffers::default,
+                |buffers, (range, chunk_gains, chunk_radiosity)| {
+                    let chunk = &self.receivers[range.clone()];
+                    let ShotBuffers {
+                        rays,
+                        terms,
+                        blocked,
+                    } = buffers;
+                    rays.clear();
+                    terms.clear();
+                    for (i, r) in chunk.iter().enumerate() {
+                        let (samples, delta_area) = match choice[range.start + i] {
+                            None => continue,
+                            Some(true) => (&near, near_area),
+                            Some(false) => (&far, far_area),
                         };
-                    let origin = r.point.endpoint();
-                    for s in samples {
-                        let d = s.point - origin.point;
-                        let r2 = d.length_squared();
-                        let inverse_length = 1.0 / r2.sqrt();
-                        let cos_receiver = d.dot(r.point.normal) * inverse_length;
-                        let cos_shooter = -d.dot(n_s) * inverse_length;
-                        let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
-                        if term > 0.0 {
-                            rays.push(segment(&origin, s, d, inverse_length));
-                            terms.push((i as u32, term));
+                        let origin = r.point.endpoint();
+                        for s in samples {
+                            let d = s.point - origin.point;
+                            let r2 = d.length_squared();
+                            let inverse_length = 1.0 / r2.sqrt();
+                            let cos_receiver = d.dot(r.point.normal) * inverse_length;
+                            let cos_shooter = -d.dot(n_s) * inverse_length;
+                            let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
+                            if term > 0.0 {
+                                rays.push(segment(&origin, s, d, inverse_length));
+                                terms.push((i as u32, term));
+                            }
                         }
                     }
-                }
-                blocked.clear();
-                blocked.resize(rays.len(), false);
-                caster.occluded(rays, blocked);
-                let mut form_factors = vec![0.0f64; chunk.len()];
-                for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
-                    if !blocked {
-                        form_factors[*i as usize] += term;
+                    blocked.clear();
+                    blocked.resize(rays.len(), false);
+                    caster.occluded(rays, blocked);
+                    let mut form_factors = vec![0.0f64; chunk.len()];
+                    for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
+                        if !blocked {
+                            form_factors[*i as usize] += term;
+                        }
                     }
-                }
-                for (((r, &f), gain), b) in chunk.iter().zip(&form_factors).zip(chunk_gains.iter_mut()).zip(chunk_radiosity.iter_mut()) {
-                    *gain = vertex_gain(r.reflectance, shot, f);
-                    for c in 0..3 {
-                        b[c] += gain[c];
+                    for (((r, &f), gain), b) in chunk
+                        .iter()
+                        .zip(&form_factors)
+                        .zip(chunk_gains.iter_mut())
+                        .zip(chunk_radiosity.iter_mut())
+                    {
+                        *gain = vertex_gain(r.reflectance, shot, f);
+                        for c in 0..3 {
+                            b[c] += gain[c];
+                        }
                     }
-                }
-                rays.len() as u64
-            })
+                    rays.len() as u64
+                },
+            )
             .sum()
     }
 }

@@ -197,7 +197,10 @@ fn camera_rays(
             let mut rng = Sampler::new(settings.seed, 0x5649_4557, (y * settings.width + x) as u64);
             for s in 0..spp {
                 let (jx, jy) = if stratified {
-                    (((s % strata) as f64 + rng.uniform()) * inverse_strata, ((s / strata) as f64 + rng.uniform()) * inverse_strata)
+                    (
+                        ((s % strata) as f64 + rng.uniform()) * inverse_strata,
+                        ((s / strata) as f64 + rng.uniform()) * inverse_strata,
+                    )
                 } else {
                     (rng.uniform(), rng.uniform())
                 };
