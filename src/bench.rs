@@ -27,6 +27,20 @@ struct Row {
     ratio: f64,
 }
 
+impl Row {
+    /// A row from the rays and the two timings, in seconds.
+    fn new(pass: &'static str, threads: usize, rays: u64, renderer: f64, bare: f64) -> Row {
+        Row {
+            pass,
+            threads,
+            rays,
+            renderer_rays_per_second: rays as f64 / renderer,
+            bare_embree_rays_per_second: rays as f64 / bare,
+            ratio: bare / renderer,
+        }
+    }
+}
+
 #[derive(Debug, Serialize)]
 struct BenchReport {
     scene: String,
@@ -51,6 +65,18 @@ fn best_of(repeat: u32, mut work: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// The best of `repeat` timings of `work` on fresh input from `prepare` (not timed).
+fn best_of_fresh<T, R>(repeat: u32, prepare: impl Fn() -> T, work: impl Fn(&mut T) -> R) -> f64 {
+    (0..repeat.max(1))
+        .map(|_| {
+            let mut input = prepare();
+            let t = Instant::now();
+            std::hint::black_box(work(&mut input));
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
@@ -60,12 +86,7 @@ fn machine() -> String {
                 .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
         })
         .unwrap_or_else(|| "unknown CPU".into());
-    format!(
-        "{cpu}, {} logical cores",
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    )
+    format!("{cpu}, {} logical cores", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
 }
 
 pub fn run(args: &BenchArgs) -> Result<(), String> {
@@ -75,21 +96,14 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     let progress = Progress::new();
     let p = prepare(&args.scene, ViewMode::ReflectMirrors, &progress)?;
     let embree = EmbreeCaster::new(&p.mesh).map_err(|e| e.to_string())?;
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let mut thread_counts = vec![1];
     if cores > 1 {
         thread_counts.push(cores);
     }
     let pools: Vec<rayon::ThreadPool> = thread_counts
         .iter()
-        .map(|&n| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| e.to_string())
-        })
+        .map(|&n| rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| e.to_string()))
         .collect::<Result<_, _>>()?;
 
     // First pass: a fixed number of shots, recorded once, then timed.
@@ -100,16 +114,9 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     let solver = Solver::new(&p.scene, &p.mesh, settings);
     let recorder = RecordingCaster::new(&embree);
     let solution = solver.solve(&recorder, &mut |_, _| {});
-    let shadow_batches: Vec<Vec<Ray>> = recorder
-        .into_batches()
-        .into_iter()
-        .map(|(_, rays)| rays)
-        .collect();
+    let shadow_batches: Vec<Vec<Ray>> = recorder.into_batches().into_iter().map(|(_, rays)| rays).collect();
     let shadow_rays: u64 = shadow_batches.iter().map(|b| b.len() as u64).sum();
-    progress.stage(&format!(
-        "recorded {} shots: {shadow_rays} visibility rays",
-        solution.stats.shots
-    ));
+    progress.stage(&format!("recorded {} shots: {shadow_rays} visibility rays", solution.stats.shots));
 
     // View pass: recorded once, then timed.
     let radiance = solution.vertex_radiance();
@@ -120,16 +127,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     let view_batches: Vec<(Coherence, Vec<Ray>)> = recorder
         .into_batches()
         .into_iter()
-        .map(|(q, rays)| {
-            (
-                if let Query::ClosestHit(c) = q {
-                    c
-                } else {
-                    Coherence::Incoherent
-                },
-                rays,
-            )
-        })
+        .map(|(q, rays)| (if let Query::ClosestHit(c) = q { c } else { Coherence::Incoherent }, rays))
         .collect();
     let view_rays: u64 = view_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded the view pass: {view_rays} rays"));
@@ -142,52 +140,14 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
             })
         });
         let bare = pool.install(|| {
-            let mut total = 0.0;
-            for _ in 0..args.repeat.max(1) {
-                let mut converted: Vec<Vec<embree3::Ray>> = shadow_batches
-                    .iter()
-                    .map(|b| b.iter().map(to_embree).collect())
-                    .collect();
-                let t = Instant::now();
-                let hits: usize = converted
-                    .par_iter_mut()
-                    .map(|b| embree.bare_occluded(b))
-                    .sum();
-                let s = t.elapsed().as_secs_f64();
-                std::hint::black_box(hits);
-                total = if total == 0.0 { s } else { f64::min(total, s) };
-            }
-            total
+            best_of_fresh(
+                args.repeat,
+                || shadow_batches.iter().map(|b| b.iter().map(to_embree).collect::<Vec<_>>()).collect::<Vec<_>>(),
+                |rays| rays.par_iter_mut().map(|b| embree.bare_occluded(b)).sum::<usize>(),
+            )
         });
-        if std::env::var_os("ESPELHO_BENCH_TRAIT").is_some() {
-            let via_trait = pool.install(|| {
-                best_of(args.repeat, || {
-                    let n: usize = shadow_batches
-                        .par_iter()
-                        .map(|b| {
-                            let mut out = vec![false; b.len()];
-                            espelho_raytrace::RayCaster::occluded(&embree, b, &mut out);
-                            out.iter().filter(|x| **x).count()
-                        })
-                        .sum();
-                    std::hint::black_box(n);
-                })
-            });
-            progress.stage(&format!(
-                "first pass replayed through the RayCaster trait: {via_trait:.3}s"
-            ));
-        }
-        rows.push(Row {
-            pass: "first pass (visibility)",
-            threads,
-            rays: shadow_rays,
-            renderer_rays_per_second: shadow_rays as f64 / renderer,
-            bare_embree_rays_per_second: shadow_rays as f64 / bare,
-            ratio: bare / renderer,
-        });
-        progress.stage(&format!(
-            "first pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"
-        ));
+        rows.push(Row::new("first pass (visibility)", threads, shadow_rays, renderer, bare));
+        progress.stage(&format!("first pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"));
 
         let renderer = pool.install(|| {
             best_of(args.repeat, || {
@@ -195,47 +155,24 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
             })
         });
         let bare = pool.install(|| {
-            let mut best = f64::INFINITY;
-            for _ in 0..args.repeat.max(1) {
-                let mut converted: Vec<(Coherence, Vec<embree3::RayHit>)> = view_batches
-                    .iter()
-                    .map(|(c, b)| {
-                        (
-                            *c,
-                            b.iter()
-                                .map(|r| embree3::RayHit::from_ray(to_embree(r)))
-                                .collect(),
-                        )
-                    })
-                    .collect();
-                let t = Instant::now();
-                let hits: usize = converted
-                    .par_iter_mut()
-                    .map(|(c, b)| embree.bare_intersect(b, *c))
-                    .sum();
-                best = best.min(t.elapsed().as_secs_f64());
-                std::hint::black_box(hits);
-            }
-            best
+            best_of_fresh(
+                args.repeat,
+                || {
+                    view_batches
+                        .iter()
+                        .map(|(c, b)| {
+                            (*c, b.iter().map(|r| embree3::RayHit::from_ray(to_embree(r))).collect::<Vec<_>>())
+                        })
+                        .collect::<Vec<_>>()
+                },
+                |rays| rays.par_iter_mut().map(|(c, b)| embree.bare_intersect(b, *c)).sum::<usize>(),
+            )
         });
-        rows.push(Row {
-            pass: "view pass (closest hit)",
-            threads,
-            rays: view_rays,
-            renderer_rays_per_second: view_rays as f64 / renderer,
-            bare_embree_rays_per_second: view_rays as f64 / bare,
-            ratio: bare / renderer,
-        });
-        progress.stage(&format!(
-            "view pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"
-        ));
+        rows.push(Row::new("view pass (closest hit)", threads, view_rays, renderer, bare));
+        progress.stage(&format!("view pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"));
     }
     let scaling = |pass: &str| {
-        let rates: Vec<f64> = rows
-            .iter()
-            .filter(|r| r.pass == pass)
-            .map(|r| r.renderer_rays_per_second)
-            .collect();
+        let rates: Vec<f64> = rows.iter().filter(|r| r.pass == pass).map(|r| r.renderer_rays_per_second).collect();
         rates.last().copied().unwrap_or(0.0) / rates[0]
     };
     let report = BenchReport {
@@ -254,9 +191,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     );
     println!("machine: {}", report.machine);
     println!();
-    println!(
-        "| pass | threads | rays | renderer (Mrays/s) | bare Embree (Mrays/s) | renderer / bare |"
-    );
+    println!("| pass | threads | rays | renderer (Mrays/s) | bare Embree (Mrays/s) | renderer / bare |");
     println!("|---|---:|---:|---:|---:|---:|");
     for r in &report.rows {
         println!(
@@ -277,8 +212,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         report.view_pass_scaling
     );
     if let Some(path) = &args.json {
-        espelho_output::write_json(path, &report)
-            .map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+        espelho_output::write_json(path, &report).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
     }
     Ok(())
 }

@@ -14,10 +14,7 @@ pub struct Progress {
 
 impl Progress {
     pub fn new() -> Progress {
-        Progress {
-            terminal: std::io::stderr().is_terminal(),
-            start: Instant::now(),
-        }
+        Progress { terminal: std::io::stderr().is_terminal(), start: Instant::now() }
     }
 
     /// Logs a finished stage.
@@ -32,11 +29,9 @@ impl Progress {
         }
         let bar = ProgressBar::new(total);
         bar.set_style(
-            ProgressStyle::with_template(
-                "{prefix:>12} [{bar:40}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
+            ProgressStyle::with_template("{prefix:>12} [{bar:40}] {pos}/{len} {msg} ({elapsed}, eta {eta})")
+                .expect("valid template")
+                .progress_chars("=> "),
         );
         bar.set_prefix(label.to_string());
         bar
@@ -49,8 +44,7 @@ impl Progress {
         }
         let bar = ProgressBar::new_spinner();
         bar.set_style(
-            ProgressStyle::with_template("{prefix:>12} {spinner} {msg} ({elapsed})")
-                .expect("valid template"),
+            ProgressStyle::with_template("{prefix:>12} {spinner} {msg} ({elapsed})").expect("valid template"),
         );
         bar.set_prefix(label.to_string());
         bar

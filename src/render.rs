@@ -38,9 +38,9 @@ pub struct Prepared {
 
 fn check_positive(name: &str, value: Option<f64>) -> Result<Option<f64>, String> {
     match value {
-        Some(v) if !(v.is_finite() && v > 0.0) => Err(format!(
-            "--{name}: expected a positive finite number, found {v}"
-        )),
+        Some(v) if !(v.is_finite() && v > 0.0) => {
+            Err(format!("--{name}: expected a positive finite number, found {v}"))
+        }
         _ => Ok(value),
     }
 }
@@ -68,11 +68,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
         .map_err(|e| format!("--threads: {e}"))?;
     let backend = Backend::from_name(&args.backend).ok_or_else(|| {
         let names: Vec<&str> = Backend::ALL.iter().map(|b| b.name()).collect();
-        format!(
-            "--backend: unknown backend `{}` (expected one of: {})",
-            args.backend,
-            names.join(", ")
-        )
+        format!("--backend: unknown backend `{}` (expected one of: {})", args.backend, names.join(", "))
     })?;
     let mut phases = Vec::new();
 
@@ -84,11 +80,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
     for w in &scene.warnings {
         eprintln!("espelho: warning: {w}");
     }
-    phases.push(Phase {
-        name: "load",
-        seconds: t.elapsed().as_secs_f64(),
-        rays: 0,
-    });
+    phases.push(Phase { name: "load", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     progress.stage(&format!(
         "loaded {} ({} surfaces, {} materials)",
         scene.source,
@@ -98,9 +90,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
 
     let f = &scene.settings;
     let defaults = MeshSettings::for_scene(&scene);
-    let max_edge = check_positive("max-edge", args.max_edge)?
-        .or(f.max_edge)
-        .unwrap_or(defaults.max_edge);
+    let max_edge = check_positive("max-edge", args.max_edge)?.or(f.max_edge).unwrap_or(defaults.max_edge);
     let mesh_settings = MeshSettings {
         max_edge,
         mirror_max_edge: check_positive("mirror-max-edge", args.mirror_max_edge)?
@@ -108,59 +98,38 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
             .unwrap_or(max_edge / 2.0),
     };
     let solver_defaults = SolverSettings::default();
-    let residual = args
-        .residual
-        .or(f.residual)
-        .unwrap_or(solver_defaults.residual);
+    let residual = args.residual.or(f.residual).unwrap_or(solver_defaults.residual);
     if !(residual.is_finite() && (0.0..1.0).contains(&residual)) {
-        return Err(format!(
-            "--residual: expected a fraction in [0, 1), found {residual}"
-        ));
+        return Err(format!("--residual: expected a fraction in [0, 1), found {residual}"));
     }
     let seed = args.seed.or(f.seed).unwrap_or(0);
     let solver = SolverSettings {
-        samples: check_nonzero("samples", args.samples)?
-            .or(f.samples)
-            .unwrap_or(solver_defaults.samples),
+        samples: check_nonzero("samples", args.samples)?.or(f.samples).unwrap_or(solver_defaults.samples),
         near_field_factor: check_nonzero("near-field-factor", args.near_field_factor)?
             .or(f.near_field_factor)
             .unwrap_or(solver_defaults.near_field_factor),
         residual,
-        max_shots: args
-            .max_shots
-            .or(f.max_shots)
-            .unwrap_or(solver_defaults.max_shots),
+        max_shots: args.max_shots.or(f.max_shots).unwrap_or(solver_defaults.max_shots),
         max_seconds: check_positive("max-seconds", args.max_seconds)?
             .or(f.max_seconds)
             .unwrap_or(solver_defaults.max_seconds),
         seed,
     };
     let view = ViewSettings {
-        width: check_nonzero("width", args.width)?
-            .or(f.width)
-            .unwrap_or(512),
-        height: check_nonzero("height", args.height)?
-            .or(f.height)
-            .unwrap_or(512),
+        width: check_nonzero("width", args.width)?.or(f.width).unwrap_or(512),
+        height: check_nonzero("height", args.height)?.or(f.height).unwrap_or(512),
         spp: check_nonzero("spp", args.spp)?.or(f.spp).unwrap_or(16),
         seed,
         max_depth: args.max_depth.or(f.max_depth).unwrap_or(8),
         mode,
     };
     if view.width > 16384 || view.height > 16384 {
-        return Err(format!(
-            "--width/--height: at most 16384 pixels, found {}x{}",
-            view.width, view.height
-        ));
+        return Err(format!("--width/--height: at most 16384 pixels, found {}x{}", view.width, view.height));
     }
 
     let t = Instant::now();
     let mesh = Mesh::build(&scene, &mesh_settings);
-    phases.push(Phase {
-        name: "mesh",
-        seconds: t.elapsed().as_secs_f64(),
-        rays: 0,
-    });
+    phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     progress.stage(&format!(
         "meshed: {} elements, {} vertices (max edge {}, mirrors {})",
         mesh.elements.len(),
@@ -171,11 +140,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
 
     let t = Instant::now();
     let caster = backend.build(&mesh)?;
-    phases.push(Phase {
-        name: "build_bvh",
-        seconds: t.elapsed().as_secs_f64(),
-        rays: 0,
-    });
+    phases.push(Phase { name: "build_bvh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     progress.stage(&format!("built the {} scene", backend.name()));
     Ok(Prepared {
         scene,
@@ -206,34 +171,20 @@ pub fn solve(p: &Prepared, progress: &Progress) -> Solution {
     spinner.finish_and_clear();
     progress.stage(&format!(
         "first pass: {} shots, residual {:.3e}, stopped by {:?}, {} rays in {:.2}s",
-        solution.stats.shots,
-        solution.residual,
-        solution.stop,
-        solution.stats.visibility_rays,
-        solution.stats.seconds
+        solution.stats.shots, solution.residual, solution.stop, solution.stats.visibility_rays, solution.stats.seconds
     ));
     solution
 }
 
 /// Runs the view pass with progress.
-pub fn view(
-    p: &Prepared,
-    radiance: &[[f64; 3]],
-    progress: &Progress,
-) -> (espelho_raytrace::view::Image, ViewStats) {
+pub fn view(p: &Prepared, radiance: &[[f64; 3]], progress: &Progress) -> (espelho_raytrace::view::Image, ViewStats) {
     let view_scene = ViewScene::new(&p.scene, &p.mesh, radiance);
     let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
     let bar = progress.bar(0, "view pass");
-    let (image, stats) = render_view(
-        &view_scene,
-        &camera,
-        p.caster.as_ref(),
-        &p.view,
-        &|done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-        },
-    );
+    let (image, stats) = render_view(&view_scene, &camera, p.caster.as_ref(), &p.view, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
     bar.finish_and_clear();
     progress.stage(&format!(
         "view pass: {}x{} at {} spp, {} camera + {} reflected rays, {} at the depth cap, {:.2}s",
@@ -312,12 +263,8 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
         Mode::Radiosity => ViewMode::FirstHit,
     };
     // Fail on an unwritable output directory before any work is done.
-    std::fs::create_dir_all(&args.out).map_err(|e| {
-        format!(
-            "{}: cannot create the output directory: {e}",
-            args.out.display()
-        )
-    })?;
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| format!("{}: cannot create the output directory: {e}", args.out.display()))?;
     let mut p = prepare(&args.scene, view_mode, &progress)?;
     // The scene file's mode applies when the command line gives none.
     if args.mode.is_none() && p.scene.settings.mode.as_deref() == Some("radiosity") {
@@ -325,17 +272,11 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
     }
     let exposure = args.exposure.or(p.scene.settings.exposure).unwrap_or(0.0);
     if !exposure.is_finite() {
-        return Err(format!(
-            "--exposure: expected a finite number of stops, found {exposure}"
-        ));
+        return Err(format!("--exposure: expected a finite number of stops, found {exposure}"));
     }
 
     let solution = solve(&p, &progress);
-    p.phases.push(Phase {
-        name: "first_pass",
-        seconds: solution.stats.seconds,
-        rays: solution.stats.visibility_rays,
-    });
+    p.phases.push(Phase { name: "first_pass", seconds: solution.stats.seconds, rays: solution.stats.visibility_rays });
     let radiance = solution.vertex_radiance();
     let (image, view_stats) = view(&p, &radiance, &progress);
     p.phases.push(Phase {
@@ -346,40 +287,18 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
 
     let t = Instant::now();
     let out = &args.out;
-    let io =
-        |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
-    write_exr(
-        &out.join("image.exr"),
-        image.width,
-        image.height,
-        &image.pixels,
-    )
-    .map_err(|e| io("image.exr", e))?;
-    write_png(
-        &out.join("image.png"),
-        image.width,
-        image.height,
-        &image.pixels,
-        exposure,
-    )
-    .map_err(|e| io("image.png", e))?;
+    let io = |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
+    write_exr(&out.join("image.exr"), image.width, image.height, &image.pixels).map_err(|e| io("image.exr", e))?;
+    write_png(&out.join("image.png"), image.width, image.height, &image.pixels, exposure)
+        .map_err(|e| io("image.png", e))?;
     write_mesh(&out.join("mesh.ply"), &p, &radiance, exposure).map_err(|e| io("mesh.ply", e))?;
-    p.phases.push(Phase {
-        name: "write",
-        seconds: t.elapsed().as_secs_f64(),
-        rays: 0,
-    });
+    p.phases.push(Phase { name: "write", seconds: t.elapsed().as_secs_f64(), rays: 0 });
 
     let mirror_elements = p
         .mesh
         .elements
         .iter()
-        .filter(|e| {
-            p.scene
-                .material_of(&p.scene.surfaces[e.surface as usize])
-                .kind
-                == MaterialKind::Mirror
-        })
+        .filter(|e| p.scene.material_of(&p.scene.surfaces[e.surface as usize]).kind == MaterialKind::Mirror)
         .count();
     let report = Report {
         scene: &p.scene.source,
@@ -426,25 +345,15 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
         warnings: &p.scene.warnings,
     };
     write_json(&out.join("report.json"), &report).map_err(|e| io("report.json", e))?;
-    progress.stage(&format!(
-        "wrote image.exr, image.png, mesh.ply and report.json in {}",
-        out.display()
-    ));
+    progress.stage(&format!("wrote image.exr, image.png, mesh.ply and report.json in {}", out.display()));
     Ok(())
 }
 
-fn write_mesh(
-    path: &Path,
-    p: &Prepared,
-    radiance: &[[f64; 3]],
-    exposure: f64,
-) -> std::io::Result<()> {
+fn write_mesh(path: &Path, p: &Prepared, radiance: &[[f64; 3]], exposure: f64) -> std::io::Result<()> {
     let vertices: Vec<PlyVertex> = (0..p.mesh.positions.len())
         .map(|v| PlyVertex {
             position: p.mesh.positions[v].to_array(),
-            normal: p.scene.surfaces[p.mesh.vertex_surface[v] as usize]
-                .normal
-                .to_array(),
+            normal: p.scene.surfaces[p.mesh.vertex_surface[v] as usize].normal.to_array(),
             radiance: radiance[v],
         })
         .collect();

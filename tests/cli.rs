@@ -4,16 +4,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn espelho(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_espelho"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
+    Command::new(env!("CARGO_BIN_EXE_espelho")).args(args).output().expect("the binary runs")
 }
 
 fn data(path: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(path)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(path)
 }
 
 fn stderr(o: &Output) -> String {
@@ -22,77 +17,29 @@ fn stderr(o: &Output) -> String {
 
 /// Each bad input: the case directory, what the message must locate (file and line or key), and what it must say.
 const BAD: &[(&str, &str, &str)] = &[
-    (
-        "unknown_top_level_key",
-        "scene.toml: TOML parse error at line 2",
-        "unknown field `colour`",
-    ),
-    (
-        "unknown_camera_key",
-        "scene.toml: TOML parse error at line 7",
-        "unknown field `fov`",
-    ),
-    (
-        "toml_syntax_error",
-        "scene.toml: TOML parse error at line 1",
-        "invalid basic string",
-    ),
+    ("unknown_top_level_key", "scene.toml: TOML parse error at line 2", "unknown field `colour`"),
+    ("unknown_camera_key", "scene.toml: TOML parse error at line 7", "unknown field `fov`"),
+    ("toml_syntax_error", "scene.toml: TOML parse error at line 1", "invalid basic string"),
     ("missing_camera", "scene.toml", "missing field `camera`"),
-    (
-        "bad_fov",
-        "scene.toml: camera.fov_y",
-        "expected degrees in (0, 180)",
-    ),
+    ("bad_fov", "scene.toml: camera.fov_y", "expected degrees in (0, 180)"),
     ("zero_spp", "scene.toml: image.spp", "expected at least 1"),
     ("missing_mesh_file", "nope.obj", "cannot read"),
     ("missing_mtl_file", "scene.obj:1", "nope.mtl"),
-    (
-        "kd_above_one",
-        "scene.mtl:2",
-        "Kd [0.5, 1.2, 0.5] is outside [0, 1)",
-    ),
+    ("kd_above_one", "scene.mtl:2", "Kd [0.5, 1.2, 0.5] is outside [0, 1)"),
     ("kd_negative", "scene.mtl:2", "is outside [0, 1)"),
     ("kd_equal_to_one", "scene.mtl:2", "is outside [0, 1)"),
-    (
-        "mirror_ks_above_one",
-        "scene.mtl:8",
-        "mirror Ks [1.5, 0.9, 0.9] is outside [0, 1]",
-    ),
+    ("mirror_ks_above_one", "scene.mtl:8", "mirror Ks [1.5, 0.9, 0.9] is outside [0, 1]"),
     ("mirror_without_ks", "scene.mtl:7", "needs Ks"),
     ("negative_emission", "scene.mtl:5", "is negative"),
-    (
-        "nan_coordinate",
-        "scene.obj:5",
-        "expected a finite number, found `nan`",
-    ),
-    (
-        "inf_coordinate",
-        "scene.obj:6",
-        "expected a finite number, found `inf`",
-    ),
+    ("nan_coordinate", "scene.obj:5", "expected a finite number, found `nan`"),
+    ("inf_coordinate", "scene.obj:6", "expected a finite number, found `inf`"),
     ("repeated_index", "scene.obj:7", "vertex 2 is repeated"),
-    (
-        "index_out_of_range",
-        "scene.obj:13",
-        "vertex index 9 is out of range",
-    ),
-    (
-        "index_zero",
-        "scene.obj:7",
-        "vertex index 0 is out of range",
-    ),
-    (
-        "too_few_indices",
-        "scene.obj:7",
-        "needs at least 3 vertices",
-    ),
+    ("index_out_of_range", "scene.obj:13", "vertex index 9 is out of range"),
+    ("index_zero", "scene.obj:7", "vertex index 0 is out of range"),
+    ("too_few_indices", "scene.obj:7", "needs at least 3 vertices"),
     ("unknown_material", "scene.obj:7", "usemtl `marble`"),
     ("no_emitter", "scene.obj", "no emitter"),
-    (
-        "unknown_obj_statement",
-        "scene.obj:8",
-        "unknown OBJ statement `curv`",
-    ),
+    ("unknown_obj_statement", "scene.obj:8", "unknown OBJ statement `curv`"),
     ("garbage_obj", "scene.obj", "not UTF-8"),
 ];
 
@@ -100,12 +47,7 @@ const BAD: &[(&str, &str, &str)] = &[
 fn every_bad_input_is_a_located_error_with_a_nonzero_exit_and_no_output() {
     let out = tempfile::tempdir().unwrap();
     // The control: the same scene without the defect renders.
-    let good = espelho(&[
-        "render",
-        data("good/scene.toml").to_str().unwrap(),
-        "--out",
-        out.path().to_str().unwrap(),
-    ]);
+    let good = espelho(&["render", data("good/scene.toml").to_str().unwrap(), "--out", out.path().to_str().unwrap()]);
     assert!(good.status.success(), "{}", stderr(&good));
     let before: Vec<(PathBuf, Vec<u8>)> = std::fs::read_dir(out.path())
         .unwrap()
@@ -121,45 +63,20 @@ fn every_bad_input_is_a_located_error_with_a_nonzero_exit_and_no_output() {
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
-    assert_eq!(
-        cases.len(),
-        BAD.len(),
-        "every case directory has a row in BAD"
-    );
+    assert_eq!(cases.len(), BAD.len(), "every case directory has a row in BAD");
     for (case, location, message) in BAD {
         assert!(cases.contains(*case), "{case} has no directory");
         let scene = data(&format!("bad/{case}/scene.toml"));
-        let o = espelho(&[
-            "render",
-            scene.to_str().unwrap(),
-            "--out",
-            out.path().to_str().unwrap(),
-        ]);
+        let o = espelho(&["render", scene.to_str().unwrap(), "--out", out.path().to_str().unwrap()]);
         let err = stderr(&o);
-        assert_eq!(
-            o.status.code(),
-            Some(1),
-            "{case}: exit status {:?}\n{err}",
-            o.status
-        );
+        assert_eq!(o.status.code(), Some(1), "{case}: exit status {:?}\n{err}", o.status);
         assert!(!err.contains("panicked"), "{case} panicked:\n{err}");
-        assert!(
-            err.contains(&format!("{case}/{location}")),
-            "{case}: message does not locate `{location}`:\n{err}"
-        );
-        assert!(
-            err.contains(message),
-            "{case}: message does not say `{message}`:\n{err}"
-        );
+        assert!(err.contains(&format!("{case}/{location}")), "{case}: message does not locate `{location}`:\n{err}");
+        assert!(err.contains(message), "{case}: message does not say `{message}`:\n{err}");
     }
     // The good outputs are untouched, and no temporary is left behind.
     for (path, bytes) in &before {
-        assert_eq!(
-            &std::fs::read(path).unwrap(),
-            bytes,
-            "{} was overwritten",
-            path.display()
-        );
+        assert_eq!(&std::fs::read(path).unwrap(), bytes, "{} was overwritten", path.display());
     }
     assert_eq!(std::fs::read_dir(out.path()).unwrap().count(), 4);
 }
@@ -171,26 +88,11 @@ fn bad_command_line_values_and_missing_files_are_errors() {
     let scene = data("good/scene.toml");
     let scene = scene.to_str().unwrap();
     for (args, message) in [
-        (
-            vec!["render", scene, "--spp", "0", "--out", o],
-            "--spp: expected at least 1",
-        ),
-        (
-            vec!["render", scene, "--max-edge=-1", "--out", o],
-            "--max-edge: expected a positive finite number",
-        ),
-        (
-            vec!["render", scene, "--residual", "2", "--out", o],
-            "--residual: expected a fraction in [0, 1)",
-        ),
-        (
-            vec!["render", scene, "--backend", "optix", "--out", o],
-            "--backend: unknown backend `optix`",
-        ),
-        (
-            vec!["render", "does-not-exist.toml", "--out", o],
-            "does-not-exist.toml: cannot read",
-        ),
+        (vec!["render", scene, "--spp", "0", "--out", o], "--spp: expected at least 1"),
+        (vec!["render", scene, "--max-edge=-1", "--out", o], "--max-edge: expected a positive finite number"),
+        (vec!["render", scene, "--residual", "2", "--out", o], "--residual: expected a fraction in [0, 1)"),
+        (vec!["render", scene, "--backend", "optix", "--out", o], "--backend: unknown backend `optix`"),
+        (vec!["render", "does-not-exist.toml", "--out", o], "does-not-exist.toml: cannot read"),
     ] {
         let r = espelho(&args);
         assert!(!r.status.success(), "{args:?} succeeded");
@@ -202,11 +104,7 @@ fn bad_command_line_values_and_missing_files_are_errors() {
     std::fs::write(&file, b"x").unwrap();
     let r = espelho(&["render", scene, "--out", file.join("sub").to_str().unwrap()]);
     assert!(!r.status.success());
-    assert!(
-        stderr(&r).contains("cannot create the output directory"),
-        "{}",
-        stderr(&r)
-    );
+    assert!(stderr(&r).contains("cannot create the output directory"), "{}", stderr(&r));
 }
 
 fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
@@ -220,23 +118,10 @@ fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
         .from_file(path)
         .unwrap();
     let layer = &image.layer_data;
-    let names: Vec<String> = layer
-        .channel_data
-        .list
-        .iter()
-        .map(|c| c.name.to_string())
-        .collect();
-    assert_eq!(
-        names,
-        ["B", "G", "R"],
-        "channels R, G, B (stored alphabetically)"
-    );
+    let names: Vec<String> = layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
+    assert_eq!(names, ["B", "G", "R"], "channels R, G, B (stored alphabetically)");
     for c in &layer.channel_data.list {
-        assert!(
-            matches!(c.sample_data, FlatSamples::F32(_)),
-            "float32 channel {}",
-            c.name
-        );
+        assert!(matches!(c.sample_data, FlatSamples::F32(_)), "float32 channel {}", c.name);
     }
     let get = |i: usize| match &layer.channel_data.list[i].sample_data {
         FlatSamples::F32(v) => v.clone(),
@@ -244,11 +129,7 @@ fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
     };
     let (b, g, r) = (get(0), get(1), get(2));
     let size = layer.size;
-    (
-        size.0,
-        size.1,
-        (0..r.len()).map(|i| [r[i], g[i], b[i]]).collect(),
-    )
+    (size.0, size.1, (0..r.len()).map(|i| [r[i], g[i], b[i]]).collect())
 }
 
 /// A small, fast version of the built-in scene.
@@ -282,96 +163,41 @@ fn render_writes_every_output_in_its_format() {
     let o = small_builtin(dir.path(), "2");
     assert!(o.status.success(), "{}", stderr(&o));
     // A line per stage when not on a terminal.
-    for stage in [
-        "loaded built-in:cornell",
-        "meshed:",
-        "first pass:",
-        "view pass:",
-        "wrote",
-    ] {
-        assert!(
-            stderr(&o).contains(stage),
-            "no `{stage}` line:\n{}",
-            stderr(&o)
-        );
+    for stage in ["loaded built-in:cornell", "meshed:", "first pass:", "view pass:", "wrote"] {
+        assert!(stderr(&o).contains(stage), "no `{stage}` line:\n{}", stderr(&o));
     }
     let (w, h, pixels) = read_exr(&dir.path().join("image.exr"));
     assert_eq!((w, h), (48, 40));
-    assert!(pixels
-        .iter()
-        .all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)));
+    assert!(pixels.iter().all(|p| p.iter().all(|c| c.is_finite() && *c >= 0.0)));
     // The light is in view, and its radiance is Ke = (17, 12, 4).
-    let brightest = pixels
-        .iter()
-        .fold([0.0f32; 3], |m, p| if p[0] > m[0] { *p } else { m });
+    let brightest = pixels.iter().fold([0.0f32; 3], |m, p| if p[0] > m[0] { *p } else { m });
     for (c, ke) in [17.0, 12.0, 4.0].iter().enumerate() {
-        assert!(
-            (brightest[c] - ke).abs() < 0.05 * ke,
-            "light pixel {brightest:?}"
-        );
+        assert!((brightest[c] - ke).abs() < 0.05 * ke, "light pixel {brightest:?}");
     }
     let png = image::open(dir.path().join("image.png")).unwrap();
     assert_eq!((png.width(), png.height()), (48, 40));
 
     let ply = std::fs::read_to_string(dir.path().join("mesh.ply")).unwrap();
     let header: Vec<&str> = ply.lines().take_while(|l| *l != "end_header").collect();
-    for p in [
-        "x",
-        "y",
-        "z",
-        "nx",
-        "ny",
-        "nz",
-        "radiance_r",
-        "radiance_g",
-        "radiance_b",
-    ] {
-        assert!(
-            header.contains(&format!("property float {p}").as_str()),
-            "PLY lacks {p}"
-        );
+    for p in ["x", "y", "z", "nx", "ny", "nz", "radiance_r", "radiance_g", "radiance_b"] {
+        assert!(header.contains(&format!("property float {p}").as_str()), "PLY lacks {p}");
     }
     for p in ["red", "green", "blue"] {
-        assert!(
-            header.contains(&format!("property uchar {p}").as_str()),
-            "PLY lacks {p}"
-        );
+        assert!(header.contains(&format!("property uchar {p}").as_str()), "PLY lacks {p}");
     }
     assert!(header.contains(&"property list uchar int vertex_indices"));
 
     let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
-            .unwrap();
-    let vertices = header
-        .iter()
-        .find_map(|l| l.strip_prefix("element vertex "))
-        .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    let vertices = header.iter().find_map(|l| l.strip_prefix("element vertex ")).unwrap();
     assert_eq!(report["mesh"]["vertices"].to_string(), vertices);
     assert_eq!(report["backend"], "embree");
     assert_eq!(report["first_pass"]["stop_reason"], "residual");
     assert!(report["first_pass"]["residual"].as_f64().unwrap() <= 0.02);
     assert!(report["first_pass"]["visibility_rays"].as_u64().unwrap() > 0);
-    assert!(
-        report["view_pass"]["reflected_rays"].as_u64().unwrap() > 0,
-        "the camera sees the mirror"
-    );
-    let phases: Vec<&str> = report["phases"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(
-        phases,
-        [
-            "load",
-            "mesh",
-            "build_bvh",
-            "first_pass",
-            "view_pass",
-            "write"
-        ]
-    );
+    assert!(report["view_pass"]["reflected_rays"].as_u64().unwrap() > 0, "the camera sees the mirror");
+    let phases: Vec<&str> = report["phases"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(phases, ["load", "mesh", "build_bvh", "first_pass", "view_pass", "write"]);
 }
 
 #[test]
@@ -381,59 +207,28 @@ fn same_seed_gives_the_same_result_whatever_the_thread_count() {
     assert!(small_builtin(b.path(), "2").status.success());
     for file in ["mesh.ply", "image.png"] {
         assert!(
-            std::fs::read(a.path().join(file)).unwrap()
-                == std::fs::read(b.path().join(file)).unwrap(),
+            std::fs::read(a.path().join(file)).unwrap() == std::fs::read(b.path().join(file)).unwrap(),
             "{file} differs"
         );
     }
-    assert_eq!(
-        read_exr(&a.path().join("image.exr")).2,
-        read_exr(&b.path().join("image.exr")).2
-    );
+    assert_eq!(read_exr(&a.path().join("image.exr")).2, read_exr(&b.path().join("image.exr")).2);
+}
+
+/// Renders the built-in scene into a fresh directory with `args` and returns its report.
+fn render_report(args: &[&str]) -> serde_json::Value {
+    let dir = tempfile::tempdir().unwrap();
+    let mut all = vec!["render", "--out", dir.path().to_str().unwrap(), "--width", "8", "--height", "8", "--spp", "1"];
+    all.extend_from_slice(args);
+    let o = espelho(&all);
+    assert!(o.status.success(), "{}", stderr(&o));
+    serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap()
 }
 
 #[test]
 fn shot_and_time_budgets_stop_the_first_pass_and_say_so() {
-    let dir = tempfile::tempdir().unwrap();
-    let o = espelho(&[
-        "render",
-        "--out",
-        dir.path().to_str().unwrap(),
-        "--max-edge",
-        "150",
-        "--width",
-        "8",
-        "--height",
-        "8",
-        "--spp",
-        "1",
-        "--max-shots",
-        "5",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
-            .unwrap();
+    let report = render_report(&["--max-edge", "150", "--max-shots", "5"]);
     assert_eq!(report["first_pass"]["stop_reason"], "shot_budget");
     assert_eq!(report["first_pass"]["shots"], 5);
-    let o = espelho(&[
-        "render",
-        "--out",
-        dir.path().to_str().unwrap(),
-        "--width",
-        "8",
-        "--height",
-        "8",
-        "--spp",
-        "1",
-        "--residual",
-        "0",
-        "--max-seconds",
-        "0.5",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
-            .unwrap();
+    let report = render_report(&["--residual", "0", "--max-seconds", "0.5"]);
     assert_eq!(report["first_pass"]["stop_reason"], "time_budget");
 }

@@ -14,10 +14,7 @@ pub fn write_atomically(
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
-    let mut temp = tempfile::Builder::new()
-        .prefix(".espelho-")
-        .suffix(".tmp")
-        .tempfile_in(dir)?;
+    let mut temp = tempfile::Builder::new().prefix(".espelho-").suffix(".tmp").tempfile_in(dir)?;
     {
         let mut writer = BufWriter::new(temp.as_file_mut());
         write(&mut writer)?;
@@ -38,11 +35,7 @@ pub fn write_exr(path: &Path, width: u32, height: u32, pixels: &[[f32; 3]]) -> s
     let image = Image::from_channels((width as usize, height as usize), channels);
     write_atomically(path, |w| {
         let mut buffer = std::io::Cursor::new(Vec::new());
-        image
-            .write()
-            .non_parallel()
-            .to_buffered(&mut buffer)
-            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        image.write().non_parallel().to_buffered(&mut buffer).map_err(|e| std::io::Error::other(e.to_string()))?;
         w.write_all(buffer.get_ref())
     })
 }
@@ -63,17 +56,8 @@ pub fn to_srgb8(linear: f64, exposure: f64) -> u8 {
 }
 
 /// Linear radiance to an 8-bit sRGB PNG, scaled by 2^`exposure` and clamped.
-pub fn write_png(
-    path: &Path,
-    width: u32,
-    height: u32,
-    pixels: &[[f32; 3]],
-    exposure: f64,
-) -> std::io::Result<()> {
-    let bytes: Vec<u8> = pixels
-        .iter()
-        .flat_map(|p| p.map(|c| to_srgb8(c as f64, exposure)))
-        .collect();
+pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[[f32; 3]], exposure: f64) -> std::io::Result<()> {
+    let bytes: Vec<u8> = pixels.iter().flat_map(|p| p.map(|c| to_srgb8(c as f64, exposure))).collect();
     write_atomically(path, |w| {
         image::codecs::png::PngEncoder::new(w)
             .write_image(&bytes, width, height, image::ExtendedColorType::Rgb8)
@@ -94,37 +78,18 @@ pub struct PlyVertex {
 
 /// The solved mesh as ASCII PLY: `x y z nx ny nz radiance_r radiance_g radiance_b`
 /// (float) and `red green blue` (uchar, sRGB after 2^`exposure`), faces as `vertex_indices`.
-pub fn write_ply(
-    path: &Path,
-    vertices: &[PlyVertex],
-    faces: &[[u32; 3]],
-    exposure: f64,
-) -> std::io::Result<()> {
+pub fn write_ply(path: &Path, vertices: &[PlyVertex], faces: &[[u32; 3]], exposure: f64) -> std::io::Result<()> {
     write_atomically(path, |w| {
-        writeln!(w, "ply\nformat ascii 1.0\ncomment espelho solved mesh: radiance is linear (L = B/pi), colours are sRGB")?;
+        writeln!(
+            w,
+            "ply\nformat ascii 1.0\ncomment espelho solved mesh: radiance is linear (L = B/pi), colours are sRGB"
+        )?;
         writeln!(w, "element vertex {}", vertices.len())?;
-        for p in [
-            "x",
-            "y",
-            "z",
-            "nx",
-            "ny",
-            "nz",
-            "radiance_r",
-            "radiance_g",
-            "radiance_b",
-        ] {
+        for p in ["x", "y", "z", "nx", "ny", "nz", "radiance_r", "radiance_g", "radiance_b"] {
             writeln!(w, "property float {p}")?;
         }
-        writeln!(
-            w,
-            "property uchar red\nproperty uchar green\nproperty uchar blue"
-        )?;
-        writeln!(
-            w,
-            "element face {}\nproperty list uchar int vertex_indices\nend_header",
-            faces.len()
-        )?;
+        writeln!(w, "property uchar red\nproperty uchar green\nproperty uchar blue")?;
+        writeln!(w, "element face {}\nproperty list uchar int vertex_indices\nend_header", faces.len())?;
         for v in vertices {
             let [r, g, b] = v.radiance.map(|c| to_srgb8(c, exposure));
             writeln!(
@@ -178,9 +143,7 @@ mod tests {
         let image = read_first_rgba_layer_from_file(
             &path,
             |r, _| vec![[0f32; 3]; r.width() * r.height()],
-            |px: &mut Vec<[f32; 3]>, p: Vec2<usize>, (r, g, b, _a): (f32, f32, f32, f32)| {
-                px[p.x()] = [r, g, b]
-            },
+            |px: &mut Vec<[f32; 3]>, p: Vec2<usize>, (r, g, b, _a): (f32, f32, f32, f32)| px[p.x()] = [r, g, b],
         )
         .unwrap();
         assert_eq!(image.layer_data.channel_data.pixels, pixels);

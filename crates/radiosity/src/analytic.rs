@@ -22,8 +22,7 @@ pub fn parallel_rectangle_corner(a: f64, b: f64, c: f64) -> f64 {
 /// at height `c` (facing down): the corner formula summed over signed sub-rectangles,
 /// valid inside and outside the rectangle's shadow.
 pub fn parallel_rectangle(x: f64, y: f64, x0: f64, x1: f64, y0: f64, y1: f64, c: f64) -> f64 {
-    let g =
-        |u: f64, v: f64| u.signum() * v.signum() * parallel_rectangle_corner(u.abs(), v.abs(), c);
+    let g = |u: f64, v: f64| u.signum() * v.signum() * parallel_rectangle_corner(u.abs(), v.abs(), c);
     g(x1 - x, y1 - y) - g(x0 - x, y1 - y) - g(x1 - x, y0 - y) + g(x0 - x, y0 - y)
 }
 

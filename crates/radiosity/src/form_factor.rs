@@ -8,12 +8,7 @@ use std::f64::consts::PI;
 /// `delta_area` is the shooter's area over the number of samples, approximated by
 /// a disk; the `+ ΔA` in the denominator is the exact coaxial-disk form factor
 /// and keeps the term finite as r → 0. Visibility is the caller's.
-pub fn disk_term(
-    cos_receiver: f64,
-    cos_shooter: f64,
-    distance_squared: f64,
-    delta_area: f64,
-) -> f64 {
+pub fn disk_term(cos_receiver: f64, cos_shooter: f64, distance_squared: f64, delta_area: f64) -> f64 {
     if cos_receiver <= 0.0 || cos_shooter <= 0.0 {
         return 0.0;
     }
@@ -23,11 +18,7 @@ pub fn disk_term(
 /// Radiosity a receiver vertex gains from a shot, seed Eq. 3 as corrected in
 /// shared/method.md: `ΔB_v = ρ_v · ΔB_shooter · F(dA_v → A_shooter)`, with ρ_v the
 /// reflectance of the *receiver* (the seed's ρ₂, the shooter's, is a slip).
-pub fn vertex_gain(
-    receiver_reflectance: [f64; 3],
-    shooter_unshot_radiosity: [f64; 3],
-    form_factor: f64,
-) -> [f64; 3] {
+pub fn vertex_gain(receiver_reflectance: [f64; 3], shooter_unshot_radiosity: [f64; 3], form_factor: f64) -> [f64; 3] {
     [0, 1, 2].map(|c| receiver_reflectance[c] * shooter_unshot_radiosity[c] * form_factor)
 }
 

@@ -87,10 +87,7 @@ pub struct Solution {
 impl Solution {
     /// Linear radiance of each vertex, L = B/π.
     pub fn vertex_radiance(&self) -> Vec<[f64; 3]> {
-        self.vertex_radiosity
-            .iter()
-            .map(|&b| radiance_from_radiosity(b))
-            .collect()
+        self.vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect()
     }
 }
 
@@ -162,11 +159,7 @@ impl<'a> Solver<'a> {
     /// Prepares the solver. Precondition: `mesh` was built from `scene`.
     pub fn new(scene: &Scene, mesh: &'a Mesh, settings: SolverSettings) -> Solver<'a> {
         let surface = |s: u32| &scene.surfaces[s as usize];
-        let element_scale: Vec<f64> = mesh
-            .elements
-            .iter()
-            .map(|e| coordinate_scale(&mesh.corners(e)))
-            .collect();
+        let element_scale: Vec<f64> = mesh.elements.iter().map(|e| coordinate_scale(&mesh.corners(e))).collect();
         // A vertex's error scale is the largest of the elements around it.
         let mut vertex_scale = vec![0.0f64; mesh.positions.len()];
         for (e, element) in mesh.elements.iter().enumerate() {
@@ -226,11 +219,7 @@ impl<'a> Solver<'a> {
             mesh,
             element_receivers,
             settings,
-            element_normal: mesh
-                .elements
-                .iter()
-                .map(|e| surface(e.surface).normal)
-                .collect(),
+            element_normal: mesh.elements.iter().map(|e| surface(e.surface).normal).collect(),
             element_scale,
             element_reflectance: mesh
                 .elements
@@ -263,27 +252,13 @@ impl<'a> Solver<'a> {
         let mut radiosity: Vec<[f64; 3]> = self.receivers.iter().map(|r| r.emission).collect();
         let mut gains = vec![[0.0f64; 3]; self.receivers.len()];
         let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
-            .map(|e| {
-                if self.element_reflectance[e].is_some() {
-                    self.element_emission[e]
-                } else {
-                    [0.0; 3]
-                }
-            })
+            .map(|e| if self.element_reflectance[e].is_some() { self.element_emission[e] } else { [0.0; 3] })
             .collect();
-        let emitted: f64 = unshot
-            .iter()
-            .zip(&mesh.elements)
-            .map(|(b, e)| (b[0] + b[1] + b[2]) * e.area)
-            .sum();
+        let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
         let mut stats = SolverStats::default();
         let (residual, stop) = loop {
             let (unshot_power, best) = self.gather_unshot(&mut unshot, &gains);
-            let residual = if emitted > 0.0 {
-                unshot_power / emitted
-            } else {
-                0.0
-            };
+            let residual = if emitted > 0.0 { unshot_power / emitted } else { 0.0 };
             if residual <= self.settings.residual {
                 break (residual, StopReason::Residual);
             }
@@ -294,14 +269,7 @@ impl<'a> Solver<'a> {
                 break (residual, StopReason::TimeBudget);
             }
             let shot_radiosity = std::mem::take(&mut unshot[best]);
-            stats.visibility_rays += self.shoot(
-                caster,
-                best,
-                shot_radiosity,
-                stats.shots,
-                &mut gains,
-                &mut radiosity,
-            );
+            stats.visibility_rays += self.shoot(caster, best, shot_radiosity, stats.shots, &mut gains, &mut radiosity);
             stats.shots += 1;
             progress(stats.shots, residual);
         };
@@ -310,13 +278,7 @@ impl<'a> Solver<'a> {
         for (r, b) in self.receivers.iter().zip(radiosity) {
             vertex_radiosity[r.vertex as usize] = b;
         }
-        Solution {
-            vertex_radiosity,
-            element_unshot: unshot,
-            residual,
-            stop,
-            stats,
-        }
+        Solution { vertex_radiosity, element_unshot: unshot, residual, stop, stats }
     }
 
     /// Adds the last shot's gains to every receiving element's unshot radiosity and
@@ -338,8 +300,7 @@ impl<'a> Solver<'a> {
                 for (k, b) in chunk.iter_mut().enumerate() {
                     let e = block * BLOCK + k;
                     if let Some([x, y, z]) = self.element_receivers[e] {
-                        let (gx, gy, gz) =
-                            (gains[x as usize], gains[y as usize], gains[z as usize]);
+                        let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
                         for c in 0..3 {
                             b[c] += (gx[c] + gy[c] + gz[c]) / 3.0;
                         }
@@ -383,34 +344,16 @@ impl<'a> Solver<'a> {
         let mut rng = Sampler::new(self.settings.seed, 0x5348_4f54, shot_index);
         let scale = self.element_scale[shooter];
         let to_endpoints = |points: Vec<DVec3>| -> Vec<Endpoint> {
-            points
-                .into_iter()
-                .map(|p| {
-                    SurfacePoint {
-                        position: p,
-                        normal: n_s,
-                        scale,
-                    }
-                    .endpoint()
-                })
-                .collect()
+            points.into_iter().map(|p| SurfacePoint { position: p, normal: n_s, scale }.endpoint()).collect()
         };
-        let far = to_endpoints(sampling::stratified_triangle_points(
-            corners,
-            self.settings.samples,
-            &mut rng,
-        ));
+        let far = to_endpoints(sampling::stratified_triangle_points(corners, self.settings.samples, &mut rng));
         let near_count = self.settings.samples * self.settings.near_field_factor.max(1);
-        let near = to_endpoints(sampling::stratified_triangle_points(
-            corners, near_count, &mut rng,
-        ));
+        let near = to_endpoints(sampling::stratified_triangle_points(corners, near_count, &mut rng));
         let far_area = element.area / far.len() as f64;
         let near_area = element.area / near.len() as f64;
         let centroid = corners.iter().copied().sum::<DVec3>() / 3.0;
-        let diameter = corners[0]
-            .distance(corners[1])
-            .max(corners[1].distance(corners[2]))
-            .max(corners[2].distance(corners[0]));
+        let diameter =
+            corners[0].distance(corners[1]).max(corners[1].distance(corners[2])).max(corners[2].distance(corners[0]));
         let near_distance_squared = (NEAR_FIELD_DIAMETERS * diameter).powi(2);
         let plane_point = corners[0];
         // Which samples each receiver takes: none (culled: behind the shooter, or
@@ -420,9 +363,7 @@ impl<'a> Solver<'a> {
             .iter()
             .map(|r| {
                 let p = r.point.position;
-                if (p - plane_point).dot(n_s) <= 0.0
-                    || corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0)
-                {
+                if (p - plane_point).dot(n_s) <= 0.0 || corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0) {
                     None
                 } else {
                     Some((p - centroid).length_squared() < near_distance_squared)
@@ -458,60 +399,50 @@ impl<'a> Solver<'a> {
             work.push((w[0]..w[1], g, b));
         }
         work.into_par_iter()
-            .map_init(
-                ShotBuffers::default,
-                |buffers, (range, chunk_gains, chunk_radiosity)| {
-                    let chunk = &self.receivers[range.clone()];
-                    let ShotBuffers {
-                        rays,
-                        terms,
-                        blocked,
-                    } = buffers;
-                    rays.clear();
-                    terms.clear();
-                    for (i, r) in chunk.iter().enumerate() {
-                        let (samples, delta_area) = match choice[range.start + i] {
-                            None => continue,
-                            Some(true) => (&near, near_area),
-                            Some(false) => (&far, far_area),
-                        };
-                        let origin = r.point.endpoint();
-                        for s in samples {
-                            let d = s.point - origin.point;
-                            let r2 = d.length_squared();
-                            let inverse_length = 1.0 / r2.sqrt();
-                            let cos_receiver = d.dot(r.point.normal) * inverse_length;
-                            let cos_shooter = -d.dot(n_s) * inverse_length;
-                            let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
-                            if term > 0.0 {
-                                rays.push(segment(&origin, s, d, inverse_length));
-                                terms.push((i as u32, term));
-                            }
+            .map_init(ShotBuffers::default, |buffers, (range, chunk_gains, chunk_radiosity)| {
+                let chunk = &self.receivers[range.clone()];
+                let ShotBuffers { rays, terms, blocked } = buffers;
+                rays.clear();
+                terms.clear();
+                for (i, r) in chunk.iter().enumerate() {
+                    let (samples, delta_area) = match choice[range.start + i] {
+                        None => continue,
+                        Some(true) => (&near, near_area),
+                        Some(false) => (&far, far_area),
+                    };
+                    let origin = r.point.endpoint();
+                    for s in samples {
+                        let d = s.point - origin.point;
+                        let r2 = d.length_squared();
+                        let inverse_length = 1.0 / r2.sqrt();
+                        let cos_receiver = d.dot(r.point.normal) * inverse_length;
+                        let cos_shooter = -d.dot(n_s) * inverse_length;
+                        let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
+                        if term > 0.0 {
+                            rays.push(segment(&origin, s, d, inverse_length));
+                            terms.push((i as u32, term));
                         }
                     }
-                    blocked.clear();
-                    blocked.resize(rays.len(), false);
-                    caster.occluded(rays, blocked);
-                    let mut form_factors = vec![0.0f64; chunk.len()];
-                    for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
-                        if !blocked {
-                            form_factors[*i as usize] += term;
-                        }
+                }
+                blocked.clear();
+                blocked.resize(rays.len(), false);
+                caster.occluded(rays, blocked);
+                let mut form_factors = vec![0.0f64; chunk.len()];
+                for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
+                    if !blocked {
+                        form_factors[*i as usize] += term;
                     }
-                    for (((r, &f), gain), b) in chunk
-                        .iter()
-                        .zip(&form_factors)
-                        .zip(chunk_gains.iter_mut())
-                        .zip(chunk_radiosity.iter_mut())
-                    {
-                        *gain = vertex_gain(r.reflectance, shot, f);
-                        for c in 0..3 {
-                            b[c] += gain[c];
-                        }
+                }
+                for (((r, &f), gain), b) in
+                    chunk.iter().zip(&form_factors).zip(chunk_gains.iter_mut()).zip(chunk_radiosity.iter_mut())
+                {
+                    *gain = vertex_gain(r.reflectance, shot, f);
+                    for c in 0..3 {
+                        b[c] += gain[c];
                     }
-                    rays.len() as u64
-                },
-            )
+                }
+                rays.len() as u64
+            })
             .sum()
     }
 }

@@ -26,10 +26,7 @@ pub fn stratified_triangle_points(corners: [DVec3; 3], n: u32, rng: &mut Sampler
             }
         }
     } else {
-        let rows = (1..=(n as f64).sqrt() as u32)
-            .rev()
-            .find(|r| n % r == 0)
-            .unwrap_or(1);
+        let rows = (1..=(n as f64).sqrt() as u32).rev().find(|r| n % r == 0).unwrap_or(1);
         let cols = n / rows;
         for r in 0..rows {
             for s in 0..cols {
@@ -65,19 +62,13 @@ mod tests {
             let pts = stratified_triangle_points(corners, n, &mut rng);
             assert_eq!(pts.len(), n as usize);
             for p in &pts {
-                assert!(
-                    p.x >= 0.0 && p.y >= 0.0 && p.x + p.y <= 1.0 + 1e-12 && p.z == 0.0,
-                    "{p}"
-                );
+                assert!(p.x >= 0.0 && p.y >= 0.0 && p.x + p.y <= 1.0 + 1e-12 && p.z == 0.0, "{p}");
             }
         }
         // With 16 strata the centroid of the points is close to the triangle's (1/3, 1/3).
         let mut rng = Sampler::new(3, 1, 99);
         let pts = stratified_triangle_points(corners, 16, &mut rng);
         let m = pts.iter().copied().sum::<DVec3>() / 16.0;
-        assert!(
-            (m.x - 1.0 / 3.0).abs() < 0.05 && (m.y - 1.0 / 3.0).abs() < 0.05,
-            "{m}"
-        );
+        assert!((m.x - 1.0 / 3.0).abs() < 0.05 && (m.y - 1.0 / 3.0).abs() < 0.05, "{m}");
     }
 }

@@ -22,12 +22,7 @@ const SEEDS: u64 = 6;
 /// element has shot, B_v = ρ_v · π L_e · F(dA_v → emitter) exactly: nothing else
 /// moves light. A solver that used the shooter's reflectance (the seed's slip in
 /// Eq. 3) would give zero; one that mixed channels would break the per-channel ratio.
-fn estimates(
-    emitter: &[DVec3],
-    receiver: &[DVec3],
-    max_edge: f64,
-    samples: u32,
-) -> (Vec<DVec3>, Vec<Vec<f64>>, f64) {
+fn estimates(emitter: &[DVec3], receiver: &[DVec3], max_edge: f64, samples: u32) -> (Vec<DVec3>, Vec<Vec<f64>>, f64) {
     let mut obj = ObjBuilder::default();
     obj.polygon("light", emitter).polygon("receiver", receiver);
     let scene = obj.scene(&format!(
@@ -38,12 +33,7 @@ fn estimates(
     let mut per_vertex: Vec<Vec<f64>> = Vec::new();
     let mut max_delta_area: f64 = 0.0;
     for seed in 0..SEEDS {
-        let settings = SolverSettings {
-            samples,
-            residual: 0.0,
-            seed,
-            ..Default::default()
-        };
+        let settings = SolverSettings { samples, residual: 0.0, seed, ..Default::default() };
         let (mesh, solution) = solve(&scene, max_edge, settings);
         let receiver_surface = 1;
         let range = mesh.surface_vertices[receiver_surface].clone();
@@ -85,10 +75,7 @@ fn assert_matches(exact: f64, runs: &[f64], h_min: f64, max_delta_area: f64, at:
         "at {at}: F = {mean:.6} ± {std:.2e} over seeds, exact {exact:.6}, tolerance {tolerance:.2e}"
     );
     // And the noise itself is small: stratification works.
-    assert!(
-        std <= 0.01 * exact.max(1e-3),
-        "at {at}: seed-to-seed spread {std:.2e} is not small"
-    );
+    assert!(std <= 0.01 * exact.max(1e-3), "at {at}: seed-to-seed spread {std:.2e} is not small");
 }
 
 #[test]
@@ -104,29 +91,20 @@ fn form_factor_under_a_coaxial_disk() {
     assert!(positions.len() >= 9);
     for (p, f) in positions.iter().zip(&runs) {
         // Exact for the polygon (Lambert's contour formula) at every vertex...
-        assert_matches(
-            point_to_polygon(*p, DVec3::Y, &disk),
-            f,
-            height,
-            max_delta_area,
-            *p,
-        );
+        assert_matches(point_to_polygon(*p, DVec3::Y, &disk), f, height, max_delta_area, *p);
         // ...and the coaxial disk formula at the centre.
         if p.length() < 1e-12 {
             let (mean, std) = mean_std(f);
             let exact = disk_coaxial(radius, height);
-            let tolerance = exact * (deficit + max_delta_area / (PI * height * height))
-                + 4.0 * std / (f.len() as f64).sqrt();
+            let tolerance =
+                exact * (deficit + max_delta_area / (PI * height * height)) + 4.0 * std / (f.len() as f64).sqrt();
             assert!(
                 (mean - exact).abs() < tolerance,
                 "centre: {mean} vs R²/(h²+R²) = {exact}, tolerance {tolerance:.2e}"
             );
         }
     }
-    assert!(
-        positions.iter().any(|p| p.length() < 1e-12),
-        "a vertex on the axis"
-    );
+    assert!(positions.iter().any(|p| p.length() < 1e-12), "a vertex on the axis");
 }
 
 #[test]
@@ -146,10 +124,7 @@ fn form_factor_under_a_parallel_rectangle_inside_and_outside_its_shadow() {
         }
         assert_matches(exact, f, c, max_delta_area, *p);
     }
-    assert!(
-        inside >= 4 && outside >= 20,
-        "inside {inside}, outside {outside}"
-    );
+    assert!(inside >= 4 && outside >= 20, "inside {inside}, outside {outside}");
 }
 
 /// The inward faces of the unit cube, all of material `w`.
@@ -167,9 +142,7 @@ fn furnace(rho: f64, l_e: f64) -> espelho_scene::Scene {
     for f in &faces {
         obj.polygon("w", f);
     }
-    obj.scene(&format!(
-        "newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"
-    ))
+    obj.scene(&format!("newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"))
 }
 
 /// Furnace: every face emits L_e with reflectance ρ, so L = L_e/(1 − ρ) everywhere.
@@ -187,51 +160,25 @@ fn furnace(rho: f64, l_e: f64) -> espelho_scene::Scene {
 fn furnace_enclosures_give_le_over_one_minus_rho() {
     let (l_e, max_edge) = (1.5, 0.25);
     let probe = 1e-6;
-    let (_, row) = solve(
-        &furnace(probe, l_e),
-        max_edge,
-        SolverSettings {
-            residual: 1e-9,
-            ..Default::default()
-        },
-    );
-    let sums: Vec<f64> = row
-        .vertex_radiosity
-        .iter()
-        .map(|b| (b[0] / (PI * l_e) - 1.0) / probe)
-        .collect();
+    let (_, row) = solve(&furnace(probe, l_e), max_edge, SolverSettings { residual: 1e-9, ..Default::default() });
+    let sums: Vec<f64> = row.vertex_radiosity.iter().map(|b| (b[0] / (PI * l_e) - 1.0) / probe).collect();
     let delta = sums.iter().map(|s| (s - 1.0).abs()).fold(0.0, f64::max);
     let s_max = sums.iter().copied().fold(0.0, f64::max);
-    assert!(
-        delta < 0.01,
-        "form-factor row sums deviate from 1 by up to {delta}"
-    );
+    assert!(delta < 0.01, "form-factor row sums deviate from 1 by up to {delta}");
 
     for rho in [0.5, 0.9] {
-        let (_, solution) = solve(
-            &furnace(rho, l_e),
-            max_edge,
-            SolverSettings {
-                residual: 1e-4,
-                ..Default::default()
-            },
-        );
+        let (_, solution) =
+            solve(&furnace(rho, l_e), max_edge, SolverSettings { residual: 1e-4, ..Default::default() });
         let e = PI * l_e;
-        let max_unshot = solution
-            .element_unshot
-            .iter()
-            .map(|b| b[0])
-            .fold(0.0, f64::max);
-        let tolerance =
-            (rho * delta + rho * max_unshot * (1.0 - rho) / e) / (1.0 - rho * s_max) + 1e-9;
+        let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
+        let tolerance = (rho * delta + rho * max_unshot * (1.0 - rho) / e) / (1.0 - rho * s_max) + 1e-9;
         let exact = l_e / (1.0 - rho);
-        let worst = solution
-            .vertex_radiance()
-            .iter()
-            .map(|l| (l[0] / exact - 1.0).abs())
-            .fold(0.0, f64::max);
+        let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
         eprintln!("furnace rho {rho}: worst relative error {worst:.5}, tolerance {tolerance:.5}, row-sum deviation {delta:.5}");
-        assert!(worst <= tolerance, "rho {rho}: worst relative error {worst:.4} > tolerance {tolerance:.4} (row-sum deviation {delta:.4})");
+        assert!(
+            worst <= tolerance,
+            "rho {rho}: worst relative error {worst:.4} > tolerance {tolerance:.4} (row-sum deviation {delta:.4})"
+        );
         // The tolerance is meaningful, not vacuous.
         assert!(tolerance < 0.1, "rho {rho}: tolerance {tolerance}");
     }

@@ -1,8 +1,6 @@
 //! The Embree 3 backend (Debian's 3.13.5 through the `embree3` crate).
 
-use embree3::{
-    BufferUsage, Device, Format, GeometryKind, IntersectContext, RayHit, Scene, SceneFlags,
-};
+use embree3::{BufferUsage, Device, Format, GeometryKind, IntersectContext, RayHit, Scene, SceneFlags};
 use espelho_scene::Mesh;
 
 use crate::caster::{Coherence, Hit, Ray, RayCaster};
@@ -30,40 +28,21 @@ impl EmbreeCaster {
     pub fn new(mesh: &Mesh) -> Result<EmbreeCaster, EmbreeError> {
         let err = |what: &str, e: embree3::Error| EmbreeError(format!("{what}: {e:?}"));
         let device = Device::new().map_err(|e| err("creating the device", e))?;
-        let mut geometry = device
-            .create_geometry(GeometryKind::TRIANGLE)
-            .map_err(|e| err("creating the triangle geometry", e))?;
+        let mut geometry =
+            device.create_geometry(GeometryKind::TRIANGLE).map_err(|e| err("creating the triangle geometry", e))?;
         // Stride 16 (a padding float per vertex): Embree reads vertices with 16-byte loads.
         geometry
-            .set_new_buffer::<[f32; 4]>(
-                BufferUsage::VERTEX,
-                0,
-                Format::FLOAT3,
-                16,
-                mesh.positions.len(),
-            )
+            .set_new_buffer::<[f32; 4]>(BufferUsage::VERTEX, 0, Format::FLOAT3, 16, mesh.positions.len())
             .map_err(|e| err("allocating the vertex buffer", e))?
             .copy_from_slice(
-                &mesh
-                    .positions
-                    .iter()
-                    .map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0])
-                    .collect::<Vec<_>>(),
+                &mesh.positions.iter().map(|p| [p.x as f32, p.y as f32, p.z as f32, 0.0]).collect::<Vec<_>>(),
             );
         geometry
-            .set_new_buffer::<[u32; 3]>(
-                BufferUsage::INDEX,
-                0,
-                Format::UINT3,
-                12,
-                mesh.elements.len(),
-            )
+            .set_new_buffer::<[u32; 3]>(BufferUsage::INDEX, 0, Format::UINT3, 12, mesh.elements.len())
             .map_err(|e| err("allocating the index buffer", e))?
             .copy_from_slice(&mesh.elements.iter().map(|e| e.vertices).collect::<Vec<_>>());
         let geometry = geometry.commit();
-        let mut scene = device
-            .create_scene()
-            .map_err(|e| err("creating the scene", e))?;
+        let mut scene = device.create_scene().map_err(|e| err("creating the scene", e))?;
         // Robust traversal: rays through shared edges and vertices (centre-to-centre,
         // vertex-to-sample) must not slip between neighbouring triangles.
         scene.set_flags(SceneFlags::ROBUST);
@@ -75,12 +54,7 @@ impl EmbreeCaster {
 
 /// Converts a ray to Embree's layout.
 pub fn to_embree(ray: &Ray) -> embree3::Ray {
-    embree3::Ray::segment(
-        ray.origin.to_array(),
-        ray.direction.to_array(),
-        ray.t_min,
-        ray.t_max,
-    )
+    embree3::Ray::segment(ray.origin.to_array(), ray.direction.to_array(), ray.t_min, ray.t_max)
 }
 
 impl EmbreeCaster {

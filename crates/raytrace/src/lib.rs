@@ -37,9 +37,9 @@ impl Backend {
     /// Builds this backend's acceleration structure over the mesh.
     pub fn build(self, mesh: &Mesh) -> Result<Box<dyn RayCaster>, String> {
         match self {
-            Backend::Embree => embree::EmbreeCaster::new(mesh)
-                .map(|c| Box::new(c) as Box<dyn RayCaster>)
-                .map_err(|e| e.to_string()),
+            Backend::Embree => {
+                embree::EmbreeCaster::new(mesh).map(|c| Box::new(c) as Box<dyn RayCaster>).map_err(|e| e.to_string())
+            }
         }
     }
 }

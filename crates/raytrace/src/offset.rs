@@ -29,10 +29,7 @@ pub fn point_error(scale: f64) -> f64 {
 
 /// Largest coordinate magnitude of a set of points (the `scale` of the functions here).
 pub fn coordinate_scale(points: &[DVec3]) -> f64 {
-    points
-        .iter()
-        .map(|p| p.abs().max_element())
-        .fold(0.0, f64::max)
+    points.iter().map(|p| p.abs().max_element()).fold(0.0, f64::max)
 }
 
 /// A point on a surface from which a ray leaves (or at which it arrives).
@@ -63,10 +60,7 @@ pub struct Endpoint {
 impl SurfacePoint {
     /// This point as a segment end (see [`segment_between`]).
     pub fn endpoint(&self) -> Endpoint {
-        Endpoint {
-            point: self.offset(),
-            guard: 4.0 * point_error(self.scale),
-        }
+        Endpoint { point: self.offset(), guard: 4.0 * point_error(self.scale) }
     }
 }
 
@@ -88,12 +82,7 @@ pub fn segment_between(from: &SurfacePoint, to: &SurfacePoint) -> Ray {
 pub fn segment(from: &Endpoint, to: &Endpoint, d: DVec3, inverse_length: f64) -> Ray {
     let t_min = (from.guard * inverse_length) as f32;
     let t_max = (1.0 - to.guard * inverse_length) as f32;
-    Ray {
-        origin: from.point.as_vec3(),
-        direction: d.as_vec3(),
-        t_min,
-        t_max: t_max.max(t_min),
-    }
+    Ray { origin: from.point.as_vec3(), direction: d.as_vec3(), t_min, t_max: t_max.max(t_min) }
 }
 
 /// A ray leaving a surface point in `direction` (which must point to the normal's side).

@@ -20,18 +20,13 @@ pub struct RecordingCaster<'a> {
 
 impl std::fmt::Debug for RecordingCaster<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("RecordingCaster")
-            .field("inner", &self.inner.name())
-            .finish_non_exhaustive()
+        f.debug_struct("RecordingCaster").field("inner", &self.inner.name()).finish_non_exhaustive()
     }
 }
 
 impl<'a> RecordingCaster<'a> {
     pub fn new(inner: &'a dyn RayCaster) -> RecordingCaster<'a> {
-        RecordingCaster {
-            inner,
-            batches: Mutex::new(Vec::new()),
-        }
+        RecordingCaster { inner, batches: Mutex::new(Vec::new()) }
     }
 
     /// The recorded batches, in the order they arrived (which depends on scheduling).
@@ -40,10 +35,7 @@ impl<'a> RecordingCaster<'a> {
     }
 
     fn keep(&self, query: Query, rays: &[Ray]) {
-        self.batches
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push((query, rays.to_vec()));
+        self.batches.lock().unwrap_or_else(|e| e.into_inner()).push((query, rays.to_vec()));
     }
 }
 

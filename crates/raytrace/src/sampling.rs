@@ -20,10 +20,7 @@ impl Sampler {
     /// The stream for `(seed, a, b)`.
     pub fn new(seed: u64, a: u64, b: u64) -> Sampler {
         let state = mix(seed ^ mix(a ^ mix(b)));
-        Sampler(Pcg32::new(
-            state,
-            mix(a.wrapping_add(0x5851_F42D_4C95_7F2D)) | 1,
-        ))
+        Sampler(Pcg32::new(state, mix(a.wrapping_add(0x5851_F42D_4C95_7F2D)) | 1))
     }
 
     /// A uniform number in [0, 1) with 32 bits of resolution.

@@ -75,21 +75,13 @@ pub struct ViewScene<'a> {
 impl<'a> ViewScene<'a> {
     /// Precondition: `vertex_radiance.len() == mesh.positions.len()`.
     pub fn new(scene: &Scene, mesh: &'a Mesh, vertex_radiance: &'a [[f64; 3]]) -> ViewScene<'a> {
-        assert_eq!(
-            vertex_radiance.len(),
-            mesh.positions.len(),
-            "one radiance per vertex"
-        );
+        assert_eq!(vertex_radiance.len(), mesh.positions.len(), "one radiance per vertex");
         let surface_of = |e: &espelho_scene::Element| &scene.surfaces[e.surface as usize];
         ViewScene {
             mesh,
             vertex_radiance,
             element_normal: mesh.elements.iter().map(|e| surface_of(e).normal).collect(),
-            element_scale: mesh
-                .elements
-                .iter()
-                .map(|e| coordinate_scale(&mesh.corners(e)))
-                .collect(),
+            element_scale: mesh.elements.iter().map(|e| coordinate_scale(&mesh.corners(e))).collect(),
             element_mirror: mesh
                 .elements
                 .iter()
@@ -176,12 +168,7 @@ pub fn render_view(
 }
 
 /// The camera rays of one tile, pixel by pixel, with the pixel (within the tile) each belongs to.
-fn camera_rays(
-    camera: &PinholeCamera,
-    settings: &ViewSettings,
-    x0: u32,
-    y0: u32,
-) -> (Vec<Ray>, Vec<u32>) {
+fn camera_rays(camera: &PinholeCamera, settings: &ViewSettings, x0: u32, y0: u32) -> (Vec<Ray>, Vec<u32>) {
     let w = TILE.min(settings.width - x0);
     let h = TILE.min(settings.height - y0);
     let spp = settings.spp;
@@ -226,19 +213,10 @@ fn render_tile(
     y0: u32,
 ) -> (Vec<[f64; 3]>, ViewStats) {
     let (mut rays, owners) = camera_rays(camera, settings, x0, y0);
-    let mut paths: Vec<PathState> = owners
-        .into_iter()
-        .map(|pixel| PathState {
-            pixel,
-            throughput: [1.0; 3],
-        })
-        .collect();
+    let mut paths: Vec<PathState> = owners.into_iter().map(|pixel| PathState { pixel, throughput: [1.0; 3] }).collect();
     let pixel_count = (TILE.min(settings.width - x0) * TILE.min(settings.height - y0)) as usize;
     let mut sums = vec![[0.0f64; 3]; pixel_count];
-    let mut stats = ViewStats {
-        camera_rays: rays.len() as u64,
-        ..Default::default()
-    };
+    let mut stats = ViewStats { camera_rays: rays.len() as u64, ..Default::default() };
     let mut hits = Vec::new();
     let mut coherence = Coherence::Coherent;
     let mut depth = 0;
@@ -270,11 +248,7 @@ fn render_tile(
                 Some(rho) => {
                     let d = incoming.normalize();
                     let reflected = d - 2.0 * d.dot(normal) * normal;
-                    let from = SurfacePoint {
-                        position: view.hit_point(hit),
-                        normal,
-                        scale: view.element_scale[e],
-                    };
+                    let from = SurfacePoint { position: view.hit_point(hit), normal, scale: view.element_scale[e] };
                     next_rays.push(ray_from(&from, reflected));
                     next_paths.push(PathState {
                         pixel: path.pixel,
@@ -290,8 +264,5 @@ fn render_tile(
         depth += 1;
     }
     let inv = 1.0 / settings.spp as f64;
-    (
-        sums.into_iter().map(|s| s.map(|c| c * inv)).collect(),
-        stats,
-    )
+    (sums.into_iter().map(|s| s.map(|c| c * inv)).collect(), stats)
 }

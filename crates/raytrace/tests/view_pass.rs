@@ -14,11 +14,7 @@ fn scene(obj_body: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Scene {
         "mesh = \"s.obj\"\n[camera]\neye = {eye:?}\ntarget = {target:?}\nup = [0.0, 1.0, 0.0]\nfov_y = {fov:?}\n"
     );
     let obj = format!("mtllib s.mtl\n{obj_body}");
-    Scene::from_memory(
-        &[("s.toml", &toml), ("s.obj", &obj), ("s.mtl", MTL)],
-        "s.toml",
-    )
-    .unwrap()
+    Scene::from_memory(&[("s.toml", &toml), ("s.obj", &obj), ("s.mtl", MTL)], "s.toml").unwrap()
 }
 
 fn render(
@@ -27,13 +23,7 @@ fn render(
     radiance: impl Fn(DVec3) -> [f64; 3],
     settings: ViewSettings,
 ) -> (Mesh, Image, ViewStats) {
-    let mesh = Mesh::build(
-        scene,
-        &MeshSettings {
-            max_edge,
-            mirror_max_edge: max_edge,
-        },
-    );
+    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
     let vertex_radiance: Vec<[f64; 3]> = mesh.positions.iter().map(|p| radiance(*p)).collect();
     let caster = Backend::Embree.build(&mesh).unwrap();
     let view = ViewScene::new(scene, &mesh, &vertex_radiance);
@@ -43,14 +33,7 @@ fn render(
 }
 
 fn settings(mode: ViewMode, spp: u32) -> ViewSettings {
-    ViewSettings {
-        width: 32,
-        height: 32,
-        spp,
-        seed: 7,
-        max_depth: 8,
-        mode,
-    }
+    ViewSettings { width: 32, height: 32, spp, seed: 7, max_depth: 8, mode }
 }
 
 /// A wall in the plane z = 0 facing +z, seen straight on from z = 5, with radiance
@@ -108,11 +91,7 @@ fn mirror_shows_rho_s_times_a_constant_wall() {
     for (i, p) in image.pixels.iter().enumerate() {
         for c in 0..3 {
             let expected = rho_s[c] * wall[c];
-            assert!(
-                (p[c] as f64 - expected).abs() <= 1e-6 * expected,
-                "pixel {i} channel {c}: {} vs {expected}",
-                p[c]
-            );
+            assert!((p[c] as f64 - expected).abs() <= 1e-6 * expected, "pixel {i} channel {c}: {} vs {expected}", p[c]);
         }
     }
     assert_eq!(stats.camera_rays, 32 * 32 * 4);

@@ -17,11 +17,7 @@ pub enum SceneError {
     Toml { path: PathBuf, message: String },
     /// A line of an OBJ or MTL file is malformed or holds an invalid value.
     #[error("{path}:{line}: {message}")]
-    Line {
-        path: PathBuf,
-        line: usize,
-        message: String,
-    },
+    Line { path: PathBuf, line: usize, message: String },
     /// A value in the scene is invalid (the message names the key or material).
     #[error("{path}: {message}")]
     Invalid { path: PathBuf, message: String },
@@ -29,17 +25,10 @@ pub enum SceneError {
 
 impl SceneError {
     pub(crate) fn line(path: &std::path::Path, line: usize, message: impl Into<String>) -> Self {
-        SceneError::Line {
-            path: path.to_path_buf(),
-            line,
-            message: message.into(),
-        }
+        SceneError::Line { path: path.to_path_buf(), line, message: message.into() }
     }
 
     pub(crate) fn invalid(path: &std::path::Path, message: impl Into<String>) -> Self {
-        SceneError::Invalid {
-            path: path.to_path_buf(),
-            message: message.into(),
-        }
+        SceneError::Invalid { path: path.to_path_buf(), message: message.into() }
     }
 }

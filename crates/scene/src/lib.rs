@@ -120,16 +120,9 @@ struct FileSystem;
 
 impl Source for FileSystem {
     fn read(&self, path: &Path) -> Result<String, SceneError> {
-        let bytes = std::fs::read(path).map_err(|source| SceneError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        String::from_utf8(bytes).map_err(|e| {
-            SceneError::invalid(
-                path,
-                format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
-            )
-        })
+        let bytes = std::fs::read(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+        String::from_utf8(bytes)
+            .map_err(|e| SceneError::invalid(path, format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
     }
 }
 
@@ -137,34 +130,20 @@ struct Embedded<'a>(&'a [(&'a str, &'a str)]);
 
 impl Source for Embedded<'_> {
     fn read(&self, path: &Path) -> Result<String, SceneError> {
-        self.0
-            .iter()
-            .find(|(name, _)| Path::new(name) == path)
-            .map(|(_, text)| text.to_string())
-            .ok_or_else(|| SceneError::Io {
+        self.0.iter().find(|(name, _)| Path::new(name) == path).map(|(_, text)| text.to_string()).ok_or_else(|| {
+            SceneError::Io {
                 path: path.to_path_buf(),
-                source: std::io::Error::new(
-                    std::io::ErrorKind::NotFound,
-                    "not among the built-in files",
-                ),
-            })
+                source: std::io::Error::new(std::io::ErrorKind::NotFound, "not among the built-in files"),
+            }
+        })
     }
 }
 
 /// The built-in scene's files, also under `scenes/cornell/`.
 const BUILTIN_FILES: &[(&str, &str)] = &[
-    (
-        "cornell.toml",
-        include_str!("../../../scenes/cornell/cornell.toml"),
-    ),
-    (
-        "cornell.obj",
-        include_str!("../../../scenes/cornell/cornell.obj"),
-    ),
-    (
-        "cornell.mtl",
-        include_str!("../../../scenes/cornell/cornell.mtl"),
-    ),
+    ("cornell.toml", include_str!("../../../scenes/cornell/cornell.toml")),
+    ("cornell.obj", include_str!("../../../scenes/cornell/cornell.obj")),
+    ("cornell.mtl", include_str!("../../../scenes/cornell/cornell.mtl")),
 ];
 
 impl Scene {
@@ -175,12 +154,8 @@ impl Scene {
 
     /// The built-in scene: the original Cornell box (millimetres) with a floor mirror.
     pub fn builtin() -> Scene {
-        load_from(
-            &Embedded(BUILTIN_FILES),
-            Path::new("cornell.toml"),
-            "built-in:cornell".into(),
-        )
-        .expect("the built-in scene is valid (checked by a test)")
+        load_from(&Embedded(BUILTIN_FILES), Path::new("cornell.toml"), "built-in:cornell".into())
+            .expect("the built-in scene is valid (checked by a test)")
     }
 
     /// Loads a scene from files held in memory as `(name, text)` pairs; `toml` names the
@@ -191,9 +166,7 @@ impl Scene {
 
     /// Whether any surface is a mirror.
     pub fn has_mirrors(&self) -> bool {
-        self.surfaces
-            .iter()
-            .any(|s| self.material_of(s).kind == MaterialKind::Mirror)
+        self.surfaces.iter().any(|s| self.material_of(s).kind == MaterialKind::Mirror)
     }
 
     /// The material of a surface.
@@ -214,10 +187,7 @@ impl Scene {
 }
 
 fn toml_error(path: &Path, e: impl std::fmt::Display) -> SceneError {
-    SceneError::Toml {
-        path: path.to_path_buf(),
-        message: e.to_string().trim_end().to_string(),
-    }
+    SceneError::Toml { path: path.to_path_buf(), message: e.to_string().trim_end().to_string() }
 }
 
 fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scene, SceneError> {
@@ -237,11 +207,9 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     for (lib, line) in &obj.material_libraries {
         let mtl_path: PathBuf = obj_dir.join(lib);
         let text = source.read(&mtl_path).map_err(|e| match e {
-            SceneError::Io { path, source } => SceneError::line(
-                &obj_path,
-                *line,
-                format!("mtllib {}: {source}", path.display()),
-            ),
+            SceneError::Io { path, source } => {
+                SceneError::line(&obj_path, *line, format!("mtllib {}: {source}", path.display()))
+            }
             other => other,
         })?;
         for m in obj::parse_mtl(&mtl_path, &text)? {
@@ -265,45 +233,20 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
             SceneError::line(
                 &obj_path,
                 face.line,
-                format!(
-                    "usemtl `{}`: no such material in the mtllib files",
-                    face.material
-                ),
+                format!("usemtl `{}`: no such material in the mtllib files", face.material),
             )
         })?;
         let corners: Vec<DVec3> = face.indices.iter().map(|&i| obj.positions[i]).collect();
-        add_face(
-            &obj_path,
-            face,
-            material,
-            corners,
-            &mut surfaces,
-            &mut warnings,
-        );
+        add_face(&obj_path, face, material, corners, &mut surfaces, &mut warnings);
     }
     if surfaces.is_empty() {
-        return Err(SceneError::invalid(
-            &obj_path,
-            "the mesh has no faces with area",
-        ));
+        return Err(SceneError::invalid(&obj_path, "the mesh has no faces with area"));
     }
-    let has_emitter = surfaces
-        .iter()
-        .any(|s: &Surface| materials[s.material as usize].is_emitter());
+    let has_emitter = surfaces.iter().any(|s: &Surface| materials[s.material as usize].is_emitter());
     if !has_emitter {
-        return Err(SceneError::invalid(
-            &obj_path,
-            "the scene has no emitter (no face uses a material with Ke > 0)",
-        ));
+        return Err(SceneError::invalid(&obj_path, "the scene has no emitter (no face uses a material with Ke > 0)"));
     }
-    Ok(Scene {
-        source: name,
-        materials,
-        surfaces,
-        camera,
-        settings,
-        warnings,
-    })
+    Ok(Scene { source: name, materials, surfaces, camera, settings, warnings })
 }
 
 /// Adds one OBJ face as one surface, or as one surface per triangle when it is not planar.
@@ -319,20 +262,12 @@ fn add_face(
     let size = polygon::diameter(&corners);
     // A face whose area is below rounding of its own size is degenerate.
     if newell.length() <= 1e-12 * size * size || size == 0.0 {
-        warnings.push(format!(
-            "{}:{}: degenerate face (zero area) dropped",
-            path.display(),
-            face.line
-        ));
+        warnings.push(format!("{}:{}: degenerate face (zero area) dropped", path.display(), face.line));
         return;
     }
     let normal = newell.normalize();
     if polygon::is_planar(&corners, normal) {
-        let triangles = if corners.len() == 3 {
-            vec![[0, 1, 2]]
-        } else {
-            polygon::ear_clip(&corners, normal)
-        };
+        let triangles = if corners.len() == 3 { vec![[0, 1, 2]] } else { polygon::ear_clip(&corners, normal) };
         surfaces.push(Surface {
             area: newell.length() / 2.0,
             corners,
@@ -379,39 +314,20 @@ fn add_face(
 }
 
 fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneError> {
-    let at = |key: &str, msg: String| {
-        SceneError::line(
-            path,
-            m.line_of(key),
-            format!("material `{}`: {msg}", m.name),
-        )
-    };
+    let at = |key: &str, msg: String| SceneError::line(path, m.line_of(key), format!("material `{}`: {msg}", m.name));
     let mirror = matches!(m.illum, Some(3) | Some(5));
     let emitted = m.ke.unwrap_or([0.0; 3]);
     if emitted.iter().any(|&l| l < 0.0) {
-        return Err(at(
-            "Ke",
-            format!("Ke {emitted:?} is negative; emitted radiance must be >= 0"),
-        ));
+        return Err(at("Ke", format!("Ke {emitted:?} is negative; emitted radiance must be >= 0")));
     }
     if mirror {
-        let ks = m.ks.ok_or_else(|| {
-            at(
-                "illum",
-                format!(
-                    "illum {} makes a mirror, which needs Ks",
-                    m.illum.unwrap_or(0)
-                ),
-            )
-        })?;
+        let ks =
+            m.ks.ok_or_else(|| at("illum", format!("illum {} makes a mirror, which needs Ks", m.illum.unwrap_or(0))))?;
         if ks.iter().any(|&r| !(0.0..=1.0).contains(&r)) {
             return Err(at("Ks", format!("mirror Ks {ks:?} is outside [0, 1]")));
         }
         if emitted.iter().any(|&l| l > 0.0) {
-            return Err(at(
-                "Ke",
-                "a mirror (illum 3 or 5) cannot emit (Ke > 0)".into(),
-            ));
+            return Err(at("Ke", "a mirror (illum 3 or 5) cannot emit (Ke > 0)".into()));
         }
         return Ok(Material {
             name: m.name.clone(),
@@ -420,17 +336,11 @@ fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneEr
             emitted_radiance: [0.0; 3],
         });
     }
-    let kd =
-        m.kd.ok_or_else(|| at("Kd", "Kd (diffuse reflectance) is missing".into()))?;
+    let kd = m.kd.ok_or_else(|| at("Kd", "Kd (diffuse reflectance) is missing".into()))?;
     if kd.iter().any(|&r| !(0.0..1.0).contains(&r)) {
         return Err(at("Kd", format!("Kd {kd:?} is outside [0, 1)")));
     }
-    Ok(Material {
-        name: m.name.clone(),
-        kind: MaterialKind::Diffuse,
-        reflectance: kd,
-        emitted_radiance: emitted,
-    })
+    Ok(Material { name: m.name.clone(), kind: MaterialKind::Diffuse, reflectance: kd, emitted_radiance: emitted })
 }
 
 fn check_camera(path: &Path, c: &config::CameraFile) -> Result<Camera, SceneError> {
@@ -446,31 +356,17 @@ fn check_camera(path: &Path, c: &config::CameraFile) -> Result<Camera, SceneErro
         return Err(bad("target", "must differ from camera.eye"));
     }
     if up.length() == 0.0 || forward.normalize().cross(up.normalize()).length() < 1e-6 {
-        return Err(bad(
-            "up",
-            "must be non-zero and not parallel to the view direction",
-        ));
+        return Err(bad("up", "must be non-zero and not parallel to the view direction"));
     }
     if !(c.fov_y > 0.0 && c.fov_y < 180.0) {
-        return Err(bad(
-            "fov_y",
-            &format!("expected degrees in (0, 180), found {}", c.fov_y),
-        ));
+        return Err(bad("fov_y", &format!("expected degrees in (0, 180), found {}", c.fov_y)));
     }
-    Ok(Camera {
-        eye,
-        target,
-        up,
-        fov_y_degrees: c.fov_y,
-    })
+    Ok(Camera { eye, target, up, fov_y_degrees: c.fov_y })
 }
 
 fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, SceneError> {
     let bad = |key: &str, msg: String| SceneError::invalid(path, format!("{key}: {msg}"));
-    for (key, v) in [
-        ("image.width", f.image.width),
-        ("image.height", f.image.height),
-    ] {
+    for (key, v) in [("image.width", f.image.width), ("image.height", f.image.height)] {
         if let Some(v) = v {
             if v == 0 || v > 16384 {
                 return Err(bad(key, format!("expected 1 to 16384 pixels, found {v}")));
@@ -484,10 +380,7 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
         return Err(bad("solver.samples", "expected at least 1".into()));
     }
     if f.solver.near_field_factor == Some(0) {
-        return Err(bad(
-            "solver.near_field_factor",
-            "expected at least 1".into(),
-        ));
+        return Err(bad("solver.near_field_factor", "expected at least 1".into()));
     }
     for (key, v) in [
         ("meshing.max_edge", f.meshing.max_edge),
@@ -496,35 +389,23 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
     ] {
         if let Some(v) = v {
             if !(v.is_finite() && v > 0.0) {
-                return Err(bad(
-                    key,
-                    format!("expected a positive finite number, found {v}"),
-                ));
+                return Err(bad(key, format!("expected a positive finite number, found {v}")));
             }
         }
     }
     if let Some(r) = f.solver.residual {
         if !(r.is_finite() && (0.0..1.0).contains(&r)) {
-            return Err(bad(
-                "solver.residual",
-                format!("expected a fraction in [0, 1), found {r}"),
-            ));
+            return Err(bad("solver.residual", format!("expected a fraction in [0, 1), found {r}")));
         }
     }
     if let Some(e) = f.image.exposure {
         if !e.is_finite() {
-            return Err(bad(
-                "image.exposure",
-                format!("expected a finite number of stops, found {e}"),
-            ));
+            return Err(bad("image.exposure", format!("expected a finite number of stops, found {e}")));
         }
     }
     if let Some(mode) = &f.render.mode {
         if mode != "two-pass" && mode != "radiosity" {
-            return Err(bad(
-                "render.mode",
-                format!("expected \"two-pass\" or \"radiosity\", found \"{mode}\""),
-            ));
+            return Err(bad("render.mode", format!("expected \"two-pass\" or \"radiosity\", found \"{mode}\"")));
         }
     }
     Ok(FileSettings {

@@ -28,10 +28,7 @@ impl MeshSettings {
     pub fn for_scene(scene: &Scene) -> MeshSettings {
         let (lo, hi) = scene.bounds();
         let diagonal = (hi - lo).length();
-        MeshSettings {
-            max_edge: diagonal / 20.0,
-            mirror_max_edge: diagonal / 40.0,
-        }
+        MeshSettings { max_edge: diagonal / 20.0, mirror_max_edge: diagonal / 40.0 }
     }
 }
 
@@ -74,10 +71,8 @@ impl Mesh {
             } else {
                 mesh.add_triangulated(index as u32, surface, target);
             }
-            mesh.surface_vertices
-                .push(first_vertex..mesh.positions.len() as u32);
-            mesh.surface_elements
-                .push(first_element..mesh.elements.len() as u32);
+            mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
+            mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
         mesh
     }
@@ -117,21 +112,9 @@ impl Mesh {
             .surfaces
             .iter()
             .map(|s| {
-                let lo = s
-                    .corners
-                    .iter()
-                    .copied()
-                    .fold(DVec3::splat(f64::INFINITY), DVec3::min);
-                let hi = s
-                    .corners
-                    .iter()
-                    .copied()
-                    .fold(DVec3::splat(f64::NEG_INFINITY), DVec3::max);
-                (
-                    lo,
-                    hi,
-                    crate::polygon::PLANARITY_TOLERANCE * crate::polygon::diameter(&s.corners),
-                )
+                let lo = s.corners.iter().copied().fold(DVec3::splat(f64::INFINITY), DVec3::min);
+                let hi = s.corners.iter().copied().fold(DVec3::splat(f64::NEG_INFINITY), DVec3::max);
+                (lo, hi, crate::polygon::PLANARITY_TOLERANCE * crate::polygon::diameter(&s.corners))
             })
             .collect();
         (0..self.positions.len())
@@ -167,11 +150,7 @@ impl Mesh {
         let [a, b, c] = vertices.map(|v| self.positions[v as usize]);
         let area = 0.5 * (b - a).cross(c - a).length();
         if area > 0.0 {
-            self.elements.push(Element {
-                vertices,
-                surface,
-                area,
-            });
+            self.elements.push(Element { vertices, surface, area });
         }
     }
 
@@ -180,9 +159,7 @@ impl Mesh {
     /// triangle edge, diagonals included, is no longer than `target`.
     fn add_quad_grid(&mut self, surface_index: u32, surface: &Surface, target: f64) {
         let [p0, p1, p2, p3] = [0, 1, 2, 3].map(|i| surface.corners[i]);
-        let at = |s: f64, t: f64| {
-            (1.0 - s) * (1.0 - t) * p0 + s * (1.0 - t) * p1 + s * t * p2 + (1.0 - s) * t * p3
-        };
+        let at = |s: f64, t: f64| (1.0 - s) * (1.0 - t) * p0 + s * (1.0 - t) * p1 + s * t * p2 + (1.0 - s) * t * p3;
         // Start from cells whose diagonal fits a square of side target/√2, then refine.
         let side = target / std::f64::consts::SQRT_2;
         let mut nu = segments(p0.distance(p1).max(p3.distance(p2)), side);
@@ -193,12 +170,7 @@ impl Mesh {
             let mut longest: f64 = 0.0;
             for j in 0..nv {
                 for i in 0..nu {
-                    let (a, b, c, d) = (
-                        point(i, j),
-                        point(i + 1, j),
-                        point(i + 1, j + 1),
-                        point(i, j + 1),
-                    );
+                    let (a, b, c, d) = (point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1));
                     let cut_ac = a.distance(c) <= b.distance(d);
                     let diagonal = if cut_ac { a.distance(c) } else { b.distance(d) };
                     longest = longest
@@ -219,10 +191,7 @@ impl Mesh {
         let mut ids = Vec::with_capacity((nu + 1) * (nv + 1));
         for j in 0..=nv {
             for i in 0..=nu {
-                ids.push(self.push_vertex(
-                    surface_index,
-                    at(i as f64 / nu as f64, j as f64 / nv as f64),
-                ));
+                ids.push(self.push_vertex(surface_index, at(i as f64 / nu as f64, j as f64 / nv as f64)));
             }
         }
         let id = |i: usize, j: usize| ids[j * (nu + 1) + i];
@@ -267,8 +236,7 @@ impl Mesh {
                     let k = n - i - j;
                     // Barycentric weights (k, i, j)/n on corners (t0, t1, t2).
                     let weights = [(t[0], k), (t[1], i), (t[2], j)];
-                    let nonzero: Vec<(usize, usize)> =
-                        weights.iter().copied().filter(|w| w.1 > 0).collect();
+                    let nonzero: Vec<(usize, usize)> = weights.iter().copied().filter(|w| w.1 > 0).collect();
                     let key = match nonzero.as_slice() {
                         [(c, _)] => Some(Key::Corner(*c)),
                         [(a, wa), (b, wb)] => {
@@ -279,20 +247,13 @@ impl Mesh {
                     };
                     let p = match &key {
                         Some(Key::Corner(c)) => corners[*c],
-                        Some(Key::Edge(lo, hi, w)) => {
-                            corners[*lo].lerp(corners[*hi], *w as f64 / n as f64)
-                        }
+                        Some(Key::Edge(lo, hi, w)) => corners[*lo].lerp(corners[*hi], *w as f64 / n as f64),
                         None => {
-                            (k as f64 * corners[t[0]]
-                                + i as f64 * corners[t[1]]
-                                + j as f64 * corners[t[2]])
-                                / n as f64
+                            (k as f64 * corners[t[0]] + i as f64 * corners[t[1]] + j as f64 * corners[t[2]]) / n as f64
                         }
                     };
                     let id = match key {
-                        Some(key) => *shared
-                            .entry(key)
-                            .or_insert_with(|| self.push_vertex(surface_index, p)),
+                        Some(key) => *shared.entry(key).or_insert_with(|| self.push_vertex(surface_index, p)),
                         None => self.push_vertex(surface_index, p),
                     };
                     grid[j * (n + 1) + i] = id;
@@ -303,10 +264,7 @@ impl Mesh {
                 for i in 0..(n - j) {
                     self.push_element(surface_index, [g(i, j), g(i + 1, j), g(i, j + 1)]);
                     if i + j + 1 < n {
-                        self.push_element(
-                            surface_index,
-                            [g(i + 1, j), g(i + 1, j + 1), g(i, j + 1)],
-                        );
+                        self.push_element(surface_index, [g(i + 1, j), g(i + 1, j + 1), g(i, j + 1)]);
                     }
                 }
             }

@@ -55,21 +55,8 @@ impl MtlMaterial {
 }
 
 /// OBJ statements that are valid but carry nothing a Lambertian/mirror radiosity scene uses.
-const OBJ_IGNORED: &[&str] = &[
-    "vn",
-    "vt",
-    "vp",
-    "s",
-    "l",
-    "p",
-    "mg",
-    "lod",
-    "bevel",
-    "c_interp",
-    "d_interp",
-    "shadow_obj",
-    "trace_obj",
-];
+const OBJ_IGNORED: &[&str] =
+    &["vn", "vt", "vp", "s", "l", "p", "mg", "lod", "bevel", "c_interp", "d_interp", "shadow_obj", "trace_obj"];
 /// MTL statements that are valid but carry nothing the renderer uses.
 const MTL_IGNORED: &[&str] = &[
     "Ka",
@@ -102,21 +89,11 @@ const MTL_IGNORED: &[&str] = &[
 ];
 
 fn parse_f64(path: &Path, line: usize, what: &str, word: Option<&str>) -> Result<f64, SceneError> {
-    let word =
-        word.ok_or_else(|| SceneError::line(path, line, format!("{what}: missing number")))?;
-    let value: f64 = word.parse().map_err(|_| {
-        SceneError::line(
-            path,
-            line,
-            format!("{what}: expected a number, found `{word}`"),
-        )
-    })?;
+    let word = word.ok_or_else(|| SceneError::line(path, line, format!("{what}: missing number")))?;
+    let value: f64 =
+        word.parse().map_err(|_| SceneError::line(path, line, format!("{what}: expected a number, found `{word}`")))?;
     if !value.is_finite() {
-        return Err(SceneError::line(
-            path,
-            line,
-            format!("{what}: expected a finite number, found `{word}`"),
-        ));
+        return Err(SceneError::line(path, line, format!("{what}: expected a finite number, found `{word}`")));
     }
     Ok(value)
 }
@@ -134,18 +111,21 @@ fn parse_f64x3<'a>(
     Ok(v)
 }
 
+/// The statements of an OBJ or MTL text: (1-based line, keyword, remaining words),
+/// comments and blank lines skipped.
+fn statements(text: &str) -> impl Iterator<Item = (usize, &str, std::str::SplitWhitespace<'_>)> {
+    text.lines().enumerate().filter_map(|(number, raw)| {
+        let mut words = raw.split('#').next().unwrap_or("").split_whitespace();
+        words.next().map(|keyword| (number + 1, keyword, words))
+    })
+}
+
 /// Parses the text of an OBJ file; `path` is used in messages only.
 pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
     let mut data = ObjData::default();
     let mut material = String::new();
     let mut object = String::from("(unnamed)");
-    for (number, raw) in text.lines().enumerate() {
-        let line = number + 1;
-        let content = raw.split('#').next().unwrap_or("");
-        let mut words = content.split_whitespace();
-        let Some(keyword) = words.next() else {
-            continue;
-        };
+    for (line, keyword, mut words) in statements(text) {
         match keyword {
             "v" => {
                 let p = parse_f64x3(path, line, "vertex position", &mut words)?;
@@ -153,7 +133,11 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 if let Some(w) = words.next() {
                     let w = parse_f64(path, line, "vertex w", Some(w))?;
                     if w != 1.0 {
-                        return Err(SceneError::line(path, line, format!("vertex w must be 1 (rational vertices are not supported), found {w}")));
+                        return Err(SceneError::line(
+                            path,
+                            line,
+                            format!("vertex w must be 1 (rational vertices are not supported), found {w}"),
+                        ));
                     }
                 }
                 data.positions.push(DVec3::from_array(p));
@@ -163,11 +147,7 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 for word in words.by_ref() {
                     let first = word.split('/').next().unwrap_or("");
                     let index: i64 = first.parse().map_err(|_| {
-                        SceneError::line(
-                            path,
-                            line,
-                            format!("face: expected a vertex index, found `{word}`"),
-                        )
+                        SceneError::line(path, line, format!("face: expected a vertex index, found `{word}`"))
                     })?;
                     let count = data.positions.len() as i64;
                     let resolved = if index > 0 { index - 1 } else { count + index };
@@ -175,16 +155,14 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                         return Err(SceneError::line(
                             path,
                             line,
-                            format!("face: vertex index {index} is out of range (the file has {count} vertices so far)"),
+                            format!(
+                                "face: vertex index {index} is out of range (the file has {count} vertices so far)"
+                            ),
                         ));
                     }
                     let resolved = resolved as usize;
                     if indices.contains(&resolved) {
-                        return Err(SceneError::line(
-                            path,
-                            line,
-                            format!("face: vertex {} is repeated", resolved + 1),
-                        ));
+                        return Err(SceneError::line(path, line, format!("face: vertex {} is repeated", resolved + 1)));
                     }
                     indices.push(resolved);
                 }
@@ -202,21 +180,12 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                         "face: no material in force (add `usemtl NAME` before it)",
                     ));
                 }
-                data.faces.push(ObjFace {
-                    indices,
-                    material: material.clone(),
-                    object: object.clone(),
-                    line,
-                });
+                data.faces.push(ObjFace { indices, material: material.clone(), object: object.clone(), line });
             }
             "usemtl" => {
                 material = words.collect::<Vec<_>>().join(" ");
                 if material.is_empty() {
-                    return Err(SceneError::line(
-                        path,
-                        line,
-                        "usemtl: missing material name",
-                    ));
+                    return Err(SceneError::line(path, line, "usemtl: missing material name"));
                 }
             }
             "mtllib" => {
@@ -228,19 +197,11 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
             }
             "o" | "g" => {
                 let name = words.collect::<Vec<_>>().join(" ");
-                object = if name.is_empty() {
-                    String::from("(unnamed)")
-                } else {
-                    name
-                };
+                object = if name.is_empty() { String::from("(unnamed)") } else { name };
             }
             k if OBJ_IGNORED.contains(&k) => {}
             other => {
-                return Err(SceneError::line(
-                    path,
-                    line,
-                    format!("unknown OBJ statement `{}`", truncate(other)),
-                ));
+                return Err(SceneError::line(path, line, format!("unknown OBJ statement `{}`", truncate(other))));
             }
         }
     }
@@ -251,21 +212,11 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
 pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError> {
     let mut materials: Vec<MtlMaterial> = Vec::new();
     let mut seen: HashMap<String, usize> = HashMap::new();
-    for (number, raw) in text.lines().enumerate() {
-        let line = number + 1;
-        let content = raw.split('#').next().unwrap_or("");
-        let mut words = content.split_whitespace();
-        let Some(keyword) = words.next() else {
-            continue;
-        };
+    for (line, keyword, mut words) in statements(text) {
         if keyword == "newmtl" {
             let name = words.collect::<Vec<_>>().join(" ");
             if name.is_empty() {
-                return Err(SceneError::line(
-                    path,
-                    line,
-                    "newmtl: missing material name",
-                ));
+                return Err(SceneError::line(path, line, "newmtl: missing material name"));
             }
             if let Some(previous) = seen.insert(name.clone(), line) {
                 return Err(SceneError::line(
@@ -274,27 +225,16 @@ pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError
                     format!("material `{name}` is defined again (first at line {previous})"),
                 ));
             }
-            materials.push(MtlMaterial {
-                name,
-                line,
-                ..Default::default()
-            });
+            materials.push(MtlMaterial { name, line, ..Default::default() });
             continue;
         }
         if MTL_IGNORED.contains(&keyword) {
             continue;
         }
         let Some(current) = materials.last_mut() else {
-            return Err(SceneError::line(
-                path,
-                line,
-                format!("`{}` before any `newmtl`", truncate(keyword)),
-            ));
+            return Err(SceneError::line(path, line, format!("`{}` before any `newmtl`", truncate(keyword))));
         };
-        if let Some(k) = ["Kd", "Ks", "Ke", "illum"]
-            .into_iter()
-            .find(|k| *k == keyword)
-        {
+        if let Some(k) = ["Kd", "Ks", "Ke", "illum"].into_iter().find(|k| *k == keyword) {
             current.lines.insert(k, line);
         }
         match keyword {
@@ -304,20 +244,10 @@ pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError
             "illum" => {
                 let word = words.next().unwrap_or("");
                 current.illum = Some(word.parse().map_err(|_| {
-                    SceneError::line(
-                        path,
-                        line,
-                        format!("illum: expected an integer 0..10, found `{word}`"),
-                    )
+                    SceneError::line(path, line, format!("illum: expected an integer 0..10, found `{word}`"))
                 })?);
             }
-            other => {
-                return Err(SceneError::line(
-                    path,
-                    line,
-                    format!("unknown MTL statement `{}`", truncate(other)),
-                ))
-            }
+            other => return Err(SceneError::line(path, line, format!("unknown MTL statement `{}`", truncate(other)))),
         }
         if let Some(extra) = words.next() {
             return Err(SceneError::line(
@@ -349,35 +279,20 @@ mod tests {
 
     #[test]
     fn negative_and_slashed_indices_resolve() {
-        let d = parse_obj(
-            p(),
-            "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf -3/1/1 2//1 3\n",
-        )
-        .unwrap();
+        let d = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf -3/1/1 2//1 3\n").unwrap();
         assert_eq!(d.faces[0].indices, vec![0, 1, 2]);
         assert_eq!(d.faces[0].line, 5);
     }
 
     #[test]
     fn errors_name_the_line() {
-        let e = parse_obj(p(), "v 0 0 0\nv 1 0 nan\n")
-            .unwrap_err()
-            .to_string();
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 nan\n").unwrap_err().to_string();
         assert!(e.starts_with("t.obj:2:"), "{e}");
-        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 4\n")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.starts_with("t.obj:5:") && e.contains("out of range"),
-            "{e}"
-        );
-        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 2\n")
-            .unwrap_err()
-            .to_string();
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 4\n").unwrap_err().to_string();
+        assert!(e.starts_with("t.obj:5:") && e.contains("out of range"), "{e}");
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 2\n").unwrap_err().to_string();
         assert!(e.contains("repeated"), "{e}");
-        let e = parse_mtl(Path::new("t.mtl"), "newmtl a\nKd 0.5 0.5\n")
-            .unwrap_err()
-            .to_string();
+        let e = parse_mtl(Path::new("t.mtl"), "newmtl a\nKd 0.5 0.5\n").unwrap_err().to_string();
         assert!(e.starts_with("t.mtl:2:") && e.contains("Kd"), "{e}");
     }
 }

@@ -35,9 +35,7 @@ pub const PLANARITY_TOLERANCE: f64 = 1e-6;
 pub fn is_planar(points: &[DVec3], normal: DVec3) -> bool {
     let centroid = points.iter().copied().sum::<DVec3>() / points.len() as f64;
     let tolerance = PLANARITY_TOLERANCE * diameter(points);
-    points
-        .iter()
-        .all(|p| (*p - centroid).dot(normal).abs() <= tolerance)
+    points.iter().all(|p| (*p - centroid).dot(normal).abs() <= tolerance)
 }
 
 /// Whether a planar polygon is strictly convex with respect to its normal.
@@ -60,36 +58,21 @@ pub fn is_convex(points: &[DVec3], normal: DVec3) -> bool {
 pub fn ear_clip(points: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
     let mut remaining: Vec<usize> = (0..points.len()).collect();
     let mut triangles = Vec::with_capacity(points.len().saturating_sub(2));
-    let area2 = |a: usize, b: usize, c: usize| {
-        (points[b] - points[a])
-            .cross(points[c] - points[a])
-            .dot(normal)
-    };
+    let area2 = |a: usize, b: usize, c: usize| (points[b] - points[a]).cross(points[c] - points[a]).dot(normal);
     while remaining.len() > 3 {
         let m = remaining.len();
         let ear = (0..m).find(|&i| {
-            let (a, b, c) = (
-                remaining[(i + m - 1) % m],
-                remaining[i],
-                remaining[(i + 1) % m],
-            );
+            let (a, b, c) = (remaining[(i + m - 1) % m], remaining[i], remaining[(i + 1) % m]);
             if area2(a, b, c) <= 0.0 {
                 return false;
             }
             remaining.iter().all(|&p| {
-                p == a
-                    || p == b
-                    || p == c
-                    || !(area2(a, b, p) >= 0.0 && area2(b, c, p) >= 0.0 && area2(c, a, p) >= 0.0)
+                p == a || p == b || p == c || !(area2(a, b, p) >= 0.0 && area2(b, c, p) >= 0.0 && area2(c, a, p) >= 0.0)
             })
         });
         match ear {
             Some(i) => {
-                triangles.push([
-                    remaining[(i + m - 1) % m],
-                    remaining[i],
-                    remaining[(i + 1) % m],
-                ]);
+                triangles.push([remaining[(i + m - 1) % m], remaining[i], remaining[(i + 1) % m]]);
                 remaining.remove(i);
             }
             None => break,
@@ -141,19 +124,10 @@ mod tests {
     #[test]
     fn distance_to_triangle_in_each_region() {
         let (a, b, c) = (DVec3::ZERO, DVec3::X, DVec3::Y);
-        assert_eq!(
-            distance_to_triangle(DVec3::new(0.2, 0.2, 3.0), a, b, c),
-            3.0
-        );
-        assert!(
-            (distance_to_triangle(DVec3::new(-1.0, -1.0, 0.0), a, b, c) - 2f64.sqrt()).abs()
-                < 1e-15
-        );
+        assert_eq!(distance_to_triangle(DVec3::new(0.2, 0.2, 3.0), a, b, c), 3.0);
+        assert!((distance_to_triangle(DVec3::new(-1.0, -1.0, 0.0), a, b, c) - 2f64.sqrt()).abs() < 1e-15);
         assert!((distance_to_triangle(DVec3::new(0.5, -2.0, 0.0), a, b, c) - 2.0).abs() < 1e-15);
-        assert!(
-            (distance_to_triangle(DVec3::new(1.0, 1.0, 0.0), a, b, c) - 0.5f64.sqrt()).abs()
-                < 1e-15
-        );
+        assert!((distance_to_triangle(DVec3::new(1.0, 1.0, 0.0), a, b, c) - 0.5f64.sqrt()).abs() < 1e-15);
         assert!((distance_to_triangle(DVec3::new(2.0, 0.0, 0.0), a, b, c) - 1.0).abs() < 1e-15);
     }
 
@@ -169,10 +143,7 @@ mod tests {
         assert!(!is_convex(&pts, n.normalize()));
         let tris = ear_clip(&pts, n.normalize());
         assert_eq!(tris.len(), 4);
-        let area: f64 = tris
-            .iter()
-            .map(|t| 0.5 * (pts[t[1]] - pts[t[0]]).cross(pts[t[2]] - pts[t[0]]).z)
-            .sum();
+        let area: f64 = tris.iter().map(|t| 0.5 * (pts[t[1]] - pts[t[0]]).cross(pts[t[2]] - pts[t[0]]).z).sum();
         assert!((area - 3.0).abs() < 1e-12, "area {area}");
     }
 }

@@ -19,38 +19,24 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
             MaterialKind::Mirror => settings.mirror_max_edge,
         };
         let size = espelho_scene::polygon::diameter(&surface.corners);
-        let elements = &mesh.elements
-            [mesh.surface_elements[s].start as usize..mesh.surface_elements[s].end as usize];
+        let elements = &mesh.elements[mesh.surface_elements[s].start as usize..mesh.surface_elements[s].end as usize];
         let mut area = 0.0;
         let mut edges: HashMap<(u32, u32), u32> = HashMap::new();
         for e in elements {
             assert_eq!(e.surface as usize, s);
             let c = mesh.corners(e);
             // Same winding as the surface.
-            assert!(
-                (c[1] - c[0]).cross(c[2] - c[0]).dot(surface.normal) > 0.0,
-                "surface {s}: flipped element"
-            );
+            assert!((c[1] - c[0]).cross(c[2] - c[0]).dot(surface.normal) > 0.0, "surface {s}: flipped element");
             area += e.area;
             for k in 0..3 {
                 let (a, b) = (e.vertices[k], e.vertices[(k + 1) % 3]);
-                assert!(
-                    mesh.vertex_surface[a as usize] as usize == s,
-                    "vertex shared across surfaces"
-                );
+                assert!(mesh.vertex_surface[a as usize] as usize == s, "vertex shared across surfaces");
                 let length = mesh.positions[a as usize].distance(mesh.positions[b as usize]);
-                assert!(
-                    length <= target * (1.0 + 1e-12),
-                    "surface {s}: edge {length} longer than {target}"
-                );
+                assert!(length <= target * (1.0 + 1e-12), "surface {s}: edge {length} longer than {target}");
                 *edges.entry((a.min(b), a.max(b))).or_default() += 1;
             }
         }
-        assert!(
-            (area - surface.area).abs() <= 1e-9 * surface.area,
-            "surface {s}: area {area} != {}",
-            surface.area
-        );
+        assert!((area - surface.area).abs() <= 1e-9 * surface.area, "surface {s}: area {area} != {}", surface.area);
         let n = surface.corners.len();
         for ((a, b), count) in edges {
             assert!(count <= 2, "edge used {count} times");
@@ -59,13 +45,9 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
                 let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
                 let on_boundary = (0..n).any(|i| {
                     let (c0, c1) = (surface.corners[i], surface.corners[(i + 1) % n]);
-                    distance_to_segment(pa, c0, c1) <= 1e-9 * size
-                        && distance_to_segment(pb, c0, c1) <= 1e-9 * size
+                    distance_to_segment(pa, c0, c1) <= 1e-9 * size && distance_to_segment(pb, c0, c1) <= 1e-9 * size
                 });
-                assert!(
-                    on_boundary,
-                    "surface {s}: interior edge {pa}-{pb} has one element (T-junction)"
-                );
+                assert!(on_boundary, "surface {s}: interior edge {pa}-{pb} has one element (T-junction)");
             }
         }
     }
@@ -75,11 +57,7 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
 fn scene_from(obj: &str) -> Scene {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("s.obj"), obj).unwrap();
-    std::fs::write(
-        dir.path().join("s.mtl"),
-        "newmtl w\nKd 0.5 0.5 0.5\nKe 1 1 1\n",
-    )
-    .unwrap();
+    std::fs::write(dir.path().join("s.mtl"), "newmtl w\nKd 0.5 0.5 0.5\nKe 1 1 1\n").unwrap();
     std::fs::write(
         dir.path().join("s.toml"),
         "mesh = \"s.obj\"\n[camera]\neye = [0.0, 0.0, 5.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 40.0\n",
@@ -92,13 +70,7 @@ fn scene_from(obj: &str) -> Scene {
 fn builtin_scene_meshes_conformingly() {
     let scene = Scene::builtin();
     for max_edge in [200.0, 60.0, 23.0] {
-        let mesh = check_mesh(
-            &scene,
-            &MeshSettings {
-                max_edge,
-                mirror_max_edge: max_edge / 3.0,
-            },
-        );
+        let mesh = check_mesh(&scene, &MeshSettings { max_edge, mirror_max_edge: max_edge / 3.0 });
         assert!(!mesh.elements.is_empty());
     }
 }
@@ -113,41 +85,20 @@ fn concave_polygons_pentagons_and_skewed_quads_mesh_conformingly() {
     let scene = scene_from(obj);
     assert_eq!(scene.surfaces.len(), 4);
     for max_edge in [5.0, 0.7, 0.13] {
-        check_mesh(
-            &scene,
-            &MeshSettings {
-                max_edge,
-                mirror_max_edge: max_edge,
-            },
-        );
+        check_mesh(&scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
     }
 }
 
 #[test]
 fn non_planar_quads_are_split_and_degenerate_faces_dropped() {
-    let obj = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\nv 1 1 0.2\nv 0 1 0\nf 1 2 3 4\nv 2 0 0\nv 3 0 0\nv 4 0 0\nf 5 6 7\n";
+    let obj =
+        "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\nv 1 1 0.2\nv 0 1 0\nf 1 2 3 4\nv 2 0 0\nv 3 0 0\nv 4 0 0\nf 5 6 7\n";
     let scene = scene_from(obj);
-    assert_eq!(
-        scene.surfaces.len(),
-        2,
-        "the twisted quad becomes two triangles"
-    );
+    assert_eq!(scene.surfaces.len(), 2, "the twisted quad becomes two triangles");
     assert_eq!(scene.warnings.len(), 2, "{:?}", scene.warnings);
-    assert!(scene
-        .warnings
-        .iter()
-        .any(|w| w.contains("s.obj:7") && w.contains("non-planar")));
-    assert!(scene
-        .warnings
-        .iter()
-        .any(|w| w.contains("s.obj:11") && w.contains("degenerate")));
-    check_mesh(
-        &scene,
-        &MeshSettings {
-            max_edge: 0.3,
-            mirror_max_edge: 0.3,
-        },
-    );
+    assert!(scene.warnings.iter().any(|w| w.contains("s.obj:7") && w.contains("non-planar")));
+    assert!(scene.warnings.iter().any(|w| w.contains("s.obj:11") && w.contains("degenerate")));
+    check_mesh(&scene, &MeshSettings { max_edge: 0.3, mirror_max_edge: 0.3 });
 }
 
 #[test]
@@ -155,10 +106,7 @@ fn builtin_scene_is_the_cornell_box_with_a_visible_mirror() {
     let scene = Scene::builtin();
     assert!(scene.has_mirrors());
     let center = DVec3::new(278.0, 274.4, 279.6);
-    fn by_object<'a>(
-        scene: &'a Scene,
-        name: &'a str,
-    ) -> impl Iterator<Item = &'a espelho_scene::Surface> {
+    fn by_object<'a>(scene: &'a Scene, name: &'a str) -> impl Iterator<Item = &'a espelho_scene::Surface> {
         scene.surfaces.iter().filter(move |s| s.object == name)
     }
     // Walls face into the box, the light faces down, the mirror faces up.
@@ -168,18 +116,14 @@ fn builtin_scene_is_the_cornell_box_with_a_visible_mirror() {
             assert!((center - c).dot(s.normal) > 0.0, "{wall} faces out");
         }
     }
-    assert!(by_object(&scene, "light")
-        .all(|s| s.normal.y < -0.999 && scene.material_of(s).is_emitter()));
+    assert!(by_object(&scene, "light").all(|s| s.normal.y < -0.999 && scene.material_of(s).is_emitter()));
     assert!(by_object(&scene, "floor_mirror")
         .all(|s| s.normal.y > 0.999 && scene.material_of(s).kind == MaterialKind::Mirror));
     // Blocks face out of themselves.
     for block in ["short_block", "tall_block"] {
         let faces: Vec<_> = by_object(&scene, block).collect();
         assert_eq!(faces.len(), 5);
-        let all: Vec<DVec3> = faces
-            .iter()
-            .flat_map(|s| s.corners.iter().copied())
-            .collect();
+        let all: Vec<DVec3> = faces.iter().flat_map(|s| s.corners.iter().copied()).collect();
         let bc = all.iter().copied().sum::<DVec3>() / all.len() as f64;
         for s in faces {
             let c = s.corners.iter().copied().sum::<DVec3>() / 4.0;

@@ -6,7 +6,8 @@ use espelho_raytrace::Backend;
 use espelho_scene::{Mesh, MeshSettings, Scene};
 use glam::DVec3;
 
-pub const CAMERA_TOML: &str = "mesh = \"s.obj\"\n[camera]\neye = [0.0, 0.5, 5.0]\ntarget = [0.0, 0.5, 0.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 40.0\n";
+pub const CAMERA_TOML: &str =
+    "mesh = \"s.obj\"\n[camera]\neye = [0.0, 0.5, 5.0]\ntarget = [0.0, 0.5, 0.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 40.0\n";
 
 /// An OBJ being written: polygons with a material each.
 #[derive(Default)]
@@ -21,9 +22,7 @@ impl ObjBuilder {
         for c in corners {
             self.text += &format!("v {:.17e} {:.17e} {:.17e}\n", c.x, c.y, c.z);
         }
-        let indices: Vec<String> = (0..corners.len())
-            .map(|i| (self.count + i + 1).to_string())
-            .collect();
+        let indices: Vec<String> = (0..corners.len()).map(|i| (self.count + i + 1).to_string()).collect();
         self.text += &format!("f {}\n", indices.join(" "));
         self.count += corners.len();
         self
@@ -31,23 +30,14 @@ impl ObjBuilder {
 
     pub fn scene(&self, mtl: &str) -> Scene {
         let obj = format!("mtllib s.mtl\n{}", self.text);
-        Scene::from_memory(
-            &[("s.toml", CAMERA_TOML), ("s.obj", &obj), ("s.mtl", mtl)],
-            "s.toml",
-        )
-        .expect("test scene is valid")
+        Scene::from_memory(&[("s.toml", CAMERA_TOML), ("s.obj", &obj), ("s.mtl", mtl)], "s.toml")
+            .expect("test scene is valid")
     }
 }
 
 /// Meshes and solves a scene with Embree.
 pub fn solve(scene: &Scene, max_edge: f64, settings: SolverSettings) -> (Mesh, Solution) {
-    let mesh = Mesh::build(
-        scene,
-        &MeshSettings {
-            max_edge,
-            mirror_max_edge: max_edge,
-        },
-    );
+    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
     let caster = Backend::Embree.build(&mesh).expect("Embree builds");
     let solution = Solver::new(scene, &mesh, settings).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
@@ -70,12 +60,7 @@ pub fn horizontal_ngon(centre: DVec3, r: f64, n: usize, down: bool) -> Vec<DVec3
 
 /// A rectangle [x0, x1] × [z0, z1] at height y, facing down or up.
 pub fn horizontal_rect(x0: f64, x1: f64, z0: f64, z1: f64, y: f64, down: bool) -> Vec<DVec3> {
-    let mut pts = vec![
-        DVec3::new(x0, y, z1),
-        DVec3::new(x1, y, z1),
-        DVec3::new(x1, y, z0),
-        DVec3::new(x0, y, z0),
-    ];
+    let mut pts = vec![DVec3::new(x0, y, z1), DVec3::new(x1, y, z1), DVec3::new(x1, y, z0), DVec3::new(x0, y, z0)];
     if down {
         pts.reverse();
     }
