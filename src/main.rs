@@ -37,6 +37,31 @@ pub enum Mode {
     Radiosity,
 }
 
+/// Mirror transport in the first pass.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Mirrors {
+    /// Mirrors only block and absorb (the classic two-pass method).
+    Off,
+    /// The method of Ferreira et al. as published.
+    Paper,
+    /// The same rays with an energy-consistent deposit.
+    Flux,
+    /// The exact method of images (slow, accurate).
+    Images,
+}
+
+impl Mirrors {
+    pub fn mode(self) -> espelho_radiosity::MirrorMode {
+        use espelho_radiosity::MirrorMode;
+        match self {
+            Mirrors::Off => MirrorMode::Off,
+            Mirrors::Paper => MirrorMode::Paper,
+            Mirrors::Flux => MirrorMode::Flux,
+            Mirrors::Images => MirrorMode::Images,
+        }
+    }
+}
+
 /// Options shared by every command that solves a scene; each overrides the scene file.
 #[derive(Args, Debug, Clone, Default)]
 pub struct SceneArgs {
@@ -54,6 +79,12 @@ pub struct SceneArgs {
     /// Sample multiplier for receivers in a shooter's near field (within two of its diameters).
     #[arg(long)]
     pub near_field_factor: Option<u32>,
+    /// How the first pass carries light by way of mirrors (default: flux when the scene has mirrors).
+    #[arg(long, value_enum)]
+    pub mirrors: Option<Mirrors>,
+    /// Most mirror reflections along one first-pass path.
+    #[arg(long)]
+    pub mirror_depth: Option<u32>,
     /// Stop the first pass when unshot power is this fraction of emitted power.
     #[arg(long)]
     pub residual: Option<f64>,

@@ -4,7 +4,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
-use espelho_radiosity::{Solution, Solver, SolverSettings};
+use espelho_radiosity::{MirrorMode, MirrorReport, Solution, Solver, SolverSettings};
 use espelho_raytrace::camera::PinholeCamera;
 use espelho_raytrace::view::{render_view, ViewMode, ViewScene, ViewSettings, ViewStats};
 use espelho_raytrace::{Backend, RayCaster};
@@ -114,6 +114,11 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
             .or(f.max_seconds)
             .unwrap_or(solver_defaults.max_seconds),
         seed,
+        mirrors: match args.mirrors {
+            Some(m) => m.mode(),
+            None => f.mirrors.as_deref().and_then(MirrorMode::from_name).unwrap_or(MirrorMode::Flux),
+        },
+        mirror_depth: check_nonzero("mirror-depth", args.mirror_depth)?.or(f.mirror_depth).unwrap_or(8),
     };
     let view = ViewSettings {
         width: check_nonzero("width", args.width)?.or(f.width).unwrap_or(512),
@@ -173,6 +178,20 @@ pub fn solve(p: &Prepared, progress: &Progress) -> Solution {
         "first pass: {} shots, residual {:.3e}, stopped by {:?}, {} rays in {:.2}s",
         solution.stats.shots, solution.residual, solution.stop, solution.stats.visibility_rays, solution.stats.seconds
     ));
+    if let Some(m) = &solution.mirrors {
+        let b = &m.balance;
+        progress.stage(&format!(
+            "mirrors ({}): {} patches, {} rays, {} paths ({} at the depth cap); power in {:.4e}, arrived {:.4e}, deposited {:.4e}",
+            m.mode.name(),
+            m.patches,
+            b.rays,
+            b.paths,
+            b.paths_at_depth_cap,
+            b.leaving.iter().sum::<f64>(),
+            b.arrived.iter().sum::<f64>(),
+            b.deposited.iter().sum::<f64>()
+        ));
+    }
     solution
 }
 
@@ -224,7 +243,6 @@ struct ReportSettings<'a> {
     max_depth: u32,
     seed: u64,
     exposure: f64,
-    mirrors_in_first_pass: &'static str,
 }
 
 #[derive(Serialize)]
@@ -243,7 +261,10 @@ struct ReportFirstPass {
     residual: f64,
     stop_reason: espelho_radiosity::StopReason,
     visibility_rays: u64,
+    mirror_rays: u64,
     seconds: f64,
+    /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
+    mirrors: Option<MirrorReport>,
 }
 
 #[derive(Serialize)]
@@ -276,7 +297,11 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
     }
 
     let solution = solve(&p, &progress);
-    p.phases.push(Phase { name: "first_pass", seconds: solution.stats.seconds, rays: solution.stats.visibility_rays });
+    p.phases.push(Phase {
+        name: "first_pass",
+        seconds: solution.stats.seconds,
+        rays: solution.stats.visibility_rays + solution.stats.mirror_rays,
+    });
     let radiance = solution.vertex_radiance();
     let (image, view_stats) = view(&p, &radiance, &progress);
     p.phases.push(Phase {
@@ -318,7 +343,6 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
             max_depth: p.view.max_depth,
             seed: p.view.seed,
             exposure,
-            mirrors_in_first_pass: "block and absorb",
         },
         mesh: ReportMesh {
             surfaces: p.scene.surfaces.len(),
@@ -333,7 +357,9 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
             residual: solution.residual,
             stop_reason: solution.stop,
             visibility_rays: solution.stats.visibility_rays,
+            mirror_rays: solution.stats.mirror_rays,
             seconds: solution.stats.seconds,
+            mirrors: solution.mirrors,
         },
         view_pass: ReportView {
             camera_rays: view_stats.camera_rays,

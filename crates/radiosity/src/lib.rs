@@ -7,6 +7,8 @@
 
 pub mod analytic;
 pub mod form_factor;
+mod images;
+pub mod mirrors;
 pub mod sampling;
 
 use std::time::Instant;
@@ -20,6 +22,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use form_factor::{disk_term, emitted_radiosity, radiance_from_radiosity, vertex_gain};
+pub use mirrors::{MirrorBalance, MirrorMode};
 
 /// When the progressive loop stops, and how it samples.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -36,6 +39,10 @@ pub struct SolverSettings {
     /// Stop after this many seconds of shooting.
     pub max_seconds: f64,
     pub seed: u64,
+    /// How light by way of mirrors is transported (ignored when the scene has no mirrors).
+    pub mirrors: MirrorMode,
+    /// Most mirror reflections along one path.
+    pub mirror_depth: u32,
 }
 
 impl Default for SolverSettings {
@@ -47,6 +54,8 @@ impl Default for SolverSettings {
             max_shots: 1_000_000,
             max_seconds: 600.0,
             seed: 0,
+            mirrors: MirrorMode::Flux,
+            mirror_depth: 8,
         }
     }
 }
@@ -68,6 +77,8 @@ pub enum StopReason {
 pub struct SolverStats {
     pub shots: u64,
     pub visibility_rays: u64,
+    /// Rays cast for light by way of mirrors.
+    pub mirror_rays: u64,
     pub seconds: f64,
 }
 
@@ -82,6 +93,18 @@ pub struct Solution {
     pub residual: f64,
     pub stop: StopReason,
     pub stats: SolverStats,
+    /// Mirror transport, when the scene has mirrors and the mode is not `off`.
+    pub mirrors: Option<MirrorReport>,
+}
+
+/// What the first pass did with mirrors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MirrorReport {
+    pub mode: MirrorMode,
+    pub max_depth: u32,
+    /// Mirror patches (elements).
+    pub patches: usize,
+    pub balance: MirrorBalance,
 }
 
 impl Solution {
@@ -120,6 +143,24 @@ pub const BOUNDARY_INSET: f64 = 1.0;
 /// handful of vertices around the shooter.
 pub const NEAR_FIELD_DIAMETERS: f64 = 2.0;
 
+/// The sample points of one shot on its shooter, shared by direct and mirror transfer.
+#[derive(Debug)]
+pub(crate) struct ShotSamples {
+    pub(crate) corners: [DVec3; 3],
+    pub(crate) normal: DVec3,
+    pub(crate) centroid: DVec3,
+    pub(crate) scale: f64,
+    /// `samples` stratified points, and `samples × near_field_factor` for the near field.
+    pub(crate) far_points: Vec<DVec3>,
+    pub(crate) near_points: Vec<DVec3>,
+    pub(crate) far: Vec<Endpoint>,
+    pub(crate) near: Vec<Endpoint>,
+    /// The delta-area of each far and near sample.
+    pub(crate) far_area: f64,
+    pub(crate) near_area: f64,
+    pub(crate) near_distance_squared: f64,
+}
+
 /// Scratch space a worker thread reuses from chunk to chunk of a shot.
 #[derive(Debug, Default)]
 struct ShotBuffers {
@@ -144,6 +185,13 @@ pub struct Solver<'a> {
     receivers: Vec<Receiver>,
     /// For each diffuse element, its vertices' indices in `receivers`.
     element_receivers: Vec<Option<[u32; 3]>>,
+    /// Each vertex's index in `receivers` (`u32::MAX` on mirrors).
+    vertex_receiver: Vec<u32>,
+    /// ρ_s of mirror elements (zero on diffuse ones).
+    mirror_reflectance: Vec<[f64; 3]>,
+    /// Present when the scene has mirrors and the mode is not `off`: a scene
+    /// without mirrors runs no mirror code at all.
+    mirrors: Option<mirrors::MirrorTransport>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -215,9 +263,24 @@ impl<'a> Solver<'a> {
                 ids.iter().all(|&i| i != u32::MAX).then_some(ids)
             })
             .collect();
-        Solver {
+        let mirror_reflectance = mesh
+            .elements
+            .iter()
+            .map(|e| {
+                let m = scene.material_of(surface(e.surface));
+                if m.kind == MaterialKind::Mirror {
+                    m.reflectance
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect();
+        let mut solver = Solver {
             mesh,
             element_receivers,
+            vertex_receiver,
+            mirror_reflectance,
+            mirrors: None,
             settings,
             element_normal: mesh.elements.iter().map(|e| surface(e.surface).normal).collect(),
             element_scale,
@@ -235,7 +298,16 @@ impl<'a> Solver<'a> {
                 .map(|e| emitted_radiosity(scene.material_of(surface(e.surface)).emitted_radiance))
                 .collect(),
             receivers,
+        };
+        let has_mirrors = solver.element_reflectance.iter().any(|r| r.is_none());
+        if has_mirrors && settings.mirrors != MirrorMode::Off {
+            let mut transport = mirrors::MirrorTransport::new(&solver, settings.mirrors, settings.mirror_depth);
+            if settings.mirrors == MirrorMode::Images {
+                transport.images = Some(images::Apertures::from_scene(scene));
+            }
+            solver.mirrors = Some(transport);
         }
+        solver
     }
 
     /// Number of receiving (diffuse) vertices.
@@ -256,6 +328,7 @@ impl<'a> Solver<'a> {
             .collect();
         let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
         let mut stats = SolverStats::default();
+        let mut mirror_state = self.mirrors.as_ref().map(|m| m.state(mesh.elements.len()));
         let (residual, stop) = loop {
             let (unshot_power, best) = self.gather_unshot(&mut unshot, &gains);
             let residual = if emitted > 0.0 { unshot_power / emitted } else { 0.0 };
@@ -269,7 +342,12 @@ impl<'a> Solver<'a> {
                 break (residual, StopReason::TimeBudget);
             }
             let shot_radiosity = std::mem::take(&mut unshot[best]);
-            stats.visibility_rays += self.shoot(caster, best, shot_radiosity, stats.shots, &mut gains, &mut radiosity);
+            let samples = self.shot_samples(best, stats.shots);
+            stats.visibility_rays += self.shoot(caster, &samples, shot_radiosity, &mut gains, &mut radiosity);
+            if let Some(state) = &mut mirror_state {
+                stats.mirror_rays +=
+                    self.mirror_shot(caster, best, shot_radiosity, &samples, state, &mut gains, &mut radiosity);
+            }
             stats.shots += 1;
             progress(stats.shots, residual);
         };
@@ -278,7 +356,13 @@ impl<'a> Solver<'a> {
         for (r, b) in self.receivers.iter().zip(radiosity) {
             vertex_radiosity[r.vertex as usize] = b;
         }
-        Solution { vertex_radiosity, element_unshot: unshot, residual, stop, stats }
+        let mirrors = self.mirrors.as_ref().zip(mirror_state).map(|(m, state)| MirrorReport {
+            mode: m.mode,
+            max_depth: m.max_depth,
+            patches: m.patch_count(),
+            balance: state.balance,
+        });
+        Solution { vertex_radiosity, element_unshot: unshot, residual, stop, stats, mirrors }
     }
 
     /// Adds the last shot's gains to every receiving element's unshot radiosity and
@@ -327,34 +411,50 @@ impl<'a> Solver<'a> {
         (total, best)
     }
 
+    /// The sample points of shot number `shot_index`, from element `shooter`.
+    fn shot_samples(&self, shooter: usize, shot_index: u64) -> ShotSamples {
+        let element = &self.mesh.elements[shooter];
+        let corners = self.mesh.corners(element);
+        let normal = self.element_normal[shooter];
+        let scale = self.element_scale[shooter];
+        let mut rng = Sampler::new(self.settings.seed, 0x5348_4f54, shot_index);
+        let far_points = sampling::stratified_triangle_points(corners, self.settings.samples, &mut rng);
+        let near_count = self.settings.samples * self.settings.near_field_factor.max(1);
+        let near_points = sampling::stratified_triangle_points(corners, near_count, &mut rng);
+        let ends = |points: &[DVec3]| -> Vec<Endpoint> {
+            points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect()
+        };
+        let diameter =
+            corners[0].distance(corners[1]).max(corners[1].distance(corners[2])).max(corners[2].distance(corners[0]));
+        ShotSamples {
+            corners,
+            normal,
+            centroid: corners.iter().copied().sum::<DVec3>() / 3.0,
+            scale,
+            far: ends(&far_points),
+            near: ends(&near_points),
+            far_area: element.area / far_points.len() as f64,
+            near_area: element.area / near_points.len() as f64,
+            far_points,
+            near_points,
+            near_distance_squared: (NEAR_FIELD_DIAMETERS * diameter).powi(2),
+        }
+    }
+
     /// Shoots element `shooter`'s unshot radiosity to every receiver: writes each
     /// receiver's gain into `gains`, adds it to `radiosity`, returns the rays cast.
     fn shoot(
         &self,
         caster: &dyn RayCaster,
-        shooter: usize,
+        samples: &ShotSamples,
         shot: [f64; 3],
-        shot_index: u64,
         gains: &mut [[f64; 3]],
         radiosity: &mut [[f64; 3]],
     ) -> u64 {
-        let element = &self.mesh.elements[shooter];
-        let corners = self.mesh.corners(element);
-        let n_s = self.element_normal[shooter];
-        let mut rng = Sampler::new(self.settings.seed, 0x5348_4f54, shot_index);
-        let scale = self.element_scale[shooter];
-        let to_endpoints = |points: Vec<DVec3>| -> Vec<Endpoint> {
-            points.into_iter().map(|p| SurfacePoint { position: p, normal: n_s, scale }.endpoint()).collect()
-        };
-        let far = to_endpoints(sampling::stratified_triangle_points(corners, self.settings.samples, &mut rng));
-        let near_count = self.settings.samples * self.settings.near_field_factor.max(1);
-        let near = to_endpoints(sampling::stratified_triangle_points(corners, near_count, &mut rng));
-        let far_area = element.area / far.len() as f64;
-        let near_area = element.area / near.len() as f64;
-        let centroid = corners.iter().copied().sum::<DVec3>() / 3.0;
-        let diameter =
-            corners[0].distance(corners[1]).max(corners[1].distance(corners[2])).max(corners[2].distance(corners[0]));
-        let near_distance_squared = (NEAR_FIELD_DIAMETERS * diameter).powi(2);
+        let (corners, n_s, centroid) = (samples.corners, samples.normal, samples.centroid);
+        let (far, near) = (&samples.far, &samples.near);
+        let (far_area, near_area, near_distance_squared) =
+            (samples.far_area, samples.near_area, samples.near_distance_squared);
         let plane_point = corners[0];
         // Which samples each receiver takes: none (culled: behind the shooter, or
         // the shooter wholly behind it), the near field's or the far field's.
@@ -407,8 +507,8 @@ impl<'a> Solver<'a> {
                 for (i, r) in chunk.iter().enumerate() {
                     let (samples, delta_area) = match choice[range.start + i] {
                         None => continue,
-                        Some(true) => (&near, near_area),
-                        Some(false) => (&far, far_area),
+                        Some(true) => (near, near_area),
+                        Some(false) => (far, far_area),
                     };
                     let origin = r.point.endpoint();
                     for s in samples {

@@ -50,6 +50,8 @@ pub(crate) struct SolverFile {
     pub residual: Option<f64>,
     pub max_shots: Option<u64>,
     pub max_seconds: Option<f64>,
+    pub mirrors: Option<String>,
+    pub mirror_depth: Option<u32>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]

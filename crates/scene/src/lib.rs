@@ -93,6 +93,9 @@ pub struct FileSettings {
     pub residual: Option<f64>,
     pub max_shots: Option<u64>,
     pub max_seconds: Option<f64>,
+    /// `off`, `paper`, `flux` or `images`.
+    pub mirrors: Option<String>,
+    pub mirror_depth: Option<u32>,
     pub mode: Option<String>,
     pub max_depth: Option<u32>,
     pub seed: Option<u64>,
@@ -403,6 +406,17 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
             return Err(bad("image.exposure", format!("expected a finite number of stops, found {e}")));
         }
     }
+    if let Some(m) = &f.solver.mirrors {
+        if !["off", "paper", "flux", "images"].contains(&m.as_str()) {
+            return Err(bad(
+                "solver.mirrors",
+                format!("expected \"off\", \"paper\", \"flux\" or \"images\", found \"{m}\""),
+            ));
+        }
+    }
+    if f.solver.mirror_depth == Some(0) {
+        return Err(bad("solver.mirror_depth", "expected at least 1".into()));
+    }
     if let Some(mode) = &f.render.mode {
         if mode != "two-pass" && mode != "radiosity" {
             return Err(bad("render.mode", format!("expected \"two-pass\" or \"radiosity\", found \"{mode}\"")));
@@ -420,6 +434,8 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
         residual: f.solver.residual,
         max_shots: f.solver.max_shots,
         max_seconds: f.solver.max_seconds,
+        mirrors: f.solver.mirrors.clone(),
+        mirror_depth: f.solver.mirror_depth,
         mode: f.render.mode.clone(),
         max_depth: f.render.max_depth,
         seed: f.render.seed,
