@@ -3,6 +3,7 @@
 mod bench;
 mod progress;
 mod render;
+mod study;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -26,6 +27,8 @@ enum Command {
     Render(RenderArgs),
     /// Measure ray rates of both passes against bare Embree loops (use a release build).
     Bench(BenchArgs),
+    /// Error of `paper` and `flux` against `images` over mirror edge lengths (CSV, JSON, SVG plot).
+    MirrorsStudy(StudyArgs),
 }
 
 /// How eye rays treat mirrors.
@@ -82,6 +85,9 @@ pub struct SceneArgs {
     /// How the first pass carries light by way of mirrors (default: flux when the scene has mirrors).
     #[arg(long, value_enum)]
     pub mirrors: Option<Mirrors>,
+    /// Refine each mirror until neighbouring patches' rays land within half a receiving element.
+    #[arg(long)]
+    pub mirror_adapt: bool,
     /// Most mirror reflections along one first-pass path.
     #[arg(long)]
     pub mirror_depth: Option<u32>,
@@ -147,11 +153,24 @@ pub struct BenchArgs {
     pub json: Option<PathBuf>,
 }
 
+#[derive(Args, Debug)]
+pub struct StudyArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Output directory.
+    #[arg(long, default_value = "out/mirrors-study")]
+    pub out: PathBuf,
+    /// Mirror edge lengths to try (default: 2, 1, 1/2, 1/4 and 1/8 of the scene's mirror edge).
+    #[arg(long, value_delimiter = ',')]
+    pub edges: Option<Vec<f64>>,
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
         Command::Bench(args) => bench::run(&args),
+        Command::MirrorsStudy(args) => study::run_study(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,6 +4,7 @@ use std::path::Path;
 use std::time::Instant;
 
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
+use espelho_radiosity::adapt::{adapt_mirrors, fixed_mirror_report, MirrorMeshReport};
 use espelho_radiosity::{MirrorMode, MirrorReport, Solution, Solver, SolverSettings};
 use espelho_raytrace::camera::PinholeCamera;
 use espelho_raytrace::view::{render_view, ViewMode, ViewScene, ViewSettings, ViewStats};
@@ -34,6 +35,8 @@ pub struct Prepared {
     pub phases: Vec<Phase>,
     pub threads: usize,
     pub pool: rayon::ThreadPool,
+    /// How each mirror surface was meshed.
+    pub mirror_meshing: Vec<MirrorMeshReport>,
 }
 
 fn check_positive(name: &str, value: Option<f64>) -> Result<Option<f64>, String> {
@@ -133,8 +136,22 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
     }
 
     let t = Instant::now();
-    let mesh = Mesh::build(&scene, &mesh_settings);
+    let adapt = scene.has_mirrors() && (args.mirror_adapt || f.mirror_adapt == Some(true));
+    let (mesh, mirror_meshing) = if adapt {
+        let adapted = adapt_mirrors(&scene, &mesh_settings, backend)?;
+        (adapted.mesh, adapted.reports)
+    } else {
+        let mesh = Mesh::build(&scene, &mesh_settings);
+        let report = fixed_mirror_report(&scene, &mesh, &mesh_settings);
+        (mesh, report)
+    };
     phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    for m in &mirror_meshing {
+        progress.stage(&format!(
+            "mirror {} (line {}): {} patches, edge {:.4} ({})",
+            m.object, m.line, m.patches, m.edge, m.reason
+        ));
+    }
     progress.stage(&format!(
         "meshed: {} elements, {} vertices (max edge {}, mirrors {})",
         mesh.elements.len(),
@@ -158,6 +175,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
         phases,
         threads: pool.current_num_threads(),
         pool,
+        mirror_meshing,
     })
 }
 
@@ -224,7 +242,7 @@ struct Report<'a> {
     backend: &'a str,
     threads: usize,
     settings: ReportSettings<'a>,
-    mesh: ReportMesh,
+    mesh: ReportMesh<'a>,
     first_pass: ReportFirstPass,
     view_pass: ReportView,
     phases: &'a [Phase],
@@ -246,13 +264,15 @@ struct ReportSettings<'a> {
 }
 
 #[derive(Serialize)]
-struct ReportMesh {
+struct ReportMesh<'a> {
     surfaces: usize,
     elements: usize,
     vertices: usize,
     diffuse_elements: usize,
     mirror_elements: usize,
     receiver_vertices: usize,
+    /// Patches of each mirror surface, and why that many.
+    mirrors: &'a [MirrorMeshReport],
 }
 
 #[derive(Serialize)]
@@ -350,7 +370,13 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
             vertices: p.mesh.positions.len(),
             diffuse_elements: p.mesh.elements.len() - mirror_elements,
             mirror_elements,
-            receiver_vertices: Solver::new(&p.scene, &p.mesh, p.solver).receiver_count(),
+            receiver_vertices: (0..p.mesh.positions.len())
+                .filter(|&v| {
+                    p.scene.material_of(&p.scene.surfaces[p.mesh.vertex_surface[v] as usize]).kind
+                        == MaterialKind::Diffuse
+                })
+                .count(),
+            mirrors: &p.mirror_meshing,
         },
         first_pass: ReportFirstPass {
             shots: solution.stats.shots,

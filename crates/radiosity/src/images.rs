@@ -21,7 +21,7 @@ use rayon::prelude::*;
 
 use crate::form_factor::{disk_term, vertex_gain};
 use crate::mirrors::MirrorState;
-use crate::{ShotSamples, Solver};
+use crate::{Receipts, ShotSamples, Solver};
 
 /// One planar mirror window.
 #[derive(Debug, Clone)]
@@ -213,15 +213,13 @@ impl Solver<'_> {
     }
 
     /// One shot's light by way of mirrors, by the method of images. Returns the rays cast.
-    #[allow(clippy::too_many_arguments)]
     pub(crate) fn images_shot(
         &self,
         caster: &dyn RayCaster,
         shot: [f64; 3],
         samples: &ShotSamples,
         state: &mut MirrorState,
-        gains: &mut [[f64; 3]],
-        radiosity: &mut [[f64; 3]],
+        receipts: &mut Receipts,
     ) -> u64 {
         let Some(transport) = &self.mirrors else { return 0 };
         let Some(apertures) = &transport.images else { return 0 };
@@ -232,6 +230,7 @@ impl Solver<'_> {
         let shooter_end =
             |p: DVec3| SurfacePoint { position: p, normal: samples.normal, scale: samples.scale }.endpoint();
         const CHUNK: usize = 32;
+        let Receipts { gains, radiosity } = receipts;
         let results: Vec<(u64, [f64; 3])> = self
             .receivers
             .par_chunks(CHUNK)
@@ -335,8 +334,8 @@ impl Solver<'_> {
         let mut cast = 0;
         for (rays, deposited) in results {
             cast += rays;
-            for c in 0..3 {
-                state.balance.deposited[c] += deposited[c];
+            for (total, d) in state.balance.deposited.iter_mut().zip(deposited) {
+                *total += d;
             }
         }
         state.balance.rays += cast;

@@ -5,6 +5,7 @@
 //! quantity is accumulated in f64 per RGB channel. Mirrors (in this version)
 //! only block and absorb: they never shoot and never receive.
 
+pub mod adapt;
 pub mod analytic;
 pub mod form_factor;
 mod images;
@@ -142,6 +143,13 @@ pub const BOUNDARY_INSET: f64 = 1.0;
 /// `near_field_factor` times more strata, so a shot's cost grows only by the
 /// handful of vertices around the shooter.
 pub const NEAR_FIELD_DIAMETERS: f64 = 2.0;
+
+/// What the shots give the receivers, per receiver: the last shot's gain and the radiosity so far.
+#[derive(Debug)]
+pub(crate) struct Receipts {
+    pub(crate) gains: Vec<[f64; 3]>,
+    pub(crate) radiosity: Vec<[f64; 3]>,
+}
 
 /// The sample points of one shot on its shooter, shared by direct and mirror transfer.
 #[derive(Debug)]
@@ -301,7 +309,7 @@ impl<'a> Solver<'a> {
         };
         let has_mirrors = solver.element_reflectance.iter().any(|r| r.is_none());
         if has_mirrors && settings.mirrors != MirrorMode::Off {
-            let mut transport = mirrors::MirrorTransport::new(&solver, settings.mirrors, settings.mirror_depth);
+            let mut transport = mirrors::MirrorTransport::new(scene, &solver, settings.mirrors, settings.mirror_depth);
             if settings.mirrors == MirrorMode::Images {
                 transport.images = Some(images::Apertures::from_scene(scene));
             }
@@ -321,8 +329,10 @@ impl<'a> Solver<'a> {
         let start = Instant::now();
         let mesh = self.mesh;
         // Per receiver (dense): radiosity, and the gain of the last shot.
-        let mut radiosity: Vec<[f64; 3]> = self.receivers.iter().map(|r| r.emission).collect();
-        let mut gains = vec![[0.0f64; 3]; self.receivers.len()];
+        let mut receipts = Receipts {
+            radiosity: self.receivers.iter().map(|r| r.emission).collect(),
+            gains: vec![[0.0f64; 3]; self.receivers.len()],
+        };
         let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
             .map(|e| if self.element_reflectance[e].is_some() { self.element_emission[e] } else { [0.0; 3] })
             .collect();
@@ -330,7 +340,7 @@ impl<'a> Solver<'a> {
         let mut stats = SolverStats::default();
         let mut mirror_state = self.mirrors.as_ref().map(|m| m.state(mesh.elements.len()));
         let (residual, stop) = loop {
-            let (unshot_power, best) = self.gather_unshot(&mut unshot, &gains);
+            let (unshot_power, best) = self.gather_unshot(&mut unshot, &receipts.gains);
             let residual = if emitted > 0.0 { unshot_power / emitted } else { 0.0 };
             if residual <= self.settings.residual {
                 break (residual, StopReason::Residual);
@@ -343,17 +353,16 @@ impl<'a> Solver<'a> {
             }
             let shot_radiosity = std::mem::take(&mut unshot[best]);
             let samples = self.shot_samples(best, stats.shots);
-            stats.visibility_rays += self.shoot(caster, &samples, shot_radiosity, &mut gains, &mut radiosity);
+            stats.visibility_rays += self.shoot(caster, &samples, shot_radiosity, &mut receipts);
             if let Some(state) = &mut mirror_state {
-                stats.mirror_rays +=
-                    self.mirror_shot(caster, best, shot_radiosity, &samples, state, &mut gains, &mut radiosity);
+                stats.mirror_rays += self.mirror_shot(caster, best, shot_radiosity, &samples, state, &mut receipts);
             }
             stats.shots += 1;
             progress(stats.shots, residual);
         };
         stats.seconds = start.elapsed().as_secs_f64();
         let mut vertex_radiosity = vec![[0.0f64; 3]; mesh.positions.len()];
-        for (r, b) in self.receivers.iter().zip(radiosity) {
+        for (r, b) in self.receivers.iter().zip(receipts.radiosity) {
             vertex_radiosity[r.vertex as usize] = b;
         }
         let mirrors = self.mirrors.as_ref().zip(mirror_state).map(|(m, state)| MirrorReport {
@@ -443,14 +452,8 @@ impl<'a> Solver<'a> {
 
     /// Shoots element `shooter`'s unshot radiosity to every receiver: writes each
     /// receiver's gain into `gains`, adds it to `radiosity`, returns the rays cast.
-    fn shoot(
-        &self,
-        caster: &dyn RayCaster,
-        samples: &ShotSamples,
-        shot: [f64; 3],
-        gains: &mut [[f64; 3]],
-        radiosity: &mut [[f64; 3]],
-    ) -> u64 {
+    fn shoot(&self, caster: &dyn RayCaster, samples: &ShotSamples, shot: [f64; 3], receipts: &mut Receipts) -> u64 {
+        let (gains, radiosity) = (receipts.gains.as_mut_slice(), receipts.radiosity.as_mut_slice());
         let (corners, n_s, centroid) = (samples.corners, samples.normal, samples.centroid);
         let (far, near) = (&samples.far, &samples.near);
         let (far_area, near_area, near_distance_squared) =

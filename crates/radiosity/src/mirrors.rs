@@ -16,7 +16,7 @@ use espelho_raytrace::{Coherence, Hit, RayCaster};
 use glam::DVec3;
 use serde::Serialize;
 
-use crate::Solver;
+use crate::{Receipts, Solver};
 
 /// How the first pass treats light that reaches a diffuse surface by way of mirrors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -190,6 +190,54 @@ struct MirrorPath {
     end: PathEnd,
 }
 
+/// A shooter's mirror paths summed up: all that every later shot of it needs.
+/// Paths ending on the same receiving element are merged, so the memory kept per
+/// shooter grows with the elements its mirror light reaches, not with the patches.
+#[derive(Debug, Clone, Default)]
+struct ShooterPaths {
+    paths: u64,
+    paths_at_depth_cap: u64,
+    /// Σ F(E → S) over the paths.
+    form_factor: f64,
+    /// Σ F · (absorbed fraction), Σ F · Π ρ_S over escaped paths and over capped ones.
+    absorbed: [f64; 3],
+    escaped: [f64; 3],
+    capped: [f64; 3],
+    /// Per receiving element: Σ F · Π ρ_S (flux) and Σ Π ρ_S · A_E f / n_v for its three vertices (paper).
+    receivers: Vec<(u32, [f64; 3], [[f64; 3]; 3])>,
+}
+
+impl ShooterPaths {
+    fn from_paths(paths: &[MirrorPath]) -> ShooterPaths {
+        let mut sum = ShooterPaths { paths: paths.len() as u64, ..Default::default() };
+        let mut receivers: std::collections::BTreeMap<u32, ([f64; 3], [[f64; 3]; 3])> = Default::default();
+        for p in paths {
+            sum.form_factor += p.form_factor;
+            for c in 0..3 {
+                sum.absorbed[c] += p.form_factor * p.absorbed[c];
+            }
+            match p.end {
+                PathEnd::Escaped => (0..3).for_each(|c| sum.escaped[c] += p.form_factor * p.throughput[c]),
+                PathEnd::DepthCap => {
+                    sum.paths_at_depth_cap += 1;
+                    (0..3).for_each(|c| sum.capped[c] += p.form_factor * p.throughput[c]);
+                }
+                PathEnd::Receiver { element, paper } => {
+                    let entry = receivers.entry(element).or_default();
+                    for c in 0..3 {
+                        entry.0[c] += p.form_factor * p.throughput[c];
+                        for (k, f) in paper.iter().enumerate() {
+                            entry.1[k][c] += p.throughput[c] * f;
+                        }
+                    }
+                }
+            }
+        }
+        sum.receivers = receivers.into_iter().map(|(e, (f, p))| (e, f, p)).collect();
+        sum
+    }
+}
+
 /// Mirror data the solver prepares once.
 #[derive(Debug)]
 pub(crate) struct MirrorTransport {
@@ -208,15 +256,32 @@ pub(crate) struct MirrorTransport {
 #[derive(Debug, Default)]
 pub(crate) struct MirrorState {
     /// Traced paths per shooter, filled at its first shot.
-    paths: Vec<Option<Vec<MirrorPath>>>,
+    paths: Vec<Option<ShooterPaths>>,
     pub(crate) balance: MirrorBalance,
 }
 
 impl MirrorTransport {
-    pub(crate) fn new(solver: &Solver, mode: MirrorMode, max_depth: u32) -> MirrorTransport {
+    pub(crate) fn new(
+        scene: &espelho_scene::Scene,
+        solver: &Solver,
+        mode: MirrorMode,
+        max_depth: u32,
+    ) -> MirrorTransport {
         let mesh = solver.mesh;
-        let patches: Vec<u32> =
-            (0..mesh.elements.len() as u32).filter(|&e| solver.element_reflectance[e as usize].is_none()).collect();
+        // A patch with no diffuse surface in front of it can never be seen by a
+        // shooter: it is dropped here and costs nothing afterwards.
+        let diffuse: Vec<&espelho_scene::Surface> = scene
+            .surfaces
+            .iter()
+            .filter(|s| scene.material_of(s).kind == espelho_scene::MaterialKind::Diffuse)
+            .collect();
+        let patches: Vec<u32> = (0..mesh.elements.len() as u32)
+            .filter(|&e| solver.element_reflectance[e as usize].is_none())
+            .filter(|&e| {
+                let (p, n) = (mesh.corners(&mesh.elements[e as usize])[0], solver.element_normal[e as usize]);
+                diffuse.iter().any(|s| s.corners.iter().any(|c| (*c - p).dot(n) > 0.0))
+            })
+            .collect();
         let mut vertex_area_sum = vec![0.0; mesh.positions.len()];
         let mut vertex_valence = vec![0u32; mesh.positions.len()];
         for e in &mesh.elements {
@@ -247,22 +312,22 @@ impl Solver<'_> {
         shot: [f64; 3],
         samples: &crate::ShotSamples,
         state: &mut MirrorState,
-        gains: &mut [[f64; 3]],
-        radiosity: &mut [[f64; 3]],
+        receipts: &mut Receipts,
     ) -> u64 {
         let Some(transport) = &self.mirrors else { return 0 };
         match transport.mode {
             MirrorMode::Off => 0,
-            MirrorMode::Images => self.images_shot(caster, shot, samples, state, gains, radiosity),
+            MirrorMode::Images => self.images_shot(caster, shot, samples, state, receipts),
             MirrorMode::Paper | MirrorMode::Flux => {
                 let mut rays = 0;
                 if state.paths[shooter].is_none() {
                     let (paths, cast) = self.trace_mirror_paths(caster, transport, shooter);
-                    state.paths[shooter] = Some(paths);
+                    state.paths[shooter] = Some(ShooterPaths::from_paths(&paths));
                     rays = cast;
                 }
-                let paths = state.paths[shooter].as_deref().unwrap_or(&[]);
-                self.deposit_paths(transport, shooter, shot, paths, &mut state.balance, gains, radiosity);
+                if let Some(paths) = &state.paths[shooter] {
+                    self.deposit_paths(transport, shooter, shot, paths, &mut state.balance, receipts);
+                }
                 state.balance.rays += rays;
                 rays
             }
@@ -336,9 +401,9 @@ impl Solver<'_> {
                 let n = self.element_normal[e];
                 let point = self.hit_point(&chain.hit);
                 let rho = self.mirror_reflectance[e];
-                for c in 0..3 {
-                    path.absorbed[c] += path.throughput[c] * (1.0 - rho[c]);
-                    path.throughput[c] *= rho[c];
+                for ((absorbed, throughput), r) in path.absorbed.iter_mut().zip(path.throughput.iter_mut()).zip(rho) {
+                    *absorbed += *throughput * (1.0 - r);
+                    *throughput *= r;
                 }
                 chain.length += chain.last.distance(point);
                 chain.last = point;
@@ -378,44 +443,29 @@ impl Solver<'_> {
 
     /// Deposits one shot's power along the shooter's traced paths (paper or flux)
     /// and accounts it in the balance.
-    #[allow(clippy::too_many_arguments)]
     fn deposit_paths(
         &self,
         transport: &MirrorTransport,
         shooter: usize,
         shot: [f64; 3],
-        paths: &[MirrorPath],
+        paths: &ShooterPaths,
         balance: &mut MirrorBalance,
-        gains: &mut [[f64; 3]],
-        radiosity: &mut [[f64; 3]],
+        receipts: &mut Receipts,
     ) {
         let a_e = self.mesh.elements[shooter].area;
-        for path in paths {
-            balance.paths += 1;
-            let leaving = shot.map(|b| b * a_e * path.form_factor);
-            for c in 0..3 {
-                balance.leaving[c] += leaving[c];
-                balance.absorbed_by_mirrors[c] += leaving[c] * path.absorbed[c];
-            }
-            let (element, paper) = match path.end {
-                PathEnd::Receiver { element, paper } => (element, paper),
-                PathEnd::DepthCap => {
-                    balance.paths_at_depth_cap += 1;
-                    for c in 0..3 {
-                        balance.lost_at_depth_cap[c] += leaving[c] * path.throughput[c];
-                    }
-                    continue;
-                }
-                PathEnd::Escaped => {
-                    for c in 0..3 {
-                        balance.escaped[c] += leaving[c] * path.throughput[c];
-                    }
-                    continue;
-                }
-            };
+        let power = shot.map(|b| b * a_e);
+        balance.paths += paths.paths;
+        balance.paths_at_depth_cap += paths.paths_at_depth_cap;
+        for (c, p) in power.iter().enumerate() {
+            balance.leaving[c] += p * paths.form_factor;
+            balance.absorbed_by_mirrors[c] += p * paths.absorbed[c];
+            balance.escaped[c] += p * paths.escaped[c];
+            balance.lost_at_depth_cap[c] += p * paths.capped[c];
+        }
+        for &(element, flux, paper) in &paths.receivers {
             let receiver_element = &self.mesh.elements[element as usize];
             let rho = self.element_reflectance[element as usize].unwrap_or([0.0; 3]);
-            let arriving = [0, 1, 2].map(|c| leaving[c] * path.throughput[c]);
+            let arriving = [0, 1, 2].map(|c| power[c] * flux[c]);
             for c in 0..3 {
                 balance.arrived[c] += arriving[c];
                 balance.reflected_by_receivers[c] += rho[c] * arriving[c];
@@ -425,19 +475,19 @@ impl Solver<'_> {
             for c in 0..3 {
                 let channel = match transport.mode {
                     MirrorMode::Flux => flux_deposit(arriving[c], rho[c], area_sums),
-                    // The seed: ΔB_v = ρ_v Π ρ_S ΔB_E A_E f / n_v.
-                    _ => [0, 1, 2].map(|k| rho[c] * path.throughput[c] * shot[c] * paper[k]),
+                    // The seed: ΔB_v = ρ_v Π ρ_S ΔB_E A_E f / n_v, summed over the paths.
+                    _ => [0, 1, 2].map(|k| rho[c] * shot[c] * paper[k][c]),
                 };
                 for k in 0..3 {
                     vertex_gains[k][c] = channel[k];
                 }
             }
-            for (k, &v) in receiver_element.vertices.iter().enumerate() {
+            for ((&v, gain), area_sum) in receiver_element.vertices.iter().zip(vertex_gains).zip(area_sums) {
                 let r = self.vertex_receiver[v as usize] as usize;
-                for c in 0..3 {
-                    gains[r][c] += vertex_gains[k][c];
-                    radiosity[r][c] += vertex_gains[k][c];
-                    balance.deposited[c] += vertex_gains[k][c] * area_sums[k] / 3.0;
+                for (c, g) in gain.iter().enumerate() {
+                    receipts.gains[r][c] += g;
+                    receipts.radiosity[r][c] += g;
+                    balance.deposited[c] += g * area_sum / 3.0;
                 }
             }
         }

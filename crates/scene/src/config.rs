@@ -40,6 +40,9 @@ pub(crate) struct ImageFile {
 pub(crate) struct MeshingFile {
     pub max_edge: Option<f64>,
     pub mirror_max_edge: Option<f64>,
+    /// Edge lengths by OBJ object (`o`/`g`) or material name, mirrors included.
+    pub edges: Option<std::collections::BTreeMap<String, f64>>,
+    pub mirror_adapt: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]

@@ -88,6 +88,7 @@ pub struct FileSettings {
     pub exposure: Option<f64>,
     pub max_edge: Option<f64>,
     pub mirror_max_edge: Option<f64>,
+    pub mirror_adapt: Option<bool>,
     pub samples: Option<u32>,
     pub near_field_factor: Option<u32>,
     pub residual: Option<f64>,
@@ -110,6 +111,8 @@ pub struct Scene {
     pub surfaces: Vec<Surface>,
     pub camera: Camera,
     pub settings: FileSettings,
+    /// Per surface, an edge length that overrides the mesh settings (`[meshing.edges]`).
+    pub edge_overrides: Vec<Option<f64>>,
     /// Non-fatal findings (degenerate faces dropped, non-planar faces split), one line each.
     pub warnings: Vec<String>,
 }
@@ -249,7 +252,8 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     if !has_emitter {
         return Err(SceneError::invalid(&obj_path, "the scene has no emitter (no face uses a material with Ke > 0)"));
     }
-    Ok(Scene { source: name, materials, surfaces, camera, settings, warnings })
+    let edge_overrides = edge_overrides(toml_path, &file, &materials, &surfaces)?;
+    Ok(Scene { source: name, materials, surfaces, camera, settings, edge_overrides, warnings })
 }
 
 /// Adds one OBJ face as one surface, or as one surface per triangle when it is not planar.
@@ -314,6 +318,43 @@ fn add_face(
             line: face.line,
         });
     }
+}
+
+/// Resolves `[meshing.edges]`: each key names an OBJ object (or group) or a
+/// material; an object's length wins over its material's.
+fn edge_overrides(
+    path: &Path,
+    file: &config::SceneFile,
+    materials: &[Material],
+    surfaces: &[Surface],
+) -> Result<Vec<Option<f64>>, SceneError> {
+    let mut overrides = vec![None; surfaces.len()];
+    let Some(edges) = &file.meshing.edges else { return Ok(overrides) };
+    for (name, &edge) in edges {
+        if !(edge.is_finite() && edge > 0.0) {
+            return Err(SceneError::invalid(
+                path,
+                format!("meshing.edges.{name}: expected a positive finite length, found {edge}"),
+            ));
+        }
+        if !surfaces.iter().any(|s| s.object == *name || materials[s.material as usize].name == *name) {
+            return Err(SceneError::invalid(
+                path,
+                format!("meshing.edges.{name}: no object or material of the mesh is called `{name}`"),
+            ));
+        }
+    }
+    for by_object in [false, true] {
+        for (name, &edge) in edges {
+            for (i, s) in surfaces.iter().enumerate() {
+                let matches = if by_object { s.object == *name } else { materials[s.material as usize].name == *name };
+                if matches {
+                    overrides[i] = Some(edge);
+                }
+            }
+        }
+    }
+    Ok(overrides)
 }
 
 fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneError> {
@@ -429,6 +470,7 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
         exposure: f.image.exposure,
         max_edge: f.meshing.max_edge,
         mirror_max_edge: f.meshing.mirror_max_edge,
+        mirror_adapt: f.meshing.mirror_adapt,
         samples: f.solver.samples,
         near_field_factor: f.solver.near_field_factor,
         residual: f.solver.residual,

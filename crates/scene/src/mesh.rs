@@ -58,12 +58,18 @@ impl Mesh {
     ///
     /// Precondition: both edge lengths are positive and finite.
     pub fn build(scene: &Scene, settings: &MeshSettings) -> Mesh {
+        Mesh::build_with_edges(scene, settings, &scene.edge_overrides)
+    }
+
+    /// Meshes every surface, with `edges[s]` (when given) as surface s's target edge
+    /// instead of the settings'. Precondition: one entry per surface.
+    pub fn build_with_edges(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>]) -> Mesh {
         let mut mesh = Mesh::default();
         for (index, surface) in scene.surfaces.iter().enumerate() {
-            let target = match scene.material_of(surface).kind {
+            let target = edges.get(index).copied().flatten().unwrap_or(match scene.material_of(surface).kind {
                 MaterialKind::Diffuse => settings.max_edge,
                 MaterialKind::Mirror => settings.mirror_max_edge,
-            };
+            });
             let first_vertex = mesh.positions.len() as u32;
             let first_element = mesh.elements.len() as u32;
             if surface.is_convex_quad() {
