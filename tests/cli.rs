@@ -41,6 +41,9 @@ const BAD: &[(&str, &str, &str)] = &[
     ("no_emitter", "scene.obj", "no emitter"),
     ("unknown_obj_statement", "scene.obj:8", "unknown OBJ statement `curv`"),
     ("garbage_obj", "scene.obj", "not UTF-8"),
+    ("unknown_mirror_mode", "scene.toml: solver.mirrors", "expected \"off\", \"paper\", \"flux\" or \"images\""),
+    ("zero_mirror_depth", "scene.toml: solver.mirror_depth", "expected at least 1"),
+    ("unknown_edge_name", "scene.toml: meshing.edges.marble", "no object or material of the mesh is called `marble`"),
 ];
 
 #[test]
@@ -231,4 +234,85 @@ fn shot_and_time_budgets_stop_the_first_pass_and_say_so() {
     assert_eq!(report["first_pass"]["shots"], 5);
     let report = render_report(&["--residual", "0", "--max-seconds", "0.5"]);
     assert_eq!(report["first_pass"]["stop_reason"], "time_budget");
+}
+
+#[test]
+fn mirror_modes_report_their_transport_and_a_scene_without_mirrors_runs_none() {
+    for mode in ["off", "paper", "flux", "images"] {
+        let report =
+            render_report(&["--max-edge", "150", "--mirror-max-edge", "60", "--residual", "0.05", "--mirrors", mode]);
+        let mirrors = &report["first_pass"]["mirrors"];
+        if mode == "off" {
+            assert!(mirrors.is_null(), "off runs no mirror transport: {mirrors}");
+            assert_eq!(report["first_pass"]["mirror_rays"], 0);
+        } else {
+            assert_eq!(mirrors["mode"], mode);
+            assert!(mirrors["balance"]["leaving"][0].as_f64().unwrap() > 0.0);
+            assert!(report["first_pass"]["mirror_rays"].as_u64().unwrap() > 0);
+        }
+        // Each mirror surface says how it was meshed.
+        let meshed = report["mesh"]["mirrors"].as_array().unwrap();
+        assert_eq!(meshed.len(), 2);
+        assert!(meshed
+            .iter()
+            .all(|m| m["patches"].as_u64().unwrap() > 0 && m["reason"].as_str().unwrap().starts_with("fixed")));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let o = espelho(&[
+        "render",
+        data("good/scene.toml").to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--mirrors",
+        "images",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert!(report["first_pass"]["mirrors"].is_null(), "no mirrors in the scene, no mirror code");
+}
+
+#[test]
+fn mirror_adapt_refines_until_the_landing_criterion_holds() {
+    let report =
+        render_report(&["--max-edge", "150", "--mirror-max-edge", "80", "--residual", "0.05", "--mirror-adapt"]);
+    for m in report["mesh"]["mirrors"].as_array().unwrap() {
+        let reason = m["reason"].as_str().unwrap();
+        assert!(reason.starts_with("adaptive"), "{reason}");
+        assert!(m["edge"].as_f64().unwrap() < 80.0, "refined: {m}");
+        if reason.contains("land within") {
+            assert!(m["worst_landing_gap"].as_f64().unwrap() <= 0.5);
+        }
+    }
+}
+
+#[test]
+fn mirrors_study_writes_its_table_and_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/one-mirror/one-mirror.toml");
+    let o = espelho(&[
+        "mirrors-study",
+        scene.to_str().unwrap(),
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--edges",
+        "0.5,0.25",
+        "--width",
+        "8",
+        "--height",
+        "8",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(dir.path().join("mirrors-study.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    // Header, off, images, two edges by two modes, two adaptive.
+    assert_eq!(rows.len(), 1 + 2 + 4 + 2, "{csv}");
+    assert!(rows[0].starts_with("mode,mirror_edge,adaptive,mirror_patches,seconds"));
+    let images: Vec<&str> = rows[2].split(',').collect();
+    assert_eq!(images[0], "images");
+    assert_eq!(images[8].parse::<f64>().unwrap(), 0.0, "the reference has no error against itself");
+    let off: Vec<&str> = rows[1].split(',').collect();
+    assert_eq!(off[8].parse::<f64>().unwrap(), 1.0, "off misses all the mirror light");
+    let svg = std::fs::read_to_string(dir.path().join("mirrors-study.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("flux") && svg.contains("paper"));
 }

@@ -57,8 +57,10 @@ impl MirrorMode {
 /// power the vertex deposits add to the solution (each vertex's gain times a third
 /// of the area of its elements, which is how unshot power is gathered) and
 /// `reflected_by_receivers` is Σ ρ_R × the power arriving at R. `flux` holds both by
-/// construction; `paper` holds the first and breaks the second; `images` estimates at
-/// the receivers, so only `deposited` is defined for it.
+/// construction; `paper` holds the first and breaks the second. `images` estimates at
+/// the receivers, so its flows (`leaving` to `reflected_by_receivers`) come from the
+/// same one-ray paths as the other modes and its `deposited` from its own estimator:
+/// the two estimates of the same power, side by side.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct MirrorBalance {
     pub leaving: [f64; 3],
@@ -315,23 +317,26 @@ impl Solver<'_> {
         receipts: &mut Receipts,
     ) -> u64 {
         let Some(transport) = &self.mirrors else { return 0 };
-        match transport.mode {
-            MirrorMode::Off => 0,
-            MirrorMode::Images => self.images_shot(caster, shot, samples, state, receipts),
-            MirrorMode::Paper | MirrorMode::Flux => {
-                let mut rays = 0;
-                if state.paths[shooter].is_none() {
-                    let (paths, cast) = self.trace_mirror_paths(caster, transport, shooter);
-                    state.paths[shooter] = Some(ShooterPaths::from_paths(&paths));
-                    rays = cast;
-                }
-                if let Some(paths) = &state.paths[shooter] {
-                    self.deposit_paths(transport, shooter, shot, paths, &mut state.balance, receipts);
-                }
-                state.balance.rays += rays;
-                rays
-            }
+        if transport.mode == MirrorMode::Off {
+            return 0;
         }
+        // The one-ray paths: what paper and flux deposit, and for every mode the
+        // account of where the power that meets mirrors goes.
+        let mut rays = 0;
+        if state.paths[shooter].is_none() {
+            let (paths, cast) = self.trace_mirror_paths(caster, transport, shooter);
+            state.paths[shooter] = Some(ShooterPaths::from_paths(&paths));
+            rays = cast;
+        }
+        state.balance.rays += rays;
+        if let Some(paths) = &state.paths[shooter] {
+            let deposit = transport.mode != MirrorMode::Images;
+            self.deposit_paths(transport, shooter, shot, paths, &mut state.balance, deposit.then_some(&mut *receipts));
+        }
+        if transport.mode == MirrorMode::Images {
+            rays += self.images_shot(caster, shot, samples, state, receipts);
+        }
+        rays
     }
 
     /// Traces one centre ray to every mirror patch the shooter faces, and on
@@ -441,8 +446,8 @@ impl Solver<'_> {
         (paths, cast)
     }
 
-    /// Deposits one shot's power along the shooter's traced paths (paper or flux)
-    /// and accounts it in the balance.
+    /// Accounts one shot's power along the shooter's traced paths in the balance and,
+    /// given `receipts`, deposits it (paper or flux).
     fn deposit_paths(
         &self,
         transport: &MirrorTransport,
@@ -450,7 +455,7 @@ impl Solver<'_> {
         shot: [f64; 3],
         paths: &ShooterPaths,
         balance: &mut MirrorBalance,
-        receipts: &mut Receipts,
+        mut receipts: Option<&mut Receipts>,
     ) {
         let a_e = self.mesh.elements[shooter].area;
         let power = shot.map(|b| b * a_e);
@@ -470,6 +475,7 @@ impl Solver<'_> {
                 balance.arrived[c] += arriving[c];
                 balance.reflected_by_receivers[c] += rho[c] * arriving[c];
             }
+            let Some(receipts) = receipts.as_deref_mut() else { continue };
             let area_sums = receiver_element.vertices.map(|v| transport.vertex_area_sum[v as usize]);
             let mut vertex_gains = [[0.0; 3]; 3];
             for c in 0..3 {

@@ -172,7 +172,7 @@ fn mirror_furnace_gives_le_over_one_minus_rho() {
 #[test]
 fn power_through_mirrors_balances() {
     let (scene, _) = one_mirror_scene();
-    for mode in [MirrorMode::Flux, MirrorMode::Paper] {
+    for mode in [MirrorMode::Flux, MirrorMode::Paper, MirrorMode::Images] {
         let (_, _, solution) = receiver_form_factors(&scene, 0.125, mode, 0);
         let b = solution.mirrors.expect("mirror transport ran").balance;
         assert!(b.paths > 0 && b.leaving[0] > 0.0);

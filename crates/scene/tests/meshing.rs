@@ -14,10 +14,10 @@ fn distance_to_segment(p: DVec3, a: DVec3, b: DVec3) -> f64 {
 fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
     let mesh = Mesh::build(scene, settings);
     for (s, surface) in scene.surfaces.iter().enumerate() {
-        let target = match scene.material_of(surface).kind {
+        let target = scene.edge_overrides[s].unwrap_or(match scene.material_of(surface).kind {
             MaterialKind::Diffuse => settings.max_edge,
             MaterialKind::Mirror => settings.mirror_max_edge,
-        };
+        });
         let size = espelho_scene::polygon::diameter(&surface.corners);
         let elements = &mesh.elements[mesh.surface_elements[s].start as usize..mesh.surface_elements[s].end as usize];
         let mut area = 0.0;
@@ -133,4 +133,28 @@ fn builtin_scene_is_the_cornell_box_with_a_visible_mirror() {
     // The red wall is the one non-planar face, split in two.
     assert_eq!(by_object(&scene, "left_wall").count(), 2);
     assert_eq!(scene.warnings.len(), 1);
+}
+
+#[test]
+fn edge_lengths_by_object_and_material_override_the_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = "mtllib s.mtl\no a\nusemtl w\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n\
+               o b\nusemtl m\nv 2 0 0\nv 3 0 0\nv 3 1 0\nv 2 1 0\nf 5 6 7 8\n\
+               o c\nusemtl m\nv 4 0 0\nv 5 0 0\nv 5 1 0\nv 4 1 0\nf 9 10 11 12\n";
+    std::fs::write(dir.path().join("s.obj"), obj).unwrap();
+    std::fs::write(dir.path().join("s.mtl"), "newmtl w\nKd 0.5 0.5 0.5\nKe 1 1 1\nnewmtl m\nillum 3\nKs 0.9 0.9 0.9\n")
+        .unwrap();
+    std::fs::write(
+        dir.path().join("s.toml"),
+        "mesh = \"s.obj\"\n[camera]\neye = [0.0, 0.0, 5.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 40.0\n\
+         [meshing.edges]\nm = 0.5\nc = 0.1\n",
+    )
+    .unwrap();
+    let scene = Scene::load(&dir.path().join("s.toml")).unwrap();
+    // Material `m` gives b 0.5; object c's own 0.1 wins over its material's.
+    assert_eq!(scene.edge_overrides, vec![None, Some(0.5), Some(0.1)]);
+    let mesh = check_mesh(&scene, &MeshSettings { max_edge: 2.0, mirror_max_edge: 2.0 });
+    let count = |s: usize| mesh.surface_elements[s].len();
+    assert_eq!(count(0), 2, "a keeps the settings' edge");
+    assert!(count(2) > 10 * count(1), "c is finer than b: {} vs {}", count(2), count(1));
 }
