@@ -117,8 +117,12 @@ fn builtin_scene_is_the_cornell_box_with_a_visible_mirror() {
         }
     }
     assert!(by_object(&scene, "light").all(|s| s.normal.y < -0.999 && scene.material_of(s).is_emitter()));
-    assert!(by_object(&scene, "floor_mirror")
-        .all(|s| s.normal.y > 0.999 && scene.material_of(s).kind == MaterialKind::Mirror));
+    for mirror in ["floor_mirror", "block_mirror"] {
+        assert_eq!(by_object(&scene, mirror).count(), 1);
+        assert!(
+            by_object(&scene, mirror).all(|s| s.normal.y > 0.999 && scene.material_of(s).kind == MaterialKind::Mirror)
+        );
+    }
     // Blocks face out of themselves.
     for block in ["short_block", "tall_block"] {
         let faces: Vec<_> = by_object(&scene, block).collect();
