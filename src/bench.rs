@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use espelho_radiosity::Solver;
+use espelho_radiosity::{MirrorMode, Solver};
 use espelho_raytrace::camera::PinholeCamera;
 use espelho_raytrace::embree::{to_embree, EmbreeCaster};
 use espelho_raytrace::record::{Query, RecordingCaster};
@@ -41,6 +41,19 @@ impl Row {
     }
 }
 
+/// One full first-pass solve, for the comparison of mirror modes.
+#[derive(Debug, Serialize)]
+struct ModeRow {
+    scene: String,
+    mode: &'static str,
+    seconds: f64,
+    shots: u64,
+    visibility_rays: u64,
+    mirror_rays: u64,
+    /// Seconds over the `off` solve of the same scene.
+    relative_to_off: f64,
+}
+
 #[derive(Debug, Serialize)]
 struct BenchReport {
     scene: String,
@@ -52,6 +65,8 @@ struct BenchReport {
     /// Renderer rate at the most threads over its rate at one thread, per pass.
     first_pass_scaling: f64,
     view_pass_scaling: f64,
+    /// Full first-pass solves to the residual, one per mirror mode, on all cores.
+    modes: Vec<ModeRow>,
 }
 
 /// The best (shortest) of `repeat` timings of `work`, in seconds.
@@ -75,6 +90,51 @@ fn best_of_fresh<T, R>(repeat: u32, prepare: impl Fn() -> T, work: impl Fn(&mut 
             t.elapsed().as_secs_f64()
         })
         .fold(f64::INFINITY, f64::min)
+}
+
+/// Full solves of the first pass with every mirror mode, and of the scene without its
+/// mirrors with the default mode (which then runs no mirror code) and with `off`.
+fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::ThreadPool) -> Vec<ModeRow> {
+    let solve = |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raytrace::RayCaster, mode| {
+        let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.solver };
+        let t = Instant::now();
+        let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
+        (t.elapsed().as_secs_f64(), s.stats)
+    };
+    let mut rows = Vec::new();
+    let bare = p.scene.without_mirrors();
+    let bare_mesh = espelho_scene::Mesh::build(&bare, &p.mesh_settings);
+    let bare_caster = match p.backend.build(&bare_mesh) {
+        Ok(c) => c,
+        Err(e) => {
+            progress.stage(&format!("cannot build the scene without mirrors: {e}"));
+            return rows;
+        }
+    };
+    let cases: Vec<(&espelho_scene::Scene, &espelho_scene::Mesh, &dyn espelho_raytrace::RayCaster, Vec<MirrorMode>)> = vec![
+        (&p.scene, &p.mesh, p.caster.as_ref(), MirrorMode::ALL.to_vec()),
+        (&bare, &bare_mesh, bare_caster.as_ref(), vec![MirrorMode::Off, MirrorMode::Flux]),
+    ];
+    for (scene, mesh, caster, modes) in cases {
+        let mut off_seconds = f64::NAN;
+        for mode in modes {
+            let (seconds, stats) = solve(scene, mesh, caster, mode);
+            if mode == MirrorMode::Off {
+                off_seconds = seconds;
+            }
+            progress.stage(&format!("{}: {} in {seconds:.2}s", scene.source, mode.name()));
+            rows.push(ModeRow {
+                scene: scene.source.clone(),
+                mode: mode.name(),
+                seconds,
+                shots: stats.shots,
+                visibility_rays: stats.visibility_rays,
+                mirror_rays: stats.mirror_rays,
+                relative_to_off: seconds / off_seconds,
+            });
+        }
+    }
+    rows
 }
 
 fn machine() -> String {
@@ -111,6 +171,8 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     settings.max_shots = args.shots;
     settings.residual = 0.0;
     settings.max_seconds = f64::INFINITY;
+    // Visibility alone: mirror transport (closest-hit rays, timed below by mode) would mix query kinds.
+    settings.mirrors = MirrorMode::Off;
     let solver = Solver::new(&p.scene, &p.mesh, settings);
     let recorder = RecordingCaster::new(&embree);
     let solution = solver.solve(&recorder, &mut |_, _| {});
@@ -175,6 +237,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         let rates: Vec<f64> = rows.iter().filter(|r| r.pass == pass).map(|r| r.renderer_rays_per_second).collect();
         rates.last().copied().unwrap_or(0.0) / rates[0]
     };
+    let modes = if args.skip_modes { Vec::new() } else { mode_rows(&p, &progress, pools.last().expect("a pool")) };
     let report = BenchReport {
         scene: p.scene.source.clone(),
         machine: machine(),
@@ -184,6 +247,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         first_pass_scaling: scaling("first pass (visibility)"),
         view_pass_scaling: scaling("view pass (closest hit)"),
         rows,
+        modes,
     };
     println!(
         "espelho bench: {} ({} elements; {} shots; view {})",
@@ -211,6 +275,19 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         report.first_pass_scaling,
         report.view_pass_scaling
     );
+    if !report.modes.is_empty() {
+        println!();
+        println!("first pass to residual {} on {} threads, by mirror mode:", p.solver.residual, thread_counts.last().unwrap());
+        println!();
+        println!("| scene | mirrors | seconds | shots | visibility rays | mirror rays | time / off |");
+        println!("|---|---|---:|---:|---:|---:|---:|");
+        for m in &report.modes {
+            println!(
+                "| {} | {} | {:.2} | {} | {} | {} | {:.3} |",
+                m.scene, m.mode, m.seconds, m.shots, m.visibility_rays, m.mirror_rays, m.relative_to_off
+            );
+        }
+    }
     if let Some(path) = &args.json {
         espelho_output::write_json(path, &report).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
     }

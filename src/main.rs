@@ -148,9 +148,12 @@ pub struct BenchArgs {
     /// Repetitions of each measurement (the best is reported).
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
-    /// Also write the table as JSON to this file.
+    /// Also write the tables as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Skip the full first-pass solves that compare the mirror modes.
+    #[arg(long)]
+    pub skip_modes: bool,
 }
 
 #[derive(Args, Debug)]

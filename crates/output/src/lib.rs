@@ -21,6 +21,12 @@ pub fn write_atomically(
         writer.flush()?;
     }
     temp.as_file().sync_all()?;
+    // Temporaries are created private (0600); outputs are ordinary files.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        temp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
     temp.persist(path).map_err(|e| e.error)?;
     Ok(())
 }

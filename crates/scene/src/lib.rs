@@ -170,6 +170,16 @@ impl Scene {
         load_from(&Embedded(files), Path::new(toml), format!("memory:{toml}"))
     }
 
+    /// The same scene with its mirror surfaces removed.
+    pub fn without_mirrors(&self) -> Scene {
+        let keep: Vec<bool> = self.surfaces.iter().map(|s| self.material_of(s).kind != MaterialKind::Mirror).collect();
+        let mut scene = self.clone();
+        scene.surfaces = self.surfaces.iter().zip(&keep).filter(|(_, k)| **k).map(|(s, _)| s.clone()).collect();
+        scene.edge_overrides = self.edge_overrides.iter().zip(&keep).filter(|(_, k)| **k).map(|(e, _)| *e).collect();
+        scene.source = format!("{} without mirrors", self.source);
+        scene
+    }
+
     /// Whether any surface is a mirror.
     pub fn has_mirrors(&self) -> bool {
         self.surfaces.iter().any(|s| self.material_of(s).kind == MaterialKind::Mirror)
