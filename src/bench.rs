@@ -95,12 +95,13 @@ fn best_of_fresh<T, R>(repeat: u32, prepare: impl Fn() -> T, work: impl Fn(&mut 
 /// Full solves of the first pass with every mirror mode, and of the scene without its
 /// mirrors with the default mode (which then runs no mirror code) and with `off`.
 fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::ThreadPool) -> Vec<ModeRow> {
-    let solve = |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raytrace::RayCaster, mode| {
-        let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.solver };
-        let t = Instant::now();
-        let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
-        (t.elapsed().as_secs_f64(), s.stats)
-    };
+    let solve =
+        |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raytrace::RayCaster, mode| {
+            let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.solver };
+            let t = Instant::now();
+            let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
+            (t.elapsed().as_secs_f64(), s.stats)
+        };
     let mut rows = Vec::new();
     let bare = p.scene.without_mirrors();
     let bare_mesh = espelho_scene::Mesh::build(&bare, &p.mesh_settings);
@@ -277,7 +278,11 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     );
     if !report.modes.is_empty() {
         println!();
-        println!("first pass to residual {} on {} threads, by mirror mode:", p.solver.residual, thread_counts.last().unwrap());
+        println!(
+            "first pass to residual {} on {} threads, by mirror mode:",
+            p.solver.residual,
+            thread_counts.last().unwrap()
+        );
         println!();
         println!("| scene | mirrors | seconds | shots | visibility rays | mirror rays | time / off |");
         println!("|---|---|---:|---:|---:|---:|---:|");

@@ -129,20 +129,7 @@ fn form_factor_under_a_parallel_rectangle_inside_and_outside_its_shadow() {
 
 /// The inward faces of the unit cube, all of material `w`.
 fn furnace(rho: f64, l_e: f64) -> espelho_scene::Scene {
-    let c = DVec3::new;
-    let faces = [
-        [c(0., 0., 0.), c(0., 0., 1.), c(1., 0., 1.), c(1., 0., 0.)],
-        [c(0., 1., 0.), c(1., 1., 0.), c(1., 1., 1.), c(0., 1., 1.)],
-        [c(0., 0., 0.), c(0., 1., 0.), c(0., 1., 1.), c(0., 0., 1.)],
-        [c(1., 0., 0.), c(1., 0., 1.), c(1., 1., 1.), c(1., 1., 0.)],
-        [c(0., 0., 0.), c(1., 0., 0.), c(1., 1., 0.), c(0., 1., 0.)],
-        [c(0., 0., 1.), c(0., 1., 1.), c(1., 1., 1.), c(1., 0., 1.)],
-    ];
-    let mut obj = ObjBuilder::default();
-    for f in &faces {
-        obj.polygon("w", f);
-    }
-    obj.scene(&format!("newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"))
+    cube_scene("w", &format!("newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"))
 }
 
 /// Furnace: every face emits L_e with reflectance ρ, so L = L_e/(1 − ρ) everywhere.
@@ -171,7 +158,7 @@ fn furnace_enclosures_give_le_over_one_minus_rho() {
             solve(&furnace(rho, l_e), max_edge, SolverSettings { residual: 1e-4, ..Default::default() });
         let e = PI * l_e;
         let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
-        let tolerance = (rho * delta + rho * max_unshot * (1.0 - rho) / e) / (1.0 - rho * s_max) + 1e-9;
+        let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, e);
         let exact = l_e / (1.0 - rho);
         let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
         eprintln!("furnace rho {rho}: worst relative error {worst:.5}, tolerance {tolerance:.5}, row-sum deviation {delta:.5}");

@@ -116,20 +116,10 @@ fn flux_converges_as_mirror_patches_shrink_and_paper_is_measured() {
 /// The inward faces of the unit cube: five diffuse faces emitting L_e with
 /// reflectance ρ, the top an ideal mirror (ρ_s = 1).
 fn mirror_furnace(rho: f64) -> Scene {
-    let c = DVec3::new;
-    let faces = [
-        [c(0., 0., 0.), c(0., 0., 1.), c(1., 0., 1.), c(1., 0., 0.)],
-        [c(0., 0., 0.), c(0., 1., 0.), c(0., 1., 1.), c(0., 0., 1.)],
-        [c(1., 0., 0.), c(1., 0., 1.), c(1., 1., 1.), c(1., 1., 0.)],
-        [c(0., 0., 0.), c(1., 0., 0.), c(1., 1., 0.), c(0., 1., 0.)],
-        [c(0., 0., 1.), c(0., 1., 1.), c(1., 1., 1.), c(1., 0., 1.)],
-    ];
-    let mut obj = ObjBuilder::default();
-    for f in &faces {
-        obj.polygon("w", f);
-    }
-    obj.polygon("mirror", &[c(0., 1., 0.), c(1., 1., 0.), c(1., 1., 1.), c(0., 1., 1.)]);
-    obj.scene(&format!("newmtl w\nKd {rho} {rho} {rho}\nKe {L_E} {L_E} {L_E}\nnewmtl mirror\nillum 3\nKs 1 1 1\n"))
+    cube_scene(
+        "mirror",
+        &format!("newmtl w\nKd {rho} {rho} {rho}\nKe {L_E} {L_E} {L_E}\nnewmtl mirror\nillum 3\nKs 1 1 1\n"),
+    )
 }
 
 /// The mirror furnace: the extended form factors still sum to one, so every diffuse
@@ -143,9 +133,8 @@ fn mirror_furnace_gives_le_over_one_minus_rho() {
         let probe = 1e-6;
         let s = SolverSettings { residual: 1e-9, ..settings(mode, 0) };
         let (mesh, row) = solve_with(&mirror_furnace(probe), max_edge, mirror_edge, s);
-        let diffuse: Vec<usize> = (0..mesh.surface_vertices.len() - 1)
-            .flat_map(|s| mesh.surface_vertices[s].clone().map(|v| v as usize))
-            .collect();
+        let diffuse: Vec<usize> =
+            [0, 2, 3, 4, 5].iter().flat_map(|&s| mesh.surface_vertices[s].clone().map(|v| v as usize)).collect();
         let sums: Vec<f64> = diffuse.iter().map(|&v| (row.vertex_radiosity[v][0] / (PI * L_E) - 1.0) / probe).collect();
         let delta = sums.iter().map(|s| (s - 1.0).abs()).fold(0.0, f64::max);
         let mean_delta = sums.iter().map(|s| (s - 1.0).abs()).sum::<f64>() / sums.len() as f64;
@@ -157,7 +146,7 @@ fn mirror_furnace_gives_le_over_one_minus_rho() {
         let worst =
             diffuse.iter().map(|&v| (solution.vertex_radiosity[v][0] / PI / exact - 1.0).abs()).fold(0.0, f64::max);
         let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
-        let tolerance = (rho * delta + rho * max_unshot * (1.0 - rho) / (PI * L_E)) / (1.0 - rho * s_max) + 1e-9;
+        let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * L_E);
         eprintln!(
             "mirror furnace, {}: row sums off by up to {delta:.4} (mean {mean_delta:.4}); rho {rho}: worst error {worst:.4}, tolerance {tolerance:.4}",
             mode.name()

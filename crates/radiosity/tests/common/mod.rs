@@ -74,3 +74,32 @@ pub fn mean_std(values: &[f64]) -> (f64, f64) {
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
     (mean, var.sqrt())
 }
+
+/// The inward faces of the unit cube: floor, top, x = 0, x = 1, z = 0, z = 1.
+pub fn unit_cube_faces() -> [[DVec3; 4]; 6] {
+    let c = DVec3::new;
+    [
+        [c(0., 0., 0.), c(0., 0., 1.), c(1., 0., 1.), c(1., 0., 0.)],
+        [c(0., 1., 0.), c(1., 1., 0.), c(1., 1., 1.), c(0., 1., 1.)],
+        [c(0., 0., 0.), c(0., 1., 0.), c(0., 1., 1.), c(0., 0., 1.)],
+        [c(1., 0., 0.), c(1., 0., 1.), c(1., 1., 1.), c(1., 1., 0.)],
+        [c(0., 0., 0.), c(1., 0., 0.), c(1., 1., 0.), c(0., 1., 0.)],
+        [c(0., 0., 1.), c(0., 1., 1.), c(1., 1., 1.), c(1., 0., 1.)],
+    ]
+}
+
+/// The unit cube with every face of material `w` but the top, of `top`; `mtl` defines both.
+pub fn cube_scene(top: &str, mtl: &str) -> Scene {
+    let mut obj = ObjBuilder::default();
+    for (i, f) in unit_cube_faces().iter().enumerate() {
+        obj.polygon(if i == 1 { top } else { "w" }, f);
+    }
+    obj.scene(mtl)
+}
+
+/// The furnace tolerance on |L/L* − 1|, derived in `known_answers::furnace_enclosures_give_le_over_one_minus_rho`:
+/// ρδ/(1 − ρS_max) for row sums within δ of one (largest S_max), plus what shooting the
+/// largest unshot radiosity left would add, relative: ρ ΔB_max (1 − ρ) / (E (1 − ρS_max)).
+pub fn furnace_tolerance(rho: f64, delta: f64, s_max: f64, max_unshot: f64, emitted_radiosity: f64) -> f64 {
+    (rho * delta + rho * max_unshot * (1.0 - rho) / emitted_radiosity) / (1.0 - rho * s_max) + 1e-9
+}
