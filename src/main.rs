@@ -38,6 +38,8 @@ pub enum Mode {
     TwoPass,
     /// Eye rays stop at the first hit: the first pass seen directly, mirrors black.
     Radiosity,
+    /// The reference path tracer (no first pass): unbiased, with a variance image.
+    Path,
 }
 
 /// Mirror transport in the first pass.
@@ -136,6 +138,9 @@ pub struct RenderArgs {
     /// Exposure of the PNG and PLY colours, in stops (linear values are scaled by 2^exposure).
     #[arg(long)]
     pub exposure: Option<f64>,
+    /// With `--mode path`: also write snapshots at every power of two of samples per pixel.
+    #[arg(long)]
+    pub snapshots: bool,
 }
 
 #[derive(Args, Debug)]

@@ -7,6 +7,7 @@ use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
 use espelho_radiosity::adapt::{adapt_mirrors, fixed_mirror_report, MirrorMeshReport};
 use espelho_radiosity::{MirrorMode, MirrorReport, Solution, Solver, SolverSettings};
 use espelho_raytrace::camera::PinholeCamera;
+use espelho_raytrace::path::{render_path, PathScene, PathSettings};
 use espelho_raytrace::view::{render_view, ViewMode, ViewScene, ViewSettings, ViewStats};
 use espelho_raytrace::{Backend, RayCaster};
 use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
@@ -300,7 +301,7 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
     let progress = Progress::new();
     let mode = args.mode.unwrap_or(Mode::TwoPass);
     let view_mode = match mode {
-        Mode::TwoPass => ViewMode::ReflectMirrors,
+        Mode::TwoPass | Mode::Path => ViewMode::ReflectMirrors,
         Mode::Radiosity => ViewMode::FirstHit,
     };
     // Fail on an unwritable output directory before any work is done.
@@ -314,6 +315,11 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
     let exposure = args.exposure.or(p.scene.settings.exposure).unwrap_or(0.0);
     if !exposure.is_finite() {
         return Err(format!("--exposure: expected a finite number of stops, found {exposure}"));
+    }
+    let path =
+        args.mode == Some(Mode::Path) || (args.mode.is_none() && p.scene.settings.mode.as_deref() == Some("path"));
+    if path {
+        return run_path(args, &mut p, exposure, &progress);
     }
 
     let solution = solve(&p, &progress);
@@ -398,6 +404,126 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
     };
     write_json(&out.join("report.json"), &report).map_err(|e| io("report.json", e))?;
     progress.stage(&format!("wrote image.exr, image.png, mesh.ply and report.json in {}", out.display()));
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct PathReport<'a> {
+    scene: &'a str,
+    backend: &'a str,
+    threads: usize,
+    mode: &'static str,
+    width: u32,
+    height: u32,
+    spp: u32,
+    seed: u64,
+    max_bounces: u32,
+    exposure: f64,
+    camera_rays: u64,
+    bounce_rays: u64,
+    shadow_rays: u64,
+    capped_paths: u64,
+    seconds: f64,
+    /// Mean over pixels of the variance of each pixel's mean, per channel: the image's noise.
+    mean_pixel_variance: [f64; 3],
+    snapshots: Vec<String>,
+    phases: &'a [Phase],
+    warnings: &'a [String],
+}
+
+/// `espelho render --mode path`: the reference path tracer, no first pass.
+fn run_path(args: &RenderArgs, p: &mut Prepared, exposure: f64, progress: &Progress) -> Result<(), String> {
+    let settings = PathSettings {
+        width: p.view.width,
+        height: p.view.height,
+        spp: p.view.spp,
+        seed: p.view.seed,
+        max_bounces: 1024,
+    };
+    let scene = PathScene::new(&p.scene, &p.mesh);
+    let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
+    let out = &args.out;
+    let io = |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
+    let mut snapshots = Vec::new();
+    let mut snapshot_error = None;
+    if args.snapshots {
+        std::fs::create_dir_all(out.join("snapshots")).map_err(|e| io("snapshots", e))?;
+    }
+    let bar = progress.bar(0, "path tracer");
+    let (image, stats) = p.pool.install(|| {
+        render_path(
+            &scene,
+            &camera,
+            p.caster.as_ref(),
+            &settings,
+            &mut |snap| {
+                if args.snapshots && snapshot_error.is_none() {
+                    let name = format!("snapshots/image-{:05}spp.exr", snap.spp);
+                    match write_exr(&out.join(&name), snap.mean.width, snap.mean.height, &snap.mean.pixels) {
+                        Ok(()) => snapshots.push(name),
+                        Err(e) => snapshot_error = Some(io(&name, e)),
+                    }
+                }
+            },
+            &|done, total| {
+                bar.set_length(total);
+                bar.set_position(done);
+            },
+        )
+    });
+    bar.finish_and_clear();
+    if let Some(e) = snapshot_error {
+        return Err(e);
+    }
+    progress.stage(&format!(
+        "path tracer: {}x{} at {} spp, {} camera + {} bounce + {} shadow rays, {:.2}s",
+        settings.width,
+        settings.height,
+        settings.spp,
+        stats.camera_rays,
+        stats.bounce_rays,
+        stats.shadow_rays,
+        stats.seconds
+    ));
+    p.phases.push(Phase {
+        name: "path_trace",
+        seconds: stats.seconds,
+        rays: stats.camera_rays + stats.bounce_rays + stats.shadow_rays,
+    });
+    let t = Instant::now();
+    write_exr(&out.join("image.exr"), image.mean.width, image.mean.height, &image.mean.pixels)
+        .map_err(|e| io("image.exr", e))?;
+    write_exr(&out.join("variance.exr"), image.variance.width, image.variance.height, &image.variance.pixels)
+        .map_err(|e| io("variance.exr", e))?;
+    write_png(&out.join("image.png"), image.mean.width, image.mean.height, &image.mean.pixels, exposure)
+        .map_err(|e| io("image.png", e))?;
+    p.phases.push(Phase { name: "write", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    let n = image.variance.pixels.len().max(1) as f64;
+    let mean_pixel_variance =
+        [0, 1, 2].map(|c| image.variance.pixels.iter().map(|v| v[c] as f64).filter(|v| v.is_finite()).sum::<f64>() / n);
+    let report = PathReport {
+        scene: &p.scene.source,
+        backend: p.backend.name(),
+        threads: p.threads,
+        mode: "path",
+        width: settings.width,
+        height: settings.height,
+        spp: settings.spp,
+        seed: settings.seed,
+        max_bounces: settings.max_bounces,
+        exposure,
+        camera_rays: stats.camera_rays,
+        bounce_rays: stats.bounce_rays,
+        shadow_rays: stats.shadow_rays,
+        capped_paths: stats.capped_paths,
+        seconds: stats.seconds,
+        mean_pixel_variance,
+        snapshots,
+        phases: &p.phases,
+        warnings: &p.scene.warnings,
+    };
+    write_json(&out.join("report.json"), &report).map_err(|e| io("report.json", e))?;
+    progress.stage(&format!("wrote image.exr, variance.exr, image.png and report.json in {}", out.display()));
     Ok(())
 }
 

@@ -5,6 +5,7 @@ pub mod camera;
 pub mod caster;
 pub mod embree;
 pub mod offset;
+pub mod path;
 pub mod record;
 pub mod sampling;
 pub mod view;

@@ -469,8 +469,11 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
         return Err(bad("solver.mirror_depth", "expected at least 1".into()));
     }
     if let Some(mode) = &f.render.mode {
-        if mode != "two-pass" && mode != "radiosity" {
-            return Err(bad("render.mode", format!("expected \"two-pass\" or \"radiosity\", found \"{mode}\"")));
+        if !["two-pass", "radiosity", "path"].contains(&mode.as_str()) {
+            return Err(bad(
+                "render.mode",
+                format!("expected \"two-pass\", \"radiosity\" or \"path\", found \"{mode}\""),
+            ));
         }
     }
     Ok(FileSettings {

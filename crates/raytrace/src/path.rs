@@ -1,0 +1,418 @@
+//! The reference path tracer (`--mode path`): unbiased for the scenes espelho
+//! renders (Lambertian surfaces, pure mirrors, one-sided area emitters).
+//!
+//! At every diffuse vertex: next-event estimation (an emitter element chosen in
+//! proportion to its power, a uniform point on it, one shadow ray) combined by
+//! multiple importance sampling (power heuristic) with a cosine-sampled bounce
+//! that may itself hit an emitter. Light that reaches a diffuse vertex by way of
+//! one or more mirrors cannot be found by next-event estimation, so a bounce that
+//! meets an emitter after a mirror takes full weight: every path is counted once,
+//! by exactly one technique or by both with weights that sum to one. Mirrors
+//! reflect ρ_s; back faces are black (surfaces are one-sided, as in the first pass).
+//! Russian roulette from the fourth vertex on, with survival probability the
+//! throughput's largest channel (at most 0.95), divides by that probability, so it
+//! adds variance but no bias. The one bias is a safety cap of `max_bounces`
+//! vertices (default 1024), which only a closed room of perfect mirrors reaches;
+//! capped paths are counted.
+//!
+//! Each (pixel, sample) has its own random stream, so images are the same for a
+//! given seed whatever the thread count, and a render of 2k samples extends one of
+//! k (progressive snapshots at powers of two).
+
+use std::f64::consts::PI;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use espelho_scene::{MaterialKind, Mesh, Scene};
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::camera::PinholeCamera;
+use crate::caster::{Coherence, Ray, RayCaster};
+use crate::offset::{coordinate_scale, ray_from, segment_between, SurfacePoint};
+use crate::sampling::Sampler;
+use crate::view::Image;
+
+/// Settings of the path tracer.
+#[derive(Debug, Clone, Copy)]
+pub struct PathSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    pub seed: u64,
+    /// Safety cap on path vertices.
+    pub max_bounces: u32,
+}
+
+/// The mean radiance per pixel and the variance of that mean (per channel).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathImage {
+    pub mean: Image,
+    /// Sample variance over spp, divided by spp: the variance of each pixel's mean.
+    pub variance: Image,
+    pub spp: u32,
+}
+
+/// Counts of the path tracer.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PathStats {
+    pub camera_rays: u64,
+    pub bounce_rays: u64,
+    pub shadow_rays: u64,
+    pub capped_paths: u64,
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Surface {
+    Diffuse { reflectance: [f64; 3], radiance: [f64; 3] },
+    Mirror { reflectance: [f64; 3] },
+}
+
+/// Per-element data and the emitter distribution, built once.
+#[derive(Debug)]
+pub struct PathScene<'a> {
+    mesh: &'a Mesh,
+    normal: Vec<DVec3>,
+    scale: Vec<f64>,
+    surface: Vec<Surface>,
+    /// Emitter elements and the cumulative distribution of their power.
+    emitters: Vec<u32>,
+    cdf: Vec<f64>,
+    total: f64,
+}
+
+impl<'a> PathScene<'a> {
+    /// Precondition: `mesh` was built from `scene`, which has an emitter.
+    pub fn new(scene: &Scene, mesh: &'a Mesh) -> PathScene<'a> {
+        let surface: Vec<Surface> = mesh
+            .elements
+            .iter()
+            .map(|e| {
+                let m = scene.material_of(&scene.surfaces[e.surface as usize]);
+                match m.kind {
+                    MaterialKind::Diffuse => {
+                        Surface::Diffuse { reflectance: m.reflectance, radiance: m.emitted_radiance }
+                    }
+                    MaterialKind::Mirror => Surface::Mirror { reflectance: m.reflectance },
+                }
+            })
+            .collect();
+        let mut emitters = Vec::new();
+        let mut cdf = Vec::new();
+        let mut total = 0.0;
+        for (i, (e, s)) in mesh.elements.iter().zip(&surface).enumerate() {
+            if let Surface::Diffuse { radiance, .. } = s {
+                let power = e.area * radiance.iter().sum::<f64>();
+                if power > 0.0 {
+                    total += power;
+                    emitters.push(i as u32);
+                    cdf.push(total);
+                }
+            }
+        }
+        PathScene {
+            mesh,
+            normal: mesh.elements.iter().map(|e| scene.surfaces[e.surface as usize].normal).collect(),
+            scale: mesh.elements.iter().map(|e| coordinate_scale(&mesh.corners(e))).collect(),
+            surface,
+            emitters,
+            cdf,
+            total,
+        }
+    }
+
+    /// Probability density, per unit area, of next-event estimation picking a point on element `e`.
+    fn area_pdf(&self, e: usize) -> f64 {
+        match self.surface[e] {
+            Surface::Diffuse { radiance, .. } if radiance.iter().any(|&l| l > 0.0) => {
+                radiance.iter().sum::<f64>() / self.total
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// A point on an emitter, chosen in proportion to power: (element, point, pdf per unit area).
+    fn sample_emitter(&self, rng: &mut Sampler) -> (usize, DVec3, f64) {
+        let u = rng.uniform() * self.total;
+        let k = self.cdf.partition_point(|&c| c <= u).min(self.emitters.len() - 1);
+        let e = self.emitters[k] as usize;
+        let [a, b, c] = self.mesh.corners(&self.mesh.elements[e]);
+        let (mut s, mut t) = (rng.uniform(), rng.uniform());
+        if s + t > 1.0 {
+            s = 1.0 - s;
+            t = 1.0 - t;
+        }
+        (e, a + s * (b - a) + t * (c - a), self.area_pdf(e))
+    }
+}
+
+/// The power heuristic of two techniques' densities.
+fn power_heuristic(chosen: f64, other: f64) -> f64 {
+    let (a, b) = (chosen * chosen, other * other);
+    if a + b == 0.0 {
+        0.0
+    } else {
+        a / (a + b)
+    }
+}
+
+/// A cosine-distributed direction about the unit normal `n`.
+fn cosine_direction(n: DVec3, rng: &mut Sampler) -> DVec3 {
+    let (u1, u2) = (rng.uniform(), rng.uniform());
+    let r = u1.sqrt();
+    let phi = 2.0 * PI * u2;
+    let (t, b) = n.any_orthonormal_pair();
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
+}
+
+fn closest(caster: &dyn RayCaster, ray: Ray, coherence: Coherence) -> Option<crate::Hit> {
+    let mut hit = [None];
+    caster.closest_hits(&[ray], coherence, &mut hit);
+    hit[0]
+}
+
+fn occluded(caster: &dyn RayCaster, ray: Ray) -> bool {
+    let mut blocked = [false];
+    caster.occluded(&[ray], &mut blocked);
+    blocked[0]
+}
+
+#[derive(Default)]
+struct Counters {
+    camera: u64,
+    bounce: u64,
+    shadow: u64,
+    capped: u64,
+}
+
+/// The radiance of one camera sample.
+fn radiance(
+    scene: &PathScene,
+    caster: &dyn RayCaster,
+    first: Ray,
+    rng: &mut Sampler,
+    max_bounces: u32,
+    counters: &mut Counters,
+) -> [f64; 3] {
+    let mut l = [0.0; 3];
+    let mut throughput = [1.0f64; 3];
+    let mut ray = first;
+    let mut coherence = Coherence::Coherent;
+    // Density of the cosine bounce that produced `ray`, if it left a diffuse vertex
+    // and has met no mirror since: emitters it meets then are weighted by MIS.
+    let mut bounce_pdf: Option<f64> = None;
+    let mut origin = ray.origin.as_dvec3();
+    let mut travelled = 0.0;
+    counters.camera += 1;
+    for vertex in 0.. {
+        if vertex >= max_bounces {
+            counters.capped += 1;
+            break;
+        }
+        let Some(hit) = closest(caster, ray, coherence) else { break };
+        coherence = Coherence::Incoherent;
+        let e = hit.element as usize;
+        let n = scene.normal[e];
+        let d = ray.direction.as_dvec3().normalize();
+        let cos_in = -d.dot(n);
+        if cos_in <= 0.0 {
+            break; // the back of a face is black
+        }
+        let [a, b, c] = scene.mesh.corners(&scene.mesh.elements[e]);
+        let p = (1.0 - hit.u as f64 - hit.v as f64) * a + hit.u as f64 * b + hit.v as f64 * c;
+        travelled += origin.distance(p);
+        let here = SurfacePoint { position: p, normal: n, scale: scene.scale[e] };
+        match scene.surface[e] {
+            Surface::Mirror { reflectance } => {
+                for (t, r) in throughput.iter_mut().zip(reflectance) {
+                    *t *= r;
+                }
+                ray = ray_from(&here, d + 2.0 * cos_in * n);
+                counters.bounce += 1;
+                // A bounce that met a mirror is no longer one NEE could have produced.
+                bounce_pdf = None;
+                origin = p;
+                continue;
+            }
+            Surface::Diffuse { reflectance, radiance: emitted } => {
+                if emitted.iter().any(|&x| x > 0.0) {
+                    let weight = match bounce_pdf {
+                        // Reached straight from a diffuse vertex: MIS against NEE.
+                        Some(pdf) => {
+                            let light_pdf = scene.area_pdf(e) * travelled * travelled / cos_in;
+                            power_heuristic(pdf, light_pdf)
+                        }
+                        // From the camera, or by way of mirrors: only this technique finds it.
+                        None => 1.0,
+                    };
+                    for ch in 0..3 {
+                        l[ch] += throughput[ch] * emitted[ch] * weight;
+                    }
+                }
+                // Next-event estimation.
+                let (k, y, area_pdf) = scene.sample_emitter(rng);
+                let to = y - p;
+                let r2 = to.length_squared();
+                let w = to / r2.sqrt();
+                let (cos_x, cos_y) = (w.dot(n), -w.dot(scene.normal[k]));
+                if cos_x > 0.0 && cos_y > 0.0 {
+                    let there = SurfacePoint { position: y, normal: scene.normal[k], scale: scene.scale[k] };
+                    counters.shadow += 1;
+                    if !occluded(caster, segment_between(&here, &there)) {
+                        let light_pdf = area_pdf * r2 / cos_y;
+                        let weight = power_heuristic(light_pdf, cos_x / PI);
+                        if let Surface::Diffuse { radiance: le, .. } = scene.surface[k] {
+                            for ch in 0..3 {
+                                l[ch] += throughput[ch] * reflectance[ch] / PI * le[ch] * cos_x / light_pdf * weight;
+                            }
+                        }
+                    }
+                }
+                // The cosine bounce: f cos / pdf = ρ.
+                for (t, r) in throughput.iter_mut().zip(reflectance) {
+                    *t *= r;
+                }
+                if vertex >= 3 {
+                    let survive = throughput.iter().copied().fold(0.0, f64::max).min(0.95);
+                    if rng.uniform() >= survive {
+                        break;
+                    }
+                    for t in throughput.iter_mut() {
+                        *t /= survive;
+                    }
+                }
+                if throughput.iter().all(|&t| t == 0.0) {
+                    break;
+                }
+                let w = cosine_direction(n, rng);
+                bounce_pdf = Some(w.dot(n) / PI);
+                ray = ray_from(&here, w);
+                counters.bounce += 1;
+                origin = p;
+                travelled = 0.0;
+            }
+        }
+    }
+    l
+}
+
+/// Per-pixel running sums: Σx and Σx² per channel.
+type Sums = Vec<[[f64; 3]; 2]>;
+
+const TILE: u32 = 16;
+
+/// Renders `settings.spp` samples per pixel in passes of 1, 1, 2, 4, … samples,
+/// calling `snapshot` after each pass with the image so far (powers of two).
+pub fn render_path(
+    scene: &PathScene,
+    camera: &PinholeCamera,
+    caster: &dyn RayCaster,
+    settings: &PathSettings,
+    snapshot: &mut dyn FnMut(&PathImage),
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> (PathImage, PathStats) {
+    let start = Instant::now();
+    let (w, h) = (settings.width, settings.height);
+    let mut sums: Sums = vec![[[0.0; 3]; 2]; (w * h) as usize];
+    let counters = [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)];
+    let tiles_x = w.div_ceil(TILE);
+    let tiles = tiles_x * h.div_ceil(TILE);
+    let done = AtomicUsize::new(0);
+    // Passes of 1, 1, 2, 4, … samples: a snapshot after each is a power of two.
+    let mut passes = Vec::new();
+    let mut planned = 0u32;
+    while planned < settings.spp {
+        let batch = planned.max(1).min(settings.spp - planned);
+        passes.push((planned, planned + batch));
+        planned += batch;
+    }
+    let total_work = (tiles as usize * passes.len()) as u64;
+    let mut image = None;
+    for (first, last) in passes {
+        let tile_sums: Vec<Vec<[[f64; 3]; 2]>> = (0..tiles)
+            .into_par_iter()
+            .map(|tile| {
+                let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
+                let mut local = Counters::default();
+                let mut out = Vec::new();
+                for y in y0..(y0 + TILE).min(h) {
+                    for x in x0..(x0 + TILE).min(w) {
+                        let pixel = (y * w + x) as u64;
+                        let mut s = [[0.0; 3]; 2];
+                        for sample in first..last {
+                            let mut rng = Sampler::new(settings.seed, 0x5041_5448 ^ (sample as u64) << 32, pixel);
+                            let d = camera.ray_direction(x as f64 + rng.uniform(), y as f64 + rng.uniform());
+                            let ray = Ray {
+                                origin: camera.eye().as_vec3(),
+                                direction: d.as_vec3(),
+                                t_min: 0.0,
+                                t_max: f32::INFINITY,
+                            };
+                            let l = radiance(scene, caster, ray, &mut rng, settings.max_bounces, &mut local);
+                            for c in 0..3 {
+                                s[0][c] += l[c];
+                                s[1][c] += l[c] * l[c];
+                            }
+                        }
+                        out.push(s);
+                    }
+                }
+                for (counter, value) in counters.iter().zip([local.camera, local.bounce, local.shadow, local.capped]) {
+                    counter.fetch_add(value, Ordering::Relaxed);
+                }
+                progress(done.fetch_add(1, Ordering::Relaxed) as u64 + 1, total_work);
+                out
+            })
+            .collect();
+        for (tile, values) in tile_sums.into_iter().enumerate() {
+            let tile = tile as u32;
+            let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
+            let tw = TILE.min(w - x0);
+            for (i, v) in values.into_iter().enumerate() {
+                let (x, y) = (x0 + i as u32 % tw, y0 + i as u32 / tw);
+                let s = &mut sums[(y * w + x) as usize];
+                for k in 0..2 {
+                    for c in 0..3 {
+                        s[k][c] += v[k][c];
+                    }
+                }
+            }
+        }
+        let current = finish(&sums, w, h, last);
+        snapshot(&current);
+        image = Some(current);
+    }
+    let stats = PathStats {
+        camera_rays: counters[0].load(Ordering::Relaxed),
+        bounce_rays: counters[1].load(Ordering::Relaxed),
+        shadow_rays: counters[2].load(Ordering::Relaxed),
+        capped_paths: counters[3].load(Ordering::Relaxed),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    (image.unwrap_or_else(|| finish(&sums, w, h, 0)), stats)
+}
+
+/// Mean and variance of the mean from the sums of `n` samples.
+fn finish(sums: &Sums, width: u32, height: u32, n: u32) -> PathImage {
+    let n_f = n.max(1) as f64;
+    let mean = sums.iter().map(|s| s[0].map(|x| (x / n_f) as f32)).collect();
+    let variance = sums
+        .iter()
+        .map(|s| {
+            [0, 1, 2].map(|c| {
+                if n < 2 {
+                    return f32::INFINITY;
+                }
+                let m = s[0][c] / n_f;
+                (((s[1][c] - n_f * m * m) / (n_f - 1.0)).max(0.0) / n_f) as f32
+            })
+        })
+        .collect();
+    PathImage {
+        mean: Image { width, height, pixels: mean },
+        variance: Image { width, height, pixels: variance },
+        spp: n,
+    }
+}
