@@ -316,3 +316,37 @@ fn mirrors_study_writes_its_table_and_plot() {
     let svg = std::fs::read_to_string(dir.path().join("mirrors-study.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("flux") && svg.contains("paper"));
 }
+
+#[test]
+fn path_mode_writes_the_image_its_variance_and_snapshots() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = espelho(&[
+        "render",
+        "--mode",
+        "path",
+        "--out",
+        dir.path().to_str().unwrap(),
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "--spp",
+        "8",
+        "--snapshots",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (w, h, mean) = read_exr(&dir.path().join("image.exr"));
+    let (_, _, variance) = read_exr(&dir.path().join("variance.exr"));
+    assert_eq!((w, h), (16, 12));
+    assert!(mean.iter().flatten().all(|x| x.is_finite() && *x >= 0.0));
+    assert!(variance.iter().flatten().all(|x| x.is_finite() && *x >= 0.0));
+    for spp in [1, 2, 4, 8] {
+        assert!(dir.path().join(format!("snapshots/image-{spp:05}spp.exr")).exists(), "snapshot at {spp} spp");
+    }
+    // The last snapshot is the image.
+    assert_eq!(read_exr(&dir.path().join("snapshots/image-00008spp.exr")).2, mean);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["mode"], "path");
+    assert!(report["shadow_rays"].as_u64().unwrap() > 0);
+}

@@ -1,0 +1,130 @@
+//! The reference path tracer against known answers, within its own reported noise.
+
+use espelho_radiosity::analytic::point_to_polygon;
+use espelho_raytrace::camera::PinholeCamera;
+use espelho_raytrace::path::{render_path, PathImage, PathScene, PathSettings};
+use espelho_raytrace::Backend;
+use espelho_scene::{Mesh, MeshSettings, Scene};
+use glam::DVec3;
+
+fn scene(obj: &str, mtl: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Scene {
+    // Looking straight up or down, "up" is the z axis.
+    let up = if eye[0] == target[0] && eye[2] == target[2] { [0.0, 0.0, 1.0] } else { [0.0, 1.0, 0.0] };
+    let toml =
+        format!("mesh = \"s.obj\"\n[camera]\neye = {eye:?}\ntarget = {target:?}\nup = {up:?}\nfov_y = {fov:?}\n");
+    Scene::from_memory(&[("s.toml", &toml), ("s.obj", obj), ("s.mtl", mtl)], "s.toml").unwrap()
+}
+
+fn trace(scene: &Scene, size: u32, spp: u32, seed: u64) -> PathImage {
+    let mesh = Mesh::build(scene, &MeshSettings { max_edge: 10.0, mirror_max_edge: 10.0 });
+    let caster = Backend::Embree.build(&mesh).unwrap();
+    let path_scene = PathScene::new(scene, &mesh);
+    let camera = PinholeCamera::new(&scene.camera, size, size);
+    let settings = PathSettings { width: size, height: size, spp, seed, max_bounces: 1024 };
+    render_path(&path_scene, &camera, caster.as_ref(), &settings, &mut |_| {}, &|_, _| {}).0
+}
+
+/// Furnace: inside a closed cube whose faces all emit L_e with reflectance ρ, every
+/// pixel's expectation is L_e/(1 − ρ). The mean over pixels must be within 4 of
+/// its standard errors (from the reported variances) of the exact answer, and the
+/// reported variances must be honest: since every pixel has the same expectation,
+/// the mean squared deviation of the pixels from it estimates the same variance as
+/// the mean reported variance; their ratio must be near one.
+#[test]
+fn furnace_gives_le_over_one_minus_rho_within_the_reported_noise() {
+    let (l_e, rho) = (1.5, 0.6);
+    let obj = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+               f 1 5 6 2\nf 4 3 7 8\nf 1 4 8 5\nf 2 6 7 3\nf 1 2 3 4\nf 5 8 7 6\n";
+    let s = scene(
+        obj,
+        &format!("newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"),
+        [0.5, 0.5, 0.5],
+        [0.5, 0.5, 1.0],
+        90.0,
+    );
+    let image = trace(&s, 24, 64, 3);
+    let exact = l_e / (1.0 - rho);
+    let (mut sum, mut var_sum, mut squared) = (0.0, 0.0, 0.0);
+    let n = image.mean.pixels.len() as f64;
+    for (m, v) in image.mean.pixels.iter().zip(&image.variance.pixels) {
+        sum += m[0] as f64;
+        var_sum += v[0] as f64;
+        squared += (m[0] as f64 - exact).powi(2);
+    }
+    let (mean, standard_error) = (sum / n, var_sum.sqrt() / n);
+    assert!((mean - exact).abs() < 4.0 * standard_error, "mean {mean} vs {exact}, standard error {standard_error}");
+    let ratio = squared / var_sum;
+    assert!(
+        (0.75..1.33).contains(&ratio),
+        "observed over reported variance {ratio}: the reported variance is not the noise"
+    );
+}
+
+/// Light that reaches a surface only by way of a mirror: a receiver facing down
+/// beside an emitter in its plane, over a floor mirror; the camera looks up at the
+/// receiver. First order, its radiance is ρ_R L_e ρ_s F(p → emitter's image); the
+/// receiver's own light coming back by way of the mirror adds at most the factor
+/// 1/(1 − ρ_R ρ_s). The path tracer must land between the two, within its noise.
+#[test]
+fn path_tracer_finds_light_that_only_arrives_through_a_mirror() {
+    let (l_e, rho_r, rho_s) = (4.0, 0.1, 0.9);
+    let obj = "mtllib s.mtl\nusemtl light\nv -0.5 1 -0.5\nv 0.5 1 -0.5\nv 0.5 1 0.5\nv -0.5 1 0.5\nf 1 2 3 4\n\
+               usemtl receiver\nv 1.5 1 -0.5\nv 2.5 1 -0.5\nv 2.5 1 0.5\nv 1.5 1 0.5\nf 5 6 7 8\n\
+               usemtl mirror\nv -3 0 3\nv 5 0 3\nv 5 0 -3\nv -3 0 -3\nf 9 10 11 12\n";
+    let mtl = format!("newmtl light\nKd 0 0 0\nKe {l_e} {l_e} {l_e}\nnewmtl receiver\nKd {rho_r} {rho_r} {rho_r}\nnewmtl mirror\nillum 3\nKs {rho_s} {rho_s} {rho_s}\n");
+    let s = scene(obj, &mtl, [2.0, 0.6, 0.0], [2.0, 1.0, 0.0], 30.0);
+    let size = 16;
+    let image = trace(&s, size, 256, 5);
+    let camera = PinholeCamera::new(&s.camera, size, size);
+    let emitter_image: Vec<DVec3> = [[-0.5, -1.0, -0.5], [0.5, -1.0, -0.5], [0.5, -1.0, 0.5], [-0.5, -1.0, 0.5]]
+        .iter()
+        .map(|p| DVec3::from(*p))
+        .collect();
+    let (mut sum, mut var_sum, mut first_order) = (0.0, 0.0, 0.0);
+    for y in 0..size {
+        for x in 0..size {
+            let d = camera.direction(x as f64 + 0.5, y as f64 + 0.5);
+            let p = camera.eye() + d * (0.4 / d.y);
+            first_order += rho_r * l_e * rho_s * point_to_polygon(p, -DVec3::Y, &emitter_image);
+            let i = (y * size + x) as usize;
+            sum += image.mean.pixels[i][0] as f64;
+            var_sum += image.variance.pixels[i][0] as f64;
+        }
+    }
+    let standard_error = var_sum.sqrt();
+    let upper = first_order / (1.0 - rho_r * rho_s);
+    assert!(first_order > 0.0);
+    assert!(
+        sum > first_order - 4.0 * standard_error - 0.01 * first_order,
+        "{sum} below the first-order {first_order} (se {standard_error})"
+    );
+    assert!(sum < upper + 4.0 * standard_error + 0.01 * first_order, "{sum} above {upper} (se {standard_error})");
+}
+
+/// The same seed gives the same image whatever the thread count, and a render of
+/// 2k samples per pixel extends the one of k (its first snapshot is that image).
+#[test]
+fn path_tracer_is_deterministic_and_progressive() {
+    let obj = "mtllib s.mtl\nusemtl w\nv -1 0 -1\nv -1 0 1\nv 1 0 1\nv 1 0 -1\nf 1 2 3 4\n\
+               usemtl light\nv -0.3 1 -0.3\nv 0.3 1 -0.3\nv 0.3 1 0.3\nv -0.3 1 0.3\nf 5 6 7 8\n";
+    let s = scene(
+        obj,
+        "newmtl w\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 5 5 5\n",
+        [0.0, 0.5, 3.0],
+        [0.0, 0.5, 0.0],
+        40.0,
+    );
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| trace(&s, 16, 8, 9))
+    };
+    assert_eq!(run(1), run(2));
+    let mesh = Mesh::build(&s, &MeshSettings { max_edge: 10.0, mirror_max_edge: 10.0 });
+    let caster = Backend::Embree.build(&mesh).unwrap();
+    let path_scene = PathScene::new(&s, &mesh);
+    let camera = PinholeCamera::new(&s.camera, 16, 16);
+    let mut snapshots = Vec::new();
+    let settings = PathSettings { width: 16, height: 16, spp: 8, seed: 9, max_bounces: 1024 };
+    render_path(&path_scene, &camera, caster.as_ref(), &settings, &mut |snap| snapshots.push(snap.clone()), &|_, _| {});
+    assert_eq!(snapshots.iter().map(|s| s.spp).collect::<Vec<_>>(), [1, 2, 4, 8]);
+    assert_eq!(snapshots[2], trace(&s, 16, 4, 9));
+}
