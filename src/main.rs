@@ -1,6 +1,7 @@
 //! `espelho`: the command-line program. Parse, load, run, write; the work is in the crates.
 
 mod bench;
+mod metrics;
 mod progress;
 mod render;
 mod study;
@@ -29,6 +30,8 @@ enum Command {
     Bench(BenchArgs),
     /// Error of `paper` and `flux` against `images` over mirror edge lengths (CSV, JSON, SVG plot).
     MirrorsStudy(StudyArgs),
+    /// Error metrics of one EXR image against a reference (JSON), and a false-colour error map.
+    Metrics(MetricsArgs),
 }
 
 /// How eye rays treat mirrors.
@@ -173,12 +176,27 @@ pub struct StudyArgs {
     pub edges: Option<Vec<f64>>,
 }
 
+#[derive(Args, Debug)]
+pub struct MetricsArgs {
+    /// The image to judge (OpenEXR).
+    pub test: PathBuf,
+    /// The reference image (OpenEXR), of the same size.
+    pub reference: PathBuf,
+    /// Also write the metrics to this JSON file.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Write a false-colour map of the relative error to this PNG.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::MirrorsStudy(args) => study::run_study(&args),
+        Command::Metrics(args) => metrics::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

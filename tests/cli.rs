@@ -350,3 +350,60 @@ fn path_mode_writes_the_image_its_variance_and_snapshots() {
     assert_eq!(report["mode"], "path");
     assert!(report["shadow_rays"].as_u64().unwrap() > 0);
 }
+
+#[test]
+fn metrics_compares_two_renders_and_writes_an_error_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    for (out, spp) in [(&a, "1"), (&b, "4")] {
+        let o = espelho(&[
+            "render",
+            "--mode",
+            "path",
+            "--out",
+            out.to_str().unwrap(),
+            "--width",
+            "12",
+            "--height",
+            "10",
+            "--spp",
+            spp,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (ia, ib) = (a.join("image.exr"), b.join("image.exr"));
+    let map = dir.path().join("map.png");
+    let o = espelho(&["metrics", ia.to_str().unwrap(), ib.to_str().unwrap(), "--map", map.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(report["metrics"]["overall"]["rmse"].as_f64().unwrap() > 0.0, "noisy renders differ");
+    assert_eq!(report["epsilon"], 0.01);
+    assert_eq!(image::open(&map).unwrap().width(), 12);
+    // An image against itself has no error.
+    let o = espelho(&["metrics", ia.to_str().unwrap(), ia.to_str().unwrap()]);
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["metrics"]["overall"]["rmse"], 0.0);
+    // Sizes must match; a missing file is a located error.
+    let small = dir.path().join("small");
+    assert!(espelho(&[
+        "render",
+        "--mode",
+        "path",
+        "--out",
+        small.to_str().unwrap(),
+        "--width",
+        "4",
+        "--height",
+        "4",
+        "--spp",
+        "1"
+    ])
+    .status
+    .success());
+    let o = espelho(&["metrics", small.join("image.exr").to_str().unwrap(), ia.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("is 4x4 but the reference"), "{}", stderr(&o));
+    let o = espelho(&["metrics", "nope.exr", ia.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("nope.exr: cannot read as OpenEXR"), "{}", stderr(&o));
+}

@@ -46,6 +46,31 @@ pub fn write_exr(path: &Path, width: u32, height: u32, pixels: &[[f32; 3]]) -> s
     })
 }
 
+/// Reads the R, G, B channels of an OpenEXR file's first layer: (width, height, pixels row by row).
+pub fn read_exr(path: &Path) -> Result<(u32, u32, Vec<[f32; 3]>), String> {
+    use exr::prelude::*;
+    let image = read_first_rgba_layer_from_file(
+        path,
+        |resolution, _| (resolution.width(), vec![[0f32; 3]; resolution.width() * resolution.height()]),
+        |(width, pixels): &mut (usize, Vec<[f32; 3]>), p: Vec2<usize>, (r, g, b, _a): (f32, f32, f32, f32)| {
+            pixels[p.y() * *width + p.x()] = [r, g, b]
+        },
+    )
+    .map_err(|e| format!("{}: cannot read as OpenEXR: {e}", path.display()))?;
+    let size = image.layer_data.size;
+    Ok((size.0 as u32, size.1 as u32, image.layer_data.channel_data.pixels.1))
+}
+
+/// An 8-bit RGB image to a PNG file.
+pub fn write_png8(path: &Path, width: u32, height: u32, pixels: &[[u8; 3]]) -> std::io::Result<()> {
+    let bytes: Vec<u8> = pixels.iter().flatten().copied().collect();
+    write_atomically(path, |w| {
+        image::codecs::png::PngEncoder::new(w)
+            .write_image(&bytes, width, height, image::ExtendedColorType::Rgb8)
+            .map_err(|e| std::io::Error::other(e.to_string()))
+    })
+}
+
 /// The sRGB transfer function of a linear value in [0, 1].
 pub fn srgb_encode(linear: f64) -> f64 {
     let x = linear.clamp(0.0, 1.0);
@@ -145,14 +170,7 @@ mod tests {
         let path = dir.path().join("a.exr");
         let pixels = vec![[0.25f32, 1.5, 1e-3], [2.0, 0.0, 7.0]];
         write_exr(&path, 2, 1, &pixels).unwrap();
-        use exr::prelude::*;
-        let image = read_first_rgba_layer_from_file(
-            &path,
-            |r, _| vec![[0f32; 3]; r.width() * r.height()],
-            |px: &mut Vec<[f32; 3]>, p: Vec2<usize>, (r, g, b, _a): (f32, f32, f32, f32)| px[p.x()] = [r, g, b],
-        )
-        .unwrap();
-        assert_eq!(image.layer_data.channel_data.pixels, pixels);
+        assert_eq!(read_exr(&path).unwrap(), (2, 1, pixels));
         // No temporary left behind.
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
     }

@@ -1,0 +1,157 @@
+//! Error metrics of a test image (or vertex solution) against a reference:
+//! RMSE, relative MSE and mean absolute relative error, per channel and overall,
+//! and a false-colour map of the relative error.
+//!
+//! The relative metrics divide by `r² + ε` and `r + ε` with [`EPSILON`] = 0.01 (in
+//! units of radiance), the convention of pbrt's and Mitsuba's tools, so that black
+//! reference pixels do not dominate. No LDR perceptual metric (FLIP) is offered:
+//! no well-kept pure-Rust crate provides one on this platform.
+
+use serde::Serialize;
+
+/// The ε of the relative metrics, in the units of the values compared.
+pub const EPSILON: f64 = 0.01;
+
+/// Metrics of one channel (or of all pooled).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ChannelMetrics {
+    /// √(mean (x − r)²).
+    pub rmse: f64,
+    /// mean (x − r)² / (r² + ε).
+    pub rel_mse: f64,
+    /// mean |x − r| / (r + ε).
+    pub mean_abs_rel: f64,
+}
+
+/// Metrics per channel (R, G, B) and over all channels pooled.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Metrics {
+    pub channels: [ChannelMetrics; 3],
+    pub overall: ChannelMetrics,
+    /// Values compared per channel.
+    pub count: usize,
+}
+
+/// The values do not match in number, or are not finite.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MetricsError(pub String);
+
+impl std::fmt::Display for MetricsError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for MetricsError {}
+
+/// Compares two RGB value lists (pixels or vertices) of the same length.
+pub fn compare<T: Into<f64> + Copy>(test: &[[T; 3]], reference: &[[T; 3]]) -> Result<Metrics, MetricsError> {
+    if test.len() != reference.len() {
+        return Err(MetricsError(format!("{} values against a reference of {}", test.len(), reference.len())));
+    }
+    if test.is_empty() {
+        return Err(MetricsError("nothing to compare".into()));
+    }
+    let mut sums = [[0.0f64; 3]; 3]; // per channel: squared, relative squared, absolute relative
+    for (x, r) in test.iter().zip(reference) {
+        for c in 0..3 {
+            let (x, r): (f64, f64) = (x[c].into(), r[c].into());
+            if !x.is_finite() || !r.is_finite() {
+                return Err(MetricsError(format!("a non-finite value ({x} against {r})")));
+            }
+            let d = x - r;
+            sums[c][0] += d * d;
+            sums[c][1] += d * d / (r * r + EPSILON);
+            sums[c][2] += d.abs() / (r.abs() + EPSILON);
+        }
+    }
+    let n = test.len() as f64;
+    let channel =
+        |s: [f64; 3], n: f64| ChannelMetrics { rmse: (s[0] / n).sqrt(), rel_mse: s[1] / n, mean_abs_rel: s[2] / n };
+    let pooled = [0, 1, 2].map(|k| sums.iter().map(|s| s[k]).sum::<f64>());
+    Ok(Metrics { channels: sums.map(|s| channel(s, n)), overall: channel(pooled, 3.0 * n), count: test.len() })
+}
+
+/// A false-colour map of the relative error |x − r| / (r + ε) (mean over channels),
+/// on a log scale from 10⁻³ (dark blue) through 10⁻² and 10⁻¹ to 1 and above (red).
+/// Precondition: equal lengths.
+pub fn error_map<T: Into<f64> + Copy>(test: &[[T; 3]], reference: &[[T; 3]]) -> Vec<[u8; 3]> {
+    test.iter()
+        .zip(reference)
+        .map(|(x, r)| {
+            let e = (0..3)
+                .map(|c| {
+                    let (x, r): (f64, f64) = (x[c].into(), r[c].into());
+                    (x - r).abs() / (r.abs() + EPSILON)
+                })
+                .sum::<f64>()
+                / 3.0;
+            false_colour(((e.max(1e-12).log10() + 3.0) / 3.0).clamp(0.0, 1.0))
+        })
+        .collect()
+}
+
+/// A blue–cyan–green–yellow–red ramp for t in [0, 1].
+pub fn false_colour(t: f64) -> [u8; 3] {
+    const STOPS: [[f64; 3]; 5] = [[0.0, 0.0, 0.5], [0.0, 0.7, 1.0], [0.1, 0.8, 0.1], [1.0, 0.9, 0.0], [0.9, 0.0, 0.0]];
+    let x = t.clamp(0.0, 1.0) * 4.0;
+    let i = (x.floor() as usize).min(3);
+    let f = x - i as f64;
+    [0, 1, 2].map(|c| ((STOPS[i][c] * (1.0 - f) + STOPS[i + 1][c] * f) * 255.0).round() as u8)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identical_images_have_no_error() {
+        let a = [[0.5f32, 1.0, 2.0], [0.0, 3.0, 1e-3]];
+        let m = compare(&a, &a).unwrap();
+        assert_eq!(m.overall, ChannelMetrics::default());
+        assert_eq!(m.count, 2);
+    }
+
+    #[test]
+    fn hand_computed_values() {
+        // Two pixels; only the red channel differs: +0.1 on a reference of 1, −1 on a reference of 0.
+        let reference = [[1.0f64, 2.0, 3.0], [0.0, 2.0, 3.0]];
+        let test = [[1.1f64, 2.0, 3.0], [-1.0, 2.0, 3.0]];
+        let m = compare(&test, &reference).unwrap();
+        let r = m.channels[0];
+        assert!((r.rmse - ((0.01 + 1.0) / 2.0f64).sqrt()).abs() < 1e-12);
+        assert!((r.rel_mse - (0.01 / (1.0 + EPSILON) + 1.0 / EPSILON) / 2.0).abs() < 1e-9);
+        assert!((r.mean_abs_rel - (0.1 / (1.0 + EPSILON) + 1.0 / EPSILON) / 2.0).abs() < 1e-9);
+        assert_eq!(m.channels[1], ChannelMetrics::default());
+        // Pooled over the six values: the red sums over six.
+        assert!((m.overall.rmse - ((0.01 + 1.0) / 6.0f64).sqrt()).abs() < 1e-12);
+        assert!((m.overall.rel_mse - r.rel_mse / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_constant_offset_gives_rmse_equal_to_the_offset() {
+        let reference: Vec<[f32; 3]> = (0..100).map(|i| [i as f32, 0.5, 2.0]).collect();
+        let test: Vec<[f32; 3]> = reference.iter().map(|p| p.map(|c| c + 0.25)).collect();
+        let m = compare(&test, &reference).unwrap();
+        for c in m.channels {
+            assert!((c.rmse - 0.25).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn mismatched_or_non_finite_inputs_are_errors() {
+        assert!(compare(&[[1.0f32; 3]], &[[1.0f32; 3], [1.0; 3]]).is_err());
+        assert!(compare(&[[f32::NAN, 0.0, 0.0]], &[[1.0f32; 3]]).is_err());
+        assert!(compare::<f32>(&[], &[]).is_err());
+    }
+
+    #[test]
+    fn the_error_map_runs_from_blue_to_red() {
+        let reference = [[1.0f32; 3], [1.0; 3], [1.0; 3]];
+        let test = [[1.0f32; 3], [1.05; 3], [3.0; 3]];
+        let map = error_map(&test, &reference);
+        assert_eq!(map[0], false_colour(0.0));
+        assert!(map[2][0] > 200 && map[2][2] < 50, "large errors are red: {:?}", map[2]);
+        assert!(map[1] != map[0] && map[1] != map[2]);
+    }
+}
