@@ -128,3 +128,62 @@ fn path_tracer_is_deterministic_and_progressive() {
     assert_eq!(snapshots.iter().map(|s| s.spp).collect::<Vec<_>>(), [1, 2, 4, 8]);
     assert_eq!(snapshots[2], trace(&s, 16, 4, 9));
 }
+
+/// Where radiosity is exact up to meshing: a large black emitter over a floor, no
+/// occluders, so the floor is lit directly and nothing else moves light. The
+/// two-pass image and the path-traced one must agree within the path tracer's
+/// noise plus the meshing error, measured as the change between the floor meshed
+/// at h and at h/2 (linear interpolation: the error at h/2 is at most about that change).
+#[test]
+fn path_tracer_agrees_with_radiosity_where_radiosity_is_exact_up_to_meshing() {
+    use espelho_radiosity::{Solver, SolverSettings};
+    use espelho_raytrace::view::{render_view, ViewMode, ViewScene, ViewSettings};
+    let obj = "mtllib s.mtl\nusemtl floor\nv -2 0 -2\nv -2 0 2\nv 2 0 2\nv 2 0 -2\nf 1 2 3 4\n\
+               usemtl light\nv -1.5 1 -1.5\nv 1.5 1 -1.5\nv 1.5 1 1.5\nv -1.5 1 1.5\nf 5 6 7 8\n";
+    let s = scene(
+        obj,
+        "newmtl floor\nKd 0.6 0.6 0.6\nnewmtl light\nKd 0 0 0\nKe 2 2 2\n",
+        [0.0, 0.9, 0.0],
+        [0.0, 0.0, 0.0],
+        60.0,
+    );
+    let size = 16;
+    let two_pass = |max_edge: f64| {
+        let mesh = Mesh::build(&s, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+        let caster = Backend::Embree.build(&mesh).unwrap();
+        let solution = Solver::new(&s, &mesh, SolverSettings { residual: 0.0, ..Default::default() })
+            .solve(caster.as_ref(), &mut |_, _| {});
+        let radiance = solution.vertex_radiance();
+        let view = ViewScene::new(&s, &mesh, &radiance);
+        let camera = PinholeCamera::new(&s.camera, size, size);
+        let settings =
+            ViewSettings { width: size, height: size, spp: 16, seed: 1, max_depth: 8, mode: ViewMode::FirstHit };
+        render_view(&view, &camera, caster.as_ref(), &settings, &|_, _| {}).0
+    };
+    let (coarse, fine) = (two_pass(0.5), two_pass(0.25));
+    let path = trace(&s, size, 256, 2);
+    let mut worst: f64 = 0.0;
+    let (mut sum_f, mut sum_p, mut var_p, mut sum_meshing) = (0.0, 0.0, 0.0, 0.0);
+    for i in 0..(size * size) as usize {
+        let (f, c, p) = (fine.pixels[i][0] as f64, coarse.pixels[i][0] as f64, path.mean.pixels[i][0] as f64);
+        let sigma = (path.variance.pixels[i][0] as f64).sqrt();
+        let meshing = (c - f).abs();
+        let excess = (f - p).abs() - (4.0 * sigma + meshing);
+        sum_f += f;
+        sum_p += p;
+        var_p += sigma * sigma;
+        sum_meshing += meshing;
+        worst = worst.max(excess);
+        assert!(excess <= 1e-6, "pixel {i}: radiosity {f}, path {p} ± {sigma}, meshing error {meshing}");
+    }
+    assert!(fine.pixels.iter().all(|p| p[0] > 0.0), "the floor fills the view");
+    // Over the whole image the path tracer's noise averages down: a much tighter test.
+    let n = (size * size) as f64;
+    let (mean_f, mean_p) = (sum_f / n, sum_p / n);
+    let tolerance = 4.0 * var_p.sqrt() / n + sum_meshing / n;
+    eprintln!("radiosity {mean_f:.5} against path {mean_p:.5} over the image, tolerance {tolerance:.5}; worst pixel excess {worst:.5}");
+    assert!(
+        (mean_f - mean_p).abs() <= tolerance,
+        "image means: radiosity {mean_f}, path {mean_p}, tolerance {tolerance}"
+    );
+}
