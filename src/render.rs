@@ -439,6 +439,7 @@ fn run_path(args: &RenderArgs, p: &mut Prepared, exposure: f64, progress: &Progr
         spp: p.view.spp,
         seed: p.view.seed,
         max_bounces: 1024,
+        max_seconds: f64::INFINITY,
     };
     let scene = PathScene::new(&p.scene, &p.mesh);
     let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);

@@ -98,6 +98,19 @@ pub struct Solution {
     pub mirrors: Option<MirrorReport>,
 }
 
+/// The solution part-way through the first pass (see [`Solver::solve_observed`]).
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    pub shots: u64,
+    /// Seconds of shooting so far.
+    pub seconds: f64,
+    /// Unshot over emitted power before the last shot.
+    pub residual: f64,
+    pub vertex_radiance: Vec<[f64; 3]>,
+    /// Rays cast so far, mirror transport included.
+    pub visibility_rays: u64,
+}
+
 /// What the first pass did with mirrors.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MirrorReport {
@@ -326,7 +339,22 @@ impl<'a> Solver<'a> {
     /// Runs progressive refinement to the residual, shot or time budget.
     /// `progress(shots, residual)` is called after every shot.
     pub fn solve(&self, caster: &dyn RayCaster, progress: &mut dyn FnMut(u64, f64)) -> Solution {
+        self.solve_observed(caster, progress, &[], &mut |_| {})
+    }
+
+    /// [`Solver::solve`], handing `on_snapshot` the solution after each shot count in
+    /// `snapshot_at` (ascending) that is reached. Time spent in `on_snapshot` is not
+    /// counted as the first pass's, nor against its time budget.
+    pub fn solve_observed(
+        &self,
+        caster: &dyn RayCaster,
+        progress: &mut dyn FnMut(u64, f64),
+        snapshot_at: &[u64],
+        on_snapshot: &mut dyn FnMut(Snapshot),
+    ) -> Solution {
         let start = Instant::now();
+        let mut paused = std::time::Duration::ZERO;
+        let mut next_snapshot = snapshot_at.iter().copied().peekable();
         let mesh = self.mesh;
         // Per receiver (dense): radiosity, and the gain of the last shot.
         let mut receipts = Receipts {
@@ -348,7 +376,7 @@ impl<'a> Solver<'a> {
             if stats.shots >= self.settings.max_shots {
                 break (residual, StopReason::ShotBudget);
             }
-            if start.elapsed().as_secs_f64() >= self.settings.max_seconds {
+            if (start.elapsed() - paused).as_secs_f64() >= self.settings.max_seconds {
                 break (residual, StopReason::TimeBudget);
             }
             let shot_radiosity = std::mem::take(&mut unshot[best]);
@@ -359,8 +387,24 @@ impl<'a> Solver<'a> {
             }
             stats.shots += 1;
             progress(stats.shots, residual);
+            while next_snapshot.peek().is_some_and(|&s| s <= stats.shots) {
+                next_snapshot.next();
+                let pause = Instant::now();
+                let mut vertex_radiosity = vec![[0.0f64; 3]; mesh.positions.len()];
+                for (r, b) in self.receivers.iter().zip(&receipts.radiosity) {
+                    vertex_radiosity[r.vertex as usize] = *b;
+                }
+                on_snapshot(Snapshot {
+                    shots: stats.shots,
+                    seconds: (pause - start - paused).as_secs_f64(),
+                    residual,
+                    vertex_radiance: vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect(),
+                    visibility_rays: stats.visibility_rays + stats.mirror_rays,
+                });
+                paused += pause.elapsed();
+            }
         };
-        stats.seconds = start.elapsed().as_secs_f64();
+        stats.seconds = (start.elapsed() - paused).as_secs_f64();
         let mut vertex_radiosity = vec![[0.0f64; 3]; mesh.positions.len()];
         for (r, b) in self.receivers.iter().zip(receipts.radiosity) {
             vertex_radiosity[r.vertex as usize] = b;

@@ -43,6 +43,8 @@ pub struct PathSettings {
     pub seed: u64,
     /// Safety cap on path vertices.
     pub max_bounces: u32,
+    /// Stop after the first pass (of 1, 1, 2, 4 … samples) that ends past this many seconds.
+    pub max_seconds: f64,
 }
 
 /// The mean radiance per pixel and the variance of that mean (per channel).
@@ -52,6 +54,8 @@ pub struct PathImage {
     /// Sample variance over spp, divided by spp: the variance of each pixel's mean.
     pub variance: Image,
     pub spp: u32,
+    /// Rays cast to produce it (camera, bounce and shadow rays).
+    pub rays: u64,
 }
 
 /// Counts of the path tracer.
@@ -331,6 +335,9 @@ pub fn render_path(
     let total_work = (tiles as usize * passes.len()) as u64;
     let mut image = None;
     for (first, last) in passes {
+        if image.is_some() && start.elapsed().as_secs_f64() >= settings.max_seconds {
+            break;
+        }
         let tile_sums: Vec<Vec<[[f64; 3]; 2]>> = (0..tiles)
             .into_par_iter()
             .map(|tile| {
@@ -380,7 +387,8 @@ pub fn render_path(
                 }
             }
         }
-        let current = finish(&sums, w, h, last);
+        let mut current = finish(&sums, w, h, last);
+        current.rays = counters[0..3].iter().map(|c| c.load(Ordering::Relaxed)).sum();
         snapshot(&current);
         image = Some(current);
     }
@@ -414,5 +422,6 @@ fn finish(sums: &Sums, width: u32, height: u32, n: u32) -> PathImage {
         mean: Image { width, height, pixels: mean },
         variance: Image { width, height, pixels: variance },
         spp: n,
+        rays: 0,
     }
 }
