@@ -1,6 +1,7 @@
 //! `espelho`: the command-line program. Parse, load, run, write; the work is in the crates.
 
 mod bench;
+mod compare;
 mod metrics;
 mod progress;
 mod render;
@@ -32,6 +33,8 @@ enum Command {
     MirrorsStudy(StudyArgs),
     /// Error metrics of one EXR image against a reference (JSON), and a false-colour error map.
     Metrics(MetricsArgs),
+    /// One pass against two against a path-traced reference: error against run time for every method.
+    Compare(CompareArgs),
 }
 
 /// How eye rays treat mirrors.
@@ -177,6 +180,21 @@ pub struct StudyArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct CompareArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Output directory (the reference is cached here).
+    #[arg(long, default_value = "out/compare")]
+    pub out: PathBuf,
+    /// Seconds the whole comparison fits in (reference included when it is made).
+    #[arg(long, default_value_t = 120.0)]
+    pub budget: f64,
+    /// A reference image (OpenEXR) instead of a path-traced one.
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
 pub struct MetricsArgs {
     /// The image to judge (OpenEXR).
     pub test: PathBuf,
@@ -197,6 +215,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench::run(&args),
         Command::MirrorsStudy(args) => study::run_study(&args),
         Command::Metrics(args) => metrics::run(&args),
+        Command::Compare(args) => compare::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,487 @@
+//! `espelho compare`: one pass against two against the truth. Every method is run
+//! at a ladder of budgets and each point is scored against a reference image.
+
+use std::io::Write;
+use std::path::Path;
+use std::time::Instant;
+
+use espelho_evaluate::{compare, error_map, Metrics};
+use espelho_output::{read_exr, write_atomically, write_exr, write_json, write_png, write_png8};
+use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
+use espelho_raytrace::camera::PinholeCamera;
+use espelho_raytrace::path::{render_path, PathScene, PathSettings};
+use espelho_raytrace::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::progress::Progress;
+use crate::render::{prepare, Prepared};
+use crate::CompareArgs;
+
+/// One point of a method's error-against-time curve.
+#[derive(Debug, Clone, Serialize)]
+struct Point {
+    method: &'static str,
+    /// Shots of the first pass, or samples per pixel of the path tracer.
+    work: u64,
+    seconds: f64,
+    rays: u64,
+    metrics: Metrics,
+}
+
+/// How the reference was made, cached beside it so a second compare can reuse it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+struct ReferenceInfo {
+    scene: String,
+    width: u32,
+    height: u32,
+    seed: u64,
+    spp: u32,
+    seconds: f64,
+}
+
+#[derive(Serialize)]
+struct CompareReport<'a> {
+    scene: &'a str,
+    width: u32,
+    height: u32,
+    budget_seconds: f64,
+    reference: &'a str,
+    reference_info: Option<ReferenceInfo>,
+    methods: Vec<&'static str>,
+    skipped: Vec<String>,
+    points: &'a [Point],
+    /// Per method: seconds to reach relMSE 0.01, or null, and the lowest relMSE reached.
+    summary: Vec<Summary>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct Summary {
+    method: &'static str,
+    seconds_to_rel_mse_0_01: Option<f64>,
+    lowest_rel_mse: f64,
+}
+
+/// A first-pass method: its name, mirror mode, and whether eye rays reflect.
+struct RadiosityMethod {
+    name: &'static str,
+    mirrors: MirrorMode,
+    view: ViewMode,
+}
+
+pub fn run(args: &CompareArgs) -> Result<(), String> {
+    let progress = Progress::new();
+    if !(args.budget.is_finite() && args.budget > 0.0) {
+        return Err(format!("--budget: expected a positive number of seconds, found {}", args.budget));
+    }
+    std::fs::create_dir_all(args.out.join("images"))
+        .map_err(|e| format!("{}: cannot create the output directory: {e}", args.out.display()))?;
+    let p = prepare(&args.scene, ViewMode::ReflectMirrors, &progress)?;
+    let started = Instant::now();
+
+    let mut methods = vec![
+        RadiosityMethod { name: "radiosity", mirrors: MirrorMode::Off, view: ViewMode::FirstHit },
+        RadiosityMethod { name: "two-pass off", mirrors: MirrorMode::Off, view: ViewMode::ReflectMirrors },
+    ];
+    let mut skipped = Vec::new();
+    if p.scene.has_mirrors() {
+        for (name, mirrors) in [
+            ("two-pass paper", MirrorMode::Paper),
+            ("two-pass flux", MirrorMode::Flux),
+            ("two-pass images", MirrorMode::Images),
+        ] {
+            methods.push(RadiosityMethod { name, mirrors, view: ViewMode::ReflectMirrors });
+        }
+    } else {
+        skipped
+            .push("two-pass paper, flux and images: the scene has no mirrors, so they equal two-pass off".to_string());
+    }
+
+    // The reference: given, cached, or path traced now with a share of the budget.
+    let (reference, reference_name, reference_info) = match &args.reference {
+        Some(path) => {
+            let (w, h, pixels) = read_exr(path)?;
+            if (w, h) != (p.view.width, p.view.height) {
+                return Err(format!(
+                    "{}: the reference is {w}x{h}, the comparison {}x{}",
+                    path.display(),
+                    p.view.width,
+                    p.view.height
+                ));
+            }
+            (pixels, path.display().to_string(), None)
+        }
+        None => {
+            let (pixels, info) = cached_or_new_reference(&p, &args.out, 0.4 * args.budget, &progress)?;
+            (pixels, "reference.exr".to_string(), Some(info))
+        }
+    };
+    let remaining = (args.budget - started.elapsed().as_secs_f64()).max(0.05 * args.budget);
+    let share = remaining / (methods.len() + 1) as f64;
+    let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
+
+    let mut points = Vec::new();
+    let mut finals: Vec<(&'static str, Vec<[f32; 3]>)> = Vec::new();
+    for method in &methods {
+        let (mut method_points, image) = run_radiosity(&p, method, share, &camera, &reference)?;
+        progress.stage(&format!(
+            "{}: {} points, relMSE {:.4}",
+            method.name,
+            method_points.len(),
+            method_points.last().map_or(f64::NAN, |q| q.metrics.overall.rel_mse)
+        ));
+        points.append(&mut method_points);
+        finals.push((method.name, image.pixels));
+    }
+    let (mut path_points, image) = run_path(&p, share, &camera, &reference)?;
+    progress.stage(&format!(
+        "path: {} points, relMSE {:.4}",
+        path_points.len(),
+        path_points.last().map_or(f64::NAN, |q| q.metrics.overall.rel_mse)
+    ));
+    points.append(&mut path_points);
+    finals.push(("path", image));
+
+    // Files.
+    let out = &args.out;
+    let io = |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
+    write_csv(&out.join("errors.csv"), &points).map_err(|e| io("errors.csv", e))?;
+    let all: Vec<&'static str> = methods.iter().map(|m| m.name).chain(["path"]).collect();
+    plot(&out.join("errors.svg"), &p.scene.source, &all, &points).map_err(|e| format!("errors.svg: {e}"))?;
+    let exposure = p.scene.settings.exposure.unwrap_or(0.0);
+    let (w, h) = (p.view.width, p.view.height);
+    write_png(&out.join("images/reference.png"), w, h, &reference, exposure)
+        .map_err(|e| io("images/reference.png", e))?;
+    for (name, pixels) in &finals {
+        let file = slug(name);
+        write_png(&out.join(format!("images/{file}.png")), w, h, pixels, exposure).map_err(|e| io(&file, e))?;
+        write_exr(&out.join(format!("images/{file}.exr")), w, h, pixels).map_err(|e| io(&file, e))?;
+        write_png8(&out.join(format!("images/{file}-error.png")), w, h, &error_map(pixels, &reference))
+            .map_err(|e| io(&file, e))?;
+    }
+    let summary: Vec<Summary> = all
+        .iter()
+        .map(|&method| {
+            let mine: Vec<&Point> = points.iter().filter(|q| q.method == method).collect();
+            Summary {
+                method,
+                seconds_to_rel_mse_0_01: mine.iter().find(|q| q.metrics.overall.rel_mse <= 0.01).map(|q| q.seconds),
+                lowest_rel_mse: mine.iter().map(|q| q.metrics.overall.rel_mse).fold(f64::INFINITY, f64::min),
+            }
+        })
+        .collect();
+    let report = CompareReport {
+        scene: &p.scene.source,
+        width: w,
+        height: h,
+        budget_seconds: args.budget,
+        reference: &reference_name,
+        reference_info,
+        methods: all.clone(),
+        skipped: skipped.clone(),
+        points: &points,
+        summary: summary.clone(),
+    };
+    write_json(&out.join("compare.json"), &report).map_err(|e| io("compare.json", e))?;
+    write_html(&out.join("report.html"), &report).map_err(|e| io("report.html", e))?;
+
+    println!("compare: {} ({}x{}, reference {reference_name})", p.scene.source, w, h);
+    println!();
+    println!("| method | seconds to relMSE 0.01 | lowest relMSE |");
+    println!("|---|---:|---:|");
+    for s in &summary {
+        let t = s.seconds_to_rel_mse_0_01.map_or("not reached".to_string(), |t| format!("{t:.2}"));
+        println!("| {} | {t} | {:.4} |", s.method, s.lowest_rel_mse);
+    }
+    for s in &skipped {
+        println!("skipped: {s}");
+    }
+    progress
+        .stage(&format!("wrote errors.csv, errors.svg, compare.json, report.html and images/ in {}", out.display()));
+    Ok(())
+}
+
+fn slug(name: &str) -> String {
+    name.replace(' ', "-")
+}
+
+/// The reference path-traced image, from the cache in `out` when it matches the settings.
+fn cached_or_new_reference(
+    p: &Prepared,
+    out: &Path,
+    seconds: f64,
+    progress: &Progress,
+) -> Result<(Vec<[f32; 3]>, ReferenceInfo), String> {
+    let seed = p.view.seed ^ 0x5245_4645_5245_4e43; // independent of the path method's samples
+    let (exr, json) = (out.join("reference.exr"), out.join("reference.json"));
+    if let (Ok(text), Ok((w, h, pixels))) = (std::fs::read_to_string(&json), read_exr(&exr)) {
+        if let Ok(info) = serde_json::from_str::<ReferenceInfo>(&text) {
+            if info.scene == p.scene.source
+                && (info.width, info.height, info.seed) == (p.view.width, p.view.height, seed)
+                && (w, h) == (info.width, info.height)
+            {
+                progress.stage(&format!("reusing the cached reference ({} spp, {:.1}s)", info.spp, info.seconds));
+                return Ok((pixels, info));
+            }
+        }
+    }
+    let settings = PathSettings {
+        width: p.view.width,
+        height: p.view.height,
+        spp: 1 << 20,
+        seed,
+        max_bounces: 1024,
+        max_seconds: seconds,
+    };
+    let scene = PathScene::new(&p.scene, &p.mesh);
+    let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
+    let (image, stats) =
+        p.pool.install(|| render_path(&scene, &camera, p.caster.as_ref(), &settings, &mut |_| {}, &|_, _| {}));
+    let info = ReferenceInfo {
+        scene: p.scene.source.clone(),
+        width: settings.width,
+        height: settings.height,
+        seed,
+        spp: image.spp,
+        seconds: stats.seconds,
+    };
+    write_exr(&exr, settings.width, settings.height, &image.mean.pixels)
+        .map_err(|e| format!("{}: {e}", exr.display()))?;
+    write_json(&json, &info).map_err(|e| format!("{}: {e}", json.display()))?;
+    progress.stage(&format!("reference: path traced at {} spp in {:.1}s", image.spp, stats.seconds));
+    Ok((image.mean.pixels, info))
+}
+
+/// A first-pass method at snapshots after 1, 2, 4, … shots, each shown through the view pass.
+fn run_radiosity(
+    p: &Prepared,
+    method: &RadiosityMethod,
+    seconds: f64,
+    camera: &PinholeCamera,
+    reference: &[[f32; 3]],
+) -> Result<(Vec<Point>, Image), String> {
+    let settings = SolverSettings { mirrors: method.mirrors, max_seconds: 0.8 * seconds, ..p.solver };
+    let solver = Solver::new(&p.scene, &p.mesh, settings);
+    let view_settings = ViewSettings { mode: method.view, ..p.view };
+    let ladder: Vec<u64> = (0..40).map(|k| 1u64 << k).collect();
+    let mut points = Vec::new();
+    let mut error = None;
+    let mut show =
+        |radiance: &[[f64; 3]], shots: u64, shooting: f64, rays: u64, points: &mut Vec<Point>| -> Option<Image> {
+            let view = ViewScene::new(&p.scene, &p.mesh, radiance);
+            let (image, stats) = render_view(&view, camera, p.caster.as_ref(), &view_settings, &|_, _| {});
+            match compare(&image.pixels, reference) {
+                Ok(metrics) => points.push(Point {
+                    method: method.name,
+                    work: shots,
+                    seconds: shooting + stats.seconds,
+                    rays: rays + stats.camera_rays + stats.reflected_rays,
+                    metrics,
+                }),
+                Err(e) => error = Some(e.to_string()),
+            }
+            Some(image)
+        };
+    let solution = p.pool.install(|| {
+        solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &ladder, &mut |s: Snapshot| {
+            show(&s.vertex_radiance, s.shots, s.seconds, s.visibility_rays, &mut points);
+        })
+    });
+    let image = p.pool.install(|| {
+        show(
+            &solution.vertex_radiance(),
+            solution.stats.shots,
+            solution.stats.seconds,
+            solution.stats.visibility_rays + solution.stats.mirror_rays,
+            &mut points,
+        )
+    });
+    if let Some(e) = error {
+        return Err(format!("{}: {e}", method.name));
+    }
+    Ok((points, image.expect("the final view was rendered")))
+}
+
+/// The path tracer at doubling samples per pixel, within its share of the budget.
+fn run_path(
+    p: &Prepared,
+    seconds: f64,
+    camera: &PinholeCamera,
+    reference: &[[f32; 3]],
+) -> Result<(Vec<Point>, Vec<[f32; 3]>), String> {
+    let settings = PathSettings {
+        width: p.view.width,
+        height: p.view.height,
+        spp: 1 << 20,
+        seed: p.view.seed,
+        max_bounces: 1024,
+        max_seconds: seconds,
+    };
+    let scene = PathScene::new(&p.scene, &p.mesh);
+    let start = Instant::now();
+    let mut points = Vec::new();
+    let mut error = None;
+    let (image, _) = p.pool.install(|| {
+        render_path(
+            &scene,
+            camera,
+            p.caster.as_ref(),
+            &settings,
+            &mut |snap| match compare(&snap.mean.pixels, reference) {
+                Ok(metrics) => points.push(Point {
+                    method: "path",
+                    work: snap.spp as u64,
+                    seconds: start.elapsed().as_secs_f64(),
+                    rays: snap.rays,
+                    metrics,
+                }),
+                Err(e) => error = Some(e.to_string()),
+            },
+            &|_, _| {},
+        )
+    });
+    if let Some(e) = error {
+        return Err(format!("path: {e}"));
+    }
+    Ok((points, image.mean.pixels))
+}
+
+fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
+    write_atomically(path, |w| {
+        writeln!(
+            w,
+            "method,work,seconds,rays,rmse,rel_mse,mean_abs_rel,rmse_r,rmse_g,rmse_b,rel_mse_r,rel_mse_g,rel_mse_b"
+        )?;
+        for q in points {
+            let m = &q.metrics;
+            writeln!(
+                w,
+                "{},{},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
+                q.method,
+                q.work,
+                q.seconds,
+                q.rays,
+                m.overall.rmse,
+                m.overall.rel_mse,
+                m.overall.mean_abs_rel,
+                m.channels[0].rmse,
+                m.channels[1].rmse,
+                m.channels[2].rmse,
+                m.channels[0].rel_mse,
+                m.channels[1].rel_mse,
+                m.channels[2].rel_mse
+            )?;
+        }
+        Ok(())
+    })
+}
+
+/// relMSE against seconds, log-log, one curve per method.
+fn plot(path: &Path, title: &str, methods: &[&'static str], points: &[Point]) -> Result<(), String> {
+    let temp = path.with_extension("svg.tmp");
+    {
+        let root = SVGBackend::new(&temp, (760, 500)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let positive: Vec<&Point> =
+            points.iter().filter(|q| q.seconds > 0.0 && q.metrics.overall.rel_mse > 0.0).collect();
+        let (x0, x1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| (a.min(q.seconds), b.max(q.seconds)));
+        let (y0, y1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| {
+            (a.min(q.metrics.overall.rel_mse), b.max(q.metrics.overall.rel_mse))
+        });
+        if positive.is_empty() {
+            return Err("no points to plot".into());
+        }
+        let mut chart = ChartBuilder::on(&root)
+            .caption(format!("{title}: error against run time"), ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(70)
+            .build_cartesian_2d((x0 / 1.5..x1 * 1.5).log_scale(), (y0 / 2.0..y1 * 2.0).log_scale())
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("seconds")
+            .y_desc("relMSE against the reference")
+            .x_label_formatter(&|x| format!("{}", (x * 1e4).round() / 1e4))
+            .y_label_formatter(&|y| format!("{y:.0e}"))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let palette = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK];
+        for (i, &method) in methods.iter().enumerate() {
+            let colour = palette[i % palette.len()];
+            let curve: Vec<(f64, f64)> = positive
+                .iter()
+                .filter(|q| q.method == method)
+                .map(|q| (q.seconds, q.metrics.overall.rel_mse))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(curve.clone(), colour.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(method)
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
+            chart.draw_series(curve.iter().map(|&q| Circle::new(q, 3, colour.filled()))).map_err(|e| e.to_string())?;
+        }
+        chart
+            .configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    std::fs::rename(&temp, path).map_err(|e| e.to_string())
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+/// A self-contained page (opens from disk, no server): the plot, the table, the images.
+fn write_html(path: &Path, report: &CompareReport) -> std::io::Result<()> {
+    write_atomically(path, |w| {
+        writeln!(
+            w,
+            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>espelho compare: {}</title>",
+            escape(report.scene)
+        )?;
+        writeln!(w, "<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}figure{{display:inline-block;margin:8px;text-align:center}}img{{image-rendering:pixelated}}</style></head><body>")?;
+        writeln!(w, "<h1>One pass against two: {}</h1>", escape(report.scene))?;
+        writeln!(
+            w,
+            "<p>{}×{} pixels, budget {:.0} s, reference <code>{}</code>.</p>",
+            report.width,
+            report.height,
+            report.budget_seconds,
+            escape(report.reference)
+        )?;
+        writeln!(w, "<img src=\"errors.svg\" alt=\"error against run time\" width=\"760\">")?;
+        writeln!(
+            w,
+            "<h2>Summary</h2><table><tr><th>method</th><th>seconds to relMSE 0.01</th><th>lowest relMSE</th></tr>"
+        )?;
+        for s in &report.summary {
+            let t = s.seconds_to_rel_mse_0_01.map_or("not reached".to_string(), |t| format!("{t:.2}"));
+            writeln!(
+                w,
+                "<tr><td style=\"text-align:left\">{}</td><td>{t}</td><td>{:.4}</td></tr>",
+                escape(s.method),
+                s.lowest_rel_mse
+            )?;
+        }
+        writeln!(w, "</table>")?;
+        for s in &report.skipped {
+            writeln!(w, "<p>Skipped: {}</p>", escape(s))?;
+        }
+        writeln!(w, "<h2>Images and error maps</h2><p>Error maps: |x − r|/(r + 0.01), log scale from 10⁻³ (blue) to 1 (red).</p>")?;
+        writeln!(w, "<figure><img src=\"images/reference.png\" alt=\"reference\"><figcaption>reference</figcaption></figure><br>")?;
+        for m in &report.methods {
+            let f = slug(m);
+            writeln!(
+                w,
+                "<figure><img src=\"images/{f}.png\" alt=\"{m}\"><figcaption>{m}</figcaption></figure><figure><img src=\"images/{f}-error.png\" alt=\"{m} error\"><figcaption>{m}: error</figcaption></figure><br>",
+                m = escape(m)
+            )?;
+        }
+        writeln!(w, "<p>Numbers behind every figure: <a href=\"compare.json\">compare.json</a>, <a href=\"errors.csv\">errors.csv</a>.</p></body></html>")
+    })
+}
