@@ -1,20 +1,31 @@
 #!/bin/sh
 # Installs what espelho needs beyond Rust: Debian's Embree 3 (libembree-dev,
-# 3.13.5 on Debian 12). Does nothing when it is already there. Fails loudly
-# when it cannot be installed: the Embree backend is not optional.
+# 3.13.5 on Debian 12), and with --tests also Debian's Chromium, which the test
+# suite uses to check that compare's report.html renders. Does nothing for what
+# is already there. Fails loudly when something cannot be installed: the Embree
+# backend is not optional, and the tests never skip.
 set -eu
-if dpkg-query -W -f='${Status}' libembree-dev 2>/dev/null | grep -q "install ok installed"; then
-    exit 0
+packages="libembree-dev"
+if [ "${1:-}" = "--tests" ]; then
+    packages="$packages chromium"
 fi
-echo "espelho setup: installing libembree-dev (Embree 3) with apt-get" >&2
+missing=""
+for p in $packages; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+        missing="$missing $p"
+    fi
+done
+[ -z "$missing" ] && exit 0
+echo "espelho setup: installing$missing with apt-get" >&2
 if [ "$(id -u)" -eq 0 ]; then
     SUDO=""
 elif command -v sudo >/dev/null 2>&1; then
     SUDO="sudo"
 else
-    echo "espelho setup: libembree-dev is missing and this user cannot install packages (not root, no sudo)" >&2
+    echo "espelho setup:$missing missing and this user cannot install packages (not root, no sudo)" >&2
     exit 1
 fi
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -q
-$SUDO apt-get install -y -q libembree-dev
+# shellcheck disable=SC2086
+$SUDO apt-get install -y -q $missing

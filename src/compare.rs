@@ -482,6 +482,13 @@ fn write_html(path: &Path, report: &CompareReport) -> std::io::Result<()> {
                 m = escape(m)
             )?;
         }
-        writeln!(w, "<p>Numbers behind every figure: <a href=\"compare.json\">compare.json</a>, <a href=\"errors.csv\">errors.csv</a>.</p></body></html>")
+        writeln!(w, "<p>Numbers behind every figure: <a href=\"compare.json\">compare.json</a>, <a href=\"errors.csv\">errors.csv</a>.</p>")?;
+        // The page checks its own images once loaded: a missing one is named at the top,
+        // and the count is left on <body> for tests (data-images, data-broken).
+        writeln!(
+            w,
+            "<script>window.addEventListener('load',()=>{{const all=[...document.images];const broken=all.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.getAttribute('src'));document.body.dataset.images=String(all.length);document.body.dataset.broken=broken.join(' ');if(broken.length){{const p=document.createElement('p');p.style.color='red';p.textContent='Missing images: '+broken.join(', ');document.body.prepend(p);}}}});</script>"
+        )?;
+        writeln!(w, "</body></html>")
     })
 }

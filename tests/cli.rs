@@ -407,3 +407,98 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("nope.exr: cannot read as OpenEXR"), "{}", stderr(&o));
 }
+
+/// `compare` on a tiny scene: every file, curves that behave, and a report that
+/// loads in headless Chromium with every image it references.
+#[test]
+fn compare_produces_every_file_and_a_report_that_renders() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cmp");
+    let scene = data("good/scene.toml");
+    let args = [
+        "compare",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--budget",
+        "6",
+        "--width",
+        "16",
+        "--height",
+        "16",
+    ];
+    let o = espelho(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [
+        "errors.csv",
+        "errors.svg",
+        "compare.json",
+        "report.html",
+        "reference.exr",
+        "reference.json",
+        "images/reference.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    let methods: Vec<&str> = report["methods"].as_array().unwrap().iter().map(|m| m.as_str().unwrap()).collect();
+    assert_eq!(methods, ["radiosity", "two-pass off", "path"], "no mirrors: the mirror variants are skipped");
+    assert!(report["skipped"][0].as_str().unwrap().contains("no mirrors"));
+    for m in &methods {
+        let file = m.replace(' ', "-");
+        assert!(
+            out.join(format!("images/{file}.png")).exists() && out.join(format!("images/{file}-error.png")).exists()
+        );
+    }
+    // More samples never raise the path tracer's expected error. Its relMSE should
+    // fall as 1/spp; a few pixels can make one point noisy (its estimate of relMSE is
+    // heavy-tailed), so each point is compared with the one four doublings on, whose
+    // expectation is 16 times lower: a rise would have to beat that.
+    let points = report["points"].as_array().unwrap();
+    let path: Vec<f64> = points
+        .iter()
+        .filter(|p| p["method"] == "path")
+        .map(|p| p["metrics"]["overall"]["rel_mse"].as_f64().unwrap())
+        .collect();
+    assert!(path.len() >= 6, "{path:?}");
+    for (i, later) in path.iter().enumerate().skip(4) {
+        assert!(*later < path[i - 4], "path error did not fall over 16 times the samples: {path:?}");
+    }
+    // Each point records seconds and rays.
+    assert!(points.iter().all(|p| p["seconds"].as_f64().unwrap() >= 0.0 && p["rays"].as_u64().unwrap() > 0));
+    // The CSV has one row per point.
+    let csv = std::fs::read_to_string(out.join("errors.csv")).unwrap();
+    assert_eq!(csv.lines().count(), points.len() + 1);
+
+    // A second compare reuses the cached reference.
+    let o = espelho(&args);
+    assert!(o.status.success());
+    assert!(stderr(&o).contains("reusing the cached reference"), "{}", stderr(&o));
+
+    // The page renders with every image in headless Chromium.
+    let profile = tempfile::tempdir().unwrap();
+    let page = format!("file://{}", out.join("report.html").display());
+    let chromium = Command::new("chromium")
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--allow-file-access-from-files",
+            "--virtual-time-budget=10000",
+            &format!("--user-data-dir={}", profile.path().display()),
+            "--dump-dom",
+            &page,
+        ])
+        .output()
+        .expect("chromium runs (sh scripts/setup.sh --tests installs it)");
+    let dom = String::from_utf8_lossy(&chromium.stdout);
+    let images = 2 + 2 * methods.len(); // the plot, the reference, and an image and an error map per method
+    assert!(dom.contains(&format!("data-images=\"{images}\"")), "the page did not count {images} images:\n{dom}");
+    assert!(dom.contains("data-broken=\"\""), "broken images:\n{dom}");
+}
