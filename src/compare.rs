@@ -148,6 +148,7 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
     write_csv(&out.join("errors.csv"), &points).map_err(|e| io("errors.csv", e))?;
     let all: Vec<&'static str> = methods.iter().map(|m| m.name).chain(["path"]).collect();
     plot(&out.join("errors.svg"), &p.scene.source, &all, &points).map_err(|e| format!("errors.svg: {e}"))?;
+    crate::raster::svg_to_png(&out.join("errors.svg"), &out.join("errors.png"))?;
     let exposure = p.scene.settings.exposure.unwrap_or(0.0);
     let (w, h) = (p.view.width, p.view.height);
     write_png(&out.join("images/reference.png"), w, h, &reference, exposure)
@@ -196,8 +197,10 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
     for s in &skipped {
         println!("skipped: {s}");
     }
-    progress
-        .stage(&format!("wrote errors.csv, errors.svg, compare.json, report.html and images/ in {}", out.display()));
+    progress.stage(&format!(
+        "wrote errors.csv, errors.svg, errors.png, compare.json, report.html and images/ in {}",
+        out.display()
+    ));
     Ok(())
 }
 

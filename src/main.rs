@@ -4,6 +4,7 @@ mod bench;
 mod compare;
 mod metrics;
 mod progress;
+mod raster;
 mod render;
 mod study;
 

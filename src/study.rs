@@ -197,6 +197,7 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
         .map_err(|e| format!("mirrors-study.json: {e}"))?;
     let svg = args.out.join("mirrors-study.svg");
     plot(&svg, &p.scene.source, &rows).map_err(|e| format!("{}: cannot draw the plot: {e}", svg.display()))?;
+    crate::raster::svg_to_png(&svg, &args.out.join("mirrors-study.png"))?;
 
     println!("mirrors-study: {} (reference: images at mirror edge {base_edge})", p.scene.source);
     println!();
@@ -214,8 +215,7 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
             r.mean_relative_error
         );
     }
-    progress
-        .stage(&format!("wrote mirrors-study.csv, mirrors-study.json and mirrors-study.svg in {}", args.out.display()));
+    progress.stage(&format!("wrote mirrors-study.csv, .json, .svg and .png in {}", args.out.display()));
     Ok(())
 }
 

@@ -313,6 +313,7 @@ fn mirrors_study_writes_its_table_and_plot() {
     assert_eq!(images[8].parse::<f64>().unwrap(), 0.0, "the reference has no error against itself");
     let off: Vec<&str> = rows[1].split(',').collect();
     assert_eq!(off[8].parse::<f64>().unwrap(), 1.0, "off misses all the mirror light");
+    assert!(image::open(dir.path().join("mirrors-study.png")).unwrap().width() > 0);
     let svg = std::fs::read_to_string(dir.path().join("mirrors-study.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("flux") && svg.contains("paper"));
 }
@@ -440,6 +441,8 @@ fn compare_produces_every_file_and_a_report_that_renders() {
     ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
+    let plot = image::open(out.join("errors.png")).unwrap();
+    assert_eq!((plot.width(), plot.height()), (760, 500));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
     let methods: Vec<&str> = report["methods"].as_array().unwrap().iter().map(|m| m.as_str().unwrap()).collect();
