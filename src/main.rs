@@ -6,10 +6,12 @@ mod metrics;
 mod progress;
 mod raster;
 mod render;
+mod stability;
 mod study;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
@@ -36,6 +38,8 @@ enum Command {
     Metrics(MetricsArgs),
     /// One pass against two against a path-traced reference: error against run time for every method.
     Compare(CompareArgs),
+    /// The stability battery: stiff, extreme and degenerate cases against exact answers (Markdown, JSON).
+    Stability(StabilityArgs),
 }
 
 /// How eye rays treat mirrors.
@@ -100,6 +104,12 @@ pub struct SceneArgs {
     /// Most mirror reflections along one first-pass path.
     #[arg(long)]
     pub mirror_depth: Option<u32>,
+    /// Overshoot each shot by the shooter's share of the ambient term (Feda and Purgathofer): faster on stiff scenes.
+    #[arg(long)]
+    pub overshoot: bool,
+    /// Show the first pass with the ambient term of what is left unshot added [CCWG88].
+    #[arg(long)]
+    pub ambient: bool,
     /// Stop the first pass when unshot power is this fraction of emitted power.
     #[arg(long)]
     pub residual: Option<f64>,
@@ -196,6 +206,19 @@ pub struct CompareArgs {
 }
 
 #[derive(Args, Debug)]
+pub struct StabilityArgs {
+    /// Output directory for stability.md and stability.json.
+    #[arg(long, default_value = "out/stability")]
+    pub out: PathBuf,
+    /// Run only these groups (stiff, scale, contact, chains, dynamic_range, precision).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// Worker threads (default: all cores); the results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Args, Debug)]
 pub struct MetricsArgs {
     /// The image to judge (OpenEXR).
     pub test: PathBuf,
@@ -209,14 +232,30 @@ pub struct MetricsArgs {
     pub map: Option<PathBuf>,
 }
 
+/// Set by the first Ctrl-C: long work stops at its next check and writes what it has,
+/// marked partial. A second Ctrl-C exits at once (outputs are written atomically, so
+/// no file is left half-written either way).
+pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    let handler = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, Ordering::SeqCst) {
+            eprintln!("espelho: interrupted again, exiting without writing");
+            std::process::exit(130);
+        }
+        eprintln!("espelho: interrupted: finishing the current step and writing partial results (Ctrl-C again to quit)");
+    });
+    if let Err(e) = handler {
+        eprintln!("espelho: warning: Ctrl-C will not stop work cleanly: {e}");
+    }
     let result = match cli.command {
         Command::Render(args) => render::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::MirrorsStudy(args) => study::run_study(&args),
         Command::Metrics(args) => metrics::run(&args),
         Command::Compare(args) => compare::run(&args),
+        Command::Stability(args) => stability::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -38,6 +38,8 @@ pub struct Prepared {
     pub pool: rayon::ThreadPool,
     /// How each mirror surface was meshed.
     pub mirror_meshing: Vec<MirrorMeshReport>,
+    /// Whether the view pass shows the ambient term of what the first pass left unshot.
+    pub ambient: bool,
 }
 
 fn check_positive(name: &str, value: Option<f64>) -> Result<Option<f64>, String> {
@@ -123,7 +125,10 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
             None => f.mirrors.as_deref().and_then(MirrorMode::from_name).unwrap_or(MirrorMode::Flux),
         },
         mirror_depth: check_nonzero("mirror-depth", args.mirror_depth)?.or(f.mirror_depth).unwrap_or(8),
+        overshoot: args.overshoot || f.overshoot == Some(true),
+        accumulation: espelho_radiosity::Accumulation::F64,
     };
+    let ambient = args.ambient || f.ambient == Some(true);
     let view = ViewSettings {
         width: check_nonzero("width", args.width)?.or(f.width).unwrap_or(512),
         height: check_nonzero("height", args.height)?.or(f.height).unwrap_or(512),
@@ -177,12 +182,14 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
         threads: pool.current_num_threads(),
         pool,
         mirror_meshing,
+        ambient,
     })
 }
 
-/// Runs the first pass with progress.
-pub fn solve(p: &Prepared, progress: &Progress) -> Solution {
-    let solver = Solver::new(&p.scene, &p.mesh, p.solver);
+/// Runs the first pass with progress (stopping early on Ctrl-C); returns the solution
+/// and the vertex radiance to show (with the ambient term when asked for).
+pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Vec<[f64; 3]>) {
+    let solver = Solver::new(&p.scene, &p.mesh, p.solver).with_interrupt(&crate::INTERRUPTED);
     let spinner = progress.spinner("first pass");
     let solution = p.pool.install(|| {
         solver.solve(p.caster.as_ref(), &mut |shots, residual| {
@@ -211,7 +218,8 @@ pub fn solve(p: &Prepared, progress: &Progress) -> Solution {
             b.deposited.iter().sum::<f64>()
         ));
     }
-    solution
+    let radiance = if p.ambient { solver.display_radiance(&solution) } else { solution.vertex_radiance() };
+    (solution, radiance)
 }
 
 /// Runs the view pass with progress.
@@ -322,13 +330,12 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
         return run_path(args, &mut p, exposure, &progress);
     }
 
-    let solution = solve(&p, &progress);
+    let (solution, radiance) = solve(&p, &progress);
     p.phases.push(Phase {
         name: "first_pass",
         seconds: solution.stats.seconds,
         rays: solution.stats.visibility_rays + solution.stats.mirror_rays,
     });
-    let radiance = solution.vertex_radiance();
     let (image, view_stats) = view(&p, &radiance, &progress);
     p.phases.push(Phase {
         name: "view_pass",

@@ -12,6 +12,7 @@ mod images;
 pub mod mirrors;
 pub mod sampling;
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use espelho_raytrace::offset::{coordinate_scale, segment, Endpoint, SurfacePoint};
@@ -44,6 +45,34 @@ pub struct SolverSettings {
     pub mirrors: MirrorMode,
     /// Most mirror reflections along one path.
     pub mirror_depth: u32,
+    /// Overshoot each shot by the shooter's expected gain of the next sweep ([`overshoot_radiosity`]).
+    pub overshoot: bool,
+    /// Where radiosity is accumulated. `F64` always, but for the precision study.
+    pub accumulation: Accumulation,
+}
+
+/// The floating-point type that radiosity and unshot radiosity are accumulated in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Accumulation {
+    /// f64, as method.md requires.
+    #[default]
+    F64,
+    /// Every accumulator rounded to f32 after each addition: f32 arithmetic exactly
+    /// (f64 has more than 2·24 + 2 bits, so the double rounding of a sum of two
+    /// f32 values is innocuous), kept only to justify the choice of f64 by numbers.
+    F32,
+}
+
+impl Accumulation {
+    /// `value` as this accumulation stores it.
+    #[inline]
+    fn store(self, value: f64) -> f64 {
+        match self {
+            Accumulation::F64 => value,
+            Accumulation::F32 => value as f32 as f64,
+        }
+    }
 }
 
 impl Default for SolverSettings {
@@ -57,6 +86,8 @@ impl Default for SolverSettings {
             seed: 0,
             mirrors: MirrorMode::Flux,
             mirror_depth: 8,
+            overshoot: false,
+            accumulation: Accumulation::F64,
         }
     }
 }
@@ -71,6 +102,8 @@ pub enum StopReason {
     ShotBudget,
     /// The time budget ran out.
     TimeBudget,
+    /// The caller asked it to stop (Ctrl-C).
+    Interrupted,
 }
 
 /// Counters of the first pass.
@@ -96,6 +129,8 @@ pub struct Solution {
     pub stats: SolverStats,
     /// Mirror transport, when the scene has mirrors and the mode is not `off`.
     pub mirrors: Option<MirrorReport>,
+    /// The ambient term [CCWG88] of what is left unshot, for display ([`Solver::display_radiance`]).
+    pub ambient_radiosity: [f64; 3],
 }
 
 /// The solution part-way through the first pass (see [`Solver::solve_observed`]).
@@ -213,6 +248,11 @@ pub struct Solver<'a> {
     /// Present when the scene has mirrors and the mode is not `off`: a scene
     /// without mirrors runs no mirror code at all.
     mirrors: Option<mirrors::MirrorTransport>,
+    /// Area and area-weighted mean reflectance of the diffuse elements, for the ambient term.
+    diffuse_area: f64,
+    mean_reflectance: [f64; 3],
+    /// Set by another thread (a Ctrl-C handler) to stop the loop after the current shot.
+    interrupt: Option<&'a AtomicBool>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -319,7 +359,21 @@ impl<'a> Solver<'a> {
                 .map(|e| emitted_radiosity(scene.material_of(surface(e.surface)).emitted_radiance))
                 .collect(),
             receivers,
+            diffuse_area: 0.0,
+            mean_reflectance: [0.0; 3],
+            interrupt: None,
         };
+        for (e, element) in mesh.elements.iter().enumerate() {
+            if let Some(rho) = solver.element_reflectance[e] {
+                solver.diffuse_area += element.area;
+                for c in 0..3 {
+                    solver.mean_reflectance[c] += rho[c] * element.area;
+                }
+            }
+        }
+        if solver.diffuse_area > 0.0 {
+            solver.mean_reflectance = solver.mean_reflectance.map(|r| r / solver.diffuse_area);
+        }
         let has_mirrors = solver.element_reflectance.iter().any(|r| r.is_none());
         if has_mirrors && settings.mirrors != MirrorMode::Off {
             let mut transport = mirrors::MirrorTransport::new(scene, &solver, settings.mirrors, settings.mirror_depth);
@@ -329,6 +383,47 @@ impl<'a> Solver<'a> {
             solver.mirrors = Some(transport);
         }
         solver
+    }
+
+    /// Stops the progressive loop after the shot in progress once `flag` is set
+    /// ([`StopReason::Interrupted`]); the solution so far is returned as usual.
+    pub fn with_interrupt(mut self, flag: &'a AtomicBool) -> Solver<'a> {
+        self.interrupt = Some(flag);
+        self
+    }
+
+    /// The ambient term of [CCWG88] §4: what the unshot radiosity left will add, on
+    /// average, once every interreflection is done, as radiosity per channel.
+    ///
+    /// `ambient = R · Σ ΔB_j A_j / Σ A_j`, with the overall interreflection factor
+    /// `R = 1 / (1 − ρ_avg)` and `ρ_avg` the area-weighted mean reflectance, over the
+    /// diffuse elements. It is an estimate (exact for a uniform closed furnace), signed
+    /// when overshooting has left negative unshot radiosity.
+    pub fn ambient_radiosity(&self, element_unshot: &[[f64; 3]]) -> [f64; 3] {
+        if self.diffuse_area <= 0.0 {
+            return [0.0; 3];
+        }
+        let mut sum = [0.0f64; 3];
+        for (e, b) in element_unshot.iter().enumerate() {
+            if self.element_reflectance[e].is_some() {
+                for c in 0..3 {
+                    sum[c] += b[c] * self.mesh.elements[e].area;
+                }
+            }
+        }
+        [0, 1, 2].map(|c| sum[c] / self.diffuse_area / (1.0 - self.mean_reflectance[c]))
+    }
+
+    /// Vertex radiance for display with the ambient term: `L = (B + ρ_v · ambient) / π`
+    /// on diffuse vertices ([CCWG88] §4), zero on mirrors. Precondition: `solution` is this solver's.
+    pub fn display_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        let mut radiance = solution.vertex_radiance();
+        for r in &self.receivers {
+            let b = solution.vertex_radiosity[r.vertex as usize];
+            let shown = [0, 1, 2].map(|c| b[c] + r.reflectance[c] * solution.ambient_radiosity[c]);
+            radiance[r.vertex as usize] = radiance_from_radiosity(shown);
+        }
+        radiance
     }
 
     /// Number of receiving (diffuse) vertices.
@@ -379,7 +474,17 @@ impl<'a> Solver<'a> {
             if (start.elapsed() - paused).as_secs_f64() >= self.settings.max_seconds {
                 break (residual, StopReason::TimeBudget);
             }
-            let shot_radiosity = std::mem::take(&mut unshot[best]);
+            if self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
+                break (residual, StopReason::Interrupted);
+            }
+            let mut shot_radiosity = std::mem::take(&mut unshot[best]);
+            if self.settings.overshoot {
+                let extra = self.overshoot_radiosity(best, &unshot, shot_radiosity);
+                for c in 0..3 {
+                    shot_radiosity[c] += extra[c];
+                }
+                unshot[best] = extra.map(|x| -x);
+            }
             let samples = self.shot_samples(best, stats.shots);
             stats.visibility_rays += self.shoot(caster, &samples, shot_radiosity, &mut receipts);
             if let Some(state) = &mut mirror_state {
@@ -415,7 +520,22 @@ impl<'a> Solver<'a> {
             patches: m.patch_count(),
             balance: state.balance,
         });
-        Solution { vertex_radiosity, element_unshot: unshot, residual, stop, stats, mirrors }
+        let ambient_radiosity = self.ambient_radiosity(&unshot);
+        Solution { vertex_radiosity, element_unshot: unshot, residual, stop, stats, mirrors, ambient_radiosity }
+    }
+
+    /// How much more than its unshot radiosity `shooter` shoots when overshooting,
+    /// after Feda and Purgathofer, "Accelerating radiosity by overshooting" (1992):
+    /// `ρ_i · ambient`, the radiosity it would gain from everything still unshot
+    /// (the ambient term of [CCWG88], computed with the shooter's own `ΔB_i` put back),
+    /// so that it need not be shot again for it. It is left on the shooter as negative
+    /// unshot radiosity, which later shots correct; the shooter choice and the
+    /// residual use |ΔB|. For a uniform closed furnace it is exact and one sweep converges.
+    fn overshoot_radiosity(&self, shooter: usize, unshot: &[[f64; 3]], shooter_unshot: [f64; 3]) -> [f64; 3] {
+        let Some(rho) = self.element_reflectance[shooter] else { return [0.0; 3] };
+        let ambient = self.ambient_radiosity(unshot);
+        let own = self.mesh.elements[shooter].area / self.diffuse_area.max(f64::MIN_POSITIVE);
+        [0, 1, 2].map(|c| rho[c] * (ambient[c] + own * shooter_unshot[c] / (1.0 - self.mean_reflectance[c])))
     }
 
     /// Adds the last shot's gains to every receiving element's unshot radiosity and
@@ -439,10 +559,11 @@ impl<'a> Solver<'a> {
                     if let Some([x, y, z]) = self.element_receivers[e] {
                         let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
                         for c in 0..3 {
-                            b[c] += (gx[c] + gy[c] + gz[c]) / 3.0;
+                            b[c] = self.settings.accumulation.store(b[c] + (gx[c] + gy[c] + gz[c]) / 3.0);
                         }
                     }
-                    let power = (b[0] + b[1] + b[2]) * elements[e].area;
+                    // |ΔB|: overshooting leaves negative unshot radiosity to correct.
+                    let power = (b[0].abs() + b[1].abs() + b[2].abs()) * elements[e].area;
                     sum += power;
                     if power > best_power {
                         best_power = power;
@@ -585,7 +706,7 @@ impl<'a> Solver<'a> {
                 {
                     *gain = vertex_gain(r.reflectance, shot, f);
                     for c in 0..3 {
-                        b[c] += gain[c];
+                        b[c] = self.settings.accumulation.store(b[c] + gain[c]);
                     }
                 }
                 rays.len() as u64

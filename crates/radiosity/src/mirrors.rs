@@ -492,7 +492,7 @@ impl Solver<'_> {
                 let r = self.vertex_receiver[v as usize] as usize;
                 for (c, g) in gain.iter().enumerate() {
                     receipts.gains[r][c] += g;
-                    receipts.radiosity[r][c] += g;
+                    receipts.radiosity[r][c] = self.settings.accumulation.store(receipts.radiosity[r][c] + g);
                     balance.deposited[c] += g * area_sum / 3.0;
                 }
             }

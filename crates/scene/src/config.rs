@@ -55,6 +55,8 @@ pub(crate) struct SolverFile {
     pub max_seconds: Option<f64>,
     pub mirrors: Option<String>,
     pub mirror_depth: Option<u32>,
+    pub overshoot: Option<bool>,
+    pub ambient: Option<bool>,
 }
 
 #[derive(Debug, Clone, Default, Deserialize)]

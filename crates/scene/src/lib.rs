@@ -4,6 +4,7 @@
 //!
 //! Units are whatever the files use; nothing here assumes metres.
 
+pub mod builder;
 mod config;
 mod error;
 pub mod mesh;
@@ -97,6 +98,10 @@ pub struct FileSettings {
     /// `off`, `paper`, `flux` or `images`.
     pub mirrors: Option<String>,
     pub mirror_depth: Option<u32>,
+    /// Overshoot each shot (`[solver] overshoot`).
+    pub overshoot: Option<bool>,
+    /// Show the ambient term of what is left unshot (`[solver] ambient`).
+    pub ambient: Option<bool>,
     pub mode: Option<String>,
     pub max_depth: Option<u32>,
     pub seed: Option<u64>,
@@ -177,6 +182,25 @@ impl Scene {
         scene.surfaces = self.surfaces.iter().zip(&keep).filter(|(_, k)| **k).map(|(s, _)| s.clone()).collect();
         scene.edge_overrides = self.edge_overrides.iter().zip(&keep).filter(|(_, k)| **k).map(|(e, _)| *e).collect();
         scene.source = format!("{} without mirrors", self.source);
+        scene
+    }
+
+    /// The same scene with every length multiplied by `factor` (geometry, camera, edge
+    /// lengths); radiance is unchanged. Precondition: `factor` is positive and finite.
+    pub fn scaled(&self, factor: f64) -> Scene {
+        let mut scene = self.clone();
+        for s in &mut scene.surfaces {
+            s.corners.iter_mut().for_each(|c| *c *= factor);
+            s.area *= factor * factor;
+        }
+        scene.camera.eye *= factor;
+        scene.camera.target *= factor;
+        scene.edge_overrides.iter_mut().flatten().for_each(|e| *e *= factor);
+        let f = &mut scene.settings;
+        for edge in [&mut f.max_edge, &mut f.mirror_max_edge].into_iter().flatten() {
+            *edge *= factor;
+        }
+        scene.source = format!("{} scaled by {factor:e}", self.source);
         scene
     }
 
@@ -491,6 +515,8 @@ fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, Sc
         max_seconds: f.solver.max_seconds,
         mirrors: f.solver.mirrors.clone(),
         mirror_depth: f.solver.mirror_depth,
+        overshoot: f.solver.overshoot,
+        ambient: f.solver.ambient,
         mode: f.render.mode.clone(),
         max_depth: f.render.max_depth,
         seed: f.render.seed,

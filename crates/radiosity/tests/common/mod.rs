@@ -6,34 +6,7 @@ use espelho_raytrace::Backend;
 use espelho_scene::{Mesh, MeshSettings, Scene};
 use glam::DVec3;
 
-pub const CAMERA_TOML: &str =
-    "mesh = \"s.obj\"\n[camera]\neye = [0.0, 0.5, 5.0]\ntarget = [0.0, 0.5, 0.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 40.0\n";
-
-/// An OBJ being written: polygons with a material each.
-#[derive(Default)]
-pub struct ObjBuilder {
-    text: String,
-    count: usize,
-}
-
-impl ObjBuilder {
-    pub fn polygon(&mut self, material: &str, corners: &[DVec3]) -> &mut Self {
-        self.text += &format!("usemtl {material}\n");
-        for c in corners {
-            self.text += &format!("v {:.17e} {:.17e} {:.17e}\n", c.x, c.y, c.z);
-        }
-        let indices: Vec<String> = (0..corners.len()).map(|i| (self.count + i + 1).to_string()).collect();
-        self.text += &format!("f {}\n", indices.join(" "));
-        self.count += corners.len();
-        self
-    }
-
-    pub fn scene(&self, mtl: &str) -> Scene {
-        let obj = format!("mtllib s.mtl\n{}", self.text);
-        Scene::from_memory(&[("s.toml", CAMERA_TOML), ("s.obj", &obj), ("s.mtl", mtl)], "s.toml")
-            .expect("test scene is valid")
-    }
-}
+pub use espelho_scene::builder::{horizontal_rect, unit_cube_faces, ObjBuilder};
 
 /// Meshes and solves a scene with Embree.
 pub fn solve(scene: &Scene, max_edge: f64, settings: SolverSettings) -> (Mesh, Solution) {
@@ -58,34 +31,12 @@ pub fn horizontal_ngon(centre: DVec3, r: f64, n: usize, down: bool) -> Vec<DVec3
     pts
 }
 
-/// A rectangle [x0, x1] × [z0, z1] at height y, facing down or up.
-pub fn horizontal_rect(x0: f64, x1: f64, z0: f64, z1: f64, y: f64, down: bool) -> Vec<DVec3> {
-    let mut pts = vec![DVec3::new(x0, y, z1), DVec3::new(x1, y, z1), DVec3::new(x1, y, z0), DVec3::new(x0, y, z0)];
-    if down {
-        pts.reverse();
-    }
-    pts
-}
-
 /// Mean and sample standard deviation.
 pub fn mean_std(values: &[f64]) -> (f64, f64) {
     let n = values.len() as f64;
     let mean = values.iter().sum::<f64>() / n;
     let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
     (mean, var.sqrt())
-}
-
-/// The inward faces of the unit cube: floor, top, x = 0, x = 1, z = 0, z = 1.
-pub fn unit_cube_faces() -> [[DVec3; 4]; 6] {
-    let c = DVec3::new;
-    [
-        [c(0., 0., 0.), c(0., 0., 1.), c(1., 0., 1.), c(1., 0., 0.)],
-        [c(0., 1., 0.), c(1., 1., 0.), c(1., 1., 1.), c(0., 1., 1.)],
-        [c(0., 0., 0.), c(0., 1., 0.), c(0., 1., 1.), c(0., 0., 1.)],
-        [c(1., 0., 0.), c(1., 0., 1.), c(1., 1., 1.), c(1., 1., 0.)],
-        [c(0., 0., 0.), c(1., 0., 0.), c(1., 1., 0.), c(0., 1., 0.)],
-        [c(0., 0., 1.), c(0., 1., 1.), c(1., 1., 1.), c(1., 0., 1.)],
-    ]
 }
 
 /// The unit cube with every face of material `w` but the top, of `top`; `mtl` defines both.

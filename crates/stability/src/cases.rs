@@ -1,0 +1,545 @@
+//! The battery's cases. Each scene is written as OBJ/MTL text and loaded by the real
+//! loader; each expected answer is exact (closed form or Lambert's contour formula)
+//! or a run of the same scene that differs only in what the case varies.
+
+use std::f64::consts::PI;
+
+use espelho_radiosity::analytic::point_to_polygon;
+use espelho_radiosity::{Accumulation, MirrorMode, SolverSettings};
+use espelho_scene::builder::{horizontal_rect, unit_cube_faces, ObjBuilder};
+use espelho_scene::{MeshSettings, Scene};
+use glam::DVec3;
+
+use crate::{Bounded, CaseReport, ErrorStats, Run};
+
+fn edges(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
+    MeshSettings { max_edge, mirror_max_edge }
+}
+
+/// Settings every case starts from: the program's defaults, no time budget (a case
+/// must stop at the same shot on every machine).
+fn settings() -> SolverSettings {
+    SolverSettings { max_seconds: f64::INFINITY, ..Default::default() }
+}
+
+/// Green-channel radiance of the given vertices.
+fn green(radiance: &[[f64; 3]], vertices: impl IntoIterator<Item = usize>) -> Vec<f64> {
+    vertices.into_iter().map(|v| radiance[v][1]).collect()
+}
+
+// ---------------------------------------------------------------------------
+// Stiff furnaces
+
+/// Edge length of the furnace cube's elements (the cube is 1 on a side).
+const FURNACE_EDGE: f64 = 0.5;
+
+/// The unit cube, every face emitting L_e = 1 with reflectance ρ.
+fn furnace(rho: f64) -> Scene {
+    let mut obj = ObjBuilder::default();
+    for f in unit_cube_faces() {
+        obj.polygon("w", &f);
+    }
+    obj.scene(&format!("newmtl w\nKd {rho} {rho} {rho}\nKe 1 1 1\n"))
+}
+
+/// Row sums S_v = Σ_j F(dA_v → A_j) of the furnace's vertices as the solver estimates
+/// them: with ρ = 10⁻⁶ and every element shot once, B_v = E (1 + ρ S_v) to O(ρ²).
+fn furnace_row_sums(seed: u64) -> Result<Vec<f64>, String> {
+    let rho = 1e-6;
+    let scene = furnace(rho);
+    let elements = espelho_scene::Mesh::build(&scene, &edges(FURNACE_EDGE, FURNACE_EDGE)).elements.len() as u64;
+    let run =
+        Run::solve(&scene, edges(FURNACE_EDGE, FURNACE_EDGE), SolverSettings { residual: 0.0, max_shots: elements, seed, ..settings() })?;
+    Ok(run.solution.vertex_radiosity.iter().map(|b| (b[1] - PI) / (rho * PI)).collect())
+}
+
+/// What the row sums allow, as relative error bounds on L against L_e/(1−ρ).
+///
+/// At convergence every vertex satisfies B_v = E + ρ Σ_j F_vj B̄_j, with B̄_j the mean of
+/// element j's vertices. If m and M are the least and greatest B, then
+/// E + ρ S_min m ≤ m and M ≤ E + ρ S_max M, so B lies in
+/// [E/(1 − ρ S_min), E/(1 − ρ S_max)]: a row-sum error δ is amplified by
+/// ρ/(1 − ρ) near ρ = 1. Unshot radiosity ΔB left at the stop adds at most
+/// ρ S_max |ΔB|_max / (1 − ρ S_max) more. The row sums vary with the sample points of
+/// each shot, so S_min and S_max are widened by the largest difference between two
+/// seeds' estimates.
+#[derive(Debug, Clone, Copy)]
+struct RowSums {
+    mean: f64,
+    min: f64,
+    max: f64,
+}
+
+impl RowSums {
+    fn measure() -> Result<RowSums, String> {
+        let (a, b) = (furnace_row_sums(0)?, furnace_row_sums(1)?);
+        let spread = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let all = a.iter().chain(&b);
+        Ok(RowSums {
+            mean: all.clone().sum::<f64>() / (2 * a.len()) as f64,
+            min: all.clone().copied().fold(f64::INFINITY, f64::min) - spread,
+            max: all.copied().fold(f64::NEG_INFINITY, f64::max) + spread,
+        })
+    }
+
+    /// The bound on |L/L* − 1| for reflectance ρ with `max_unshot` = |ΔB|_max left.
+    fn bound(&self, rho: f64, max_unshot: f64) -> f64 {
+        let exact = 1.0 / (1.0 - rho);
+        let denominator = 1.0 - rho * self.max;
+        if denominator <= 0.0 {
+            return f64::INFINITY;
+        }
+        let lo = (1.0 / (1.0 - rho * self.min)) / exact - 1.0;
+        let hi = (1.0 / denominator) / exact - 1.0;
+        let unshot = rho * self.max * max_unshot / PI / denominator / exact;
+        lo.abs().max(hi.abs()) + unshot
+    }
+}
+
+fn max_unshot(run: &Run) -> f64 {
+    run.solution.element_unshot.iter().flat_map(|b| b.iter()).fold(0.0, |m, b| m.max(b.abs()))
+}
+
+/// Furnaces with ρ = 0.9, 0.99, 0.999: plain progressive refinement (to residual 1e-3
+/// or 40 000 shots), the ambient term after two sweeps, and overshooting.
+pub fn stiff() -> Result<Vec<CaseReport>, String> {
+    let rows = RowSums::measure()?;
+    let mut reports = Vec::new();
+    for rho in [0.9, 0.99, 0.999] {
+        let scene = furnace(rho);
+        let exact = 1.0 / (1.0 - rho);
+        let expected = format!("L = L_e/(1−ρ) = {exact}");
+        let mesh = edges(FURNACE_EDGE, FURNACE_EDGE);
+        let errors = |radiance: &[[f64; 3]]| ErrorStats::relative(green(radiance, 0..radiance.len()).into_iter().map(|l| (l, exact)));
+        let signed_mean = |radiance: &[[f64; 3]]| radiance.iter().map(|l| l[1] / exact - 1.0).sum::<f64>() / radiance.len() as f64;
+        let why = "from the row sums: B within [E/(1−ρS_min), E/(1−ρS_max)] plus ρS_max|ΔB|max/(1−ρS_max) for what is left unshot";
+
+        let plain = Run::solve(&scene, mesh, SolverSettings { max_shots: 40_000, ..settings() })?;
+        let mut r = plain.report(
+            "stiff",
+            format!("furnace ρ = {rho}, plain"),
+            "1/(1−ρ) amplification of form-factor row-sum error; convergence rate",
+            &expected,
+            errors(&plain.radiance),
+            (rows.bound(rho, max_unshot(&plain)), Bounded::Max, why),
+        );
+        r.extra.insert("row_sum_mean".into(), rows.mean);
+        r.extra.insert("row_sum_min".into(), rows.min);
+        r.extra.insert("row_sum_max".into(), rows.max);
+        r.extra.insert("predicted_error_from_mean_row_sum".into(), (1.0 - rho) / (1.0 - rho * rows.mean) - 1.0);
+        r.extra.insert("measured_mean_signed_error".into(), signed_mean(&plain.radiance));
+        reports.push(r);
+
+        let sweeps = 2 * plain.mesh.elements.len() as u64;
+        let early = Run::solve(&scene, mesh, SolverSettings { max_shots: sweeps, ..settings() })?;
+        let mut r = early.report(
+            "stiff",
+            format!("furnace ρ = {rho}, two sweeps + ambient"),
+            "the ambient term for display [CCWG88] on an unconverged stiff solution",
+            &expected,
+            errors(&early.display),
+            (
+                rows.bound(rho, 0.0) + 0.01,
+                Bounded::Max,
+                "the row-sum bound at convergence plus 1%: the ambient term is exact for a uniform furnace but for the non-uniformity of the unshot radiosity",
+            ),
+        );
+        r.extra.insert("error_without_ambient_max".into(), errors(&early.radiance).max);
+        reports.push(r);
+
+        let fast = Run::solve(&scene, mesh, SolverSettings { overshoot: true, max_shots: 40_000, ..settings() })?;
+        let mut r = fast.report(
+            "stiff",
+            format!("furnace ρ = {rho}, overshooting"),
+            "overshooting [Feda and Purgathofer 1992] to residual 1e-3",
+            &expected,
+            errors(&fast.radiance),
+            (rows.bound(rho, max_unshot(&fast)), Bounded::Max, why),
+        );
+        r.extra.insert("shots_without_overshooting".into(), plain.solution.stats.shots as f64);
+        r.extra.insert("residual_without_overshooting".into(), plain.solution.residual);
+        reports.push(r);
+    }
+    acceleration_in_a_non_uniform_box(&mut reports)?;
+    Ok(reports)
+}
+
+/// A closed box of unequal walls (ρ from 0.3 to 0.95) lit by a small ceiling emitter:
+/// overshooting and plain shooting to residual 1e-3 against the same box run to 1e-7.
+fn acceleration_in_a_non_uniform_box(reports: &mut Vec<CaseReport>) -> Result<(), String> {
+    let mut obj = ObjBuilder::default();
+    let names = ["floor", "ceiling", "left", "right", "back", "front"];
+    for (face, name) in unit_cube_faces().iter().zip(names) {
+        obj.polygon(name, face);
+    }
+    obj.polygon("light", &horizontal_rect(0.4, 0.6, 0.4, 0.6, 0.999, true));
+    let scene = obj.scene(
+        "newmtl floor\nKd 0.9 0.9 0.9\nnewmtl ceiling\nKd 0.95 0.95 0.95\nnewmtl left\nKd 0.3 0.3 0.3\n\
+         newmtl right\nKd 0.8 0.8 0.8\nnewmtl back\nKd 0.95 0.95 0.95\nnewmtl front\nKd 0.6 0.6 0.6\n\
+         newmtl light\nKd 0 0 0\nKe 10 10 10\n",
+    );
+    let mesh = edges(0.25, 0.25);
+    let reference = Run::solve(&scene, mesh, SolverSettings { overshoot: true, residual: 1e-7, ..settings() })?;
+    let compare = |run: &Run| {
+        ErrorStats::relative(run.radiance.iter().zip(&reference.radiance).map(|(l, r)| (l[1], r[1])))
+    };
+    let plain = Run::solve(&scene, mesh, settings())?;
+    let fast = Run::solve(&scene, mesh, SolverSettings { overshoot: true, ..settings() })?;
+    let bound = (
+        0.03,
+        Bounded::P95,
+        "3%: both runs stop at residual 1e-3 and differ from the reference in their sample points; the seed-to-seed spread of a vertex is about 1%",
+    );
+    for (run, label) in [(&plain, "plain"), (&fast, "overshooting")] {
+        let mut r = run.report(
+            "stiff",
+            format!("non-uniform closed box, {label}"),
+            "acceleration where the furnace's symmetry does not help",
+            "the same box with overshooting to residual 1e-7",
+            compare(run),
+            bound,
+        );
+        r.extra.insert("reference_shots".into(), reference.solution.stats.shots as f64);
+        r.extra.insert("shots_plain".into(), plain.solution.stats.shots as f64);
+        r.extra.insert("shots_overshooting".into(), fast.solution.stats.shots as f64);
+        reports.push(r);
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------
+// Scale
+
+/// The built-in scene scaled by 1e-4 and 1e4 against itself, and one scene whose
+/// elements range from 10⁻³ to 10³ of its size.
+pub fn scale() -> Result<Vec<CaseReport>, String> {
+    let mut reports = Vec::new();
+    let scene = Scene::builtin();
+    let solver = SolverSettings { residual: 1e-2, max_shots: 300, ..settings() };
+    let at = |factor: f64| Run::solve(&scene.scaled(factor), edges(110.0 * factor, 40.0 * factor), solver);
+    let unit = at(1.0)?;
+    for factor in [1e-4, 1e4] {
+        let run = at(factor)?;
+        let pairs = run.radiance.iter().zip(&unit.radiance).flat_map(|(a, b)| (0..3).map(move |c| (a[c], b[c])));
+        let mut r = run.report(
+            "scale",
+            format!("built-in Cornell box ×{factor:e}"),
+            "ray offsets and form factors at very small and very large coordinates",
+            "the unscaled scene's radiance",
+            ErrorStats::relative(pairs),
+            (
+                1e-3,
+                Bounded::P95,
+                "0.1% at the 95th percentile: Embree traverses in f32, so a scaled ray can decide a grazing hit differently; one of 16 samples flipped at a vertex moves it by several percent, and only a few vertices may do so",
+            ),
+        );
+        r.extra.insert("vertices".into(), run.mesh.positions.len() as f64);
+        reports.push(r);
+    }
+    reports.push(wide_range()?);
+    Ok(reports)
+}
+
+/// A 10⁻³ emitter 1 above a unit card meshed at 0.1, over a 10³ floor of two elements:
+/// every receiver sees only the emitter, so L_v = ρ L_e F(v → emitter), exactly.
+fn wide_range() -> Result<CaseReport, String> {
+    let mut obj = ObjBuilder::default();
+    let h = 0.5e-3;
+    obj.object("light").polygon("light", &horizontal_rect(0.5 - h, 0.5 + h, 0.5 - h, 0.5 + h, 1.0, true));
+    obj.object("card").polygon("card", &horizontal_rect(0.0, 1.0, 0.0, 1.0, 0.0, false));
+    obj.object("floor").polygon("floormat", &horizontal_rect(-500.0, 500.0, -500.0, 500.0, -0.01, false));
+    let light = horizontal_rect(0.5 - h, 0.5 + h, 0.5 - h, 0.5 + h, 1.0, true);
+    let scene = obj
+        .try_scene_with(
+            "newmtl light\nKd 0 0 0\nKe 1e6 1e6 1e6\nnewmtl card\nKd 0.5 0.5 0.5\nnewmtl floormat\nKd 0.5 0.5 0.5\n",
+            "[meshing.edges]\nlight = 2e-3\ncard = 0.1\nfloor = 2000.0\n",
+        )
+        .map_err(|e| e.to_string())?;
+    let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, max_shots: 4, ..settings() })?;
+    let pairs: Vec<(f64, f64)> = (run.vertices_of(1).start..run.vertices_of(2).end)
+        .map(|v| (run.radiance[v][1], 0.5 * 1e6 * point_to_polygon(run.mesh.positions[v], DVec3::Y, &light)))
+        .collect();
+    let mut r = run.report(
+        "scale",
+        "elements from 1e-3 to 1e3 of the scene".into(),
+        "a 1e-3 shooter, 0.1 receivers and a 1e3 floor element in one scene",
+        "ρ L_e F(v → emitter), Lambert's contour formula",
+        ErrorStats::relative(pairs),
+        (1e-3, Bounded::Max, "0.1%: the emitter subtends at most 1e-6 sr, so the disk term's bias (ΔA/πr² < 1e-7) and the spread of 16 samples over it are far below this"),
+    );
+    r.extra.insert("elements".into(), run.mesh.elements.len() as f64);
+    Ok(r)
+}
+
+// ---------------------------------------------------------------------------
+// Contact and grazing
+
+/// A receiver touching its shooter, a shooter seen edge-on, a mirror at grazing incidence.
+pub fn contact() -> Result<Vec<CaseReport>, String> {
+    let mut reports = Vec::new();
+    let faces = unit_cube_faces();
+    // Floor (0) lit by the wall x = 0 (2), which it touches along x = 0.
+    let mut obj = ObjBuilder::default();
+    obj.polygon("floor", &faces[0]).polygon("light", &faces[2]);
+    let scene = obj.scene("newmtl floor\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 1 1 1\n");
+    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, max_shots: 64, ..settings() })?;
+    let exact = |p: DVec3| 0.5 * point_to_polygon(p + DVec3::X * 1e-12, DVec3::Y, &faces[2]);
+    let (edge, interior): (Vec<usize>, Vec<usize>) = run.vertices_of(0).partition(|&v| run.mesh.positions[v].x == 0.0);
+    let pairs = |vs: &[usize]| vs.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v]))).collect::<Vec<_>>();
+    reports.push(run.report(
+        "contact",
+        "receiver touching the shooter: interior vertices".into(),
+        "r → 0 next to a shared edge (near-field sampling)",
+        "ρ L_e F(v → wall), contour formula",
+        ErrorStats::relative(pairs(&interior)),
+        (0.05, Bounded::Max, "5%: the near field's 256 stratified samples leave a few percent where the kernel varies fastest, the row next to the edge"),
+    ));
+    reports.push(run.report(
+        "contact",
+        "receiver touching the shooter: vertices on the shared edge".into(),
+        "the limit F → 1/2 at the edge, where the point form factor is 0",
+        "the limit from inside the floor, contour formula",
+        ErrorStats::relative(pairs(&edge)),
+        (0.35, Bounded::Max, "35%: these vertices are evaluated at the centroid of their elements (BOUNDARY_INSET), a third of an element in, where F is lower than its limit at the edge by about the gradient times that distance"),
+    ));
+
+    // A wall at x = 1.5 facing −x; the emitter, at height 1, faces down: the wall's
+    // vertices at y = 1 see it edge-on (F = 0), those above see its back.
+    let light = horizontal_rect(0.0, 1.0, 0.0, 1.0, 1.0, true);
+    let wall = [DVec3::new(1.5, 0.0, 0.0), DVec3::new(1.5, 0.0, 1.0), DVec3::new(1.5, 2.0, 1.0), DVec3::new(1.5, 2.0, 0.0)];
+    let mut obj = ObjBuilder::default();
+    obj.polygon("light", &light).polygon("wall", &wall);
+    let scene = obj.scene("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl wall\nKd 0.5 0.5 0.5\n");
+    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, max_shots: 200, ..settings() })?;
+    let pairs: Vec<(f64, f64)> = run
+        .vertices_of(1)
+        .map(|v| {
+            let p = run.mesh.positions[v];
+            (run.radiance[v][1], if p.y < 1.0 { 0.5 * point_to_polygon(p, -DVec3::X, &light) } else { 0.0 })
+        })
+        .collect();
+    let mut r = run.report(
+        "contact",
+        "shooter seen edge-on".into(),
+        "receivers in the shooter's plane and behind it",
+        "contour formula below the plane, exactly 0 in it and above",
+        ErrorStats::relative(pairs.iter().copied().filter(|&(_, e)| e > 1e-3)),
+        (0.05, Bounded::Max, "5% where F > 1e-3: nearer the plane F → 0 and the relative error of any estimator grows; there the test asserts only finiteness and exact zeros"),
+    );
+    r.extra.insert("nonzero_where_exact_is_zero".into(), ErrorStats::zero_mismatches(pairs.iter().copied()) as f64);
+    r.extra.insert("non_finite_anywhere".into(), ErrorStats::relative(pairs.iter().copied()).non_finite as f64);
+    reports.push(r);
+
+    reports.extend(grazing_mirror()?);
+    Ok(reports)
+}
+
+/// An emitter facing down at height 0.2 over a floor mirror, and a wall 10 away that
+/// sees it directly and by way of the mirror at about 88° from the mirror's normal.
+fn grazing_mirror() -> Result<Vec<CaseReport>, String> {
+    let rho_s = 0.9;
+    let light = horizontal_rect(-0.1, 0.1, 0.4, 0.6, 0.2, true);
+    let image: Vec<DVec3> = light.iter().map(|p| DVec3::new(p.x, -p.y, p.z)).collect();
+    let wall = [DVec3::new(10.0, 0.02, 0.0), DVec3::new(10.0, 0.02, 1.0), DVec3::new(10.0, 0.18, 1.0), DVec3::new(10.0, 0.18, 0.0)];
+    let mut obj = ObjBuilder::default();
+    obj.object("light").polygon("light", &light);
+    obj.object("mirror").polygon("mirror", &horizontal_rect(-0.5, 10.5, -2.0, 3.0, 0.0, false));
+    obj.object("wall").polygon("wall", &wall);
+    let scene = obj
+        .try_scene_with(
+            &format!("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl mirror\nillum 3\nKs {rho_s} {rho_s} {rho_s}\nnewmtl wall\nKd 0.5 0.5 0.5\n"),
+            "[meshing.edges]\nlight = 0.2\nwall = 0.04\nmirror = 0.1\n",
+        )
+        .map_err(|e| e.to_string())?;
+    let mut reports = Vec::new();
+    for (mode, bound) in [
+        (MirrorMode::Images, (0.05, Bounded::Max, "5%: the direct and the mirrored term are each sampled with 16 points over a far emitter; the image construction is exact")),
+        (MirrorMode::Flux, (0.5, Bounded::Mean, "50% on the mean: one ray per 0.1 mirror patch at 88° lands its beam on wall elements 25 times longer along the wall than the patch; the point is that the result stays finite and non-negative, with the error stated")),
+    ] {
+        let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { mirrors: mode, residual: 0.0, max_shots: 2, ..settings() })?;
+        let pairs: Vec<(f64, f64)> = run
+            .vertices_of(2)
+            .map(|v| {
+                let p = run.mesh.positions[v];
+                let f = point_to_polygon(p, -DVec3::X, &light) + rho_s * point_to_polygon(p, -DVec3::X, &image);
+                (run.radiance[v][1], 0.5 * f)
+            })
+            .collect();
+        reports.push(run.report(
+            "contact",
+            format!("mirror at grazing incidence, {}", mode.name()),
+            "a floor mirror seen at 88° from its normal",
+            "ρ L_e (F_direct + ρ_s F_image), contour formula",
+            ErrorStats::relative(pairs),
+            bound,
+        ));
+    }
+    Ok(reports)
+}
+
+// ---------------------------------------------------------------------------
+// Chains of mirrors
+
+/// Reflects a polygon through the plane z = c.
+fn reflect_z(polygon: &[DVec3], c: f64) -> Vec<DVec3> {
+    polygon.iter().map(|p| DVec3::new(p.x, p.y, 2.0 * c - p.z)).collect()
+}
+
+/// A corridor between two facing mirrors (z = 0 and z = 1, ρ_s = 0.95), a ceiling
+/// emitter and the floor, with mirror depth 1 to 64. The floor sees the emitter's
+/// images through alternating mirrors, all within the mirrors' extent, so its exact
+/// radiance to depth d is ρ L_e Σ_{k ≤ d} ρ_s^k F(v → image), both orders of mirrors.
+pub fn chains() -> Result<Vec<CaseReport>, String> {
+    let rho_s: f64 = 0.95;
+    let light = horizontal_rect(1.8, 2.2, 0.3, 0.7, 1.0, true);
+    let mut obj = ObjBuilder::default();
+    obj.object("light").polygon("light", &light);
+    obj.object("floor").polygon("floor", &horizontal_rect(0.0, 4.0, 0.0, 1.0, 0.0, false));
+    let c = DVec3::new;
+    obj.object("near").polygon("mirror", &[c(0., 0., 0.), c(4., 0., 0.), c(4., 1., 0.), c(0., 1., 0.)]);
+    obj.object("far").polygon("mirror", &[c(0., 0., 1.), c(0., 1., 1.), c(4., 1., 1.), c(4., 0., 1.)]);
+    let scene = obj
+        .try_scene_with(
+            &format!("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl floor\nKd 0.5 0.5 0.5\nnewmtl mirror\nillum 3\nKs {rho_s} {rho_s} {rho_s}\n"),
+            "[meshing.edges]\nlight = 1.0\nfloor = 0.25\n",
+        )
+        .map_err(|e| e.to_string())?;
+    // Images by depth: [k] holds the polygons after k reflections (two chains).
+    let mut images = vec![vec![light.clone()]];
+    let (mut a, mut b) = (light.clone(), light.clone());
+    for k in 1..=64 {
+        // Chain starting at z = 0: planes 0, 1, 0, …; the other: 1, 0, 1, …
+        a = reflect_z(&a, if k % 2 == 1 { 0.0 } else { 1.0 });
+        b = reflect_z(&b, if k % 2 == 1 { 1.0 } else { 0.0 });
+        images.push(vec![a.clone(), b.clone()]);
+    }
+    let mut reports = Vec::new();
+    for depth in [1u32, 2, 4, 8, 16, 32, 64] {
+        for mode in [MirrorMode::Images, MirrorMode::Flux] {
+            let run = Run::solve(
+                &scene,
+                edges(0.25, 0.25),
+                SolverSettings { mirrors: mode, mirror_depth: depth, residual: 0.0, max_shots: 2, ..settings() },
+            )?;
+            let exact = |p: DVec3, depth: usize| -> f64 {
+                let mut f = 0.0;
+                for (k, polygons) in images.iter().enumerate().take(depth + 1) {
+                    for poly in polygons {
+                        f += rho_s.powi(k as i32) * point_to_polygon(p, DVec3::Y, poly);
+                    }
+                }
+                0.5 * f
+            };
+            // Vertices on the mirrors' planes are evaluated inside (BOUNDARY_INSET): compare the rest.
+            let compared: Vec<usize> =
+                run.vertices_of(1).filter(|&v| (0.0..1.0).contains(&run.mesh.positions[v].z) && run.mesh.positions[v].z > 0.0).collect();
+            let pairs: Vec<(f64, f64)> =
+                compared.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v], depth as usize))).collect();
+            let bound = match mode {
+                MirrorMode::Images => (0.03, Bounded::Max, "3%: Eq. 2 on the unfolded geometry with 16 samples (256 in the near field) per image"),
+                _ => (0.15, Bounded::Mean, "15% on the mean: one ray per mirror patch, deposited on the floor elements where the beams land (the flux mode's meshing error on this floor)"),
+            };
+            let mut r = run.report(
+                "chains",
+                format!("facing mirrors, depth {depth}, {}", mode.name()),
+                "long chains of reflections and the depth cap",
+                "ρ L_e Σ_{k≤depth} ρ_s^k F(v → k-th image), contour formula",
+                ErrorStats::relative(pairs),
+                bound,
+            );
+            if let Some(m) = &run.solution.mirrors {
+                let leaving = m.balance.leaving[1];
+                r.extra.insert("lost_at_cap_fraction".into(), if leaving > 0.0 { m.balance.lost_at_depth_cap[1] / leaving } else { 0.0 });
+                r.extra.insert("paths_at_cap".into(), m.balance.paths_at_depth_cap as f64);
+                r.extra.insert("path_imbalance".into(), m.balance.path_imbalance());
+            }
+            let (full, truncated): (f64, f64) = compared
+                .iter()
+                .map(|&v| (exact(run.mesh.positions[v], 64), exact(run.mesh.positions[v], depth as usize)))
+                .fold((0.0, 0.0), |s, (f, t)| (s.0 + f, s.1 + t));
+            r.extra.insert("exact_floor_light_beyond_cap_fraction".into(), 1.0 - truncated / full);
+            reports.push(r);
+        }
+    }
+    Ok(reports)
+}
+
+// ---------------------------------------------------------------------------
+// Dynamic range
+
+/// Four islands 100 apart in one scene, each a unit floor under a 0.2 emitter, with
+/// radiances 1e-3, 1, 1e3 and 1e6: every floor vertex gets its own emitter's light and
+/// the others' across the gap, ρ L_e,k F(v → emitter k) summed exactly.
+pub fn dynamic_range() -> Result<Vec<CaseReport>, String> {
+    let radiances = [1e-3, 1.0, 1e3, 1e6];
+    let mut obj = ObjBuilder::default();
+    let mut mtl = String::from("newmtl floor\nKd 0.5 0.5 0.5\n");
+    let mut lights = Vec::new();
+    for (k, l) in radiances.iter().enumerate() {
+        let x = 100.0 * k as f64;
+        obj.object(&format!("floor{k}")).polygon("floor", &horizontal_rect(x, x + 1.0, 0.0, 1.0, 0.0, false));
+        let light = horizontal_rect(x + 0.4, x + 0.6, 0.4, 0.6, 0.5, true);
+        obj.object(&format!("light{k}")).polygon(&format!("light{k}"), &light);
+        mtl += &format!("newmtl light{k}\nKd 0 0 0\nKe {l:e} {l:e} {l:e}\n");
+        lights.push(light);
+    }
+    let scene = obj.scene(&mtl);
+    let mut reports = Vec::new();
+    let exact = |p: DVec3| -> f64 { lights.iter().zip(radiances).map(|(poly, l)| 0.5 * l * point_to_polygon(p, DVec3::Y, poly)).sum() };
+    let full = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
+    let starved = Run::solve(&scene, edges(0.1, 0.1), settings())?;
+    for (k, l) in radiances.iter().enumerate() {
+        let island = |run: &Run| -> ErrorStats {
+            ErrorStats::relative(run.vertices_of(2 * k).map(|v| (run.radiance[v][1], exact(run.mesh.positions[v]))))
+        };
+        let mut r = full.report(
+            "dynamic_range",
+            format!("island lit by L_e = {l:e}"),
+            "emitters from 1e-3 to 1e6 in one scene, residual 0",
+            "Σ_k ρ L_e,k F(v → emitter k), contour formula",
+            island(&full),
+            (0.02, Bounded::Max, "2%: 16 stratified samples (256 near) per emitter element; the far islands' light is sampled as well as the near one's, relatively"),
+        );
+        r.extra.insert("error_at_residual_1e-3_mean".into(), island(&starved).mean);
+        r.extra.insert("own_emitter_share".into(), {
+            // The island's centre vertex (11 × 11 vertices).
+            let v = full.vertices_of(2 * k).start + 60;
+            let p = full.mesh.positions[v];
+            0.5 * l * point_to_polygon(p, DVec3::Y, &lights[k]) / exact(p)
+        });
+        reports.push(r);
+    }
+    Ok(reports)
+}
+
+// ---------------------------------------------------------------------------
+// Precision
+
+/// f32 against f64 accumulation on the stiff furnaces.
+pub fn precision() -> Result<Vec<CaseReport>, String> {
+    let mut reports = Vec::new();
+    for (rho, overshoot) in [(0.9, false), (0.99, true), (0.999, true)] {
+        let scene = furnace(rho);
+        let exact = 1.0 / (1.0 - rho);
+        let base = SolverSettings { overshoot, residual: 1e-6, max_shots: 40_000, ..settings() };
+        let wide = Run::solve(&scene, edges(FURNACE_EDGE, FURNACE_EDGE), base)?;
+        let narrow =
+            Run::solve(&scene, edges(FURNACE_EDGE, FURNACE_EDGE), SolverSettings { accumulation: Accumulation::F32, ..base })?;
+        let pairs = narrow.radiance.iter().zip(&wide.radiance).map(|(a, b)| (a[1], b[1]));
+        let mut r = narrow.report(
+            "precision",
+            format!("furnace ρ = {rho}, f32 accumulation{}", if overshoot { ", overshooting" } else { "" }),
+            "rounding of the accumulated radiosity over thousands of shots",
+            "the same run accumulated in f64",
+            ErrorStats::relative(pairs),
+            (1e-3, Bounded::Max, "0.1%: the bound the test holds f32 to; f64 stays near 1e-13 (see the extra numbers), which is why the solver accumulates in f64"),
+        );
+        let against_exact = |run: &Run| ErrorStats::relative(run.radiance.iter().map(|l| (l[1], exact))).mean;
+        r.extra.insert("f32_mean_error_vs_exact".into(), against_exact(&narrow));
+        r.extra.insert("f64_mean_error_vs_exact".into(), against_exact(&wide));
+        r.extra.insert("f32_final_residual".into(), narrow.solution.residual);
+        r.extra.insert("f64_final_residual".into(), wide.solution.residual);
+        reports.push(r);
+    }
+    Ok(reports)
+}
