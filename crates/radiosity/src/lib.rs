@@ -181,6 +181,16 @@ impl Solution {
 /// an element, the order of the interpolation error.
 pub const BOUNDARY_INSET: f64 = 1.0;
 
+/// Most interreflection factor R = 1/(1 − ρ_avg · capture) that overshooting uses.
+///
+/// An element's real future gain differs from `ρ_i · ambient` by a fraction ε (the
+/// spread of row sums between elements, and the noise of each shot's samples, about
+/// 1% in the furnace tests), and overshooting by R times the unshot radiosity turns
+/// that into an error of ε·R of it, which must stay below one for the iteration to
+/// converge. Measured on the unit-cube furnace: ρ = 0.999 (R ≈ 480) diverges without a
+/// cap and converges with 64; ρ ≤ 0.99 converge with 8 to ∞ (see the stability battery).
+pub const OVERSHOOT_MAX_FACTOR: f64 = 64.0;
+
 /// The near field of a shooter, in shooter diameters from its centroid.
 ///
 /// Where the receiver is as close to the shooter as the shooter is large, the
@@ -400,6 +410,13 @@ impl<'a> Solver<'a> {
     /// diffuse elements. It is an estimate (exact for a uniform closed furnace), signed
     /// when overshooting has left negative unshot radiosity.
     pub fn ambient_radiosity(&self, element_unshot: &[[f64; 3]]) -> [f64; 3] {
+        self.ambient_with_capture(element_unshot, [1.0; 3], f64::INFINITY)
+    }
+
+    /// [`Solver::ambient_radiosity`] for a scene in which a fraction `capture` of the
+    /// power shot reaches diffuse elements (1 in a closed scene with exact form
+    /// factors): `capture · Σ ΔB_j A_j / Σ A_j / (1 − ρ_avg · capture)`.
+    fn ambient_with_capture(&self, element_unshot: &[[f64; 3]], capture: [f64; 3], max_factor: f64) -> [f64; 3] {
         if self.diffuse_area <= 0.0 {
             return [0.0; 3];
         }
@@ -411,7 +428,10 @@ impl<'a> Solver<'a> {
                 }
             }
         }
-        [0, 1, 2].map(|c| sum[c] / self.diffuse_area / (1.0 - self.mean_reflectance[c]))
+        [0, 1, 2].map(|c| {
+            let factor = (1.0 / (1.0 - self.mean_reflectance[c] * capture[c])).min(max_factor);
+            capture[c] * sum[c] / self.diffuse_area * factor
+        })
     }
 
     /// Vertex radiance for display with the ambient term: `L = (B + ρ_v · ambient) / π`
@@ -462,8 +482,15 @@ impl<'a> Solver<'a> {
         let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
         let mut stats = SolverStats::default();
         let mut mirror_state = self.mirrors.as_ref().map(|m| m.state(mesh.elements.len()));
+        // The ambient term as of the last shot, when overshooting (zero otherwise).
+        let mut ambient = [0.0f64; 3];
+        // Power received by diffuse elements and power shot, per channel, over all shots.
+        let mut capture = ([0.0f64; 3], [0.0f64; 3]);
         let (residual, stop) = loop {
-            let (unshot_power, best) = self.gather_unshot(&mut unshot, &receipts.gains);
+            let (unshot_power, best, captured) = self.gather_unshot(&mut unshot, &receipts.gains, ambient);
+            for c in 0..3 {
+                capture.0[c] += captured[c];
+            }
             let residual = if emitted > 0.0 { unshot_power / emitted } else { 0.0 };
             if residual <= self.settings.residual {
                 break (residual, StopReason::Residual);
@@ -479,11 +506,18 @@ impl<'a> Solver<'a> {
             }
             let mut shot_radiosity = std::mem::take(&mut unshot[best]);
             if self.settings.overshoot {
-                let extra = self.overshoot_radiosity(best, &unshot, shot_radiosity);
+                unshot[best] = shot_radiosity;
+                // The fraction of the power shot so far that diffuse elements received.
+                let fraction = [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
+                ambient = self.ambient_with_capture(&unshot, fraction, OVERSHOOT_MAX_FACTOR);
+                let extra = self.overshoot_radiosity(best, ambient);
                 for c in 0..3 {
                     shot_radiosity[c] += extra[c];
                 }
                 unshot[best] = extra.map(|x| -x);
+            }
+            for c in 0..3 {
+                capture.1[c] += shot_radiosity[c] * mesh.elements[best].area;
             }
             let samples = self.shot_samples(best, stats.shots);
             stats.visibility_rays += self.shoot(caster, &samples, shot_radiosity, &mut receipts);
@@ -526,63 +560,86 @@ impl<'a> Solver<'a> {
 
     /// How much more than its unshot radiosity `shooter` shoots when overshooting,
     /// after Feda and Purgathofer, "Accelerating radiosity by overshooting" (1992):
-    /// `ρ_i · ambient`, the radiosity it would gain from everything still unshot
-    /// (the ambient term of [CCWG88], computed with the shooter's own `ΔB_i` put back),
-    /// so that it need not be shot again for it. It is left on the shooter as negative
-    /// unshot radiosity, which later shots correct; the shooter choice and the
-    /// residual use |ΔB|. For a uniform closed furnace it is exact and one sweep converges.
-    fn overshoot_radiosity(&self, shooter: usize, unshot: &[[f64; 3]], shooter_unshot: [f64; 3]) -> [f64; 3] {
+    /// `ρ_i · ambient`, the radiosity it will still gain from everything left unshot,
+    /// estimated by the ambient term of [CCWG88] (signed, per channel) with the
+    /// fraction of shot power that the shots so far delivered in place of 1 (the
+    /// row sums of estimated form factors fall short of 1, and by ρ = 0.999 the
+    /// closed-scene R = 1/(1 − ρ) overshoots twice over), and R capped at
+    /// [`OVERSHOOT_MAX_FACTOR`] (beyond, errors of a percent grow shot by shot), so that it
+    /// need not be shot again for it. It is left on the shooter as negative unshot
+    /// radiosity, which the light still to come cancels. The next shooter is the
+    /// element with the most |ΔB_j + ρ_j · ambient| · A_j, what it will have left to
+    /// shoot once that light has arrived: a shooter just overshot has zero, so it is
+    /// not picked again to undo its own overshoot, and when the ambient term falls
+    /// (the others have shot) its correction comes up by itself. The residual stays
+    /// Σ |ΔB| A. In a uniform closed furnace the first sweep is nearly exact.
+    fn overshoot_radiosity(&self, shooter: usize, ambient: [f64; 3]) -> [f64; 3] {
         let Some(rho) = self.element_reflectance[shooter] else { return [0.0; 3] };
-        let ambient = self.ambient_radiosity(unshot);
-        let own = self.mesh.elements[shooter].area / self.diffuse_area.max(f64::MIN_POSITIVE);
-        [0, 1, 2].map(|c| rho[c] * (ambient[c] + own * shooter_unshot[c] / (1.0 - self.mean_reflectance[c])))
+        [0, 1, 2].map(|c| rho[c] * ambient[c])
     }
 
     /// Adds the last shot's gains to every receiving element's unshot radiosity and
     /// picks the next shooter. Returns the unshot power (summed over channels) and
-    /// the element with the most, the lowest index on ties.
+    /// the element with the most, the lowest index on ties (within a relative 1e-12).
     ///
     /// A receiving element gains the mean gain of its vertices: the area-weighted
     /// mean of the linear interpolant over a triangle. Parallel over fixed blocks
     /// whose partial sums are added in order, so the result is the same whatever
     /// the thread count.
-    fn gather_unshot(&self, unshot: &mut [[f64; 3]], gains: &[[f64; 3]]) -> (f64, usize) {
+    fn gather_unshot(&self, unshot: &mut [[f64; 3]], gains: &[[f64; 3]], ambient: [f64; 3]) -> (f64, usize, [f64; 3]) {
         const BLOCK: usize = 512;
+        // Powers within a relative 1e-12 are ties (lowest index wins): identical
+        // elements differ in area only by rounding, which depends on the scene's units,
+        // and the order of shots should not.
+        const TIE: f64 = 1e-12;
         let elements = &self.mesh.elements;
-        let partial: Vec<(f64, f64, usize)> = unshot
+        // The shooter: the most |ΔB + ρ·ambient| · A, what each element has left to shoot
+        // once the light still to come has arrived (see `overshoot_radiosity`). Without
+        // overshooting `ambient` is zero and this is simply the most unshot power.
+        let partial: Vec<(f64, f64, usize, [f64; 3])> = unshot
             .par_chunks_mut(BLOCK)
             .enumerate()
             .map(|(block, chunk)| {
-                let (mut sum, mut best_power, mut best) = (0.0, -1.0, 0);
+                let (mut sum, mut best_key, mut best, mut captured) = (0.0, -1.0, 0, [0.0f64; 3]);
                 for (k, b) in chunk.iter_mut().enumerate() {
                     let e = block * BLOCK + k;
                     if let Some([x, y, z]) = self.element_receivers[e] {
                         let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+                        let rho = self.element_reflectance[e].unwrap_or([0.0; 3]);
                         for c in 0..3 {
-                            b[c] = self.settings.accumulation.store(b[c] + (gx[c] + gy[c] + gz[c]) / 3.0);
+                            let gain = (gx[c] + gy[c] + gz[c]) / 3.0;
+                            b[c] = self.settings.accumulation.store(b[c] + gain);
+                            if rho[c] > 0.0 {
+                                captured[c] += gain / rho[c] * elements[e].area;
+                            }
                         }
                     }
                     // |ΔB|: overshooting leaves negative unshot radiosity to correct.
-                    let power = (b[0].abs() + b[1].abs() + b[2].abs()) * elements[e].area;
-                    sum += power;
-                    if power > best_power {
-                        best_power = power;
+                    let area = elements[e].area;
+                    sum += (b[0].abs() + b[1].abs() + b[2].abs()) * area;
+                    let rho = self.element_reflectance[e].unwrap_or([0.0; 3]);
+                    let key = (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * area;
+                    if key > best_key * (1.0 + TIE) {
+                        best_key = key;
                         best = e;
                     }
                 }
-                (sum, best_power, best)
+                (sum, best_key, best, captured)
             })
             .collect();
         let mut total = 0.0;
-        let (mut best_power, mut best) = (-1.0, 0);
-        for (sum, power, e) in partial {
+        let (mut best_key, mut best, mut captured) = (-1.0, 0, [0.0f64; 3]);
+        for (sum, key, e, part) in partial {
             total += sum;
-            if power > best_power {
-                best_power = power;
+            for c in 0..3 {
+                captured[c] += part[c];
+            }
+            if key > best_key * (1.0 + TIE) {
+                best_key = key;
                 best = e;
             }
         }
-        (total, best)
+        (total, best, captured)
     }
 
     /// The sample points of shot number `shot_index`, from element `shooter`.
@@ -673,21 +730,25 @@ impl<'a> Solver<'a> {
                 rays.clear();
                 terms.clear();
                 for (i, r) in chunk.iter().enumerate() {
-                    let (samples, delta_area) = match choice[range.start + i] {
+                    let (samples, points, delta_area) = match choice[range.start + i] {
                         None => continue,
-                        Some(true) => (near, near_area),
-                        Some(false) => (far, far_area),
+                        Some(true) => (near, &samples.near_points, near_area),
+                        Some(false) => (far, &samples.far_points, far_area),
                     };
                     let origin = r.point.endpoint();
-                    for s in samples {
-                        let d = s.point - origin.point;
-                        let r2 = d.length_squared();
+                    for (s, point) in samples.iter().zip(points) {
+                        // The kernel on the true points; the offset ends only carry the ray
+                        // (offsets grow with coordinate magnitude, and would tilt the cosines
+                        // of a vertex on a huge element by offset/distance).
+                        let d_true = *point - r.point.position;
+                        let r2 = d_true.length_squared();
                         let inverse_length = 1.0 / r2.sqrt();
-                        let cos_receiver = d.dot(r.point.normal) * inverse_length;
-                        let cos_shooter = -d.dot(n_s) * inverse_length;
+                        let cos_receiver = d_true.dot(r.point.normal) * inverse_length;
+                        let cos_shooter = -d_true.dot(n_s) * inverse_length;
                         let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
                         if term > 0.0 {
-                            rays.push(segment(&origin, s, d, inverse_length));
+                            let d = s.point - origin.point;
+                            rays.push(segment(&origin, s, d, 1.0 / d.length()));
                             terms.push((i as u32, term));
                         }
                     }

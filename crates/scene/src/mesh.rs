@@ -177,7 +177,9 @@ impl Mesh {
             for j in 0..nv {
                 for i in 0..nu {
                     let (a, b, c, d) = (point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1));
-                    let cut_ac = a.distance(c) <= b.distance(d);
+                    // Diagonals within a relative 1e-9 are equal (rounding in the scene's
+                    // units must not flip the split): the a–c cut wins.
+                    let cut_ac = a.distance(c) <= b.distance(d) * (1.0 + 1e-9);
                     let diagonal = if cut_ac { a.distance(c) } else { b.distance(d) };
                     longest = longest
                         .max(diagonal)
@@ -188,7 +190,7 @@ impl Mesh {
                     cells.push(cut_ac);
                 }
             }
-            if longest <= target || nu.max(nv) >= MAX_SEGMENTS {
+            if longest <= target * (1.0 + 1e-12) || nu.max(nv) >= MAX_SEGMENTS {
                 break cells;
             }
             nu = (nu + 1).min(MAX_SEGMENTS);
@@ -278,9 +280,12 @@ impl Mesh {
     }
 }
 
-/// Number of segments that make pieces of `length` no longer than `target`.
+/// Number of segments that make pieces of `length` no longer than `target` (to within
+/// a relative 1e-12, so that a side that is a whole number of targets gets that number
+/// whatever rounding the scene's units bring: the same scene in millimetres and in
+/// metres meshes alike).
 fn segments(length: f64, target: f64) -> usize {
-    ((length / target).ceil() as usize).clamp(1, MAX_SEGMENTS)
+    ((length / target * (1.0 - 1e-12)).ceil() as usize).clamp(1, MAX_SEGMENTS)
 }
 
 /// Most segments along one side of a surface: a guard against absurd settings, not a limit a scene should reach.

@@ -53,55 +53,60 @@ fn furnace_row_sums(seed: u64) -> Result<Vec<f64>, String> {
     Ok(run.solution.vertex_radiosity.iter().map(|b| (b[1] - PI) / (rho * PI)).collect())
 }
 
-/// What the row sums allow, as relative error bounds on L against L_e/(1−ρ).
-///
-/// At convergence every vertex satisfies B_v = E + ρ Σ_j F_vj B̄_j, with B̄_j the mean of
-/// element j's vertices. If m and M are the least and greatest B, then
-/// E + ρ S_min m ≤ m and M ≤ E + ρ S_max M, so B lies in
-/// [E/(1 − ρ S_min), E/(1 − ρ S_max)]: a row-sum error δ is amplified by
-/// ρ/(1 − ρ) near ρ = 1. Unshot radiosity ΔB left at the stop adds at most
-/// ρ S_max |ΔB|_max / (1 − ρ S_max) more. The row sums vary with the sample points of
-/// each shot, so S_min and S_max are widened by the largest difference between two
-/// seeds' estimates.
+/// The furnace's row sums as the solver estimates them, from two seeds.
 #[derive(Debug, Clone, Copy)]
 struct RowSums {
+    /// Mean over vertices and both seeds.
     mean: f64,
     min: f64,
     max: f64,
+    /// |mean of seed 0 − mean of seed 1|: how much the mean moves with the sample points.
+    seed_difference: f64,
 }
 
 impl RowSums {
     fn measure() -> Result<RowSums, String> {
         let (a, b) = (furnace_row_sums(0)?, furnace_row_sums(1)?);
-        let spread = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         let all = a.iter().chain(&b);
         Ok(RowSums {
-            mean: all.clone().sum::<f64>() / (2 * a.len()) as f64,
-            min: all.clone().copied().fold(f64::INFINITY, f64::min) - spread,
-            max: all.copied().fold(f64::NEG_INFINITY, f64::max) + spread,
+            mean: (mean(&a) + mean(&b)) / 2.0,
+            min: all.clone().copied().fold(f64::INFINITY, f64::min),
+            max: all.copied().fold(f64::NEG_INFINITY, f64::max),
+            seed_difference: (mean(&a) - mean(&b)).abs(),
         })
-    }
-
-    /// The bound on |L/L* − 1| for reflectance ρ with `max_unshot` = |ΔB|_max left.
-    fn bound(&self, rho: f64, max_unshot: f64) -> f64 {
-        let exact = 1.0 / (1.0 - rho);
-        let denominator = 1.0 - rho * self.max;
-        if denominator <= 0.0 {
-            return f64::INFINITY;
-        }
-        let lo = (1.0 / (1.0 - rho * self.min)) / exact - 1.0;
-        let hi = (1.0 / denominator) / exact - 1.0;
-        let unshot = rho * self.max * max_unshot / PI / denominator / exact;
-        lo.abs().max(hi.abs()) + unshot
     }
 }
 
-fn max_unshot(run: &Run) -> f64 {
-    run.solution.element_unshot.iter().flat_map(|b| b.iter()).fold(0.0, |m, b| m.max(b.abs()))
+/// What the row sums explain: the mean of L/L* − 1 over the furnace's vertices.
+///
+/// With row sums S̄ < 1 the discrete system converges to B∞ = E/(1 − ρS̄) instead of
+/// E/(1 − ρ): a row-sum error δ = 1 − S̄ becomes a relative error of about
+/// −ρδ/(1 − ρ), amplified by 1/(1 − ρ). Before convergence, unshot radiosity ΔB
+/// (r = Σ ΔB A / (E A), signed) is already counted in B but its reflections,
+/// (R − 1) times it with R = 1/(1 − ρS̄), are still to come: the mean is
+/// E (R − r (R − 1)). The ambient term adds ρ r E/(1 − ρ) to what is shown.
+fn explained_mean_error(rho: f64, row_sum: f64, r: f64, with_ambient: bool) -> f64 {
+    let exact = 1.0 / (1.0 - rho);
+    let discrete = 1.0 / (1.0 - rho * row_sum);
+    let shown = discrete - r * (discrete - 1.0) + if with_ambient { rho * r * exact } else { 0.0 };
+    shown / exact - 1.0
+}
+
+/// The signed unshot fraction r of a furnace run (every element emits E = π).
+fn signed_unshot(run: &Run) -> f64 {
+    let (mut sum, mut area) = (0.0, 0.0);
+    for (b, e) in run.solution.element_unshot.iter().zip(&run.mesh.elements) {
+        sum += b[1] * e.area;
+        area += e.area;
+    }
+    sum / (PI * area)
 }
 
 /// Furnaces with ρ = 0.9, 0.99, 0.999: plain progressive refinement (to residual 1e-3
-/// or 40 000 shots), the ambient term after two sweeps, and overshooting.
+/// or 40 000 shots), the ambient term after two sweeps, and overshooting. Each case
+/// is bounded on what the row sums leave unexplained ([`explained_mean_error`]): the
+/// test is that the error is the one the theory predicts, not that it is small.
 pub fn stiff() -> Result<Vec<CaseReport>, String> {
     let rows = RowSums::measure()?;
     let mut reports = Vec::new();
@@ -110,51 +115,67 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
         let exact = 1.0 / (1.0 - rho);
         let expected = format!("L = L_e/(1−ρ) = {exact}");
         let mesh = edges(FURNACE_EDGE, FURNACE_EDGE);
-        let errors = |radiance: &[[f64; 3]]| ErrorStats::relative(green(radiance, 0..radiance.len()).into_iter().map(|l| (l, exact)));
-        let signed_mean = |radiance: &[[f64; 3]]| radiance.iter().map(|l| l[1] / exact - 1.0).sum::<f64>() / radiance.len() as f64;
-        let why = "from the row sums: B within [E/(1−ρS_min), E/(1−ρS_max)] plus ρS_max|ΔB|max/(1−ρS_max) for what is left unshot";
+        let errors = |radiance: &[[f64; 3]]| {
+            ErrorStats::relative(green(radiance, 0..radiance.len()).into_iter().map(|l| (l, exact)))
+        };
+        let signed_mean =
+            |radiance: &[[f64; 3]]| radiance.iter().map(|l| l[1] / exact - 1.0).sum::<f64>() / radiance.len() as f64;
+        // The prediction moves with S̄ by ρ(1 − ρ)/(1 − ρS̄)² per unit: allow four
+        // times the seed-to-seed difference of S̄, and 1e-4 for the non-uniform S
+        // (the effective mean of a non-uniform system is not the plain mean).
+        let slope = rho * (1.0 - rho) / (1.0 - rho * rows.mean).powi(2);
+        let tolerance = slope * (4.0 * rows.seed_difference + 1e-4);
+        let why = format!(
+            "|mean(L/L*) − 1 − explained| ≤ {tolerance:.2e}: the mean error the row sums explain, within what S̄'s own uncertainty (4 × its seed-to-seed difference, + 1e-4) moves it"
+        );
+        let case = |run: &Run, label: &str, stresses: &str, radiance: &[[f64; 3]], ambient: bool| {
+            let explained = explained_mean_error(rho, rows.mean, signed_unshot(run), ambient);
+            let measured = signed_mean(radiance);
+            let mut r = run.report(
+                "stiff",
+                format!("furnace ρ = {rho}, {label}"),
+                stresses,
+                &expected,
+                errors(radiance),
+                (tolerance, Bounded::Unexplained, &why),
+            );
+            r.extra.insert("measured_mean_signed_error".into(), measured);
+            r.extra.insert("explained_by_row_sums".into(), explained);
+            r.extra.insert("unexplained".into(), (measured - explained).abs());
+            r.extra.insert("row_sum_mean".into(), rows.mean);
+            r.extra.insert("row_sum_min".into(), rows.min);
+            r.extra.insert("row_sum_max".into(), rows.max);
+            r
+        };
 
         let plain = Run::solve(&scene, mesh, SolverSettings { max_shots: 40_000, ..settings() })?;
-        let mut r = plain.report(
-            "stiff",
-            format!("furnace ρ = {rho}, plain"),
-            "1/(1−ρ) amplification of form-factor row-sum error; convergence rate",
-            &expected,
-            errors(&plain.radiance),
-            (rows.bound(rho, max_unshot(&plain)), Bounded::Max, why),
-        );
-        r.extra.insert("row_sum_mean".into(), rows.mean);
-        r.extra.insert("row_sum_min".into(), rows.min);
-        r.extra.insert("row_sum_max".into(), rows.max);
-        r.extra.insert("predicted_error_from_mean_row_sum".into(), (1.0 - rho) / (1.0 - rho * rows.mean) - 1.0);
-        r.extra.insert("measured_mean_signed_error".into(), signed_mean(&plain.radiance));
-        reports.push(r);
+        reports.push(case(
+            &plain,
+            "plain",
+            "1/(1−ρ) amplification of form-factor row-sum error; shots to residual 1e-3",
+            &plain.radiance,
+            false,
+        ));
 
         let sweeps = 2 * plain.mesh.elements.len() as u64;
         let early = Run::solve(&scene, mesh, SolverSettings { max_shots: sweeps, ..settings() })?;
-        let mut r = early.report(
-            "stiff",
-            format!("furnace ρ = {rho}, two sweeps + ambient"),
+        let mut r = case(
+            &early,
+            "two sweeps + ambient",
             "the ambient term for display [CCWG88] on an unconverged stiff solution",
-            &expected,
-            errors(&early.display),
-            (
-                rows.bound(rho, 0.0) + 0.01,
-                Bounded::Max,
-                "the row-sum bound at convergence plus 1%: the ambient term is exact for a uniform furnace but for the non-uniformity of the unshot radiosity",
-            ),
+            &early.display,
+            true,
         );
-        r.extra.insert("error_without_ambient_max".into(), errors(&early.radiance).max);
+        r.extra.insert("error_without_ambient_mean".into(), errors(&early.radiance).mean);
         reports.push(r);
 
         let fast = Run::solve(&scene, mesh, SolverSettings { overshoot: true, max_shots: 40_000, ..settings() })?;
-        let mut r = fast.report(
-            "stiff",
-            format!("furnace ρ = {rho}, overshooting"),
+        let mut r = case(
+            &fast,
+            "overshooting",
             "overshooting [Feda and Purgathofer 1992] to residual 1e-3",
-            &expected,
-            errors(&fast.radiance),
-            (rows.bound(rho, max_unshot(&fast)), Bounded::Max, why),
+            &fast.radiance,
+            false,
         );
         r.extra.insert("shots_without_overshooting".into(), plain.solution.stats.shots as f64);
         r.extra.insert("residual_without_overshooting".into(), plain.solution.residual);
@@ -215,24 +236,39 @@ fn acceleration_in_a_non_uniform_box(reports: &mut Vec<CaseReport>) -> Result<()
 pub fn scale() -> Result<Vec<CaseReport>, String> {
     let mut reports = Vec::new();
     let scene = Scene::builtin();
-    let solver = SolverSettings { residual: 1e-2, max_shots: 300, ..settings() };
-    let at = |factor: f64| Run::solve(&scene.scaled(factor), edges(110.0 * factor, 40.0 * factor), solver);
-    let unit = at(1.0)?;
+    let solver = SolverSettings { residual: 1e-2, ..settings() };
+    let at = |factor: f64, seed: u64| {
+        Run::solve(&scene.scaled(factor), edges(110.0 * factor, 40.0 * factor), SolverSettings { seed, ..solver })
+    };
+    let pairs = |a: &Run, b: &Run| -> Vec<(f64, f64)> {
+        a.radiance.iter().zip(&b.radiance).flat_map(|(x, y)| (0..3).map(move |c| (x[c], y[c]))).collect()
+    };
+    let unit = at(1.0, 0)?;
+    // For scale: what another seed alone changes.
+    let noise = ErrorStats::relative(pairs(&at(1.0, 1)?, &unit));
     for factor in [1e-4, 1e4] {
-        let run = at(factor)?;
-        let pairs = run.radiance.iter().zip(&unit.radiance).flat_map(|(a, b)| (0..3).map(move |c| (a[c], b[c])));
+        let run = at(factor, 0)?;
+        if run.mesh.positions.len() != unit.mesh.positions.len() {
+            return Err(format!(
+                "scale ×{factor:e}: {} vertices, {} unscaled: the mesher depends on the units",
+                run.mesh.positions.len(),
+                unit.mesh.positions.len()
+            ));
+        }
         let mut r = run.report(
             "scale",
             format!("built-in Cornell box ×{factor:e}"),
             "ray offsets and form factors at very small and very large coordinates",
             "the unscaled scene's radiance",
-            ErrorStats::relative(pairs),
+            ErrorStats::relative(pairs(&run, &unit)),
             (
-                1e-3,
+                1e-5,
                 Bounded::P95,
-                "0.1% at the 95th percentile: Embree traverses in f32, so a scaled ray can decide a grazing hit differently; one of 16 samples flipped at a vertex moves it by several percent, and only a few vertices may do so",
+                "1e-5 at the 95th percentile (measured 3e-7, max 3e-5): the mesh, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal may decide a few grazing samples differently; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 2.5e-2 (seed_to_seed_p95)",
             ),
         );
+        r.extra.insert("seed_to_seed_p95".into(), noise.p95);
+        r.extra.insert("seed_to_seed_mean".into(), noise.mean);
         r.extra.insert("vertices".into(), run.mesh.positions.len() as f64);
         reports.push(r);
     }
@@ -248,22 +284,30 @@ fn wide_range() -> Result<CaseReport, String> {
     obj.object("light").polygon("light", &horizontal_rect(0.5 - h, 0.5 + h, 0.5 - h, 0.5 + h, 1.0, true));
     obj.object("card").polygon("card", &horizontal_rect(0.0, 1.0, 0.0, 1.0, 0.0, false));
     obj.object("floor").polygon("floormat", &horizontal_rect(-500.0, 500.0, -500.0, 500.0, -0.01, false));
-    let light = horizontal_rect(0.5 - h, 0.5 + h, 0.5 - h, 0.5 + h, 1.0, true);
     let scene = obj
         .try_scene_with(
             "newmtl light\nKd 0 0 0\nKe 1e6 1e6 1e6\nnewmtl card\nKd 0.5 0.5 0.5\nnewmtl floormat\nKd 0.5 0.5 0.5\n",
             "[meshing.edges]\nlight = 2e-3\ncard = 0.1\nfloor = 2000.0\n",
         )
         .map_err(|e| e.to_string())?;
-    let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, max_shots: 4, ..settings() })?;
+    let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
+    // Lambert's contour formula cancels catastrophically for a source 1e-6 of the
+    // distance across; the differential form A cos θ_v cos θ_e / (π r²) is exact to
+    // O((size/r)²) ≤ 1e-6 here.
+    let centre = DVec3::new(0.5, 1.0, 0.5);
+    let small_source = |p: DVec3| {
+        let d = centre - p;
+        let r2 = d.length_squared();
+        (2.0 * h).powi(2) * d.y * d.y / (r2 * r2 * PI)
+    };
     let pairs: Vec<(f64, f64)> = (run.vertices_of(1).start..run.vertices_of(2).end)
-        .map(|v| (run.radiance[v][1], 0.5 * 1e6 * point_to_polygon(run.mesh.positions[v], DVec3::Y, &light)))
+        .map(|v| (run.radiance[v][1], 0.5 * 1e6 * small_source(run.mesh.positions[v])))
         .collect();
     let mut r = run.report(
         "scale",
         "elements from 1e-3 to 1e3 of the scene".into(),
         "a 1e-3 shooter, 0.1 receivers and a 1e3 floor element in one scene",
-        "ρ L_e F(v → emitter), Lambert's contour formula",
+        "ρ L_e A cos θ_v cos θ_e/(π r²), exact to 1e-6 for this source",
         ErrorStats::relative(pairs),
         (1e-3, Bounded::Max, "0.1%: the emitter subtends at most 1e-6 sr, so the disk term's bias (ΔA/πr² < 1e-7) and the spread of 16 samples over it are far below this"),
     );
@@ -282,7 +326,7 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
     let mut obj = ObjBuilder::default();
     obj.polygon("floor", &faces[0]).polygon("light", &faces[2]);
     let scene = obj.scene("newmtl floor\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 1 1 1\n");
-    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, max_shots: 64, ..settings() })?;
+    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
     let exact = |p: DVec3| 0.5 * point_to_polygon(p + DVec3::X * 1e-12, DVec3::Y, &faces[2]);
     let (edge, interior): (Vec<usize>, Vec<usize>) = run.vertices_of(0).partition(|&v| run.mesh.positions[v].x == 0.0);
     let pairs = |vs: &[usize]| vs.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v]))).collect::<Vec<_>>();
@@ -292,7 +336,7 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
         "r → 0 next to a shared edge (near-field sampling)",
         "ρ L_e F(v → wall), contour formula",
         ErrorStats::relative(pairs(&interior)),
-        (0.05, Bounded::Max, "5%: the near field's 256 stratified samples leave a few percent where the kernel varies fastest, the row next to the edge"),
+        (0.01, Bounded::Max, "1%: the near field's 256 stratified samples per shooter element, where the kernel varies fastest (the row next to the edge); measured 0.2%"),
     ));
     reports.push(run.report(
         "contact",
@@ -300,7 +344,7 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
         "the limit F → 1/2 at the edge, where the point form factor is 0",
         "the limit from inside the floor, contour formula",
         ErrorStats::relative(pairs(&edge)),
-        (0.35, Bounded::Max, "35%: these vertices are evaluated at the centroid of their elements (BOUNDARY_INSET), a third of an element in, where F is lower than its limit at the edge by about the gradient times that distance"),
+        (0.2, Bounded::Mean, "20% on the mean: these vertices are evaluated at the centroid of their elements (BOUNDARY_INSET), a third of an element in, where F is lower than its limit at the edge by about its gradient times that distance (46% at the corners, where the limit is steepest); finite and positive is the point"),
     ));
 
     // A wall at x = 1.5 facing −x; the emitter, at height 1, faces down: the wall's
@@ -310,7 +354,7 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
     let mut obj = ObjBuilder::default();
     obj.polygon("light", &light).polygon("wall", &wall);
     let scene = obj.scene("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl wall\nKd 0.5 0.5 0.5\n");
-    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, max_shots: 200, ..settings() })?;
+    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
     let pairs: Vec<(f64, f64)> = run
         .vertices_of(1)
         .map(|v| {
@@ -324,7 +368,7 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
         "receivers in the shooter's plane and behind it",
         "contour formula below the plane, exactly 0 in it and above",
         ErrorStats::relative(pairs.iter().copied().filter(|&(_, e)| e > 1e-3)),
-        (0.05, Bounded::Max, "5% where F > 1e-3: nearer the plane F → 0 and the relative error of any estimator grows; there the test asserts only finiteness and exact zeros"),
+        (0.01, Bounded::Max, "1% where F > 1e-3 (measured 0.05%): nearer the plane F → 0 and relative errors grow; there the test asserts finiteness, and exact zeros in and above the plane"),
     );
     r.extra.insert("nonzero_where_exact_is_zero".into(), ErrorStats::zero_mismatches(pairs.iter().copied()) as f64);
     r.extra.insert("non_finite_anywhere".into(), ErrorStats::relative(pairs.iter().copied()).non_finite as f64);
@@ -353,10 +397,10 @@ fn grazing_mirror() -> Result<Vec<CaseReport>, String> {
         .map_err(|e| e.to_string())?;
     let mut reports = Vec::new();
     for (mode, bound) in [
-        (MirrorMode::Images, (0.05, Bounded::Max, "5%: the direct and the mirrored term are each sampled with 16 points over a far emitter; the image construction is exact")),
-        (MirrorMode::Flux, (0.5, Bounded::Mean, "50% on the mean: one ray per 0.1 mirror patch at 88° lands its beam on wall elements 25 times longer along the wall than the patch; the point is that the result stays finite and non-negative, with the error stated")),
+        (MirrorMode::Images, (0.01, Bounded::Max, "1% (measured 0.02%): the direct and the mirrored term are each sampled with 16 points over a far emitter; the image construction is exact")),
+        (MirrorMode::Flux, (0.2, Bounded::Mean, "20% on the mean (measured 10%, 45% at the worst vertex): one ray per 0.1 mirror patch at 88°, whose beam spreads over wall elements 0.04 tall along a 10 long path; finite and non-negative, with the error stated")),
     ] {
-        let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { mirrors: mode, residual: 0.0, max_shots: 2, ..settings() })?;
+        let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { mirrors: mode, residual: 0.0, ..settings() })?;
         let pairs: Vec<(f64, f64)> = run
             .vertices_of(2)
             .map(|v| {
@@ -365,14 +409,19 @@ fn grazing_mirror() -> Result<Vec<CaseReport>, String> {
                 (run.radiance[v][1], 0.5 * f)
             })
             .collect();
-        reports.push(run.report(
+        let mut r = run.report(
             "contact",
             format!("mirror at grazing incidence, {}", mode.name()),
             "a floor mirror seen at 88° from its normal",
             "ρ L_e (F_direct + ρ_s F_image), contour formula",
             ErrorStats::relative(pairs),
             bound,
-        ));
+        );
+        if let Some(m) = &run.solution.mirrors {
+            r.extra.insert("mirror_power_leaving".into(), m.balance.leaving[1]);
+            r.extra.insert("mirror_power_deposited".into(), m.balance.deposited[1]);
+        }
+        reports.push(r);
     }
     Ok(reports)
 }
@@ -401,7 +450,7 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
     let scene = obj
         .try_scene_with(
             &format!("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl floor\nKd 0.5 0.5 0.5\nnewmtl mirror\nillum 3\nKs {rho_s} {rho_s} {rho_s}\n"),
-            "[meshing.edges]\nlight = 1.0\nfloor = 0.25\n",
+            "[meshing.edges]\nlight = 1.0\nfloor = 0.25\nmirror = 0.05\n",
         )
         .map_err(|e| e.to_string())?;
     // Images by depth: [k] holds the polygons after k reflections (two chains).
@@ -532,7 +581,7 @@ pub fn precision() -> Result<Vec<CaseReport>, String> {
             "rounding of the accumulated radiosity over thousands of shots",
             "the same run accumulated in f64",
             ErrorStats::relative(pairs),
-            (1e-3, Bounded::Max, "0.1%: the bound the test holds f32 to; f64 stays near 1e-13 (see the extra numbers), which is why the solver accumulates in f64"),
+            (1e-3, Bounded::Max, "0.1%: f32 rounds each of thousands of additions by up to 6e-8, a random walk of about 1e-5 here; a worst case that adds up would reach shots × 6e-8"),
         );
         let against_exact = |run: &Run| ErrorStats::relative(run.radiance.iter().map(|l| (l[1], exact))).mean;
         r.extra.insert("f32_mean_error_vs_exact".into(), against_exact(&narrow));

@@ -80,6 +80,8 @@ pub enum Bounded {
     Max,
     P95,
     Mean,
+    /// `extra["unexplained"]`: what a case's theory leaves unexplained of its error.
+    Unexplained,
 }
 
 /// One case of the battery: what it stresses, what was expected and measured.
@@ -109,6 +111,7 @@ impl CaseReport {
             Bounded::Max => self.error.max,
             Bounded::P95 => self.error.p95,
             Bounded::Mean => self.error.mean,
+            Bounded::Unexplained => self.extra.get("unexplained").copied().unwrap_or(f64::INFINITY),
         }
     }
 
@@ -225,6 +228,7 @@ pub fn markdown(reports: &[CaseReport]) -> String {
                 Bounded::Max => "max",
                 Bounded::P95 => "p95",
                 Bounded::Mean => "mean",
+                Bounded::Unexplained => "unexplained",
             },
             r.bound,
             if r.passed() { "yes" } else { "**no**" },
