@@ -235,6 +235,7 @@ fn cached_or_new_reference(
         seed,
         max_bounces: 1024,
         max_seconds: seconds,
+        interrupt: None,
     };
     let scene = PathScene::new(&p.scene, &p.mesh);
     let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
@@ -319,6 +320,7 @@ fn run_path(
         seed: p.view.seed,
         max_bounces: 1024,
         max_seconds: seconds,
+        interrupt: None,
     };
     let scene = PathScene::new(&p.scene, &p.mesh);
     let start = Instant::now();

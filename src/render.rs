@@ -250,6 +250,10 @@ struct Report<'a> {
     scene: &'a str,
     backend: &'a str,
     threads: usize,
+    /// Whether the first pass stopped before its residual target (time or shot
+    /// budget, or Ctrl-C): the images show the solution so far.
+    partial: bool,
+    partial_reason: Option<espelho_radiosity::StopReason>,
     settings: ReportSettings<'a>,
     mesh: ReportMesh<'a>,
     first_pass: ReportFirstPass,
@@ -358,10 +362,13 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
         .iter()
         .filter(|e| p.scene.material_of(&p.scene.surfaces[e.surface as usize]).kind == MaterialKind::Mirror)
         .count();
+    let partial = solution.stop != espelho_radiosity::StopReason::Residual;
     let report = Report {
         scene: &p.scene.source,
         backend: p.backend.name(),
         threads: p.threads,
+        partial,
+        partial_reason: partial.then_some(solution.stop),
         settings: ReportSettings {
             mode: match p.view.mode {
                 ViewMode::ReflectMirrors => "two-pass",
@@ -422,7 +429,12 @@ struct PathReport<'a> {
     mode: &'static str,
     width: u32,
     height: u32,
+    /// Samples per pixel rendered (fewer than requested when interrupted).
     spp: u32,
+    requested_spp: u32,
+    /// Whether the render stopped before it was done, and why.
+    partial: bool,
+    partial_reason: Option<&'static str>,
     seed: u64,
     max_bounces: u32,
     exposure: f64,
@@ -447,6 +459,7 @@ fn run_path(args: &RenderArgs, p: &mut Prepared, exposure: f64, progress: &Progr
         seed: p.view.seed,
         max_bounces: 1024,
         max_seconds: f64::INFINITY,
+        interrupt: Some(&crate::INTERRUPTED),
     };
     let scene = PathScene::new(&p.scene, &p.mesh);
     let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
@@ -487,7 +500,7 @@ fn run_path(args: &RenderArgs, p: &mut Prepared, exposure: f64, progress: &Progr
         "path tracer: {}x{} at {} spp, {} camera + {} bounce + {} shadow rays, {:.2}s",
         settings.width,
         settings.height,
-        settings.spp,
+        image.spp,
         stats.camera_rays,
         stats.bounce_rays,
         stats.shadow_rays,
@@ -516,7 +529,10 @@ fn run_path(args: &RenderArgs, p: &mut Prepared, exposure: f64, progress: &Progr
         mode: "path",
         width: settings.width,
         height: settings.height,
-        spp: settings.spp,
+        spp: image.spp,
+        requested_spp: settings.spp,
+        partial: image.spp < settings.spp,
+        partial_reason: (image.spp < settings.spp).then_some("interrupted"),
         seed: settings.seed,
         max_bounces: settings.max_bounces,
         exposure,

@@ -20,7 +20,7 @@
 //! k (progressive snapshots at powers of two).
 
 use std::f64::consts::PI;
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use espelho_scene::{MaterialKind, Mesh, Scene};
@@ -45,6 +45,8 @@ pub struct PathSettings {
     pub max_bounces: u32,
     /// Stop after the first pass (of 1, 1, 2, 4 … samples) that ends past this many seconds.
     pub max_seconds: f64,
+    /// Stop after the pass in progress once this is set (Ctrl-C); the image so far is returned.
+    pub interrupt: Option<&'static AtomicBool>,
 }
 
 /// The mean radiance per pixel and the variance of that mean (per channel).
@@ -335,7 +337,8 @@ pub fn render_path(
     let total_work = (tiles as usize * passes.len()) as u64;
     let mut image = None;
     for (first, last) in passes {
-        if image.is_some() && start.elapsed().as_secs_f64() >= settings.max_seconds {
+        let interrupted = settings.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed));
+        if image.is_some() && (interrupted || start.elapsed().as_secs_f64() >= settings.max_seconds) {
             break;
         }
         let tile_sums: Vec<Vec<[[f64; 3]; 2]>> = (0..tiles)
