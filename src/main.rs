@@ -244,7 +244,9 @@ fn main() -> ExitCode {
             eprintln!("espelho: interrupted again, exiting without writing");
             std::process::exit(130);
         }
-        eprintln!("espelho: interrupted: finishing the current step and writing partial results (Ctrl-C again to quit)");
+        eprintln!(
+            "espelho: interrupted: finishing the current step and writing partial results (Ctrl-C again to quit)"
+        );
     });
     if let Err(e) = handler {
         eprintln!("espelho: warning: Ctrl-C will not stop work cleanly: {e}");

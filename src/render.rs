@@ -142,6 +142,8 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
     }
 
     let t = Instant::now();
+    let estimated_elements = Mesh::estimate_elements(&scene, &mesh_settings, &scene.edge_overrides);
+    check_memory(estimated_elements, &mesh_settings).map_err(|e| format!("{}: {e}", scene.source))?;
     let adapt = scene.has_mirrors() && (args.mirror_adapt || f.mirror_adapt == Some(true));
     let (mesh, mirror_meshing) = if adapt {
         let adapted = adapt_mirrors(&scene, &mesh_settings, backend)?;
@@ -159,7 +161,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
         ));
     }
     progress.stage(&format!(
-        "meshed: {} elements, {} vertices (max edge {}, mirrors {})",
+        "meshed: {} elements (estimated {estimated_elements}), {} vertices (max edge {}, mirrors {})",
         mesh.elements.len(),
         mesh.positions.len(),
         mesh_settings.max_edge,
@@ -184,6 +186,46 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
         mirror_meshing,
         ambient,
     })
+}
+
+/// Memory per element over both passes: twice the 540 bytes measured as peak resident
+/// size over element count of `espelho render --max-edge 4 --max-shots 2` on the
+/// built-in scene (488 430 elements, 259 MB), the margin for long runs' mirror caches.
+const BYTES_PER_ELEMENT: u64 = 1100;
+
+/// Refuses, before meshing, a mesh that would not fit in the memory available (or
+/// overflow the 32-bit indices), with the estimate, rather than being killed later.
+fn check_memory(elements: u64, settings: &MeshSettings) -> Result<(), String> {
+    let needed = elements.saturating_mul(BYTES_PER_ELEMENT);
+    let gib = |bytes: u64| bytes as f64 / (1u64 << 30) as f64;
+    let advice = "raise --max-edge / --mirror-max-edge or the [meshing.edges] lengths";
+    if elements > u32::MAX as u64 / 2 {
+        return Err(format!(
+            "meshing would make about {elements} elements (max edge {}, mirrors {}), more than 32-bit indices hold: {advice}",
+            settings.max_edge, settings.mirror_max_edge
+        ));
+    }
+    if let Some(available) = available_memory() {
+        if needed > available {
+            return Err(format!(
+                "meshing would make about {elements} elements (max edge {}, mirrors {}), needing about {:.1} GiB \
+                 at {BYTES_PER_ELEMENT} bytes each, more than the {:.1} GiB available: {advice}",
+                settings.max_edge,
+                settings.mirror_max_edge,
+                gib(needed),
+                gib(available)
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `MemAvailable` of /proc/meminfo, in bytes (None where there is no such file).
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 /// Runs the first pass with progress (stopping early on Ctrl-C); returns the solution

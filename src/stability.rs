@@ -14,8 +14,8 @@ pub fn run(args: &StabilityArgs) -> Result<(), String> {
         .num_threads(args.threads.unwrap_or(0))
         .build()
         .map_err(|e| format!("--threads: {e}"))?;
-    let reports =
-        threads.install(|| espelho_stability::run(&args.only, &mut |group| progress.stage(&format!("group {group}"))))?;
+    let reports = threads
+        .install(|| espelho_stability::run(&args.only, &mut |group| progress.stage(&format!("group {group}"))))?;
     let json = args.out.join("stability.json");
     write_json(&json, &reports).map_err(|e| format!("{}: cannot write: {e}", json.display()))?;
     let md = args.out.join("stability.md");

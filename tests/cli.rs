@@ -44,6 +44,13 @@ const BAD: &[(&str, &str, &str)] = &[
     ("unknown_mirror_mode", "scene.toml: solver.mirrors", "expected \"off\", \"paper\", \"flux\" or \"images\""),
     ("zero_mirror_depth", "scene.toml: solver.mirror_depth", "expected at least 1"),
     ("unknown_edge_name", "scene.toml: meshing.edges.marble", "no object or material of the mesh is called `marble`"),
+    ("truncated_obj", "scene.obj:13", "needs at least 3 vertices, found 2"),
+    ("truncated_mtl", "scene.mtl:5", "Ke: missing number"),
+    ("truncated_toml", "scene.toml: TOML parse error at line 4", "unclosed array"),
+    ("garbage_mtl", "scene.mtl", "not UTF-8"),
+    ("garbage_toml", "scene.toml", "not UTF-8"),
+    ("normal_index_out_of_range", "scene.obj:14", "normal index 9 is out of range"),
+    ("huge_mesh", "scene.toml: meshing would make about 67108864 elements", "GiB available: raise --max-edge"),
 ];
 
 #[test]
@@ -102,7 +109,11 @@ fn bad_command_line_values_and_missing_files_are_errors() {
         assert!(stderr(&r).contains(message), "{args:?}: {}", stderr(&r));
         assert!(!stderr(&r).contains("panicked"));
     }
-    // An output directory that cannot be created.
+    // An output directory that cannot be created, even by root: /proc takes no new directories.
+    let r = espelho(&["render", scene, "--out", "/proc/espelho-test-output"]);
+    assert_eq!(r.status.code(), Some(1));
+    assert!(stderr(&r).contains("/proc/espelho-test-output: cannot create the output directory"), "{}", stderr(&r));
+    // An output directory that is a file's child.
     let file = out.path().join("a-file");
     std::fs::write(&file, b"x").unwrap();
     let r = espelho(&["render", scene, "--out", file.join("sub").to_str().unwrap()]);
@@ -232,8 +243,72 @@ fn shot_and_time_budgets_stop_the_first_pass_and_say_so() {
     let report = render_report(&["--max-edge", "150", "--max-shots", "5"]);
     assert_eq!(report["first_pass"]["stop_reason"], "shot_budget");
     assert_eq!(report["first_pass"]["shots"], 5);
+    assert_eq!(report["partial"], true);
+    assert_eq!(report["partial_reason"], "shot_budget");
     let report = render_report(&["--residual", "0", "--max-seconds", "0.5"]);
     assert_eq!(report["first_pass"]["stop_reason"], "time_budget");
+    assert_eq!(report["partial"], true);
+    assert_eq!(report["partial_reason"], "time_budget");
+    let report = render_report(&["--max-edge", "150"]);
+    assert_eq!(report["partial"], false);
+    assert!(report["partial_reason"].is_null());
+}
+
+#[test]
+fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = espelho(&["render", data("warn/scene.toml").to_str().unwrap(), "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    let warnings: Vec<String> =
+        report["warnings"].as_array().unwrap().iter().map(|w| w.as_str().unwrap().to_string()).collect();
+    for (line, says) in [
+        ("scene.obj:15", "vertex normals (vn) point against its winding"),
+        ("scene.obj:20", "degenerate face (zero area) dropped"),
+        ("scene.obj:25", "1 corner(s) of the face coincide with a neighbour (duplicate vertices) and were merged"),
+    ] {
+        assert!(warnings.iter().any(|w| w.contains(line) && w.contains(says)), "no `{says}` at {line}: {warnings:?}");
+        assert!(stderr(&o).contains(says), "not on stderr: {says}");
+    }
+    assert_eq!(warnings.len(), 3, "{warnings:?}");
+    // Two surfaces are left (the degenerate face dropped, the merged quad kept as a triangle) beside the floor.
+    assert_eq!(report["mesh"]["surfaces"], 3);
+}
+
+#[test]
+fn an_interrupted_render_writes_what_it_has_marked_partial() {
+    let dir = tempfile::tempdir().unwrap();
+    // Residual 0 and no budget: the first pass would run for 600 s; Ctrl-C stops it.
+    let child = Command::new(env!("CARGO_BIN_EXE_espelho"))
+        .args(["render", "--out", dir.path().to_str().unwrap(), "--residual", "0", "--max-edge", "40"])
+        .args(["--width", "32", "--height", "32", "--spp", "1"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let started = std::time::Instant::now();
+    let output = child.wait_with_output().unwrap();
+    assert!(started.elapsed().as_secs() < 60, "Ctrl-C did not stop the first pass");
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(stderr(&output).contains("interrupted"), "{}", stderr(&output));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["partial"], true);
+    assert_eq!(report["partial_reason"], "interrupted");
+    assert_eq!(report["first_pass"]["stop_reason"], "interrupted");
+    assert!(report["first_pass"]["shots"].as_u64().unwrap() > 0);
+    // Every output is whole: the image decodes at its size, no temporary is left.
+    let (w, h, pixels) = read_exr(&dir.path().join("image.exr"));
+    assert_eq!((w, h), (32, 32));
+    assert!(pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
+    assert!(pixels.iter().flatten().any(|v| *v > 0.0));
+    let names: Vec<String> =
+        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+    assert_eq!(names.len(), 4, "{names:?}");
 }
 
 #[test]

@@ -20,7 +20,15 @@ fn trace(scene: &Scene, size: u32, spp: u32, seed: u64) -> PathImage {
     let caster = Backend::Embree.build(&mesh).unwrap();
     let path_scene = PathScene::new(scene, &mesh);
     let camera = PinholeCamera::new(&scene.camera, size, size);
-    let settings = PathSettings { width: size, height: size, spp, seed, max_bounces: 1024, max_seconds: f64::INFINITY, interrupt: None };
+    let settings = PathSettings {
+        width: size,
+        height: size,
+        spp,
+        seed,
+        max_bounces: 1024,
+        max_seconds: f64::INFINITY,
+        interrupt: None,
+    };
     render_path(&path_scene, &camera, caster.as_ref(), &settings, &mut |_| {}, &|_, _| {}).0
 }
 
@@ -123,8 +131,15 @@ fn path_tracer_is_deterministic_and_progressive() {
     let path_scene = PathScene::new(&s, &mesh);
     let camera = PinholeCamera::new(&s.camera, 16, 16);
     let mut snapshots = Vec::new();
-    let settings =
-        PathSettings { width: 16, height: 16, spp: 8, seed: 9, max_bounces: 1024, max_seconds: f64::INFINITY, interrupt: None };
+    let settings = PathSettings {
+        width: 16,
+        height: 16,
+        spp: 8,
+        seed: 9,
+        max_bounces: 1024,
+        max_seconds: f64::INFINITY,
+        interrupt: None,
+    };
     render_path(&path_scene, &camera, caster.as_ref(), &settings, &mut |snap| snapshots.push(snap.clone()), &|_, _| {});
     assert_eq!(snapshots.iter().map(|s| s.spp).collect::<Vec<_>>(), [1, 2, 4, 8]);
     assert_eq!(snapshots[2], trace(&s, 16, 4, 9));

@@ -376,8 +376,8 @@ impl<'a> Solver<'a> {
         for (e, element) in mesh.elements.iter().enumerate() {
             if let Some(rho) = solver.element_reflectance[e] {
                 solver.diffuse_area += element.area;
-                for c in 0..3 {
-                    solver.mean_reflectance[c] += rho[c] * element.area;
+                for (mean, r) in solver.mean_reflectance.iter_mut().zip(rho) {
+                    *mean += r * element.area;
                 }
             }
         }
@@ -488,8 +488,8 @@ impl<'a> Solver<'a> {
         let mut capture = ([0.0f64; 3], [0.0f64; 3]);
         let (residual, stop) = loop {
             let (unshot_power, best, captured) = self.gather_unshot(&mut unshot, &receipts.gains, ambient);
-            for c in 0..3 {
-                capture.0[c] += captured[c];
+            for (total, part) in capture.0.iter_mut().zip(captured) {
+                *total += part;
             }
             let residual = if emitted > 0.0 { unshot_power / emitted } else { 0.0 };
             if residual <= self.settings.residual {
@@ -508,7 +508,8 @@ impl<'a> Solver<'a> {
             if self.settings.overshoot {
                 unshot[best] = shot_radiosity;
                 // The fraction of the power shot so far that diffuse elements received.
-                let fraction = [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
+                let fraction =
+                    [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
                 ambient = self.ambient_with_capture(&unshot, fraction, OVERSHOOT_MAX_FACTOR);
                 let extra = self.overshoot_radiosity(best, ambient);
                 for c in 0..3 {
@@ -516,8 +517,8 @@ impl<'a> Solver<'a> {
                 }
                 unshot[best] = extra.map(|x| -x);
             }
-            for c in 0..3 {
-                capture.1[c] += shot_radiosity[c] * mesh.elements[best].area;
+            for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
+                *total += b * mesh.elements[best].area;
             }
             let samples = self.shot_samples(best, stats.shots);
             stats.visibility_rays += self.shoot(caster, &samples, shot_radiosity, &mut receipts);

@@ -276,8 +276,34 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
                 format!("usemtl `{}`: no such material in the mtllib files", face.material),
             )
         })?;
-        let corners: Vec<DVec3> = face.indices.iter().map(|&i| obj.positions[i]).collect();
+        let mut corners: Vec<DVec3> = face.indices.iter().map(|&i| obj.positions[i]).collect();
+        // Distinct indices with the same position (duplicate `v` lines): merge them.
+        let before = corners.len();
+        corners.dedup();
+        if corners.len() > 1 && corners.first() == corners.last() {
+            corners.pop();
+        }
+        if corners.len() < before {
+            warnings.push(format!(
+                "{}:{}: {} corner(s) of the face coincide with a neighbour (duplicate vertices) and were merged",
+                obj_path.display(),
+                face.line,
+                before - corners.len()
+            ));
+        }
+        let surfaces_before = surfaces.len();
         add_face(&obj_path, face, material, corners, &mut surfaces, &mut warnings);
+        // Vertex normals that point against the winding: the winding decides the front.
+        if !face.normal_indices.is_empty() && surfaces.len() > surfaces_before {
+            let given: DVec3 = face.normal_indices.iter().map(|&n| obj.normals[n]).sum();
+            if given.dot(surfaces[surfaces_before].normal) < 0.0 {
+                warnings.push(format!(
+                    "{}:{}: the face's vertex normals (vn) point against its winding; the winding decides the front (and the side Ke emits from)",
+                    obj_path.display(),
+                    face.line
+                ));
+            }
+        }
     }
     if surfaces.is_empty() {
         return Err(SceneError::invalid(&obj_path, "the mesh has no faces with area"));

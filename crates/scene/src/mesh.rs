@@ -83,6 +83,40 @@ impl Mesh {
         mesh
     }
 
+    /// How many elements [`Mesh::build_with_edges`] would make, from the same segment
+    /// counts but without building anything (the quad grid's refinement, which adds at
+    /// most a row and a column now and then, is not counted): for refusing a mesh too
+    /// large for memory before it is made.
+    pub fn estimate_elements(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>]) -> u64 {
+        scene
+            .surfaces
+            .iter()
+            .enumerate()
+            .map(|(index, surface)| {
+                let target = edges.get(index).copied().flatten().unwrap_or(match scene.material_of(surface).kind {
+                    MaterialKind::Diffuse => settings.max_edge,
+                    MaterialKind::Mirror => settings.mirror_max_edge,
+                });
+                let c = &surface.corners;
+                if surface.is_convex_quad() {
+                    let side = target / std::f64::consts::SQRT_2;
+                    let nu = segments(c[0].distance(c[1]).max(c[3].distance(c[2])), side) as u64;
+                    let nv = segments(c[1].distance(c[2]).max(c[0].distance(c[3])), side) as u64;
+                    2 * nu * nv
+                } else {
+                    let longest = surface
+                        .triangles
+                        .iter()
+                        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+                        .map(|(a, b)| c[a].distance(c[b]))
+                        .fold(0.0, f64::max);
+                    let n = segments(longest, target) as u64;
+                    n * n * surface.triangles.len() as u64
+                }
+            })
+            .sum()
+    }
+
     /// The three corner positions of an element.
     pub fn corners(&self, element: &Element) -> [DVec3; 3] {
         element.vertices.map(|v| self.positions[v as usize])

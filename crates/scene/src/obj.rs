@@ -16,6 +16,8 @@ use crate::SceneError;
 pub struct ObjFace {
     /// 0-based indices into [`ObjData::positions`], at least three, none repeated.
     pub indices: Vec<usize>,
+    /// 0-based indices into [`ObjData::normals`] where the face gave them (`v//vn`, `v/vt/vn`).
+    pub normal_indices: Vec<usize>,
     /// The material named by the last `usemtl` before this face.
     pub material: String,
     /// The object or group name in force (`o` or `g`), for messages.
@@ -28,6 +30,8 @@ pub struct ObjFace {
 #[derive(Debug, Clone, Default)]
 pub struct ObjData {
     pub positions: Vec<DVec3>,
+    /// `vn` normals: used only to warn when a face's winding disagrees with them.
+    pub normals: Vec<DVec3>,
     pub faces: Vec<ObjFace>,
     /// `mtllib` file names with the line that names them.
     pub material_libraries: Vec<(String, usize)>,
@@ -56,7 +60,7 @@ impl MtlMaterial {
 
 /// OBJ statements that are valid but carry nothing a Lambertian/mirror radiosity scene uses.
 const OBJ_IGNORED: &[&str] =
-    &["vn", "vt", "vp", "s", "l", "p", "mg", "lod", "bevel", "c_interp", "d_interp", "shadow_obj", "trace_obj"];
+    &["vt", "vp", "s", "l", "p", "mg", "lod", "bevel", "c_interp", "d_interp", "shadow_obj", "trace_obj"];
 /// MTL statements that are valid but carry nothing the renderer uses.
 const MTL_IGNORED: &[&str] = &[
     "Ka",
@@ -142,9 +146,31 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 }
                 data.positions.push(DVec3::from_array(p));
             }
+            "vn" => {
+                let n = parse_f64x3(path, line, "vertex normal", &mut words)?;
+                data.normals.push(DVec3::from_array(n));
+            }
             "f" => {
                 let mut indices = Vec::new();
+                let mut normal_indices = Vec::new();
                 for word in words.by_ref() {
+                    if let Some(n) = word.split('/').nth(2).filter(|n| !n.is_empty()) {
+                        let index: i64 = n.parse().map_err(|_| {
+                            SceneError::line(path, line, format!("face: expected a normal index, found `{word}`"))
+                        })?;
+                        let count = data.normals.len() as i64;
+                        let resolved = if index > 0 { index - 1 } else { count + index };
+                        if index == 0 || resolved < 0 || resolved >= count {
+                            return Err(SceneError::line(
+                                path,
+                                line,
+                                format!(
+                                    "face: normal index {index} is out of range (the file has {count} normals so far)"
+                                ),
+                            ));
+                        }
+                        normal_indices.push(resolved as usize);
+                    }
                     let first = word.split('/').next().unwrap_or("");
                     let index: i64 = first.parse().map_err(|_| {
                         SceneError::line(path, line, format!("face: expected a vertex index, found `{word}`"))
@@ -180,7 +206,13 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                         "face: no material in force (add `usemtl NAME` before it)",
                     ));
                 }
-                data.faces.push(ObjFace { indices, material: material.clone(), object: object.clone(), line });
+                data.faces.push(ObjFace {
+                    indices,
+                    normal_indices,
+                    material: material.clone(),
+                    object: object.clone(),
+                    line,
+                });
             }
             "usemtl" => {
                 material = words.collect::<Vec<_>>().join(" ");

@@ -48,8 +48,11 @@ fn furnace_row_sums(seed: u64) -> Result<Vec<f64>, String> {
     let rho = 1e-6;
     let scene = furnace(rho);
     let elements = espelho_scene::Mesh::build(&scene, &edges(FURNACE_EDGE, FURNACE_EDGE)).elements.len() as u64;
-    let run =
-        Run::solve(&scene, edges(FURNACE_EDGE, FURNACE_EDGE), SolverSettings { residual: 0.0, max_shots: elements, seed, ..settings() })?;
+    let run = Run::solve(
+        &scene,
+        edges(FURNACE_EDGE, FURNACE_EDGE),
+        SolverSettings { residual: 0.0, max_shots: elements, seed, ..settings() },
+    )?;
     Ok(run.solution.vertex_radiosity.iter().map(|b| (b[1] - PI) / (rho * PI)).collect())
 }
 
@@ -201,9 +204,8 @@ fn acceleration_in_a_non_uniform_box(reports: &mut Vec<CaseReport>) -> Result<()
     );
     let mesh = edges(0.25, 0.25);
     let reference = Run::solve(&scene, mesh, SolverSettings { overshoot: true, residual: 1e-7, ..settings() })?;
-    let compare = |run: &Run| {
-        ErrorStats::relative(run.radiance.iter().zip(&reference.radiance).map(|(l, r)| (l[1], r[1])))
-    };
+    let compare =
+        |run: &Run| ErrorStats::relative(run.radiance.iter().zip(&reference.radiance).map(|(l, r)| (l[1], r[1])));
     let plain = Run::solve(&scene, mesh, settings())?;
     let fast = Run::solve(&scene, mesh, SolverSettings { overshoot: true, ..settings() })?;
     let bound = (
@@ -329,7 +331,8 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
     let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
     let exact = |p: DVec3| 0.5 * point_to_polygon(p + DVec3::X * 1e-12, DVec3::Y, &faces[2]);
     let (edge, interior): (Vec<usize>, Vec<usize>) = run.vertices_of(0).partition(|&v| run.mesh.positions[v].x == 0.0);
-    let pairs = |vs: &[usize]| vs.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v]))).collect::<Vec<_>>();
+    let pairs =
+        |vs: &[usize]| vs.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v]))).collect::<Vec<_>>();
     reports.push(run.report(
         "contact",
         "receiver touching the shooter: interior vertices".into(),
@@ -350,7 +353,8 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
     // A wall at x = 1.5 facing −x; the emitter, at height 1, faces down: the wall's
     // vertices at y = 1 see it edge-on (F = 0), those above see its back.
     let light = horizontal_rect(0.0, 1.0, 0.0, 1.0, 1.0, true);
-    let wall = [DVec3::new(1.5, 0.0, 0.0), DVec3::new(1.5, 0.0, 1.0), DVec3::new(1.5, 2.0, 1.0), DVec3::new(1.5, 2.0, 0.0)];
+    let wall =
+        [DVec3::new(1.5, 0.0, 0.0), DVec3::new(1.5, 0.0, 1.0), DVec3::new(1.5, 2.0, 1.0), DVec3::new(1.5, 2.0, 0.0)];
     let mut obj = ObjBuilder::default();
     obj.polygon("light", &light).polygon("wall", &wall);
     let scene = obj.scene("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl wall\nKd 0.5 0.5 0.5\n");
@@ -384,7 +388,12 @@ fn grazing_mirror() -> Result<Vec<CaseReport>, String> {
     let rho_s = 0.9;
     let light = horizontal_rect(-0.1, 0.1, 0.4, 0.6, 0.2, true);
     let image: Vec<DVec3> = light.iter().map(|p| DVec3::new(p.x, -p.y, p.z)).collect();
-    let wall = [DVec3::new(10.0, 0.02, 0.0), DVec3::new(10.0, 0.02, 1.0), DVec3::new(10.0, 0.18, 1.0), DVec3::new(10.0, 0.18, 0.0)];
+    let wall = [
+        DVec3::new(10.0, 0.02, 0.0),
+        DVec3::new(10.0, 0.02, 1.0),
+        DVec3::new(10.0, 0.18, 1.0),
+        DVec3::new(10.0, 0.18, 0.0),
+    ];
     let mut obj = ObjBuilder::default();
     obj.object("light").polygon("light", &light);
     obj.object("mirror").polygon("mirror", &horizontal_rect(-0.5, 10.5, -2.0, 3.0, 0.0, false));
@@ -480,8 +489,10 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
                 0.5 * f
             };
             // Vertices on the mirrors' planes are evaluated inside (BOUNDARY_INSET): compare the rest.
-            let compared: Vec<usize> =
-                run.vertices_of(1).filter(|&v| (0.0..1.0).contains(&run.mesh.positions[v].z) && run.mesh.positions[v].z > 0.0).collect();
+            let compared: Vec<usize> = run
+                .vertices_of(1)
+                .filter(|&v| (0.0..1.0).contains(&run.mesh.positions[v].z) && run.mesh.positions[v].z > 0.0)
+                .collect();
             let pairs: Vec<(f64, f64)> =
                 compared.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v], depth as usize))).collect();
             let bound = match mode {
@@ -498,7 +509,10 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
             );
             if let Some(m) = &run.solution.mirrors {
                 let leaving = m.balance.leaving[1];
-                r.extra.insert("lost_at_cap_fraction".into(), if leaving > 0.0 { m.balance.lost_at_depth_cap[1] / leaving } else { 0.0 });
+                r.extra.insert(
+                    "lost_at_cap_fraction".into(),
+                    if leaving > 0.0 { m.balance.lost_at_depth_cap[1] / leaving } else { 0.0 },
+                );
                 r.extra.insert("paths_at_cap".into(), m.balance.paths_at_depth_cap as f64);
                 r.extra.insert("path_imbalance".into(), m.balance.path_imbalance());
             }
@@ -534,7 +548,9 @@ pub fn dynamic_range() -> Result<Vec<CaseReport>, String> {
     }
     let scene = obj.scene(&mtl);
     let mut reports = Vec::new();
-    let exact = |p: DVec3| -> f64 { lights.iter().zip(radiances).map(|(poly, l)| 0.5 * l * point_to_polygon(p, DVec3::Y, poly)).sum() };
+    let exact = |p: DVec3| -> f64 {
+        lights.iter().zip(radiances).map(|(poly, l)| 0.5 * l * point_to_polygon(p, DVec3::Y, poly)).sum()
+    };
     let full = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
     let starved = Run::solve(&scene, edges(0.1, 0.1), settings())?;
     for (k, l) in radiances.iter().enumerate() {
@@ -572,8 +588,11 @@ pub fn precision() -> Result<Vec<CaseReport>, String> {
         let exact = 1.0 / (1.0 - rho);
         let base = SolverSettings { overshoot, residual: 1e-6, max_shots: 40_000, ..settings() };
         let wide = Run::solve(&scene, edges(FURNACE_EDGE, FURNACE_EDGE), base)?;
-        let narrow =
-            Run::solve(&scene, edges(FURNACE_EDGE, FURNACE_EDGE), SolverSettings { accumulation: Accumulation::F32, ..base })?;
+        let narrow = Run::solve(
+            &scene,
+            edges(FURNACE_EDGE, FURNACE_EDGE),
+            SolverSettings { accumulation: Accumulation::F32, ..base },
+        )?;
         let pairs = narrow.radiance.iter().zip(&wide.radiance).map(|(a, b)| (a[1], b[1]));
         let mut r = narrow.report(
             "precision",

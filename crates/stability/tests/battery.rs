@@ -6,7 +6,11 @@ use espelho_stability::{markdown, CaseReport};
 
 fn assert_all_hold(reports: &[CaseReport]) {
     let broken: Vec<&CaseReport> = reports.iter().filter(|r| !r.passed()).collect();
-    assert!(broken.is_empty(), "cases outside their bounds:\n{}", markdown(&broken.into_iter().cloned().collect::<Vec<_>>()));
+    assert!(
+        broken.is_empty(),
+        "cases outside their bounds:\n{}",
+        markdown(&broken.into_iter().cloned().collect::<Vec<_>>())
+    );
 }
 
 fn find<'a>(reports: &'a [CaseReport], case: &str) -> &'a CaseReport {
