@@ -580,3 +580,27 @@ fn compare_produces_every_file_and_a_report_that_renders() {
     assert!(dom.contains(&format!("data-images=\"{images}\"")), "the page did not count {images} images:\n{dom}");
     assert!(dom.contains("data-broken=\"\""), "broken images:\n{dom}");
 }
+
+#[test]
+fn stability_writes_its_report_and_rejects_unknown_groups() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = espelho(&["stability", "--only", "contact", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("stability.json")).unwrap()).unwrap();
+    let cases = json.as_array().unwrap();
+    assert!(cases.len() >= 5);
+    for case in cases {
+        assert_eq!(case["group"], "contact");
+        for key in ["case", "stresses", "expected", "error", "bound", "bounded", "residual", "shots", "seconds"] {
+            assert!(!case[key].is_null(), "no `{key}` in {case}");
+        }
+        assert_eq!(case["error"]["non_finite"], 0);
+    }
+    let md = std::fs::read_to_string(dir.path().join("stability.md")).unwrap();
+    assert!(md.contains("| contact | receiver touching the shooter: interior vertices |"), "{md}");
+    assert!(!md.contains("**no**"), "{md}");
+    let bad = espelho(&["stability", "--only", "gravity", "--out", dir.path().to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(stderr(&bad).contains("--only: unknown group `gravity`"), "{}", stderr(&bad));
+}

@@ -74,3 +74,30 @@ pub fn unit_cube_faces() -> [[DVec3; 4]; 6] {
         [c(0., 0., 1.), c(0., 1., 1.), c(1., 1., 1.), c(1., 0., 1.)],
     ]
 }
+
+/// The separator of the three files in a fuzzing input (see [`load_fuzz_input`]).
+pub const FUZZ_SEPARATOR: u8 = 0;
+
+/// Loads a scene from one byte string holding `s.toml`, `s.obj` and `s.mtl`, in
+/// that order, separated by NUL bytes (missing parts are empty files, bytes that
+/// are not UTF-8 are replaced), and, when it loads, meshes it if the mesh would
+/// be small. The fuzz target (`fuzz/`) and the corpus test (`tests/fuzz_corpus.rs`)
+/// both call this, so CI replays every input the fuzzer keeps. Never panics on any
+/// input: that is what the fuzzer checks.
+pub fn load_fuzz_input(data: &[u8]) -> Result<Scene, SceneError> {
+    let mut parts = data.splitn(3, |&b| b == FUZZ_SEPARATOR).map(String::from_utf8_lossy);
+    let toml = parts.next().unwrap_or_default();
+    let obj = parts.next().unwrap_or_default();
+    let mtl = parts.next().unwrap_or_default();
+    let scene = Scene::from_memory(&[("s.toml", &toml), ("s.obj", &obj), ("s.mtl", &mtl)], "s.toml")?;
+    let settings = crate::MeshSettings::for_scene(&scene);
+    let settings = crate::MeshSettings {
+        max_edge: scene.settings.max_edge.unwrap_or(settings.max_edge),
+        mirror_max_edge: scene.settings.mirror_max_edge.unwrap_or(settings.mirror_max_edge),
+    };
+    if crate::Mesh::estimate_elements(&scene, &settings, &scene.edge_overrides) <= 100_000 {
+        let mesh = crate::Mesh::build(&scene, &settings);
+        assert!(mesh.elements.iter().all(|e| e.area > 0.0 && e.area.is_finite()), "an element without area");
+    }
+    Ok(scene)
+}
