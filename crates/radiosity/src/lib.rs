@@ -748,8 +748,9 @@ impl<'a> Solver<'a> {
                         let cos_shooter = -d_true.dot(n_s) * inverse_length;
                         let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
                         if term > 0.0 {
-                            let d = s.point - origin.point;
-                            rays.push(segment(&origin, s, d, 1.0 / d.length()));
+                            // 1/|d_true| for 1/|d|: they differ by the offsets, ~1e-6 relative,
+                            // and only scale the ends' guard distances.
+                            rays.push(segment(&origin, s, s.point - origin.point, inverse_length));
                             terms.push((i as u32, term));
                         }
                     }
