@@ -497,7 +497,7 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
                 compared.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v], depth as usize))).collect();
             let bound = match mode {
                 MirrorMode::Images => (0.03, Bounded::Max, "3%: Eq. 2 on the unfolded geometry with 16 samples (256 in the near field) per image"),
-                _ => (0.15, Bounded::Mean, "15% on the mean: one ray per mirror patch, deposited on the floor elements where the beams land (the flux mode's meshing error on this floor)"),
+                _ => (0.05, Bounded::Mean, "5% on the mean (measured 1.8%): one ray per 0.05 mirror patch, a fifth of the floor elements, whose power lands on the element the ray meets; issue 3's prototype gave about 2% at this ratio"),
             };
             let mut r = run.report(
                 "chains",
