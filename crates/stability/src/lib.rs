@@ -44,6 +44,9 @@ pub struct ErrorStats {
     pub count: usize,
     /// Measured values that are NaN, infinite or negative (each makes `max` infinite).
     pub non_finite: usize,
+    /// Means of the measured and the expected values compared.
+    pub measured_mean: f64,
+    pub expected_mean: f64,
 }
 
 impl ErrorStats {
@@ -52,11 +55,14 @@ impl ErrorStats {
     pub fn relative(pairs: impl IntoIterator<Item = (f64, f64)>) -> ErrorStats {
         let mut errors = Vec::new();
         let mut non_finite = 0;
+        let (mut measured_sum, mut expected_sum) = (0.0, 0.0);
         for (measured, expected) in pairs {
             if !(measured.is_finite() && measured >= 0.0) {
                 non_finite += 1;
             } else if expected > 0.0 {
                 errors.push((measured - expected).abs() / expected);
+                measured_sum += measured;
+                expected_sum += expected;
             }
         }
         errors.sort_by(f64::total_cmp);
@@ -64,7 +70,16 @@ impl ErrorStats {
         let p95 = if count == 0 { 0.0 } else { errors[(0.95 * count as f64).ceil() as usize - 1] };
         let mean = if count == 0 { 0.0 } else { errors.iter().sum::<f64>() / count as f64 };
         let max = if non_finite > 0 { f64::INFINITY } else { errors.last().copied().unwrap_or(0.0) };
-        ErrorStats { mean, p95, max, count, non_finite }
+        let n = count.max(1) as f64;
+        ErrorStats {
+            mean,
+            p95,
+            max,
+            count,
+            non_finite,
+            measured_mean: measured_sum / n,
+            expected_mean: expected_sum / n,
+        }
     }
 
     /// How many pairs have `expected == 0` but a measured value that is not exactly zero.
@@ -210,16 +225,18 @@ pub fn markdown(reports: &[CaseReport]) -> String {
         "# espelho stability battery\n\nRelative error of vertex radiance against the expected answer \
          (mean, 95th percentile, max over the compared values); the bound is what the integration \
          test asserts, on the statistic named.\n\n\
-         | group | case | stresses | expected | mean | p95 | max | non-finite | bound | holds | residual | shots | seconds |\n\
-         |---|---|---|---|---:|---:|---:|---:|---|---|---:|---:|---:|\n",
+         | group | case | stresses | expected | expected (mean) | measured (mean) | error mean | p95 | max | non-finite | bound | holds | residual | shots | seconds |\n\
+         |---|---|---|---|---:|---:|---:|---:|---:|---:|---|---|---:|---:|---:|\n",
     );
     for r in reports {
         s += &format!(
-            "| {} | {} | {} | {} | {:.2e} | {:.2e} | {:.2e} | {} | {} ≤ {:.1e} | {} | {:.1e} | {} | {:.2} |\n",
+            "| {} | {} | {} | {} | {:.4e} | {:.4e} | {:.2e} | {:.2e} | {:.2e} | {} | {} ≤ {:.1e} | {} | {:.1e} | {} | {:.2} |\n",
             r.group,
             r.case,
             r.stresses,
             r.expected,
+            r.error.expected_mean,
+            r.error.measured_mean,
             r.error.mean,
             r.error.p95,
             r.error.max,
@@ -261,6 +278,7 @@ mod tests {
         assert_eq!(e.max, 1.0);
         assert_eq!(e.p95, 1.0);
         assert_eq!(e.non_finite, 0);
+        assert!((e.measured_mean - 3.1 / 3.0).abs() < 1e-12 && (e.expected_mean - 7.0 / 3.0).abs() < 1e-12, "{e:?}");
         let bad = ErrorStats::relative([(f64::NAN, 1.0), (-1.0, 1.0), (1.0, 1.0)]);
         assert_eq!(bad.non_finite, 2);
         assert!(bad.max.is_infinite());
