@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::Path;
 use std::time::Instant;
 
-use espelho_evaluate::{compare, error_map, Metrics};
+use espelho_evaluate::{compare, error_map, flip_mean, Metrics};
 use espelho_output::{read_exr, write_atomically, write_exr, write_json, write_png, write_png8};
 use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
 use espelho_raytrace::camera::PinholeCamera;
@@ -27,6 +27,16 @@ struct Point {
     seconds: f64,
     rays: u64,
     metrics: Metrics,
+    /// Mean LDR FLIP against the reference (as the PNGs show both).
+    flip: f64,
+}
+
+/// The metrics of an image against the reference, FLIP included.
+fn score(pixels: &[[f32; 3]], reference: &[[f32; 3]], p: &Prepared) -> Result<(Metrics, f64), String> {
+    let metrics = compare(pixels, reference).map_err(|e| e.to_string())?;
+    let exposure = p.scene.settings.exposure.unwrap_or(0.0);
+    let flip = flip_mean(pixels, reference, p.view.width, p.view.height, exposure).map_err(|e| e.to_string())?;
+    Ok((metrics, flip))
 }
 
 /// How the reference was made, cached beside it so a second compare can reuse it.
@@ -274,15 +284,16 @@ fn run_radiosity(
         |radiance: &[[f64; 3]], shots: u64, shooting: f64, rays: u64, points: &mut Vec<Point>| -> Option<Image> {
             let view = ViewScene::new(&p.scene, &p.mesh, radiance);
             let (image, stats) = render_view(&view, camera, p.caster.as_ref(), &view_settings, &|_, _| {});
-            match compare(&image.pixels, reference) {
-                Ok(metrics) => points.push(Point {
+            match score(&image.pixels, reference, p) {
+                Ok((metrics, flip)) => points.push(Point {
                     method: method.name,
                     work: shots,
                     seconds: shooting + stats.seconds,
                     rays: rays + stats.camera_rays + stats.reflected_rays,
                     metrics,
+                    flip,
                 }),
-                Err(e) => error = Some(e.to_string()),
+                Err(e) => error = Some(e),
             }
             Some(image)
         };
@@ -332,15 +343,16 @@ fn run_path(
             camera,
             p.caster.as_ref(),
             &settings,
-            &mut |snap| match compare(&snap.mean.pixels, reference) {
-                Ok(metrics) => points.push(Point {
+            &mut |snap| match score(&snap.mean.pixels, reference, p) {
+                Ok((metrics, flip)) => points.push(Point {
                     method: "path",
                     work: snap.spp as u64,
                     seconds: start.elapsed().as_secs_f64(),
                     rays: snap.rays,
                     metrics,
+                    flip,
                 }),
-                Err(e) => error = Some(e.to_string()),
+                Err(e) => error = Some(e),
             },
             &|_, _| {},
         )
@@ -355,13 +367,13 @@ fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
     write_atomically(path, |w| {
         writeln!(
             w,
-            "method,work,seconds,rays,rmse,rel_mse,mean_abs_rel,rmse_r,rmse_g,rmse_b,rel_mse_r,rel_mse_g,rel_mse_b"
+            "method,work,seconds,rays,rmse,rel_mse,mean_abs_rel,rmse_r,rmse_g,rmse_b,rel_mse_r,rel_mse_g,rel_mse_b,flip"
         )?;
         for q in points {
             let m = &q.metrics;
             writeln!(
                 w,
-                "{},{},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
+                "{},{},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
                 q.method,
                 q.work,
                 q.seconds,
@@ -374,7 +386,8 @@ fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
                 m.channels[2].rmse,
                 m.channels[0].rel_mse,
                 m.channels[1].rel_mse,
-                m.channels[2].rel_mse
+                m.channels[2].rel_mse,
+                q.flip
             )?;
         }
         Ok(())

@@ -230,6 +230,9 @@ pub struct MetricsArgs {
     /// Write a false-colour map of the relative error to this PNG.
     #[arg(long)]
     pub map: Option<PathBuf>,
+    /// Exposure in stops at which both images are shown for FLIP (as `render --exposure`).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub exposure: f64,
 }
 
 /// Set by the first Ctrl-C: long work stops at its next check and writes what it has,

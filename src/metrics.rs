@@ -1,7 +1,7 @@
 //! `espelho metrics TEST.exr REFERENCE.exr`: error metrics of one image against
 //! another, as JSON, and optionally a false-colour map of the relative error.
 
-use espelho_evaluate::{compare, error_map, Metrics, EPSILON};
+use espelho_evaluate::{compare, error_map, flip_mean, Metrics, EPSILON};
 use espelho_output::{read_exr, write_json, write_png8};
 use serde::Serialize;
 
@@ -16,6 +16,9 @@ struct Report<'a> {
     /// ε of the relative metrics.
     epsilon: f64,
     metrics: Metrics,
+    /// Mean LDR FLIP, both images shown at `exposure` stops.
+    flip_mean: f64,
+    exposure: f64,
 }
 
 pub fn run(args: &MetricsArgs) -> Result<(), String> {
@@ -29,6 +32,11 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
         ));
     }
     let metrics = compare(&test, &reference).map_err(|e| format!("{}: {e}", args.test.display()))?;
+    if !args.exposure.is_finite() {
+        return Err(format!("--exposure: expected a finite number of stops, found {}", args.exposure));
+    }
+    let flip =
+        flip_mean(&test, &reference, tw, th, args.exposure).map_err(|e| format!("{}: {e}", args.test.display()))?;
     let report = Report {
         test: &args.test.to_string_lossy(),
         reference: &args.reference.to_string_lossy(),
@@ -36,6 +44,8 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
         height: th,
         epsilon: EPSILON,
         metrics,
+        flip_mean: flip,
+        exposure: args.exposure,
     };
     let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     println!("{text}");

@@ -454,11 +454,14 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(report["metrics"]["overall"]["rmse"].as_f64().unwrap() > 0.0, "noisy renders differ");
     assert_eq!(report["epsilon"], 0.01);
+    let flip = report["flip_mean"].as_f64().unwrap();
+    assert!(flip > 0.0 && flip < 1.0, "FLIP of two noisy renders: {flip}");
     assert_eq!(image::open(&map).unwrap().width(), 12);
     // An image against itself has no error.
     let o = espelho(&["metrics", ia.to_str().unwrap(), ia.to_str().unwrap()]);
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(report["metrics"]["overall"]["rmse"], 0.0);
+    assert_eq!(report["flip_mean"], 0.0);
     // Sizes must match; a missing file is a located error.
     let small = dir.path().join("small");
     assert!(espelho(&[
@@ -543,6 +546,8 @@ fn compare_produces_every_file_and_a_report_that_renders() {
     for (i, later) in path.iter().enumerate().skip(4) {
         assert!(*later < path[i - 4], "path error did not fall over 16 times the samples: {path:?}");
     }
+    // FLIP is recorded at every point, in [0, 1].
+    assert!(points.iter().all(|p| (0.0..=1.0).contains(&p["flip"].as_f64().unwrap())));
     // Each point records seconds and rays.
     assert!(points.iter().all(|p| p["seconds"].as_f64().unwrap() >= 0.0 && p["rays"].as_u64().unwrap() > 0));
     // The CSV has one row per point.

@@ -4,8 +4,8 @@
 //!
 //! The relative metrics divide by `r² + ε` and `r + ε` with [`EPSILON`] = 0.01 (in
 //! units of radiance), the convention of pbrt's and Mitsuba's tools, so that black
-//! reference pixels do not dominate. No LDR perceptual metric (FLIP) is offered:
-//! no well-kept pure-Rust crate provides one on this platform.
+//! reference pixels do not dominate. The LDR perceptual metric is NVIDIA's FLIP
+//! [Andersson et al. 2020] through the `nv-flip` crate ([`flip_mean`]).
 
 use serde::Serialize;
 
@@ -43,6 +43,34 @@ impl std::fmt::Display for MetricsError {
 }
 
 impl std::error::Error for MetricsError {}
+
+/// Mean LDR FLIP [Andersson et al. 2020] of a test image against a reference, both
+/// linear radiance, `width × height`, shown as the PNGs are (scaled by 2^`exposure`,
+/// clamped, sRGB-encoded), at FLIP's default 67 pixels per degree (a 0.7 m wide
+/// 4K monitor seen from 0.7 m). 0 for identical images, up to 1.
+pub fn flip_mean(
+    test: &[[f32; 3]],
+    reference: &[[f32; 3]],
+    width: u32,
+    height: u32,
+    exposure: f64,
+) -> Result<f64, MetricsError> {
+    let pixels = width as usize * height as usize;
+    if test.len() != pixels || reference.len() != pixels || pixels == 0 {
+        return Err(MetricsError(format!(
+            "FLIP needs two {width}x{height} images, found {} and {} pixels",
+            test.len(),
+            reference.len()
+        )));
+    }
+    let ldr = |image: &[[f32; 3]]| -> nv_flip::FlipImageRgb8 {
+        let bytes: Vec<u8> =
+            image.iter().flat_map(|p| p.map(|v| espelho_output::to_srgb8(v as f64, exposure))).collect();
+        nv_flip::FlipImageRgb8::with_data(width, height, &bytes)
+    };
+    let error = nv_flip::flip(ldr(reference), ldr(test), nv_flip::DEFAULT_PIXELS_PER_DEGREE);
+    Ok(nv_flip::FlipPool::from_image(&error).mean() as f64)
+}
 
 /// Compares two RGB value lists (pixels or vertices) of the same length.
 pub fn compare<T: Into<f64> + Copy>(test: &[[T; 3]], reference: &[[T; 3]]) -> Result<Metrics, MetricsError> {
@@ -143,6 +171,24 @@ mod tests {
         assert!(compare(&[[1.0f32; 3]], &[[1.0f32; 3], [1.0; 3]]).is_err());
         assert!(compare(&[[f32::NAN, 0.0, 0.0]], &[[1.0f32; 3]]).is_err());
         assert!(compare::<f32>(&[], &[]).is_err());
+    }
+
+    #[test]
+    fn flip_is_zero_for_identical_images_and_grows_with_the_difference() {
+        let (w, h) = (32u32, 32u32);
+        let grey: Vec<[f32; 3]> = vec![[0.2; 3]; (w * h) as usize];
+        assert_eq!(flip_mean(&grey, &grey, w, h, 0.0).unwrap(), 0.0);
+        // Black against white is FLIP's largest colour difference; a small change is far below it.
+        let black = vec![[0.0f32; 3]; (w * h) as usize];
+        let white = vec![[1.0f32; 3]; (w * h) as usize];
+        let largest = flip_mean(&black, &white, w, h, 0.0).unwrap();
+        let slight: Vec<[f32; 3]> = grey.iter().map(|p| p.map(|v| v * 1.05)).collect();
+        let small = flip_mean(&slight, &grey, w, h, 0.0).unwrap();
+        let larger: Vec<[f32; 3]> = grey.iter().map(|p| p.map(|v| v * 2.0)).collect();
+        let medium = flip_mean(&larger, &grey, w, h, 0.0).unwrap();
+        assert!(largest > 0.9 && largest <= 1.0, "{largest}");
+        assert!(0.0 < small && small < medium && medium < largest, "{small} {medium} {largest}");
+        assert!(flip_mean(&grey[1..], &grey, w, h, 0.0).is_err());
     }
 
     #[test]
