@@ -1,11 +1,12 @@
 #!/bin/sh
 # Installs what espelho needs beyond Rust: Debian's Embree 3 (libembree-dev,
-# 3.13.5 on Debian 12), and with --tests also Debian's Chromium, which the test
+# 3.13.5 on Debian 12), a C++ compiler (g++, for the FLIP metric's C++ source),
+# and with --tests also Debian's Chromium, which the test
 # suite uses to check that compare's report.html renders. Does nothing for what
 # is already there. Fails loudly when something cannot be installed: the Embree
 # backend is not optional, and the tests never skip.
 set -eu
-packages="libembree-dev"
+packages="libembree-dev g++"
 if [ "${1:-}" = "--tests" ]; then
     packages="$packages chromium"
 fi
