@@ -66,10 +66,7 @@ impl Mesh {
     pub fn build_with_edges(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>]) -> Mesh {
         let mut mesh = Mesh::default();
         for (index, surface) in scene.surfaces.iter().enumerate() {
-            let target = edges.get(index).copied().flatten().unwrap_or(match scene.material_of(surface).kind {
-                MaterialKind::Diffuse => settings.max_edge,
-                MaterialKind::Mirror => settings.mirror_max_edge,
-            });
+            let target = target_edge(scene, settings, edges, index);
             let first_vertex = mesh.positions.len() as u32;
             let first_element = mesh.elements.len() as u32;
             if surface.is_convex_quad() {
@@ -88,29 +85,15 @@ impl Mesh {
     /// most a row and a column now and then, is not counted): for refusing a mesh too
     /// large for memory before it is made.
     pub fn estimate_elements(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>]) -> u64 {
-        scene
-            .surfaces
-            .iter()
-            .enumerate()
-            .map(|(index, surface)| {
-                let target = edges.get(index).copied().flatten().unwrap_or(match scene.material_of(surface).kind {
-                    MaterialKind::Diffuse => settings.max_edge,
-                    MaterialKind::Mirror => settings.mirror_max_edge,
-                });
-                let c = &surface.corners;
+        (0..scene.surfaces.len())
+            .map(|index| {
+                let surface = &scene.surfaces[index];
+                let target = target_edge(scene, settings, edges, index);
                 if surface.is_convex_quad() {
-                    let side = target / std::f64::consts::SQRT_2;
-                    let nu = segments(c[0].distance(c[1]).max(c[3].distance(c[2])), side) as u64;
-                    let nv = segments(c[1].distance(c[2]).max(c[0].distance(c[3])), side) as u64;
-                    2 * nu * nv
+                    let (nu, nv) = quad_segments(surface, target);
+                    2 * nu as u64 * nv as u64
                 } else {
-                    let longest = surface
-                        .triangles
-                        .iter()
-                        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
-                        .map(|(a, b)| c[a].distance(c[b]))
-                        .fold(0.0, f64::max);
-                    let n = segments(longest, target) as u64;
+                    let n = triangulated_segments(surface, target) as u64;
                     n * n * surface.triangles.len() as u64
                 }
             })
@@ -201,9 +184,7 @@ impl Mesh {
         let [p0, p1, p2, p3] = [0, 1, 2, 3].map(|i| surface.corners[i]);
         let at = |s: f64, t: f64| (1.0 - s) * (1.0 - t) * p0 + s * (1.0 - t) * p1 + s * t * p2 + (1.0 - s) * t * p3;
         // Start from cells whose diagonal fits a square of side target/√2, then refine.
-        let side = target / std::f64::consts::SQRT_2;
-        let mut nu = segments(p0.distance(p1).max(p3.distance(p2)), side);
-        let mut nv = segments(p1.distance(p2).max(p0.distance(p3)), side);
+        let (mut nu, mut nv) = quad_segments(surface, target);
         let cells = loop {
             let point = |i: usize, j: usize| at(i as f64 / nu as f64, j as f64 / nv as f64);
             let mut cells = Vec::with_capacity(nu * nv);
@@ -257,13 +238,7 @@ impl Mesh {
     /// triangles on an edge get the same vertex.
     fn add_triangulated(&mut self, surface_index: u32, surface: &Surface, target: f64) {
         let corners = &surface.corners;
-        let longest = surface
-            .triangles
-            .iter()
-            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
-            .map(|(a, b)| corners[a].distance(corners[b]))
-            .fold(0.0, f64::max);
-        let n = segments(longest, target);
+        let n = triangulated_segments(surface, target);
         #[derive(Hash, PartialEq, Eq)]
         enum Key {
             Corner(usize),
@@ -312,6 +287,37 @@ impl Mesh {
             }
         }
     }
+}
+
+/// Surface `index`'s target edge: its `[meshing.edges]` override, else the settings' for its kind.
+fn target_edge(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>], index: usize) -> f64 {
+    edges.get(index).copied().flatten().unwrap_or(match scene.material_of(&scene.surfaces[index]).kind {
+        MaterialKind::Diffuse => settings.max_edge,
+        MaterialKind::Mirror => settings.mirror_max_edge,
+    })
+}
+
+/// The quad grid's starting cells (before refinement): cells whose diagonal fits a
+/// square of side target/√2.
+fn quad_segments(surface: &Surface, target: f64) -> (usize, usize) {
+    let c = &surface.corners;
+    let side = target / std::f64::consts::SQRT_2;
+    (
+        segments(c[0].distance(c[1]).max(c[3].distance(c[2])), side),
+        segments(c[1].distance(c[2]).max(c[0].distance(c[3])), side),
+    )
+}
+
+/// The subdivision of a triangulated surface: every triangle into n² by its longest edge.
+fn triangulated_segments(surface: &Surface, target: f64) -> usize {
+    let c = &surface.corners;
+    let longest = surface
+        .triangles
+        .iter()
+        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+        .map(|(a, b)| c[a].distance(c[b]))
+        .fold(0.0, f64::max);
+    segments(longest, target)
 }
 
 /// Number of segments that make pieces of `length` no longer than `target` (to within

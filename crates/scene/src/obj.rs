@@ -124,6 +124,32 @@ fn statements(text: &str) -> impl Iterator<Item = (usize, &str, std::str::SplitW
     })
 }
 
+/// A 1-based (or negative, relative) OBJ index `text` from face word `word`, resolved
+/// against the `count` `what`s (vertices, normals) read so far, as a 0-based index.
+fn resolve_index(
+    path: &Path,
+    line: usize,
+    word: &str,
+    text: &str,
+    count: usize,
+    what: &str,
+) -> Result<usize, SceneError> {
+    let index: i64 = text
+        .parse()
+        .map_err(|_| SceneError::line(path, line, format!("face: expected a {what} index, found `{word}`")))?;
+    let count = count as i64;
+    let resolved = if index > 0 { index - 1 } else { count + index };
+    if index == 0 || resolved < 0 || resolved >= count {
+        let plural = if what == "vertex" { "vertices" } else { "normals" };
+        return Err(SceneError::line(
+            path,
+            line,
+            format!("face: {what} index {index} is out of range (the file has {count} {plural} so far)"),
+        ));
+    }
+    Ok(resolved as usize)
+}
+
 /// Parses the text of an OBJ file; `path` is used in messages only.
 pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
     let mut data = ObjData::default();
@@ -155,38 +181,10 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 let mut normal_indices = Vec::new();
                 for word in words.by_ref() {
                     if let Some(n) = word.split('/').nth(2).filter(|n| !n.is_empty()) {
-                        let index: i64 = n.parse().map_err(|_| {
-                            SceneError::line(path, line, format!("face: expected a normal index, found `{word}`"))
-                        })?;
-                        let count = data.normals.len() as i64;
-                        let resolved = if index > 0 { index - 1 } else { count + index };
-                        if index == 0 || resolved < 0 || resolved >= count {
-                            return Err(SceneError::line(
-                                path,
-                                line,
-                                format!(
-                                    "face: normal index {index} is out of range (the file has {count} normals so far)"
-                                ),
-                            ));
-                        }
-                        normal_indices.push(resolved as usize);
+                        normal_indices.push(resolve_index(path, line, word, n, data.normals.len(), "normal")?);
                     }
                     let first = word.split('/').next().unwrap_or("");
-                    let index: i64 = first.parse().map_err(|_| {
-                        SceneError::line(path, line, format!("face: expected a vertex index, found `{word}`"))
-                    })?;
-                    let count = data.positions.len() as i64;
-                    let resolved = if index > 0 { index - 1 } else { count + index };
-                    if index == 0 || resolved < 0 || resolved >= count {
-                        return Err(SceneError::line(
-                            path,
-                            line,
-                            format!(
-                                "face: vertex index {index} is out of range (the file has {count} vertices so far)"
-                            ),
-                        ));
-                    }
-                    let resolved = resolved as usize;
+                    let resolved = resolve_index(path, line, word, first, data.positions.len(), "vertex")?;
                     if indices.contains(&resolved) {
                         return Err(SceneError::line(path, line, format!("face: vertex {} is repeated", resolved + 1)));
                     }
@@ -311,9 +309,13 @@ mod tests {
 
     #[test]
     fn negative_and_slashed_indices_resolve() {
-        let d = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf -3/1/1 2//1 3\n").unwrap();
+        let d = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nusemtl m\nf -3/1/1 2//-1 3\n").unwrap();
         assert_eq!(d.faces[0].indices, vec![0, 1, 2]);
-        assert_eq!(d.faces[0].line, 5);
+        assert_eq!(d.faces[0].normal_indices, vec![0, 0]);
+        assert_eq!(d.faces[0].line, 6);
+        // A normal index needs its `vn`.
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1//1 2 3\n").unwrap_err().to_string();
+        assert!(e.contains("t.obj:5: face: normal index 1 is out of range"), "{e}");
     }
 
     #[test]
