@@ -242,7 +242,14 @@ pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let handler = ctrlc::set_handler(|| {
+    // Only `render` stops cleanly on Ctrl-C; the other commands quit at once (their
+    // outputs are written atomically, so nothing is left half-written).
+    let graceful = matches!(cli.command, Command::Render(_));
+    let handler = ctrlc::set_handler(move || {
+        if !graceful {
+            eprintln!("espelho: interrupted");
+            std::process::exit(130);
+        }
         if INTERRUPTED.swap(true, Ordering::SeqCst) {
             eprintln!("espelho: interrupted again, exiting without writing");
             std::process::exit(130);

@@ -593,6 +593,7 @@ impl<'a> Solver<'a> {
         // elements differ in area only by rounding, which depends on the scene's units,
         // and the order of shots should not.
         const TIE: f64 = 1e-12;
+        let overshoot = self.settings.overshoot;
         let elements = &self.mesh.elements;
         // The shooter: the most |ΔB + ρ·ambient| · A, what each element has left to shoot
         // once the light still to come has arrived (see `overshoot_radiosity`). Without
@@ -604,22 +605,27 @@ impl<'a> Solver<'a> {
                 let (mut sum, mut best_key, mut best, mut captured) = (0.0, -1.0, 0, [0.0f64; 3]);
                 for (k, b) in chunk.iter_mut().enumerate() {
                     let e = block * BLOCK + k;
+                    let rho = if overshoot { self.element_reflectance[e].unwrap_or([0.0; 3]) } else { [0.0; 3] };
                     if let Some([x, y, z]) = self.element_receivers[e] {
                         let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
-                        let rho = self.element_reflectance[e].unwrap_or([0.0; 3]);
                         for c in 0..3 {
                             let gain = (gx[c] + gy[c] + gz[c]) / 3.0;
                             b[c] = self.settings.accumulation.store(b[c] + gain);
-                            if rho[c] > 0.0 {
+                            // What arrived, for overshooting's measured capture (only then: it divides).
+                            if overshoot && rho[c] > 0.0 {
                                 captured[c] += gain / rho[c] * elements[e].area;
                             }
                         }
                     }
                     // |ΔB|: overshooting leaves negative unshot radiosity to correct.
                     let area = elements[e].area;
-                    sum += (b[0].abs() + b[1].abs() + b[2].abs()) * area;
-                    let rho = self.element_reflectance[e].unwrap_or([0.0; 3]);
-                    let key = (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * area;
+                    let power = (b[0].abs() + b[1].abs() + b[2].abs()) * area;
+                    sum += power;
+                    let key = if overshoot {
+                        (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * area
+                    } else {
+                        power
+                    };
                     if key > best_key * (1.0 + TIE) {
                         best_key = key;
                         best = e;
