@@ -172,7 +172,6 @@ impl Run {
     }
 
     /// A report with this run's residual, shots, seconds and stop reason filled in.
-    #[allow(clippy::too_many_arguments)]
     pub fn report(
         &self,
         group: &'static str,
