@@ -34,7 +34,7 @@ enum Command {
     Bench(BenchArgs),
     /// Error of `paper` and `flux` against `images` over mirror edge lengths (CSV, JSON, SVG plot).
     MirrorsStudy(StudyArgs),
-    /// Error metrics of one EXR image against a reference (JSON), and a false-colour error map.
+    /// Error metrics of one EXR image (or solved mesh.ply) against a reference (JSON), and a false-colour error map.
     Metrics(MetricsArgs),
     /// One pass against two against a path-traced reference: error against run time for every method.
     Compare(CompareArgs),
@@ -220,9 +220,9 @@ pub struct StabilityArgs {
 
 #[derive(Args, Debug)]
 pub struct MetricsArgs {
-    /// The image to judge (OpenEXR).
+    /// The image to judge (OpenEXR), or a solved mesh (`mesh.ply`) for vertex metrics.
     pub test: PathBuf,
-    /// The reference image (OpenEXR), of the same size.
+    /// The reference image (OpenEXR) of the same size, or a `mesh.ply` of the same mesh.
     pub reference: PathBuf,
     /// Also write the metrics to this JSON file.
     #[arg(long)]

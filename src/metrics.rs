@@ -1,8 +1,9 @@
 //! `espelho metrics TEST.exr REFERENCE.exr`: error metrics of one image against
-//! another, as JSON, and optionally a false-colour map of the relative error.
+//! another, as JSON, and optionally a false-colour map of the relative error; or of
+//! two solved meshes' vertex radiance (`TEST.ply REFERENCE.ply`, the same mesh).
 
 use espelho_evaluate::{compare, error_map, flip_mean, Metrics, EPSILON};
-use espelho_output::{read_exr, write_json, write_png8};
+use espelho_output::{read_exr, read_ply_radiance, write_json, write_png8};
 use serde::Serialize;
 
 use crate::MetricsArgs;
@@ -21,7 +22,58 @@ struct Report<'a> {
     exposure: f64,
 }
 
+/// The vertex-radiance report, for two `mesh.ply` of the same mesh.
+#[derive(Serialize)]
+struct VertexReport<'a> {
+    test: &'a str,
+    reference: &'a str,
+    vertices: usize,
+    epsilon: f64,
+    metrics: Metrics,
+}
+
+fn is_ply(path: &std::path::Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ply"))
+}
+
+/// `espelho metrics A.ply B.ply`: the same metrics on vertex radiance, where two
+/// solutions share a mesh (same vertices, in the same order).
+fn run_vertices(args: &MetricsArgs) -> Result<(), String> {
+    if args.map.is_some() {
+        return Err("--map: error maps are images; for meshes, compare the PLY files' radiance in a viewer".into());
+    }
+    let (test_positions, test) = read_ply_radiance(&args.test)?;
+    let (reference_positions, reference) = read_ply_radiance(&args.reference)?;
+    if test_positions != reference_positions {
+        return Err(format!(
+            "{} ({} vertices) and {} ({} vertices) are not the same mesh: vertex metrics need the same vertices in the same order",
+            args.test.display(),
+            test_positions.len(),
+            args.reference.display(),
+            reference_positions.len()
+        ));
+    }
+    let metrics = compare(&test, &reference).map_err(|e| format!("{}: {e}", args.test.display()))?;
+    let report = VertexReport {
+        test: &args.test.to_string_lossy(),
+        reference: &args.reference.to_string_lossy(),
+        vertices: test.len(),
+        epsilon: EPSILON,
+        metrics,
+    };
+    println!("{}", serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?);
+    if let Some(path) = &args.json {
+        write_json(path, &report).map_err(|e| format!("{}: cannot write: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
 pub fn run(args: &MetricsArgs) -> Result<(), String> {
+    match (is_ply(&args.test), is_ply(&args.reference)) {
+        (true, true) => return run_vertices(args),
+        (false, false) => {}
+        _ => return Err("compare two images (.exr) or two solved meshes (.ply), not one of each".into()),
+    }
     let (tw, th, test) = read_exr(&args.test)?;
     let (rw, rh, reference) = read_exr(&args.reference)?;
     if (tw, th) != (rw, rh) {

@@ -609,3 +609,37 @@ fn stability_writes_its_report_and_rejects_unknown_groups() {
     assert_eq!(bad.status.code(), Some(1));
     assert!(stderr(&bad).contains("--only: unknown group `gravity`"), "{}", stderr(&bad));
 }
+
+#[test]
+fn metrics_on_vertex_radiance_of_two_solutions_on_one_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = data("good/scene.toml");
+    let render = |name: &str, extra: &[&str]| -> PathBuf {
+        let out = dir.path().join(name);
+        let mut args = vec!["render", scene.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let o = espelho(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        out.join("mesh.ply")
+    };
+    let a = render("a", &["--samples", "1", "--seed", "1"]);
+    let b = render("b", &["--samples", "64", "--seed", "2"]);
+    let c = render("c", &["--max-edge", "0.5"]);
+    let metrics = |x: &Path, y: &Path| espelho(&["metrics", x.to_str().unwrap(), y.to_str().unwrap()]);
+    // Two samplings of the same mesh differ, by a little; a solution against itself not at all.
+    let o = metrics(&a, &b);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rel_mse = report["metrics"]["overall"]["rel_mse"].as_f64().unwrap();
+    assert!(rel_mse > 0.0 && rel_mse < 0.1, "{rel_mse}");
+    assert!(report["vertices"].as_u64().unwrap() > 8);
+    let report: serde_json::Value = serde_json::from_slice(&metrics(&a, &a).stdout).unwrap();
+    assert_eq!(report["metrics"]["overall"]["rmse"], 0.0);
+    // Another mesh, or an image against a mesh, is an error that says so.
+    let o = metrics(&a, &c);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("are not the same mesh"), "{}", stderr(&o));
+    let o = metrics(&a, &dir.path().join("b/image.exr"));
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("not one of each"), "{}", stderr(&o));
+}

@@ -144,6 +144,62 @@ pub fn write_ply(path: &Path, vertices: &[PlyVertex], faces: &[[u32; 3]], exposu
     })
 }
 
+/// The vertex positions and linear radiance of an ASCII PLY that [`write_ply`] wrote
+/// (properties found by name, so other writers' extra properties are fine).
+pub fn read_ply_radiance(path: &Path) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>), String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let at = |line: usize, what: String| format!("{}:{}: {what}", path.display(), line + 1);
+    let mut lines = text.lines().enumerate();
+    if lines.next().map(|(_, l)| l.trim()) != Some("ply") {
+        return Err(format!("{}: not a PLY file (no `ply` on the first line)", path.display()));
+    }
+    let (mut vertices, mut properties, mut in_vertex) = (None, Vec::new(), false);
+    for (n, line) in lines.by_ref() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        match words.as_slice() {
+            ["format", format, ..] if *format != "ascii" => {
+                return Err(at(n, format!("expected an ASCII PLY, found format `{format}`")))
+            }
+            ["element", "vertex", count] => {
+                vertices = Some(count.parse::<usize>().map_err(|_| at(n, format!("bad vertex count `{count}`")))?);
+                in_vertex = true;
+            }
+            ["element", ..] => in_vertex = false,
+            ["property", _, name] if in_vertex => properties.push(name.to_string()),
+            ["end_header"] => break,
+            _ => {}
+        }
+    }
+    let count = vertices.ok_or_else(|| format!("{}: no `element vertex` in the header", path.display()))?;
+    let index = |name: &str| {
+        properties
+            .iter()
+            .position(|p| p == name)
+            .ok_or_else(|| format!("{}: no vertex property `{name}`", path.display()))
+    };
+    let columns = ["x", "y", "z", "radiance_r", "radiance_g", "radiance_b"].map(index);
+    let mut ids = [0usize; 6];
+    for (id, column) in ids.iter_mut().zip(columns) {
+        *id = column?;
+    }
+    let (mut positions, mut radiance) = (Vec::with_capacity(count), Vec::with_capacity(count));
+    for _ in 0..count {
+        let (n, line) =
+            lines.next().ok_or_else(|| format!("{}: the file ends before its {count} vertices", path.display()))?;
+        let values: Vec<&str> = line.split_whitespace().collect();
+        let value = |k: usize| -> Result<f64, String> {
+            let word = values.get(ids[k]).ok_or_else(|| at(n, format!("expected {} values", properties.len())))?;
+            word.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| at(n, format!("expected a finite number, found `{word}`")))
+        };
+        positions.push([value(0)?, value(1)?, value(2)?]);
+        radiance.push([value(3)?, value(4)?, value(5)?]);
+    }
+    Ok((positions, radiance))
+}
+
 /// Any serialisable value as pretty JSON.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result<()> {
     write_atomically(path, |w| {
@@ -162,6 +218,26 @@ mod tests {
         assert_eq!(to_srgb8(1.0, 0.0), 255);
         assert_eq!(to_srgb8(0.5, 1.0), 255);
         assert_eq!(to_srgb8(0.5, 0.0), 188);
+    }
+
+    #[test]
+    fn ply_radiance_round_trips_and_bad_files_are_located_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("m.ply");
+        let vertices = [
+            PlyVertex { position: [0.0, 1.0, 2.0], normal: [0.0, 1.0, 0.0], radiance: [0.5, 0.25, 4.0] },
+            PlyVertex { position: [3.0, 4.0, 5.0], normal: [0.0, 1.0, 0.0], radiance: [0.0, 1.0, 2.0] },
+        ];
+        write_ply(&path, &vertices, &[[0, 1, 1]], 0.0).unwrap();
+        let (positions, radiance) = read_ply_radiance(&path).unwrap();
+        assert_eq!(positions, vec![[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]);
+        assert_eq!(radiance, vec![[0.5, 0.25, 4.0], [0.0, 1.0, 2.0]]);
+        let text = std::fs::read_to_string(&path).unwrap().replace("0.25", "nan");
+        std::fs::write(&path, text).unwrap();
+        let e = read_ply_radiance(&path).unwrap_err();
+        assert!(e.contains("m.ply:20: expected a finite number, found `nan`"), "{e}");
+        std::fs::write(&path, "ply\nformat binary_little_endian 1.0\nend_header\n").unwrap();
+        assert!(read_ply_radiance(&path).unwrap_err().contains("expected an ASCII PLY"));
     }
 
     #[test]
