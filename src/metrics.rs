@@ -42,22 +42,22 @@ fn run_vertices(args: &MetricsArgs) -> Result<(), String> {
     if args.map.is_some() {
         return Err("--map: error maps are images; for meshes, compare the PLY files' radiance in a viewer".into());
     }
-    let (test_positions, test) = read_ply_radiance(&args.test)?;
-    let (reference_positions, reference) = read_ply_radiance(&args.reference)?;
-    if test_positions != reference_positions {
+    let test = read_ply_radiance(&args.test)?;
+    let reference = read_ply_radiance(&args.reference)?;
+    if test.positions != reference.positions {
         return Err(format!(
             "{} ({} vertices) and {} ({} vertices) are not the same mesh: vertex metrics need the same vertices in the same order",
             args.test.display(),
-            test_positions.len(),
+            test.positions.len(),
             args.reference.display(),
-            reference_positions.len()
+            reference.positions.len()
         ));
     }
-    let metrics = compare(&test, &reference).map_err(|e| format!("{}: {e}", args.test.display()))?;
+    let metrics = compare(&test.radiance, &reference.radiance).map_err(|e| format!("{}: {e}", args.test.display()))?;
     let report = VertexReport {
         test: &args.test.to_string_lossy(),
         reference: &args.reference.to_string_lossy(),
-        vertices: test.len(),
+        vertices: test.radiance.len(),
         epsilon: EPSILON,
         metrics,
     };

@@ -144,9 +144,17 @@ pub fn write_ply(path: &Path, vertices: &[PlyVertex], faces: &[[u32; 3]], exposu
     })
 }
 
+/// What [`read_ply_radiance`] reads of a solved mesh.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlyRadiance {
+    pub positions: Vec<[f64; 3]>,
+    /// Linear radiance per vertex.
+    pub radiance: Vec<[f64; 3]>,
+}
+
 /// The vertex positions and linear radiance of an ASCII PLY that [`write_ply`] wrote
 /// (properties found by name, so other writers' extra properties are fine).
-pub fn read_ply_radiance(path: &Path) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>), String> {
+pub fn read_ply_radiance(path: &Path) -> Result<PlyRadiance, String> {
     let text = std::fs::read_to_string(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
     let at = |line: usize, what: String| format!("{}:{}: {what}", path.display(), line + 1);
     let mut lines = text.lines().enumerate();
@@ -197,7 +205,7 @@ pub fn read_ply_radiance(path: &Path) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>), 
         positions.push([value(0)?, value(1)?, value(2)?]);
         radiance.push([value(3)?, value(4)?, value(5)?]);
     }
-    Ok((positions, radiance))
+    Ok(PlyRadiance { positions, radiance })
 }
 
 /// Any serialisable value as pretty JSON.
@@ -229,9 +237,9 @@ mod tests {
             PlyVertex { position: [3.0, 4.0, 5.0], normal: [0.0, 1.0, 0.0], radiance: [0.0, 1.0, 2.0] },
         ];
         write_ply(&path, &vertices, &[[0, 1, 1]], 0.0).unwrap();
-        let (positions, radiance) = read_ply_radiance(&path).unwrap();
-        assert_eq!(positions, vec![[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]);
-        assert_eq!(radiance, vec![[0.5, 0.25, 4.0], [0.0, 1.0, 2.0]]);
+        let read = read_ply_radiance(&path).unwrap();
+        assert_eq!(read.positions, vec![[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]]);
+        assert_eq!(read.radiance, vec![[0.5, 0.25, 4.0], [0.0, 1.0, 2.0]]);
         let text = std::fs::read_to_string(&path).unwrap().replace("0.25", "nan");
         std::fs::write(&path, text).unwrap();
         let e = read_ply_radiance(&path).unwrap_err();
