@@ -580,8 +580,10 @@ impl<'a> Solver<'a> {
     }
 
     /// Adds the last shot's gains to every receiving element's unshot radiosity and
-    /// picks the next shooter. Returns the unshot power (summed over channels) and
-    /// the element with the most, the lowest index on ties (within a relative 1e-12).
+    /// picks the next shooter. Returns the unshot power Σ |ΔB| A (summed over
+    /// channels), the next shooter (the most unshot power, or with overshooting the
+    /// most |ΔB + ρ·ambient|·A; the lowest index on ties within a relative 1e-12) and,
+    /// when overshooting, the power the last shot delivered per channel (else zero).
     ///
     /// A receiving element gains the mean gain of its vertices: the area-weighted
     /// mean of the linear interpolant over a triangle. Parallel over fixed blocks
