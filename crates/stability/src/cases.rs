@@ -116,7 +116,7 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
     for rho in [0.9, 0.99, 0.999] {
         let scene = furnace(rho);
         let exact = 1.0 / (1.0 - rho);
-        let expected = format!("L = L_e/(1−ρ) = {exact}");
+        let expected = format!("L = L_e/(1−ρ) = {exact:.1}");
         let mesh = edges(FURNACE_EDGE, FURNACE_EDGE);
         let errors = |radiance: &[[f64; 3]]| {
             ErrorStats::relative(green(radiance, 0..radiance.len()).into_iter().map(|l| (l, exact)))
