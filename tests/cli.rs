@@ -50,7 +50,7 @@ const BAD: &[(&str, &str, &str)] = &[
     ("garbage_mtl", "scene.mtl", "not UTF-8"),
     ("garbage_toml", "scene.toml", "not UTF-8"),
     ("normal_index_out_of_range", "scene.obj:14", "normal index 9 is out of range"),
-    ("huge_mesh", "scene.toml: meshing would make about 67108864 elements", "GiB available: raise --max-edge"),
+    ("huge_mesh", "scene.toml: meshing would make about 1342177280 elements", "GiB available: raise --max-edge"),
 ];
 
 #[test]
