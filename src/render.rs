@@ -316,6 +316,8 @@ struct ReportSettings<'a> {
     max_depth: u32,
     seed: u64,
     exposure: f64,
+    /// Whether the images show the ambient term of what the first pass left unshot.
+    ambient: bool,
 }
 
 #[derive(Serialize)]
@@ -425,6 +427,7 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
             max_depth: p.view.max_depth,
             seed: p.view.seed,
             exposure,
+            ambient: p.ambient,
         },
         mesh: ReportMesh {
             surfaces: p.scene.surfaces.len(),
