@@ -69,27 +69,19 @@ struct BenchReport {
     modes: Vec<ModeRow>,
 }
 
-/// The best (shortest) of `repeat` timings of `work`, in seconds.
-fn best_of(repeat: u32, mut work: impl FnMut()) -> f64 {
-    (0..repeat.max(1))
-        .map(|_| {
-            let t = Instant::now();
-            work();
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
+/// Seconds taken by one run of `work`.
+fn time(work: impl FnOnce()) -> f64 {
+    let t = Instant::now();
+    work();
+    t.elapsed().as_secs_f64()
 }
 
-/// The best of `repeat` timings of `work` on fresh input from `prepare` (not timed).
-fn best_of_fresh<T, R>(repeat: u32, prepare: impl Fn() -> T, work: impl Fn(&mut T) -> R) -> f64 {
-    (0..repeat.max(1))
-        .map(|_| {
-            let mut input = prepare();
-            let t = Instant::now();
-            std::hint::black_box(work(&mut input));
-            t.elapsed().as_secs_f64()
-        })
-        .fold(f64::INFINITY, f64::min)
+/// Seconds taken by one run of `work` on fresh input from `prepare` (not timed).
+fn time_fresh<T, R>(prepare: impl FnOnce() -> T, work: impl FnOnce(&mut T) -> R) -> f64 {
+    let mut input = prepare();
+    let t = Instant::now();
+    std::hint::black_box(work(&mut input));
+    t.elapsed().as_secs_f64()
 }
 
 /// Full solves of the first pass with every mirror mode, and of the scene without its
@@ -195,44 +187,56 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     let view_rays: u64 = view_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded the view pass: {view_rays} rays"));
 
+    // The four timings of each thread count, best of `repeat` rounds. Every round runs
+    // all of them in turn, so that a slow spell of a shared host falls on one round of
+    // every column rather than on all the rounds of one.
+    const FIRST_PASS: &str = "first pass (visibility)";
+    const VIEW_PASS: &str = "view pass (closest hit)";
+    let mut best = vec![[f64::INFINITY; 4]; pools.len()];
+    for round in 1..=args.repeat.max(1) {
+        for (pool, best) in pools.iter().zip(&mut best) {
+            let timings = pool.install(|| {
+                [
+                    time(|| {
+                        solver.solve(&embree, &mut |_, _| {});
+                    }),
+                    time_fresh(
+                        || {
+                            shadow_batches
+                                .iter()
+                                .map(|b| b.iter().map(to_embree).collect::<Vec<_>>())
+                                .collect::<Vec<_>>()
+                        },
+                        |rays| rays.par_iter_mut().map(|b| embree.bare_occluded(b)).sum::<usize>(),
+                    ),
+                    time(|| {
+                        render_view(&view_scene, &camera, &embree, &p.view, &|_, _| {});
+                    }),
+                    time_fresh(
+                        || {
+                            view_batches
+                                .iter()
+                                .map(|(c, b)| {
+                                    (*c, b.iter().map(|r| embree3::RayHit::from_ray(to_embree(r))).collect::<Vec<_>>())
+                                })
+                                .collect::<Vec<_>>()
+                        },
+                        |rays| rays.par_iter_mut().map(|(c, b)| embree.bare_intersect(b, *c)).sum::<usize>(),
+                    ),
+                ]
+            });
+            for (b, t) in best.iter_mut().zip(timings) {
+                *b = b.min(t);
+            }
+        }
+        progress.stage(&format!("timing round {round} of {}", args.repeat.max(1)));
+    }
     let mut rows = Vec::new();
-    for (pool, &threads) in pools.iter().zip(&thread_counts) {
-        let renderer = pool.install(|| {
-            best_of(args.repeat, || {
-                solver.solve(&embree, &mut |_, _| {});
-            })
-        });
-        let bare = pool.install(|| {
-            best_of_fresh(
-                args.repeat,
-                || shadow_batches.iter().map(|b| b.iter().map(to_embree).collect::<Vec<_>>()).collect::<Vec<_>>(),
-                |rays| rays.par_iter_mut().map(|b| embree.bare_occluded(b)).sum::<usize>(),
-            )
-        });
-        rows.push(Row::new("first pass (visibility)", threads, shadow_rays, renderer, bare));
-        progress.stage(&format!("first pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"));
-
-        let renderer = pool.install(|| {
-            best_of(args.repeat, || {
-                render_view(&view_scene, &camera, &embree, &p.view, &|_, _| {});
-            })
-        });
-        let bare = pool.install(|| {
-            best_of_fresh(
-                args.repeat,
-                || {
-                    view_batches
-                        .iter()
-                        .map(|(c, b)| {
-                            (*c, b.iter().map(|r| embree3::RayHit::from_ray(to_embree(r))).collect::<Vec<_>>())
-                        })
-                        .collect::<Vec<_>>()
-                },
-                |rays| rays.par_iter_mut().map(|(c, b)| embree.bare_intersect(b, *c)).sum::<usize>(),
-            )
-        });
-        rows.push(Row::new("view pass (closest hit)", threads, view_rays, renderer, bare));
-        progress.stage(&format!("view pass, {threads} thread(s): renderer {renderer:.3}s, bare Embree {bare:.3}s"));
+    for (b, &threads) in best.iter().zip(&thread_counts) {
+        rows.push(Row::new(FIRST_PASS, threads, shadow_rays, b[0], b[1]));
+        progress.stage(&format!("first pass, {threads} thread(s): renderer {:.3}s, bare Embree {:.3}s", b[0], b[1]));
+        rows.push(Row::new(VIEW_PASS, threads, view_rays, b[2], b[3]));
+        progress.stage(&format!("view pass, {threads} thread(s): renderer {:.3}s, bare Embree {:.3}s", b[2], b[3]));
     }
     let scaling = |pass: &str| {
         let rates: Vec<f64> = rows.iter().filter(|r| r.pass == pass).map(|r| r.renderer_rays_per_second).collect();
@@ -245,8 +249,8 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         elements: p.mesh.elements.len(),
         shots: solution.stats.shots,
         view: format!("{}x{} at {} spp", p.view.width, p.view.height, p.view.spp),
-        first_pass_scaling: scaling("first pass (visibility)"),
-        view_pass_scaling: scaling("view pass (closest hit)"),
+        first_pass_scaling: scaling(FIRST_PASS),
+        view_pass_scaling: scaling(VIEW_PASS),
         rows,
         modes,
     };

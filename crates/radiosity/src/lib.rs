@@ -227,13 +227,19 @@ pub(crate) struct ShotSamples {
     pub(crate) near_distance_squared: f64,
 }
 
-/// Scratch space a worker thread reuses from chunk to chunk of a shot.
+/// Scratch space a worker thread reuses from chunk to chunk and shot to shot.
 #[derive(Debug, Default)]
 struct ShotBuffers {
     rays: Vec<Ray>,
     /// (receiver within the chunk, form-factor term) for each ray.
     terms: Vec<(u32, f64)>,
     blocked: Vec<bool>,
+}
+
+thread_local! {
+    /// Each worker's [`ShotBuffers`]: kept for the thread's life, so that a shot's
+    /// many small tasks do not each grow fresh vectors.
+    static SHOT_BUFFERS: std::cell::RefCell<ShotBuffers> = std::cell::RefCell::new(ShotBuffers::default());
 }
 
 /// Per-element and per-vertex data the solver reads on every shot.
@@ -690,97 +696,76 @@ impl<'a> Solver<'a> {
         let (far_area, near_area, near_distance_squared) =
             (samples.far_area, samples.near_area, samples.near_distance_squared);
         let plane_point = corners[0];
-        // Which samples each receiver takes: none (culled: behind the shooter, or
-        // the shooter wholly behind it), the near field's or the far field's.
-        let choice: Vec<Option<bool>> = self
-            .receivers
-            .iter()
-            .map(|r| {
-                let p = r.point.position;
-                if (p - plane_point).dot(n_s) <= 0.0 || corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0) {
-                    None
-                } else {
-                    Some((p - centroid).length_squared() < near_distance_squared)
-                }
-            })
-            .collect();
-        // Chunks of about equal ray counts, so that no worker is left with the
-        // near-field receivers (16 times the rays) while the other idles.
-        const CHUNK_RAYS: usize = 256;
-        let mut bounds = vec![0usize];
-        let mut in_chunk = 0;
-        for (i, c) in choice.iter().enumerate() {
-            in_chunk += match c {
-                None => 1,
-                Some(true) => near.len(),
-                Some(false) => far.len(),
-            };
-            if in_chunk >= CHUNK_RAYS {
-                bounds.push(i + 1);
-                in_chunk = 0;
+        // Which samples a receiver takes: none (culled: behind the shooter, or the
+        // shooter wholly behind it), the near field's or the far field's.
+        let choose = |r: &Receiver| -> Option<bool> {
+            let p = r.point.position;
+            if (p - plane_point).dot(n_s) <= 0.0 || corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0) {
+                None
+            } else {
+                Some((p - centroid).length_squared() < near_distance_squared)
             }
-        }
-        if *bounds.last().unwrap_or(&0) != choice.len() {
-            bounds.push(choice.len());
-        }
-        let mut work = Vec::with_capacity(bounds.len());
-        let (mut rest_gains, mut rest_radiosity) = (gains, radiosity);
-        for w in bounds.windows(2) {
-            let (g, gr) = std::mem::take(&mut rest_gains).split_at_mut(w[1] - w[0]);
-            let (b, br) = std::mem::take(&mut rest_radiosity).split_at_mut(w[1] - w[0]);
-            rest_gains = gr;
-            rest_radiosity = br;
-            work.push((w[0]..w[1], g, b));
-        }
-        work.into_par_iter()
-            .map_init(ShotBuffers::default, |buffers, (range, chunk_gains, chunk_radiosity)| {
-                let chunk = &self.receivers[range.clone()];
-                let ShotBuffers { rays, terms, blocked } = buffers;
-                rays.clear();
-                terms.clear();
-                for (i, r) in chunk.iter().enumerate() {
-                    let (samples, points, delta_area) = match choice[range.start + i] {
-                        None => continue,
-                        Some(true) => (near, &samples.near_points, near_area),
-                        Some(false) => (far, &samples.far_points, far_area),
-                    };
-                    let origin = r.point.endpoint();
-                    for (s, point) in samples.iter().zip(points) {
-                        // The kernel on the true points; the offset ends only carry the ray
-                        // (offsets grow with coordinate magnitude, and would tilt the cosines
-                        // of a vertex on a huge element by offset/distance).
-                        let d_true = *point - r.point.position;
-                        let r2 = d_true.length_squared();
-                        let inverse_length = 1.0 / r2.sqrt();
-                        let cos_receiver = d_true.dot(r.point.normal) * inverse_length;
-                        let cos_shooter = -d_true.dot(n_s) * inverse_length;
-                        let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
-                        if term > 0.0 {
-                            // 1/|d_true| for 1/|d|: they differ by the offsets, ~1e-6 relative,
-                            // and only scale the ends' guard distances.
-                            rays.push(segment(&origin, s, s.point - origin.point, inverse_length));
-                            terms.push((i as u32, term));
+        };
+        // Fixed runs of receivers, one task each, whatever the thread count: small
+        // enough that work stealing evens out the near-field receivers (16 times the
+        // rays), and all the per-shot work is inside this one parallel region, so that
+        // no worker idles long enough between shots to fall asleep.
+        const CHUNK_RECEIVERS: usize = 16;
+        self.receivers
+            .par_chunks(CHUNK_RECEIVERS)
+            .zip(gains.par_chunks_mut(CHUNK_RECEIVERS))
+            .zip(radiosity.par_chunks_mut(CHUNK_RECEIVERS))
+            .with_max_len(1)
+            .map(|((chunk, chunk_gains), chunk_radiosity)| {
+                // Nothing below enters rayon, so no other task borrows these meanwhile.
+                SHOT_BUFFERS.with_borrow_mut(|buffers| {
+                    let ShotBuffers { rays, terms, blocked } = buffers;
+                    rays.clear();
+                    terms.clear();
+                    for (i, r) in chunk.iter().enumerate() {
+                        let (samples, points, delta_area) = match choose(r) {
+                            None => continue,
+                            Some(true) => (near, &samples.near_points, near_area),
+                            Some(false) => (far, &samples.far_points, far_area),
+                        };
+                        let origin = r.point.endpoint();
+                        for (s, point) in samples.iter().zip(points) {
+                            // The kernel on the true points; the offset ends only carry the ray
+                            // (offsets grow with coordinate magnitude, and would tilt the cosines
+                            // of a vertex on a huge element by offset/distance).
+                            let d_true = *point - r.point.position;
+                            let r2 = d_true.length_squared();
+                            let inverse_length = 1.0 / r2.sqrt();
+                            let cos_receiver = d_true.dot(r.point.normal) * inverse_length;
+                            let cos_shooter = -d_true.dot(n_s) * inverse_length;
+                            let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
+                            if term > 0.0 {
+                                // 1/|d_true| for 1/|d|: they differ by the offsets, ~1e-6 relative,
+                                // and only scale the ends' guard distances.
+                                rays.push(segment(&origin, s, s.point - origin.point, inverse_length));
+                                terms.push((i as u32, term));
+                            }
                         }
                     }
-                }
-                blocked.clear();
-                blocked.resize(rays.len(), false);
-                caster.occluded(rays, blocked);
-                let mut form_factors = vec![0.0f64; chunk.len()];
-                for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
-                    if !blocked {
-                        form_factors[*i as usize] += term;
+                    blocked.clear();
+                    blocked.resize(rays.len(), false);
+                    caster.occluded(rays, blocked);
+                    let mut form_factors = [0.0f64; CHUNK_RECEIVERS];
+                    for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
+                        if !blocked {
+                            form_factors[*i as usize] += term;
+                        }
                     }
-                }
-                for (((r, &f), gain), b) in
-                    chunk.iter().zip(&form_factors).zip(chunk_gains.iter_mut()).zip(chunk_radiosity.iter_mut())
-                {
-                    *gain = vertex_gain(r.reflectance, shot, f);
-                    for c in 0..3 {
-                        b[c] = self.settings.accumulation.store(b[c] + gain[c]);
+                    for (((r, &f), gain), b) in
+                        chunk.iter().zip(&form_factors).zip(chunk_gains.iter_mut()).zip(chunk_radiosity.iter_mut())
+                    {
+                        *gain = vertex_gain(r.reflectance, shot, f);
+                        for c in 0..3 {
+                            b[c] = self.settings.accumulation.store(b[c] + gain[c]);
+                        }
                     }
-                }
-                rays.len() as u64
+                    rays.len() as u64
+                })
             })
             .sum()
     }
