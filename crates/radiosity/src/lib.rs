@@ -2,11 +2,14 @@
 //! ray-traced patch-to-vertex form factors [WEH89], as shared/method.md states it.
 //!
 //! Elements are both the shooting patches and the receiving elements. Every
-//! quantity is accumulated in f64 per RGB channel. Mirrors (in this version)
-//! only block and absorb: they never shoot and never receive.
+//! quantity is accumulated in f64 per RGB channel. Mirrors never shoot and never
+//! receive; with [`MirrorMode::Off`] they only block and absorb, otherwise the
+//! [`mirrors`] module carries light from each shooter through them to diffuse
+//! receivers.
 
 pub mod adapt;
 pub mod analytic;
+mod awake;
 pub mod form_factor;
 mod images;
 pub mod mirrors;
@@ -492,6 +495,8 @@ impl<'a> Solver<'a> {
         let mut ambient = [0.0f64; 3];
         // Power received by diffuse elements and power shot, per channel, over all shots.
         let mut capture = ([0.0f64; 3], [0.0f64; 3]);
+        // Shots are short parallel regions: keep the other workers from parking between them.
+        let _awake = awake::KeepAwake::start();
         let (residual, stop) = loop {
             let (unshot_power, best, captured) = self.gather_unshot(&mut unshot, &receipts.gains, ambient);
             for (total, part) in capture.0.iter_mut().zip(captured) {
