@@ -2,7 +2,7 @@
 
 use std::f64::consts::PI;
 
-/// One delta-area term of the patch-to-vertex form factor, [WEH89] / seed Eq. 2:
+/// One delta-area term of the patch-to-vertex form factor, \[WEH89\] / seed Eq. 2:
 /// `ΔA · cos θ₁ · cos θ₂ / (π r² + ΔA)`, zero when either cosine is not positive.
 ///
 /// `delta_area` is the shooter's area over the number of samples, approximated by

@@ -1,5 +1,5 @@
-//! The first pass of espelho: progressive-refinement radiosity [CCWG88] with
-//! ray-traced patch-to-vertex form factors [WEH89], as shared/method.md states it.
+//! The first pass of espelho: progressive-refinement radiosity \[CCWG88\] with
+//! ray-traced patch-to-vertex form factors \[WEH89\], as shared/method.md states it.
 //!
 //! Elements are both the shooting patches and the receiving elements. Every
 //! quantity is accumulated in f64 per RGB channel. Mirrors never shoot and never
@@ -48,7 +48,7 @@ pub struct SolverSettings {
     pub mirrors: MirrorMode,
     /// Most mirror reflections along one path.
     pub mirror_depth: u32,
-    /// Overshoot each shot by the shooter's expected gain of the next sweep ([`overshoot_radiosity`]).
+    /// Overshoot each shot by the shooter's expected gain of the next sweep (`Solver::overshoot_radiosity`).
     pub overshoot: bool,
     /// Where radiosity is accumulated. `F64` always, but for the precision study.
     pub accumulation: Accumulation,
@@ -132,7 +132,7 @@ pub struct Solution {
     pub stats: SolverStats,
     /// Mirror transport, when the scene has mirrors and the mode is not `off`.
     pub mirrors: Option<MirrorReport>,
-    /// The ambient term [CCWG88] of what is left unshot, for display ([`Solver::display_radiance`]).
+    /// The ambient term \[CCWG88\] of what is left unshot, for display ([`Solver::display_radiance`]).
     pub ambient_radiosity: [f64; 3],
 }
 
@@ -199,7 +199,7 @@ pub const OVERSHOOT_MAX_FACTOR: f64 = 64.0;
 /// Where the receiver is as close to the shooter as the shooter is large, the
 /// kernel cos θ₁ cos θ₂ / (π r²) varies by a large factor across each delta-area
 /// and the few samples of the far field leave errors of several percent (10% is
-/// common for a vertex next to an abutting wall). [WEH89] varies the number of
+/// common for a vertex next to an abutting wall). \[WEH89\] varies the number of
 /// samples with distance for this reason; here near receivers get
 /// `near_field_factor` times more strata, so a shot's cost grows only by the
 /// handful of vertices around the shooter.
@@ -411,7 +411,7 @@ impl<'a> Solver<'a> {
         self
     }
 
-    /// The ambient term of [CCWG88] §4: what the unshot radiosity left will add, on
+    /// The ambient term of \[CCWG88\] §4: what the unshot radiosity left will add, on
     /// average, once every interreflection is done, as radiosity per channel.
     ///
     /// `ambient = R · Σ ΔB_j A_j / Σ A_j`, with the overall interreflection factor
@@ -444,7 +444,7 @@ impl<'a> Solver<'a> {
     }
 
     /// Vertex radiance for display with the ambient term: `L = (B + ρ_v · ambient) / π`
-    /// on diffuse vertices ([CCWG88] §4), zero on mirrors. Precondition: `solution` is this solver's.
+    /// on diffuse vertices (\[CCWG88\] §4), zero on mirrors. Precondition: `solution` is this solver's.
     pub fn display_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
         let mut radiance = solution.vertex_radiance();
         for r in &self.receivers {
@@ -573,7 +573,7 @@ impl<'a> Solver<'a> {
     /// How much more than its unshot radiosity `shooter` shoots when overshooting,
     /// after Feda and Purgathofer, "Accelerating radiosity by overshooting" (1992):
     /// `ρ_i · ambient`, the radiosity it will still gain from everything left unshot,
-    /// estimated by the ambient term of [CCWG88] (signed, per channel) with the
+    /// estimated by the ambient term of \[CCWG88\] (signed, per channel) with the
     /// fraction of shot power that the shots so far delivered in place of 1 (the
     /// row sums of estimated form factors fall short of 1, and by ρ = 0.999 the
     /// closed-scene R = 1/(1 − ρ) overshoots twice over), and R capped at

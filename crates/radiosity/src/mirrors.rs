@@ -5,7 +5,7 @@
 //! - `paper`: the seed's method as written (one centre ray per mirror patch,
 //!   Eq. 10/13, deposits on the receiving patch's vertices divided by their valence);
 //! - `flux`: the same rays with an energy-consistent deposit ([`flux_deposit`]);
-//! - `images`: the exact method of images over planar apertures ([`images`] module docs).
+//! - `images`: the exact method of images over planar apertures (`images.rs` module docs).
 //!
 //! Mirror patches never shoot and never accumulate.
 
