@@ -107,7 +107,7 @@ pub struct SceneArgs {
     /// Overshoot each shot by the shooter's share of the ambient term (Feda and Purgathofer): faster on stiff scenes.
     #[arg(long)]
     pub overshoot: bool,
-    /// Show the first pass with the ambient term of what is left unshot added [CCWG88].
+    /// Show the first pass with the ambient term of what is left unshot added (CCWG88).
     #[arg(long)]
     pub ambient: bool,
     /// Stop the first pass when unshot power is this fraction of emitted power.

@@ -108,7 +108,7 @@ fn signed_unshot(run: &Run) -> f64 {
 
 /// Furnaces with ρ = 0.9, 0.99, 0.999: plain progressive refinement (to residual 1e-3
 /// or 40 000 shots), the ambient term after two sweeps, and overshooting. Each case
-/// is bounded on what the row sums leave unexplained ([`explained_mean_error`]): the
+/// is bounded on what the row sums leave unexplained (`explained_mean_error`): the
 /// test is that the error is the one the theory predicts, not that it is small.
 pub fn stiff() -> Result<Vec<CaseReport>, String> {
     let rows = RowSums::measure()?;
