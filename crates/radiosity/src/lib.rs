@@ -230,6 +230,35 @@ pub(crate) struct ShotSamples {
     pub(crate) near_distance_squared: f64,
 }
 
+/// Receivers per task of a shot (see [`Solver::shoot`]).
+const CHUNK_RECEIVERS: usize = 16;
+
+/// What every task of one shot shares.
+#[derive(Clone, Copy)]
+struct ShotTask<'s> {
+    caster: &'s dyn RayCaster,
+    samples: &'s ShotSamples,
+    /// The radiosity shot, per channel.
+    shot: [f64; 3],
+    /// The task's receivers, at most [`CHUNK_RECEIVERS`].
+    chunk: &'s [Receiver],
+}
+
+impl ShotSamples {
+    /// Which samples receiver `r` takes: none (culled: behind the shooter, or the
+    /// shooter wholly behind it), the near field's (`Some(true)`) or the far field's.
+    fn field_of(&self, r: &Receiver) -> Option<bool> {
+        let p = r.point.position;
+        if (p - self.corners[0]).dot(self.normal) <= 0.0
+            || self.corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0)
+        {
+            None
+        } else {
+            Some((p - self.centroid).length_squared() < self.near_distance_squared)
+        }
+    }
+}
+
 /// Scratch space a worker thread reuses from chunk to chunk and shot to shot.
 #[derive(Debug, Default)]
 struct ShotBuffers {
@@ -696,82 +725,82 @@ impl<'a> Solver<'a> {
     /// receiver's gain into `gains`, adds it to `radiosity`, returns the rays cast.
     fn shoot(&self, caster: &dyn RayCaster, samples: &ShotSamples, shot: [f64; 3], receipts: &mut Receipts) -> u64 {
         let (gains, radiosity) = (receipts.gains.as_mut_slice(), receipts.radiosity.as_mut_slice());
-        let (corners, n_s, centroid) = (samples.corners, samples.normal, samples.centroid);
-        let (far, near) = (&samples.far, &samples.near);
-        let (far_area, near_area, near_distance_squared) =
-            (samples.far_area, samples.near_area, samples.near_distance_squared);
-        let plane_point = corners[0];
-        // Which samples a receiver takes: none (culled: behind the shooter, or the
-        // shooter wholly behind it), the near field's or the far field's.
-        let choose = |r: &Receiver| -> Option<bool> {
-            let p = r.point.position;
-            if (p - plane_point).dot(n_s) <= 0.0 || corners.iter().all(|c| (*c - p).dot(r.point.normal) <= 0.0) {
-                None
-            } else {
-                Some((p - centroid).length_squared() < near_distance_squared)
-            }
-        };
         // Fixed runs of receivers, one task each, whatever the thread count: small
         // enough that work stealing evens out the near-field receivers (16 times the
         // rays), and all the per-shot work is inside this one parallel region, so that
         // no worker idles long enough between shots to fall asleep.
-        const CHUNK_RECEIVERS: usize = 16;
         self.receivers
             .par_chunks(CHUNK_RECEIVERS)
             .zip(gains.par_chunks_mut(CHUNK_RECEIVERS))
             .zip(radiosity.par_chunks_mut(CHUNK_RECEIVERS))
             .with_max_len(1)
             .map(|((chunk, chunk_gains), chunk_radiosity)| {
-                // Nothing below enters rayon, so no other task borrows these meanwhile.
-                SHOT_BUFFERS.with_borrow_mut(|buffers| {
-                    let ShotBuffers { rays, terms, blocked } = buffers;
-                    rays.clear();
-                    terms.clear();
-                    for (i, r) in chunk.iter().enumerate() {
-                        let (samples, points, delta_area) = match choose(r) {
-                            None => continue,
-                            Some(true) => (near, &samples.near_points, near_area),
-                            Some(false) => (far, &samples.far_points, far_area),
-                        };
-                        let origin = r.point.endpoint();
-                        for (s, point) in samples.iter().zip(points) {
-                            // The kernel on the true points; the offset ends only carry the ray
-                            // (offsets grow with coordinate magnitude, and would tilt the cosines
-                            // of a vertex on a huge element by offset/distance).
-                            let d_true = *point - r.point.position;
-                            let r2 = d_true.length_squared();
-                            let inverse_length = 1.0 / r2.sqrt();
-                            let cos_receiver = d_true.dot(r.point.normal) * inverse_length;
-                            let cos_shooter = -d_true.dot(n_s) * inverse_length;
-                            let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
-                            if term > 0.0 {
-                                // 1/|d_true| for 1/|d|: they differ by the offsets, ~1e-6 relative,
-                                // and only scale the ends' guard distances.
-                                rays.push(segment(&origin, s, s.point - origin.point, inverse_length));
-                                terms.push((i as u32, term));
-                            }
-                        }
-                    }
-                    blocked.clear();
-                    blocked.resize(rays.len(), false);
-                    caster.occluded(rays, blocked);
-                    let mut form_factors = [0.0f64; CHUNK_RECEIVERS];
-                    for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
-                        if !blocked {
-                            form_factors[*i as usize] += term;
-                        }
-                    }
-                    for (((r, &f), gain), b) in
-                        chunk.iter().zip(&form_factors).zip(chunk_gains.iter_mut()).zip(chunk_radiosity.iter_mut())
-                    {
-                        *gain = vertex_gain(r.reflectance, shot, f);
-                        for c in 0..3 {
-                            b[c] = self.settings.accumulation.store(b[c] + gain[c]);
-                        }
-                    }
-                    rays.len() as u64
+                let task = ShotTask { caster, samples, shot, chunk };
+                // A caster that entered rayon could start another task on this thread
+                // while the buffers are borrowed: that task gets fresh ones.
+                SHOT_BUFFERS.with(|cell| match cell.try_borrow_mut() {
+                    Ok(mut buffers) => self.shoot_chunk(&task, &mut buffers, chunk_gains, chunk_radiosity),
+                    Err(_) => self.shoot_chunk(&task, &mut ShotBuffers::default(), chunk_gains, chunk_radiosity),
                 })
             })
             .sum()
+    }
+
+    /// One task of [`Solver::shoot`]: writes the gains of `task.chunk`'s receivers
+    /// into `gains`, adds them to `radiosity` (both as long as the chunk), returns the
+    /// rays cast.
+    fn shoot_chunk(
+        &self,
+        task: &ShotTask,
+        buffers: &mut ShotBuffers,
+        gains: &mut [[f64; 3]],
+        radiosity: &mut [[f64; 3]],
+    ) -> u64 {
+        let ShotTask { caster, samples, shot, chunk } = *task;
+        let n_s = samples.normal;
+        let ShotBuffers { rays, terms, blocked } = buffers;
+        rays.clear();
+        terms.clear();
+        for (i, r) in chunk.iter().enumerate() {
+            let (ends, points, delta_area) = match samples.field_of(r) {
+                None => continue,
+                Some(true) => (&samples.near, &samples.near_points, samples.near_area),
+                Some(false) => (&samples.far, &samples.far_points, samples.far_area),
+            };
+            let origin = r.point.endpoint();
+            for (s, point) in ends.iter().zip(points) {
+                // The kernel on the true points; the offset ends only carry the ray
+                // (offsets grow with coordinate magnitude, and would tilt the cosines
+                // of a vertex on a huge element by offset/distance).
+                let d_true = *point - r.point.position;
+                let r2 = d_true.length_squared();
+                let inverse_length = 1.0 / r2.sqrt();
+                let cos_receiver = d_true.dot(r.point.normal) * inverse_length;
+                let cos_shooter = -d_true.dot(n_s) * inverse_length;
+                let term = disk_term(cos_receiver, cos_shooter, r2, delta_area);
+                if term > 0.0 {
+                    // 1/|d_true| for 1/|d|: they differ by the offsets, ~1e-6 relative,
+                    // and only scale the ends' guard distances.
+                    rays.push(segment(&origin, s, s.point - origin.point, inverse_length));
+                    terms.push((i as u32, term));
+                }
+            }
+        }
+        blocked.clear();
+        blocked.resize(rays.len(), false);
+        caster.occluded(rays, blocked);
+        let mut form_factors = [0.0f64; CHUNK_RECEIVERS];
+        for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
+            if !blocked {
+                form_factors[*i as usize] += term;
+            }
+        }
+        for (((r, &f), gain), b) in chunk.iter().zip(&form_factors).zip(gains.iter_mut()).zip(radiosity.iter_mut()) {
+            *gain = vertex_gain(r.reflectance, shot, f);
+            for c in 0..3 {
+                b[c] = self.settings.accumulation.store(b[c] + gain[c]);
+            }
+        }
+        rays.len() as u64
     }
 }
