@@ -233,6 +233,9 @@ pub(crate) struct ShotSamples {
 /// Receivers per task of a shot (see [`Solver::shoot`]).
 const CHUNK_RECEIVERS: usize = 16;
 
+/// Rays per sub-batch when one task of a shot has more than twice this many (see [`Solver::shoot_chunk`]).
+const SPLIT_RAYS: usize = 512;
+
 /// What every task of one shot shares.
 #[derive(Clone, Copy)]
 struct ShotTask<'s> {
@@ -788,7 +791,16 @@ impl<'a> Solver<'a> {
         }
         blocked.clear();
         blocked.resize(rays.len(), false);
-        caster.occluded(rays, blocked);
+        if rays.len() > 2 * SPLIT_RAYS {
+            // A run of near-field receivers casts many times a far run's rays: share them
+            // out, or the thread that drew this run is still casting when the others finish.
+            rays.par_chunks(SPLIT_RAYS)
+                .zip(blocked.par_chunks_mut(SPLIT_RAYS))
+                .with_max_len(1)
+                .for_each(|(rays, blocked)| caster.occluded(rays, blocked));
+        } else {
+            caster.occluded(rays, blocked);
+        }
         let mut form_factors = [0.0f64; CHUNK_RECEIVERS];
         for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
             if !blocked {
