@@ -230,6 +230,26 @@ pub(crate) struct ShotSamples {
     pub(crate) near_distance_squared: f64,
 }
 
+/// Elements per task of [`Solver::gather_unshot`].
+const GATHER_BLOCK: usize = 512;
+
+/// Powers within this relative difference are ties in the choice of a shooter (the
+/// lowest index wins): identical elements differ in area only by rounding, which
+/// depends on the scene's units, and the order of shots should not.
+const GATHER_TIE: f64 = 1e-12;
+
+/// What one block of [`Solver::gather_unshot`] finds.
+#[derive(Debug, Clone, Copy)]
+struct GatherPart {
+    /// Σ |ΔB| A over the block, summed over channels.
+    power: f64,
+    /// The block's largest shooter key and its element.
+    best_key: f64,
+    best: usize,
+    /// Power delivered per channel, when overshooting.
+    captured: [f64; 3],
+}
+
 /// Receivers per task of a shot (see [`Solver::shoot`]).
 const CHUNK_RECEIVERS: usize = 16;
 
@@ -633,65 +653,79 @@ impl<'a> Solver<'a> {
     /// whose partial sums are added in order, so the result is the same whatever
     /// the thread count.
     fn gather_unshot(&self, unshot: &mut [[f64; 3]], gains: &[[f64; 3]], ambient: [f64; 3]) -> (f64, usize, [f64; 3]) {
-        const BLOCK: usize = 512;
-        // Powers within a relative 1e-12 are ties (lowest index wins): identical
-        // elements differ in area only by rounding, which depends on the scene's units,
-        // and the order of shots should not.
-        const TIE: f64 = 1e-12;
-        let overshoot = self.settings.overshoot;
-        let elements = &self.mesh.elements;
         // The shooter: the most |ΔB + ρ·ambient| · A, what each element has left to shoot
         // once the light still to come has arrived (see `overshoot_radiosity`). Without
         // overshooting `ambient` is zero and this is simply the most unshot power.
-        let partial: Vec<(f64, f64, usize, [f64; 3])> = unshot
-            .par_chunks_mut(BLOCK)
+        let overshoot = self.settings.overshoot;
+        let partial: Vec<GatherPart> = unshot
+            .par_chunks_mut(GATHER_BLOCK)
             .enumerate()
             .map(|(block, chunk)| {
-                let (mut sum, mut best_key, mut best, mut captured) = (0.0, -1.0, 0, [0.0f64; 3]);
-                for (k, b) in chunk.iter_mut().enumerate() {
-                    let e = block * BLOCK + k;
-                    let rho = if overshoot { self.element_reflectance[e].unwrap_or([0.0; 3]) } else { [0.0; 3] };
-                    if let Some([x, y, z]) = self.element_receivers[e] {
-                        let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
-                        for c in 0..3 {
-                            let gain = (gx[c] + gy[c] + gz[c]) / 3.0;
-                            b[c] = self.settings.accumulation.store(b[c] + gain);
-                            // What arrived, for overshooting's measured capture (only then: it divides).
-                            if overshoot && rho[c] > 0.0 {
-                                captured[c] += gain / rho[c] * elements[e].area;
-                            }
-                        }
-                    }
-                    // |ΔB|: overshooting leaves negative unshot radiosity to correct.
-                    let area = elements[e].area;
-                    let power = (b[0].abs() + b[1].abs() + b[2].abs()) * area;
-                    sum += power;
-                    let key = if overshoot {
-                        (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * area
-                    } else {
-                        power
-                    };
-                    if key > best_key * (1.0 + TIE) {
-                        best_key = key;
-                        best = e;
-                    }
+                let first = block * GATHER_BLOCK;
+                if overshoot {
+                    self.gather_block::<true>(first, chunk, gains, ambient)
+                } else {
+                    self.gather_block::<false>(first, chunk, gains, ambient)
                 }
-                (sum, best_key, best, captured)
             })
             .collect();
         let mut total = 0.0;
         let (mut best_key, mut best, mut captured) = (-1.0, 0, [0.0f64; 3]);
-        for (sum, key, e, part) in partial {
-            total += sum;
+        for part in partial {
+            total += part.power;
             for c in 0..3 {
-                captured[c] += part[c];
+                captured[c] += part.captured[c];
             }
-            if key > best_key * (1.0 + TIE) {
-                best_key = key;
-                best = e;
+            if part.best_key > best_key * (1.0 + GATHER_TIE) {
+                best_key = part.best_key;
+                best = part.best;
             }
         }
         (total, best, captured)
+    }
+
+    /// One block of [`Solver::gather_unshot`]: elements `first..first + unshot.len()`.
+    /// `OVERSHOOT` is `settings.overshoot`, a constant so that the plain loop does
+    /// none of overshooting's work.
+    fn gather_block<const OVERSHOOT: bool>(
+        &self,
+        first: usize,
+        unshot: &mut [[f64; 3]],
+        gains: &[[f64; 3]],
+        ambient: [f64; 3],
+    ) -> GatherPart {
+        let elements = &self.mesh.elements[first..first + unshot.len()];
+        let receivers = &self.element_receivers[first..first + unshot.len()];
+        let reflectances = &self.element_reflectance[first..first + unshot.len()];
+        let accumulation = self.settings.accumulation;
+        let mut part = GatherPart { power: 0.0, best_key: -1.0, best: first, captured: [0.0; 3] };
+        for (k, (((b, element), receivers), reflectance)) in
+            unshot.iter_mut().zip(elements).zip(receivers).zip(reflectances).enumerate()
+        {
+            let rho = if OVERSHOOT { reflectance.unwrap_or([0.0; 3]) } else { [0.0; 3] };
+            let area = element.area;
+            if let Some([x, y, z]) = *receivers {
+                let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+                for c in 0..3 {
+                    let gain = (gx[c] + gy[c] + gz[c]) / 3.0;
+                    b[c] = accumulation.store(b[c] + gain);
+                    // What arrived, for overshooting's measured capture (only then: it divides).
+                    if OVERSHOOT && rho[c] > 0.0 {
+                        part.captured[c] += gain / rho[c] * area;
+                    }
+                }
+            }
+            // |ΔB|: overshooting leaves negative unshot radiosity to correct.
+            let power = (b[0].abs() + b[1].abs() + b[2].abs()) * area;
+            part.power += power;
+            let key =
+                if OVERSHOOT { (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * area } else { power };
+            if key > part.best_key * (1.0 + GATHER_TIE) {
+                part.best_key = key;
+                part.best = first + k;
+            }
+        }
+        part
     }
 
     /// The sample points of shot number `shot_index`, from element `shooter`.
