@@ -673,8 +673,8 @@ impl<'a> Solver<'a> {
         let (mut best_key, mut best, mut captured) = (-1.0, 0, [0.0f64; 3]);
         for part in partial {
             total += part.power;
-            for c in 0..3 {
-                captured[c] += part.captured[c];
+            for (sum, delivered) in captured.iter_mut().zip(part.captured) {
+                *sum += delivered;
             }
             if part.best_key > best_key * (1.0 + GATHER_TIE) {
                 best_key = part.best_key;
