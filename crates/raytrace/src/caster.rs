@@ -4,11 +4,16 @@ use glam::Vec3;
 
 /// A ray segment `origin + t·direction` for `t` in `[t_min, t_max]`.
 /// `direction` need not be unit length; `t` is in units of it.
+///
+/// Laid out as the origin and `t_min`, then the direction and `t_max`, 16 bytes
+/// each: the order of Embree's `RTCRay` and of most SIMD traversals, so that a
+/// backend stages a batch in its own layout with whole 16-byte moves.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
 pub struct Ray {
     pub origin: Vec3,
-    pub direction: Vec3,
     pub t_min: f32,
+    pub direction: Vec3,
     pub t_max: f32,
 }
 
