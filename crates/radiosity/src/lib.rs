@@ -251,10 +251,19 @@ struct GatherPart {
 }
 
 /// Receivers per task of a shot (see [`Solver::shoot`]).
-const CHUNK_RECEIVERS: usize = 16;
+///
+/// No task may run long: a rayon worker with nothing to steal sleeps after some
+/// 30 rounds of `sched_yield`, and waking it cost about 25 µs here, paid at the end
+/// of the shot. 8 far-field receivers are at most 128 rays (about 11 µs on one
+/// core); against 16 receivers and sub-batches of 512 rays this halved the context
+/// switches (1358 to 766 over 1500 shots at 2 threads) and raised 2-thread scaling
+/// from 1.84–1.85× to 1.88–1.91× (`espelho bench`, two runs each).
+const CHUNK_RECEIVERS: usize = 8;
 
-/// Rays per sub-batch when one task of a shot has more than twice this many (see [`Solver::shoot_chunk`]).
-const SPLIT_RAYS: usize = 512;
+/// Rays per sub-batch when one task of a shot has more than twice this many (see
+/// [`Solver::shoot_chunk`]): the near field's 16 times the rays, cast as tasks no
+/// longer than a far run's.
+const SPLIT_RAYS: usize = 128;
 
 /// What every task of one shot shares.
 #[derive(Clone, Copy)]
@@ -762,10 +771,10 @@ impl<'a> Solver<'a> {
     /// receiver's gain into `gains`, adds it to `radiosity`, returns the rays cast.
     fn shoot(&self, caster: &dyn RayCaster, samples: &ShotSamples, shot: [f64; 3], receipts: &mut Receipts) -> u64 {
         let (gains, radiosity) = (receipts.gains.as_mut_slice(), receipts.radiosity.as_mut_slice());
-        // Fixed runs of receivers, one task each, whatever the thread count: small
-        // enough that work stealing evens out the near-field receivers (16 times the
-        // rays), and all the per-shot work is inside this one parallel region, so that
-        // no worker idles long enough between shots to fall asleep.
+        // Fixed runs of receivers, one task each, whatever the thread count (a run
+        // with near-field receivers shares out its casting, see `shoot_chunk`), and
+        // all the per-shot work is inside this one parallel region, so that no worker
+        // idles long enough between shots to fall asleep.
         self.receivers
             .par_chunks(CHUNK_RECEIVERS)
             .zip(gains.par_chunks_mut(CHUNK_RECEIVERS))
