@@ -65,7 +65,10 @@ struct BenchReport {
     /// Renderer rate at the most threads over its rate at one thread, per pass.
     first_pass_scaling: f64,
     view_pass_scaling: f64,
-    /// Full first-pass solves to the residual, one per mirror mode, on all cores.
+    /// Rounds of the ray-rate timings (`--repeat`) and of the mode solves (`--mode-rounds`; 0 when skipped).
+    repeat: u32,
+    mode_rounds: u32,
+    /// Full first-pass solves to the residual, one per mirror mode, on all cores: best of `mode_rounds`.
     modes: Vec<ModeRow>,
 }
 
@@ -85,8 +88,9 @@ fn time_fresh<T, R>(prepare: impl FnOnce() -> T, work: impl FnOnce(&mut T) -> R)
 }
 
 /// Full solves of the first pass with every mirror mode, and of the scene without its
-/// mirrors with the default mode (which then runs no mirror code) and with `off`.
-fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::ThreadPool) -> Vec<ModeRow> {
+/// mirrors with the default mode (which then runs no mirror code) and with `off`:
+/// best of `rounds`, each round solving every row in turn (as the ray-rate rounds do).
+fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds: u32) -> Vec<ModeRow> {
     let solve =
         |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raytrace::RayCaster, mode| {
             let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.solver };
@@ -94,7 +98,7 @@ fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::Thr
             let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
             (t.elapsed().as_secs_f64(), s.stats)
         };
-    let mut rows = Vec::new();
+    let mut rows: Vec<ModeRow> = Vec::new();
     let bare = p.scene.without_mirrors();
     let bare_mesh = espelho_scene::Mesh::build(&bare, &p.mesh_settings);
     let bare_caster = match p.backend.build(&bare_mesh) {
@@ -104,27 +108,37 @@ fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::Thr
             return rows;
         }
     };
-    let cases: Vec<(&espelho_scene::Scene, &espelho_scene::Mesh, &dyn espelho_raytrace::RayCaster, Vec<MirrorMode>)> = vec![
-        (&p.scene, &p.mesh, p.caster.as_ref(), MirrorMode::ALL.to_vec()),
-        (&bare, &bare_mesh, bare_caster.as_ref(), vec![MirrorMode::Off, MirrorMode::Flux]),
-    ];
-    for (scene, mesh, caster, modes) in cases {
-        let mut off_seconds = f64::NAN;
-        for mode in modes {
+    let cases: Vec<(&espelho_scene::Scene, &espelho_scene::Mesh, &dyn espelho_raytrace::RayCaster, MirrorMode)> =
+        MirrorMode::ALL
+            .iter()
+            .map(|&mode| (&p.scene, &p.mesh, p.caster.as_ref(), mode))
+            .chain([MirrorMode::Off, MirrorMode::Flux].map(|mode| (&bare, &bare_mesh, bare_caster.as_ref(), mode)))
+            .collect();
+    for round in 1..=rounds.max(1) {
+        for (k, &(scene, mesh, caster, mode)) in cases.iter().enumerate() {
             let (seconds, stats) = solve(scene, mesh, caster, mode);
-            if mode == MirrorMode::Off {
-                off_seconds = seconds;
+            progress.stage(&format!("{}: {} in {seconds:.2}s (round {round})", scene.source, mode.name()));
+            if let Some(row) = rows.get_mut(k) {
+                row.seconds = row.seconds.min(seconds);
+            } else {
+                rows.push(ModeRow {
+                    scene: scene.source.clone(),
+                    mode: mode.name(),
+                    seconds,
+                    shots: stats.shots,
+                    visibility_rays: stats.visibility_rays,
+                    mirror_rays: stats.mirror_rays,
+                    relative_to_off: f64::NAN,
+                });
             }
-            progress.stage(&format!("{}: {} in {seconds:.2}s", scene.source, mode.name()));
-            rows.push(ModeRow {
-                scene: scene.source.clone(),
-                mode: mode.name(),
-                seconds,
-                shots: stats.shots,
-                visibility_rays: stats.visibility_rays,
-                mirror_rays: stats.mirror_rays,
-                relative_to_off: seconds / off_seconds,
-            });
+        }
+    }
+    // Each row over the `off` row of its scene.
+    let off: Vec<(String, f64)> =
+        rows.iter().filter(|r| r.mode == MirrorMode::Off.name()).map(|r| (r.scene.clone(), r.seconds)).collect();
+    for row in &mut rows {
+        if let Some((_, seconds)) = off.iter().find(|(scene, _)| *scene == row.scene) {
+            row.relative_to_off = row.seconds / seconds;
         }
     }
     rows
@@ -242,7 +256,11 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         let rates: Vec<f64> = rows.iter().filter(|r| r.pass == pass).map(|r| r.renderer_rays_per_second).collect();
         rates.last().copied().unwrap_or(0.0) / rates[0]
     };
-    let modes = if args.skip_modes { Vec::new() } else { mode_rows(&p, &progress, pools.last().expect("a pool")) };
+    let modes = if args.skip_modes {
+        Vec::new()
+    } else {
+        mode_rows(&p, &progress, pools.last().expect("a pool"), args.mode_rounds)
+    };
     let report = BenchReport {
         scene: p.scene.source.clone(),
         machine: machine(),
@@ -252,6 +270,8 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         first_pass_scaling: scaling(FIRST_PASS),
         view_pass_scaling: scaling(VIEW_PASS),
         rows,
+        repeat: args.repeat.max(1),
+        mode_rounds: if args.skip_modes { 0 } else { args.mode_rounds.max(1) },
         modes,
     };
     println!(
@@ -283,9 +303,10 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     if !report.modes.is_empty() {
         println!();
         println!(
-            "first pass to residual {} on {} threads, by mirror mode:",
+            "first pass to residual {} on {} threads, by mirror mode (best of {} rounds):",
             p.solver.residual,
-            thread_counts.last().unwrap()
+            thread_counts.last().unwrap(),
+            args.mode_rounds.max(1)
         );
         println!();
         println!("| scene | mirrors | seconds | shots | visibility rays | mirror rays | time / off |");

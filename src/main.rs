@@ -176,6 +176,10 @@ pub struct BenchArgs {
     /// Skip the full first-pass solves that compare the mirror modes.
     #[arg(long)]
     pub skip_modes: bool,
+    /// Rounds of the full solves by mirror mode (each about a minute): each round solves
+    /// every mode once; the best of each is reported.
+    #[arg(long, default_value_t = 3)]
+    pub mode_rounds: u32,
 }
 
 #[derive(Args, Debug)]

@@ -347,6 +347,62 @@ fn mirror_modes_report_their_transport_and_a_scene_without_mirrors_runs_none() {
     assert!(report["first_pass"]["mirrors"].is_null(), "no mirrors in the scene, no mirror code");
 }
 
+/// `bench` replays exactly the rays `render` casts, and its mode rows compare like with like.
+#[test]
+fn bench_times_the_rays_render_casts_and_reports_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("bench.json");
+    let small = ["--max-edge", "150", "--mirror-max-edge", "60", "--width", "16", "--height", "16", "--spp", "1"];
+    let mut args = vec!["bench", "--shots", "5", "--repeat", "1", "--mode-rounds", "2", "--residual", "0.2"];
+    args.extend_from_slice(&small);
+    args.extend_from_slice(&["--json", json.to_str().unwrap()]);
+    let o = espelho(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bench: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    // The rays timed are the very rays a render with the same settings casts.
+    let dir_render = tempfile::tempdir().unwrap();
+    let mut render = vec!["render", "--out", dir_render.path().to_str().unwrap()];
+    render.extend_from_slice(&["--max-shots", "5", "--residual", "0", "--mirrors", "off"]);
+    render.extend_from_slice(&small);
+    let o = espelho(&render);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir_render.path().join("report.json")).unwrap()).unwrap();
+    let rows = bench["rows"].as_array().unwrap();
+    let view_rays =
+        report["view_pass"]["camera_rays"].as_u64().unwrap() + report["view_pass"]["reflected_rays"].as_u64().unwrap();
+    for row in rows {
+        let expected = if row["pass"].as_str().unwrap().starts_with("first") {
+            report["first_pass"]["visibility_rays"].as_u64().unwrap()
+        } else {
+            view_rays
+        };
+        assert_eq!(row["rays"].as_u64().unwrap(), expected, "{row}");
+        let (renderer, bare) =
+            (row["renderer_rays_per_second"].as_f64().unwrap(), row["bare_embree_rays_per_second"].as_f64().unwrap());
+        assert!(renderer > 0.0 && bare > 0.0, "{row}");
+        assert!((row["ratio"].as_f64().unwrap() - renderer / bare).abs() < 1e-9, "{row}");
+    }
+    assert_eq!(bench["mode_rounds"], 2);
+    // Every mode once for the scene, then `off` and `flux` without its mirrors: the
+    // latter runs no mirror code, so the very same shots and rays as `off`.
+    let modes = bench["modes"].as_array().unwrap();
+    let names: Vec<&str> = modes.iter().map(|m| m["mode"].as_str().unwrap()).collect();
+    assert_eq!(names, ["off", "paper", "flux", "images", "off", "flux"]);
+    let (off, flux) = (&modes[4], &modes[5]);
+    assert_eq!(off["shots"], flux["shots"]);
+    assert_eq!(off["visibility_rays"], flux["visibility_rays"]);
+    assert_eq!(flux["mirror_rays"], 0);
+    for m in modes {
+        let relative = m["relative_to_off"].as_f64().unwrap();
+        if m["mode"] == "off" {
+            assert_eq!(relative, 1.0);
+        } else {
+            assert!(relative.is_finite() && relative > 0.0, "{m}");
+        }
+    }
+}
+
 #[test]
 fn mirror_adapt_refines_until_the_landing_criterion_holds() {
     let report =
