@@ -188,7 +188,8 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     progress.stage(&format!("recorded {} shots: {shadow_rays} visibility rays", solution.stats.shots));
 
     // View pass: recorded once, then timed.
-    let radiance = solution.vertex_radiance();
+    // What `render` would show (the ambient term changes the radiance, not the rays).
+    let radiance = if p.ambient { solver.display_radiance(&solution) } else { solution.vertex_radiance() };
     let view_scene = ViewScene::new(&p.scene, &p.mesh, &radiance);
     let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
     let recorder = RecordingCaster::new(&embree);

@@ -56,6 +56,8 @@ struct CompareReport<'a> {
     width: u32,
     height: u32,
     budget_seconds: f64,
+    /// Whether the first-pass methods' images show the ambient term of what is left unshot (`--ambient`).
+    ambient: bool,
     reference: &'a str,
     reference_info: Option<ReferenceInfo>,
     methods: Vec<&'static str>,
@@ -186,6 +188,7 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
         width: w,
         height: h,
         budget_seconds: args.budget,
+        ambient: p.ambient,
         reference: &reference_name,
         reference_info,
         methods: all.clone(),
@@ -299,12 +302,14 @@ fn run_radiosity(
         };
     let solution = p.pool.install(|| {
         solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &ladder, &mut |s: Snapshot| {
-            show(&s.vertex_radiance, s.shots, s.seconds, s.visibility_rays, &mut points);
+            let radiance = if p.ambient { solver.display_radiance_of_snapshot(&s) } else { s.vertex_radiance };
+            show(&radiance, s.shots, s.seconds, s.visibility_rays, &mut points);
         })
     });
+    let radiance = if p.ambient { solver.display_radiance(&solution) } else { solution.vertex_radiance() };
     let image = p.pool.install(|| {
         show(
-            &solution.vertex_radiance(),
+            &radiance,
             solution.stats.shots,
             solution.stats.seconds,
             solution.stats.visibility_rays + solution.stats.mirror_rays,

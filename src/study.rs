@@ -86,7 +86,15 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
     let progress = Progress::new();
     std::fs::create_dir_all(&args.out)
         .map_err(|e| format!("{}: cannot create the output directory: {e}", args.out.display()))?;
+    if args.scene.ambient {
+        return Err("--ambient: mirrors-study compares the first pass's transport with the method of images, \
+                    on solved radiosity; the ambient term is an estimate for display and takes no part"
+            .into());
+    }
     let p = prepare(&args.scene, espelho_raytrace::view::ViewMode::ReflectMirrors, &progress)?;
+    if p.ambient {
+        progress.stage("the scene's `ambient = true` does not apply: the study compares solved radiosity");
+    }
     if !p.scene.has_mirrors() {
         return Err(format!("{}: the scene has no mirrors; there is nothing to study", p.scene.source));
     }

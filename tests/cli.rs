@@ -103,6 +103,11 @@ fn bad_command_line_values_and_missing_files_are_errors() {
         (vec!["render", scene, "--residual", "2", "--out", o], "--residual: expected a fraction in [0, 1)"),
         (vec!["render", scene, "--backend", "optix", "--out", o], "--backend: unknown backend `optix`"),
         (vec!["render", "does-not-exist.toml", "--out", o], "does-not-exist.toml: cannot read"),
+        (
+            vec!["mirrors-study", "--ambient", "--out", o],
+            "--ambient: mirrors-study compares the first pass's transport",
+        ),
+        (vec!["bench", "--threads", "1"], "--threads: bench measures one thread and every core itself"),
     ] {
         let r = espelho(&args);
         assert!(!r.status.success(), "{args:?} succeeded");
@@ -610,10 +615,29 @@ fn compare_produces_every_file_and_a_report_that_renders() {
     let csv = std::fs::read_to_string(out.join("errors.csv")).unwrap();
     assert_eq!(csv.lines().count(), points.len() + 1);
 
-    // A second compare reuses the cached reference.
-    let o = espelho(&args);
+    // A second compare reuses the cached reference; with `--ambient` its first-pass
+    // images show the ambient term (the known answer for the term itself is the
+    // radiosity crate's snapshot test): after one shot, the same shot, it is most of
+    // the light shown. (This scene is open, and the term, which assumes a closed
+    // one, overestimates: it is not asserted to help.)
+    let with_ambient: Vec<&str> = args.iter().copied().chain(["--ambient"]).collect();
+    let o = espelho(&with_ambient);
     assert!(o.status.success());
     assert!(stderr(&o).contains("reusing the cached reference"), "{}", stderr(&o));
+    let ambient: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    assert_eq!((&report["ambient"], &ambient["ambient"]), (&false.into(), &true.into()));
+    let first_shot = |r: &serde_json::Value| {
+        r["points"].as_array().unwrap().iter().find(|p| p["method"] == "radiosity" && p["work"] == 1).unwrap()
+            ["metrics"]["overall"]["mean_abs_rel"]
+            .as_f64()
+            .unwrap()
+    };
+    let (alone, shown) = (first_shot(&report), first_shot(&ambient));
+    assert!(
+        (shown / alone - 1.0).abs() > 0.1,
+        "one shot: mean relative error {shown} with the ambient term, {alone} without"
+    );
 
     // The page renders with every image in headless Chromium.
     let profile = tempfile::tempdir().unwrap();

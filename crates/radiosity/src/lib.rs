@@ -147,6 +147,9 @@ pub struct Snapshot {
     pub vertex_radiance: Vec<[f64; 3]>,
     /// Rays cast so far, mirror transport included.
     pub visibility_rays: u64,
+    /// The ambient term of what is unshot after the shot, as [`Solution::ambient_radiosity`]
+    /// (for [`Solver::display_radiance_of_snapshot`]).
+    pub ambient_radiosity: [f64; 3],
 }
 
 /// What the first pass did with mirrors.
@@ -228,6 +231,14 @@ pub(crate) struct ShotSamples {
     pub(crate) far_area: f64,
     pub(crate) near_area: f64,
     pub(crate) near_distance_squared: f64,
+}
+
+/// What an element gains from its vertices' `gains`: their mean, the area-weighted
+/// mean of the linear interpolant over a triangle.
+#[inline]
+fn mean_vertex_gain(gains: &[[f64; 3]], [x, y, z]: [u32; 3]) -> [f64; 3] {
+    let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+    [0, 1, 2].map(|c| (gx[c] + gy[c] + gz[c]) / 3.0)
 }
 
 /// Elements per task of [`Solver::gather_unshot`].
@@ -483,6 +494,21 @@ impl<'a> Solver<'a> {
         self.ambient_with_capture(element_unshot, [1.0; 3], f64::INFINITY)
     }
 
+    /// [`Solver::ambient_radiosity`] once the last shot's `gains` (not yet gathered
+    /// into `element_unshot`) have arrived.
+    fn ambient_after_shot(&self, element_unshot: &[[f64; 3]], gains: &[[f64; 3]]) -> [f64; 3] {
+        let mut after = element_unshot.to_vec();
+        for (b, receivers) in after.iter_mut().zip(&self.element_receivers) {
+            if let Some(receivers) = *receivers {
+                let gain = mean_vertex_gain(gains, receivers);
+                for c in 0..3 {
+                    b[c] += gain[c];
+                }
+            }
+        }
+        self.ambient_radiosity(&after)
+    }
+
     /// [`Solver::ambient_radiosity`] for a scene in which a fraction `capture` of the
     /// power shot reaches diffuse elements (1 in a closed scene with exact form
     /// factors): `capture · Σ ΔB_j A_j / Σ A_j / (1 − ρ_avg · capture)`.
@@ -512,6 +538,20 @@ impl<'a> Solver<'a> {
             let b = solution.vertex_radiosity[r.vertex as usize];
             let shown = [0, 1, 2].map(|c| b[c] + r.reflectance[c] * solution.ambient_radiosity[c]);
             radiance[r.vertex as usize] = radiance_from_radiosity(shown);
+        }
+        radiance
+    }
+
+    /// [`Solver::display_radiance`] of a snapshot: its vertex radiance plus `ρ_v · ambient / π`
+    /// on diffuse vertices. Precondition: `snapshot` is of this solver's solve.
+    pub fn display_radiance_of_snapshot(&self, snapshot: &Snapshot) -> Vec<[f64; 3]> {
+        let mut radiance = snapshot.vertex_radiance.clone();
+        for r in &self.receivers {
+            let ambient = radiance_from_radiosity([0, 1, 2].map(|c| r.reflectance[c] * snapshot.ambient_radiosity[c]));
+            let shown = &mut radiance[r.vertex as usize];
+            for c in 0..3 {
+                shown[c] += ambient[c];
+            }
         }
         radiance
     }
@@ -612,6 +652,7 @@ impl<'a> Solver<'a> {
                     residual,
                     vertex_radiance: vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect(),
                     visibility_rays: stats.visibility_rays + stats.mirror_rays,
+                    ambient_radiosity: self.ambient_after_shot(&unshot, &receipts.gains),
                 });
                 paused += pause.elapsed();
             }
@@ -713,10 +754,10 @@ impl<'a> Solver<'a> {
         {
             let rho = if OVERSHOOT { reflectance.unwrap_or([0.0; 3]) } else { [0.0; 3] };
             let area = element.area;
-            if let Some([x, y, z]) = *receivers {
-                let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+            if let Some(receivers) = *receivers {
+                let gain = mean_vertex_gain(gains, receivers);
                 for c in 0..3 {
-                    let gain = (gx[c] + gy[c] + gz[c]) / 3.0;
+                    let gain = gain[c];
                     b[c] = accumulation.store(b[c] + gain);
                     // What arrived, for overshooting's measured capture (only then: it divides).
                     if OVERSHOOT && rho[c] > 0.0 {

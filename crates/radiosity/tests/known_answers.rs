@@ -170,3 +170,38 @@ fn furnace_enclosures_give_le_over_one_minus_rho() {
         assert!(tolerance < 0.1, "rho {rho}: tolerance {tolerance}");
     }
 }
+
+/// A snapshot shows the ambient term as the solution does: after the same shots,
+/// `display_radiance_of_snapshot` equals `display_radiance` to rounding (the
+/// snapshot's ambient term must count the last shot's gains, which the loop gathers
+/// only at the next shot: without them the two differ by ~1e-3 here), and in the
+/// furnace, part way through the first sweep, it brings the picture closer to
+/// L_e/(1 − ρ) than the radiosity alone.
+#[test]
+fn snapshots_show_the_ambient_term_as_the_solution_does() {
+    let (rho, l_e, max_edge) = (0.5, 1.5, 0.25);
+    let scene = furnace(rho, l_e);
+    let mesh = espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings { max_edge, mirror_max_edge: max_edge });
+    let caster = espelho_raytrace::Backend::Embree.build(&mesh).expect("Embree builds");
+    let shots = 40;
+    let settings = SolverSettings { max_shots: shots, residual: 0.0, ..Default::default() };
+    let solver = espelho_radiosity::Solver::new(&scene, &mesh, settings);
+    let mut snapshot = None;
+    let solution = solver.solve_observed(caster.as_ref(), &mut |_, _| {}, &[shots], &mut |s| snapshot = Some(s));
+    let snapshot = snapshot.expect("a snapshot at the last shot");
+    assert_eq!(snapshot.shots, solution.stats.shots);
+    let shown = solver.display_radiance_of_snapshot(&snapshot);
+    let expected = solver.display_radiance(&solution);
+    for (a, b) in shown.iter().zip(&expected) {
+        for c in 0..3 {
+            assert!((a[c] - b[c]).abs() <= 1e-12 * b[c].abs(), "snapshot {a:?} against solution {b:?}");
+        }
+    }
+    let exact = l_e / (1.0 - rho);
+    let mean_error = |radiance: &[[f64; 3]]| {
+        radiance.iter().map(|l| (l[0] / exact - 1.0).abs()).sum::<f64>() / radiance.len() as f64
+    };
+    let (with, without) = (mean_error(&shown), mean_error(&snapshot.vertex_radiance));
+    eprintln!("furnace after {shots} shots: mean relative error {without:.4} alone, {with:.4} with the ambient term");
+    assert!(with < 0.5 * without, "the ambient term did not help: {with} against {without}");
+}
