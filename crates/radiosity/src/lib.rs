@@ -265,15 +265,15 @@ struct GatherPart {
 ///
 /// No task may run long: a rayon worker with nothing to steal sleeps after some
 /// 30 rounds of `sched_yield`, and waking it cost about 25 µs here, paid at the end
-/// of the shot. 8 far-field receivers are at most 128 rays (about 11 µs on one
-/// core); against 16 receivers and sub-batches of 512 rays this halved the context
+/// of the shot. 8 far-field receivers are at most 128 rays at the default 16 samples
+/// (about 11 µs on one core); against 16 receivers and sub-batches of 512 rays this halved the context
 /// switches (1358 to 766 over 1500 shots at 2 threads) and raised 2-thread scaling
 /// from 1.84–1.85× to 1.88–1.91× (`espelho bench`, two runs each).
 const CHUNK_RECEIVERS: usize = 8;
 
 /// Rays per sub-batch when one task of a shot has more than twice this many (see
-/// [`Solver::shoot_chunk`]): the near field's 16 times the rays, cast as tasks no
-/// longer than a far run's.
+/// [`Solver::shoot_chunk`]): the near field's `near_field_factor` times the rays
+/// (16 by default), cast as tasks no longer than a far run's.
 const SPLIT_RAYS: usize = 128;
 
 /// What every task of one shot shares.
@@ -757,11 +757,10 @@ impl<'a> Solver<'a> {
             if let Some(receivers) = *receivers {
                 let gain = mean_vertex_gain(gains, receivers);
                 for c in 0..3 {
-                    let gain = gain[c];
-                    b[c] = accumulation.store(b[c] + gain);
+                    b[c] = accumulation.store(b[c] + gain[c]);
                     // What arrived, for overshooting's measured capture (only then: it divides).
                     if OVERSHOOT && rho[c] > 0.0 {
-                        part.captured[c] += gain / rho[c] * area;
+                        part.captured[c] += gain[c] / rho[c] * area;
                     }
                 }
             }
@@ -823,8 +822,9 @@ impl<'a> Solver<'a> {
             .with_max_len(1)
             .map(|((chunk, chunk_gains), chunk_radiosity)| {
                 let task = ShotTask { caster, samples, shot, chunk };
-                // A caster that entered rayon could start another task on this thread
-                // while the buffers are borrowed: that task gets fresh ones.
+                // While this thread waits on its own near-field sub-tasks (or inside a
+                // caster that enters rayon) it may start another task of the shot with
+                // the buffers borrowed: that task gets fresh ones.
                 SHOT_BUFFERS.with(|cell| match cell.try_borrow_mut() {
                     Ok(mut buffers) => self.shoot_chunk(&task, &mut buffers, chunk_gains, chunk_radiosity),
                     Err(_) => self.shoot_chunk(&task, &mut ShotBuffers::default(), chunk_gains, chunk_radiosity),
