@@ -1,6 +1,7 @@
 //! `espelho render`: load, mesh, solve, view, write.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
@@ -8,7 +9,7 @@ use espelho_radiosity::adapt::{adapt_mirrors, fixed_mirror_report, MirrorMeshRep
 use espelho_radiosity::{MirrorMode, MirrorReport, Solution, Solver, SolverSettings};
 use espelho_raytrace::camera::PinholeCamera;
 use espelho_raytrace::path::{render_path, PathScene, PathSettings};
-use espelho_raytrace::view::{render_view, ViewMode, ViewScene, ViewSettings, ViewStats};
+use espelho_raytrace::view::{render_view_until, ViewMode, ViewScene, ViewSettings, ViewStats};
 use espelho_raytrace::{Backend, RayCaster};
 use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
 use serde::Serialize;
@@ -264,16 +265,36 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Vec<[f64; 3]>) {
     (solution, radiance)
 }
 
-/// Runs the view pass with progress.
+/// Runs the view pass with progress. A Ctrl-C during it stops it at the next tile
+/// (those not yet started stay black, and the stats say how many were rendered);
+/// after a Ctrl-C that stopped the first pass it renders the whole image of the
+/// solution so far, and a second Ctrl-C quits (see `main`).
 pub fn view(p: &Prepared, radiance: &[[f64; 3]], progress: &Progress) -> (espelho_raytrace::view::Image, ViewStats) {
     let view_scene = ViewScene::new(&p.scene, &p.mesh, radiance);
     let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
+    let never = AtomicBool::new(false);
+    let stop = if crate::INTERRUPTED.load(Ordering::SeqCst) { &never } else { &crate::INTERRUPTED };
     let bar = progress.bar(0, "view pass");
-    let (image, stats) = render_view(&view_scene, &camera, p.caster.as_ref(), &p.view, &|done, total| {
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
+    let (image, stats) = p.pool.install(|| {
+        render_view_until(
+            &view_scene,
+            &camera,
+            p.caster.as_ref(),
+            &p.view,
+            &|done, total| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            },
+            stop,
+        )
     });
     bar.finish_and_clear();
+    if stats.tiles_rendered < stats.tiles {
+        progress.stage(&format!(
+            "view pass interrupted: {} of {} tiles rendered, the others left black",
+            stats.tiles_rendered, stats.tiles
+        ));
+    }
     progress.stage(&format!(
         "view pass: {}x{} at {} spp, {} camera + {} reflected rays, {} at the depth cap, {:.2}s",
         p.view.width,
@@ -293,7 +314,8 @@ struct Report<'a> {
     backend: &'a str,
     threads: usize,
     /// Whether the first pass stopped before its residual target (time or shot
-    /// budget, or Ctrl-C): the images show the solution so far.
+    /// budget, or Ctrl-C): the images show the solution so far; or a Ctrl-C stopped
+    /// the view pass (`view_pass.tiles_rendered` < `tiles`): the rest is black.
     partial: bool,
     partial_reason: Option<espelho_radiosity::StopReason>,
     settings: ReportSettings<'a>,
@@ -350,6 +372,9 @@ struct ReportView {
     reflected_rays: u64,
     depth_cap_hits: u64,
     seconds: f64,
+    /// Tiles of the image and how many were rendered (fewer after a Ctrl-C).
+    tiles: u64,
+    tiles_rendered: u64,
 }
 
 /// `espelho render`.
@@ -406,13 +431,21 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
         .iter()
         .filter(|e| p.scene.material_of(&p.scene.surfaces[e.surface as usize]).kind == MaterialKind::Mirror)
         .count();
-    let partial = solution.stop != espelho_radiosity::StopReason::Residual;
+    // Partial when the first pass stopped short of its residual, or a Ctrl-C cut the view pass short.
+    let view_interrupted = view_stats.tiles_rendered < view_stats.tiles;
+    // A view pass cut short is the more visible of the two: its reason wins
+    // (`first_pass.stop_reason` still gives the first pass's).
+    let partial_reason = if view_interrupted {
+        Some(espelho_radiosity::StopReason::Interrupted)
+    } else {
+        (solution.stop != espelho_radiosity::StopReason::Residual).then_some(solution.stop)
+    };
     let report = Report {
         scene: &p.scene.source,
         backend: p.backend.name(),
         threads: p.threads,
-        partial,
-        partial_reason: partial.then_some(solution.stop),
+        partial: partial_reason.is_some(),
+        partial_reason,
         settings: ReportSettings {
             mode: match p.view.mode {
                 ViewMode::ReflectMirrors => "two-pass",
@@ -457,6 +490,8 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
             reflected_rays: view_stats.reflected_rays,
             depth_cap_hits: view_stats.depth_cap_hits,
             seconds: view_stats.seconds,
+            tiles: view_stats.tiles,
+            tiles_rendered: view_stats.tiles_rendered,
         },
         phases: &p.phases,
         warnings: &p.scene.warnings,

@@ -316,6 +316,57 @@ fn an_interrupted_render_writes_what_it_has_marked_partial() {
     assert_eq!(names.len(), 4, "{names:?}");
 }
 
+/// Ctrl-C during the view pass stops it at the next tile: the image is written whole,
+/// at its size, with the tiles not rendered black, and the report says how many were.
+#[test]
+fn an_interrupted_view_pass_writes_its_tiles_so_far_marked_partial() {
+    use std::io::BufRead;
+    let dir = tempfile::tempdir().unwrap();
+    // One shot, then a view pass of about 270 million camera rays (tens of seconds on two cores).
+    let mut child = Command::new(env!("CARGO_BIN_EXE_espelho"))
+        .args(["render", "--out", dir.path().to_str().unwrap(), "--max-shots", "1", "--max-edge", "150"])
+        .args(["--width", "1024", "--height", "1024", "--spp", "256"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+    let mut log = String::new();
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        log.push_str(&line);
+        log.push('\n');
+        if line.contains("first pass:") {
+            break;
+        }
+    }
+    assert!(log.contains("first pass:"), "{log}");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let started = std::time::Instant::now();
+    for line in lines {
+        log.push_str(&line.unwrap());
+        log.push('\n');
+    }
+    let status = child.wait().unwrap();
+    assert!(started.elapsed().as_secs() < 10, "Ctrl-C did not stop the view pass:\n{log}");
+    assert!(status.success(), "{log}");
+    assert!(log.contains("view pass interrupted"), "{log}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["partial"], true);
+    assert_eq!(report["partial_reason"], "interrupted");
+    let view = &report["view_pass"];
+    let (tiles, rendered) = (view["tiles"].as_u64().unwrap(), view["tiles_rendered"].as_u64().unwrap());
+    assert_eq!(tiles, 64 * 64);
+    assert!(rendered < tiles, "{view}");
+    // Every camera ray counted is of a tile rendered: 16 x 16 pixels at 256 samples each.
+    assert_eq!(view["camera_rays"].as_u64().unwrap(), rendered * 16 * 16 * 256);
+    let (w, h, pixels) = read_exr(&dir.path().join("image.exr"));
+    assert_eq!((w, h), (1024, 1024));
+    assert!(pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
+}
+
 #[test]
 fn mirror_modes_report_their_transport_and_a_scene_without_mirrors_runs_none() {
     for mode in ["off", "paper", "flux", "images"] {

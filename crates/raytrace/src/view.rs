@@ -2,7 +2,7 @@
 //! mirrors, ending on diffuse surfaces where they take the radiance
 //! interpolated from the element's vertices (shared/method.md, "Second pass").
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use espelho_scene::{MaterialKind, Mesh, Scene};
@@ -58,6 +58,9 @@ pub struct ViewStats {
     /// Paths that met a mirror after `max_depth` reflections (their contribution is dropped).
     pub depth_cap_hits: u64,
     pub seconds: f64,
+    /// Tiles of the image, and how many were rendered (fewer when stopped early).
+    pub tiles: u64,
+    pub tiles_rendered: u64,
 }
 
 /// Per-element data the view pass reads, built once.
@@ -129,19 +132,36 @@ pub fn render_view(
     settings: &ViewSettings,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> (Image, ViewStats) {
+    render_view_until(view, camera, caster, settings, progress, &AtomicBool::new(false))
+}
+
+/// [`render_view`], stopping early once `stop` is set (by a Ctrl-C handler): tiles
+/// not yet started are left black, and `ViewStats::tiles_rendered` falls short of
+/// `ViewStats::tiles`. The tiles rendered are exactly those of a whole render.
+pub fn render_view_until(
+    view: &ViewScene,
+    camera: &PinholeCamera,
+    caster: &dyn RayCaster,
+    settings: &ViewSettings,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    stop: &AtomicBool,
+) -> (Image, ViewStats) {
     let start = Instant::now();
     let tiles_x = settings.width.div_ceil(TILE);
     let tiles_y = settings.height.div_ceil(TILE);
     let total = (tiles_x * tiles_y) as usize;
     let done = AtomicUsize::new(0);
-    let results: Vec<(Vec<[f64; 3]>, ViewStats)> = (0..tiles_x * tiles_y)
+    let results: Vec<Option<(Vec<[f64; 3]>, ViewStats)>> = (0..tiles_x * tiles_y)
         .into_par_iter()
         .map(|tile| {
+            if stop.load(Ordering::Relaxed) {
+                return None;
+            }
             let x0 = (tile % tiles_x) * TILE;
             let y0 = (tile / tiles_x) * TILE;
             let result = render_tile(view, camera, caster, settings, x0, y0);
             progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
-            result
+            Some(result)
         })
         .collect();
 
@@ -150,8 +170,10 @@ pub fn render_view(
         height: settings.height,
         pixels: vec![[0.0; 3]; (settings.width * settings.height) as usize],
     };
-    let mut stats = ViewStats::default();
-    for (tile, (pixels, tile_stats)) in results.into_iter().enumerate() {
+    let mut stats = ViewStats { tiles: total as u64, ..Default::default() };
+    for (tile, result) in results.into_iter().enumerate() {
+        let Some((pixels, tile_stats)) = result else { continue };
+        stats.tiles_rendered += 1;
         let x0 = (tile as u32 % tiles_x) * TILE;
         let y0 = (tile as u32 / tiles_x) * TILE;
         let w = TILE.min(settings.width - x0);
