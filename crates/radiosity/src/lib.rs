@@ -306,8 +306,8 @@ impl ShotSamples {
 #[derive(Debug, Default)]
 struct ShotBuffers {
     rays: Vec<Ray>,
-    /// (receiver within the chunk, form-factor term) for each ray.
-    terms: Vec<(u32, f64)>,
+    /// The form-factor term of each ray; each receiver's rays are one run of them.
+    terms: Vec<f64>,
     blocked: Vec<bool>,
 }
 
@@ -848,13 +848,17 @@ impl<'a> Solver<'a> {
         let ShotBuffers { rays, terms, blocked } = buffers;
         rays.clear();
         terms.clear();
-        for (i, r) in chunk.iter().enumerate() {
+        // Where each receiver's run of rays ends.
+        let mut run_ends = [0usize; CHUNK_RECEIVERS];
+        for (r, run_end) in chunk.iter().zip(&mut run_ends) {
             let (ends, points, delta_area) = match samples.field_of(r) {
-                None => continue,
-                Some(true) => (&samples.near, &samples.near_points, samples.near_area),
-                Some(false) => (&samples.far, &samples.far_points, samples.far_area),
+                None => (&[][..], &[][..], 0.0),
+                Some(true) => (&samples.near[..], &samples.near_points[..], samples.near_area),
+                Some(false) => (&samples.far[..], &samples.far_points[..], samples.far_area),
             };
             let origin = r.point.endpoint();
+            rays.reserve(ends.len());
+            terms.reserve(ends.len());
             for (s, point) in ends.iter().zip(points) {
                 // The kernel on the true points; the offset ends only carry the ray
                 // (offsets grow with coordinate magnitude, and would tilt the cosines
@@ -869,9 +873,10 @@ impl<'a> Solver<'a> {
                     // 1/|d_true| for 1/|d|: they differ by the offsets, ~1e-6 relative,
                     // and only scale the ends' guard distances.
                     rays.push(segment(&origin, s, s.point - origin.point, inverse_length));
-                    terms.push((i as u32, term));
+                    terms.push(term);
                 }
             }
+            *run_end = rays.len();
         }
         blocked.clear();
         blocked.resize(rays.len(), false);
@@ -885,13 +890,15 @@ impl<'a> Solver<'a> {
         } else {
             caster.occluded(rays, blocked);
         }
-        let mut form_factors = [0.0f64; CHUNK_RECEIVERS];
-        for ((i, term), blocked) in terms.iter().zip(blocked.iter()) {
-            if !blocked {
-                form_factors[*i as usize] += term;
+        let mut run_start = 0;
+        for (((r, &run_end), gain), b) in chunk.iter().zip(&run_ends).zip(gains.iter_mut()).zip(radiosity.iter_mut()) {
+            let mut f = 0.0;
+            for (term, &blocked) in terms[run_start..run_end].iter().zip(&blocked[run_start..run_end]) {
+                if !blocked {
+                    f += term;
+                }
             }
-        }
-        for (((r, &f), gain), b) in chunk.iter().zip(&form_factors).zip(gains.iter_mut()).zip(radiosity.iter_mut()) {
+            run_start = run_end;
             *gain = vertex_gain(r.reflectance, shot, f);
             for c in 0..3 {
                 b[c] = self.settings.accumulation.store(b[c] + gain[c]);

@@ -82,7 +82,9 @@ pub fn segment_between(from: &SurfacePoint, to: &SurfacePoint) -> Ray {
 pub fn segment(from: &Endpoint, to: &Endpoint, d: DVec3, inverse_length: f64) -> Ray {
     let t_min = (from.guard * inverse_length) as f32;
     let t_max = (1.0 - to.guard * inverse_length) as f32;
-    Ray { origin: from.point.as_vec3(), direction: d.as_vec3(), t_min, t_max: t_max.max(t_min) }
+    // An empty segment when the guards overlap (ends closer than their error bounds).
+    let t_max = if t_max < t_min { t_min } else { t_max };
+    Ray { origin: from.point.as_vec3(), direction: d.as_vec3(), t_min, t_max }
 }
 
 /// A ray leaving a surface point in `direction` (which must point to the normal's side).
