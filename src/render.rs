@@ -431,10 +431,10 @@ pub fn run(args: &RenderArgs) -> Result<(), String> {
         .iter()
         .filter(|e| p.scene.material_of(&p.scene.surfaces[e.surface as usize]).kind == MaterialKind::Mirror)
         .count();
-    // Partial when the first pass stopped short of its residual, or a Ctrl-C cut the view pass short.
-    let view_interrupted = view_stats.tiles_rendered < view_stats.tiles;
-    // A view pass cut short is the more visible of the two: its reason wins
+    // Partial when the first pass stopped short of its residual, or a Ctrl-C cut the
+    // view pass short; the latter is the more visible, so its reason wins
     // (`first_pass.stop_reason` still gives the first pass's).
+    let view_interrupted = view_stats.tiles_rendered < view_stats.tiles;
     let partial_reason = if view_interrupted {
         Some(espelho_radiosity::StopReason::Interrupted)
     } else {
