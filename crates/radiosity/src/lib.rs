@@ -533,21 +533,18 @@ impl<'a> Solver<'a> {
     /// Vertex radiance for display with the ambient term: `L = (B + ρ_v · ambient) / π`
     /// on diffuse vertices (\[CCWG88\] §4), zero on mirrors. Precondition: `solution` is this solver's.
     pub fn display_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
-        let mut radiance = solution.vertex_radiance();
-        for r in &self.receivers {
-            let b = solution.vertex_radiosity[r.vertex as usize];
-            let shown = [0, 1, 2].map(|c| b[c] + r.reflectance[c] * solution.ambient_radiosity[c]);
-            radiance[r.vertex as usize] = radiance_from_radiosity(shown);
-        }
-        radiance
+        self.with_ambient(solution.vertex_radiance(), solution.ambient_radiosity)
     }
 
-    /// [`Solver::display_radiance`] of a snapshot: its vertex radiance plus `ρ_v · ambient / π`
-    /// on diffuse vertices. Precondition: `snapshot` is of this solver's solve.
+    /// [`Solver::display_radiance`] of a snapshot. Precondition: `snapshot` is of this solver's solve.
     pub fn display_radiance_of_snapshot(&self, snapshot: &Snapshot) -> Vec<[f64; 3]> {
-        let mut radiance = snapshot.vertex_radiance.clone();
+        self.with_ambient(snapshot.vertex_radiance.clone(), snapshot.ambient_radiosity)
+    }
+
+    /// Vertex radiance `L` plus `ρ_v · ambient / π` on diffuse vertices: `(B + ρ_v · ambient) / π`.
+    fn with_ambient(&self, mut radiance: Vec<[f64; 3]>, ambient_radiosity: [f64; 3]) -> Vec<[f64; 3]> {
         for r in &self.receivers {
-            let ambient = radiance_from_radiosity([0, 1, 2].map(|c| r.reflectance[c] * snapshot.ambient_radiosity[c]));
+            let ambient = radiance_from_radiosity([0, 1, 2].map(|c| r.reflectance[c] * ambient_radiosity[c]));
             let shown = &mut radiance[r.vertex as usize];
             for c in 0..3 {
                 shown[c] += ambient[c];
