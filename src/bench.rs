@@ -89,7 +89,7 @@ fn time_fresh<T, R>(prepare: impl FnOnce() -> T, work: impl FnOnce(&mut T) -> R)
 
 /// Full solves of the first pass with every mirror mode, and of the scene without its
 /// mirrors with the default mode (which then runs no mirror code) and with `off`:
-/// best of `rounds`, each round solving every row in turn (as the ray-rate rounds do).
+/// best of `rounds` (at least one), each round solving every row in turn (as the ray-rate rounds do).
 fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds: u32) -> Vec<ModeRow> {
     let solve =
         |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raytrace::RayCaster, mode| {
@@ -114,7 +114,7 @@ fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::Thr
             .map(|&mode| (&p.scene, &p.mesh, p.caster.as_ref(), mode))
             .chain([MirrorMode::Off, MirrorMode::Flux].map(|mode| (&bare, &bare_mesh, bare_caster.as_ref(), mode)))
             .collect();
-    for round in 1..=rounds.max(1) {
+    for round in 1..=rounds {
         for (k, &(scene, mesh, caster, mode)) in cases.iter().enumerate() {
             let (seconds, stats) = solve(scene, mesh, caster, mode);
             progress.stage(&format!("{}: {} in {seconds:.2}s (round {round})", scene.source, mode.name()));
@@ -161,6 +161,8 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         return Err("--threads: bench measures one thread and every core itself".into());
     }
     let progress = Progress::new();
+    // At least one round of each kind, whatever was asked.
+    let (repeat, mode_rounds) = (args.repeat.max(1), args.mode_rounds.max(1));
     let p = prepare(&args.scene, ViewMode::ReflectMirrors, &progress)?;
     let embree = EmbreeCaster::new(&p.mesh).map_err(|e| e.to_string())?;
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
@@ -208,7 +210,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     const FIRST_PASS: &str = "first pass (visibility)";
     const VIEW_PASS: &str = "view pass (closest hit)";
     let mut best = vec![[f64::INFINITY; 4]; pools.len()];
-    for round in 1..=args.repeat.max(1) {
+    for round in 1..=repeat {
         for (pool, best) in pools.iter().zip(&mut best) {
             let timings = pool.install(|| {
                 [
@@ -244,7 +246,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
                 *b = b.min(t);
             }
         }
-        progress.stage(&format!("timing round {round} of {}", args.repeat.max(1)));
+        progress.stage(&format!("timing round {round} of {repeat}"));
     }
     let mut rows = Vec::new();
     for (b, &threads) in best.iter().zip(&thread_counts) {
@@ -257,11 +259,8 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         let rates: Vec<f64> = rows.iter().filter(|r| r.pass == pass).map(|r| r.renderer_rays_per_second).collect();
         rates.last().copied().unwrap_or(0.0) / rates[0]
     };
-    let modes = if args.skip_modes {
-        Vec::new()
-    } else {
-        mode_rows(&p, &progress, pools.last().expect("a pool"), args.mode_rounds)
-    };
+    let modes =
+        if args.skip_modes { Vec::new() } else { mode_rows(&p, &progress, pools.last().expect("a pool"), mode_rounds) };
     let report = BenchReport {
         scene: p.scene.source.clone(),
         machine: machine(),
@@ -271,8 +270,8 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         first_pass_scaling: scaling(FIRST_PASS),
         view_pass_scaling: scaling(VIEW_PASS),
         rows,
-        repeat: args.repeat.max(1),
-        mode_rounds: if args.skip_modes { 0 } else { args.mode_rounds.max(1) },
+        repeat,
+        mode_rounds: if args.skip_modes { 0 } else { mode_rounds },
         modes,
     };
     println!(
@@ -307,7 +306,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
             "first pass to residual {} on {} threads, by mirror mode (best of {} rounds):",
             p.solver.residual,
             thread_counts.last().unwrap(),
-            args.mode_rounds.max(1)
+            mode_rounds
         );
         println!();
         println!("| scene | mirrors | seconds | shots | visibility rays | mirror rays | time / off |");
