@@ -4,11 +4,10 @@
 use std::time::Instant;
 
 use espelho_radiosity::{MirrorMode, Solver};
-use espelho_raytrace::camera::PinholeCamera;
-use espelho_raytrace::embree::{to_embree, EmbreeCaster};
-use espelho_raytrace::record::{Query, RecordingCaster};
-use espelho_raytrace::view::{render_view, ViewMode, ViewScene};
-use espelho_raytrace::{Coherence, Ray};
+use espelho_raycast::record::RecordingCaster;
+use espelho_raycast::{Query, Ray, StagedBatch};
+use espelho_view::camera::PinholeCamera;
+use espelho_view::view::{render_view, ViewMode, ViewScene};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -87,12 +86,17 @@ fn time_fresh<T, R>(prepare: impl FnOnce() -> T, work: impl FnOnce(&mut T) -> R)
     t.elapsed().as_secs_f64()
 }
 
+/// The bare baseline: every staged batch traced, batches in parallel as the renderer casts them.
+fn bare_loop(staged: &mut [Box<dyn StagedBatch + '_>]) -> usize {
+    staged.par_iter_mut().map(|batch| batch.trace()).sum()
+}
+
 /// Full solves of the first pass with every mirror mode, and of the scene without its
 /// mirrors with the default mode (which then runs no mirror code) and with `off`:
 /// best of `rounds` (at least one), each round solving every row in turn (as the ray-rate rounds do).
 fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds: u32) -> Vec<ModeRow> {
     let solve =
-        |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raytrace::RayCaster, mode| {
+        |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raycast::RayCaster, mode| {
             let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.solver };
             let t = Instant::now();
             let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
@@ -108,7 +112,7 @@ fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::Thr
             return rows;
         }
     };
-    let cases: Vec<(&espelho_scene::Scene, &espelho_scene::Mesh, &dyn espelho_raytrace::RayCaster, MirrorMode)> =
+    let cases: Vec<(&espelho_scene::Scene, &espelho_scene::Mesh, &dyn espelho_raycast::RayCaster, MirrorMode)> =
         MirrorMode::ALL
             .iter()
             .map(|&mode| (&p.scene, &p.mesh, p.caster.as_ref(), mode))
@@ -164,7 +168,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     // At least one round of each kind, whatever was asked.
     let (repeat, mode_rounds) = (args.repeat.max(1), args.mode_rounds.max(1));
     let p = prepare(&args.scene, ViewMode::ReflectMirrors, &progress)?;
-    let embree = EmbreeCaster::new(&p.mesh).map_err(|e| e.to_string())?;
+    let caster = p.caster.as_ref();
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let mut thread_counts = vec![1];
     if cores > 1 {
@@ -183,7 +187,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     // Visibility alone: mirror transport (closest-hit rays, timed below by mode) would mix query kinds.
     settings.mirrors = MirrorMode::Off;
     let solver = Solver::new(&p.scene, &p.mesh, settings);
-    let recorder = RecordingCaster::new(&embree);
+    let recorder = RecordingCaster::new(caster);
     let solution = solver.solve(&recorder, &mut |_, _| {});
     let shadow_batches: Vec<Vec<Ray>> = recorder.into_batches().into_iter().map(|(_, rays)| rays).collect();
     let shadow_rays: u64 = shadow_batches.iter().map(|b| b.len() as u64).sum();
@@ -192,15 +196,11 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
     // View pass: recorded once, then timed.
     // What `render` would show (the ambient term changes the radiance, not the rays).
     let radiance = if p.ambient { solver.display_radiance(&solution) } else { solution.vertex_radiance() };
-    let view_scene = ViewScene::new(&p.scene, &p.mesh, &radiance);
+    let view_scene = ViewScene::new(&p.mesh, &radiance);
     let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
-    let recorder = RecordingCaster::new(&embree);
+    let recorder = RecordingCaster::new(caster);
     render_view(&view_scene, &camera, &recorder, &p.view, &|_, _| {});
-    let view_batches: Vec<(Coherence, Vec<Ray>)> = recorder
-        .into_batches()
-        .into_iter()
-        .map(|(q, rays)| (if let Query::ClosestHit(c) = q { c } else { Coherence::Incoherent }, rays))
-        .collect();
+    let view_batches: Vec<(Query, Vec<Ray>)> = recorder.into_batches();
     let view_rays: u64 = view_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded the view pass: {view_rays} rays"));
 
@@ -215,30 +215,18 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
             let timings = pool.install(|| {
                 [
                     time(|| {
-                        solver.solve(&embree, &mut |_, _| {});
+                        solver.solve(caster, &mut |_, _| {});
                     }),
                     time_fresh(
-                        || {
-                            shadow_batches
-                                .iter()
-                                .map(|b| b.iter().map(to_embree).collect::<Vec<_>>())
-                                .collect::<Vec<_>>()
-                        },
-                        |rays| rays.par_iter_mut().map(|b| embree.bare_occluded(b)).sum::<usize>(),
+                        || shadow_batches.iter().map(|b| caster.stage(Query::Occluded, b)).collect::<Vec<_>>(),
+                        |staged| bare_loop(staged),
                     ),
                     time(|| {
-                        render_view(&view_scene, &camera, &embree, &p.view, &|_, _| {});
+                        render_view(&view_scene, &camera, caster, &p.view, &|_, _| {});
                     }),
                     time_fresh(
-                        || {
-                            view_batches
-                                .iter()
-                                .map(|(c, b)| {
-                                    (*c, b.iter().map(|r| embree3::RayHit::from_ray(to_embree(r))).collect::<Vec<_>>())
-                                })
-                                .collect::<Vec<_>>()
-                        },
-                        |rays| rays.par_iter_mut().map(|(c, b)| embree.bare_intersect(b, *c)).sum::<usize>(),
+                        || view_batches.iter().map(|(q, b)| caster.stage(*q, b)).collect::<Vec<_>>(),
+                        |staged| bare_loop(staged),
                     ),
                 ]
             });

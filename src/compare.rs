@@ -8,9 +8,9 @@ use std::time::Instant;
 use espelho_evaluate::{compare, error_map, flip_mean, Metrics};
 use espelho_output::{read_exr, write_atomically, write_exr, write_json, write_png, write_png8};
 use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
-use espelho_raytrace::camera::PinholeCamera;
-use espelho_raytrace::path::{render_path, PathScene, PathSettings};
-use espelho_raytrace::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
+use espelho_view::camera::PinholeCamera;
+use espelho_view::path::{render_path, PathScene, PathSettings};
+use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -250,7 +250,7 @@ fn cached_or_new_reference(
         max_seconds: seconds,
         interrupt: None,
     };
-    let scene = PathScene::new(&p.scene, &p.mesh);
+    let scene = PathScene::new(&p.mesh);
     let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
     let (image, stats) =
         p.pool.install(|| render_path(&scene, &camera, p.caster.as_ref(), &settings, &mut |_| {}, &|_, _| {}));
@@ -285,7 +285,7 @@ fn run_radiosity(
     let mut error = None;
     let mut show =
         |radiance: &[[f64; 3]], shots: u64, shooting: f64, rays: u64, points: &mut Vec<Point>| -> Option<Image> {
-            let view = ViewScene::new(&p.scene, &p.mesh, radiance);
+            let view = ViewScene::new(&p.mesh, radiance);
             let (image, stats) = render_view(&view, camera, p.caster.as_ref(), &view_settings, &|_, _| {});
             match score(&image.pixels, reference, p) {
                 Ok((metrics, flip)) => points.push(Point {
@@ -338,7 +338,7 @@ fn run_path(
         max_seconds: seconds,
         interrupt: None,
     };
-    let scene = PathScene::new(&p.scene, &p.mesh);
+    let scene = PathScene::new(&p.mesh);
     let start = Instant::now();
     let mut points = Vec::new();
     let mut error = None;

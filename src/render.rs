@@ -7,11 +7,11 @@ use std::time::Instant;
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
 use espelho_radiosity::adapt::{adapt_mirrors, fixed_mirror_report, MirrorMeshReport};
 use espelho_radiosity::{MirrorMode, MirrorReport, Solution, Solver, SolverSettings};
-use espelho_raytrace::camera::PinholeCamera;
-use espelho_raytrace::path::{render_path, PathScene, PathSettings};
-use espelho_raytrace::view::{render_view_until, ViewMode, ViewScene, ViewSettings, ViewStats};
-use espelho_raytrace::{Backend, RayCaster};
+use espelho_raycast::{Backend, RayCaster};
 use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
+use espelho_view::camera::PinholeCamera;
+use espelho_view::path::{render_path, PathScene, PathSettings};
+use espelho_view::view::{render_view_until, ViewMode, ViewScene, ViewSettings, ViewStats};
 use serde::Serialize;
 
 use crate::progress::Progress;
@@ -147,7 +147,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
     check_memory(estimated_elements, &mesh_settings).map_err(|e| format!("{}: {e}", scene.source))?;
     let adapt = scene.has_mirrors() && (args.mirror_adapt || f.mirror_adapt == Some(true));
     let (mesh, mirror_meshing) = if adapt {
-        let adapted = adapt_mirrors(&scene, &mesh_settings, backend)?;
+        let adapted = adapt_mirrors(&scene, &mesh_settings, &backend).map_err(|e| e.to_string())?;
         (adapted.mesh, adapted.reports)
     } else {
         let mesh = Mesh::build(&scene, &mesh_settings);
@@ -170,7 +170,7 @@ pub fn prepare(args: &SceneArgs, mode: ViewMode, progress: &Progress) -> Result<
     ));
 
     let t = Instant::now();
-    let caster = backend.build(&mesh)?;
+    let caster = backend.build(&mesh).map_err(|e| e.to_string())?;
     phases.push(Phase { name: "build_bvh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     progress.stage(&format!("built the {} scene", backend.name()));
     Ok(Prepared {
@@ -269,8 +269,8 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Vec<[f64; 3]>) {
 /// (those not yet started stay black, and the stats say how many were rendered);
 /// after a Ctrl-C that stopped the first pass it renders the whole image of the
 /// solution so far, and a second Ctrl-C quits (see `main`).
-pub fn view(p: &Prepared, radiance: &[[f64; 3]], progress: &Progress) -> (espelho_raytrace::view::Image, ViewStats) {
-    let view_scene = ViewScene::new(&p.scene, &p.mesh, radiance);
+pub fn view(p: &Prepared, radiance: &[[f64; 3]], progress: &Progress) -> (espelho_view::view::Image, ViewStats) {
+    let view_scene = ViewScene::new(&p.mesh, radiance);
     let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
     let never = AtomicBool::new(false);
     let stop = if crate::INTERRUPTED.load(Ordering::SeqCst) { &never } else { &crate::INTERRUPTED };
@@ -541,7 +541,7 @@ fn run_path(args: &RenderArgs, p: &mut Prepared, exposure: f64, progress: &Progr
         max_seconds: f64::INFINITY,
         interrupt: Some(&crate::INTERRUPTED),
     };
-    let scene = PathScene::new(&p.scene, &p.mesh);
+    let scene = PathScene::new(&p.mesh);
     let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
     let out = &args.out;
     let io = |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());

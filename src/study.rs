@@ -62,10 +62,10 @@ fn run(
     scene: &Scene,
     mesh: &Mesh,
     settings: SolverSettings,
-    backend: espelho_raytrace::Backend,
+    backend: espelho_raycast::Backend,
     pool: &rayon::ThreadPool,
 ) -> Result<Run, String> {
-    let caster = backend.build(mesh)?;
+    let caster = backend.build(mesh).map_err(|e| e.to_string())?;
     let t = Instant::now();
     let solution = pool.install(|| Solver::new(scene, mesh, settings).solve(caster.as_ref(), &mut |_, _| {}));
     Ok(Run {
@@ -91,7 +91,7 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
                     on solved radiosity; the ambient term is an estimate for display and takes no part"
             .into());
     }
-    let p = prepare(&args.scene, espelho_raytrace::view::ViewMode::ReflectMirrors, &progress)?;
+    let p = prepare(&args.scene, espelho_view::view::ViewMode::ReflectMirrors, &progress)?;
     if p.ambient {
         progress.stage("the scene's `ambient = true` does not apply: the study compares solved radiosity");
     }
@@ -161,7 +161,7 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
             rows.push(row);
         }
     }
-    let adapted = adapt_mirrors(&p.scene, &settings, p.backend)?;
+    let adapted = adapt_mirrors(&p.scene, &settings, &p.backend).map_err(|e| e.to_string())?;
     // Adaptive rows give the finest edge any mirror ended with.
     let adapted_edge = adapted.reports.iter().map(|r| r.edge).fold(f64::INFINITY, f64::min);
     for mode in [MirrorMode::Paper, MirrorMode::Flux] {

@@ -1,10 +1,10 @@
 //! The reference path tracer against known answers, within its own reported noise.
 
 use espelho_radiosity::analytic::point_to_polygon;
-use espelho_raytrace::camera::PinholeCamera;
-use espelho_raytrace::path::{render_path, PathImage, PathScene, PathSettings};
-use espelho_raytrace::Backend;
+use espelho_raycast::Backend;
 use espelho_scene::{Mesh, MeshSettings, Scene};
+use espelho_view::camera::PinholeCamera;
+use espelho_view::path::{render_path, PathImage, PathScene, PathSettings};
 use glam::DVec3;
 
 fn scene(obj: &str, mtl: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Scene {
@@ -18,7 +18,7 @@ fn scene(obj: &str, mtl: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Sce
 fn trace(scene: &Scene, size: u32, spp: u32, seed: u64) -> PathImage {
     let mesh = Mesh::build(scene, &MeshSettings { max_edge: 10.0, mirror_max_edge: 10.0 });
     let caster = Backend::Embree.build(&mesh).unwrap();
-    let path_scene = PathScene::new(scene, &mesh);
+    let path_scene = PathScene::new(&mesh);
     let camera = PinholeCamera::new(&scene.camera, size, size);
     let settings = PathSettings {
         width: size,
@@ -128,7 +128,7 @@ fn path_tracer_is_deterministic_and_progressive() {
     assert_eq!(run(1), run(2));
     let mesh = Mesh::build(&s, &MeshSettings { max_edge: 10.0, mirror_max_edge: 10.0 });
     let caster = Backend::Embree.build(&mesh).unwrap();
-    let path_scene = PathScene::new(&s, &mesh);
+    let path_scene = PathScene::new(&mesh);
     let camera = PinholeCamera::new(&s.camera, 16, 16);
     let mut snapshots = Vec::new();
     let settings = PathSettings {
@@ -153,7 +153,7 @@ fn path_tracer_is_deterministic_and_progressive() {
 #[test]
 fn path_tracer_agrees_with_radiosity_where_radiosity_is_exact_up_to_meshing() {
     use espelho_radiosity::{Solver, SolverSettings};
-    use espelho_raytrace::view::{render_view, ViewMode, ViewScene, ViewSettings};
+    use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
     let obj = "mtllib s.mtl\nusemtl floor\nv -2 0 -2\nv -2 0 2\nv 2 0 2\nv 2 0 -2\nf 1 2 3 4\n\
                usemtl light\nv -1.5 1 -1.5\nv 1.5 1 -1.5\nv 1.5 1 1.5\nv -1.5 1 1.5\nf 5 6 7 8\n";
     let s = scene(
@@ -170,7 +170,7 @@ fn path_tracer_agrees_with_radiosity_where_radiosity_is_exact_up_to_meshing() {
         let solution = Solver::new(&s, &mesh, SolverSettings { residual: 0.0, ..Default::default() })
             .solve(caster.as_ref(), &mut |_, _| {});
         let radiance = solution.vertex_radiance();
-        let view = ViewScene::new(&s, &mesh, &radiance);
+        let view = ViewScene::new(&mesh, &radiance);
         let camera = PinholeCamera::new(&s.camera, size, size);
         let settings =
             ViewSettings { width: size, height: size, spp: 16, seed: 1, max_depth: 8, mode: ViewMode::FirstHit };

@@ -16,8 +16,8 @@
 
 use std::collections::HashMap;
 
-use espelho_raytrace::offset::{coordinate_scale, ray_from, SurfacePoint};
-use espelho_raytrace::{Backend, Coherence, RayCaster};
+use espelho_raycast::offset::{coordinate_scale, ray_from, SurfacePoint};
+use espelho_raycast::{BuildCaster, BuildError, Coherence, RayCaster};
 use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
 use glam::DVec3;
 use serde::Serialize;
@@ -84,8 +84,13 @@ pub struct AdaptedMesh {
     pub reports: Vec<MirrorMeshReport>,
 }
 
-/// Refines each mirror until its neighbouring patches' rays land close enough.
-pub fn adapt_mirrors(scene: &Scene, settings: &MeshSettings, backend: Backend) -> Result<AdaptedMesh, String> {
+/// Refines each mirror until its neighbouring patches' rays land close enough,
+/// building a caster with `backend` over each refinement.
+pub fn adapt_mirrors(
+    scene: &Scene,
+    settings: &MeshSettings,
+    backend: &dyn BuildCaster,
+) -> Result<AdaptedMesh, BuildError> {
     let mirrors = mirror_surfaces(scene);
     let mut edges = scene.edge_overrides.clone();
     for &s in &mirrors {
@@ -101,7 +106,7 @@ pub fn adapt_mirrors(scene: &Scene, settings: &MeshSettings, backend: Backend) -
             let reports = mirrors.iter().map(|&s| reports[s].clone().expect("every mirror decided")).collect();
             return Ok(AdaptedMesh { mesh, edges, reports });
         }
-        let caster = backend.build(&mesh)?;
+        let caster = backend.build_caster(&mesh)?;
         for &s in &pending {
             worst[s] = worst_landing_gap(scene, &mesh, caster.as_ref(), s);
             let patches = mesh.surface_elements[s].len();

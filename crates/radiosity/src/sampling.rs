@@ -1,6 +1,6 @@
 //! Stratified sample points on a triangular shooter.
 
-use espelho_raytrace::sampling::Sampler;
+use espelho_raycast::sampling::Sampler;
 use glam::DVec3;
 
 /// `n` points on triangle (a, b, c), one in each of `n` strata of equal area.

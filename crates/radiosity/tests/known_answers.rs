@@ -182,7 +182,7 @@ fn snapshots_show_the_ambient_term_as_the_solution_does() {
     let (rho, l_e, max_edge) = (0.5, 1.5, 0.25);
     let scene = furnace(rho, l_e);
     let mesh = espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings { max_edge, mirror_max_edge: max_edge });
-    let caster = espelho_raytrace::Backend::Embree.build(&mesh).expect("Embree builds");
+    let caster = espelho_raycast::Backend::Embree.build(&mesh).expect("Embree builds");
     let shots = 40;
     let settings = SolverSettings { max_shots: shots, residual: 0.0, ..Default::default() };
     let solver = espelho_radiosity::Solver::new(&scene, &mesh, settings);

@@ -19,7 +19,7 @@ fn settings(mode: MirrorMode, seed: u64) -> SolverSettings {
 /// Meshes with separate diffuse and mirror edge lengths, solves, and returns the mesh too.
 fn solve_with(scene: &Scene, max_edge: f64, mirror_max_edge: f64, s: SolverSettings) -> (Mesh, Solution) {
     let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge });
-    let caster = espelho_raytrace::Backend::Embree.build(&mesh).unwrap();
+    let caster = espelho_raycast::Backend::Embree.build(&mesh).unwrap();
     let solution = espelho_radiosity::Solver::new(scene, &mesh, s).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
 }

@@ -8,6 +8,7 @@ pub mod builder;
 mod config;
 mod error;
 pub mod mesh;
+pub mod mirror;
 pub mod obj;
 pub mod polygon;
 
@@ -17,7 +18,7 @@ use std::path::{Path, PathBuf};
 use glam::DVec3;
 
 pub use error::SceneError;
-pub use mesh::{Element, Mesh, MeshSettings};
+pub use mesh::{Element, ElementAttributes, Mesh, MeshSettings};
 
 /// How a surface reflects light.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

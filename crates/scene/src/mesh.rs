@@ -40,13 +40,65 @@ pub struct Element {
     pub area: f64,
 }
 
+/// What every pass reads of each element, in one table built with the mesh and
+/// borrowed by the first pass, the view pass, the path tracer, mirror transport and
+/// adaptation alike (indexed by element).
+#[derive(Debug, Clone, Default)]
+pub struct ElementAttributes {
+    /// Unit normal of the element's front face (its surface's).
+    pub normal: Vec<DVec3>,
+    /// Largest coordinate magnitude of the element's corners: the scale of its
+    /// rounding error ([`crate::polygon::coordinate_scale`]).
+    pub scale: Vec<f64>,
+    pub kind: Vec<MaterialKind>,
+    /// Diffuse reflectance ρ (Kd) or, on a mirror, specular reflectance ρ_s (Ks).
+    pub reflectance: Vec<[f64; 3]>,
+    /// Emitted radiance L_e (Ke) of the front face; zero on mirrors.
+    pub emitted_radiance: Vec<[f64; 3]>,
+}
+
+impl ElementAttributes {
+    fn new(scene: &Scene, mesh: &Mesh) -> ElementAttributes {
+        let material = |e: &Element| scene.material_of(&scene.surfaces[e.surface as usize]);
+        ElementAttributes {
+            normal: mesh.elements.iter().map(|e| scene.surfaces[e.surface as usize].normal).collect(),
+            scale: mesh.elements.iter().map(|e| crate::polygon::coordinate_scale(&mesh.corners(e))).collect(),
+            kind: mesh.elements.iter().map(|e| material(e).kind).collect(),
+            reflectance: mesh.elements.iter().map(|e| material(e).reflectance).collect(),
+            emitted_radiance: mesh.elements.iter().map(|e| material(e).emitted_radiance).collect(),
+        }
+    }
+
+    /// Whether element `e` is a mirror.
+    #[inline]
+    pub fn is_mirror(&self, e: usize) -> bool {
+        self.kind[e] == MaterialKind::Mirror
+    }
+
+    /// ρ of element `e` when it is diffuse, `None` on a mirror.
+    #[inline]
+    pub fn diffuse_reflectance(&self, e: usize) -> Option<[f64; 3]> {
+        (self.kind[e] == MaterialKind::Diffuse).then_some(self.reflectance[e])
+    }
+
+    /// ρ_s of element `e` when it is a mirror, `None` when it is diffuse.
+    #[inline]
+    pub fn mirror_reflectance(&self, e: usize) -> Option<[f64; 3]> {
+        self.is_mirror(e).then_some(self.reflectance[e])
+    }
+}
+
 /// The meshed scene.
 #[derive(Debug, Clone, Default)]
 pub struct Mesh {
     pub positions: Vec<DVec3>,
     /// The surface each vertex lies on.
     pub vertex_surface: Vec<u32>,
+    /// Whether each vertex lies on a diffuse surface (a receiver of the first pass).
+    pub vertex_diffuse: Vec<bool>,
     pub elements: Vec<Element>,
+    /// Normal, scale, material kind, reflectance and emission of every element.
+    pub attributes: ElementAttributes,
     /// Each surface's elements, contiguous.
     pub surface_elements: Vec<Range<u32>>,
     /// Each surface's vertices, contiguous.
@@ -77,6 +129,12 @@ impl Mesh {
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
+        mesh.attributes = ElementAttributes::new(scene, &mesh);
+        mesh.vertex_diffuse = mesh
+            .vertex_surface
+            .iter()
+            .map(|&s| scene.material_of(&scene.surfaces[s as usize]).kind == MaterialKind::Diffuse)
+            .collect();
         mesh
     }
 
@@ -103,6 +161,19 @@ impl Mesh {
     /// The three corner positions of an element.
     pub fn corners(&self, element: &Element) -> [DVec3; 3] {
         element.vertices.map(|v| self.positions[v as usize])
+    }
+
+    /// The centroid of element `e`.
+    pub fn centroid(&self, e: usize) -> DVec3 {
+        self.corners(&self.elements[e]).iter().copied().sum::<DVec3>() / 3.0
+    }
+
+    /// The point of element `e` at barycentric weights (u, v) of its second and third
+    /// corner (the first gets 1 − u − v), in f64: where a ray's hit stands.
+    pub fn point_at(&self, e: usize, u: f32, v: f32) -> DVec3 {
+        let [a, b, c] = self.corners(&self.elements[e]);
+        let (u, v) = (u as f64, v as f64);
+        (1.0 - u - v) * a + u * b + v * c
     }
 
     /// Whether each vertex lies on the boundary of its surface (on an edge that only one element uses).

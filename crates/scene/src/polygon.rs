@@ -14,6 +14,12 @@ pub fn newell_normal(points: &[DVec3]) -> DVec3 {
     n
 }
 
+/// Largest coordinate magnitude of a set of points: the scale of their rounding
+/// error in f32 (see the ray-casting crate's `offset` module).
+pub fn coordinate_scale(points: &[DVec3]) -> f64 {
+    points.iter().map(|p| p.abs().max_element()).fold(0.0, f64::max)
+}
+
 /// The largest distance between two corners of the polygon.
 pub fn diameter(points: &[DVec3]) -> f64 {
     let mut d: f64 = 0.0;

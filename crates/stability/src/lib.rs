@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use espelho_radiosity::{Solution, Solver, SolverSettings};
-use espelho_raytrace::Backend;
+use espelho_raycast::Backend;
 use espelho_scene::{Mesh, MeshSettings, Scene};
 use serde::Serialize;
 
@@ -155,7 +155,7 @@ impl Run {
     /// Meshes (edge overrides included), solves with Embree, and keeps what the cases read.
     pub fn solve(scene: &Scene, mesh: MeshSettings, settings: SolverSettings) -> Result<Run, String> {
         let mesh = Mesh::build(scene, &mesh);
-        let caster = Backend::Embree.build(&mesh)?;
+        let caster = Backend::Embree.build(&mesh).map_err(|e| e.to_string())?;
         let start = Instant::now();
         let solver = Solver::new(scene, &mesh, settings);
         let solution = solver.solve(caster.as_ref(), &mut |_, _| {});

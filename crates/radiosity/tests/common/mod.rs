@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use espelho_radiosity::{Solution, Solver, SolverSettings};
-use espelho_raytrace::Backend;
+use espelho_raycast::Backend;
 use espelho_scene::{Mesh, MeshSettings, Scene};
 use glam::DVec3;
 

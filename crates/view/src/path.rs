@@ -23,15 +23,15 @@ use std::f64::consts::PI;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
-use espelho_scene::{MaterialKind, Mesh, Scene};
+use espelho_scene::{MaterialKind, Mesh};
 use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::camera::PinholeCamera;
-use crate::caster::{Coherence, Ray, RayCaster};
-use crate::offset::{coordinate_scale, ray_from, segment_between, SurfacePoint};
-use crate::sampling::Sampler;
 use crate::view::Image;
+use espelho_raycast::caster::{Coherence, Ray, RayCaster};
+use espelho_raycast::offset::{ray_from, segment_between, SurfacePoint};
+use espelho_raycast::sampling::Sampler;
 
 /// Settings of the path tracer.
 #[derive(Debug, Clone, Copy)]
@@ -70,19 +70,10 @@ pub struct PathStats {
     pub seconds: f64,
 }
 
-#[derive(Debug, Clone, Copy)]
-enum Surface {
-    Diffuse { reflectance: [f64; 3], radiance: [f64; 3] },
-    Mirror { reflectance: [f64; 3] },
-}
-
-/// Per-element data and the emitter distribution, built once.
+/// The mesh (with its element table) and the emitter distribution, built once.
 #[derive(Debug)]
 pub struct PathScene<'a> {
     mesh: &'a Mesh,
-    normal: Vec<DVec3>,
-    scale: Vec<f64>,
-    surface: Vec<Surface>,
     /// Emitter elements and the cumulative distribution of their power.
     emitters: Vec<u32>,
     cdf: Vec<f64>,
@@ -90,27 +81,14 @@ pub struct PathScene<'a> {
 }
 
 impl<'a> PathScene<'a> {
-    /// Precondition: `mesh` was built from `scene`, which has an emitter.
-    pub fn new(scene: &Scene, mesh: &'a Mesh) -> PathScene<'a> {
-        let surface: Vec<Surface> = mesh
-            .elements
-            .iter()
-            .map(|e| {
-                let m = scene.material_of(&scene.surfaces[e.surface as usize]);
-                match m.kind {
-                    MaterialKind::Diffuse => {
-                        Surface::Diffuse { reflectance: m.reflectance, radiance: m.emitted_radiance }
-                    }
-                    MaterialKind::Mirror => Surface::Mirror { reflectance: m.reflectance },
-                }
-            })
-            .collect();
+    /// Precondition: the mesh has an emitter.
+    pub fn new(mesh: &'a Mesh) -> PathScene<'a> {
         let mut emitters = Vec::new();
         let mut cdf = Vec::new();
         let mut total = 0.0;
-        for (i, (e, s)) in mesh.elements.iter().zip(&surface).enumerate() {
-            if let Surface::Diffuse { radiance, .. } = s {
-                let power = e.area * radiance.iter().sum::<f64>();
+        for (i, e) in mesh.elements.iter().enumerate() {
+            if !mesh.attributes.is_mirror(i) {
+                let power = e.area * mesh.attributes.emitted_radiance[i].iter().sum::<f64>();
                 if power > 0.0 {
                     total += power;
                     emitters.push(i as u32);
@@ -118,24 +96,16 @@ impl<'a> PathScene<'a> {
                 }
             }
         }
-        PathScene {
-            mesh,
-            normal: mesh.elements.iter().map(|e| scene.surfaces[e.surface as usize].normal).collect(),
-            scale: mesh.elements.iter().map(|e| coordinate_scale(&mesh.corners(e))).collect(),
-            surface,
-            emitters,
-            cdf,
-            total,
-        }
+        PathScene { mesh, emitters, cdf, total }
     }
 
     /// Probability density, per unit area, of next-event estimation picking a point on element `e`.
     fn area_pdf(&self, e: usize) -> f64 {
-        match self.surface[e] {
-            Surface::Diffuse { radiance, .. } if radiance.iter().any(|&l| l > 0.0) => {
-                radiance.iter().sum::<f64>() / self.total
-            }
-            _ => 0.0,
+        let radiance = self.mesh.attributes.emitted_radiance[e];
+        if !self.mesh.attributes.is_mirror(e) && radiance.iter().any(|&l| l > 0.0) {
+            radiance.iter().sum::<f64>() / self.total
+        } else {
+            0.0
         }
     }
 
@@ -173,7 +143,7 @@ fn cosine_direction(n: DVec3, rng: &mut Sampler) -> DVec3 {
     (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
 }
 
-fn closest(caster: &dyn RayCaster, ray: Ray, coherence: Coherence) -> Option<crate::Hit> {
+fn closest(caster: &dyn RayCaster, ray: Ray, coherence: Coherence) -> Option<espelho_raycast::Hit> {
     let mut hit = [None];
     caster.closest_hits(&[ray], coherence, &mut hit);
     hit[0]
@@ -220,18 +190,19 @@ fn radiance(
         let Some(hit) = closest(caster, ray, coherence) else { break };
         coherence = Coherence::Incoherent;
         let e = hit.element as usize;
-        let n = scene.normal[e];
+        let attributes = &scene.mesh.attributes;
+        let n = attributes.normal[e];
         let d = ray.direction.as_dvec3().normalize();
         let cos_in = -d.dot(n);
         if cos_in <= 0.0 {
             break; // the back of a face is black
         }
-        let [a, b, c] = scene.mesh.corners(&scene.mesh.elements[e]);
-        let p = (1.0 - hit.u as f64 - hit.v as f64) * a + hit.u as f64 * b + hit.v as f64 * c;
+        let p = scene.mesh.point_at(e, hit.u, hit.v);
         travelled += origin.distance(p);
-        let here = SurfacePoint { position: p, normal: n, scale: scene.scale[e] };
-        match scene.surface[e] {
-            Surface::Mirror { reflectance } => {
+        let here = SurfacePoint { position: p, normal: n, scale: attributes.scale[e] };
+        let reflectance = attributes.reflectance[e];
+        match attributes.kind[e] {
+            MaterialKind::Mirror => {
                 for (t, r) in throughput.iter_mut().zip(reflectance) {
                     *t *= r;
                 }
@@ -242,7 +213,8 @@ fn radiance(
                 origin = p;
                 continue;
             }
-            Surface::Diffuse { reflectance, radiance: emitted } => {
+            MaterialKind::Diffuse => {
+                let emitted = attributes.emitted_radiance[e];
                 if emitted.iter().any(|&x| x > 0.0) {
                     let weight = match bounce_pdf {
                         // Reached straight from a diffuse vertex: MIS against NEE.
@@ -262,17 +234,17 @@ fn radiance(
                 let to = y - p;
                 let r2 = to.length_squared();
                 let w = to / r2.sqrt();
-                let (cos_x, cos_y) = (w.dot(n), -w.dot(scene.normal[k]));
+                let (cos_x, cos_y) = (w.dot(n), -w.dot(attributes.normal[k]));
                 if cos_x > 0.0 && cos_y > 0.0 {
-                    let there = SurfacePoint { position: y, normal: scene.normal[k], scale: scene.scale[k] };
+                    let there = SurfacePoint { position: y, normal: attributes.normal[k], scale: attributes.scale[k] };
                     counters.shadow += 1;
                     if !occluded(caster, segment_between(&here, &there)) {
                         let light_pdf = area_pdf * r2 / cos_y;
                         let weight = power_heuristic(light_pdf, cos_x / PI);
-                        if let Surface::Diffuse { radiance: le, .. } = scene.surface[k] {
-                            for ch in 0..3 {
-                                l[ch] += throughput[ch] * reflectance[ch] / PI * le[ch] * cos_x / light_pdf * weight;
-                            }
+                        // Emitters are diffuse (a mirror cannot emit).
+                        let le = attributes.emitted_radiance[k];
+                        for ch in 0..3 {
+                            l[ch] += throughput[ch] * reflectance[ch] / PI * le[ch] * cos_x / light_pdf * weight;
                         }
                     }
                 }

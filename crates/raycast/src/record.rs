@@ -3,14 +3,7 @@
 
 use std::sync::Mutex;
 
-use crate::caster::{Coherence, Hit, Ray, RayCaster};
-
-/// What kind of query a recorded batch was.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Query {
-    Occluded,
-    ClosestHit(Coherence),
-}
+use crate::caster::{Coherence, Hit, Query, Ray, RayCaster, StagedBatch};
 
 /// Wraps a caster and keeps a copy of every batch.
 pub struct RecordingCaster<'a> {
@@ -25,6 +18,7 @@ impl std::fmt::Debug for RecordingCaster<'_> {
 }
 
 impl<'a> RecordingCaster<'a> {
+    /// Records every batch given to it before handing it on to `inner`.
     pub fn new(inner: &'a dyn RayCaster) -> RecordingCaster<'a> {
         RecordingCaster { inner, batches: Mutex::new(Vec::new()) }
     }
@@ -52,5 +46,9 @@ impl RayCaster for RecordingCaster<'_> {
     fn occluded(&self, rays: &[Ray], occluded: &mut [bool]) {
         self.keep(Query::Occluded, rays);
         self.inner.occluded(rays, occluded);
+    }
+
+    fn stage(&self, query: Query, rays: &[Ray]) -> Box<dyn StagedBatch + '_> {
+        self.inner.stage(query, rays)
     }
 }

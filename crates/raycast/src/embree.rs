@@ -1,12 +1,14 @@
-//! The Embree 3 backend (Debian's 3.13.5 through the `embree3` crate).
+//! The Embree 3 backend (Debian's 3.13.5 through the `embree3` crate). Private:
+//! nothing outside this crate sees an Embree type.
 
 use embree3::{BufferUsage, Device, Format, GeometryKind, IntersectContext, RayHit, Scene, SceneFlags};
 use espelho_scene::Mesh;
 
-use crate::caster::{Coherence, Hit, Ray, RayCaster};
+use crate::caster::{Coherence, Hit, Query, Ray, RayCaster, StagedBatch};
+use crate::BuildError;
 
 /// Embree scene over the mesh's elements: one triangle geometry, `primID` = element index.
-pub struct EmbreeCaster {
+pub(crate) struct EmbreeCaster {
     scene: Scene<'static>,
 }
 
@@ -16,17 +18,12 @@ impl std::fmt::Debug for EmbreeCaster {
     }
 }
 
-/// Embree could not build the scene.
-#[derive(Debug, thiserror::Error)]
-#[error("Embree: {0}")]
-pub struct EmbreeError(String);
-
 impl EmbreeCaster {
     /// Builds a robust Embree scene over every element of the mesh.
     ///
     /// Precondition: the mesh has at least one element.
-    pub fn new(mesh: &Mesh) -> Result<EmbreeCaster, EmbreeError> {
-        let err = |what: &str, e: embree3::Error| EmbreeError(format!("{what}: {e:?}"));
+    pub(crate) fn new(mesh: &Mesh) -> Result<EmbreeCaster, BuildError> {
+        let err = |step: &'static str, e: embree3::Error| BuildError::Embree { step, detail: format!("{e:?}") };
         let device = Device::new().map_err(|e| err("creating the device", e))?;
         let mut geometry =
             device.create_geometry(GeometryKind::TRIANGLE).map_err(|e| err("creating the triangle geometry", e))?;
@@ -53,33 +50,41 @@ impl EmbreeCaster {
 }
 
 /// Converts a ray to Embree's layout.
-pub fn to_embree(ray: &Ray) -> embree3::Ray {
+fn to_embree(ray: &Ray) -> embree3::Ray {
     embree3::Ray::segment(ray.origin.to_array(), ray.direction.to_array(), ray.t_min, ray.t_max)
 }
 
-impl EmbreeCaster {
-    /// The bare loop the benchmarks compare against: `rtcOccluded1` over rays
-    /// already in Embree's layout, nothing else. Returns how many were occluded.
-    pub fn bare_occluded(&self, rays: &mut [embree3::Ray]) -> usize {
-        let mut context = IntersectContext::incoherent();
-        let mut count = 0;
-        for ray in rays.iter_mut() {
-            count += self.scene.occluded(&mut context, ray) as usize;
-        }
-        count
+fn context(coherence: Coherence) -> IntersectContext {
+    match coherence {
+        Coherence::Coherent => IntersectContext::coherent(),
+        Coherence::Incoherent => IntersectContext::incoherent(),
     }
+}
 
-    /// The bare loop for closest hits: `rtcIntersect1` over rays already in
-    /// Embree's layout. Returns how many hit.
-    pub fn bare_intersect(&self, rays: &mut [RayHit], coherence: Coherence) -> usize {
-        let mut context = match coherence {
-            Coherence::Coherent => IntersectContext::coherent(),
-            Coherence::Incoherent => IntersectContext::incoherent(),
-        };
+/// A batch staged in Embree's layout: the bare loop over it is `rtcOccluded1` or
+/// `rtcIntersect1` per ray and nothing else.
+enum Staged<'a> {
+    Occluded(&'a Scene<'static>, Vec<embree3::Ray>),
+    ClosestHit(&'a Scene<'static>, Coherence, Vec<RayHit>),
+}
+
+impl StagedBatch for Staged<'_> {
+    fn trace(&mut self) -> usize {
         let mut count = 0;
-        for ray in rays.iter_mut() {
-            self.scene.intersect(&mut context, ray);
-            count += ray.hit.is_valid() as usize;
+        match self {
+            Staged::Occluded(scene, rays) => {
+                let mut context = context(Coherence::Incoherent);
+                for ray in rays.iter_mut() {
+                    count += scene.occluded(&mut context, ray) as usize;
+                }
+            }
+            Staged::ClosestHit(scene, coherence, rays) => {
+                let mut context = context(*coherence);
+                for ray in rays.iter_mut() {
+                    scene.intersect(&mut context, ray);
+                    count += ray.hit.is_valid() as usize;
+                }
+            }
         }
         count
     }
@@ -92,10 +97,7 @@ impl RayCaster for EmbreeCaster {
 
     fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]) {
         assert_eq!(rays.len(), hits.len(), "one hit slot per ray");
-        let mut context = match coherence {
-            Coherence::Coherent => IntersectContext::coherent(),
-            Coherence::Incoherent => IntersectContext::incoherent(),
-        };
+        let mut context = context(coherence);
         // As in `occluded`: stage the batch in Embree's layout, then a bare loop.
         HIT_BUFFER.with_borrow_mut(|buffer| {
             buffer.clear();
@@ -116,16 +118,27 @@ impl RayCaster for EmbreeCaster {
 
     fn occluded(&self, rays: &[Ray], occluded: &mut [bool]) {
         assert_eq!(rays.len(), occluded.len(), "one answer per ray");
-        // Convert the whole batch first, then run the same loop as `bare_occluded`:
-        // interleaving conversion with traversal measured 30% slower.
+        // Convert the whole batch first, then run the same loop as the bare baseline
+        // (`Staged::trace`): interleaving conversion with traversal measured 30% slower.
         BUFFER.with_borrow_mut(|buffer| {
             buffer.clear();
             buffer.extend(rays.iter().map(to_embree));
-            let mut context = IntersectContext::incoherent();
+            let mut context = context(Coherence::Incoherent);
             for (ray, answer) in buffer.iter_mut().zip(occluded.iter_mut()) {
                 *answer = self.scene.occluded(&mut context, ray);
             }
         });
+    }
+
+    fn stage(&self, query: Query, rays: &[Ray]) -> Box<dyn StagedBatch + '_> {
+        Box::new(match query {
+            Query::Occluded => Staged::Occluded(&self.scene, rays.iter().map(to_embree).collect()),
+            Query::ClosestHit(coherence) => Staged::ClosestHit(
+                &self.scene,
+                coherence,
+                rays.iter().map(|r| RayHit::from_ray(to_embree(r))).collect(),
+            ),
+        })
     }
 }
 

@@ -27,10 +27,7 @@ pub fn point_error(scale: f64) -> f64 {
     RELATIVE_POINT_ERROR * scale.max(f64::MIN_POSITIVE)
 }
 
-/// Largest coordinate magnitude of a set of points (the `scale` of the functions here).
-pub fn coordinate_scale(points: &[DVec3]) -> f64 {
-    points.iter().map(|p| p.abs().max_element()).fold(0.0, f64::max)
-}
+pub use espelho_scene::polygon::coordinate_scale;
 
 /// A point on a surface from which a ray leaves (or at which it arrives).
 #[derive(Debug, Clone, Copy)]

@@ -1,10 +1,10 @@
 //! The view pass against known answers: interpolated radiance on a flat
 //! element, a mirror showing ρ_s times a constant wall, and the depth cap.
 
-use espelho_raytrace::camera::PinholeCamera;
-use espelho_raytrace::view::{render_view, Image, ViewMode, ViewScene, ViewSettings, ViewStats};
-use espelho_raytrace::Backend;
+use espelho_raycast::Backend;
 use espelho_scene::{Mesh, MeshSettings, Scene};
+use espelho_view::camera::PinholeCamera;
+use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings, ViewStats};
 use glam::DVec3;
 
 const MTL: &str = "newmtl wall\nKd 0.5 0.5 0.5\nKe 1 1 1\nnewmtl mirror\nillum 3\nKs 0.9 0.5 0.2\n";
@@ -26,7 +26,7 @@ fn render(
     let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
     let vertex_radiance: Vec<[f64; 3]> = mesh.positions.iter().map(|p| radiance(*p)).collect();
     let caster = Backend::Embree.build(&mesh).unwrap();
-    let view = ViewScene::new(scene, &mesh, &vertex_radiance);
+    let view = ViewScene::new(&mesh, &vertex_radiance);
     let camera = PinholeCamera::new(&scene.camera, settings.width, settings.height);
     let (image, stats) = render_view(&view, &camera, caster.as_ref(), &settings, &|_, _| {});
     (mesh, image, stats)

@@ -38,6 +38,23 @@ pub enum Coherence {
     Incoherent,
 }
 
+/// What kind of query a batch of rays is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Query {
+    /// Whether anything lies on each segment.
+    Occluded,
+    /// The closest hit of each ray.
+    ClosestHit(Coherence),
+}
+
+/// A batch of rays already in a backend's own layout, for the bare-loop baseline
+/// of the benchmarks: tracing it runs the backend's plainest loop and nothing else.
+pub trait StagedBatch: Send {
+    /// Traces every ray once; returns how many were occluded (or hit something).
+    /// Tracing may consume the staged rays (Embree shortens them): stage afresh to trace again.
+    fn trace(&mut self) -> usize;
+}
+
 /// A traversal backend: closest hit and occlusion over batches of rays.
 ///
 /// Implementations must be deterministic (the same ray gives the same answer
@@ -51,4 +68,9 @@ pub trait RayCaster: Send + Sync {
 
     /// Whether each ray meets anything in `[t_min, t_max]`. Precondition: `occluded.len() == rays.len()`.
     fn occluded(&self, rays: &[Ray], occluded: &mut [bool]);
+
+    /// Converts `rays` into this backend's own layout for `query`, untimed, so that
+    /// [`StagedBatch::trace`] times the bare traversal: the baseline that "renderer /
+    /// bare" in the benchmarks is measured against.
+    fn stage(&self, query: Query, rays: &[Ray]) -> Box<dyn StagedBatch + '_>;
 }

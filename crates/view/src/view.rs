@@ -1,18 +1,17 @@
 //! The second pass: eye rays through jittered pixel samples, reflected off
 //! mirrors, ending on diffuse surfaces where they take the radiance
-//! interpolated from the element's vertices (shared/method.md, "Second pass").
+//! interpolated from the element's vertices (docs/method.md, "The view pass").
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
-use espelho_scene::{MaterialKind, Mesh, Scene};
-use glam::DVec3;
+use espelho_scene::Mesh;
 use rayon::prelude::*;
 
 use crate::camera::PinholeCamera;
-use crate::caster::{Coherence, Hit, Ray, RayCaster};
-use crate::offset::{coordinate_scale, ray_from, SurfacePoint};
-use crate::sampling::Sampler;
+use espelho_raycast::caster::{Coherence, Hit, Ray, RayCaster};
+use espelho_raycast::offset::{ray_from, SurfacePoint};
+use espelho_raycast::sampling::Sampler;
 
 /// Linear radiance per pixel, rows from the top.
 #[derive(Debug, Clone, PartialEq)]
@@ -63,37 +62,19 @@ pub struct ViewStats {
     pub tiles_rendered: u64,
 }
 
-/// Per-element data the view pass reads, built once.
+/// What the view pass reads: the mesh (with its element table) and the radiance of every vertex.
 #[derive(Debug)]
 pub struct ViewScene<'a> {
     mesh: &'a Mesh,
     /// Linear radiance of each vertex (L = B/π, emission included).
     vertex_radiance: &'a [[f64; 3]],
-    element_normal: Vec<DVec3>,
-    element_scale: Vec<f64>,
-    /// `Some(ρ_s)` for mirror elements.
-    element_mirror: Vec<Option<[f64; 3]>>,
 }
 
 impl<'a> ViewScene<'a> {
     /// Precondition: `vertex_radiance.len() == mesh.positions.len()`.
-    pub fn new(scene: &Scene, mesh: &'a Mesh, vertex_radiance: &'a [[f64; 3]]) -> ViewScene<'a> {
+    pub fn new(mesh: &'a Mesh, vertex_radiance: &'a [[f64; 3]]) -> ViewScene<'a> {
         assert_eq!(vertex_radiance.len(), mesh.positions.len(), "one radiance per vertex");
-        let surface_of = |e: &espelho_scene::Element| &scene.surfaces[e.surface as usize];
-        ViewScene {
-            mesh,
-            vertex_radiance,
-            element_normal: mesh.elements.iter().map(|e| surface_of(e).normal).collect(),
-            element_scale: mesh.elements.iter().map(|e| coordinate_scale(&mesh.corners(e))).collect(),
-            element_mirror: mesh
-                .elements
-                .iter()
-                .map(|e| {
-                    let m = scene.material_of(surface_of(e));
-                    (m.kind == MaterialKind::Mirror).then_some(m.reflectance)
-                })
-                .collect(),
-        }
+        ViewScene { mesh, vertex_radiance }
     }
 
     /// Radiance at a hit on a diffuse element, interpolated from its vertices (barycentric).
@@ -108,12 +89,6 @@ impl<'a> ViewScene<'a> {
             }
         }
         l
-    }
-
-    fn hit_point(&self, hit: &Hit) -> DVec3 {
-        let [a, b, c] = self.mesh.corners(&self.mesh.elements[hit.element as usize]);
-        let (u, v) = (hit.u as f64, hit.v as f64);
-        (1.0 - u - v) * a + u * b + v * c
     }
 }
 
@@ -251,13 +226,14 @@ fn render_tile(
         for ((ray, path), hit) in rays.iter().zip(&paths).zip(&hits) {
             let Some(hit) = hit else { continue };
             let e = hit.element as usize;
-            let normal = view.element_normal[e];
+            let attributes = &view.mesh.attributes;
+            let normal = attributes.normal[e];
             let incoming = ray.direction.as_dvec3();
             // One-sided surfaces: the back of a face is black.
             if incoming.dot(normal) >= 0.0 {
                 continue;
             }
-            match view.element_mirror[e] {
+            match attributes.mirror_reflectance(e) {
                 None => {
                     let l = view.interpolated_radiance(hit);
                     let sum = &mut sums[path.pixel as usize];
@@ -270,7 +246,8 @@ fn render_tile(
                 Some(rho) => {
                     let d = incoming.normalize();
                     let reflected = d - 2.0 * d.dot(normal) * normal;
-                    let from = SurfacePoint { position: view.hit_point(hit), normal, scale: view.element_scale[e] };
+                    let position = view.mesh.point_at(e, hit.u, hit.v);
+                    let from = SurfacePoint { position, normal, scale: attributes.scale[e] };
                     next_rays.push(ray_from(&from, reflected));
                     next_paths.push(PathState {
                         pixel: path.pixel,

@@ -1,0 +1,107 @@
+//! The ambient term of \[CCWG88\] §4: what the radiosity still unshot will add, on
+//! average, once every interreflection is done. Shown for display, and the
+//! estimate overshooting shoots ahead of time.
+
+use espelho_scene::Mesh;
+
+use crate::form_factor::radiance_from_radiosity;
+use crate::receivers::{mean_vertex_gain, Receivers};
+
+/// The area and area-weighted mean reflectance of the diffuse elements.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Ambient {
+    diffuse_area: f64,
+    mean_reflectance: [f64; 3],
+}
+
+impl Ambient {
+    pub(crate) fn new(mesh: &Mesh) -> Ambient {
+        let mut ambient = Ambient { diffuse_area: 0.0, mean_reflectance: [0.0; 3] };
+        for (e, element) in mesh.elements.iter().enumerate() {
+            if let Some(rho) = mesh.attributes.diffuse_reflectance(e) {
+                ambient.diffuse_area += element.area;
+                for (mean, r) in ambient.mean_reflectance.iter_mut().zip(rho) {
+                    *mean += r * element.area;
+                }
+            }
+        }
+        if ambient.diffuse_area > 0.0 {
+            ambient.mean_reflectance = ambient.mean_reflectance.map(|r| r / ambient.diffuse_area);
+        }
+        ambient
+    }
+
+    /// `ambient = R · Σ ΔB_j A_j / Σ A_j`, with the overall interreflection factor
+    /// `R = 1 / (1 − ρ_avg)` and `ρ_avg` the area-weighted mean reflectance, over the
+    /// diffuse elements (\[CCWG88\] §4), as radiosity per channel. An estimate (exact
+    /// for a uniform closed furnace), signed when overshooting has left negative
+    /// unshot radiosity.
+    pub(crate) fn radiosity(&self, mesh: &Mesh, element_unshot: &[[f64; 3]]) -> [f64; 3] {
+        self.with_capture(mesh, element_unshot, [1.0; 3], f64::INFINITY)
+    }
+
+    /// [`Ambient::radiosity`] once the last shot's `gains` (not yet gathered into
+    /// `element_unshot`) have arrived.
+    pub(crate) fn after_shot(
+        &self,
+        mesh: &Mesh,
+        receivers: &Receivers,
+        element_unshot: &[[f64; 3]],
+        gains: &[[f64; 3]],
+    ) -> [f64; 3] {
+        let mut after = element_unshot.to_vec();
+        for (b, receivers) in after.iter_mut().zip(&receivers.of_element) {
+            if let Some(receivers) = *receivers {
+                let gain = mean_vertex_gain(gains, receivers);
+                for c in 0..3 {
+                    b[c] += gain[c];
+                }
+            }
+        }
+        self.radiosity(mesh, &after)
+    }
+
+    /// [`Ambient::radiosity`] for a scene in which a fraction `capture` of the power
+    /// shot reaches diffuse elements (1 in a closed scene with exact form factors):
+    /// `capture · Σ ΔB_j A_j / Σ A_j / (1 − ρ_avg · capture)`, the factor capped at `max_factor`.
+    pub(crate) fn with_capture(
+        &self,
+        mesh: &Mesh,
+        element_unshot: &[[f64; 3]],
+        capture: [f64; 3],
+        max_factor: f64,
+    ) -> [f64; 3] {
+        if self.diffuse_area <= 0.0 {
+            return [0.0; 3];
+        }
+        let mut sum = [0.0f64; 3];
+        for (e, b) in element_unshot.iter().enumerate() {
+            if !mesh.attributes.is_mirror(e) {
+                for c in 0..3 {
+                    sum[c] += b[c] * mesh.elements[e].area;
+                }
+            }
+        }
+        [0, 1, 2].map(|c| {
+            let factor = (1.0 / (1.0 - self.mean_reflectance[c] * capture[c])).min(max_factor);
+            capture[c] * sum[c] / self.diffuse_area * factor
+        })
+    }
+}
+
+/// Vertex radiance `L` plus `ρ_v · ambient / π` on diffuse vertices: `(B + ρ_v · ambient) / π`
+/// (\[CCWG88\] §4), unchanged on mirrors.
+pub(crate) fn with_ambient(
+    receivers: &Receivers,
+    mut radiance: Vec<[f64; 3]>,
+    ambient_radiosity: [f64; 3],
+) -> Vec<[f64; 3]> {
+    for r in &receivers.list {
+        let ambient = radiance_from_radiosity([0, 1, 2].map(|c| r.reflectance[c] * ambient_radiosity[c]));
+        let shown = &mut radiance[r.vertex as usize];
+        for c in 0..3 {
+            shown[c] += ambient[c];
+        }
+    }
+    radiance
+}

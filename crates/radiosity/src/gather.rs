@@ -1,0 +1,130 @@
+//! Between shots: each receiving element's share of its vertices' last gains is
+//! added to its unshot radiosity, and the next shooter is chosen.
+
+use espelho_scene::Mesh;
+use rayon::prelude::*;
+
+use crate::receivers::{mean_vertex_gain, Receivers};
+use crate::settings::Accumulation;
+
+/// Elements per task of [`gather_unshot`].
+const GATHER_BLOCK: usize = 512;
+
+/// Powers within this relative difference are ties in the choice of a shooter (the
+/// lowest index wins): identical elements differ in area only by rounding, which
+/// depends on the scene's units, and the order of shots should not.
+const GATHER_TIE: f64 = 1e-12;
+
+/// What [`gather_unshot`] finds.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Gathered {
+    /// Unshot power Σ |ΔB| A, summed over channels.
+    pub(crate) power: f64,
+    /// The next shooter.
+    pub(crate) best: usize,
+    /// When overshooting, the power the last shot delivered per channel (else zero).
+    pub(crate) captured: [f64; 3],
+}
+
+/// What one block of [`gather_unshot`] finds.
+#[derive(Debug, Clone, Copy)]
+struct GatherPart {
+    /// Σ |ΔB| A over the block, summed over channels.
+    power: f64,
+    /// The block's largest shooter key and its element.
+    best_key: f64,
+    best: usize,
+    /// Power delivered per channel, when overshooting.
+    captured: [f64; 3],
+}
+
+/// The inputs of a gather that do not change from shot to shot.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Gather<'a> {
+    pub(crate) mesh: &'a Mesh,
+    pub(crate) receivers: &'a Receivers,
+    pub(crate) accumulation: Accumulation,
+    pub(crate) overshoot: bool,
+}
+
+impl Gather<'_> {
+    /// Adds the last shot's `gains` to every receiving element's unshot radiosity and
+    /// picks the next shooter: the most unshot power or, when overshooting, the most
+    /// |ΔB + ρ·ambient|·A, what each element has left to shoot once the light still to
+    /// come has arrived (see [`crate::overshoot`]); the lowest index on ties within a
+    /// relative 1e-12. Without overshooting `ambient` is zero.
+    ///
+    /// A receiving element gains the mean gain of its vertices: the area-weighted
+    /// mean of the linear interpolant over a triangle. Parallel over fixed blocks
+    /// whose partial sums are added in order, so the result is the same whatever
+    /// the thread count.
+    pub(crate) fn gather_unshot(&self, unshot: &mut [[f64; 3]], gains: &[[f64; 3]], ambient: [f64; 3]) -> Gathered {
+        let overshoot = self.overshoot;
+        let partial: Vec<GatherPart> = unshot
+            .par_chunks_mut(GATHER_BLOCK)
+            .enumerate()
+            .map(|(block, chunk)| {
+                let first = block * GATHER_BLOCK;
+                if overshoot {
+                    self.gather_block::<true>(first, chunk, gains, ambient)
+                } else {
+                    self.gather_block::<false>(first, chunk, gains, ambient)
+                }
+            })
+            .collect();
+        let mut total = 0.0;
+        let (mut best_key, mut best, mut captured) = (-1.0, 0, [0.0f64; 3]);
+        for part in partial {
+            total += part.power;
+            for (sum, delivered) in captured.iter_mut().zip(part.captured) {
+                *sum += delivered;
+            }
+            if part.best_key > best_key * (1.0 + GATHER_TIE) {
+                best_key = part.best_key;
+                best = part.best;
+            }
+        }
+        Gathered { power: total, best, captured }
+    }
+
+    /// One block of [`Gather::gather_unshot`]: elements `first..first + unshot.len()`.
+    /// `OVERSHOOT` is the setting, a constant so that the plain loop does none of
+    /// overshooting's work.
+    fn gather_block<const OVERSHOOT: bool>(
+        &self,
+        first: usize,
+        unshot: &mut [[f64; 3]],
+        gains: &[[f64; 3]],
+        ambient: [f64; 3],
+    ) -> GatherPart {
+        let elements = &self.mesh.elements[first..first + unshot.len()];
+        let receivers = &self.receivers.of_element[first..first + unshot.len()];
+        let attributes = &self.mesh.attributes;
+        let accumulation = self.accumulation;
+        let mut part = GatherPart { power: 0.0, best_key: -1.0, best: first, captured: [0.0; 3] };
+        for (k, ((b, element), receivers)) in unshot.iter_mut().zip(elements).zip(receivers).enumerate() {
+            let rho = if OVERSHOOT { attributes.diffuse_reflectance(first + k).unwrap_or([0.0; 3]) } else { [0.0; 3] };
+            let area = element.area;
+            if let Some(receivers) = *receivers {
+                let gain = mean_vertex_gain(gains, receivers);
+                for c in 0..3 {
+                    b[c] = accumulation.store(b[c] + gain[c]);
+                    // What arrived, for overshooting's measured capture (only then: it divides).
+                    if OVERSHOOT && rho[c] > 0.0 {
+                        part.captured[c] += gain[c] / rho[c] * area;
+                    }
+                }
+            }
+            // |ΔB|: overshooting leaves negative unshot radiosity to correct.
+            let power = (b[0].abs() + b[1].abs() + b[2].abs()) * area;
+            part.power += power;
+            let key =
+                if OVERSHOOT { (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * area } else { power };
+            if key > part.best_key * (1.0 + GATHER_TIE) {
+                part.best_key = key;
+                part.best = first + k;
+            }
+        }
+        part
+    }
+}

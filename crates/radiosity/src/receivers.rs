@@ -1,0 +1,134 @@
+//! The receivers of the first pass: every diffuse vertex, with the point at which
+//! its form factors are evaluated, and what the shots have given it so far.
+
+use espelho_raycast::offset::SurfacePoint;
+use espelho_scene::{MaterialKind, Mesh, Scene};
+use glam::DVec3;
+
+use crate::form_factor::emitted_radiosity;
+
+/// How far towards the centroid of its elements a vertex on a surface's boundary,
+/// where another surface abuts it, is moved before its form factors are evaluated,
+/// as a fraction of the distance (1: at the centroid of the elements that share it).
+///
+/// At a boundary where another surface abuts (a floor meeting a wall), the vertex
+/// lies in the plane of the abutting surface, so every point of that surface sees
+/// it at grazing incidence and the point form factor to it is exactly zero, while
+/// the limit from inside the surface (what interpolation over the element needs) is
+/// not. Evaluating at the centroid recovers the limit; the price is a shift of the
+/// boundary value by a third of an element, the order of the interpolation error.
+/// The measurements that chose 1 are in docs/method.md ("Abutting boundaries").
+pub const BOUNDARY_INSET: f64 = 1.0;
+
+/// One receiving vertex.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Receiver {
+    pub(crate) vertex: u32,
+    /// Where its form factors are evaluated, with its surface's normal.
+    pub(crate) point: SurfacePoint,
+    pub(crate) reflectance: [f64; 3],
+    /// Emitted radiosity E = π L_e of the vertex's surface.
+    pub(crate) emission: [f64; 3],
+}
+
+/// The diffuse vertices in vertex order, and the maps between them, vertices and elements.
+#[derive(Debug)]
+pub(crate) struct Receivers {
+    pub(crate) list: Vec<Receiver>,
+    /// For each diffuse element, its vertices' indices in `list`.
+    pub(crate) of_element: Vec<Option<[u32; 3]>>,
+    /// Each vertex's index in `list` (`u32::MAX` on mirrors).
+    pub(crate) of_vertex: Vec<u32>,
+}
+
+impl Receivers {
+    /// The receivers of `mesh`. Precondition: `mesh` was built from `scene`.
+    pub(crate) fn new(scene: &Scene, mesh: &Mesh) -> Receivers {
+        // A vertex's error scale is the largest of the elements around it.
+        let mut vertex_scale = vec![0.0f64; mesh.positions.len()];
+        for (e, element) in mesh.elements.iter().enumerate() {
+            for v in element.vertices {
+                vertex_scale[v as usize] = vertex_scale[v as usize].max(mesh.attributes.scale[e]);
+            }
+        }
+        // Where each vertex's form factors are evaluated: at the vertex, except where
+        // its surface's boundary abuts another surface (see `BOUNDARY_INSET`).
+        let boundary = mesh.abutting_vertices(scene);
+        let mut centroid_sum = vec![(DVec3::ZERO, 0u32); mesh.positions.len()];
+        for (e, element) in mesh.elements.iter().enumerate() {
+            let c = mesh.centroid(e);
+            for v in element.vertices {
+                centroid_sum[v as usize].0 += c;
+                centroid_sum[v as usize].1 += 1;
+            }
+        }
+        let evaluation_point = |v: usize| {
+            let p = mesh.positions[v];
+            let (sum, count) = centroid_sum[v];
+            if boundary[v] && count > 0 {
+                p + BOUNDARY_INSET * (sum / count as f64 - p)
+            } else {
+                p
+            }
+        };
+        let list = (0..mesh.positions.len() as u32)
+            .filter_map(|v| {
+                let s = &scene.surfaces[mesh.vertex_surface[v as usize] as usize];
+                let m = scene.material_of(s);
+                (m.kind == MaterialKind::Diffuse).then_some(Receiver {
+                    vertex: v,
+                    point: SurfacePoint {
+                        position: evaluation_point(v as usize),
+                        normal: s.normal,
+                        scale: vertex_scale[v as usize],
+                    },
+                    reflectance: m.reflectance,
+                    emission: emitted_radiosity(m.emitted_radiance),
+                })
+            })
+            .collect::<Vec<Receiver>>();
+        let mut of_vertex = vec![u32::MAX; mesh.positions.len()];
+        for (i, r) in list.iter().enumerate() {
+            of_vertex[r.vertex as usize] = i as u32;
+        }
+        let of_element = mesh
+            .elements
+            .iter()
+            .map(|e| {
+                let ids = e.vertices.map(|v| of_vertex[v as usize]);
+                ids.iter().all(|&i| i != u32::MAX).then_some(ids)
+            })
+            .collect();
+        Receivers { list, of_element, of_vertex }
+    }
+
+    /// The receiver of vertex `v`. Precondition: `v` is on a diffuse surface.
+    #[inline]
+    pub(crate) fn of(&self, v: u32) -> &Receiver {
+        &self.list[self.of_vertex[v as usize] as usize]
+    }
+
+    /// Per-receiver values spread back to one per vertex (zero on mirrors).
+    pub(crate) fn to_vertices(&self, vertices: usize, values: &[[f64; 3]]) -> Vec<[f64; 3]> {
+        let mut out = vec![[0.0f64; 3]; vertices];
+        for (r, b) in self.list.iter().zip(values) {
+            out[r.vertex as usize] = *b;
+        }
+        out
+    }
+}
+
+/// What the shots give the receivers, per receiver: the last shot's gain and the radiosity so far.
+#[derive(Debug)]
+pub(crate) struct Receipts {
+    pub(crate) gains: Vec<[f64; 3]>,
+    pub(crate) radiosity: Vec<[f64; 3]>,
+}
+
+/// What an element gains from its vertices' `gains`: their mean, the area-weighted
+/// mean of the linear interpolant over a triangle.
+#[inline]
+pub(crate) fn mean_vertex_gain(gains: &[[f64; 3]], [x, y, z]: [u32; 3]) -> [f64; 3] {
+    let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+    [0, 1, 2].map(|c| (gx[c] + gy[c] + gz[c]) / 3.0)
+}

@@ -1,0 +1,92 @@
+//! What the first pass returns: the solution, snapshots part-way, and its counters.
+
+use serde::Serialize;
+
+use crate::form_factor::radiance_from_radiosity;
+use crate::mirrors::{MirrorBalance, MirrorMode};
+
+/// Why the progressive loop stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// Unshot power reached the residual target.
+    Residual,
+    /// The shot budget ran out.
+    ShotBudget,
+    /// The time budget ran out.
+    TimeBudget,
+    /// The caller asked it to stop (Ctrl-C).
+    Interrupted,
+}
+
+impl StopReason {
+    /// Words for progress lines and messages ("the residual target", …).
+    pub fn describe(self) -> &'static str {
+        match self {
+            StopReason::Residual => "the residual target",
+            StopReason::ShotBudget => "the shot budget",
+            StopReason::TimeBudget => "the time budget",
+            StopReason::Interrupted => "an interrupt",
+        }
+    }
+}
+
+/// Counters of the first pass.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct SolverStats {
+    pub shots: u64,
+    pub visibility_rays: u64,
+    /// Rays cast for light by way of mirrors.
+    pub mirror_rays: u64,
+    pub seconds: f64,
+}
+
+/// The solved radiosity.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    /// Radiosity B of each vertex (zero on mirrors), W/m² in scene units, per channel.
+    pub vertex_radiosity: Vec<[f64; 3]>,
+    /// Unshot radiosity left on each element.
+    pub element_unshot: Vec<[f64; 3]>,
+    /// Final unshot power over emitted power.
+    pub residual: f64,
+    pub stop: StopReason,
+    pub stats: SolverStats,
+    /// Mirror transport, when the scene has mirrors and the mode is not `off`.
+    pub mirrors: Option<MirrorReport>,
+    /// The ambient term \[CCWG88\] of what is left unshot, for display ([`crate::Solver::display_radiance`]).
+    pub ambient_radiosity: [f64; 3],
+}
+
+impl Solution {
+    /// Linear radiance of each vertex, L = B/π.
+    pub fn vertex_radiance(&self) -> Vec<[f64; 3]> {
+        self.vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect()
+    }
+}
+
+/// The solution part-way through the first pass (see [`crate::Solver::solve_observed`]).
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    pub shots: u64,
+    /// Seconds of shooting so far.
+    pub seconds: f64,
+    /// Unshot over emitted power before the last shot.
+    pub residual: f64,
+    pub vertex_radiance: Vec<[f64; 3]>,
+    /// Rays cast so far, mirror transport included.
+    pub visibility_rays: u64,
+    /// The ambient term of what is unshot after the shot, as [`Solution::ambient_radiosity`]
+    /// (for [`crate::Solver::display_radiance_of_snapshot`]).
+    pub ambient_radiosity: [f64; 3],
+}
+
+/// What the first pass did with mirrors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MirrorReport {
+    pub mode: MirrorMode,
+    pub max_depth: u32,
+    /// Mirror patches (elements).
+    pub patches: usize,
+    pub balance: MirrorBalance,
+}

@@ -1,0 +1,194 @@
+//! The progressive-refinement loop \[CCWG88\]: gather, choose the shooter, shoot,
+//! carry light by way of mirrors, until the residual, a budget or an interrupt.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use espelho_raycast::RayCaster;
+use espelho_scene::{Mesh, Scene};
+
+use crate::ambient::{with_ambient, Ambient};
+use crate::awake;
+use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
+use crate::gather::Gather;
+use crate::mirrors::{self, MirrorContext, MirrorTransport};
+use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
+use crate::receivers::{Receipts, Receivers};
+use crate::settings::SolverSettings;
+use crate::shoot::{shoot, ShotSamples};
+use crate::solution::{Snapshot, Solution, SolverStats, StopReason};
+
+/// A first-pass solver over one meshed scene: its receivers, the ambient term's
+/// constants and the mirror transport, prepared once and used by every solve.
+#[derive(Debug)]
+pub struct Solver<'a> {
+    mesh: &'a Mesh,
+    settings: SolverSettings,
+    receivers: Receivers,
+    ambient: Ambient,
+    /// Present when the scene has mirrors and the mode is not `off`: a scene
+    /// without mirrors runs no mirror code at all.
+    mirrors: Option<Box<dyn MirrorTransport>>,
+    /// Set by another thread (a Ctrl-C handler) to stop the loop after the current shot.
+    interrupt: Option<&'a AtomicBool>,
+}
+
+impl<'a> Solver<'a> {
+    /// Prepares the solver. Precondition: `mesh` was built from `scene`.
+    pub fn new(scene: &Scene, mesh: &'a Mesh, settings: SolverSettings) -> Solver<'a> {
+        Solver {
+            mesh,
+            settings,
+            receivers: Receivers::new(scene, mesh),
+            ambient: Ambient::new(mesh),
+            mirrors: mirrors::transport(settings.mirrors, scene, mesh),
+            interrupt: None,
+        }
+    }
+
+    /// Stops the progressive loop after the shot in progress once `flag` is set
+    /// ([`StopReason::Interrupted`]); the solution so far is returned as usual.
+    pub fn with_interrupt(mut self, flag: &'a AtomicBool) -> Solver<'a> {
+        self.interrupt = Some(flag);
+        self
+    }
+
+    /// The ambient term of \[CCWG88\] §4 of `element_unshot`, as radiosity per channel.
+    pub fn ambient_radiosity(&self, element_unshot: &[[f64; 3]]) -> [f64; 3] {
+        self.ambient.radiosity(self.mesh, element_unshot)
+    }
+
+    /// Vertex radiance for display with the ambient term: `L = (B + ρ_v · ambient) / π`
+    /// on diffuse vertices (\[CCWG88\] §4), zero on mirrors. Precondition: `solution` is this solver's.
+    pub fn display_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        with_ambient(&self.receivers, solution.vertex_radiance(), solution.ambient_radiosity)
+    }
+
+    /// [`Solver::display_radiance`] of a snapshot. Precondition: `snapshot` is of this solver's solve.
+    pub fn display_radiance_of_snapshot(&self, snapshot: &Snapshot) -> Vec<[f64; 3]> {
+        with_ambient(&self.receivers, snapshot.vertex_radiance.clone(), snapshot.ambient_radiosity)
+    }
+
+    /// Number of receiving (diffuse) vertices.
+    pub fn receiver_count(&self) -> usize {
+        self.receivers.list.len()
+    }
+
+    /// Runs progressive refinement to the residual, shot or time budget.
+    /// `progress(shots, residual)` is called after every shot.
+    pub fn solve(&self, caster: &dyn RayCaster, progress: &mut dyn FnMut(u64, f64)) -> Solution {
+        self.solve_observed(caster, progress, &[], &mut |_| {})
+    }
+
+    /// [`Solver::solve`], handing `on_snapshot` the solution after each shot count in
+    /// `snapshot_at` (ascending) that is reached. Time spent in `on_snapshot` is not
+    /// counted as the first pass's, nor against its time budget.
+    pub fn solve_observed(
+        &self,
+        caster: &dyn RayCaster,
+        progress: &mut dyn FnMut(u64, f64),
+        snapshot_at: &[u64],
+        on_snapshot: &mut dyn FnMut(Snapshot),
+    ) -> Solution {
+        let start = Instant::now();
+        let mut paused = std::time::Duration::ZERO;
+        let mut next_snapshot = snapshot_at.iter().copied().peekable();
+        let mesh = self.mesh;
+        let receivers = &self.receivers;
+        // Per receiver (dense): radiosity, and the gain of the last shot.
+        let mut receipts = Receipts {
+            radiosity: receivers.list.iter().map(|r| r.emission).collect(),
+            gains: vec![[0.0f64; 3]; receivers.list.len()],
+        };
+        let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
+            .map(|e| {
+                if mesh.attributes.is_mirror(e) {
+                    [0.0; 3]
+                } else {
+                    emitted_radiosity(mesh.attributes.emitted_radiance[e])
+                }
+            })
+            .collect();
+        let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
+        let mut stats = SolverStats::default();
+        let mirror_context = MirrorContext {
+            mesh,
+            receivers,
+            accumulation: self.settings.accumulation,
+            max_depth: self.settings.mirror_depth,
+        };
+        let mut mirror_state = self.mirrors.as_ref().map(|m| m.begin(&mirror_context));
+        let gather =
+            Gather { mesh, receivers, accumulation: self.settings.accumulation, overshoot: self.settings.overshoot };
+        // The ambient term as of the last shot, when overshooting (zero otherwise).
+        let mut ambient = [0.0f64; 3];
+        // Power received by diffuse elements and power shot, per channel, over all shots.
+        let mut capture = ([0.0f64; 3], [0.0f64; 3]);
+        // Shots are short parallel regions: keep the other workers from parking between them.
+        let _awake = awake::KeepAwake::start();
+        let (residual, stop) = loop {
+            let gathered = gather.gather_unshot(&mut unshot, &receipts.gains, ambient);
+            let best = gathered.best;
+            for (total, part) in capture.0.iter_mut().zip(gathered.captured) {
+                *total += part;
+            }
+            let residual = if emitted > 0.0 { gathered.power / emitted } else { 0.0 };
+            if residual <= self.settings.residual {
+                break (residual, StopReason::Residual);
+            }
+            if stats.shots >= self.settings.max_shots {
+                break (residual, StopReason::ShotBudget);
+            }
+            if (start.elapsed() - paused).as_secs_f64() >= self.settings.max_seconds {
+                break (residual, StopReason::TimeBudget);
+            }
+            if self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
+                break (residual, StopReason::Interrupted);
+            }
+            let mut shot_radiosity = std::mem::take(&mut unshot[best]);
+            if self.settings.overshoot {
+                unshot[best] = shot_radiosity;
+                // The fraction of the power shot so far that diffuse elements received.
+                let fraction =
+                    [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
+                ambient = self.ambient.with_capture(mesh, &unshot, fraction, OVERSHOOT_MAX_FACTOR);
+                let extra = overshoot_radiosity(mesh, best, ambient);
+                for c in 0..3 {
+                    shot_radiosity[c] += extra[c];
+                }
+                unshot[best] = extra.map(|x| -x);
+            }
+            for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
+                *total += b * mesh.elements[best].area;
+            }
+            let samples = ShotSamples::new(mesh, &self.settings, best, stats.shots);
+            stats.visibility_rays +=
+                shoot(&receivers.list, self.settings.accumulation, caster, &samples, shot_radiosity, &mut receipts);
+            if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {
+                stats.mirror_rays +=
+                    transport.shot(&mirror_context, state, caster, best, shot_radiosity, &samples, &mut receipts);
+            }
+            stats.shots += 1;
+            progress(stats.shots, residual);
+            while next_snapshot.peek().is_some_and(|&s| s <= stats.shots) {
+                next_snapshot.next();
+                let pause = Instant::now();
+                let vertex_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.radiosity);
+                on_snapshot(Snapshot {
+                    shots: stats.shots,
+                    seconds: (pause - start - paused).as_secs_f64(),
+                    residual,
+                    vertex_radiance: vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect(),
+                    visibility_rays: stats.visibility_rays + stats.mirror_rays,
+                    ambient_radiosity: self.ambient.after_shot(mesh, receivers, &unshot, &receipts.gains),
+                });
+                paused += pause.elapsed();
+            }
+        };
+        stats.seconds = (start.elapsed() - paused).as_secs_f64();
+        let vertex_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.radiosity);
+        let mirrors = self.mirrors.as_ref().zip(mirror_state).map(|(m, state)| m.report(&mirror_context, &state));
+        let ambient_radiosity = self.ambient.radiosity(mesh, &unshot);
+        Solution { vertex_radiosity, element_unshot: unshot, residual, stop, stats, mirrors, ambient_radiosity }
+    }
+}

@@ -1,0 +1,90 @@
+//! Ray casting for espelho, the crate every pass stands on: a batch interface
+//! ([`RayCaster`]) with the Embree 3 backend behind it, robust ray spawning from
+//! floating-point error bounds ([`offset`]), deterministic random streams
+//! ([`sampling`]), a recording caster for benchmarks ([`record`]), and the bare
+//! traversal loops the benchmarks compare against ([`StagedBatch`]).
+//!
+//! The backends' own types stay in this crate: callers see only [`Ray`], [`Hit`],
+//! [`RayCaster`] and [`Backend`].
+
+pub mod caster;
+mod embree;
+pub mod offset;
+pub mod record;
+pub mod sampling;
+
+pub use caster::{Coherence, Hit, Query, Ray, RayCaster, StagedBatch};
+
+use espelho_scene::Mesh;
+
+/// A backend could not build its acceleration structure over a mesh.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// The mesh has no elements to build over.
+    #[error("the mesh has no elements")]
+    EmptyMesh,
+    /// Embree refused a step of the build.
+    #[error("Embree: {step}: {detail}")]
+    Embree {
+        /// What was being done (`"creating the device"`, …).
+        step: &'static str,
+        detail: String,
+    },
+}
+
+/// The traversal backends that can be chosen at run time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    Embree,
+}
+
+impl Backend {
+    /// All backends, for `--backend`, reports and tests.
+    pub const ALL: &'static [Backend] = &[Backend::Embree];
+
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Embree => "embree",
+        }
+    }
+
+    /// Parses a backend name as given on the command line.
+    pub fn from_name(name: &str) -> Option<Backend> {
+        Backend::ALL.iter().copied().find(|b| b.name() == name)
+    }
+
+    /// Builds this backend's acceleration structure over the mesh.
+    pub fn build(self, mesh: &Mesh) -> Result<Box<dyn RayCaster>, BuildError> {
+        if mesh.elements.is_empty() {
+            return Err(BuildError::EmptyMesh);
+        }
+        match self {
+            Backend::Embree => Ok(Box::new(embree::EmbreeCaster::new(mesh)?)),
+        }
+    }
+}
+
+/// A way to build a caster over a mesh, for work that meshes more than once
+/// (adaptive subdivision rebuilds the caster after each refinement).
+pub trait BuildCaster: Sync {
+    /// Builds a caster over `mesh`.
+    fn build_caster(&self, mesh: &Mesh) -> Result<Box<dyn RayCaster>, BuildError>;
+}
+
+impl BuildCaster for Backend {
+    fn build_caster(&self, mesh: &Mesh) -> Result<Box<dyn RayCaster>, BuildError> {
+        self.build(mesh)
+    }
+}
+
+/// Runs `test` once with a caster of every backend over `mesh`: the one helper
+/// that known-answer tests use, so each runs over every traversal there is.
+///
+/// Panics (it is for tests) when a backend cannot be built.
+pub fn for_each_backend(mesh: &Mesh, mut test: impl FnMut(Backend, &dyn RayCaster)) {
+    for &backend in Backend::ALL {
+        let caster = backend.build(mesh).unwrap_or_else(|e| panic!("{} builds: {e}", backend.name()));
+        test(backend, caster.as_ref());
+    }
+}

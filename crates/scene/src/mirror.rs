@@ -1,0 +1,222 @@
+//! The geometry of planar mirrors, shared by every pass that follows light by way
+//! of them: apertures (coplanar touching facets of one mirror material merged into
+//! one window), reflection through their planes, the chains of apertures light can
+//! follow from a source, and the unfolding of a path through a chain (the method of
+//! images, [WCG87]).
+//!
+//! Nothing here casts rays: visibility along the unfolded legs is the caller's.
+
+use glam::DVec3;
+
+use crate::polygon::{coordinate_scale, diameter, PLANARITY_TOLERANCE};
+use crate::{MaterialKind, Scene};
+
+/// One planar mirror window: one or more coplanar touching mirror surfaces of one material.
+#[derive(Debug, Clone)]
+pub struct Aperture {
+    /// A point of the plane.
+    pub point: DVec3,
+    /// Unit normal of the reflecting (front) side.
+    pub normal: DVec3,
+    /// The window's triangles, corners in scene coordinates.
+    pub triangles: Vec<[DVec3; 3]>,
+    /// Every corner of its surfaces.
+    pub corners: Vec<DVec3>,
+    /// ρ_s per channel.
+    pub reflectance: [f64; 3],
+    /// Largest coordinate magnitude of its corners (the scale of its rounding error).
+    pub scale: f64,
+}
+
+impl Aperture {
+    /// Reflection of a point through the aperture's plane.
+    pub fn reflect_point(&self, p: DVec3) -> DVec3 {
+        p - 2.0 * (p - self.point).dot(self.normal) * self.normal
+    }
+
+    /// Reflection of a direction through the aperture's plane.
+    pub fn reflect_vector(&self, v: DVec3) -> DVec3 {
+        v - 2.0 * v.dot(self.normal) * self.normal
+    }
+
+    /// Whether any of `points` lies strictly on the front side of the plane.
+    pub fn faces_any(&self, points: &[DVec3]) -> bool {
+        points.iter().any(|p| (*p - self.point).dot(self.normal) > 0.0)
+    }
+
+    /// Whether `x` (on the plane) lies inside the aperture, boundary included
+    /// (within a relative 1e-9 of each triangle's area).
+    pub fn contains(&self, x: DVec3) -> bool {
+        self.triangles.iter().any(|[a, b, c]| {
+            let twice_area = (*b - *a).cross(*c - *a).dot(self.normal);
+            let tolerance = -1e-9 * twice_area;
+            (*b - *a).cross(x - *a).dot(self.normal) >= tolerance
+                && (*c - *b).cross(x - *b).dot(self.normal) >= tolerance
+                && (*a - *c).cross(x - *c).dot(self.normal) >= tolerance
+        })
+    }
+
+    /// Where the segment from `origin` to `target` crosses the aperture from its front
+    /// side, strictly between its ends and inside the window; `None` otherwise.
+    pub fn crossing(&self, origin: DVec3, target: DVec3) -> Option<DVec3> {
+        let direction = target - origin;
+        let denominator = direction.dot(self.normal);
+        let t = (self.point - origin).dot(self.normal) / denominator;
+        if denominator >= 0.0 || !(t > 0.0 && t < 1.0) {
+            return None;
+        }
+        let x = origin + t * direction;
+        self.contains(x).then_some(x)
+    }
+}
+
+/// A source (a triangle and its front normal) seen through a chain of apertures:
+/// its image after reflection through each, in the order light meets them.
+#[derive(Debug, Clone)]
+pub struct ImageChain {
+    /// Aperture indices, in the order light meets them.
+    pub apertures: Vec<usize>,
+    /// Π ρ_s along the chain.
+    pub throughput: [f64; 3],
+    /// The source's corners and normal reflected through the chain.
+    pub corners: [DVec3; 3],
+    pub normal: DVec3,
+}
+
+/// The scene's mirror apertures.
+#[derive(Debug, Clone, Default)]
+pub struct Apertures(pub Vec<Aperture>);
+
+impl Apertures {
+    /// Groups the scene's mirror surfaces into apertures: coplanar (normals within
+    /// 1e-9, corners within the planarity tolerance), of one material, and touching
+    /// (sharing a corner within that tolerance).
+    pub fn from_scene(scene: &Scene) -> Apertures {
+        let mirrors: Vec<usize> = (0..scene.surfaces.len())
+            .filter(|&s| scene.material_of(&scene.surfaces[s]).kind == MaterialKind::Mirror)
+            .collect();
+        // Union-find over mirror surfaces.
+        let mut parent: Vec<usize> = (0..mirrors.len()).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        for i in 0..mirrors.len() {
+            for j in i + 1..mirrors.len() {
+                let (a, b) = (&scene.surfaces[mirrors[i]], &scene.surfaces[mirrors[j]]);
+                let size = diameter(&a.corners).max(diameter(&b.corners));
+                let tolerance = PLANARITY_TOLERANCE * size;
+                let coplanar = a.normal.dot(b.normal) > 1.0 - 1e-9
+                    && b.corners.iter().all(|c| (*c - a.corners[0]).dot(a.normal).abs() <= tolerance);
+                let touching = a.corners.iter().any(|p| b.corners.iter().any(|q| p.distance(*q) <= tolerance));
+                if coplanar && touching && a.material == b.material {
+                    let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+                    parent[ri] = rj;
+                }
+            }
+        }
+        let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
+        for (i, &s) in mirrors.iter().enumerate() {
+            let r = root(&mut parent, i);
+            match groups.iter_mut().find(|g| g.0 == r) {
+                Some(g) => g.1.push(s),
+                None => groups.push((r, vec![s])),
+            }
+        }
+        Apertures(
+            groups
+                .into_iter()
+                .map(|(_, surfaces)| {
+                    let first = &scene.surfaces[surfaces[0]];
+                    let corners: Vec<DVec3> =
+                        surfaces.iter().flat_map(|&s| scene.surfaces[s].corners.clone()).collect();
+                    let triangles = surfaces
+                        .iter()
+                        .flat_map(|&s| {
+                            let surface = &scene.surfaces[s];
+                            surface.triangles.iter().map(|t| t.map(|i| surface.corners[i])).collect::<Vec<_>>()
+                        })
+                        .collect();
+                    Aperture {
+                        point: first.corners[0],
+                        normal: first.normal,
+                        triangles,
+                        scale: coordinate_scale(&corners),
+                        corners,
+                        reflectance: scene.material_of(first).reflectance,
+                    }
+                })
+                .collect(),
+        )
+    }
+
+    /// Every chain of apertures that light from the source triangle `corners` (front
+    /// normal `normal`) can follow, up to `max_depth` reflections: each (virtual)
+    /// source must face the next aperture and the aperture it, and each aperture must
+    /// lie in front of the one before. Depth first, in aperture order.
+    pub fn chains(&self, corners: [DVec3; 3], normal: DVec3, max_depth: u32) -> Vec<ImageChain> {
+        let mut chains = Vec::new();
+        let start = ImageChain { apertures: Vec::new(), throughput: [1.0; 3], corners, normal };
+        let mut stack = vec![start];
+        while let Some(chain) = stack.pop() {
+            if chain.apertures.len() as u32 >= max_depth {
+                continue;
+            }
+            for (i, a) in self.0.iter().enumerate() {
+                if chain.apertures.last() == Some(&i) {
+                    continue;
+                }
+                let source_faces = a.corners.iter().any(|c| (*c - chain.corners[0]).dot(chain.normal) > 0.0);
+                if !source_faces || !a.faces_any(&chain.corners) {
+                    continue;
+                }
+                if let Some(&last) = chain.apertures.last() {
+                    if !self.0[last].faces_any(&a.corners) {
+                        continue;
+                    }
+                }
+                let next = ImageChain {
+                    apertures: chain.apertures.iter().copied().chain([i]).collect(),
+                    throughput: [0, 1, 2].map(|c| chain.throughput[c] * a.reflectance[c]),
+                    corners: chain.corners.map(|p| a.reflect_point(p)),
+                    normal: a.reflect_vector(chain.normal),
+                };
+                chains.push(next.clone());
+                stack.push(next);
+            }
+        }
+        chains
+    }
+
+    /// A point reflected through every aperture of `chain`, in order: its virtual image.
+    pub fn image_of(&self, chain: &[usize], p: DVec3) -> DVec3 {
+        chain.iter().fold(p, |p, &a| self.0[a].reflect_point(p))
+    }
+
+    /// Unfolds the path from `receiver` to `virtual_point` (a point's image through
+    /// `chain`): from the receiver towards the image, the segment must cross the
+    /// chain's last aperture inside its window; from there towards the image reflected
+    /// back through that aperture, the one before; and so on to the real point.
+    /// Pushes each crossing (aperture, point), last aperture first, onto `crossings`
+    /// and returns whether every crossing exists; on `false` what was pushed is left.
+    pub fn unfold(
+        &self,
+        chain: &[usize],
+        receiver: DVec3,
+        virtual_point: DVec3,
+        crossings: &mut Vec<(usize, DVec3)>,
+    ) -> bool {
+        let (mut origin, mut target) = (receiver, virtual_point);
+        for &ai in chain.iter().rev() {
+            let a = &self.0[ai];
+            let Some(x) = a.crossing(origin, target) else { return false };
+            crossings.push((ai, x));
+            origin = x;
+            target = a.reflect_point(target);
+        }
+        true
+    }
+}

@@ -1,0 +1,7 @@
+//! The passes that follow eye rays, beside the first pass over the same ray
+//! casting: the pinhole camera ([`camera`]), the view pass of the two-pass method
+//! ([`view`]) and the unbiased reference path tracer ([`path`]).
+
+pub mod camera;
+pub mod path;
+pub mod view;
