@@ -9,17 +9,14 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use espelho_radiosity::{Solver, SolverSettings};
 use espelho_raycast::record::RecordingCaster;
 use espelho_raycast::{Backend, Query, Ray, RayCaster, StagedBatch};
-use espelho_scene::{Mesh, MeshSettings, Scene};
+use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
 use rayon::prelude::*;
 
 fn setup() -> (Scene, Mesh) {
     let scene = Scene::builtin();
-    let settings = MeshSettings {
-        max_edge: scene.settings.max_edge.unwrap_or(60.0),
-        mirror_max_edge: scene.settings.mirror_max_edge.unwrap_or(20.0),
-    };
+    let settings = scene.meshing().mesh_settings(&scene);
     let mesh = Mesh::build(&scene, &settings);
     (scene, mesh)
 }

@@ -41,7 +41,7 @@ const BAD: &[(&str, &str, &str)] = &[
     ("no_emitter", "scene.obj", "no emitter"),
     ("unknown_obj_statement", "scene.obj:8", "unknown OBJ statement `curv`"),
     ("garbage_obj", "scene.obj", "not UTF-8"),
-    ("unknown_mirror_mode", "scene.toml: solver.mirrors", "expected \"off\", \"paper\", \"flux\" or \"images\""),
+    ("unknown_mirror_mode", "scene.toml: solver.mirrors", "expected one of `off`, `paper`, `flux`, `images`"),
     ("zero_mirror_depth", "scene.toml: solver.mirror_depth", "expected at least 1"),
     ("unknown_edge_name", "scene.toml: meshing.edges.marble", "no object or material of the mesh is called `marble`"),
     ("truncated_obj", "scene.obj:13", "needs at least 3 vertices, found 2"),

@@ -1,31 +1,48 @@
-//! The first pass's settings.
+//! The first pass's settings: the `[solver]` section and its flags.
 
-use serde::Serialize;
+use espelho_settings::{at_least_one, positive, Invalid, Settings};
+use serde::{Deserialize, Serialize};
 
 use crate::mirrors::MirrorMode;
 
-/// When the progressive loop stops, and how it samples.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// When the progressive loop stops, how it samples, and how it carries light by way of mirrors (`[solver]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
-    /// Sample points (delta-areas) per shooter; a perfect square is best.
+    /// Sample points (delta-areas) per shooter in the form factor; a perfect square is best
+    #[arg(long, default_value_t = SolverSettings::default().samples)]
     pub samples: u32,
-    /// For receivers in the shooter's near field (closer to its centroid than
-    /// [`crate::shoot::NEAR_FIELD_DIAMETERS`] of its diameters), `samples` times this many points.
+    /// Sample multiplier for receivers in a shooter's near field (within two of its diameters)
+    #[arg(long, default_value_t = SolverSettings::default().near_field_factor)]
     pub near_field_factor: u32,
-    /// Stop when unshot power falls to this fraction of emitted power.
+    /// Stop the first pass when unshot power is this fraction of emitted power
+    #[arg(long, default_value_t = SolverSettings::default().residual)]
     pub residual: f64,
-    /// Stop after this many shots.
+    /// Stop the first pass after this many shots
+    #[arg(long, default_value_t = SolverSettings::default().max_shots)]
     pub max_shots: u64,
-    /// Stop after this many seconds of shooting.
+    /// Stop the first pass after this many seconds of shooting
+    #[arg(long, default_value_t = SolverSettings::default().max_seconds)]
     pub max_seconds: f64,
-    pub seed: u64,
-    /// How light by way of mirrors is transported (ignored when the scene has no mirrors).
+    /// How the first pass carries light by way of mirrors (ignored when the scene has none)
+    #[arg(long, value_enum, default_value_t = SolverSettings::default().mirrors)]
     pub mirrors: MirrorMode,
-    /// Most mirror reflections along one path.
+    /// Most mirror reflections along one first-pass path
+    #[arg(long, default_value_t = SolverSettings::default().mirror_depth)]
     pub mirror_depth: u32,
-    /// Overshoot each shot by the shooter's expected gain of the next sweep ([`crate::overshoot`]).
+    /// Overshoot each shot by the shooter's share of the ambient term (Feda and Purgathofer): faster on stiff scenes
+    #[arg(long)]
     pub overshoot: bool,
+    /// Show the first pass with the ambient term of what is left unshot added (CCWG88)
+    #[arg(long)]
+    pub ambient: bool,
+    /// Seed of the shooters' samples: the run's seed (`[render] seed`, `--seed`), set by the caller.
+    #[arg(skip)]
+    #[serde(skip_deserializing)]
+    pub seed: u64,
     /// Where radiosity is accumulated. `F64` always, but for the precision study.
+    #[arg(skip)]
+    #[serde(skip_deserializing)]
     pub accumulation: Accumulation,
 }
 
@@ -37,12 +54,27 @@ impl Default for SolverSettings {
             residual: 1e-3,
             max_shots: 1_000_000,
             max_seconds: 600.0,
-            seed: 0,
             mirrors: MirrorMode::Flux,
             mirror_depth: 8,
             overshoot: false,
+            ambient: false,
+            seed: 0,
             accumulation: Accumulation::F64,
         }
+    }
+}
+
+impl Settings for SolverSettings {
+    const SECTION: &'static str = "solver";
+
+    fn validate(&self) -> Result<(), Invalid> {
+        at_least_one("samples", self.samples)?;
+        at_least_one("near_field_factor", self.near_field_factor)?;
+        if !(self.residual.is_finite() && (0.0..1.0).contains(&self.residual)) {
+            return Err(Invalid::new("residual", format!("expected a fraction in [0, 1), found {}", self.residual)));
+        }
+        positive("max_seconds", self.max_seconds)?;
+        at_least_one("mirror_depth", self.mirror_depth)
     }
 }
 

@@ -69,6 +69,25 @@ impl<'a> Solver<'a> {
         with_ambient(&self.receivers, snapshot.vertex_radiance.clone(), snapshot.ambient_radiosity)
     }
 
+    /// The vertex radiance to show: [`Solver::display_radiance`] when the settings ask
+    /// for the ambient term, the solution's radiance otherwise.
+    pub fn shown_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        if self.settings.ambient {
+            self.display_radiance(solution)
+        } else {
+            solution.vertex_radiance()
+        }
+    }
+
+    /// [`Solver::shown_radiance`] of a snapshot. Precondition: `snapshot` is of this solver's solve.
+    pub fn shown_radiance_of_snapshot(&self, snapshot: &Snapshot) -> Vec<[f64; 3]> {
+        if self.settings.ambient {
+            self.display_radiance_of_snapshot(snapshot)
+        } else {
+            snapshot.vertex_radiance.clone()
+        }
+    }
+
     /// Number of receiving (diffuse) vertices.
     pub fn receiver_count(&self) -> usize {
         self.receivers.list.len()

@@ -90,11 +90,7 @@ pub fn load_fuzz_input(data: &[u8]) -> Result<Scene, SceneError> {
     let obj = parts.next().unwrap_or_default();
     let mtl = parts.next().unwrap_or_default();
     let scene = Scene::from_memory(&[("s.toml", &toml), ("s.obj", &obj), ("s.mtl", &mtl)], "s.toml")?;
-    let settings = crate::MeshSettings::for_scene(&scene);
-    let settings = crate::MeshSettings {
-        max_edge: scene.settings.max_edge.unwrap_or(settings.max_edge),
-        mirror_max_edge: scene.settings.mirror_max_edge.unwrap_or(settings.mirror_max_edge),
-    };
+    let settings = scene.meshing().mesh_settings(&scene);
     if crate::Mesh::estimate_elements(&scene, &settings, &scene.edge_overrides) <= 100_000 {
         let mesh = crate::Mesh::build(&scene, &settings);
         assert!(mesh.elements.iter().all(|e| e.area > 0.0 && e.area.is_finite()), "an element without area");

@@ -11,14 +11,18 @@ pub mod mesh;
 pub mod mirror;
 pub mod obj;
 pub mod polygon;
+mod settings;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+use espelho_settings::{resolve, SettingError, Settings};
 use glam::DVec3;
+use serde::Deserialize;
 
 pub use error::SceneError;
 pub use mesh::{Element, ElementAttributes, Mesh, MeshSettings};
+pub use settings::MeshingSettings;
 
 /// How a surface reflects light.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -80,34 +84,6 @@ pub struct Camera {
     pub fov_y_degrees: f64,
 }
 
-/// Settings a scene file may give; the command line overrides them, and what
-/// neither gives takes the program's defaults.
-#[derive(Debug, Clone, Default)]
-pub struct FileSettings {
-    pub width: Option<u32>,
-    pub height: Option<u32>,
-    pub spp: Option<u32>,
-    pub exposure: Option<f64>,
-    pub max_edge: Option<f64>,
-    pub mirror_max_edge: Option<f64>,
-    pub mirror_adapt: Option<bool>,
-    pub samples: Option<u32>,
-    pub near_field_factor: Option<u32>,
-    pub residual: Option<f64>,
-    pub max_shots: Option<u64>,
-    pub max_seconds: Option<f64>,
-    /// `off`, `paper`, `flux` or `images`.
-    pub mirrors: Option<String>,
-    pub mirror_depth: Option<u32>,
-    /// Overshoot each shot (`[solver] overshoot`).
-    pub overshoot: Option<bool>,
-    /// Show the ambient term of what is left unshot (`[solver] ambient`).
-    pub ambient: Option<bool>,
-    pub mode: Option<String>,
-    pub max_depth: Option<u32>,
-    pub seed: Option<u64>,
-}
-
 /// A loaded, validated scene.
 #[derive(Debug, Clone)]
 pub struct Scene {
@@ -116,7 +92,10 @@ pub struct Scene {
     pub materials: Vec<Material>,
     pub surfaces: Vec<Surface>,
     pub camera: Camera,
-    pub settings: FileSettings,
+    /// The scene file's settings sections (`image`, `meshing`, `solver`, `render`) as
+    /// written, keyed by section: each stage resolves and checks its own
+    /// (`espelho_settings::resolve`); `meshing` was checked on load.
+    pub settings: toml::Table,
     /// Per surface, an edge length that overrides the mesh settings (`[meshing.edges]`).
     pub edge_overrides: Vec<Option<f64>>,
     /// Non-fatal findings (degenerate faces dropped, non-planar faces split), one line each.
@@ -197,12 +176,27 @@ impl Scene {
         scene.camera.eye *= factor;
         scene.camera.target *= factor;
         scene.edge_overrides.iter_mut().flatten().for_each(|e| *e *= factor);
-        let f = &mut scene.settings;
-        for edge in [&mut f.max_edge, &mut f.mirror_max_edge].into_iter().flatten() {
-            *edge *= factor;
+        if let Some(toml::Value::Table(meshing)) = scene.settings.get_mut(MeshingSettings::SECTION) {
+            for key in ["max_edge", "mirror_max_edge"] {
+                if let Some(edge) = meshing.get_mut(key).and_then(|v| v.as_float()) {
+                    meshing.insert(key.into(), toml::Value::Float(edge * factor));
+                }
+            }
         }
         scene.source = format!("{} scaled by {factor:e}", self.source);
         scene
+    }
+
+    /// The scene file's name and its table `name`, when it has one (for `espelho_settings::resolve`).
+    pub fn section(&self, name: &str) -> Option<(&str, &toml::Table)> {
+        self.settings.get(name).and_then(|v| v.as_table()).map(|t| (self.source.as_str(), t))
+    }
+
+    /// The `[meshing]` settings as the file gives them (checked on load).
+    pub fn meshing(&self) -> MeshingSettings {
+        self.section(MeshingSettings::SECTION)
+            .and_then(|(_, t)| MeshingSettings::deserialize(toml::Value::Table(t.clone())).ok())
+            .unwrap_or_default()
     }
 
     /// Whether any surface is a mirror.
@@ -235,7 +229,24 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     let text = source.read(toml_path)?;
     let file: config::SceneFile = toml::from_str(&text).map_err(|e| toml_error(toml_path, e))?;
     let camera = check_camera(toml_path, &file.camera)?;
-    let settings = check_settings(toml_path, &file)?;
+    // The mesher's section is checked here (its `edges` name the mesh's objects); the
+    // other stages check theirs when they resolve them.
+    let meshing = match &file.meshing {
+        Some(table) => resolve(&MeshingSettings::default(), &|_| false, Some((&name, table))).map_err(|e| match e {
+            SettingError::File { message, .. } | SettingError::Flag { message, .. } => {
+                SceneError::invalid(toml_path, message)
+            }
+        })?,
+        None => MeshingSettings::default(),
+    };
+    let mut settings = toml::Table::new();
+    for (section, table) in
+        [("image", &file.image), ("meshing", &file.meshing), ("solver", &file.solver), ("render", &file.render)]
+    {
+        if let Some(table) = table {
+            settings.insert(section.to_string(), toml::Value::Table(table.clone()));
+        }
+    }
 
     let base = toml_path.parent().unwrap_or(Path::new(""));
     let obj_path = base.join(&file.mesh);
@@ -313,7 +324,7 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     if !has_emitter {
         return Err(SceneError::invalid(&obj_path, "the scene has no emitter (no face uses a material with Ke > 0)"));
     }
-    let edge_overrides = edge_overrides(toml_path, &file, &materials, &surfaces)?;
+    let edge_overrides = edge_overrides(toml_path, &meshing, &materials, &surfaces)?;
     Ok(Scene { source: name, materials, surfaces, camera, settings, edge_overrides, warnings })
 }
 
@@ -385,12 +396,12 @@ fn add_face(
 /// material; an object's length wins over its material's.
 fn edge_overrides(
     path: &Path,
-    file: &config::SceneFile,
+    meshing: &MeshingSettings,
     materials: &[Material],
     surfaces: &[Surface],
 ) -> Result<Vec<Option<f64>>, SceneError> {
     let mut overrides = vec![None; surfaces.len()];
-    let Some(edges) = &file.meshing.edges else { return Ok(overrides) };
+    let Some(edges) = &meshing.edges else { return Ok(overrides) };
     for (name, &edge) in edges {
         if !(edge.is_finite() && edge > 0.0) {
             return Err(SceneError::invalid(
@@ -467,85 +478,4 @@ fn check_camera(path: &Path, c: &config::CameraFile) -> Result<Camera, SceneErro
         return Err(bad("fov_y", &format!("expected degrees in (0, 180), found {}", c.fov_y)));
     }
     Ok(Camera { eye, target, up, fov_y_degrees: c.fov_y })
-}
-
-fn check_settings(path: &Path, f: &config::SceneFile) -> Result<FileSettings, SceneError> {
-    let bad = |key: &str, msg: String| SceneError::invalid(path, format!("{key}: {msg}"));
-    for (key, v) in [("image.width", f.image.width), ("image.height", f.image.height)] {
-        if let Some(v) = v {
-            if v == 0 || v > 16384 {
-                return Err(bad(key, format!("expected 1 to 16384 pixels, found {v}")));
-            }
-        }
-    }
-    if f.image.spp == Some(0) {
-        return Err(bad("image.spp", "expected at least 1".into()));
-    }
-    if f.solver.samples == Some(0) {
-        return Err(bad("solver.samples", "expected at least 1".into()));
-    }
-    if f.solver.near_field_factor == Some(0) {
-        return Err(bad("solver.near_field_factor", "expected at least 1".into()));
-    }
-    for (key, v) in [
-        ("meshing.max_edge", f.meshing.max_edge),
-        ("meshing.mirror_max_edge", f.meshing.mirror_max_edge),
-        ("solver.max_seconds", f.solver.max_seconds),
-    ] {
-        if let Some(v) = v {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(bad(key, format!("expected a positive finite number, found {v}")));
-            }
-        }
-    }
-    if let Some(r) = f.solver.residual {
-        if !(r.is_finite() && (0.0..1.0).contains(&r)) {
-            return Err(bad("solver.residual", format!("expected a fraction in [0, 1), found {r}")));
-        }
-    }
-    if let Some(e) = f.image.exposure {
-        if !e.is_finite() {
-            return Err(bad("image.exposure", format!("expected a finite number of stops, found {e}")));
-        }
-    }
-    if let Some(m) = &f.solver.mirrors {
-        if !["off", "paper", "flux", "images"].contains(&m.as_str()) {
-            return Err(bad(
-                "solver.mirrors",
-                format!("expected \"off\", \"paper\", \"flux\" or \"images\", found \"{m}\""),
-            ));
-        }
-    }
-    if f.solver.mirror_depth == Some(0) {
-        return Err(bad("solver.mirror_depth", "expected at least 1".into()));
-    }
-    if let Some(mode) = &f.render.mode {
-        if !["two-pass", "radiosity", "path"].contains(&mode.as_str()) {
-            return Err(bad(
-                "render.mode",
-                format!("expected \"two-pass\", \"radiosity\" or \"path\", found \"{mode}\""),
-            ));
-        }
-    }
-    Ok(FileSettings {
-        width: f.image.width,
-        height: f.image.height,
-        spp: f.image.spp,
-        exposure: f.image.exposure,
-        max_edge: f.meshing.max_edge,
-        mirror_max_edge: f.meshing.mirror_max_edge,
-        mirror_adapt: f.meshing.mirror_adapt,
-        samples: f.solver.samples,
-        near_field_factor: f.solver.near_field_factor,
-        residual: f.solver.residual,
-        max_shots: f.solver.max_shots,
-        max_seconds: f.solver.max_seconds,
-        mirrors: f.solver.mirrors.clone(),
-        mirror_depth: f.solver.mirror_depth,
-        overshoot: f.solver.overshoot,
-        ambient: f.solver.ambient,
-        mode: f.render.mode.clone(),
-        max_depth: f.render.max_depth,
-        seed: f.render.seed,
-    })
 }

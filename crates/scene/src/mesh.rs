@@ -13,23 +13,12 @@ use glam::DVec3;
 use crate::{MaterialKind, Scene, Surface};
 
 /// Target edge lengths, in scene units.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct MeshSettings {
     /// Longest element edge on diffuse surfaces.
     pub max_edge: f64,
     /// Longest element edge on mirrors.
     pub mirror_max_edge: f64,
-}
-
-impl MeshSettings {
-    /// Defaults scaled to the scene: a twentieth of the bounding-box diagonal for
-    /// diffuse surfaces, half that on mirrors (mirror patches must be small
-    /// compared with the distances involved).
-    pub fn for_scene(scene: &Scene) -> MeshSettings {
-        let (lo, hi) = scene.bounds();
-        let diagonal = (hi - lo).length();
-        MeshSettings { max_edge: diagonal / 20.0, mirror_max_edge: diagonal / 40.0 }
-    }
 }
 
 /// A triangular element: corners in counter-clockwise order seen from the front.

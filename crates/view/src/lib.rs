@@ -4,4 +4,7 @@
 
 pub mod camera;
 pub mod path;
+mod settings;
 pub mod view;
+
+pub use settings::{ImageSettings, RenderMode, RenderSettings, MAX_IMAGE_SIDE};

@@ -18,7 +18,7 @@ pub(crate) mod paths;
 
 use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::receivers::{Receipts, Receivers};
 use crate::settings::Accumulation;
@@ -27,8 +27,8 @@ use crate::solution::MirrorReport;
 use paths::MirrorState;
 
 /// How the first pass treats light that reaches a diffuse surface by way of mirrors.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
 pub enum MirrorMode {
     /// Mirrors only block and absorb (the classic two-pass method).
     Off,
@@ -36,13 +36,20 @@ pub enum MirrorMode {
     Paper,
     /// The same single ray per mirror patch with an energy-consistent deposit.
     Flux,
-    /// The exact method of images for planar mirror facets.
+    /// The exact method of images for planar mirror facets (slow, accurate).
     Images,
+}
+
+impl std::fmt::Display for MirrorMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 impl MirrorMode {
     pub const ALL: [MirrorMode; 4] = [MirrorMode::Off, MirrorMode::Paper, MirrorMode::Flux, MirrorMode::Images];
 
+    /// The spelling on the command line, in scene files and in reports.
     pub fn name(self) -> &'static str {
         match self {
             MirrorMode::Off => "off",
@@ -52,9 +59,6 @@ impl MirrorMode {
         }
     }
 
-    pub fn from_name(name: &str) -> Option<MirrorMode> {
-        MirrorMode::ALL.into_iter().find(|m| m.name() == name)
-    }
 }
 
 /// Power carried by way of mirrors, per channel, summed over all shots (radiosity

@@ -11,12 +11,38 @@ use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
-use plotters::prelude::*;
+use plotters::style::{BLACK, BLUE, CYAN, GREEN, MAGENTA, RED};
 use serde::{Deserialize, Serialize};
 
-use crate::progress::Progress;
-use crate::render::{prepare, Prepared};
-use crate::CompareArgs;
+use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
+
+use crate::plot;
+use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
+
+/// `espelho compare`.
+#[derive(clap::Args, Debug)]
+#[command(mut_arg("mode", |a| a.hide(true)))]
+pub struct CompareArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub meshing: espelho_scene::MeshingSettings,
+    #[command(flatten)]
+    pub solver: SolverSettings,
+    #[command(flatten)]
+    pub image: espelho_view::ImageSettings,
+    #[command(flatten)]
+    pub render: espelho_view::RenderSettings,
+    /// Output directory (the reference is cached here).
+    #[arg(long, default_value = "out/compare")]
+    pub out: std::path::PathBuf,
+    /// Seconds the whole comparison fits in (reference included when it is made).
+    #[arg(long, default_value_t = 120.0)]
+    pub budget: f64,
+    /// A reference image (OpenEXR) instead of a path-traced one.
+    #[arg(long)]
+    pub reference: Option<std::path::PathBuf>,
+}
 
 /// One point of a method's error-against-time curve.
 #[derive(Debug, Clone, Serialize)]
@@ -34,8 +60,8 @@ struct Point {
 /// The metrics of an image against the reference, FLIP included.
 fn score(pixels: &[[f32; 3]], reference: &[[f32; 3]], p: &Prepared) -> Result<(Metrics, f64), String> {
     let metrics = compare(pixels, reference).map_err(|e| e.to_string())?;
-    let exposure = p.scene.settings.exposure.unwrap_or(0.0);
-    let flip = flip_mean(pixels, reference, p.view.width, p.view.height, exposure).map_err(|e| e.to_string())?;
+    let exposure = p.settings.image.exposure;
+    let flip = flip_mean(pixels, reference, p.settings.view().width, p.settings.view().height, exposure).map_err(|e| e.to_string())?;
     Ok((metrics, flip))
 }
 
@@ -81,14 +107,25 @@ struct RadiosityMethod {
     view: ViewMode,
 }
 
-pub fn run(args: &CompareArgs) -> Result<(), String> {
-    let progress = Progress::new();
+/// `espelho compare`; `given` names the settings whose flags were given.
+pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Result<(), String> {
+    if given.contains("mode") {
+        return Err("--mode: compare runs every method itself".into());
+    }
     if !(args.budget.is_finite() && args.budget > 0.0) {
         return Err(format!("--budget: expected a positive number of seconds, found {}", args.budget));
     }
-    std::fs::create_dir_all(args.out.join("images"))
-        .map_err(|e| format!("{}: cannot create the output directory: {e}", args.out.display()))?;
-    let p = prepare(&args.scene, ViewMode::ReflectMirrors, &progress)?;
+    check_output_dir(&args.out)?;
+    let flags = Flags {
+        meshing: args.meshing.clone(),
+        solver: args.solver,
+        image: args.image,
+        render: args.render,
+        given,
+    };
+    let progress = Progress::new();
+    let p = prepare(&args.scene.request(flags), &progress)?;
+    create_output_dir(&args.out.join("images"))?;
     let started = Instant::now();
 
     let mut methods = vec![
@@ -113,12 +150,12 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
     let (reference, reference_name, reference_info) = match &args.reference {
         Some(path) => {
             let (w, h, pixels) = read_exr(path)?;
-            if (w, h) != (p.view.width, p.view.height) {
+            if (w, h) != (p.settings.view().width, p.settings.view().height) {
                 return Err(format!(
                     "{}: the reference is {w}x{h}, the comparison {}x{}",
                     path.display(),
-                    p.view.width,
-                    p.view.height
+                    p.settings.view().width,
+                    p.settings.view().height
                 ));
             }
             (pixels, path.display().to_string(), None)
@@ -130,7 +167,7 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
     };
     let remaining = (args.budget - started.elapsed().as_secs_f64()).max(0.05 * args.budget);
     let share = remaining / (methods.len() + 1) as f64;
-    let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
+    let camera = PinholeCamera::new(&p.scene.camera, p.settings.view().width, p.settings.view().height);
 
     let mut points = Vec::new();
     let mut finals: Vec<(&'static str, Vec<[f32; 3]>)> = Vec::new();
@@ -159,10 +196,10 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
     let io = |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
     write_csv(&out.join("errors.csv"), &points).map_err(|e| io("errors.csv", e))?;
     let all: Vec<&'static str> = methods.iter().map(|m| m.name).chain(["path"]).collect();
-    plot(&out.join("errors.svg"), &p.scene.source, &all, &points).map_err(|e| format!("errors.svg: {e}"))?;
-    crate::raster::svg_to_png(&out.join("errors.svg"), &out.join("errors.png"))?;
-    let exposure = p.scene.settings.exposure.unwrap_or(0.0);
-    let (w, h) = (p.view.width, p.view.height);
+    plot_errors(&out.join("errors.svg"), &p.scene.source, &all, &points).map_err(|e| format!("errors.svg: {e}"))?;
+    plot::svg_to_png(&out.join("errors.svg"), &out.join("errors.png"))?;
+    let exposure = p.settings.image.exposure;
+    let (w, h) = (p.settings.view().width, p.settings.view().height);
     write_png(&out.join("images/reference.png"), w, h, &reference, exposure)
         .map_err(|e| io("images/reference.png", e))?;
     for (name, pixels) in &finals {
@@ -188,7 +225,7 @@ pub fn run(args: &CompareArgs) -> Result<(), String> {
         width: w,
         height: h,
         budget_seconds: args.budget,
-        ambient: p.ambient,
+        ambient: p.settings.solver.ambient,
         reference: &reference_name,
         reference_info,
         methods: all.clone(),
@@ -228,12 +265,12 @@ fn cached_or_new_reference(
     seconds: f64,
     progress: &Progress,
 ) -> Result<(Vec<[f32; 3]>, ReferenceInfo), String> {
-    let seed = p.view.seed ^ 0x5245_4645_5245_4e43; // independent of the path method's samples
+    let seed = p.settings.view().seed ^ 0x5245_4645_5245_4e43; // independent of the path method's samples
     let (exr, json) = (out.join("reference.exr"), out.join("reference.json"));
     if let (Ok(text), Ok((w, h, pixels))) = (std::fs::read_to_string(&json), read_exr(&exr)) {
         if let Ok(info) = serde_json::from_str::<ReferenceInfo>(&text) {
             if info.scene == p.scene.source
-                && (info.width, info.height, info.seed) == (p.view.width, p.view.height, seed)
+                && (info.width, info.height, info.seed) == (p.settings.view().width, p.settings.view().height, seed)
                 && (w, h) == (info.width, info.height)
             {
                 progress.stage(&format!("reusing the cached reference ({} spp, {:.1}s)", info.spp, info.seconds));
@@ -242,8 +279,8 @@ fn cached_or_new_reference(
         }
     }
     let settings = PathSettings {
-        width: p.view.width,
-        height: p.view.height,
+        width: p.settings.view().width,
+        height: p.settings.view().height,
         spp: 1 << 20,
         seed,
         max_bounces: 1024,
@@ -277,9 +314,9 @@ fn run_radiosity(
     camera: &PinholeCamera,
     reference: &[[f32; 3]],
 ) -> Result<(Vec<Point>, Image), String> {
-    let settings = SolverSettings { mirrors: method.mirrors, max_seconds: 0.8 * seconds, ..p.solver };
+    let settings = SolverSettings { mirrors: method.mirrors, max_seconds: 0.8 * seconds, ..p.settings.solver };
     let solver = Solver::new(&p.scene, &p.mesh, settings);
-    let view_settings = ViewSettings { mode: method.view, ..p.view };
+    let view_settings = ViewSettings { mode: method.view, ..p.settings.view() };
     let ladder: Vec<u64> = (0..40).map(|k| 1u64 << k).collect();
     let mut points = Vec::new();
     let mut error = None;
@@ -302,11 +339,11 @@ fn run_radiosity(
         };
     let solution = p.pool.install(|| {
         solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &ladder, &mut |s: Snapshot| {
-            let radiance = if p.ambient { solver.display_radiance_of_snapshot(&s) } else { s.vertex_radiance };
+            let radiance = solver.shown_radiance_of_snapshot(&s);
             show(&radiance, s.shots, s.seconds, s.visibility_rays, &mut points);
         })
     });
-    let radiance = if p.ambient { solver.display_radiance(&solution) } else { solution.vertex_radiance() };
+    let radiance = solver.shown_radiance(&solution);
     let image = p.pool.install(|| {
         show(
             &radiance,
@@ -330,10 +367,10 @@ fn run_path(
     reference: &[[f32; 3]],
 ) -> Result<(Vec<Point>, Vec<[f32; 3]>), String> {
     let settings = PathSettings {
-        width: p.view.width,
-        height: p.view.height,
+        width: p.settings.view().width,
+        height: p.settings.view().height,
         spp: 1 << 20,
-        seed: p.view.seed,
+        seed: p.settings.view().seed,
         max_bounces: 1024,
         max_seconds: seconds,
         interrupt: None,
@@ -400,59 +437,38 @@ fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
 }
 
 /// relMSE against seconds, log-log, one curve per method.
-fn plot(path: &Path, title: &str, methods: &[&'static str], points: &[Point]) -> Result<(), String> {
-    let temp = path.with_extension("svg.tmp");
-    {
-        let root = SVGBackend::new(&temp, (760, 500)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let positive: Vec<&Point> =
-            points.iter().filter(|q| q.seconds > 0.0 && q.metrics.overall.rel_mse > 0.0).collect();
-        let (x0, x1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| (a.min(q.seconds), b.max(q.seconds)));
-        let (y0, y1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| {
-            (a.min(q.metrics.overall.rel_mse), b.max(q.metrics.overall.rel_mse))
-        });
-        if positive.is_empty() {
-            return Err("no points to plot".into());
-        }
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{title}: error against run time"), ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(70)
-            .build_cartesian_2d((x0 / 1.5..x1 * 1.5).log_scale(), (y0 / 2.0..y1 * 2.0).log_scale())
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("seconds")
-            .y_desc("relMSE against the reference")
-            .x_label_formatter(&|x| format!("{}", (x * 1e4).round() / 1e4))
-            .y_label_formatter(&|y| format!("{y:.0e}"))
-            .draw()
-            .map_err(|e| e.to_string())?;
+fn plot_errors(path: &Path, title: &str, methods: &[&'static str], points: &[Point]) -> Result<(), String> {
+    let positive: Vec<&Point> = points.iter().filter(|q| q.seconds > 0.0 && q.metrics.overall.rel_mse > 0.0).collect();
+    if positive.is_empty() {
+        return Err("no points to plot".into());
+    }
+    let (x0, x1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| (a.min(q.seconds), b.max(q.seconds)));
+    let (y0, y1) = positive
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), q| (a.min(q.metrics.overall.rel_mse), b.max(q.metrics.overall.rel_mse)));
+    let spec = plot::LogLog {
+        title: format!("{title}: error against run time"),
+        size: (760, 500),
+        x_range: (x0 / 1.5, x1 * 1.5),
+        y_range: (y0 / 2.0, y1 * 2.0),
+        x_desc: "seconds",
+        y_desc: "relMSE against the reference",
+        y_label_area: 70,
+        x_format: &|x| format!("{}", (x * 1e4).round() / 1e4),
+        y_format: &|y| format!("{y:.0e}"),
+    };
+    plot::log_log_svg(path, &spec, |chart| {
         let palette = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK];
         for (i, &method) in methods.iter().enumerate() {
-            let colour = palette[i % palette.len()];
             let curve: Vec<(f64, f64)> = positive
                 .iter()
                 .filter(|q| q.method == method)
                 .map(|q| (q.seconds, q.metrics.overall.rel_mse))
                 .collect();
-            chart
-                .draw_series(LineSeries::new(curve.clone(), colour.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(method)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
-            chart.draw_series(curve.iter().map(|&q| Circle::new(q, 3, colour.filled()))).map_err(|e| e.to_string())?;
+            plot::curve(chart, &curve, palette[i % palette.len()], method, 3)?;
         }
-        chart
-            .configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE)
-            .draw()
-            .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
-    }
-    std::fs::rename(&temp, path).map_err(|e| e.to_string())
+        Ok(())
+    })
 }
 
 fn escape(s: &str) -> String {

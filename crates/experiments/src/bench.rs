@@ -7,13 +7,45 @@ use espelho_radiosity::{MirrorMode, Solver};
 use espelho_raycast::record::RecordingCaster;
 use espelho_raycast::{Query, Ray, StagedBatch};
 use espelho_view::camera::PinholeCamera;
-use espelho_view::view::{render_view, ViewMode, ViewScene};
+use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::progress::Progress;
-use crate::render::prepare;
-use crate::BenchArgs;
+use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
+
+/// `espelho bench`: the settings of meshing, the first pass, the image and the view
+/// pass apply (the mode is its own: every pass is timed).
+#[derive(clap::Args, Debug)]
+#[command(mut_arg("mode", |a| a.hide(true)))]
+pub struct BenchArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub meshing: espelho_scene::MeshingSettings,
+    #[command(flatten)]
+    pub solver: espelho_radiosity::SolverSettings,
+    #[command(flatten)]
+    pub image: espelho_view::ImageSettings,
+    #[command(flatten)]
+    pub render: espelho_view::RenderSettings,
+    /// Shots of the first pass to time.
+    #[arg(long, default_value_t = 200)]
+    pub shots: u64,
+    /// Rounds of timings: each round times every column once; the best of each is reported.
+    #[arg(long, default_value_t = 3)]
+    pub repeat: u32,
+    /// Also write the tables as JSON to this file.
+    #[arg(long)]
+    pub json: Option<std::path::PathBuf>,
+    /// Skip the full first-pass solves that compare the mirror modes.
+    #[arg(long)]
+    pub skip_modes: bool,
+    /// Rounds of the full solves by mirror mode (each about a minute): each round solves
+    /// every mode once; the best of each is reported.
+    #[arg(long, default_value_t = 3)]
+    pub mode_rounds: u32,
+}
+
 
 #[derive(Debug, Serialize)]
 struct Row {
@@ -94,17 +126,17 @@ fn bare_loop(staged: &mut [Box<dyn StagedBatch + '_>]) -> usize {
 /// Full solves of the first pass with every mirror mode, and of the scene without its
 /// mirrors with the default mode (which then runs no mirror code) and with `off`:
 /// best of `rounds` (at least one), each round solving every row in turn (as the ray-rate rounds do).
-fn mode_rows(p: &crate::render::Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds: u32) -> Vec<ModeRow> {
+fn mode_rows(p: &Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds: u32) -> Vec<ModeRow> {
     let solve =
         |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raycast::RayCaster, mode| {
-            let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.solver };
+            let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.settings.solver };
             let t = Instant::now();
             let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
             (t.elapsed().as_secs_f64(), s.stats)
         };
     let mut rows: Vec<ModeRow> = Vec::new();
     let bare = p.scene.without_mirrors();
-    let bare_mesh = espelho_scene::Mesh::build(&bare, &p.mesh_settings);
+    let bare_mesh = espelho_scene::Mesh::build(&bare, &p.settings.mesh);
     let bare_caster = match p.backend.build(&bare_mesh) {
         Ok(c) => c,
         Err(e) => {
@@ -160,14 +192,26 @@ fn machine() -> String {
     format!("{cpu}, {} logical cores", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1))
 }
 
-pub fn run(args: &BenchArgs) -> Result<(), String> {
+/// `espelho bench`; `given` names the settings whose flags were given.
+pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Result<(), String> {
     if args.scene.threads.is_some() {
         return Err("--threads: bench measures one thread and every core itself".into());
     }
+    if given.contains("mode") {
+        return Err("--mode: bench times the first pass and the two-pass view pass itself".into());
+    }
+    let flags = Flags {
+        meshing: args.meshing.clone(),
+        solver: args.solver,
+        image: args.image,
+        render: args.render,
+        given,
+    };
     let progress = Progress::new();
     // At least one round of each kind, whatever was asked.
     let (repeat, mode_rounds) = (args.repeat.max(1), args.mode_rounds.max(1));
-    let p = prepare(&args.scene, ViewMode::ReflectMirrors, &progress)?;
+    let p = prepare(&args.scene.request(flags), &progress)?;
+    let view = ViewSettings { mode: ViewMode::ReflectMirrors, ..p.settings.view() };
     let caster = p.caster.as_ref();
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
     let mut thread_counts = vec![1];
@@ -180,7 +224,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         .collect::<Result<_, _>>()?;
 
     // First pass: a fixed number of shots, recorded once, then timed.
-    let mut settings = p.solver;
+    let mut settings = p.settings.solver;
     settings.max_shots = args.shots;
     settings.residual = 0.0;
     settings.max_seconds = f64::INFINITY;
@@ -195,11 +239,11 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
 
     // View pass: recorded once, then timed.
     // What `render` would show (the ambient term changes the radiance, not the rays).
-    let radiance = if p.ambient { solver.display_radiance(&solution) } else { solution.vertex_radiance() };
+    let radiance = solver.shown_radiance(&solution);
     let view_scene = ViewScene::new(&p.mesh, &radiance);
-    let camera = PinholeCamera::new(&p.scene.camera, p.view.width, p.view.height);
+    let camera = PinholeCamera::new(&p.scene.camera, view.width, view.height);
     let recorder = RecordingCaster::new(caster);
-    render_view(&view_scene, &camera, &recorder, &p.view, &|_, _| {});
+    render_view(&view_scene, &camera, &recorder, &view, &|_, _| {});
     let view_batches: Vec<(Query, Vec<Ray>)> = recorder.into_batches();
     let view_rays: u64 = view_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded the view pass: {view_rays} rays"));
@@ -222,7 +266,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
                         |staged| bare_loop(staged),
                     ),
                     time(|| {
-                        render_view(&view_scene, &camera, caster, &p.view, &|_, _| {});
+                        render_view(&view_scene, &camera, caster, &view, &|_, _| {});
                     }),
                     time_fresh(
                         || view_batches.iter().map(|(q, b)| caster.stage(*q, b)).collect::<Vec<_>>(),
@@ -254,7 +298,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         machine: machine(),
         elements: p.mesh.elements.len(),
         shots: solution.stats.shots,
-        view: format!("{}x{} at {} spp", p.view.width, p.view.height, p.view.spp),
+        view: format!("{}x{} at {} spp", view.width, view.height, view.spp),
         first_pass_scaling: scaling(FIRST_PASS),
         view_pass_scaling: scaling(VIEW_PASS),
         rows,
@@ -292,7 +336,7 @@ pub fn run(args: &BenchArgs) -> Result<(), String> {
         println!();
         println!(
             "first pass to residual {} on {} threads, by mirror mode (best of {} rounds):",
-            p.solver.residual,
+            p.settings.solver.residual,
             thread_counts.last().unwrap(),
             mode_rounds
         );

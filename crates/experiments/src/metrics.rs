@@ -6,7 +6,23 @@ use espelho_evaluate::{compare, error_map, flip_mean, Metrics, EPSILON};
 use espelho_output::{read_exr, read_ply_radiance, write_json, write_png8};
 use serde::Serialize;
 
-use crate::MetricsArgs;
+/// `espelho metrics`.
+#[derive(clap::Args, Debug)]
+pub struct MetricsArgs {
+    /// The image to judge (OpenEXR), or a solved mesh (`mesh.ply`) for vertex metrics.
+    pub test: std::path::PathBuf,
+    /// The reference image (OpenEXR) of the same size, or a `mesh.ply` of the same mesh.
+    pub reference: std::path::PathBuf,
+    /// Also write the metrics to this JSON file.
+    #[arg(long)]
+    pub json: Option<std::path::PathBuf>,
+    /// Write a false-colour map of the relative error to this PNG.
+    #[arg(long)]
+    pub map: Option<std::path::PathBuf>,
+    /// Exposure in stops at which both images are shown for FLIP (as `render --exposure`).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub exposure: f64,
+}
 
 #[derive(Serialize)]
 struct Report<'a> {

@@ -4,18 +4,36 @@
 use espelho_output::{write_atomically, write_json};
 use std::io::Write;
 
-use crate::progress::Progress;
-use crate::StabilityArgs;
+use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
+use espelho_pipeline::Progress;
+
+/// `espelho stability`.
+#[derive(clap::Args, Debug)]
+pub struct StabilityArgs {
+    /// Output directory for stability.md and stability.json.
+    #[arg(long, default_value = "out/stability")]
+    pub out: std::path::PathBuf,
+    /// Run only these groups (stiff, scale, contact, chains, dynamic_range, precision).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// Worker threads (default: all cores); the results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
 
 pub fn run(args: &StabilityArgs) -> Result<(), String> {
+    if args.threads == Some(0) {
+        return Err("--threads: expected at least 1, found 0".into());
+    }
+    check_output_dir(&args.out)?;
     let progress = Progress::new();
-    std::fs::create_dir_all(&args.out).map_err(|e| format!("{}: cannot create: {e}", args.out.display()))?;
     let threads = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
         .map_err(|e| format!("--threads: {e}"))?;
     let reports = threads
         .install(|| espelho_stability::run(&args.only, &mut |group| progress.stage(&format!("group {group}"))))?;
+    create_output_dir(&args.out)?;
     let json = args.out.join("stability.json");
     write_json(&json, &reports).map_err(|e| format!("{}: cannot write: {e}", json.display()))?;
     let md = args.out.join("stability.md");

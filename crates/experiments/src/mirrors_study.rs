@@ -10,9 +10,31 @@ use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
 use plotters::prelude::*;
 use serde::Serialize;
 
-use crate::progress::Progress;
-use crate::render::prepare;
-use crate::StudyArgs;
+use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
+use espelho_pipeline::{prepare, Flags, Progress, SceneArgs};
+
+use crate::plot;
+
+/// `espelho mirrors-study`: the settings of meshing and the first pass apply; the
+/// image's and the view pass's do not, and `--ambient` (display only) is refused.
+#[derive(clap::Args, Debug)]
+#[command(mut_arg("ambient", |a| a.hide(true)), mut_arg("mode", |a| a.hide(true)), mut_arg("max_depth", |a| a.hide(true)))]
+pub struct StudyArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    #[command(flatten)]
+    pub meshing: espelho_scene::MeshingSettings,
+    #[command(flatten)]
+    pub solver: SolverSettings,
+    #[command(flatten)]
+    pub render: espelho_view::RenderSettings,
+    /// Output directory.
+    #[arg(long, default_value = "out/mirrors-study")]
+    pub out: std::path::PathBuf,
+    /// Mirror edge lengths to try [default: 2, 1, 1/2, 1/4 and 1/8 of the scene's mirror edge]
+    #[arg(long, value_delimiter = ',')]
+    pub edges: Option<Vec<f64>>,
+}
 
 /// One solve of the study.
 #[derive(Debug, Clone, Serialize)]
@@ -62,7 +84,7 @@ fn run(
     scene: &Scene,
     mesh: &Mesh,
     settings: SolverSettings,
-    backend: espelho_raycast::Backend,
+    backend: &espelho_raycast::Backend,
     pool: &rayon::ThreadPool,
 ) -> Result<Run, String> {
     let caster = backend.build(mesh).map_err(|e| e.to_string())?;
@@ -74,31 +96,37 @@ fn run(
         shots: solution.stats.shots,
         visibility_rays: solution.stats.visibility_rays,
         mirror_rays: solution.stats.mirror_rays,
-        patches: (0..mesh.elements.len())
-            .filter(|&e| {
-                scene.material_of(&scene.surfaces[mesh.elements[e].surface as usize]).kind == MaterialKind::Mirror
-            })
-            .count(),
+        patches: (0..mesh.elements.len()).filter(|&e| mesh.attributes.is_mirror(e)).count(),
     })
 }
 
-pub fn run_study(args: &StudyArgs) -> Result<(), String> {
-    let progress = Progress::new();
-    std::fs::create_dir_all(&args.out)
-        .map_err(|e| format!("{}: cannot create the output directory: {e}", args.out.display()))?;
-    if args.scene.ambient {
-        return Err("--ambient: mirrors-study compares the first pass's transport with the method of images, \
-                    on solved radiosity; the ambient term is an estimate for display and takes no part"
-            .into());
+/// `espelho mirrors-study`; `given` names the settings whose flags were given.
+pub fn run_study(args: &StudyArgs, given: std::collections::BTreeSet<String>) -> Result<(), String> {
+    for (flag, field) in [("--ambient", "ambient"), ("--mode", "mode"), ("--max-depth", "max_depth")] {
+        if given.contains(field) {
+            return Err(format!(
+                "{flag}: mirrors-study compares the first pass's transport with the method of images, \
+                 on solved radiosity; the view pass and the display take no part"
+            ));
+        }
     }
-    let p = prepare(&args.scene, espelho_view::view::ViewMode::ReflectMirrors, &progress)?;
-    if p.ambient {
+    check_output_dir(&args.out)?;
+    let flags = Flags {
+        meshing: args.meshing.clone(),
+        solver: args.solver,
+        render: args.render,
+        given,
+        ..Flags::default()
+    };
+    let progress = Progress::new();
+    let p = prepare(&args.scene.request(flags), &progress)?;
+    if p.settings.solver.ambient {
         progress.stage("the scene's `ambient = true` does not apply: the study compares solved radiosity");
     }
     if !p.scene.has_mirrors() {
         return Err(format!("{}: the scene has no mirrors; there is nothing to study", p.scene.source));
     }
-    let base_edge = p.mesh_settings.mirror_max_edge;
+    let base_edge = p.settings.mesh.mirror_max_edge;
     let edges: Vec<f64> = match &args.edges {
         Some(list) => list.clone(),
         None => [2.0, 1.0, 0.5, 0.25, 0.125].iter().map(|f| f * base_edge).collect(),
@@ -106,6 +134,7 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
     if let Some(bad) = edges.iter().find(|e| !(e.is_finite() && **e > 0.0)) {
         return Err(format!("--edges: expected positive lengths, found {bad}"));
     }
+    create_output_dir(&args.out)?;
     // Every mirror at `edge`; other surfaces as the scene file says.
     let mirrors_at = |edge: f64| -> Vec<Option<f64>> {
         p.scene
@@ -115,13 +144,13 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
             .map(|(s, o)| if p.scene.material_of(s).kind == MaterialKind::Mirror { Some(edge) } else { *o })
             .collect()
     };
-    let with = |mode| SolverSettings { mirrors: mode, ..p.solver };
-    let settings = MeshSettings { max_edge: p.mesh_settings.max_edge, mirror_max_edge: base_edge };
+    let with = |mode| SolverSettings { mirrors: mode, ..p.settings.solver };
+    let settings = MeshSettings { max_edge: p.settings.mesh.max_edge, mirror_max_edge: base_edge };
 
     let reference_mesh = Mesh::build_with_edges(&p.scene, &settings, &mirrors_at(base_edge));
-    let reference = run(&p.scene, &reference_mesh, with(MirrorMode::Images), p.backend, &p.pool)?;
+    let reference = run(&p.scene, &reference_mesh, with(MirrorMode::Images), &p.backend, &p.pool)?;
     progress.stage(&format!("reference (images): {:.2}s", reference.seconds));
-    let off = run(&p.scene, &reference_mesh, with(MirrorMode::Off), p.backend, &p.pool)?;
+    let off = run(&p.scene, &reference_mesh, with(MirrorMode::Off), &p.backend, &p.pool)?;
     progress.stage(&format!("off: {:.2}s", off.seconds));
     let mirror_light: f64 = reference.radiance.iter().zip(&off.radiance).map(|(r, o)| (r - o).abs()).sum();
     let total: f64 = reference.radiance.iter().sum();
@@ -150,7 +179,7 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
     for &edge in &edges {
         let mesh = Mesh::build_with_edges(&p.scene, &settings, &mirrors_at(edge));
         for mode in [MirrorMode::Paper, MirrorMode::Flux] {
-            let r = run(&p.scene, &mesh, with(mode), p.backend, &p.pool)?;
+            let r = run(&p.scene, &mesh, with(mode), &p.backend, &p.pool)?;
             let row = row(mode, edge, false, &r);
             progress.stage(&format!(
                 "{} at mirror edge {edge}: error {:.4} of the mirror light, {:.2}s",
@@ -165,7 +194,7 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
     // Adaptive rows give the finest edge any mirror ended with.
     let adapted_edge = adapted.reports.iter().map(|r| r.edge).fold(f64::INFINITY, f64::min);
     for mode in [MirrorMode::Paper, MirrorMode::Flux] {
-        let r = run(&p.scene, &adapted.mesh, with(mode), p.backend, &p.pool)?;
+        let r = run(&p.scene, &adapted.mesh, with(mode), &p.backend, &p.pool)?;
         let row = row(mode, adapted_edge, true, &r);
         progress.stage(&format!(
             "{} adaptive: {} patches, error {:.4} of the mirror light",
@@ -204,8 +233,8 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
     espelho_output::write_json(&args.out.join("mirrors-study.json"), &rows)
         .map_err(|e| format!("mirrors-study.json: {e}"))?;
     let svg = args.out.join("mirrors-study.svg");
-    plot(&svg, &p.scene.source, &rows).map_err(|e| format!("{}: cannot draw the plot: {e}", svg.display()))?;
-    crate::raster::svg_to_png(&svg, &args.out.join("mirrors-study.png"))?;
+    plot_study(&svg, &p.scene.source, &rows).map_err(|e| format!("{}: cannot draw the plot: {e}", svg.display()))?;
+    plot::svg_to_png(&svg, &args.out.join("mirrors-study.png"))?;
 
     println!("mirrors-study: {} (reference: images at mirror edge {base_edge})", p.scene.source);
     println!();
@@ -228,58 +257,43 @@ pub fn run_study(args: &StudyArgs) -> Result<(), String> {
 }
 
 /// Error of the mirror light against mirror edge, log-log, one curve per mode; adaptive runs as crosses.
-fn plot(path: &Path, title: &str, rows: &[Row]) -> Result<(), String> {
-    let temp = path.with_extension("svg.tmp");
-    {
-        let root = SVGBackend::new(&temp, (720, 480)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let fixed: Vec<&Row> = rows.iter().filter(|r| !r.adaptive && (r.mode == "paper" || r.mode == "flux")).collect();
-        let positive = |v: f64| v.max(1e-6);
-        let (x_min, x_max) =
-            fixed.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r.mirror_edge), hi.max(r.mirror_edge)));
-        let (y_min, y_max) = rows.iter().filter(|r| r.mode != "images").fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
-            (lo.min(positive(r.error_of_mirror_light)), hi.max(r.error_of_mirror_light))
-        });
-        let mut chart = ChartBuilder::on(&root)
-            .caption(format!("{title}: error against images"), ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d((x_min / 1.5..x_max * 1.5).log_scale(), (y_min / 2.0..y_max * 2.0).log_scale())
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("mirror edge length (scene units); crosses: --mirror-adapt")
-            .x_label_formatter(&|x| format!("{}", (x * 1e6).round() / 1e6))
-            .y_label_formatter(&|y| format!("{}", (y * 1e6).round() / 1e6))
-            .y_desc("error / light added by mirrors")
-            .draw()
-            .map_err(|e| e.to_string())?;
-        for (mode, colour) in [("paper", RED), ("flux", BLUE), ("off", BLACK)] {
+fn plot_study(path: &Path, title: &str, rows: &[Row]) -> Result<(), String> {
+    let fixed: Vec<&Row> = rows.iter().filter(|r| !r.adaptive && (r.mode == "paper" || r.mode == "flux")).collect();
+    let positive = |v: f64| v.max(1e-6);
+    let (x_min, x_max) =
+        fixed.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r.mirror_edge), hi.max(r.mirror_edge)));
+    let (y_min, y_max) = rows.iter().filter(|r| r.mode != "images").fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
+        (lo.min(positive(r.error_of_mirror_light)), hi.max(r.error_of_mirror_light))
+    });
+    let spec = plot::LogLog {
+        title: format!("{title}: error against images"),
+        size: (720, 480),
+        x_range: (x_min / 1.5, x_max * 1.5),
+        y_range: (y_min / 2.0, y_max * 2.0),
+        x_desc: "mirror edge length (scene units); crosses: --mirror-adapt",
+        y_desc: "error / light added by mirrors",
+        y_label_area: 60,
+        x_format: &|x| format!("{}", (x * 1e6).round() / 1e6),
+        y_format: &|y| format!("{}", (y * 1e6).round() / 1e6),
+    };
+    plot::log_log_svg(path, &spec, |chart| {
+        if let Some(off) = rows.iter().find(|r| r.mode == "off") {
+            chart
+                .draw_series(LineSeries::new(
+                    [(x_min / 1.5, off.error_of_mirror_light), (x_max * 1.5, off.error_of_mirror_light)],
+                    BLACK.stroke_width(1),
+                ))
+                .map_err(|e| e.to_string())?
+                .label("off (mirrors block)")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
+        }
+        for (mode, colour) in [("paper", RED), ("flux", BLUE)] {
             let points: Vec<(f64, f64)> = fixed
                 .iter()
                 .filter(|r| r.mode == mode)
                 .map(|r| (r.mirror_edge, positive(r.error_of_mirror_light)))
                 .collect();
-            if mode == "off" {
-                if let Some(off) = rows.iter().find(|r| r.mode == "off") {
-                    chart
-                        .draw_series(LineSeries::new(
-                            [(x_min / 1.5, off.error_of_mirror_light), (x_max * 1.5, off.error_of_mirror_light)],
-                            BLACK.stroke_width(1),
-                        ))
-                        .map_err(|e| e.to_string())?
-                        .label("off (mirrors block)")
-                        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
-                }
-                continue;
-            }
-            chart
-                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
-                .map_err(|e| e.to_string())?
-                .label(mode)
-                .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2)));
-            chart.draw_series(points.iter().map(|&p| Circle::new(p, 4, colour.filled()))).map_err(|e| e.to_string())?;
+            plot::curve(chart, &points, colour, mode, 4)?;
             for r in rows.iter().filter(|r| r.adaptive && r.mode == mode) {
                 chart
                     .draw_series([Cross::new(
@@ -290,13 +304,6 @@ fn plot(path: &Path, title: &str, rows: &[Row]) -> Result<(), String> {
                     .map_err(|e| e.to_string())?;
             }
         }
-        chart
-            .configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE)
-            .draw()
-            .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
-    }
-    std::fs::rename(&temp, path).map_err(|e| e.to_string())
+        Ok(())
+    })
 }

@@ -1,0 +1,269 @@
+//! Everything before the first shot: flags checked, the scene loaded, every setting
+//! resolved, the mesh estimated against memory and built (adaptively for mirrors
+//! when asked), and the backend built.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use espelho_radiosity::adapt::{adapt_mirrors, fixed_mirror_report, MirrorMeshReport};
+use espelho_raycast::{Backend, RayCaster};
+use espelho_scene::{Mesh, MeshSettings, Scene};
+use serde::Serialize;
+
+use crate::progress::Progress;
+use crate::settings::{Flags, RunSettings};
+
+/// What a command that solves a scene asks for.
+#[derive(Debug, Clone, Default)]
+pub struct Request {
+    /// Scene TOML file; the built-in Cornell box when `None`.
+    pub scene: Option<PathBuf>,
+    /// Ray-casting backend, by name (`"embree"`).
+    pub backend: String,
+    /// Worker threads (`None`: all cores).
+    pub threads: Option<usize>,
+    pub flags: Flags,
+}
+
+/// Time and rays of one stage, for the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Phase {
+    pub name: &'static str,
+    pub seconds: f64,
+    pub rays: u64,
+}
+
+/// A loaded and meshed scene with every setting resolved and the backend built.
+pub struct Prepared {
+    pub scene: Scene,
+    pub mesh: Mesh,
+    pub settings: RunSettings,
+    pub backend: Backend,
+    pub caster: Box<dyn RayCaster>,
+    pub phases: Vec<Phase>,
+    pub threads: usize,
+    /// Every pass runs inside this pool (`install`), so parallel regions start from
+    /// a worker thread rather than being injected from outside at every step.
+    pub pool: rayon::ThreadPool,
+    /// How each mirror surface was meshed.
+    pub mirror_meshing: Vec<MirrorMeshReport>,
+}
+
+impl std::fmt::Debug for Prepared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Prepared")
+            .field("scene", &self.scene.source)
+            .field("elements", &self.mesh.elements.len())
+            .field("settings", &self.settings)
+            .field("backend", &self.backend)
+            .field("threads", &self.threads)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The flags of `request` that need no scene, checked before any work.
+pub fn check_request(request: &Request) -> Result<Backend, String> {
+    if request.threads == Some(0) {
+        return Err("--threads: expected at least 1, found 0".into());
+    }
+    request.flags.check().map_err(|e| e.to_string())?;
+    Backend::from_name(&request.backend).ok_or_else(|| {
+        let names: Vec<&str> = Backend::ALL.iter().map(|b| b.name()).collect();
+        format!("--backend: unknown backend `{}` (expected one of: {})", request.backend, names.join(", "))
+    })
+}
+
+/// Loads the scene named by `request`, with its warnings printed.
+pub fn load_scene(request: &Request) -> Result<Scene, String> {
+    let scene = match &request.scene {
+        Some(path) => {
+            if path.extension().is_some_and(|e| !e.eq_ignore_ascii_case("toml")) {
+                return Err(format!(
+                    "{}: expected a scene description (.toml) naming its mesh, not a {} file",
+                    path.display(),
+                    path.extension().map(|e| e.to_string_lossy().to_uppercase()).unwrap_or_default()
+                ));
+            }
+            Scene::load(path).map_err(|e| e.to_string())?
+        }
+        None => Scene::builtin(),
+    };
+    for w in &scene.warnings {
+        eprintln!("espelho: warning: {w}");
+    }
+    Ok(scene)
+}
+
+/// Loads and meshes the scene, resolves settings (flag over scene file over defaults), builds the backend.
+pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, String> {
+    let backend = check_request(request)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(request.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| format!("--threads: {e}"))?;
+    let mut phases = Vec::new();
+
+    let t = Instant::now();
+    let scene = load_scene(request)?;
+    phases.push(Phase { name: "load", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    progress.stage(&format!(
+        "loaded {} ({} surfaces, {} materials)",
+        scene.source,
+        scene.surfaces.len(),
+        scene.materials.len()
+    ));
+    let settings = RunSettings::resolve(&request.flags, &scene).map_err(|e| e.to_string())?;
+
+    let t = Instant::now();
+    let mesh_settings = settings.mesh;
+    let estimated_elements = Mesh::estimate_elements(&scene, &mesh_settings, &scene.edge_overrides);
+    check_memory(estimated_elements, &mesh_settings).map_err(|e| format!("{}: {e}", scene.source))?;
+    let (mesh, mirror_meshing) = if scene.has_mirrors() && settings.meshing.mirror_adapt {
+        let adapted = adapt_mirrors(&scene, &mesh_settings, &backend).map_err(|e| e.to_string())?;
+        (adapted.mesh, adapted.reports)
+    } else {
+        let mesh = Mesh::build(&scene, &mesh_settings);
+        let report = fixed_mirror_report(&scene, &mesh, &mesh_settings);
+        (mesh, report)
+    };
+    phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    for m in &mirror_meshing {
+        progress.stage(&format!(
+            "mirror {} (line {}): {} patches, edge {} ({})",
+            m.object,
+            m.line,
+            m.patches,
+            significant(m.edge),
+            m.reason
+        ));
+    }
+    progress.stage(&format!(
+        "meshed: {} elements (estimated {estimated_elements}), {} vertices (max edge {}, mirrors {})",
+        mesh.elements.len(),
+        mesh.positions.len(),
+        significant(mesh_settings.max_edge),
+        significant(mesh_settings.mirror_max_edge)
+    ));
+
+    let t = Instant::now();
+    let caster = backend.build(&mesh).map_err(|e| e.to_string())?;
+    phases.push(Phase { name: "build_bvh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    progress.stage(&format!("built the {} scene", backend.name()));
+    Ok(Prepared {
+        scene,
+        mesh,
+        settings,
+        backend,
+        caster,
+        phases,
+        threads: pool.current_num_threads(),
+        pool,
+        mirror_meshing,
+    })
+}
+
+/// A length to four significant digits, for progress lines (`0.1744`, `28.5`).
+pub fn significant(value: f64) -> String {
+    if value == 0.0 || !value.is_finite() {
+        return format!("{value}");
+    }
+    let digits = (3 - value.abs().log10().floor() as i32).max(0) as usize;
+    format!("{value:.digits$}")
+}
+
+/// Memory per element over both passes: twice the 540 bytes measured as peak resident
+/// size over element count (docs/performance.md), the margin for long runs' mirror caches.
+const BYTES_PER_ELEMENT: u64 = 1100;
+
+/// Refuses, before meshing, a mesh that would not fit in the memory available (or
+/// overflow the 32-bit indices), with the estimate, rather than being killed later.
+fn check_memory(elements: u64, settings: &MeshSettings) -> Result<(), String> {
+    let needed = elements.saturating_mul(BYTES_PER_ELEMENT);
+    let gib = |bytes: u64| bytes as f64 / (1u64 << 30) as f64;
+    let advice = "raise --max-edge / --mirror-max-edge or the [meshing.edges] lengths";
+    if elements > u32::MAX as u64 / 2 {
+        return Err(format!(
+            "meshing would make about {elements} elements (max edge {}, mirrors {}), more than 32-bit indices hold: {advice}",
+            settings.max_edge, settings.mirror_max_edge
+        ));
+    }
+    if let Some(available) = available_memory() {
+        if needed > available {
+            return Err(format!(
+                "meshing would make about {elements} elements (max edge {}, mirrors {}), needing about {:.1} GiB \
+                 at {BYTES_PER_ELEMENT} bytes each, more than the {:.1} GiB available: {advice}",
+                settings.max_edge,
+                settings.mirror_max_edge,
+                gib(needed),
+                gib(available)
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// `MemAvailable` of /proc/meminfo, in bytes (None where there is no such file).
+fn available_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Checks, before any work, that `out` can be the output directory: an existing
+/// directory, or a path that can be created. Creates nothing (a probe directory is
+/// made and removed in its nearest existing ancestor).
+pub fn check_output_dir(out: &Path) -> Result<(), String> {
+    if out.exists() {
+        return if out.is_dir() {
+            Ok(())
+        } else {
+            Err(format!("{}: cannot be the output directory: it exists and is not a directory", out.display()))
+        };
+    }
+    let mut ancestor = out.parent();
+    while let Some(a) = ancestor {
+        let a = if a.as_os_str().is_empty() { Path::new(".") } else { a };
+        if a.exists() {
+            if !a.is_dir() {
+                return Err(format!(
+                    "{}: cannot create the output directory: {} is not a directory",
+                    out.display(),
+                    a.display()
+                ));
+            }
+            return tempfile::Builder::new()
+                .prefix(".espelho-probe")
+                .tempdir_in(a)
+                .map(drop)
+                .map_err(|e| format!("{}: cannot create the output directory: {e}", out.display()));
+        }
+        ancestor = a.parent();
+    }
+    Ok(())
+}
+
+/// Creates the output directory (and `sub`, when given) once there is something to write.
+pub fn create_output_dir(out: &Path) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create the output directory: {e}", out.display()))
+}
+
+/// What every command that solves a scene takes besides the stages' settings.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct SceneArgs {
+    /// Scene TOML file; the built-in Cornell box when omitted.
+    pub scene: Option<PathBuf>,
+    /// Ray-casting backend.
+    #[arg(long, default_value = "embree")]
+    pub backend: String,
+    /// Worker threads [default: all cores]
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+impl SceneArgs {
+    /// The request of these arguments with `flags`.
+    pub fn request(&self, flags: Flags) -> Request {
+        Request { scene: self.scene.clone(), backend: self.backend.clone(), threads: self.threads, flags }
+    }
+}

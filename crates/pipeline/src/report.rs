@@ -1,0 +1,97 @@
+//! The schemas of `report.json`: one for the two-pass and radiosity renders, one
+//! for the path tracer. Both record the resolved settings of every stage.
+
+use espelho_radiosity::adapt::MirrorMeshReport;
+use espelho_radiosity::{MirrorReport, StopReason};
+use serde::Serialize;
+
+use crate::prepare::Phase;
+use crate::settings::RunSettings;
+
+/// `report.json` of a first pass and a view pass.
+#[derive(Debug, Serialize)]
+pub struct Report<'a> {
+    pub scene: &'a str,
+    pub backend: &'a str,
+    pub threads: usize,
+    /// Whether the first pass stopped before its residual target (time or shot
+    /// budget, or Ctrl-C): the images show the solution so far; or a Ctrl-C stopped
+    /// the view pass (`view_pass.tiles_rendered` < `tiles`): the rest is black.
+    pub partial: bool,
+    pub partial_reason: Option<StopReason>,
+    pub settings: &'a RunSettings,
+    pub mesh: ReportMesh<'a>,
+    pub first_pass: ReportFirstPass,
+    pub view_pass: ReportView,
+    pub phases: &'a [Phase],
+    pub warnings: &'a [String],
+}
+
+/// The mesh's counts.
+#[derive(Debug, Serialize)]
+pub struct ReportMesh<'a> {
+    pub surfaces: usize,
+    pub elements: usize,
+    pub vertices: usize,
+    pub diffuse_elements: usize,
+    pub mirror_elements: usize,
+    pub receiver_vertices: usize,
+    /// Patches of each mirror surface, and why that many.
+    pub mirrors: &'a [MirrorMeshReport],
+}
+
+/// What the first pass did.
+#[derive(Debug, Serialize)]
+pub struct ReportFirstPass {
+    pub shots: u64,
+    pub residual: f64,
+    pub stop_reason: StopReason,
+    pub visibility_rays: u64,
+    pub mirror_rays: u64,
+    pub seconds: f64,
+    /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
+    pub mirrors: Option<MirrorReport>,
+}
+
+/// What the view pass did.
+#[derive(Debug, Serialize)]
+pub struct ReportView {
+    pub camera_rays: u64,
+    pub reflected_rays: u64,
+    pub depth_cap_hits: u64,
+    pub seconds: f64,
+    /// Tiles of the image and how many were rendered (fewer after a Ctrl-C).
+    pub tiles: u64,
+    pub tiles_rendered: u64,
+}
+
+/// `report.json` of the path tracer.
+#[derive(Debug, Serialize)]
+pub struct PathReport<'a> {
+    pub scene: &'a str,
+    pub backend: &'a str,
+    pub threads: usize,
+    pub mode: &'static str,
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel rendered (fewer than requested when interrupted).
+    pub spp: u32,
+    pub requested_spp: u32,
+    /// Whether the render stopped before it was done, and why.
+    pub partial: bool,
+    pub partial_reason: Option<&'static str>,
+    pub seed: u64,
+    pub max_bounces: u32,
+    pub exposure: f64,
+    pub camera_rays: u64,
+    pub bounce_rays: u64,
+    pub shadow_rays: u64,
+    pub capped_paths: u64,
+    pub seconds: f64,
+    /// Mean over pixels of the variance of each pixel's mean, per channel: the image's noise.
+    pub mean_pixel_variance: [f64; 3],
+    pub snapshots: Vec<String>,
+    pub settings: &'a RunSettings,
+    pub phases: &'a [Phase],
+    pub warnings: &'a [String],
+}

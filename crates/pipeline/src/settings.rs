@@ -1,0 +1,70 @@
+//! Every stage's settings for one run, resolved in one place: flag over scene file
+//! over default ([`espelho_settings::resolve`]), each section by its stage's type.
+
+use std::collections::BTreeSet;
+
+use espelho_radiosity::SolverSettings;
+use espelho_scene::{MeshSettings, MeshingSettings, Scene};
+use espelho_settings::{check_flags, resolve, SettingError, Settings};
+use espelho_view::view::ViewSettings;
+use espelho_view::{ImageSettings, RenderSettings};
+use serde::Serialize;
+
+/// The settings as the command line gave them: every stage's values (defaults where
+/// a flag was not given) and the names of the fields whose flags were given.
+#[derive(Debug, Clone, Default)]
+pub struct Flags {
+    pub meshing: MeshingSettings,
+    pub solver: SolverSettings,
+    pub image: ImageSettings,
+    pub render: RenderSettings,
+    /// Fields whose flags were given (`"max_edge"`, …).
+    pub given: BTreeSet<String>,
+}
+
+impl Flags {
+    /// Whether the flag of `field` was given.
+    pub fn given(&self, field: &str) -> bool {
+        self.given.contains(field)
+    }
+
+    /// Checks every value given on the command line, before any other work.
+    pub fn check(&self) -> Result<(), SettingError> {
+        let given = |f: &str| self.given(f);
+        check_flags(&self.meshing, &given)?;
+        check_flags(&self.solver, &given)?;
+        check_flags(&self.image, &given)?;
+        check_flags(&self.render, &given)
+    }
+}
+
+/// Every stage's resolved settings for one run: what the report records.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSettings {
+    /// `[meshing]` as resolved (edge lengths as given; `mesh` holds the ones used).
+    pub meshing: MeshingSettings,
+    /// The edge lengths the mesh was built with.
+    pub mesh: MeshSettings,
+    pub solver: SolverSettings,
+    pub image: ImageSettings,
+    pub render: RenderSettings,
+}
+
+impl RunSettings {
+    /// Resolves every section for `scene`: flag over the scene file over default. The
+    /// solver's seed is the run's (`[render] seed`).
+    pub fn resolve(flags: &Flags, scene: &Scene) -> Result<RunSettings, SettingError> {
+        let given = |f: &str| flags.given(f);
+        let meshing = resolve(&flags.meshing, &given, scene.section(MeshingSettings::SECTION))?;
+        let mut solver = resolve(&flags.solver, &given, scene.section(SolverSettings::SECTION))?;
+        let image = resolve(&flags.image, &given, scene.section(ImageSettings::SECTION))?;
+        let render = resolve(&flags.render, &given, scene.section(RenderSettings::SECTION))?;
+        solver.seed = render.seed;
+        Ok(RunSettings { mesh: meshing.mesh_settings(scene), meshing, solver, image, render })
+    }
+
+    /// The view pass's settings.
+    pub fn view(&self) -> ViewSettings {
+        ViewSettings::new(&self.image, &self.render)
+    }
+}
