@@ -94,7 +94,8 @@ fn main() -> ExitCode {
     }
     let result = match cli.command {
         Command::Render(args) => {
-            let flags = Flags { meshing: args.meshing, solver: args.solver, image: args.image, render: args.render, given };
+            let flags =
+                Flags { meshing: args.meshing, solver: args.solver, image: args.image, render: args.render, given };
             espelho_pipeline::render::run(&RenderRequest {
                 request: args.scene.request(flags),
                 out: args.out,

@@ -484,10 +484,6 @@ fn mirrors_study_writes_its_table_and_plot() {
         dir.path().to_str().unwrap(),
         "--edges",
         "0.5,0.25",
-        "--width",
-        "8",
-        "--height",
-        "8",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(dir.path().join("mirrors-study.csv")).unwrap();
@@ -773,4 +769,51 @@ fn metrics_on_vertex_radiance_of_two_solutions_on_one_mesh() {
     let o = metrics(&a, &dir.path().join("b/image.exr"));
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("not one of each"), "{}", stderr(&o));
+}
+
+#[test]
+fn a_new_users_mistakes_are_caught_before_any_work_and_leave_nothing_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("never-made");
+    let o = out.to_str().unwrap();
+    let scene = data("good/scene.toml");
+    let scene = scene.to_str().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "keep me").unwrap();
+    let obj = data("good/scene.obj");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        // Flags are checked before the scene loads: no warning or stage line first.
+        (vec!["render", scene, "--width", "0", "--out", o], "--width: expected 1 to 16384 pixels, found 0"),
+        (vec!["render", scene, "--snapshots", "--mode", "two-pass", "--out", o], "--snapshots: only with --mode path"),
+        (vec!["render", scene, "--snapshots", "--out", o], "--snapshots: only with --mode path"),
+        (vec!["render", scene, "--out", file.to_str().unwrap()], "it exists and is not a directory"),
+        (vec!["render", obj.to_str().unwrap(), "--out", o], "expected a scene description (.toml)"),
+        (vec!["mirrors-study", scene, "--width", "8", "--out", o], "unexpected argument '--width'"),
+        (vec!["render", "tests/data/bad/zero_spp/scene.toml", "--out", o], "image.spp: expected at least 1"),
+    ];
+    for (args, message) in &cases {
+        let r = espelho(args);
+        assert!(!r.status.success(), "{args:?} succeeded");
+        let err = stderr(&r);
+        assert!(err.contains(message), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?} left {} behind", out.display());
+    }
+    let r = espelho(&["render", scene, "--width", "0", "--out", o]);
+    assert!(!stderr(&r).contains("loaded"), "the flag was checked after loading:\n{}", stderr(&r));
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "keep me");
+    // Progress lines speak words and round lengths.
+    let r = espelho(&["render", scene, "--max-shots", "3", "--width", "4", "--height", "4", "--spp", "1", "--out", o]);
+    assert!(r.status.success(), "{}", stderr(&r));
+    assert!(stderr(&r).contains("stopped by the shot budget"), "{}", stderr(&r));
+    assert!(!stderr(&r).contains("ShotBudget"), "{}", stderr(&r));
+    // --help shows each stage's defaults, and mirrors-study offers none of the view pass's flags.
+    let help = String::from_utf8_lossy(&espelho(&["render", "--help"]).stdout).into_owned();
+    for default in ["[default: 16]", "[default: 0.001]", "[default: flux]", "[default: 512]", "[default: two-pass]"] {
+        assert!(help.contains(default), "render --help lacks {default}:\n{help}");
+    }
+    let help = String::from_utf8_lossy(&espelho(&["mirrors-study", "--help"]).stdout).into_owned();
+    for flag in ["--width", "--spp", "--ambient", "--max-depth", "--exposure"] {
+        assert!(!help.contains(flag), "mirrors-study --help offers {flag}:\n{help}");
+    }
 }

@@ -46,7 +46,6 @@ pub struct BenchArgs {
     pub mode_rounds: u32,
 }
 
-
 #[derive(Debug, Serialize)]
 struct Row {
     pass: &'static str,
@@ -200,13 +199,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     if given.contains("mode") {
         return Err("--mode: bench times the first pass and the two-pass view pass itself".into());
     }
-    let flags = Flags {
-        meshing: args.meshing.clone(),
-        solver: args.solver,
-        image: args.image,
-        render: args.render,
-        given,
-    };
+    let flags =
+        Flags { meshing: args.meshing.clone(), solver: args.solver, image: args.image, render: args.render, given };
     let progress = Progress::new();
     // At least one round of each kind, whatever was asked.
     let (repeat, mode_rounds) = (args.repeat.max(1), args.mode_rounds.max(1));

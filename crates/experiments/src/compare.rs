@@ -61,7 +61,8 @@ struct Point {
 fn score(pixels: &[[f32; 3]], reference: &[[f32; 3]], p: &Prepared) -> Result<(Metrics, f64), String> {
     let metrics = compare(pixels, reference).map_err(|e| e.to_string())?;
     let exposure = p.settings.image.exposure;
-    let flip = flip_mean(pixels, reference, p.settings.view().width, p.settings.view().height, exposure).map_err(|e| e.to_string())?;
+    let flip = flip_mean(pixels, reference, p.settings.view().width, p.settings.view().height, exposure)
+        .map_err(|e| e.to_string())?;
     Ok((metrics, flip))
 }
 
@@ -116,13 +117,8 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
         return Err(format!("--budget: expected a positive number of seconds, found {}", args.budget));
     }
     check_output_dir(&args.out)?;
-    let flags = Flags {
-        meshing: args.meshing.clone(),
-        solver: args.solver,
-        image: args.image,
-        render: args.render,
-        given,
-    };
+    let flags =
+        Flags { meshing: args.meshing.clone(), solver: args.solver, image: args.image, render: args.render, given };
     let progress = Progress::new();
     let p = prepare(&args.scene.request(flags), &progress)?;
     create_output_dir(&args.out.join("images"))?;
@@ -443,9 +439,9 @@ fn plot_errors(path: &Path, title: &str, methods: &[&'static str], points: &[Poi
         return Err("no points to plot".into());
     }
     let (x0, x1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| (a.min(q.seconds), b.max(q.seconds)));
-    let (y0, y1) = positive
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(a, b), q| (a.min(q.metrics.overall.rel_mse), b.max(q.metrics.overall.rel_mse)));
+    let (y0, y1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| {
+        (a.min(q.metrics.overall.rel_mse), b.max(q.metrics.overall.rel_mse))
+    });
     let spec = plot::LogLog {
         title: format!("{title}: error against run time"),
         size: (760, 500),

@@ -111,13 +111,8 @@ pub fn run_study(args: &StudyArgs, given: std::collections::BTreeSet<String>) ->
         }
     }
     check_output_dir(&args.out)?;
-    let flags = Flags {
-        meshing: args.meshing.clone(),
-        solver: args.solver,
-        render: args.render,
-        given,
-        ..Flags::default()
-    };
+    let flags =
+        Flags { meshing: args.meshing.clone(), solver: args.solver, render: args.render, given, ..Flags::default() };
     let progress = Progress::new();
     let p = prepare(&args.scene.request(flags), &progress)?;
     if p.settings.solver.ambient {

@@ -171,8 +171,9 @@ pub fn significant(value: f64) -> String {
     format!("{value:.digits$}")
 }
 
-/// Memory per element over both passes: twice the 540 bytes measured as peak resident
-/// size over element count (docs/performance.md), the margin for long runs' mirror caches.
+/// Memory per element over both passes, with a margin of two for long runs' mirror
+/// caches over the peak resident size per element measured on the built-in scene
+/// (ARCHITECTURE.md, "Refuse a mesh too large before making it").
 const BYTES_PER_ELEMENT: u64 = 1100;
 
 /// Refuses, before meshing, a mesh that would not fit in the memory available (or

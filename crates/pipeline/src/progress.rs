@@ -12,7 +12,14 @@ pub struct Progress {
     start: Instant,
 }
 
+impl Default for Progress {
+    fn default() -> Self {
+        Progress::new()
+    }
+}
+
 impl Progress {
+    /// Starts the clock of the stage lines; bars only when standard error is a terminal.
     pub fn new() -> Progress {
         Progress { terminal: std::io::stderr().is_terminal(), start: Instant::now() }
     }

@@ -68,7 +68,9 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Vec<[f64; 3]>) {
         "first pass: {} shots, residual {:.3e}, stopped by {}, {} rays in {:.2}s",
         solution.stats.shots,
         solution.residual,
-        solution.stop.describe(), solution.stats.visibility_rays, solution.stats.seconds
+        solution.stop.describe(),
+        solution.stats.visibility_rays,
+        solution.stats.seconds
     ));
     if let Some(m) = &solution.mirrors {
         let b = &m.balance;

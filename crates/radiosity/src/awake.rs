@@ -5,10 +5,8 @@
 //! regions rayon parks idle workers after a few microseconds, and waking a parked
 //! worker is a futex wake of a halted CPU: on a virtual machine that does not
 //! poll before halting (Firecracker's guests boot with
-//! `haltpoll.guest_halt_poll_ns=0`) that took about 25 µs, at the start and end of
-//! every shot, and held 2-thread scaling of the first pass at 1.75× where the bare
-//! Embree loop over the same rays made 1.97×. With the guest polling for 200 µs,
-//! or with [`KeepAwake`], it made 1.83–1.90× (see ARCHITECTURE.md, "Threads").
+//! `haltpoll.guest_halt_poll_ns=0`) that is tens of microseconds at the start and
+//! end of every shot (the measurements are in ARCHITECTURE.md, "Threads").
 //!
 //! [`KeepAwake`] does in user space what halt polling does in the kernel: while it
 //! lives, every other worker of the pool runs a loop that takes pending rayon work

@@ -1,4 +1,4 @@
-//! The equations of the first pass, one function each (shared/method.md).
+//! The equations of the first pass, one function each (docs/method.md).
 
 use std::f64::consts::PI;
 
@@ -16,7 +16,7 @@ pub fn disk_term(cos_receiver: f64, cos_shooter: f64, distance_squared: f64, del
 }
 
 /// Radiosity a receiver vertex gains from a shot, seed Eq. 3 as corrected in
-/// shared/method.md: `ΔB_v = ρ_v · ΔB_shooter · F(dA_v → A_shooter)`, with ρ_v the
+/// docs/method.md ("The gain, Eq. 3 (corrected)"): `ΔB_v = ρ_v · ΔB_shooter · F(dA_v → A_shooter)`, with ρ_v the
 /// reflectance of the *receiver* (the seed's ρ₂, the shooter's, is a slip).
 pub fn vertex_gain(receiver_reflectance: [f64; 3], shooter_unshot_radiosity: [f64; 3], form_factor: f64) -> [f64; 3] {
     [0, 1, 2].map(|c| receiver_reflectance[c] * shooter_unshot_radiosity[c] * form_factor)

@@ -90,12 +90,10 @@ impl ShotSamples {
 
 /// Receivers per task of a shot (see [`shoot`]).
 ///
-/// No task may run long: a rayon worker with nothing to steal sleeps after some
-/// 30 rounds of `sched_yield`, and waking it cost about 25 µs here, paid at the end
-/// of the shot. 8 far-field receivers are at most 128 rays at the default 16 samples
-/// (about 11 µs on one core); against 16 receivers and sub-batches of 512 rays this halved the context
-/// switches (1358 to 766 over 1500 shots at 2 threads) and raised 2-thread scaling
-/// from 1.84–1.85× to 1.88–1.91× (`espelho bench`, two runs each).
+/// No task may run long: a rayon worker with nothing to steal sleeps after some 30
+/// rounds of `sched_yield`, and waking it is paid at the end of the shot. 8
+/// far-field receivers are at most 128 rays at the default 16 samples. The
+/// measurements that chose 8 are in ARCHITECTURE.md ("Threads").
 const CHUNK_RECEIVERS: usize = 8;
 
 /// Rays per sub-batch when one task of a shot has more than twice this many (see

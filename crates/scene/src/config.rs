@@ -23,4 +23,3 @@ pub(crate) struct CameraFile {
     pub up: [f64; 3],
     pub fov_y: f64,
 }
-

@@ -33,7 +33,7 @@ pub enum MaterialKind {
     Mirror,
 }
 
-/// A material, with values in the conventions of `shared/method.md`.
+/// A material, with values in the conventions of docs/method.md.
 #[derive(Debug, Clone)]
 pub struct Material {
     pub name: String,

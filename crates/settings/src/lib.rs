@@ -96,7 +96,9 @@ pub fn resolve<T: Settings>(
         }
     }
     let merged: T = deserialize(&table).map_err(|(key, e)| file_error(format!("{}.{key}: {e}", T::SECTION)))?;
-    merged.validate().map_err(|invalid| file_error(format!("{}.{}: {}", T::SECTION, invalid.field, invalid.message)))?;
+    merged
+        .validate()
+        .map_err(|invalid| file_error(format!("{}.{}: {}", T::SECTION, invalid.field, invalid.message)))?;
     Ok(merged)
 }
 
@@ -115,7 +117,10 @@ fn deserialize<T: DeserializeOwned>(table: &toml::Table) -> Result<T, (String, S
 }
 
 /// Refuses zero: "expected at least 1".
-pub fn at_least_one<T: Copy + PartialEq + Default + std::fmt::Display>(field: &'static str, value: T) -> Result<(), Invalid> {
+pub fn at_least_one<T: Copy + PartialEq + Default + std::fmt::Display>(
+    field: &'static str,
+    value: T,
+) -> Result<(), Invalid> {
     if value == T::default() {
         Err(Invalid::new(field, format!("expected at least 1, found {value}")))
     } else {

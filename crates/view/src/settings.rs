@@ -43,7 +43,10 @@ impl Settings for ImageSettings {
         }
         at_least_one("spp", self.spp)?;
         if !self.exposure.is_finite() {
-            return Err(Invalid::new("exposure", format!("expected a finite number of stops, found {}", self.exposure)));
+            return Err(Invalid::new(
+                "exposure",
+                format!("expected a finite number of stops, found {}", self.exposure),
+            ));
         }
         Ok(())
     }

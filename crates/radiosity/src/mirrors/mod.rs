@@ -58,7 +58,6 @@ impl MirrorMode {
             MirrorMode::Images => "images",
         }
     }
-
 }
 
 /// Power carried by way of mirrors, per channel, summed over all shots (radiosity
