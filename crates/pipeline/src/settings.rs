@@ -68,3 +68,12 @@ impl RunSettings {
         ViewSettings::new(&self.image, &self.render)
     }
 }
+
+/// [`espelho_scene::builder::load_fuzz_input`] and then every stage's settings
+/// resolved from the scene file: what the program does with a scene before it
+/// meshes it, for the fuzz target and the corpus test. Never panics on any input.
+pub fn load_fuzz_input(data: &[u8]) -> Result<(Scene, RunSettings), String> {
+    let scene = espelho_scene::builder::load_fuzz_input(data).map_err(|e| e.to_string())?;
+    let settings = RunSettings::resolve(&Flags::default(), &scene).map_err(|e| e.to_string())?;
+    Ok((scene, settings))
+}

@@ -16,7 +16,7 @@
 
 use std::collections::HashMap;
 
-use espelho_raycast::offset::{coordinate_scale, ray_from, SurfacePoint};
+use espelho_raycast::offset::{ray_from, SurfacePoint};
 use espelho_raycast::{BuildCaster, BuildError, Coherence, RayCaster};
 use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
 use glam::DVec3;
@@ -108,7 +108,7 @@ pub fn adapt_mirrors(
         }
         let caster = backend.build_caster(&mesh)?;
         for &s in &pending {
-            worst[s] = worst_landing_gap(scene, &mesh, caster.as_ref(), s);
+            worst[s] = worst_landing_gap(&mesh, caster.as_ref(), s);
             let patches = mesh.surface_elements[s].len();
             let decided = if worst[s] <= LANDING_FRACTION {
                 Some(format!(
@@ -144,14 +144,13 @@ pub fn adapt_mirrors(
 
 /// The worst landing gap, over receiving-element size, between the first-reflection
 /// centre rays of neighbouring patches of mirror surface `s`, from the emitters.
-fn worst_landing_gap(scene: &Scene, mesh: &Mesh, caster: &dyn RayCaster, s: usize) -> f64 {
-    let normal_of = |e: usize| scene.surfaces[mesh.elements[e].surface as usize].normal;
-    let centre = |e: usize| mesh.corners(&mesh.elements[e]).iter().copied().sum::<DVec3>() / 3.0;
-    let is_diffuse =
-        |e: usize| scene.material_of(&scene.surfaces[mesh.elements[e].surface as usize]).kind == MaterialKind::Diffuse;
-    let emitters: Vec<usize> = (0..mesh.elements.len())
-        .filter(|&e| scene.material_of(&scene.surfaces[mesh.elements[e].surface as usize]).is_emitter())
-        .collect();
+fn worst_landing_gap(mesh: &Mesh, caster: &dyn RayCaster, s: usize) -> f64 {
+    let attributes = &mesh.attributes;
+    let normal_of = |e: usize| attributes.normal[e];
+    let centre = |e: usize| mesh.centroid(e);
+    let is_diffuse = |e: usize| !attributes.is_mirror(e);
+    let emitters: Vec<usize> =
+        (0..mesh.elements.len()).filter(|&e| attributes.emitted_radiance[e].iter().any(|&l| l > 0.0)).collect();
     let step = emitters.len().div_ceil(MAX_SHOOTERS).max(1);
     let patches: Vec<usize> =
         (mesh.surface_elements[s].start as usize..mesh.surface_elements[s].end as usize).collect();
@@ -168,11 +167,7 @@ fn worst_landing_gap(scene: &Scene, mesh: &Mesh, caster: &dyn RayCaster, s: usiz
     let mut worst: f64 = 0.0;
     for &e in emitters.iter().step_by(step) {
         let c_e = centre(e);
-        let from = SurfacePoint {
-            position: c_e,
-            normal: normal_of(e),
-            scale: coordinate_scale(&mesh.corners(&mesh.elements[e])),
-        };
+        let from = SurfacePoint { position: c_e, normal: normal_of(e), scale: attributes.scale[e] };
         // Landing (point, receiving surface, receiving element size) of each patch's centre ray.
         let mut landing: HashMap<usize, (DVec3, u32, f64)> = HashMap::new();
         let mut rays = Vec::new();
@@ -194,9 +189,8 @@ fn worst_landing_gap(scene: &Scene, mesh: &Mesh, caster: &dyn RayCaster, s: usiz
             let Some(hit) = hit.filter(|h| h.element as usize == p) else { continue };
             let n = normal_of(p);
             let d = ray.direction.as_dvec3().normalize();
-            let [a, b, c] = mesh.corners(&mesh.elements[p]);
-            let point = (1.0 - hit.u as f64 - hit.v as f64) * a + hit.u as f64 * b + hit.v as f64 * c;
-            let spawn = SurfacePoint { position: point, normal: n, scale: coordinate_scale(&[a, b, c]) };
+            let point = mesh.point_at(p, hit.u, hit.v);
+            let spawn = SurfacePoint { position: point, normal: n, scale: attributes.scale[p] };
             second.push(ray_from(&spawn, d - 2.0 * d.dot(n) * n));
             second_which.push(p);
         }

@@ -78,13 +78,11 @@ impl BuildCaster for Backend {
     }
 }
 
-/// Runs `test` once with a caster of every backend over `mesh`: the one helper
-/// that known-answer tests use, so each runs over every traversal there is.
-///
-/// Panics (it is for tests) when a backend cannot be built.
-pub fn for_each_backend(mesh: &Mesh, mut test: impl FnMut(Backend, &dyn RayCaster)) {
+/// Runs `test` once for every backend: the one helper that known-answer tests use,
+/// so each runs over every traversal there is (and a new backend is tested by adding
+/// it to [`Backend::ALL`]).
+pub fn each_backend(mut test: impl FnMut(Backend)) {
     for &backend in Backend::ALL {
-        let caster = backend.build(mesh).unwrap_or_else(|e| panic!("{} builds: {e}", backend.name()));
-        test(backend, caster.as_ref());
+        test(backend);
     }
 }

@@ -1,10 +1,11 @@
-//! Replays the fuzzing corpus (`fuzz/corpus/load_scene/`) through the loader: CI runs
-//! what the fuzzer has found, not the fuzzer. Every input must load or give an
-//! error, never panic; the seeds made from `tests/data` must load or fail as those do.
+//! Replays the fuzzing corpus (`fuzz/corpus/load_scene/`) through the loader and the
+//! settings of every stage: CI runs what the fuzzer has found, not the fuzzer. Every
+//! input must load or give an error, never panic; the seeds made from `tests/data`
+//! must load or fail as those do.
 
 use std::path::Path;
 
-use espelho_scene::builder::load_fuzz_input;
+use espelho_pipeline::settings::load_fuzz_input;
 
 #[test]
 fn every_corpus_input_loads_or_is_an_error_without_panicking() {
@@ -15,7 +16,7 @@ fn every_corpus_input_loads_or_is_an_error_without_panicking() {
     let (mut loaded, mut refused) = (0, 0);
     for path in &entries {
         let data = std::fs::read(path).unwrap();
-        let result = std::panic::catch_unwind(|| load_fuzz_input(&data).map(|_| ()).map_err(|e| e.to_string()));
+        let result = std::panic::catch_unwind(|| load_fuzz_input(&data).map(|_| ()));
         match result {
             Err(_) => panic!("{} made the loader panic", path.display()),
             Ok(Ok(())) => loaded += 1,
