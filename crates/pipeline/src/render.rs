@@ -15,7 +15,7 @@ use espelho_view::RenderMode;
 
 use crate::prepare::{check_output_dir, check_request, create_output_dir, prepare, Phase, Prepared, Request};
 use crate::progress::Progress;
-use crate::report::{PathReport, Report, ReportFirstPass, ReportMesh, ReportView};
+use crate::report::{PathReport, Report, ReportFirstPass, ReportMesh};
 
 /// What `espelho render` is asked for.
 #[derive(Debug, Clone)]
@@ -196,14 +196,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
             seconds: solution.stats.seconds,
             mirrors: solution.mirrors,
         },
-        view_pass: ReportView {
-            camera_rays: view_stats.camera_rays,
-            reflected_rays: view_stats.reflected_rays,
-            depth_cap_hits: view_stats.depth_cap_hits,
-            seconds: view_stats.seconds,
-            tiles: view_stats.tiles,
-            tiles_rendered: view_stats.tiles_rendered,
-        },
+        view_pass: view_stats,
         phases: &p.phases,
         warnings: &p.scene.warnings,
     };

@@ -3,6 +3,7 @@
 
 use espelho_radiosity::adapt::MirrorMeshReport;
 use espelho_radiosity::{MirrorReport, StopReason};
+use espelho_view::view::ViewStats;
 use serde::Serialize;
 
 use crate::prepare::Phase;
@@ -22,7 +23,8 @@ pub struct Report<'a> {
     pub settings: &'a RunSettings,
     pub mesh: ReportMesh<'a>,
     pub first_pass: ReportFirstPass,
-    pub view_pass: ReportView,
+    /// What the view pass did (tiles rendered fall short of tiles after a Ctrl-C).
+    pub view_pass: ViewStats,
     pub phases: &'a [Phase],
     pub warnings: &'a [String],
 }
@@ -51,18 +53,6 @@ pub struct ReportFirstPass {
     pub seconds: f64,
     /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
     pub mirrors: Option<MirrorReport>,
-}
-
-/// What the view pass did.
-#[derive(Debug, Serialize)]
-pub struct ReportView {
-    pub camera_rays: u64,
-    pub reflected_rays: u64,
-    pub depth_cap_hits: u64,
-    pub seconds: f64,
-    /// Tiles of the image and how many were rendered (fewer after a Ctrl-C).
-    pub tiles: u64,
-    pub tiles_rendered: u64,
 }
 
 /// `report.json` of the path tracer.

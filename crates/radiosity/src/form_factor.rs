@@ -32,6 +32,35 @@ pub fn radiance_from_radiosity(radiosity: [f64; 3]) -> [f64; 3] {
     radiosity.map(|b| b / PI)
 }
 
+/// The seed's extended delta form factor for one receiver vertex, Eq. 5, 10, 11 and 13:
+/// `f = f_DD · ω_min / ω` with `f_DD = cos θ_R cos θ_E / (π r² + A_E)`,
+/// `ω = A_E cos θ_E / r²`, `ω_Sk = A_Sk cos θ_Sk / r_Sk²` and ω_min the smallest.
+///
+/// `r` is the unfolded distance from the vertex back to the shooter's centre,
+/// `mirrors` the (area, cos θ_S, unfolded distance to the vertex) of each mirror
+/// patch of the chain. When a mirror's solid angle is the smallest this is computed
+/// as Eq. 10 does, `cos θ_R/(π r² + A_E) · A_S cos θ_S r²/(A_E r_S²)`, never dividing by
+/// cos θ_E (the seed's warning about overflow at grazing shooters).
+pub fn paper_form_factor(
+    cos_receiver: f64,
+    cos_shooter: f64,
+    r: f64,
+    shooter_area: f64,
+    mirrors: &[(f64, f64, f64)],
+) -> f64 {
+    if cos_receiver <= 0.0 || cos_shooter <= 0.0 {
+        return 0.0;
+    }
+    let r2 = r * r;
+    let omega = shooter_area * cos_shooter / r2;
+    let omega_mirror = mirrors.iter().map(|&(a, c, d)| a * c.max(0.0) / (d * d)).fold(f64::INFINITY, f64::min);
+    if omega <= omega_mirror {
+        cos_receiver * cos_shooter / (PI * r2 + shooter_area)
+    } else {
+        cos_receiver / (PI * r2 + shooter_area) * omega_mirror * r2 / shooter_area
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -52,5 +81,23 @@ mod tests {
     fn gain_uses_the_receiver_reflectance() {
         let g = vertex_gain([0.5, 0.25, 0.0], [2.0, 2.0, 2.0], 0.5);
         assert_eq!(g, [0.5, 0.25, 0.0]);
+    }
+
+    #[test]
+    fn paper_form_factor_is_eq_10_when_the_mirror_is_the_smaller_aperture() {
+        // One mirror: ω_S = A_S cos θ_S / r_S² smaller than ω = A_E cos θ_E / r².
+        let (cos_r, cos_e, r, a_e) = (0.8, 0.6, 5.0, 2.0);
+        let (a_s, cos_s, r_s) = (0.1, 0.9, 2.0);
+        let f = paper_form_factor(cos_r, cos_e, r, a_e, &[(a_s, cos_s, r_s)]);
+        let eq10 = cos_r / (PI * r * r + a_e) * a_s * cos_s * r * r / (a_e * r_s * r_s);
+        assert!((f - eq10).abs() < 1e-15 * eq10);
+        // A huge mirror: the shooter is the smaller aperture, f = f_DD (Eq. 5).
+        let f = paper_form_factor(cos_r, cos_e, r, a_e, &[(1e6, cos_s, r_s)]);
+        assert!((f - cos_r * cos_e / (PI * r * r + a_e)).abs() < 1e-15);
+        // Eq. 13 takes the minimum over a chain.
+        let two = paper_form_factor(cos_r, cos_e, r, a_e, &[(a_s, cos_s, r_s), (a_s / 10.0, cos_s, r_s)]);
+        assert!((two - eq10 / 10.0).abs() < 1e-15 * eq10);
+        // Grazing shooter: finite and zero, no division by cos θ_E.
+        assert_eq!(paper_form_factor(cos_r, 0.0, r, a_e, &[(a_s, cos_s, r_s)]), 0.0);
     }
 }

@@ -11,7 +11,7 @@ use crate::ambient::{with_ambient, Ambient};
 use crate::awake;
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
 use crate::gather::Gather;
-use crate::mirrors::{self, MirrorContext, MirrorTransport};
+use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::settings::SolverSettings;
@@ -184,8 +184,8 @@ impl<'a> Solver<'a> {
             stats.visibility_rays +=
                 shoot(&receivers.list, self.settings.accumulation, caster, &samples, shot_radiosity, &mut receipts);
             if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {
-                stats.mirror_rays +=
-                    transport.shot(&mirror_context, state, caster, best, shot_radiosity, &samples, &mut receipts);
+                let shot = MirrorShot { caster, shooter: best, radiosity: shot_radiosity, samples: &samples };
+                stats.mirror_rays += transport.shoot(&mirror_context, state, &shot, &mut receipts);
             }
             stats.shots += 1;
             progress(stats.shots, residual);

@@ -50,7 +50,7 @@ pub struct ViewSettings {
 }
 
 /// Counts of the view pass, for the report.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct ViewStats {
     pub camera_rays: u64,
     pub reflected_rays: u64,

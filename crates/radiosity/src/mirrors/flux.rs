@@ -1,13 +1,11 @@
 //! `flux` (the default): the same centre rays as `paper`, with an
 //! energy-consistent deposit.
 
-use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
 
 use super::paths::{CentreRays, DepositRule, MirrorState};
-use super::{MirrorContext, MirrorMode, MirrorTransport};
+use super::{MirrorContext, MirrorMode, MirrorShot, MirrorTransport};
 use crate::receivers::Receipts;
-use crate::shoot::ShotSamples;
 
 /// The energy-consistent deposit of one mirror path (`flux`).
 ///
@@ -57,26 +55,12 @@ impl MirrorTransport for Flux {
         MirrorMode::Flux
     }
 
-    fn patches(&self) -> usize {
-        self.rays.patch_count()
+    fn centre_rays(&self) -> &CentreRays {
+        &self.rays
     }
 
-    fn begin(&self, ctx: &MirrorContext) -> MirrorState {
-        self.rays.begin(ctx.mesh)
-    }
-
-    fn shot(
-        &self,
-        ctx: &MirrorContext,
-        state: &mut MirrorState,
-        caster: &dyn RayCaster,
-        shooter: usize,
-        shot: [f64; 3],
-        _samples: &ShotSamples,
-        receipts: &mut Receipts,
-    ) -> u64 {
-        let deposit = Some((flux_rule as DepositRule, receipts));
-        self.rays.shot(ctx, state, caster, shooter, shot, None, deposit)
+    fn shoot(&self, ctx: &MirrorContext, state: &mut MirrorState, shot: &MirrorShot, receipts: &mut Receipts) -> u64 {
+        self.rays.shoot(ctx, state, shot, None, Some((flux_rule as DepositRule, receipts)))
     }
 }
 

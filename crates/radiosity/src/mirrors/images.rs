@@ -18,7 +18,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::paths::{CentreRays, MirrorState};
-use super::{MirrorContext, MirrorMode, MirrorTransport};
+use super::{MirrorContext, MirrorMode, MirrorShot, MirrorTransport};
 use crate::form_factor::{disk_term, vertex_gain};
 use crate::receivers::Receipts;
 use crate::shoot::ShotSamples;
@@ -209,27 +209,14 @@ impl MirrorTransport for Images {
         MirrorMode::Images
     }
 
-    fn patches(&self) -> usize {
-        self.rays.patch_count()
+    fn centre_rays(&self) -> &CentreRays {
+        &self.rays
     }
 
-    fn begin(&self, ctx: &MirrorContext) -> MirrorState {
-        self.rays.begin(ctx.mesh)
-    }
-
-    fn shot(
-        &self,
-        ctx: &MirrorContext,
-        state: &mut MirrorState,
-        caster: &dyn RayCaster,
-        shooter: usize,
-        shot: [f64; 3],
-        samples: &ShotSamples,
-        receipts: &mut Receipts,
-    ) -> u64 {
+    fn shoot(&self, ctx: &MirrorContext, state: &mut MirrorState, shot: &MirrorShot, receipts: &mut Receipts) -> u64 {
         // The one-ray paths keep the power account; the deposits are this estimator's own.
-        let rays = self.rays.shot(ctx, state, caster, shooter, shot, None, None);
-        rays + self.images_shot(ctx, caster, shot, samples, state, receipts)
+        let rays = self.rays.shoot(ctx, state, shot, None, None);
+        rays + self.images_shot(ctx, shot.caster, shot.radiosity, shot.samples, state, receipts)
     }
 }
 

@@ -24,7 +24,7 @@ use crate::receivers::{Receipts, Receivers};
 use crate::settings::Accumulation;
 use crate::shoot::ShotSamples;
 use crate::solution::MirrorReport;
-use paths::MirrorState;
+use paths::{CentreRays, MirrorState};
 
 /// How the first pass treats light that reaches a diffuse surface by way of mirrors.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -124,36 +124,46 @@ pub(crate) struct MirrorContext<'a> {
     pub(crate) max_depth: u32,
 }
 
+/// One shot as mirror transport sees it.
+#[derive(Clone, Copy)]
+pub(crate) struct MirrorShot<'a> {
+    pub(crate) caster: &'a dyn RayCaster,
+    /// The shooting element.
+    pub(crate) shooter: usize,
+    /// The radiosity it shoots, per channel.
+    pub(crate) radiosity: [f64; 3],
+    /// The shot's sample points on the shooter (the method of images uses them).
+    pub(crate) samples: &'a ShotSamples,
+}
+
 /// One way of carrying a shot's light to diffuse receivers by way of mirrors.
 ///
-/// Built once per solver (what it prepares is its own); [`MirrorTransport::begin`]
-/// makes the state of one solve, which every shot of that solve updates.
+/// Built once per solver (what it prepares is its own, over the centre rays every
+/// mode traces); [`MirrorTransport::begin`] makes the state of one solve, which
+/// every shot of that solve updates.
 pub(crate) trait MirrorTransport: std::fmt::Debug + Send + Sync {
     fn mode(&self) -> MirrorMode;
 
-    /// Mirror patches that can receive light from a shooter.
-    fn patches(&self) -> usize;
+    /// The mirror patches and their centre rays.
+    fn centre_rays(&self) -> &CentreRays;
+
+    /// Adds the light of `shot` that reaches receivers by way of mirrors to
+    /// `receipts`. Returns the rays cast.
+    fn shoot(&self, ctx: &MirrorContext, state: &mut MirrorState, shot: &MirrorShot, receipts: &mut Receipts) -> u64;
 
     /// The state of a new solve: no paths traced, an empty balance.
-    fn begin(&self, ctx: &MirrorContext) -> MirrorState;
-
-    /// Adds the light of one shot of `shooter` (radiosity `shot`) that reaches receivers
-    /// by way of mirrors to `receipts`. Returns the rays cast.
-    #[allow(clippy::too_many_arguments)]
-    fn shot(
-        &self,
-        ctx: &MirrorContext,
-        state: &mut MirrorState,
-        caster: &dyn RayCaster,
-        shooter: usize,
-        shot: [f64; 3],
-        samples: &ShotSamples,
-        receipts: &mut Receipts,
-    ) -> u64;
+    fn begin(&self, ctx: &MirrorContext) -> MirrorState {
+        self.centre_rays().begin(ctx.mesh)
+    }
 
     /// What the solve did, for the report.
     fn report(&self, ctx: &MirrorContext, state: &MirrorState) -> MirrorReport {
-        MirrorReport { mode: self.mode(), max_depth: ctx.max_depth, patches: self.patches(), balance: state.balance }
+        MirrorReport {
+            mode: self.mode(),
+            max_depth: ctx.max_depth,
+            patches: self.centre_rays().patch_count(),
+            balance: state.balance,
+        }
     }
 }
 

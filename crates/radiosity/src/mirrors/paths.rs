@@ -9,9 +9,8 @@ use espelho_raycast::{Coherence, Hit, RayCaster};
 use espelho_scene::{MaterialKind, Mesh, Scene, Surface};
 use glam::DVec3;
 
-use super::paper::paper_form_factor;
-use super::{MirrorBalance, MirrorContext};
-use crate::form_factor::disk_term;
+use super::{MirrorBalance, MirrorContext, MirrorShot};
+use crate::form_factor::{disk_term, paper_form_factor};
 use crate::receivers::Receipts;
 
 /// How a traced mirror path ends.
@@ -143,21 +142,19 @@ impl CentreRays {
         MirrorState { paths: vec![None; mesh.elements.len()], balance: MirrorBalance::default() }
     }
 
-    /// Accounts one shot of `shooter` along its paths (tracing them at its first shot)
-    /// in the balance and, given a deposit rule, deposits it. `valence` (the number of
+    /// Accounts `shot` along its shooter's paths (tracing them at its first shot) in
+    /// the balance and, given a deposit rule, deposits it. `valence` (the number of
     /// elements sharing each vertex) is given when the seed's factors are wanted.
     /// Returns the rays cast.
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn shot(
+    pub(crate) fn shoot(
         &self,
         ctx: &MirrorContext,
         state: &mut MirrorState,
-        caster: &dyn RayCaster,
-        shooter: usize,
-        shot: [f64; 3],
+        shot: &MirrorShot,
         valence: Option<&[u32]>,
         deposit: Option<(DepositRule, &mut Receipts)>,
     ) -> u64 {
+        let MirrorShot { caster, shooter, radiosity: shot, .. } = *shot;
         let mut rays = 0;
         if state.paths[shooter].is_none() {
             let (paths, cast) = self.trace(ctx, caster, shooter, valence);
