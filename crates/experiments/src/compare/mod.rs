@@ -1,23 +1,24 @@
 //! `espelho compare`: one pass against two against the truth. Every method is run
 //! at a ladder of budgets and each point is scored against a reference image.
 
-use std::io::Write;
+mod output;
+
 use std::path::Path;
 use std::time::Instant;
 
 use espelho_evaluate::{compare, error_map, flip_mean, Metrics};
-use espelho_output::{read_exr, write_atomically, write_exr, write_json, write_png, write_png8};
+use espelho_output::{read_exr, write_exr, write_json, write_png, write_png8};
 use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
 use plotters::style::{BLACK, BLUE, CYAN, GREEN, MAGENTA, RED};
-use serde::{Deserialize, Serialize};
-
 use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
+use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
+use serde::{Deserialize, Serialize};
+use output::{slug, write_csv, write_html, CompareReport, Point, Summary};
 
 use crate::plot;
-use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
 
 /// `espelho compare`.
 #[derive(clap::Args, Debug)]
@@ -44,19 +45,6 @@ pub struct CompareArgs {
     pub reference: Option<std::path::PathBuf>,
 }
 
-/// One point of a method's error-against-time curve.
-#[derive(Debug, Clone, Serialize)]
-struct Point {
-    method: &'static str,
-    /// Shots of the first pass, or samples per pixel of the path tracer.
-    work: u64,
-    seconds: f64,
-    rays: u64,
-    metrics: Metrics,
-    /// Mean LDR FLIP against the reference (as the PNGs show both).
-    flip: f64,
-}
-
 /// The metrics of an image against the reference, FLIP included.
 fn score(pixels: &[[f32; 3]], reference: &[[f32; 3]], p: &Prepared) -> Result<(Metrics, f64), String> {
     let metrics = compare(pixels, reference).map_err(|e| e.to_string())?;
@@ -75,30 +63,6 @@ struct ReferenceInfo {
     seed: u64,
     spp: u32,
     seconds: f64,
-}
-
-#[derive(Serialize)]
-struct CompareReport<'a> {
-    scene: &'a str,
-    width: u32,
-    height: u32,
-    budget_seconds: f64,
-    /// Whether the first-pass methods' images show the ambient term of what is left unshot (`--ambient`).
-    ambient: bool,
-    reference: &'a str,
-    reference_info: Option<ReferenceInfo>,
-    methods: Vec<&'static str>,
-    skipped: Vec<String>,
-    points: &'a [Point],
-    /// Per method: seconds to reach relMSE 0.01, or null, and the lowest relMSE reached.
-    summary: Vec<Summary>,
-}
-
-#[derive(Debug, Clone, Serialize)]
-struct Summary {
-    method: &'static str,
-    seconds_to_rel_mse_0_01: Option<f64>,
-    lowest_rel_mse: f64,
 }
 
 /// A first-pass method: its name, mirror mode, and whether eye rays reflect.
@@ -250,10 +214,6 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     Ok(())
 }
 
-fn slug(name: &str) -> String {
-    name.replace(' ', "-")
-}
-
 /// The reference path-traced image, from the cache in `out` when it matches the settings.
 fn cached_or_new_reference(
     p: &Prepared,
@@ -401,37 +361,6 @@ fn run_path(
     Ok((points, image.mean.pixels))
 }
 
-fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
-    write_atomically(path, |w| {
-        writeln!(
-            w,
-            "method,work,seconds,rays,rmse,rel_mse,mean_abs_rel,rmse_r,rmse_g,rmse_b,rel_mse_r,rel_mse_g,rel_mse_b,flip"
-        )?;
-        for q in points {
-            let m = &q.metrics;
-            writeln!(
-                w,
-                "{},{},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
-                q.method,
-                q.work,
-                q.seconds,
-                q.rays,
-                m.overall.rmse,
-                m.overall.rel_mse,
-                m.overall.mean_abs_rel,
-                m.channels[0].rmse,
-                m.channels[1].rmse,
-                m.channels[2].rmse,
-                m.channels[0].rel_mse,
-                m.channels[1].rel_mse,
-                m.channels[2].rel_mse,
-                q.flip
-            )?;
-        }
-        Ok(())
-    })
-}
-
 /// relMSE against seconds, log-log, one curve per method.
 fn plot_errors(path: &Path, title: &str, methods: &[&'static str], points: &[Point]) -> Result<(), String> {
     let positive: Vec<&Point> = points.iter().filter(|q| q.seconds > 0.0 && q.metrics.overall.rel_mse > 0.0).collect();
@@ -464,66 +393,5 @@ fn plot_errors(path: &Path, title: &str, methods: &[&'static str], points: &[Poi
             plot::curve(chart, &curve, palette[i % palette.len()], method, 3)?;
         }
         Ok(())
-    })
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
-}
-
-/// A self-contained page (opens from disk, no server): the plot, the table, the images.
-fn write_html(path: &Path, report: &CompareReport) -> std::io::Result<()> {
-    write_atomically(path, |w| {
-        writeln!(
-            w,
-            "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>espelho compare: {}</title>",
-            escape(report.scene)
-        )?;
-        writeln!(w, "<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}figure{{display:inline-block;margin:8px;text-align:center}}img{{image-rendering:pixelated}}</style></head><body>")?;
-        writeln!(w, "<h1>One pass against two: {}</h1>", escape(report.scene))?;
-        writeln!(
-            w,
-            "<p>{}×{} pixels, budget {:.0} s, reference <code>{}</code>.</p>",
-            report.width,
-            report.height,
-            report.budget_seconds,
-            escape(report.reference)
-        )?;
-        writeln!(w, "<img src=\"errors.svg\" alt=\"error against run time\" width=\"760\">")?;
-        writeln!(
-            w,
-            "<h2>Summary</h2><table><tr><th>method</th><th>seconds to relMSE 0.01</th><th>lowest relMSE</th></tr>"
-        )?;
-        for s in &report.summary {
-            let t = s.seconds_to_rel_mse_0_01.map_or("not reached".to_string(), |t| format!("{t:.2}"));
-            writeln!(
-                w,
-                "<tr><td style=\"text-align:left\">{}</td><td>{t}</td><td>{:.4}</td></tr>",
-                escape(s.method),
-                s.lowest_rel_mse
-            )?;
-        }
-        writeln!(w, "</table>")?;
-        for s in &report.skipped {
-            writeln!(w, "<p>Skipped: {}</p>", escape(s))?;
-        }
-        writeln!(w, "<h2>Images and error maps</h2><p>Error maps: |x − r|/(r + 0.01), log scale from 10⁻³ (blue) to 1 (red).</p>")?;
-        writeln!(w, "<figure><img src=\"images/reference.png\" alt=\"reference\"><figcaption>reference</figcaption></figure><br>")?;
-        for m in &report.methods {
-            let f = slug(m);
-            writeln!(
-                w,
-                "<figure><img src=\"images/{f}.png\" alt=\"{m}\"><figcaption>{m}</figcaption></figure><figure><img src=\"images/{f}-error.png\" alt=\"{m} error\"><figcaption>{m}: error</figcaption></figure><br>",
-                m = escape(m)
-            )?;
-        }
-        writeln!(w, "<p>Numbers behind every figure: <a href=\"compare.json\">compare.json</a>, <a href=\"errors.csv\">errors.csv</a>.</p>")?;
-        // The page checks its own images once loaded: a missing one is named at the top,
-        // and the count is left on <body> for tests (data-images, data-broken).
-        writeln!(
-            w,
-            "<script>window.addEventListener('load',()=>{{const all=[...document.images];const broken=all.filter(i=>!(i.complete&&i.naturalWidth>0)).map(i=>i.getAttribute('src'));document.body.dataset.images=String(all.length);document.body.dataset.broken=broken.join(' ');if(broken.length){{const p=document.createElement('p');p.style.color='red';p.textContent='Missing images: '+broken.join(', ');document.body.prepend(p);}}}});</script>"
-        )?;
-        writeln!(w, "</body></html>")
     })
 }
