@@ -8,15 +8,15 @@ use std::time::Instant;
 
 use espelho_evaluate::{compare, error_map, flip_mean, Metrics};
 use espelho_output::{read_exr, write_exr, write_json, write_png, write_png8};
+use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
+use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
 use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
-use plotters::style::{BLACK, BLUE, CYAN, GREEN, MAGENTA, RED};
-use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
-use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
-use serde::{Deserialize, Serialize};
 use output::{slug, write_csv, write_html, CompareReport, Point, Summary};
+use plotters::style::{BLACK, BLUE, CYAN, GREEN, MAGENTA, RED};
+use serde::{Deserialize, Serialize};
 
 use crate::plot;
 
