@@ -148,17 +148,20 @@ impl Mesh {
     }
 
     /// The three corner positions of an element.
+    #[inline]
     pub fn corners(&self, element: &Element) -> [DVec3; 3] {
         element.vertices.map(|v| self.positions[v as usize])
     }
 
     /// The centroid of element `e`.
+    #[inline]
     pub fn centroid(&self, e: usize) -> DVec3 {
         self.corners(&self.elements[e]).iter().copied().sum::<DVec3>() / 3.0
     }
 
     /// The point of element `e` at barycentric weights (u, v) of its second and third
     /// corner (the first gets 1 − u − v), in f64: where a ray's hit stands.
+    #[inline]
     pub fn point_at(&self, e: usize, u: f32, v: f32) -> DVec3 {
         let [a, b, c] = self.corners(&self.elements[e]);
         let (u, v) = (u as f64, v as f64);

@@ -30,22 +30,26 @@ pub struct Aperture {
 
 impl Aperture {
     /// Reflection of a point through the aperture's plane.
+    #[inline]
     pub fn reflect_point(&self, p: DVec3) -> DVec3 {
         p - 2.0 * (p - self.point).dot(self.normal) * self.normal
     }
 
     /// Reflection of a direction through the aperture's plane.
+    #[inline]
     pub fn reflect_vector(&self, v: DVec3) -> DVec3 {
         v - 2.0 * v.dot(self.normal) * self.normal
     }
 
     /// Whether any of `points` lies strictly on the front side of the plane.
+    #[inline]
     pub fn faces_any(&self, points: &[DVec3]) -> bool {
         points.iter().any(|p| (*p - self.point).dot(self.normal) > 0.0)
     }
 
     /// Whether `x` (on the plane) lies inside the aperture, boundary included
     /// (within a relative 1e-9 of each triangle's area).
+    #[inline]
     pub fn contains(&self, x: DVec3) -> bool {
         self.triangles.iter().any(|[a, b, c]| {
             let twice_area = (*b - *a).cross(*c - *a).dot(self.normal);
@@ -58,6 +62,7 @@ impl Aperture {
 
     /// Where the segment from `origin` to `target` crosses the aperture from its front
     /// side, strictly between its ends and inside the window; `None` otherwise.
+    #[inline]
     pub fn crossing(&self, origin: DVec3, target: DVec3) -> Option<DVec3> {
         let direction = target - origin;
         let denominator = direction.dot(self.normal);
@@ -192,6 +197,7 @@ impl Apertures {
     }
 
     /// A point reflected through every aperture of `chain`, in order: its virtual image.
+    #[inline]
     pub fn image_of(&self, chain: &[usize], p: DVec3) -> DVec3 {
         chain.iter().fold(p, |p, &a| self.0[a].reflect_point(p))
     }
@@ -202,6 +208,7 @@ impl Apertures {
     /// back through that aperture, the one before; and so on to the real point.
     /// Pushes each crossing (aperture, point), last aperture first, onto `crossings`
     /// and returns whether every crossing exists; on `false` what was pushed is left.
+    #[inline]
     pub fn unfold(
         &self,
         chain: &[usize],

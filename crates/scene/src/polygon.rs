@@ -16,6 +16,7 @@ pub fn newell_normal(points: &[DVec3]) -> DVec3 {
 
 /// Largest coordinate magnitude of a set of points: the scale of their rounding
 /// error in f32 (see the ray-casting crate's `offset` module).
+#[inline]
 pub fn coordinate_scale(points: &[DVec3]) -> f64 {
     points.iter().map(|p| p.abs().max_element()).fold(0.0, f64::max)
 }
