@@ -61,32 +61,47 @@ fn context(coherence: Coherence) -> IntersectContext {
     }
 }
 
-/// A batch staged in Embree's layout: the bare loop over it is `rtcOccluded1` or
-/// `rtcIntersect1` per ray and nothing else.
+/// `rtcIntersect1` over every ray of a staged batch: the one loop that both the
+/// renderer's batches and the bare baseline run (never inlined, so that the two run
+/// the very same machine code and their ratio measures only the renderer's own work).
+#[inline(never)]
+fn intersect_all(scene: &Scene<'static>, coherence: Coherence, rays: &mut [RayHit]) {
+    let mut context = context(coherence);
+    for ray in rays.iter_mut() {
+        scene.intersect(&mut context, ray);
+    }
+}
+
+/// `rtcOccluded1` over every ray of a staged batch, each answer into `occluded`
+/// (as long as `rays`): the one loop of the renderer and the bare baseline alike.
+#[inline(never)]
+fn occlude_all(scene: &Scene<'static>, rays: &mut [embree3::Ray], occluded: &mut [bool]) {
+    let mut context = context(Coherence::Incoherent);
+    for (ray, answer) in rays.iter_mut().zip(occluded.iter_mut()) {
+        *answer = scene.occluded(&mut context, ray);
+    }
+}
+
+/// A batch staged in Embree's layout: the bare loop over it is [`occlude_all`] or
+/// [`intersect_all`] and nothing else.
 enum Staged<'a> {
-    Occluded(&'a Scene<'static>, Vec<embree3::Ray>),
+    /// The rays and a slot for each answer.
+    Occluded(&'a Scene<'static>, Vec<embree3::Ray>, Vec<bool>),
     ClosestHit(&'a Scene<'static>, Coherence, Vec<RayHit>),
 }
 
 impl StagedBatch for Staged<'_> {
     fn trace(&mut self) -> usize {
-        let mut count = 0;
         match self {
-            Staged::Occluded(scene, rays) => {
-                let mut context = context(Coherence::Incoherent);
-                for ray in rays.iter_mut() {
-                    count += scene.occluded(&mut context, ray) as usize;
-                }
+            Staged::Occluded(scene, rays, answers) => {
+                occlude_all(scene, rays, answers);
+                answers.iter().filter(|&&a| a).count()
             }
             Staged::ClosestHit(scene, coherence, rays) => {
-                let mut context = context(*coherence);
-                for ray in rays.iter_mut() {
-                    scene.intersect(&mut context, ray);
-                    count += ray.hit.is_valid() as usize;
-                }
+                intersect_all(scene, *coherence, rays);
+                rays.iter().filter(|r| r.hit.is_valid()).count()
             }
         }
-        count
     }
 }
 
@@ -97,14 +112,11 @@ impl RayCaster for EmbreeCaster {
 
     fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]) {
         assert_eq!(rays.len(), hits.len(), "one hit slot per ray");
-        let mut context = context(coherence);
-        // As in `occluded`: stage the batch in Embree's layout, then a bare loop.
+        // As in `occluded`: stage the batch in Embree's layout, then the bare loop.
         HIT_BUFFER.with_borrow_mut(|buffer| {
             buffer.clear();
             buffer.extend(rays.iter().map(|r| RayHit::from_ray(to_embree(r))));
-            for rayhit in buffer.iter_mut() {
-                self.scene.intersect(&mut context, rayhit);
-            }
+            intersect_all(&self.scene, coherence, buffer);
             for (rayhit, hit) in buffer.iter().zip(hits.iter_mut()) {
                 *hit = rayhit.hit.is_valid().then_some(Hit {
                     t: rayhit.ray.tfar,
@@ -118,21 +130,20 @@ impl RayCaster for EmbreeCaster {
 
     fn occluded(&self, rays: &[Ray], occluded: &mut [bool]) {
         assert_eq!(rays.len(), occluded.len(), "one answer per ray");
-        // Convert the whole batch first, then run the same loop as the bare baseline
-        // (`Staged::trace`): interleaving conversion with traversal measured 30% slower.
+        // Convert the whole batch first, then run the loop of the bare baseline
+        // (`occlude_all`): interleaving conversion with traversal measured 30% slower.
         BUFFER.with_borrow_mut(|buffer| {
             buffer.clear();
             buffer.extend(rays.iter().map(to_embree));
-            let mut context = context(Coherence::Incoherent);
-            for (ray, answer) in buffer.iter_mut().zip(occluded.iter_mut()) {
-                *answer = self.scene.occluded(&mut context, ray);
-            }
+            occlude_all(&self.scene, buffer, occluded);
         });
     }
 
     fn stage(&self, query: Query, rays: &[Ray]) -> Box<dyn StagedBatch + '_> {
         Box::new(match query {
-            Query::Occluded => Staged::Occluded(&self.scene, rays.iter().map(to_embree).collect()),
+            Query::Occluded => {
+                Staged::Occluded(&self.scene, rays.iter().map(to_embree).collect(), vec![false; rays.len()])
+            }
             Query::ClosestHit(coherence) => Staged::ClosestHit(
                 &self.scene,
                 coherence,
