@@ -255,16 +255,13 @@ pub fn run_study(args: &StudyArgs, given: std::collections::BTreeSet<String>) ->
 fn plot_study(path: &Path, title: &str, rows: &[Row]) -> Result<(), String> {
     let fixed: Vec<&Row> = rows.iter().filter(|r| !r.adaptive && (r.mode == "paper" || r.mode == "flux")).collect();
     let positive = |v: f64| v.max(1e-6);
-    let (x_min, x_max) =
-        fixed.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| (lo.min(r.mirror_edge), hi.max(r.mirror_edge)));
-    let (y_min, y_max) = rows.iter().filter(|r| r.mode != "images").fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
-        (lo.min(positive(r.error_of_mirror_light)), hi.max(r.error_of_mirror_light))
-    });
+    let (x_min, x_max) = plot::extent(fixed.iter().map(|r| r.mirror_edge));
+    let y_range = plot::extent(rows.iter().filter(|r| r.mode != "images").map(|r| positive(r.error_of_mirror_light)));
     let spec = plot::LogLog {
         title: format!("{title}: error against images"),
         size: (720, 480),
-        x_range: (x_min / 1.5, x_max * 1.5),
-        y_range: (y_min / 2.0, y_max * 2.0),
+        x_range: (x_min, x_max),
+        y_range,
         x_desc: "mirror edge length (scene units); crosses: --mirror-adapt",
         y_desc: "error / light added by mirrors",
         y_label_area: 60,

@@ -16,6 +16,7 @@ pub type LogLogChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<LogC
 pub struct LogLog<'a> {
     pub title: String,
     pub size: (u32, u32),
+    /// The data's extent on each axis ([`extent`]); the axes pad it by 1.5× in x and 2× in y.
     pub x_range: (f64, f64),
     pub y_range: (f64, f64),
     pub x_desc: &'a str,
@@ -49,8 +50,8 @@ pub fn log_log_svg(
             .x_label_area_size(40)
             .y_label_area_size(spec.y_label_area)
             .build_cartesian_2d(
-                (spec.x_range.0..spec.x_range.1).log_scale(),
-                (spec.y_range.0..spec.y_range.1).log_scale(),
+                (spec.x_range.0 / 1.5..spec.x_range.1 * 1.5).log_scale(),
+                (spec.y_range.0 / 2.0..spec.y_range.1 * 2.0).log_scale(),
             )
             .map_err(|e| e.to_string())?;
         chart
@@ -71,6 +72,11 @@ pub fn log_log_svg(
         root.present().map_err(|e| e.to_string())?;
     }
     std::fs::rename(&temp, path).map_err(|e| e.to_string())
+}
+
+/// The smallest and largest of `values` ((∞, 0) when there are none).
+pub fn extent(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    values.into_iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)))
 }
 
 /// One labelled curve: a line through `points` and a dot of `radius` at each.

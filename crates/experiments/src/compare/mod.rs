@@ -367,15 +367,11 @@ fn plot_errors(path: &Path, title: &str, methods: &[&'static str], points: &[Poi
     if positive.is_empty() {
         return Err("no points to plot".into());
     }
-    let (x0, x1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| (a.min(q.seconds), b.max(q.seconds)));
-    let (y0, y1) = positive.iter().fold((f64::INFINITY, 0.0f64), |(a, b), q| {
-        (a.min(q.metrics.overall.rel_mse), b.max(q.metrics.overall.rel_mse))
-    });
     let spec = plot::LogLog {
         title: format!("{title}: error against run time"),
         size: (760, 500),
-        x_range: (x0 / 1.5, x1 * 1.5),
-        y_range: (y0 / 2.0, y1 * 2.0),
+        x_range: plot::extent(positive.iter().map(|q| q.seconds)),
+        y_range: plot::extent(positive.iter().map(|q| q.metrics.overall.rel_mse)),
         x_desc: "seconds",
         y_desc: "relMSE against the reference",
         y_label_area: 70,
