@@ -255,7 +255,9 @@ pub fn run_study(args: &StudyArgs, given: std::collections::BTreeSet<String>) ->
 fn plot_study(path: &Path, title: &str, rows: &[Row]) -> Result<(), String> {
     let fixed: Vec<&Row> = rows.iter().filter(|r| !r.adaptive && (r.mode == "paper" || r.mode == "flux")).collect();
     let positive = |v: f64| v.max(1e-6);
-    let (x_min, x_max) = plot::extent(fixed.iter().map(|r| r.mirror_edge));
+    // The adaptive rows' crosses too: their finest edge may lie beyond the fixed ones.
+    let (x_min, x_max) =
+        plot::extent(rows.iter().filter(|r| r.mode == "paper" || r.mode == "flux").map(|r| r.mirror_edge));
     let y_range = plot::extent(rows.iter().filter(|r| r.mode != "images").map(|r| positive(r.error_of_mirror_light)));
     let spec = plot::LogLog {
         title: format!("{title}: error against images"),
