@@ -813,7 +813,19 @@ fn a_new_users_mistakes_are_caught_before_any_work_and_leave_nothing_behind() {
         assert!(help.contains(default), "render --help lacks {default}:\n{help}");
     }
     let help = String::from_utf8_lossy(&espelho(&["mirrors-study", "--help"]).stdout).into_owned();
-    for flag in ["--width", "--spp", "--ambient", "--max-depth", "--exposure"] {
+    for flag in ["--width", "--spp", "--ambient", "--max-depth", "--exposure", "--mirrors ", "--mirror-adapt"] {
         assert!(!help.contains(flag), "mirrors-study --help offers {flag}:\n{help}");
+    }
+    // Flags of a section that do not apply to a command are hidden and refused.
+    let unmade = dir.path().join("also-never-made");
+    let u = unmade.to_str().unwrap();
+    for (args, message) in [
+        (vec!["mirrors-study", scene, "--mirrors", "paper", "--out", u], "--mirrors: mirrors-study compares"),
+        (vec!["compare", scene, "--mirrors", "paper", "--out", u], "--mirrors: compare runs every method"),
+        (vec!["bench", scene, "--mode", "path"], "--mode: bench times"),
+    ] {
+        let r = espelho(&args);
+        assert!(!r.status.success() && stderr(&r).contains(message), "{args:?}: {}", stderr(&r));
+        assert!(!unmade.exists(), "{args:?} left {} behind", unmade.display());
     }
 }

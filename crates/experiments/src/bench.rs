@@ -16,7 +16,7 @@ use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
 /// `espelho bench`: the settings of meshing, the first pass, the image and the view
 /// pass apply (the mode is its own: every pass is timed).
 #[derive(clap::Args, Debug)]
-#[command(mut_arg("mode", |a| a.hide(true)))]
+#[command(mut_arg("mode", |a| a.hide(true)), mut_arg("mirrors", |a| a.hide(true)))]
 pub struct BenchArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
@@ -196,9 +196,11 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     if args.scene.threads.is_some() {
         return Err("--threads: bench measures one thread and every core itself".into());
     }
-    if given.contains("mode") {
-        return Err("--mode: bench times the first pass and the two-pass view pass itself".into());
-    }
+    crate::refuse_flags(
+        &given,
+        &["mode", "mirrors"],
+        "bench times the first pass with mirrors off and the two-pass view pass, then solves every mirror mode itself",
+    )?;
     let flags =
         Flags { meshing: args.meshing.clone(), solver: args.solver, image: args.image, render: args.render, given };
     let progress = Progress::new();

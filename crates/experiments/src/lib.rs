@@ -9,3 +9,17 @@ pub mod metrics;
 pub mod mirrors_study;
 pub mod plot;
 pub mod stability;
+
+/// Refuses the flags of a flattened stage section that do not apply to a command
+/// (each command hides them from its `--help`): the first of `fields` that was given
+/// is named, with `why`.
+pub(crate) fn refuse_flags(
+    given: &std::collections::BTreeSet<String>,
+    fields: &[&str],
+    why: &str,
+) -> Result<(), String> {
+    match fields.iter().find(|f| given.contains(**f)) {
+        Some(f) => Err(format!("--{}: {why}", espelho_settings::flag_of(f))),
+        None => Ok(()),
+    }
+}

@@ -16,9 +16,16 @@ use espelho_pipeline::{prepare, Flags, Progress, SceneArgs};
 use crate::plot;
 
 /// `espelho mirrors-study`: the settings of meshing and the first pass apply; the
-/// image's and the view pass's do not, and `--ambient` (display only) is refused.
+/// image's and the view pass's do not, and `--ambient` (display only), `--mirrors`
+/// and `--mirror-adapt` (the study runs every mode and mesh itself) are refused.
 #[derive(clap::Args, Debug)]
-#[command(mut_arg("ambient", |a| a.hide(true)), mut_arg("mode", |a| a.hide(true)), mut_arg("max_depth", |a| a.hide(true)))]
+#[command(
+    mut_arg("ambient", |a| a.hide(true)),
+    mut_arg("mode", |a| a.hide(true)),
+    mut_arg("max_depth", |a| a.hide(true)),
+    mut_arg("mirrors", |a| a.hide(true)),
+    mut_arg("mirror_adapt", |a| a.hide(true))
+)]
 pub struct StudyArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
@@ -102,14 +109,12 @@ fn run(
 
 /// `espelho mirrors-study`; `given` names the settings whose flags were given.
 pub fn run_study(args: &StudyArgs, given: std::collections::BTreeSet<String>) -> Result<(), String> {
-    for (flag, field) in [("--ambient", "ambient"), ("--mode", "mode"), ("--max-depth", "max_depth")] {
-        if given.contains(field) {
-            return Err(format!(
-                "{flag}: mirrors-study compares the first pass's transport with the method of images, \
-                 on solved radiosity; the view pass and the display take no part"
-            ));
-        }
-    }
+    crate::refuse_flags(
+        &given,
+        &["ambient", "mode", "max_depth", "mirrors", "mirror_adapt"],
+        "mirrors-study compares the first pass's transport with the method of images on solved radiosity, \
+         over every mirror mode and mirror mesh itself; the view pass and the display take no part",
+    )?;
     check_output_dir(&args.out)?;
     let flags =
         Flags { meshing: args.meshing.clone(), solver: args.solver, render: args.render, given, ..Flags::default() };

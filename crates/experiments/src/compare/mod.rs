@@ -22,7 +22,7 @@ use crate::plot;
 
 /// `espelho compare`.
 #[derive(clap::Args, Debug)]
-#[command(mut_arg("mode", |a| a.hide(true)))]
+#[command(mut_arg("mode", |a| a.hide(true)), mut_arg("mirrors", |a| a.hide(true)))]
 pub struct CompareArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
@@ -74,9 +74,7 @@ struct RadiosityMethod {
 
 /// `espelho compare`; `given` names the settings whose flags were given.
 pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Result<(), String> {
-    if given.contains("mode") {
-        return Err("--mode: compare runs every method itself".into());
-    }
+    crate::refuse_flags(&given, &["mode", "mirrors"], "compare runs every method and mirror mode itself")?;
     if !(args.budget.is_finite() && args.budget > 0.0) {
         return Err(format!("--budget: expected a positive number of seconds, found {}", args.budget));
     }
