@@ -178,7 +178,8 @@ impl Scene {
         scene.edge_overrides.iter_mut().flatten().for_each(|e| *e *= factor);
         if let Some(toml::Value::Table(meshing)) = scene.settings.get_mut(MeshingSettings::SECTION) {
             for key in ["max_edge", "mirror_max_edge"] {
-                if let Some(edge) = meshing.get_mut(key).and_then(|v| v.as_float()) {
+                let edge = meshing.get(key).and_then(|v| v.as_float().or(v.as_integer().map(|i| i as f64)));
+                if let Some(edge) = edge {
                     meshing.insert(key.into(), toml::Value::Float(edge * factor));
                 }
             }
