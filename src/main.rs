@@ -44,14 +44,9 @@ enum Command {
 struct RenderArgs {
     #[command(flatten)]
     scene: SceneArgs,
+    /// Every stage's flags.
     #[command(flatten)]
-    meshing: espelho_scene::MeshingSettings,
-    #[command(flatten)]
-    solver: espelho_radiosity::SolverSettings,
-    #[command(flatten)]
-    image: espelho_view::ImageSettings,
-    #[command(flatten)]
-    render: espelho_view::RenderSettings,
+    flags: Flags,
     /// Output directory.
     #[arg(long, default_value = "out")]
     out: PathBuf,
@@ -94,8 +89,7 @@ fn main() -> ExitCode {
     }
     let result = match cli.command {
         Command::Render(args) => {
-            let flags =
-                Flags { meshing: args.meshing, solver: args.solver, image: args.image, render: args.render, given };
+            let flags = Flags { given, ..args.flags };
             espelho_pipeline::render::run(&RenderRequest {
                 request: args.scene.request(flags),
                 out: args.out,

@@ -20,14 +20,9 @@ use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
 pub struct BenchArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
+    /// Every stage's flags.
     #[command(flatten)]
-    pub meshing: espelho_scene::MeshingSettings,
-    #[command(flatten)]
-    pub solver: espelho_radiosity::SolverSettings,
-    #[command(flatten)]
-    pub image: espelho_view::ImageSettings,
-    #[command(flatten)]
-    pub render: espelho_view::RenderSettings,
+    pub flags: Flags,
     /// Shots of the first pass to time.
     #[arg(long, default_value_t = 200)]
     pub shots: u64,
@@ -201,8 +196,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         &["mode", "mirrors"],
         "bench times the first pass with mirrors off and the two-pass view pass, then solves every mirror mode itself",
     )?;
-    let flags =
-        Flags { meshing: args.meshing.clone(), solver: args.solver, image: args.image, render: args.render, given };
+    let flags = Flags { given, ..args.flags.clone() };
     let progress = Progress::new();
     // At least one round of each kind, whatever was asked.
     let (repeat, mode_rounds) = (args.repeat.max(1), args.mode_rounds.max(1));

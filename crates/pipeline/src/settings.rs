@@ -11,14 +11,20 @@ use espelho_view::{ImageSettings, RenderSettings};
 use serde::Serialize;
 
 /// The settings as the command line gave them: every stage's values (defaults where
-/// a flag was not given) and the names of the fields whose flags were given.
-#[derive(Debug, Clone, Default)]
+/// a flag was not given) and the names of the fields whose flags were given. A
+/// command that offers every stage's flags flattens this struct and fills `given`.
+#[derive(Debug, Clone, Default, clap::Args)]
 pub struct Flags {
+    #[command(flatten)]
     pub meshing: MeshingSettings,
+    #[command(flatten)]
     pub solver: SolverSettings,
+    #[command(flatten)]
     pub image: ImageSettings,
+    #[command(flatten)]
     pub render: RenderSettings,
-    /// Fields whose flags were given (`"max_edge"`, …).
+    /// Fields whose flags were given (`"max_edge"`, …), from the command line's value sources.
+    #[arg(skip)]
     pub given: BTreeSet<String>,
 }
 

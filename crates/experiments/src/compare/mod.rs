@@ -26,14 +26,9 @@ use crate::plot;
 pub struct CompareArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
+    /// Every stage's flags.
     #[command(flatten)]
-    pub meshing: espelho_scene::MeshingSettings,
-    #[command(flatten)]
-    pub solver: SolverSettings,
-    #[command(flatten)]
-    pub image: espelho_view::ImageSettings,
-    #[command(flatten)]
-    pub render: espelho_view::RenderSettings,
+    pub flags: Flags,
     /// Output directory (the reference is cached here).
     #[arg(long, default_value = "out/compare")]
     pub out: std::path::PathBuf,
@@ -79,8 +74,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
         return Err(format!("--budget: expected a positive number of seconds, found {}", args.budget));
     }
     check_output_dir(&args.out)?;
-    let flags =
-        Flags { meshing: args.meshing.clone(), solver: args.solver, image: args.image, render: args.render, given };
+    let flags = Flags { given, ..args.flags.clone() };
     let progress = Progress::new();
     let p = prepare(&args.scene.request(flags), &progress)?;
     create_output_dir(&args.out.join("images"))?;
