@@ -7,15 +7,17 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
-use espelho_radiosity::{Solution, Solver, StopReason};
+use espelho_radiosity::{MirrorMode, Solution, Solver, StopReason};
+use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view_until, Image, ViewScene, ViewStats};
-use espelho_view::RenderMode;
+use espelho_view::{DirectLights, DirectMode, RenderMode};
 
 use crate::prepare::{check_output_dir, check_request, create_output_dir, prepare, Phase, Prepared, Request};
 use crate::progress::Progress;
 use crate::report::{PathReport, Report, ReportFirstPass, ReportMesh};
+use crate::settings::RunSettings;
 
 /// What `espelho render` is asked for.
 #[derive(Debug, Clone)]
@@ -39,7 +41,16 @@ pub fn run(r: &RenderRequest) -> Result<(), String> {
     let progress = Progress::new();
     let mut p = prepare(&r.request, &progress)?;
     if p.settings.render.mode == RenderMode::Path {
+        if flags.given("direct") || flags.given("light_samples") {
+            return Err("--direct, --light-samples: the path tracer finds direct light itself; they serve the view pass (--mode two-pass or radiosity)".into());
+        }
         return run_path(r, &mut p, &progress);
+    }
+    if flags.given("light_samples") && p.settings.render.direct != DirectMode::Pixel {
+        return Err(format!(
+            "--light-samples: only with --direct pixel; {} takes direct light from the mesh",
+            p.scene.source
+        ));
     }
     if r.snapshots {
         return Err(format!(
@@ -50,9 +61,27 @@ pub fn run(r: &RenderRequest) -> Result<(), String> {
     run_two_pass(r, &mut p, &progress)
 }
 
+/// The vertex radiance a first pass leaves for the view pass.
+#[derive(Debug, Clone)]
+pub struct Shown {
+    /// What the first pass computed, shown (with the ambient term when asked for):
+    /// what `mesh.ply` holds and `--direct mesh` interpolates.
+    pub full: Vec<[f64; 3]>,
+    /// Under `--direct pixel`: `full` without its direct part, which the view pass
+    /// computes per pixel instead.
+    pub indirect: Option<Vec<[f64; 3]>>,
+}
+
+impl Shown {
+    /// What the view pass interpolates.
+    pub fn interpolated(&self) -> &[[f64; 3]] {
+        self.indirect.as_deref().unwrap_or(&self.full)
+    }
+}
+
 /// Runs the first pass with progress (stopping early on Ctrl-C); returns the solution
 /// and the vertex radiance to show (with the ambient term when asked for).
-pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Vec<[f64; 3]>) {
+pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown) {
     let solver = Solver::new(&p.scene, &p.mesh, p.settings.solver).with_interrupt(&crate::INTERRUPTED);
     let spinner = progress.spinner("first pass");
     let solution = p.pool.install(|| {
@@ -86,16 +115,48 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Vec<[f64; 3]>) {
             b.deposited.iter().sum::<f64>()
         ));
     }
-    let radiance = solver.shown_radiance(&solution);
-    (solution, radiance)
+    let full = solver.shown_radiance(&solution);
+    let indirect = (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
+    (solution, Shown { full, indirect })
+}
+
+/// The lights of `--direct pixel` (with their mirror images when the first pass
+/// follows mirrors), or `None` under `--direct mesh`; logs what they are.
+pub fn direct_lights<'a>(
+    scene: &Scene,
+    mesh: &'a Mesh,
+    settings: &RunSettings,
+    progress: &Progress,
+) -> Option<DirectLights<'a>> {
+    if settings.render.direct != DirectMode::Pixel {
+        return None;
+    }
+    let lights = DirectLights::new(scene, mesh, mirror_light_depth(settings));
+    let s = &lights.summary;
+    progress.stage(&format!(
+        "direct light per pixel: {} emitter elements, {} virtual emitters through {} mirrors (depth {}, {} chains cut by it, {} emitters limited to fewer), {:.2}s",
+        s.emitters, s.virtual_emitters, s.apertures, s.max_depth, s.chains_cut_at_depth, s.emitters_depth_limited, s.seconds
+    ));
+    Some(lights)
+}
+
+/// The mirror depth of direct light by way of mirrors: the first pass's
+/// `--mirror-depth` when it follows mirrors (`--mirrors` not `off`), else none, so
+/// that `--direct pixel` moves the first pass's direct light to the pixels and
+/// neither adds nor drops any.
+pub fn mirror_light_depth(settings: &RunSettings) -> Option<u32> {
+    (settings.solver.mirrors != MirrorMode::Off).then_some(settings.solver.mirror_depth)
 }
 
 /// Runs the view pass with progress. A Ctrl-C during it stops it at the next tile
 /// (those not yet started stay black, and the stats say how many were rendered);
 /// after a Ctrl-C that stopped the first pass it renders the whole image of the
 /// solution so far, and a second Ctrl-C quits (see `main`).
-pub fn view(p: &Prepared, radiance: &[[f64; 3]], progress: &Progress) -> (Image, ViewStats) {
-    let view_scene = ViewScene::new(&p.mesh, radiance);
+pub fn view(p: &Prepared, shown: &Shown, lights: Option<&DirectLights>, progress: &Progress) -> (Image, ViewStats) {
+    let mut view_scene = ViewScene::new(&p.mesh, shown.interpolated());
+    if let Some(lights) = lights {
+        view_scene = view_scene.with_direct(lights, p.settings.render.light_samples);
+    }
     let settings = p.settings.view();
     let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
     let never = AtomicBool::new(false);
@@ -131,22 +192,32 @@ pub fn view(p: &Prepared, radiance: &[[f64; 3]], progress: &Progress) -> (Image,
         stats.depth_cap_hits,
         stats.seconds
     ));
+    if lights.is_some() {
+        progress.stage(&format!(
+            "direct light: {} light samples per camera sample, {} shadow rays, {:.2}s of thread time casting them",
+            p.settings.render.light_samples, stats.light_rays, stats.light_thread_seconds
+        ));
+    }
     (image, stats)
 }
 
 /// First pass, view pass, outputs.
 fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<(), String> {
-    let (solution, radiance) = solve(p, progress);
+    let (solution, shown) = solve(p, progress);
     p.phases.push(Phase {
         name: "first_pass",
         seconds: solution.stats.seconds,
         rays: solution.stats.visibility_rays + solution.stats.mirror_rays,
     });
-    let (image, view_stats) = view(p, &radiance, progress);
+    let lights = direct_lights(&p.scene, &p.mesh, &p.settings, progress);
+    if let Some(lights) = &lights {
+        p.phases.push(Phase { name: "direct_lights", seconds: lights.summary.seconds, rays: 0 });
+    }
+    let (image, view_stats) = view(p, &shown, lights.as_ref(), progress);
     p.phases.push(Phase {
         name: "view_pass",
         seconds: view_stats.seconds,
-        rays: view_stats.camera_rays + view_stats.reflected_rays,
+        rays: view_stats.camera_rays + view_stats.reflected_rays + view_stats.light_rays,
     });
 
     let t = Instant::now();
@@ -157,7 +228,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
     write_exr(&out.join("image.exr"), image.width, image.height, &image.pixels).map_err(|e| io("image.exr", e))?;
     write_png(&out.join("image.png"), image.width, image.height, &image.pixels, exposure)
         .map_err(|e| io("image.png", e))?;
-    write_mesh(&out.join("mesh.ply"), p, &radiance, exposure).map_err(|e| io("mesh.ply", e))?;
+    write_mesh(&out.join("mesh.ply"), p, &shown.full, exposure).map_err(|e| io("mesh.ply", e))?;
     p.phases.push(Phase { name: "write", seconds: t.elapsed().as_secs_f64(), rays: 0 });
 
     let attributes = &p.mesh.attributes;
@@ -197,6 +268,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
             mirrors: solution.mirrors,
         },
         view_pass: view_stats,
+        direct_lights: lights.as_ref().map(|l| l.summary),
         phases: &p.phases,
         warnings: &p.scene.warnings,
     };

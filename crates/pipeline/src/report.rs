@@ -4,6 +4,7 @@
 use espelho_radiosity::adapt::MirrorMeshReport;
 use espelho_radiosity::{MirrorReport, StopReason};
 use espelho_view::view::ViewStats;
+use espelho_view::LightSummary;
 use serde::Serialize;
 
 use crate::prepare::Phase;
@@ -25,6 +26,8 @@ pub struct Report<'a> {
     pub first_pass: ReportFirstPass,
     /// What the view pass did (tiles rendered fall short of tiles after a Ctrl-C).
     pub view_pass: ViewStats,
+    /// Under `--direct pixel`: the emitters and virtual emitters sampled per pixel.
+    pub direct_lights: Option<LightSummary>,
     pub phases: &'a [Phase],
     pub warnings: &'a [String],
 }

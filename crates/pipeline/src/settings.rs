@@ -4,10 +4,10 @@
 use std::collections::BTreeSet;
 
 use espelho_radiosity::SolverSettings;
-use espelho_scene::{MeshSettings, MeshingSettings, Scene};
+use espelho_scene::{MeshSettings, MeshingSettings, Scene, DEFAULT_EDGE_DIVISOR};
 use espelho_settings::{check_flags, resolve, SettingError, Settings};
 use espelho_view::view::ViewSettings;
-use espelho_view::{ImageSettings, RenderSettings};
+use espelho_view::{DirectMode, ImageSettings, RenderSettings};
 use serde::Serialize;
 
 /// The settings as the command line gave them: every stage's values (defaults where
@@ -44,6 +44,14 @@ impl Flags {
     }
 }
 
+/// Under `--direct pixel`, the default edge is the scene's diagonal over this (not
+/// [`DEFAULT_EDGE_DIVISOR`]): chosen by the sweep in docs/direct-light.md.
+pub const PIXEL_DIRECT_EDGE_DIVISOR: f64 = 10.0;
+
+/// Under `--direct pixel`, the default residual (not the solver's): chosen by the
+/// sweep in docs/direct-light.md.
+pub const PIXEL_DIRECT_RESIDUAL: f64 = 1e-2;
+
 /// Every stage's resolved settings for one run: what the report records.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSettings {
@@ -66,7 +74,21 @@ impl RunSettings {
         let image = resolve(&flags.image, &given, scene.section(ImageSettings::SECTION))?;
         let render = resolve(&flags.render, &given, scene.section(RenderSettings::SECTION))?;
         solver.seed = render.seed;
-        Ok(RunSettings { mesh: meshing.mesh_settings(scene), meshing, solver, image, render })
+        let mut divisor = DEFAULT_EDGE_DIVISOR;
+        if render.direct == DirectMode::Pixel {
+            // Where neither the flag nor the file sets them, `--direct pixel` takes its own
+            // defaults: the indirect light left to the mesh is smooth.
+            let set = |section: &str, field: &str| {
+                flags.given(field) || scene.section(section).is_some_and(|(_, t)| t.contains_key(field))
+            };
+            if !set(MeshingSettings::SECTION, "max_edge") {
+                divisor = PIXEL_DIRECT_EDGE_DIVISOR;
+            }
+            if !set(SolverSettings::SECTION, "residual") {
+                solver.residual = PIXEL_DIRECT_RESIDUAL;
+            }
+        }
+        Ok(RunSettings { mesh: meshing.mesh_settings_with(scene, divisor), meshing, solver, image, render })
     }
 
     /// The view pass's settings.

@@ -123,6 +123,21 @@ impl Receivers {
 pub(crate) struct Receipts {
     pub(crate) gains: Vec<[f64; 3]>,
     pub(crate) radiosity: Vec<[f64; 3]>,
+    /// The part of `radiosity` that arrived straight from emitters (directly or by
+    /// way of mirrors), emission excluded: the split of `--direct pixel`.
+    pub(crate) direct: Vec<[f64; 3]>,
+}
+
+impl Receipts {
+    /// Adds `fraction` (per channel) of the last shot's gains to the direct radiosity:
+    /// the share of the shot that was its shooter's own emission.
+    pub(crate) fn add_direct(&mut self, fraction: [f64; 3], accumulation: crate::settings::Accumulation) {
+        for (d, g) in self.direct.iter_mut().zip(&self.gains) {
+            for c in 0..3 {
+                d[c] = accumulation.store(d[c] + fraction[c] * g[c]);
+            }
+        }
+    }
 }
 
 /// What an element gains from its vertices' `gains`: their mean, the area-weighted

@@ -46,6 +46,9 @@ pub struct SolverStats {
 pub struct Solution {
     /// Radiosity B of each vertex (zero on mirrors), W/m² in scene units, per channel.
     pub vertex_radiosity: Vec<[f64; 3]>,
+    /// The part of `vertex_radiosity` that arrived straight from emitters, directly or
+    /// by way of mirrors (emission excluded): what `--direct pixel` computes per pixel instead.
+    pub vertex_direct_radiosity: Vec<[f64; 3]>,
     /// Unshot radiosity left on each element.
     pub element_unshot: Vec<[f64; 3]>,
     /// Final unshot power over emitted power.
@@ -63,6 +66,18 @@ impl Solution {
     pub fn vertex_radiance(&self) -> Vec<[f64; 3]> {
         self.vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect()
     }
+
+    /// Linear radiance of the direct part of each vertex, D/π ([`Solution::vertex_direct_radiosity`]).
+    pub fn vertex_direct_radiance(&self) -> Vec<[f64; 3]> {
+        self.vertex_direct_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect()
+    }
+}
+
+/// `shown` less `direct`, vertex by vertex: what is left to interpolate when the
+/// direct part is computed per pixel. Never below zero (the two differ by rounding
+/// where nothing but direct light arrived).
+pub fn without_direct(shown: &[[f64; 3]], direct: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    shown.iter().zip(direct).map(|(l, d)| [0, 1, 2].map(|c| (l[c] - d[c]).max(0.0))).collect()
 }
 
 /// The solution part-way through the first pass (see [`crate::Solver::solve_observed`]).
@@ -74,6 +89,8 @@ pub struct Snapshot {
     /// Unshot over emitted power before the last shot.
     pub residual: f64,
     pub vertex_radiance: Vec<[f64; 3]>,
+    /// The part of `vertex_radiance` that arrived straight from emitters ([`Solution::vertex_direct_radiosity`]).
+    pub vertex_direct_radiance: Vec<[f64; 3]>,
     /// Rays cast so far, mirror transport included.
     pub visibility_rays: u64,
     /// The ambient term of what is unshot after the shot, as [`Solution::ambient_radiosity`]

@@ -16,7 +16,7 @@ use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::settings::SolverSettings;
 use crate::shoot::{shoot, ShotSamples};
-use crate::solution::{Snapshot, Solution, SolverStats, StopReason};
+use crate::solution::{without_direct, Snapshot, Solution, SolverStats, StopReason};
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
 /// constants and the mirror transport, prepared once and used by every solve.
@@ -88,6 +88,17 @@ impl<'a> Solver<'a> {
         }
     }
 
+    /// The vertex radiance to interpolate under `--direct pixel`: [`Solver::shown_radiance`]
+    /// less the direct part, which the view pass computes per pixel instead.
+    pub fn shown_indirect_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        without_direct(&self.shown_radiance(solution), &solution.vertex_direct_radiance())
+    }
+
+    /// [`Solver::shown_indirect_radiance`] of a snapshot.
+    pub fn shown_indirect_radiance_of_snapshot(&self, snapshot: &Snapshot) -> Vec<[f64; 3]> {
+        without_direct(&self.shown_radiance_of_snapshot(snapshot), &snapshot.vertex_direct_radiance)
+    }
+
     /// Number of receiving (diffuse) vertices.
     pub fn receiver_count(&self) -> usize {
         self.receivers.list.len()
@@ -118,6 +129,7 @@ impl<'a> Solver<'a> {
         let mut receipts = Receipts {
             radiosity: receivers.list.iter().map(|r| r.emission).collect(),
             gains: vec![[0.0f64; 3]; receivers.list.len()],
+            direct: vec![[0.0f64; 3]; receivers.list.len()],
         };
         let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
             .map(|e| {
@@ -128,6 +140,9 @@ impl<'a> Solver<'a> {
                 }
             })
             .collect();
+        // The part of each element's unshot radiosity that is its own emission, not yet
+        // shot: what its next shot carries of it is direct light (`Receipts::direct`).
+        let mut unshot_emission: Vec<[f64; 3]> = unshot.clone();
         let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
         let mut stats = SolverStats::default();
         let mirror_context = MirrorContext {
@@ -180,6 +195,7 @@ impl<'a> Solver<'a> {
             for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
                 *total += b * mesh.elements[best].area;
             }
+            let emission = std::mem::take(&mut unshot_emission[best]);
             let samples = ShotSamples::new(mesh, &self.settings, best, stats.shots);
             stats.visibility_rays +=
                 shoot(&receivers.list, self.settings.accumulation, caster, &samples, shot_radiosity, &mut receipts);
@@ -187,17 +203,22 @@ impl<'a> Solver<'a> {
                 let shot = MirrorShot { caster, shooter: best, radiosity: shot_radiosity, samples: &samples };
                 stats.mirror_rays += transport.shoot(&mirror_context, state, &shot, &mut receipts);
             }
+            if emission.iter().any(|&e| e > 0.0) {
+                receipts.add_direct(direct_fraction(emission, shot_radiosity), self.settings.accumulation);
+            }
             stats.shots += 1;
             progress(stats.shots, residual);
             while next_snapshot.peek().is_some_and(|&s| s <= stats.shots) {
                 next_snapshot.next();
                 let pause = Instant::now();
                 let vertex_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.radiosity);
+                let direct = receivers.to_vertices(mesh.positions.len(), &receipts.direct);
                 on_snapshot(Snapshot {
                     shots: stats.shots,
                     seconds: (pause - start - paused).as_secs_f64(),
                     residual,
                     vertex_radiance: vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect(),
+                    vertex_direct_radiance: direct.iter().map(|&b| radiance_from_radiosity(b)).collect(),
                     visibility_rays: stats.visibility_rays + stats.mirror_rays,
                     ambient_radiosity: self.ambient.after_shot(mesh, receivers, &unshot, &receipts.gains),
                 });
@@ -206,8 +227,25 @@ impl<'a> Solver<'a> {
         };
         stats.seconds = (start.elapsed() - paused).as_secs_f64();
         let vertex_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.radiosity);
+        let vertex_direct_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.direct);
         let mirrors = self.mirrors.as_ref().zip(mirror_state).map(|(m, state)| m.report(&mirror_context, &state));
         let ambient_radiosity = self.ambient.radiosity(mesh, &unshot);
-        Solution { vertex_radiosity, element_unshot: unshot, residual, stop, stats, mirrors, ambient_radiosity }
+        Solution {
+            vertex_radiosity,
+            vertex_direct_radiosity,
+            element_unshot: unshot,
+            residual,
+            stop,
+            stats,
+            mirrors,
+            ambient_radiosity,
+        }
     }
+}
+
+/// The share of a shot of radiosity `shot` that is its shooter's own `emission`, per
+/// channel (zero where nothing is shot). At most one: an emitter's first shot
+/// carries its emission plus whatever it has received (and, overshooting, more).
+fn direct_fraction(emission: [f64; 3], shot: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|c| if shot[c] > 0.0 { (emission[c] / shot[c]).min(1.0) } else { 0.0 })
 }

@@ -84,6 +84,12 @@ pub fn segment(from: &Endpoint, to: &Endpoint, d: DVec3, inverse_length: f64) ->
     Ray { origin: from.point.as_vec3(), direction: d.as_vec3(), t_min, t_max }
 }
 
+/// [`segment`] between two prepared ends, its direction and length computed here.
+pub fn segment_between_endpoints(from: &Endpoint, to: &Endpoint) -> Ray {
+    let d = to.point - from.point;
+    segment(from, to, d, 1.0 / d.length())
+}
+
 /// A ray leaving a surface point in `direction` (which must point to the normal's side).
 pub fn ray_from(from: &SurfacePoint, direction: DVec3) -> Ray {
     let d = direction.normalize();

@@ -88,6 +88,16 @@ pub struct ImageChain {
     pub normal: DVec3,
 }
 
+/// The chains of [`Apertures::bounded_chains`].
+#[derive(Debug, Clone, Default)]
+pub struct BoundedChains {
+    pub chains: Vec<ImageChain>,
+    /// The depth they reach: the depth asked for, or less when the limit cut it.
+    pub depth: u32,
+    /// Chains of `depth` apertures that light could follow further (cut by the cap).
+    pub cut_at_depth: u64,
+}
+
 /// The scene's mirror apertures.
 #[derive(Debug, Clone, Default)]
 pub struct Apertures(pub Vec<Aperture>);
@@ -163,25 +173,49 @@ impl Apertures {
     /// source must face the next aperture and the aperture it, and each aperture must
     /// lie in front of the one before. Depth first, in aperture order.
     pub fn chains(&self, corners: [DVec3; 3], normal: DVec3, max_depth: u32) -> Vec<ImageChain> {
+        self.walk_chains(corners, normal, max_depth, usize::MAX, false).map(|(chains, _)| chains).unwrap_or_default()
+    }
+
+    /// [`Apertures::chains`] bounded by `limit` chains: the deepest complete depth
+    /// whose chains number at most `limit` (shallow chains carry the most light, so
+    /// depth is what gives way). The work is bounded by `max_depth × limit` whatever
+    /// the number of apertures.
+    pub fn bounded_chains(&self, corners: [DVec3; 3], normal: DVec3, max_depth: u32, limit: usize) -> BoundedChains {
+        for depth in (0..=max_depth).rev() {
+            if let Some((chains, cut)) = self.walk_chains(corners, normal, depth, limit, true) {
+                return BoundedChains { chains, depth, cut_at_depth: cut };
+            }
+        }
+        BoundedChains { chains: Vec::new(), depth: 0, cut_at_depth: 0 }
+    }
+
+    /// The chains of [`Apertures::chains`] to `max_depth`, or `None` past `limit` of
+    /// them; with `count_cut`, also how many chains of `max_depth` apertures light
+    /// could follow further (those the depth cap cuts).
+    fn walk_chains(
+        &self,
+        corners: [DVec3; 3],
+        normal: DVec3,
+        max_depth: u32,
+        limit: usize,
+        count_cut: bool,
+    ) -> Option<(Vec<ImageChain>, u64)> {
         let mut chains = Vec::new();
+        let mut cut = 0;
         let start = ImageChain { apertures: Vec::new(), throughput: [1.0; 3], corners, normal };
         let mut stack = vec![start];
         while let Some(chain) = stack.pop() {
-            if chain.apertures.len() as u32 >= max_depth {
+            let at_cap = chain.apertures.len() as u32 >= max_depth;
+            if at_cap && !count_cut {
                 continue;
             }
             for (i, a) in self.0.iter().enumerate() {
-                if chain.apertures.last() == Some(&i) {
+                if !self.extends(&chain, i) {
                     continue;
                 }
-                let source_faces = a.corners.iter().any(|c| (*c - chain.corners[0]).dot(chain.normal) > 0.0);
-                if !source_faces || !a.faces_any(&chain.corners) {
-                    continue;
-                }
-                if let Some(&last) = chain.apertures.last() {
-                    if !self.0[last].faces_any(&a.corners) {
-                        continue;
-                    }
+                if at_cap {
+                    cut += 1;
+                    break;
                 }
                 let next = ImageChain {
                     apertures: chain.apertures.iter().copied().chain([i]).collect(),
@@ -189,11 +223,29 @@ impl Apertures {
                     corners: chain.corners.map(|p| a.reflect_point(p)),
                     normal: a.reflect_vector(chain.normal),
                 };
+                if chains.len() >= limit {
+                    return None;
+                }
                 chains.push(next.clone());
                 stack.push(next);
             }
         }
-        chains
+        Some((chains, cut))
+    }
+
+    /// Whether light that has followed `chain` can go on to aperture `i`: not the
+    /// aperture it just left, the (virtual) source facing it and it the source, and it
+    /// in front of the last aperture.
+    fn extends(&self, chain: &ImageChain, i: usize) -> bool {
+        let a = &self.0[i];
+        if chain.apertures.last() == Some(&i) {
+            return false;
+        }
+        let source_faces = a.corners.iter().any(|c| (*c - chain.corners[0]).dot(chain.normal) > 0.0);
+        if !source_faces || !a.faces_any(&chain.corners) {
+            return false;
+        }
+        chain.apertures.last().is_none_or(|&last| self.0[last].faces_any(&a.corners))
     }
 
     /// A point reflected through every aperture of `chain`, in order: its virtual image.

@@ -3,8 +3,11 @@
 //! ([`view`]) and the unbiased reference path tracer ([`path`]).
 
 pub mod camera;
+pub mod direct;
+pub mod emitters;
 pub mod path;
 mod settings;
 pub mod view;
 
+pub use direct::{DirectLights, DirectMode, LightSummary};
 pub use settings::{ImageSettings, RenderMode, RenderSettings, MAX_IMAGE_SIDE};

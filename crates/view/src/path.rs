@@ -28,6 +28,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::camera::PinholeCamera;
+use crate::emitters::Emitters;
 use crate::view::Image;
 use espelho_raycast::caster::{Coherence, Ray, RayCaster};
 use espelho_raycast::offset::{ray_from, segment_between, SurfacePoint};
@@ -74,53 +75,26 @@ pub struct PathStats {
 #[derive(Debug)]
 pub struct PathScene<'a> {
     mesh: &'a Mesh,
-    /// Emitter elements and the cumulative distribution of their power.
-    emitters: Vec<u32>,
-    cdf: Vec<f64>,
-    total: f64,
+    emitters: Emitters,
 }
 
 impl<'a> PathScene<'a> {
     /// Precondition: the mesh has an emitter.
     pub fn new(mesh: &'a Mesh) -> PathScene<'a> {
-        let mut emitters = Vec::new();
-        let mut cdf = Vec::new();
-        let mut total = 0.0;
-        for (i, e) in mesh.elements.iter().enumerate() {
-            if !mesh.attributes.is_mirror(i) {
-                let power = e.area * mesh.attributes.emitted_radiance[i].iter().sum::<f64>();
-                if power > 0.0 {
-                    total += power;
-                    emitters.push(i as u32);
-                    cdf.push(total);
-                }
-            }
-        }
-        PathScene { mesh, emitters, cdf, total }
+        PathScene { mesh, emitters: Emitters::new(mesh) }
     }
 
     /// Probability density, per unit area, of next-event estimation picking a point on element `e`.
     fn area_pdf(&self, e: usize) -> f64 {
-        let radiance = self.mesh.attributes.emitted_radiance[e];
-        if !self.mesh.attributes.is_mirror(e) && radiance.iter().any(|&l| l > 0.0) {
-            radiance.iter().sum::<f64>() / self.total
-        } else {
-            0.0
-        }
+        self.emitters.area_pdf(self.mesh, e)
     }
 
     /// A point on an emitter, chosen in proportion to power: (element, point, pdf per unit area).
     fn sample_emitter(&self, rng: &mut Sampler) -> (usize, DVec3, f64) {
-        let u = rng.uniform() * self.total;
-        let k = self.cdf.partition_point(|&c| c <= u).min(self.emitters.len() - 1);
-        let e = self.emitters[k] as usize;
-        let [a, b, c] = self.mesh.corners(&self.mesh.elements[e]);
-        let (mut s, mut t) = (rng.uniform(), rng.uniform());
-        if s + t > 1.0 {
-            s = 1.0 - s;
-            t = 1.0 - t;
-        }
-        (e, a + s * (b - a) + t * (c - a), self.area_pdf(e))
+        let (k, _) = self.emitters.choose(rng.uniform());
+        let (s, t) = (rng.uniform(), rng.uniform());
+        let sample = self.emitters.sample(self.mesh, k, s, t);
+        (sample.element, sample.point, sample.area_pdf)
     }
 }
 

@@ -3,6 +3,7 @@
 use espelho_settings::{at_least_one, Invalid, Settings};
 use serde::{Deserialize, Serialize};
 
+use crate::direct::DirectMode;
 use crate::view::{ViewMode, ViewSettings};
 
 /// The image (`[image]`).
@@ -100,6 +101,12 @@ pub struct RenderSettings {
     /// Most mirror reflections along one eye ray
     #[arg(long, default_value_t = RenderSettings::default().max_depth)]
     pub max_depth: u32,
+    /// Direct light: `mesh` interpolates it from the first pass's vertices (the classic second pass), `pixel` casts shadow rays to the emitters and their mirror images at every pixel sample
+    #[arg(long, value_enum, default_value_t = RenderSettings::default().direct)]
+    pub direct: DirectMode,
+    /// Light samples per camera sample under `--direct pixel`
+    #[arg(long, default_value_t = RenderSettings::default().light_samples)]
+    pub light_samples: u32,
     /// Seed of every random choice; the same seed gives the same result whatever the thread count
     #[arg(long, default_value_t = RenderSettings::default().seed)]
     pub seed: u64,
@@ -107,7 +114,13 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { mode: RenderMode::TwoPass, max_depth: 8, seed: 0 }
+        RenderSettings {
+            mode: RenderMode::TwoPass,
+            max_depth: 8,
+            direct: DirectMode::Mesh,
+            light_samples: DEFAULT_LIGHT_SAMPLES,
+            seed: 0,
+        }
     }
 }
 
@@ -115,9 +128,12 @@ impl Settings for RenderSettings {
     const SECTION: &'static str = "render";
 
     fn validate(&self) -> Result<(), Invalid> {
-        Ok(())
+        at_least_one("light_samples", self.light_samples)
     }
 }
+
+/// Light samples per camera sample under `--direct pixel` (docs/direct-light.md, "Light samples").
+pub const DEFAULT_LIGHT_SAMPLES: u32 = 1;
 
 impl ViewSettings {
     /// The view pass of `image` and `render` (the mode's treatment of mirrors).

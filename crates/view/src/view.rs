@@ -9,6 +9,7 @@ use espelho_scene::Mesh;
 use rayon::prelude::*;
 
 use crate::camera::PinholeCamera;
+use crate::direct::{add_clear_tests, light_points, DirectLights, LightQueue, LIGHT_STREAM};
 use espelho_raycast::caster::{Coherence, Hit, Ray, RayCaster};
 use espelho_raycast::offset::{ray_from, SurfacePoint};
 use espelho_raycast::sampling::Sampler;
@@ -60,21 +61,38 @@ pub struct ViewStats {
     /// Tiles of the image, and how many were rendered (fewer when stopped early).
     pub tiles: u64,
     pub tiles_rendered: u64,
+    /// Under `--direct pixel`: shadow rays cast for direct light (a path by way of
+    /// mirrors casts one per real leg), and the seconds they took, summed over threads.
+    pub light_rays: u64,
+    pub light_thread_seconds: f64,
 }
 
-/// What the view pass reads: the mesh (with its element table) and the radiance of every vertex.
+/// What the view pass reads: the mesh (with its element table), the radiance of
+/// every vertex, and under `--direct pixel` the lights to sample.
 #[derive(Debug)]
 pub struct ViewScene<'a> {
     mesh: &'a Mesh,
-    /// Linear radiance of each vertex (L = B/π, emission included).
+    /// Linear radiance of each vertex (L = B/π, emission included; without the
+    /// direct part when `direct` is given).
     vertex_radiance: &'a [[f64; 3]],
+    /// The lights and the light samples per camera sample, for `--direct pixel`.
+    direct: Option<(&'a DirectLights<'a>, u32)>,
 }
 
 impl<'a> ViewScene<'a> {
     /// Precondition: `vertex_radiance.len() == mesh.positions.len()`.
     pub fn new(mesh: &'a Mesh, vertex_radiance: &'a [[f64; 3]]) -> ViewScene<'a> {
         assert_eq!(vertex_radiance.len(), mesh.positions.len(), "one radiance per vertex");
-        ViewScene { mesh, vertex_radiance }
+        ViewScene { mesh, vertex_radiance, direct: None }
+    }
+
+    /// Direct light per pixel: at every diffuse hit, `light_samples` samples of
+    /// `lights` per camera sample are added to the vertex radiance, which must then
+    /// be the first pass's without its direct part. Precondition: `light_samples ≥ 1`.
+    pub fn with_direct(mut self, lights: &'a DirectLights<'a>, light_samples: u32) -> ViewScene<'a> {
+        assert!(light_samples >= 1, "at least one light sample");
+        self.direct = (!lights.is_empty()).then_some((lights, light_samples));
+        self
     }
 
     /// Radiance at a hit on a diffuse element, interpolated from its vertices (barycentric).
@@ -96,6 +114,8 @@ const TILE: u32 = 16;
 
 struct PathState {
     pixel: u32,
+    /// The camera sample within the pixel.
+    sample: u32,
     throughput: [f64; 3],
 }
 
@@ -159,6 +179,8 @@ pub fn render_view_until(
         stats.camera_rays += tile_stats.camera_rays;
         stats.reflected_rays += tile_stats.reflected_rays;
         stats.depth_cap_hits += tile_stats.depth_cap_hits;
+        stats.light_rays += tile_stats.light_rays;
+        stats.light_thread_seconds += tile_stats.light_thread_seconds;
     }
     stats.seconds = start.elapsed().as_secs_f64();
     (image, stats)
@@ -210,8 +232,28 @@ fn render_tile(
     y0: u32,
 ) -> (Vec<[f64; 3]>, ViewStats) {
     let (mut rays, owners) = camera_rays(camera, settings, x0, y0);
-    let mut paths: Vec<PathState> = owners.into_iter().map(|pixel| PathState { pixel, throughput: [1.0; 3] }).collect();
-    let pixel_count = (TILE.min(settings.width - x0) * TILE.min(settings.height - y0)) as usize;
+    let spp = settings.spp;
+    let mut paths: Vec<PathState> = owners
+        .into_iter()
+        .enumerate()
+        .map(|(i, pixel)| PathState { pixel, sample: i as u32 % spp, throughput: [1.0; 3] })
+        .collect();
+    let w = TILE.min(settings.width - x0);
+    let pixel_count = (w * TILE.min(settings.height - y0)) as usize;
+    // Under `--direct pixel`: each pixel's light samples, stratified over all its
+    // camera samples (`light_points`), `light_samples` per camera sample.
+    let light_points: Vec<Vec<[f64; 2]>> = match view.direct {
+        Some((_, n)) => (0..pixel_count as u32)
+            .map(|i| {
+                let (x, y) = (x0 + i % w, y0 + i / w);
+                let mut rng = Sampler::new(settings.seed, LIGHT_STREAM, (y * settings.width + x) as u64);
+                light_points(&mut rng, (spp * n) as usize)
+            })
+            .collect(),
+        None => Vec::new(),
+    };
+    let mut light_queue = LightQueue::default();
+    let mut light_blocked = Vec::new();
     let mut sums = vec![[0.0f64; 3]; pixel_count];
     let mut stats = ViewStats { camera_rays: rays.len() as u64, ..Default::default() };
     let mut hits = Vec::new();
@@ -240,6 +282,22 @@ fn render_tile(
                     for c in 0..3 {
                         sum[c] += path.throughput[c] * l[c];
                     }
+                    if let Some((lights, n)) = view.direct {
+                        let rho = attributes.reflectance[e];
+                        if rho.iter().any(|&r| r > 0.0) {
+                            let at = SurfacePoint {
+                                position: view.mesh.point_at(e, hit.u, hit.v),
+                                normal,
+                                scale: attributes.scale[e],
+                            };
+                            let weight = path.throughput.map(|t| t / n as f64);
+                            let points = &light_points[path.pixel as usize];
+                            for j in 0..n {
+                                let u = points[(path.sample * n + j) as usize];
+                                lights.queue(&at, rho, u, weight, path.pixel, &mut light_queue);
+                            }
+                        }
+                    }
                 }
                 Some(_) if settings.mode == ViewMode::FirstHit => {}
                 Some(_) if depth == settings.max_depth => stats.depth_cap_hits += 1,
@@ -251,10 +309,21 @@ fn render_tile(
                     next_rays.push(ray_from(&from, reflected));
                     next_paths.push(PathState {
                         pixel: path.pixel,
+                        sample: path.sample,
                         throughput: [0, 1, 2].map(|c| path.throughput[c] * rho[c]),
                     });
                 }
             }
+        }
+        if !light_queue.tests.is_empty() {
+            let started = Instant::now();
+            light_blocked.clear();
+            light_blocked.resize(light_queue.rays.len(), false);
+            caster.occluded(&light_queue.rays, &mut light_blocked);
+            add_clear_tests(&light_queue, &light_blocked, &mut sums);
+            stats.light_rays += light_queue.rays.len() as u64;
+            stats.light_thread_seconds += started.elapsed().as_secs_f64();
+            light_queue.clear();
         }
         stats.reflected_rays += next_rays.len() as u64;
         rays = next_rays;

@@ -10,7 +10,7 @@
 //! vertex towards y′, cos θ₂ at y′ against the reflected shooter normal; and the
 //! term is scaled by Π ρ_S.
 
-use espelho_raycast::offset::{segment, Endpoint, SurfacePoint};
+use espelho_raycast::offset::{segment_between_endpoints, SurfacePoint};
 use espelho_raycast::{Ray, RayCaster};
 use espelho_scene::mirror::{Apertures, ImageChain};
 use espelho_scene::{Mesh, Scene};
@@ -101,7 +101,7 @@ impl Images {
         let apertures = &self.apertures.0;
         let shooter_end =
             |p: DVec3| SurfacePoint { position: p, normal: samples.normal, scale: samples.scale }.endpoint();
-        let Receipts { gains, radiosity } = receipts;
+        let Receipts { gains, radiosity, .. } = receipts;
         let results: Vec<(u64, [f64; 3])> = ctx
             .receivers
             .list
@@ -150,10 +150,10 @@ impl Images {
                             for &(ai, x) in crossings.iter() {
                                 let a = &apertures[ai];
                                 let end = SurfacePoint { position: x, normal: a.normal, scale: a.scale }.endpoint();
-                                rays.push(leg(&leg_start, &end));
+                                rays.push(segment_between_endpoints(&leg_start, &end));
                                 leg_start = end;
                             }
-                            rays.push(leg(&leg_start, &shooter_end(*y_real)));
+                            rays.push(segment_between_endpoints(&leg_start, &shooter_end(*y_real)));
                             pending.push(Pending {
                                 receiver: i as u32,
                                 term,
@@ -218,10 +218,4 @@ impl MirrorTransport for Images {
         let rays = self.rays.shoot(ctx, state, shot, None, None);
         rays + self.images_shot(ctx, shot.caster, shot.radiosity, shot.samples, state, receipts)
     }
-}
-
-/// A real leg of an unfolded path between two prepared ends.
-fn leg(from: &Endpoint, to: &Endpoint) -> Ray {
-    let d = to.point - from.point;
-    segment(from, to, d, 1.0 / d.length())
 }
