@@ -9,13 +9,15 @@ use std::time::Instant;
 use espelho_evaluate::{compare, error_map, flip_mean, Metrics};
 use espelho_output::{read_exr, write_exr, write_json, write_png, write_png8};
 use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
-use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
+use espelho_pipeline::render::direct_lights;
+use espelho_pipeline::{prepare, Flags, Prepared, Progress, RunSettings, SceneArgs};
 use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
+use espelho_view::{DirectMode, RenderSettings};
 use output::{slug, write_csv, write_html, CompareReport, Point, Summary};
-use plotters::style::{BLACK, BLUE, CYAN, GREEN, MAGENTA, RED};
+use plotters::style::{RGBColor, BLACK, BLUE, CYAN, GREEN, MAGENTA, RED};
 use serde::{Deserialize, Serialize};
 
 use crate::plot;
@@ -60,11 +62,13 @@ struct ReferenceInfo {
     seconds: f64,
 }
 
-/// A first-pass method: its name, mirror mode, and whether eye rays reflect.
+/// A first-pass method: its name, mirror mode, whether eye rays reflect, and where
+/// the view pass takes direct light from.
 struct RadiosityMethod {
     name: &'static str,
     mirrors: MirrorMode,
     view: ViewMode,
+    direct: DirectMode,
 }
 
 /// `espelho compare`; `given` names the settings whose flags were given.
@@ -80,22 +84,29 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     create_output_dir(&args.out.join("images"))?;
     let started = Instant::now();
 
+    let two_pass = |name, mirrors, direct| RadiosityMethod { name, mirrors, view: ViewMode::ReflectMirrors, direct };
     let mut methods = vec![
-        RadiosityMethod { name: "radiosity", mirrors: MirrorMode::Off, view: ViewMode::FirstHit },
-        RadiosityMethod { name: "two-pass off", mirrors: MirrorMode::Off, view: ViewMode::ReflectMirrors },
+        RadiosityMethod {
+            name: "radiosity",
+            mirrors: MirrorMode::Off,
+            view: ViewMode::FirstHit,
+            direct: DirectMode::Mesh,
+        },
+        two_pass("two-pass off", MirrorMode::Off, DirectMode::Mesh),
+        two_pass("two-pass off, pixel direct", MirrorMode::Off, DirectMode::Pixel),
     ];
     let mut skipped = Vec::new();
     if p.scene.has_mirrors() {
-        for (name, mirrors) in [
-            ("two-pass paper", MirrorMode::Paper),
-            ("two-pass flux", MirrorMode::Flux),
-            ("two-pass images", MirrorMode::Images),
-        ] {
-            methods.push(RadiosityMethod { name, mirrors, view: ViewMode::ReflectMirrors });
-        }
+        methods.push(two_pass("two-pass paper", MirrorMode::Paper, DirectMode::Mesh));
+        methods.push(two_pass("two-pass flux", MirrorMode::Flux, DirectMode::Mesh));
+        methods.push(two_pass("two-pass flux, pixel direct", MirrorMode::Flux, DirectMode::Pixel));
+        methods.push(two_pass("two-pass images", MirrorMode::Images, DirectMode::Mesh));
+        methods.push(two_pass("two-pass images, pixel direct", MirrorMode::Images, DirectMode::Pixel));
     } else {
-        skipped
-            .push("two-pass paper, flux and images: the scene has no mirrors, so they equal two-pass off".to_string());
+        skipped.push(
+            "two-pass paper, flux and images (with either direct light): the scene has no mirrors, so they equal two-pass off"
+                .to_string(),
+        );
     }
 
     // The reference: given, cached, or path traced now with a share of the budget.
@@ -124,7 +135,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     let mut points = Vec::new();
     let mut finals: Vec<(&'static str, Vec<[f32; 3]>)> = Vec::new();
     for method in &methods {
-        let (mut method_points, image) = run_radiosity(&p, method, share, &camera, &reference)?;
+        let (mut method_points, image) = run_radiosity(&p, method, share, &camera, &reference, &progress)?;
         progress.stage(&format!(
             "{}: {} points, relMSE {:.4}",
             method.name,
@@ -168,6 +179,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
             Summary {
                 method,
                 seconds_to_rel_mse_0_01: mine.iter().find(|q| q.metrics.overall.rel_mse <= 0.01).map(|q| q.seconds),
+                seconds_to_rel_mse_0_002: mine.iter().find(|q| q.metrics.overall.rel_mse <= 0.002).map(|q| q.seconds),
                 lowest_rel_mse: mine.iter().map(|q| q.metrics.overall.rel_mse).fold(f64::INFINITY, f64::min),
             }
         })
@@ -190,11 +202,11 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
 
     println!("compare: {} ({}x{}, reference {reference_name})", p.scene.source, w, h);
     println!();
-    println!("| method | seconds to relMSE 0.01 | lowest relMSE |");
-    println!("|---|---:|---:|");
+    println!("| method | seconds to relMSE 0.01 | seconds to relMSE 0.002 | lowest relMSE |");
+    println!("|---|---:|---:|---:|");
     for s in &summary {
-        let t = s.seconds_to_rel_mse_0_01.map_or("not reached".to_string(), |t| format!("{t:.2}"));
-        println!("| {} | {t} | {:.4} |", s.method, s.lowest_rel_mse);
+        let [t, t2] = s.seconds_to_targets();
+        println!("| {} | {t} | {t2} | {:.4} |", s.method, s.lowest_rel_mse);
     }
     for s in &skipped {
         println!("skipped: {s}");
@@ -261,23 +273,34 @@ fn run_radiosity(
     seconds: f64,
     camera: &PinholeCamera,
     reference: &[[f32; 3]],
+    progress: &Progress,
 ) -> Result<(Vec<Point>, Image), String> {
     let settings = SolverSettings { mirrors: method.mirrors, max_seconds: 0.8 * seconds, ..p.settings.solver };
     let solver = Solver::new(&p.scene, &p.mesh, settings);
     let view_settings = ViewSettings { mode: method.view, ..p.settings.view() };
+    let run_settings = RunSettings {
+        solver: settings,
+        render: RenderSettings { direct: method.direct, ..p.settings.render },
+        ..p.settings.clone()
+    };
+    let lights = direct_lights(&p.scene, &p.mesh, &run_settings, progress);
+    let light_samples = p.settings.render.light_samples;
     let ladder: Vec<u64> = (0..40).map(|k| 1u64 << k).collect();
     let mut points = Vec::new();
     let mut error = None;
     let mut show =
         |radiance: &[[f64; 3]], shots: u64, shooting: f64, rays: u64, points: &mut Vec<Point>| -> Option<Image> {
-            let view = ViewScene::new(&p.mesh, radiance);
+            let mut view = ViewScene::new(&p.mesh, radiance);
+            if let Some(lights) = &lights {
+                view = view.with_direct(lights, light_samples);
+            }
             let (image, stats) = render_view(&view, camera, p.caster.as_ref(), &view_settings, &|_, _| {});
             match score(&image.pixels, reference, p) {
                 Ok((metrics, flip)) => points.push(Point {
                     method: method.name,
                     work: shots,
                     seconds: shooting + stats.seconds,
-                    rays: rays + stats.camera_rays + stats.reflected_rays,
+                    rays: rays + stats.camera_rays + stats.reflected_rays + stats.light_rays,
                     metrics,
                     flip,
                 }),
@@ -287,11 +310,17 @@ fn run_radiosity(
         };
     let solution = p.pool.install(|| {
         solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &ladder, &mut |s: Snapshot| {
-            let radiance = solver.shown_radiance_of_snapshot(&s);
+            let radiance = match method.direct {
+                DirectMode::Mesh => solver.shown_radiance_of_snapshot(&s),
+                DirectMode::Pixel => solver.shown_indirect_radiance_of_snapshot(&s),
+            };
             show(&radiance, s.shots, s.seconds, s.visibility_rays, &mut points);
         })
     });
-    let radiance = solver.shown_radiance(&solution);
+    let radiance = match method.direct {
+        DirectMode::Mesh => solver.shown_radiance(&solution),
+        DirectMode::Pixel => solver.shown_indirect_radiance(&solution),
+    };
     let image = p.pool.install(|| {
         show(
             &radiance,
@@ -371,7 +400,7 @@ fn plot_errors(path: &Path, title: &str, methods: &[&'static str], points: &[Poi
         y_format: &|y| format!("{y:.0e}"),
     };
     plot::log_log_svg(path, &spec, |chart| {
-        let palette = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK];
+        let palette = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK, RGBColor(230, 140, 0), RGBColor(120, 60, 160), RGBColor(0, 130, 130)];
         for (i, &method) in methods.iter().enumerate() {
             let curve: Vec<(f64, f64)> = positive
                 .iter()

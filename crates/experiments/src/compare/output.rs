@@ -46,7 +46,16 @@ pub(super) struct CompareReport<'a> {
 pub(super) struct Summary {
     pub(super) method: &'static str,
     pub(super) seconds_to_rel_mse_0_01: Option<f64>,
+    pub(super) seconds_to_rel_mse_0_002: Option<f64>,
     pub(super) lowest_rel_mse: f64,
+}
+
+impl Summary {
+    /// The seconds to relMSE 0.01 and 0.002 as table cells ("not reached" when not).
+    pub(super) fn seconds_to_targets(&self) -> [String; 2] {
+        [self.seconds_to_rel_mse_0_01, self.seconds_to_rel_mse_0_002]
+            .map(|t| t.map_or("not reached".to_string(), |t| format!("{t:.2}")))
+    }
 }
 
 pub(super) fn slug(name: &str) -> String {
@@ -109,13 +118,13 @@ pub(super) fn write_html(path: &Path, report: &CompareReport) -> std::io::Result
         writeln!(w, "<img src=\"errors.svg\" alt=\"error against run time\" width=\"760\">")?;
         writeln!(
             w,
-            "<h2>Summary</h2><table><tr><th>method</th><th>seconds to relMSE 0.01</th><th>lowest relMSE</th></tr>"
+            "<h2>Summary</h2><table><tr><th>method</th><th>seconds to relMSE 0.01</th><th>seconds to relMSE 0.002</th><th>lowest relMSE</th></tr>"
         )?;
         for s in &report.summary {
-            let t = s.seconds_to_rel_mse_0_01.map_or("not reached".to_string(), |t| format!("{t:.2}"));
+            let [t, t2] = s.seconds_to_targets();
             writeln!(
                 w,
-                "<tr><td style=\"text-align:left\">{}</td><td>{t}</td><td>{:.4}</td></tr>",
+                "<tr><td style=\"text-align:left\">{}</td><td>{t}</td><td>{t2}</td><td>{:.4}</td></tr>",
                 escape(s.method),
                 s.lowest_rel_mse
             )?;

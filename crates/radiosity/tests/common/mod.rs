@@ -6,6 +6,7 @@ pub use espelho_raycast::{each_backend, Backend};
 use espelho_scene::{Mesh, MeshSettings, Scene};
 use glam::DVec3;
 
+#[allow(unused_imports)]
 pub use espelho_scene::builder::{horizontal_rect, unit_cube_faces, ObjBuilder};
 
 /// Meshes and solves a scene with `backend` (tests run over every backend with
