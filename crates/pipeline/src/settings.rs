@@ -4,7 +4,7 @@
 use std::collections::BTreeSet;
 
 use espelho_radiosity::SolverSettings;
-use espelho_scene::{MeshSettings, MeshingSettings, Scene, DEFAULT_EDGE_DIVISOR};
+use espelho_scene::{MeshSettings, MeshingSettings, Scene};
 use espelho_settings::{check_flags, resolve, SettingError, Settings};
 use espelho_view::view::ViewSettings;
 use espelho_view::{DirectMode, ImageSettings, RenderSettings};
@@ -44,18 +44,20 @@ impl Flags {
     }
 }
 
-/// Under `--direct pixel`, the default edge is the scene's diagonal over this (not
-/// [`DEFAULT_EDGE_DIVISOR`]): chosen by the sweep in docs/direct-light.md.
-pub const PIXEL_DIRECT_EDGE_DIVISOR: f64 = 10.0;
+/// Under `--direct pixel` (from the command line), the edges the scene's file or the
+/// defaults give are multiplied by this unless `--max-edge` (`--mirror-max-edge`) is
+/// given: chosen by the sweep in docs/direct-light.md.
+pub const PIXEL_DIRECT_EDGE_FACTOR: f64 = 1.5;
 
-/// Under `--direct pixel`, the default residual (not the solver's): chosen by the
-/// sweep in docs/direct-light.md.
+/// Under `--direct pixel` (from the command line), the residual is at least this
+/// unless `--residual` is given: chosen by the sweep in docs/direct-light.md.
 pub const PIXEL_DIRECT_RESIDUAL: f64 = 1e-2;
 
 /// Every stage's resolved settings for one run: what the report records.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSettings {
-    /// `[meshing]` as resolved (edge lengths as given; `mesh` holds the ones used).
+    /// `[meshing]` as resolved (edge lengths as given; `mesh` holds the ones used,
+    /// which `--direct pixel` may coarsen).
     pub meshing: MeshingSettings,
     /// The edge lengths the mesh was built with.
     pub mesh: MeshSettings,
@@ -74,21 +76,28 @@ impl RunSettings {
         let image = resolve(&flags.image, &given, scene.section(ImageSettings::SECTION))?;
         let render = resolve(&flags.render, &given, scene.section(RenderSettings::SECTION))?;
         solver.seed = render.seed;
-        let mut divisor = DEFAULT_EDGE_DIVISOR;
-        if render.direct == DirectMode::Pixel {
-            // Where neither the flag nor the file sets them, `--direct pixel` takes its own
-            // defaults: the indirect light left to the mesh is smooth.
-            let set = |section: &str, field: &str| {
-                flags.given(field) || scene.section(section).is_some_and(|(_, t)| t.contains_key(field))
-            };
-            if !set(MeshingSettings::SECTION, "max_edge") {
-                divisor = PIXEL_DIRECT_EDGE_DIVISOR;
+        let mut mesh = meshing.mesh_settings(scene);
+        // `--direct pixel` asked for on the command line of a scene meshed for the
+        // classic second pass: the indirect light left to the mesh is smooth, so it
+        // takes a coarser mesh and an earlier residual, unless the command line sets
+        // them or the scene file itself asks for `direct = "pixel"` (its own settings
+        // are then meant for it).
+        let file_is_pixel = scene
+            .section(RenderSettings::SECTION)
+            .and_then(|(_, t)| t.get("direct"))
+            .is_some_and(|v| v.as_str() == Some(DirectMode::Pixel.name()));
+        if render.direct == DirectMode::Pixel && !file_is_pixel {
+            if !flags.given("max_edge") {
+                mesh.max_edge *= PIXEL_DIRECT_EDGE_FACTOR;
             }
-            if !set(SolverSettings::SECTION, "residual") {
-                solver.residual = PIXEL_DIRECT_RESIDUAL;
+            if !flags.given("mirror_max_edge") {
+                mesh.mirror_max_edge *= PIXEL_DIRECT_EDGE_FACTOR;
+            }
+            if !flags.given("residual") {
+                solver.residual = solver.residual.max(PIXEL_DIRECT_RESIDUAL);
             }
         }
-        Ok(RunSettings { mesh: meshing.mesh_settings_with(scene, divisor), meshing, solver, image, render })
+        Ok(RunSettings { mesh, meshing, solver, image, render })
     }
 
     /// The view pass's settings.

@@ -22,7 +22,7 @@ use serde::Deserialize;
 
 pub use error::SceneError;
 pub use mesh::{Element, ElementAttributes, Mesh, MeshSettings};
-pub use settings::{MeshingSettings, DEFAULT_EDGE_DIVISOR};
+pub use settings::MeshingSettings;
 
 /// How a surface reflects light.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

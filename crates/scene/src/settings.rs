@@ -42,22 +42,13 @@ impl Settings for MeshingSettings {
     }
 }
 
-/// The default edge is the scene's bounding-box diagonal over this.
-pub const DEFAULT_EDGE_DIVISOR: f64 = 20.0;
-
 impl MeshingSettings {
     /// The edge lengths for `scene`: as given, else a twentieth of its bounding-box
     /// diagonal on diffuse surfaces and half the diffuse edge on mirrors (mirror
     /// patches must be small compared with the distances involved).
     pub fn mesh_settings(&self, scene: &Scene) -> MeshSettings {
-        self.mesh_settings_with(scene, DEFAULT_EDGE_DIVISOR)
-    }
-
-    /// [`MeshingSettings::mesh_settings`] with the diagonal divided by `divisor`
-    /// where no edge is given (a coarser default serves `--direct pixel`).
-    pub fn mesh_settings_with(&self, scene: &Scene, divisor: f64) -> MeshSettings {
         let (lo, hi) = scene.bounds();
-        let max_edge = self.max_edge.unwrap_or((hi - lo).length() / divisor);
+        let max_edge = self.max_edge.unwrap_or((hi - lo).length() / 20.0);
         MeshSettings { max_edge, mirror_max_edge: self.mirror_max_edge.unwrap_or(max_edge / 2.0) }
     }
 }

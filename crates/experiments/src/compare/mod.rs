@@ -24,7 +24,7 @@ use crate::plot;
 
 /// `espelho compare`.
 #[derive(clap::Args, Debug)]
-#[command(mut_arg("mode", |a| a.hide(true)), mut_arg("mirrors", |a| a.hide(true)))]
+#[command(mut_arg("mode", |a| a.hide(true)), mut_arg("mirrors", |a| a.hide(true)), mut_arg("direct", |a| a.hide(true)))]
 pub struct CompareArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
@@ -73,14 +73,26 @@ struct RadiosityMethod {
 
 /// `espelho compare`; `given` names the settings whose flags were given.
 pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Result<(), String> {
-    crate::refuse_flags(&given, &["mode", "mirrors"], "compare runs every method and mirror mode itself")?;
+    crate::refuse_flags(
+        &given,
+        &["mode", "mirrors", "direct"],
+        "compare runs every method, mirror mode and source of direct light itself",
+    )?;
     if !(args.budget.is_finite() && args.budget > 0.0) {
         return Err(format!("--budget: expected a positive number of seconds, found {}", args.budget));
     }
     check_output_dir(&args.out)?;
     let flags = Flags { given, ..args.flags.clone() };
     let progress = Progress::new();
-    let p = prepare(&args.scene.request(flags), &progress)?;
+    let p = prepare(&args.scene.request(flags.clone()), &progress)?;
+    // The pixel-direct methods run at their own defaults (a coarser mesh and an
+    // earlier residual where the command line does not set them, see
+    // `espelho_pipeline::settings::PIXEL_DIRECT_EDGE_FACTOR`): each method as a user
+    // would run it.
+    let mut pixel_flags = flags;
+    pixel_flags.render.direct = DirectMode::Pixel;
+    pixel_flags.given.insert("direct".to_string());
+    let pixel_p = prepare(&args.scene.request(pixel_flags), &progress)?;
     create_output_dir(&args.out.join("images"))?;
     let started = Instant::now();
 
@@ -135,7 +147,11 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     let mut points = Vec::new();
     let mut finals: Vec<(&'static str, Vec<[f32; 3]>)> = Vec::new();
     for method in &methods {
-        let (mut method_points, image) = run_radiosity(&p, method, share, &camera, &reference, &progress)?;
+        let prepared = match method.direct {
+            DirectMode::Mesh => &p,
+            DirectMode::Pixel => &pixel_p,
+        };
+        let (mut method_points, image) = run_radiosity(prepared, method, share, &camera, &reference, &progress)?;
         progress.stage(&format!(
             "{}: {} points, relMSE {:.4}",
             method.name,
