@@ -42,6 +42,7 @@ const BAD: &[(&str, &str, &str)] = &[
     ("unknown_obj_statement", "scene.obj:8", "unknown OBJ statement `curv`"),
     ("garbage_obj", "scene.obj", "not UTF-8"),
     ("unknown_mirror_mode", "scene.toml: solver.mirrors", "expected one of `off`, `paper`, `flux`, `images`"),
+    ("unknown_direct", "scene.toml: render.direct", "unknown variant `pxl`, expected `mesh` or `pixel`"),
     ("zero_mirror_depth", "scene.toml: solver.mirror_depth", "expected at least 1"),
     ("unknown_edge_name", "scene.toml: meshing.edges.marble", "no object or material of the mesh is called `marble`"),
     ("truncated_obj", "scene.obj:13", "needs at least 3 vertices, found 2"),
@@ -790,6 +791,12 @@ fn a_new_users_mistakes_are_caught_before_any_work_and_leave_nothing_behind() {
         (vec!["render", obj.to_str().unwrap(), "--out", o], "expected a scene description (.toml)"),
         (vec!["mirrors-study", scene, "--width", "8", "--out", o], "unexpected argument '--width'"),
         (vec!["render", "tests/data/bad/zero_spp/scene.toml", "--out", o], "image.spp: expected at least 1"),
+        (vec!["render", scene, "--light-samples", "0", "--out", o], "--light-samples: expected at least 1, found 0"),
+        (
+            vec!["render", scene, "--direct", "pixel", "--mode", "path", "--out", o],
+            "the path tracer finds direct light",
+        ),
+        (vec!["render", scene, "--light-samples", "4", "--out", o], "--light-samples: only with --direct pixel"),
     ];
     for (args, message) in &cases {
         let r = espelho(args);
@@ -822,10 +829,55 @@ fn a_new_users_mistakes_are_caught_before_any_work_and_leave_nothing_behind() {
     for (args, message) in [
         (vec!["mirrors-study", scene, "--mirrors", "paper", "--out", u], "--mirrors: mirrors-study compares"),
         (vec!["compare", scene, "--mirrors", "paper", "--out", u], "--mirrors: compare runs every method"),
+        (vec!["compare", scene, "--direct", "pixel", "--out", u], "--direct: compare runs every method"),
+        (vec!["bench", scene, "--direct", "pixel"], "--direct: bench times"),
+        (vec!["mirrors-study", scene, "--light-samples", "2", "--out", u], "--light-samples: mirrors-study compares"),
         (vec!["bench", scene, "--mode", "path"], "--mode: bench times"),
     ] {
         let r = espelho(&args);
         assert!(!r.status.success() && stderr(&r).contains(message), "{args:?}: {}", stderr(&r));
         assert!(!unmade.exists(), "{args:?} left {} behind", unmade.display());
     }
+}
+
+/// `--direct pixel` end to end: the report names the lights sampled and the shadow
+/// rays cast, and the phase that found the chains; given on the command line it
+/// coarsens the scene file's edges by 1.5 and loosens the residual, unless the flags
+/// set them; `--direct mesh` (the default) reports no lights.
+#[test]
+fn pixel_direct_renders_reports_its_lights_and_takes_its_own_defaults() {
+    let small = ["--max-shots", "40", "--mirrors", "images", "--mirror-depth", "2"];
+    let mesh = render_report(&small);
+    assert!(mesh["direct_lights"].is_null(), "{}", mesh["direct_lights"]);
+    assert_eq!(mesh["view_pass"]["light_rays"], 0);
+    let mut args = small.to_vec();
+    args.extend(["--direct", "pixel", "--light-samples", "2"]);
+    let pixel = render_report(&args);
+    assert_eq!(pixel["settings"]["render"]["direct"], "pixel");
+    assert_eq!(pixel["settings"]["render"]["light_samples"], 2);
+    let lights = &pixel["direct_lights"];
+    assert!(lights["emitters"].as_u64().unwrap() > 0, "{lights}");
+    assert_eq!(lights["apertures"], 2, "{lights}");
+    assert!(lights["virtual_emitters"].as_u64().unwrap() > 0, "{lights}");
+    assert_eq!(lights["max_depth"], 2, "{lights}");
+    assert!(pixel["view_pass"]["light_rays"].as_u64().unwrap() > 0);
+    assert!(pixel["phases"].as_array().unwrap().iter().any(|p| p["name"] == "direct_lights"));
+    let edge = |r: &serde_json::Value, key: &str| r["settings"]["mesh"][key].as_f64().unwrap();
+    for key in ["max_edge", "mirror_max_edge"] {
+        assert!(
+            (edge(&pixel, key) - 1.5 * edge(&mesh, key)).abs() < 1e-9,
+            "{key}: {} vs {}",
+            edge(&pixel, key),
+            edge(&mesh, key)
+        );
+    }
+    assert_eq!(pixel["settings"]["solver"]["residual"], 0.01);
+    // Flags win over the pixel defaults.
+    args.extend(["--max-edge", "150", "--residual", "0.05"]);
+    let given = render_report(&args);
+    assert_eq!(edge(&given, "max_edge"), 150.0);
+    assert_eq!(given["settings"]["solver"]["residual"], 0.05);
+    // Mirrors off: the view pass follows the first pass and makes no virtual emitters.
+    let off = render_report(&["--max-shots", "10", "--mirrors", "off", "--direct", "pixel"]);
+    assert_eq!(off["direct_lights"]["virtual_emitters"], 0, "{}", off["direct_lights"]);
 }

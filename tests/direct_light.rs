@@ -88,12 +88,8 @@ struct Corner {
 
 fn corner(ceiling: bool) -> Corner {
     let (l_e, rho, wall_rho, ceiling_rho) = (6.0, 0.5, 0.9, 0.8);
-    let light = [
-        DVec3::new(0.5, 1.0, -0.1),
-        DVec3::new(0.5, 1.0, 0.1),
-        DVec3::new(0.5, 1.2, 0.1),
-        DVec3::new(0.5, 1.2, -0.1),
-    ];
+    let light =
+        [DVec3::new(0.5, 1.0, -0.1), DVec3::new(0.5, 1.0, 0.1), DVec3::new(0.5, 1.2, 0.1), DVec3::new(0.5, 1.2, -0.1)];
     let mut obj = ObjBuilder::default();
     obj.polygon("light", &light);
     obj.polygon("floor", &espelho_scene::builder::horizontal_rect(0.0, 6.0, -5.0, 5.0, 0.0, false));
@@ -239,11 +235,7 @@ fn in_a_furnace_of_reflecting_emitters_direct_plus_indirect_is_the_whole() {
         let solver = Solver::new(&s, &mesh, settings);
         let solution = solver.solve(caster.as_ref(), &mut |_, _| {});
         let e = std::f64::consts::PI * l_e;
-        let delta = solution
-            .vertex_direct_radiosity
-            .iter()
-            .map(|d| (1.0 - d[0] / (rho * e)).abs())
-            .fold(0.0, f64::max);
+        let delta = solution.vertex_direct_radiosity.iter().map(|d| (1.0 - d[0] / (rho * e)).abs()).fold(0.0, f64::max);
         assert!(delta < 0.1, "row sums within {delta} of one: the split is not the direct light");
         let size = 16;
         let camera = PinholeCamera::new(&s.camera, size, size);

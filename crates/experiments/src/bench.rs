@@ -16,7 +16,12 @@ use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
 /// `espelho bench`: the settings of meshing, the first pass, the image and the view
 /// pass apply (the mode is its own: every pass is timed).
 #[derive(clap::Args, Debug)]
-#[command(mut_arg("mode", |a| a.hide(true)), mut_arg("mirrors", |a| a.hide(true)))]
+#[command(
+    mut_arg("mode", |a| a.hide(true)),
+    mut_arg("mirrors", |a| a.hide(true)),
+    mut_arg("direct", |a| a.hide(true)),
+    mut_arg("light_samples", |a| a.hide(true))
+)]
 pub struct BenchArgs {
     #[command(flatten)]
     pub scene: SceneArgs,
@@ -193,8 +198,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     }
     crate::refuse_flags(
         &given,
-        &["mode", "mirrors"],
-        "bench times the first pass with mirrors off and the two-pass view pass, then solves every mirror mode itself",
+        &["mode", "mirrors", "direct", "light_samples"],
+        "bench times the first pass with mirrors off and the classic two-pass view pass (direct light from the mesh), then solves every mirror mode itself",
     )?;
     let flags = Flags { given, ..args.flags.clone() };
     let progress = Progress::new();

@@ -29,6 +29,9 @@ pub struct RenderRequest {
     pub snapshots: bool,
 }
 
+const PATH_HAS_NO_DIRECT: &str =
+    "--direct, --light-samples: the path tracer finds direct light itself; they serve the view pass (--mode two-pass or radiosity)";
+
 /// `espelho render`: checks every flag and the output directory before any work,
 /// then runs the pipeline the mode names.
 pub fn run(r: &RenderRequest) -> Result<(), String> {
@@ -37,12 +40,18 @@ pub fn run(r: &RenderRequest) -> Result<(), String> {
     if r.snapshots && flags.given("mode") && flags.render.mode != RenderMode::Path {
         return Err("--snapshots: only with --mode path (the path tracer's progressive images)".into());
     }
+    if (flags.given("direct") || flags.given("light_samples"))
+        && flags.given("mode")
+        && flags.render.mode == RenderMode::Path
+    {
+        return Err(PATH_HAS_NO_DIRECT.into());
+    }
     check_output_dir(&r.out)?;
     let progress = Progress::new();
     let mut p = prepare(&r.request, &progress)?;
     if p.settings.render.mode == RenderMode::Path {
         if flags.given("direct") || flags.given("light_samples") {
-            return Err("--direct, --light-samples: the path tracer finds direct light itself; they serve the view pass (--mode two-pass or radiosity)".into());
+            return Err(PATH_HAS_NO_DIRECT.into());
         }
         return run_path(r, &mut p, &progress);
     }

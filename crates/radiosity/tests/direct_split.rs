@@ -31,14 +31,19 @@ fn the_direct_part_is_what_the_emitters_own_shots_deposited_in_every_mirror_mode
             let settings = |max_shots| SolverSettings { mirrors, max_shots, residual: 0.0, ..Default::default() };
             let (mesh, emission) = solve(backend, &scene, 150.0, settings(0));
             let emitters: Vec<usize> = (0..mesh.elements.len())
-                .filter(|&e| !mesh.attributes.is_mirror(e) && mesh.attributes.emitted_radiance[e].iter().any(|&l| l > 0.0))
+                .filter(|&e| {
+                    !mesh.attributes.is_mirror(e) && mesh.attributes.emitted_radiance[e].iter().any(|&l| l > 0.0)
+                })
                 .collect();
             let n = emitters.len() as u64;
             let (_, first) = solve(backend, &scene, 150.0, settings(n));
             let (_, full) = solve(backend, &scene, 150.0, settings(4 * n + 100));
             for &e in &emitters {
                 let emitted = std::f64::consts::PI * mesh.attributes.emitted_radiance[e][0];
-                assert!(first.element_unshot[e][0] < 1e-6 * emitted, "{mirrors}: emitter {e} not among the first {n} shots");
+                assert!(
+                    first.element_unshot[e][0] < 1e-6 * emitted,
+                    "{mirrors}: emitter {e} not among the first {n} shots"
+                );
             }
             let mut direct_total = 0.0;
             for v in 0..mesh.positions.len() {
@@ -51,7 +56,10 @@ fn the_direct_part_is_what_the_emitters_own_shots_deposited_in_every_mirror_mode
                         "{mirrors}: vertex {v} channel {c}: direct {} vs the emitters' shots {expected}",
                         d[c]
                     );
-                    assert!(d[c] >= 0.0 && d[c] <= (b[c] - b0[c]) * (1.0 + 1e-12), "{mirrors}: vertex {v}: {d:?} of {b:?}");
+                    assert!(
+                        d[c] >= 0.0 && d[c] <= (b[c] - b0[c]) * (1.0 + 1e-12),
+                        "{mirrors}: vertex {v}: {d:?} of {b:?}"
+                    );
                     direct_total += d[c];
                 }
             }
@@ -60,7 +68,9 @@ fn the_direct_part_is_what_the_emitters_own_shots_deposited_in_every_mirror_mode
             for v in 0..mesh.positions.len() {
                 for c in 0..3 {
                     let received = first.vertex_radiosity[v][c] - emission.vertex_radiosity[v][c];
-                    assert!((first.vertex_direct_radiosity[v][c] - received).abs() <= 1e-12 * received.abs().max(1e-300));
+                    assert!(
+                        (first.vertex_direct_radiosity[v][c] - received).abs() <= 1e-12 * received.abs().max(1e-300)
+                    );
                 }
             }
         }

@@ -416,7 +416,17 @@ fn plot_errors(path: &Path, title: &str, methods: &[&'static str], points: &[Poi
         y_format: &|y| format!("{y:.0e}"),
     };
     plot::log_log_svg(path, &spec, |chart| {
-        let palette = [RED, BLUE, GREEN, MAGENTA, CYAN, BLACK, RGBColor(230, 140, 0), RGBColor(120, 60, 160), RGBColor(0, 130, 130)];
+        let palette = [
+            RED,
+            BLUE,
+            GREEN,
+            MAGENTA,
+            CYAN,
+            BLACK,
+            RGBColor(230, 140, 0),
+            RGBColor(120, 60, 160),
+            RGBColor(0, 130, 130),
+        ];
         for (i, &method) in methods.iter().enumerate() {
             let curve: Vec<(f64, f64)> = positive
                 .iter()
