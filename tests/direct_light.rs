@@ -231,7 +231,8 @@ fn in_a_furnace_of_reflecting_emitters_direct_plus_indirect_is_the_whole() {
         let mtl = format!("newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n");
         let s = scene(&obj, &mtl, [0.5, 0.5, 0.5], [0.5, 0.5, 1.0], [0.0, 1.0, 0.0], 60.0);
         let (mesh, caster) = build(backend, &s, 0.2);
-        let settings = SolverSettings { residual: 1e-6, mirrors: MirrorMode::Off, ..Default::default() };
+        let settings =
+            SolverSettings { residual: 1e-6, mirrors: MirrorMode::Off, keep_direct: true, ..Default::default() };
         let solver = Solver::new(&s, &mesh, settings);
         let solution = solver.solve(caster.as_ref(), &mut |_, _| {});
         let e = std::f64::consts::PI * l_e;
@@ -262,5 +263,45 @@ fn in_a_furnace_of_reflecting_emitters_direct_plus_indirect_is_the_whole() {
             (m_pixel - exact).abs() <= mesh_bound + rho * l_e * delta + noise,
             "pixel {m_pixel} vs exact {exact} (δ {delta})"
         );
+    });
+}
+
+/// A faceted concave mirror (30 facets on a ring, all facing its centre and so each
+/// other) around a light: chains grow as 30 · 29^(d−1), so depth 8 would be 10¹³ of
+/// them per emitter element. They are bounded: the depth gives way until at most
+/// `MAX_CHAINS_PER_EMITTER` remain (here depth 1, one chain per facet), every
+/// emitter element is reported as limited, and finding them is quick.
+#[test]
+fn a_faceted_mirror_bounds_its_chains_and_reports_it() {
+    each_backend(|backend| {
+        let facets = 30;
+        let mut obj = ObjBuilder::default();
+        obj.polygon("light", &espelho_scene::builder::horizontal_rect(-0.1, 0.1, -0.1, 0.1, 0.5, false));
+        obj.polygon("ceiling", &espelho_scene::builder::horizontal_rect(-3.0, 3.0, -3.0, 3.0, 2.0, true));
+        for i in 0..facets {
+            let angle = |k: f64| 2.0 * std::f64::consts::PI * k / facets as f64;
+            let (a, b) = (angle(i as f64), angle(i as f64 + 1.0));
+            let at = |t: f64, y: f64| DVec3::new(2.0 * t.cos(), y, 2.0 * t.sin());
+            // Wound so that the front faces the ring's centre.
+            obj.polygon("mirror", &[at(a, 0.2), at(b, 0.2), at(b, 1.5), at(a, 1.5)]);
+        }
+        let mtl = "newmtl light\nKd 0 0 0\nKe 5 5 5\nnewmtl ceiling\nKd 0.5 0.5 0.5\nnewmtl mirror\nillum 3\nKs 0.9 0.9 0.9\n";
+        let s = scene(&obj, mtl, [0.0, 1.0, 1.5], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], 60.0);
+        let (mesh, caster) = build(backend, &s, 0.5);
+        let start = std::time::Instant::now();
+        let lights = DirectLights::new(&s, &mesh, Some(8));
+        let summary = lights.summary;
+        assert!(start.elapsed().as_secs_f64() < 10.0, "finding the chains took {:?}", start.elapsed());
+        assert_eq!(summary.apertures, facets, "{summary:?}");
+        assert_eq!(summary.emitters_depth_limited, summary.emitters, "{summary:?}");
+        assert!(summary.virtual_emitters <= summary.emitters * espelho_view::direct::MAX_CHAINS_PER_EMITTER);
+        assert_eq!(summary.virtual_emitters, summary.emitters * facets, "depth 1: one chain per facet: {summary:?}");
+        assert!(summary.chains_cut_at_depth > 0, "{summary:?}");
+        // And the light those chains carry arrives: the ceiling is lit through the facets too.
+        let at = SurfacePoint { position: DVec3::new(1.0, 2.0, 0.3), normal: -DVec3::Y, scale: 10.0 };
+        let (with, _, _) = lights.estimate_at(caster.as_ref(), &at, [0.5; 3], 256, 1);
+        let direct_only = DirectLights::new(&s, &mesh, None);
+        let (without, _, _) = direct_only.estimate_at(caster.as_ref(), &at, [0.5; 3], 256, 1);
+        assert!(without[0] > 0.0 && with[0] > without[0], "{with:?} vs {without:?}");
     });
 }

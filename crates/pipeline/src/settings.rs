@@ -97,6 +97,7 @@ impl RunSettings {
                 solver.residual = solver.residual.max(PIXEL_DIRECT_RESIDUAL);
             }
         }
+        solver.keep_direct = render.direct == DirectMode::Pixel;
         Ok(RunSettings { mesh, meshing, solver, image, render })
     }
 

@@ -44,6 +44,12 @@ pub struct SolverSettings {
     #[arg(skip)]
     #[serde(skip_deserializing)]
     pub accumulation: Accumulation,
+    /// Keep each vertex's direct part apart ([`crate::Solution::vertex_direct_radiosity`]),
+    /// for `--direct pixel`; set by the caller. Without it the direct part stays zero
+    /// and the loop does none of the bookkeeping.
+    #[arg(skip)]
+    #[serde(skip_deserializing)]
+    pub keep_direct: bool,
 }
 
 impl Default for SolverSettings {
@@ -60,6 +66,7 @@ impl Default for SolverSettings {
             ambient: false,
             seed: 0,
             accumulation: Accumulation::F64,
+            keep_direct: false,
         }
     }
 }

@@ -47,7 +47,8 @@ pub struct Solution {
     /// Radiosity B of each vertex (zero on mirrors), W/m² in scene units, per channel.
     pub vertex_radiosity: Vec<[f64; 3]>,
     /// The part of `vertex_radiosity` that arrived straight from emitters, directly or
-    /// by way of mirrors (emission excluded): what `--direct pixel` computes per pixel instead.
+    /// by way of mirrors (emission excluded): what `--direct pixel` computes per pixel
+    /// instead. Zero unless [`crate::SolverSettings::keep_direct`].
     pub vertex_direct_radiosity: Vec<[f64; 3]>,
     /// Unshot radiosity left on each element.
     pub element_unshot: Vec<[f64; 3]>,

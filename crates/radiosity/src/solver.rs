@@ -142,7 +142,7 @@ impl<'a> Solver<'a> {
             .collect();
         // The part of each element's unshot radiosity that is its own emission, not yet
         // shot: what its next shot carries of it is direct light (`Receipts::direct`).
-        let mut unshot_emission: Vec<[f64; 3]> = unshot.clone();
+        let mut unshot_emission: Vec<[f64; 3]> = if self.settings.keep_direct { unshot.clone() } else { Vec::new() };
         let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
         let mut stats = SolverStats::default();
         let mirror_context = MirrorContext {
@@ -195,7 +195,7 @@ impl<'a> Solver<'a> {
             for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
                 *total += b * mesh.elements[best].area;
             }
-            let emission = std::mem::take(&mut unshot_emission[best]);
+            let emission = unshot_emission.get_mut(best).map_or([0.0; 3], std::mem::take);
             let samples = ShotSamples::new(mesh, &self.settings, best, stats.shots);
             stats.visibility_rays +=
                 shoot(&receivers.list, self.settings.accumulation, caster, &samples, shot_radiosity, &mut receipts);

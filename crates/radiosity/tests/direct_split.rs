@@ -28,7 +28,13 @@ fn the_direct_part_is_what_the_emitters_own_shots_deposited_in_every_mirror_mode
         let files = [("cornell.toml", toml.as_str()), ("cornell.obj", obj.as_str()), ("cornell.mtl", mtl.as_str())];
         let scene = Scene::from_memory(&files, "cornell.toml").unwrap();
         for mirrors in MirrorMode::ALL {
-            let settings = |max_shots| SolverSettings { mirrors, max_shots, residual: 0.0, ..Default::default() };
+            let settings = |max_shots| SolverSettings {
+                mirrors,
+                max_shots,
+                residual: 0.0,
+                keep_direct: true,
+                ..Default::default()
+            };
             let (mesh, emission) = solve(backend, &scene, 150.0, settings(0));
             let emitters: Vec<usize> = (0..mesh.elements.len())
                 .filter(|&e| {
