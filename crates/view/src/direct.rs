@@ -280,9 +280,8 @@ pub(crate) fn add_clear_tests(queue: &LightQueue, blocked: &[bool], sums: &mut [
     for t in &queue.tests {
         let rays = &blocked[t.first_ray as usize..(t.first_ray + t.rays) as usize];
         if rays.iter().all(|b| !b) {
-            let sum = &mut sums[t.pixel as usize];
-            for c in 0..3 {
-                sum[c] += t.radiance[c];
+            for (sum, l) in sums[t.pixel as usize].iter_mut().zip(t.radiance) {
+                *sum += l;
             }
         }
     }
