@@ -633,10 +633,18 @@ fn compare_produces_every_file_and_a_report_that_renders() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
     let methods: Vec<&str> = report["methods"].as_array().unwrap().iter().map(|m| m.as_str().unwrap()).collect();
-    assert_eq!(methods, ["radiosity", "two-pass off", "path"], "no mirrors: the mirror variants are skipped");
+    assert_eq!(
+        methods,
+        ["radiosity", "two-pass off", "two-pass off, pixel direct", "path"],
+        "no mirrors: the mirror variants are skipped"
+    );
     assert!(report["skipped"][0].as_str().unwrap().contains("no mirrors"));
+    // Every method has its times to both targets in the summary (null when not reached).
+    for s in report["summary"].as_array().unwrap() {
+        assert!(s.get("seconds_to_rel_mse_0_01").is_some() && s.get("seconds_to_rel_mse_0_002").is_some(), "{s}");
+    }
     for m in &methods {
-        let file = m.replace(' ', "-");
+        let file = m.replace(", ", "-").replace(' ', "-");
         assert!(
             out.join(format!("images/{file}.png")).exists() && out.join(format!("images/{file}-error.png")).exists()
         );

@@ -58,8 +58,9 @@ impl Summary {
     }
 }
 
+/// A method's name as a file name: "two-pass flux, pixel direct" → "two-pass-flux-pixel-direct".
 pub(super) fn slug(name: &str) -> String {
-    name.replace(' ', "-")
+    name.replace(", ", "-").replace(' ', "-")
 }
 
 pub(super) fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
