@@ -154,7 +154,12 @@ fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
 
 /// A small, fast version of the built-in scene.
 fn small_builtin(out: &Path, threads: &str) -> Output {
-    espelho(&[
+    small_builtin_with(out, threads, &[])
+}
+
+/// [`small_builtin`] with more flags.
+fn small_builtin_with(out: &Path, threads: &str, more: &[&str]) -> Output {
+    let mut args = vec![
         "render",
         "--out",
         out.to_str().unwrap(),
@@ -174,7 +179,9 @@ fn small_builtin(out: &Path, threads: &str) -> Output {
         threads,
         "--seed",
         "11",
-    ])
+    ];
+    args.extend_from_slice(more);
+    espelho(&args)
 }
 
 #[test]
@@ -232,6 +239,13 @@ fn same_seed_gives_the_same_result_whatever_the_thread_count() {
         );
     }
     assert_eq!(read_exr(&a.path().join("image.exr")).2, read_exr(&b.path().join("image.exr")).2);
+    // Direct light per pixel too (light samples, virtual emitters, the first pass's split).
+    let (c, d) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let pixel = ["--direct", "pixel", "--light-samples", "2"];
+    assert!(small_builtin_with(c.path(), "1", &pixel).status.success());
+    assert!(small_builtin_with(d.path(), "2", &pixel).status.success());
+    assert_eq!(read_exr(&c.path().join("image.exr")).2, read_exr(&d.path().join("image.exr")).2);
+    assert_ne!(read_exr(&a.path().join("image.exr")).2, read_exr(&c.path().join("image.exr")).2);
 }
 
 /// Renders the built-in scene into a fresh directory with `args` and returns its report.
@@ -670,6 +684,8 @@ fn compare_produces_every_file_and_a_report_that_renders() {
     // The CSV has one row per point.
     let csv = std::fs::read_to_string(out.join("errors.csv")).unwrap();
     assert_eq!(csv.lines().count(), points.len() + 1);
+    // A method whose name holds a comma is one quoted field.
+    assert!(csv.lines().any(|l| l.starts_with("\"two-pass off, pixel direct\",")), "{csv}");
 
     // A second compare reuses the cached reference; with `--ambient` its first-pass
     // images show the ambient term (the known answer for the term itself is the

@@ -63,6 +63,15 @@ pub(super) fn slug(name: &str) -> String {
     name.replace(", ", "-").replace(' ', "-")
 }
 
+/// A CSV field, quoted (RFC 4180) when it holds a comma or a quote.
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
 pub(super) fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
     write_atomically(path, |w| {
         writeln!(
@@ -74,7 +83,7 @@ pub(super) fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
             writeln!(
                 w,
                 "{},{},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
-                q.method,
+                csv_field(q.method),
                 q.work,
                 q.seconds,
                 q.rays,
