@@ -1,6 +1,8 @@
 //! The second pass: eye rays through jittered pixel samples, reflected off
 //! mirrors, ending on diffuse surfaces where they take the radiance
-//! interpolated from the element's vertices (docs/method.md, "The view pass").
+//! interpolated from the element's vertices (docs/method.md, "The view pass"); under
+//! `--direct pixel` the vertices hold only the indirect part and shadow rays add the
+//! direct light at each diffuse hit ([`crate::direct`]).
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
@@ -62,7 +64,7 @@ pub struct ViewStats {
     pub tiles: u64,
     pub tiles_rendered: u64,
     /// Under `--direct pixel`: shadow rays cast for direct light (a path by way of
-    /// mirrors casts one per real leg), and the seconds they took, summed over threads.
+    /// mirrors casts one per real leg), and the seconds spent casting them, summed over threads.
     pub light_rays: u64,
     pub light_thread_seconds: f64,
 }
