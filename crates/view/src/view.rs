@@ -188,8 +188,9 @@ pub fn render_view_until(
     (image, stats)
 }
 
-/// The camera rays of one tile, pixel by pixel, with the pixel (within the tile) each belongs to.
-fn camera_rays(camera: &PinholeCamera, settings: &ViewSettings, x0: u32, y0: u32) -> (Vec<Ray>, Vec<u32>) {
+/// The camera rays of one tile, pixel by pixel, with the path each starts (its pixel
+/// within the tile and its sample within the pixel).
+fn camera_rays(camera: &PinholeCamera, settings: &ViewSettings, x0: u32, y0: u32) -> (Vec<Ray>, Vec<PathState>) {
     let w = TILE.min(settings.width - x0);
     let h = TILE.min(settings.height - y0);
     let spp = settings.spp;
@@ -198,7 +199,7 @@ fn camera_rays(camera: &PinholeCamera, settings: &ViewSettings, x0: u32, y0: u32
     let inverse_strata = 1.0 / strata as f64;
     let origin = camera.eye().as_vec3();
     let mut rays = Vec::with_capacity((w * h * spp) as usize);
-    let mut owners = Vec::with_capacity(rays.capacity());
+    let mut paths = Vec::with_capacity(rays.capacity());
     for j in 0..h {
         for i in 0..w {
             let (x, y) = (x0 + i, y0 + j);
@@ -218,11 +219,11 @@ fn camera_rays(camera: &PinholeCamera, settings: &ViewSettings, x0: u32, y0: u32
                     t_min: 0.0,
                     t_max: f32::INFINITY,
                 });
-                owners.push(j * w + i);
+                paths.push(PathState { pixel: j * w + i, sample: s, throughput: [1.0; 3] });
             }
         }
     }
-    (rays, owners)
+    (rays, paths)
 }
 
 fn render_tile(
@@ -233,13 +234,8 @@ fn render_tile(
     x0: u32,
     y0: u32,
 ) -> (Vec<[f64; 3]>, ViewStats) {
-    let (mut rays, owners) = camera_rays(camera, settings, x0, y0);
+    let (mut rays, mut paths) = camera_rays(camera, settings, x0, y0);
     let spp = settings.spp;
-    let mut paths: Vec<PathState> = owners
-        .into_iter()
-        .enumerate()
-        .map(|(i, pixel)| PathState { pixel, sample: i as u32 % spp, throughput: [1.0; 3] })
-        .collect();
     let w = TILE.min(settings.width - x0);
     let pixel_count = (w * TILE.min(settings.height - y0)) as usize;
     // Under `--direct pixel`: each pixel's light samples, stratified over all its
