@@ -637,6 +637,7 @@ fn compare_produces_every_file_and_a_report_that_renders() {
         "compare.json",
         "report.html",
         "reference.exr",
+        "reference-variance.exr",
         "reference.json",
         "images/reference.png",
     ] {
@@ -699,6 +700,11 @@ fn compare_produces_every_file_and_a_report_that_renders() {
     let ambient: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
     assert_eq!((&report["ambient"], &ambient["ambient"]), (&false.into(), &true.into()));
+    // The reference's own noise is estimated from its variance, the same when it is reused,
+    // and it is no more than the error of the best point against it.
+    let noise = report["reference_noise_rel_mse"].as_f64().expect("the reference's noise is estimated");
+    assert!(noise > 0.0 && noise < path.iter().copied().fold(f64::INFINITY, f64::min), "{noise} vs {path:?}");
+    assert_eq!(report["reference_noise_rel_mse"], ambient["reference_noise_rel_mse"]);
     let first_shot = |r: &serde_json::Value| {
         r["points"].as_array().unwrap().iter().find(|p| p["method"] == "radiosity" && p["work"] == 1).unwrap()
             ["metrics"]["overall"]["mean_abs_rel"]

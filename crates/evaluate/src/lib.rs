@@ -100,6 +100,40 @@ pub fn compare<T: Into<f64> + Copy>(test: &[[T; 3]], reference: &[[T; 3]]) -> Re
     Ok(Metrics { channels: sums.map(|s| channel(s, n)), overall: channel(pooled, 3.0 * n), count: test.len() })
 }
 
+/// The relMSE that a noisy reference's own noise adds, in expectation, to every
+/// relMSE measured against it: mean over pixels and channels of σ²/(r² + ε), σ² the
+/// variance of each reference pixel's mean (the path tracer's `variance.exr`).
+/// For a test image x independent of the reference r̂ = r + n,
+/// E[(x − r̂)²] = (x − r)² + σ², so relMSE(x, r̂) ≈ relMSE(x, r) + this (the weight uses
+/// r̂ for r, a second-order difference). Errors on unequal lengths, an empty image or
+/// a non-finite variance (a reference of fewer than two samples).
+pub fn reference_noise_rel_mse<T: Into<f64> + Copy>(
+    reference: &[[T; 3]],
+    variance: &[[T; 3]],
+) -> Result<f64, MetricsError> {
+    if reference.len() != variance.len() {
+        return Err(MetricsError(format!(
+            "a variance of {} values for a reference of {}",
+            variance.len(),
+            reference.len()
+        )));
+    }
+    if reference.is_empty() {
+        return Err(MetricsError("nothing to compare".into()));
+    }
+    let mut sum = 0.0;
+    for (r, v) in reference.iter().zip(variance) {
+        for c in 0..3 {
+            let (r, v): (f64, f64) = (r[c].into(), v[c].into());
+            if !v.is_finite() || !r.is_finite() {
+                return Err(MetricsError(format!("a non-finite variance or value ({v} at {r})")));
+            }
+            sum += v / (r * r + EPSILON);
+        }
+    }
+    Ok(sum / (3 * reference.len()) as f64)
+}
+
 /// A false-colour map of the relative error |x − r| / (r + ε) (mean over channels),
 /// on a log scale from 10⁻³ (dark blue) through 10⁻² and 10⁻¹ to 1 and above (red).
 /// Precondition: equal lengths.
@@ -138,6 +172,44 @@ mod tests {
         let m = compare(&a, &a).unwrap();
         assert_eq!(m.overall, ChannelMetrics::default());
         assert_eq!(m.count, 2);
+    }
+
+    /// A reference made as the mean of 64 noisy samples of known values: the relMSE of
+    /// the exact image against it must match the predicted noise term. Over 3 × 20 000
+    /// values the relative spread of the measured mean of d²/(r² + ε) is about
+    /// √(2/60 000) ≈ 0.6%, so 3% is five of its standard deviations.
+    #[test]
+    fn the_reference_noise_term_predicts_the_error_of_an_exact_image() {
+        let (n, samples, sigma) = (20_000usize, 64usize, 0.3f64);
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let exact: Vec<[f64; 3]> = (0..n).map(|i| [0.5 + (i % 7) as f64 * 0.1, 1.0, 2.0]).collect();
+        let (mut reference, mut variance) = (Vec::new(), Vec::new());
+        for x in &exact {
+            let mut mean = [0.0; 3];
+            let mut square = [0.0; 3];
+            for _ in 0..samples {
+                for c in 0..3 {
+                    // Uniform noise of standard deviation sigma.
+                    let v = x[c] + sigma * 3f64.sqrt() * (2.0 * uniform() - 1.0);
+                    mean[c] += v / samples as f64;
+                    square[c] += v * v / samples as f64;
+                }
+            }
+            let var_of_mean = [0, 1, 2]
+                .map(|c| (square[c] - mean[c] * mean[c]) * samples as f64 / (samples - 1) as f64 / samples as f64);
+            reference.push(mean);
+            variance.push(var_of_mean);
+        }
+        let predicted = reference_noise_rel_mse(&reference, &variance).unwrap();
+        let measured = compare(&exact, &reference).unwrap().overall.rel_mse;
+        assert!((measured / predicted - 1.0).abs() < 0.03, "measured {measured}, predicted {predicted}");
+        assert!(reference_noise_rel_mse(&reference, &variance[1..]).is_err());
     }
 
     #[test]

@@ -6,7 +6,7 @@ mod output;
 use std::path::Path;
 use std::time::Instant;
 
-use espelho_evaluate::{compare, error_map, flip_mean, Metrics};
+use espelho_evaluate::{compare, error_map, flip_mean, reference_noise_rel_mse, Metrics};
 use espelho_output::{read_exr, write_exr, write_json, write_png, write_png8};
 use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
 use espelho_pipeline::render::direct_lights;
@@ -122,7 +122,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     }
 
     // The reference: given, cached, or path traced now with a share of the budget.
-    let (reference, reference_name, reference_info) = match &args.reference {
+    let (reference, reference_name, reference_info, reference_variance) = match &args.reference {
         Some(path) => {
             let (w, h, pixels) = read_exr(path)?;
             if (w, h) != (p.settings.view().width, p.settings.view().height) {
@@ -133,13 +133,19 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
                     p.settings.view().height
                 ));
             }
-            (pixels, path.display().to_string(), None)
+            // A reference path traced by `render --mode path` has its variance beside it.
+            let variance = read_variance(&path.with_file_name("variance.exr"), w, h);
+            (pixels, path.display().to_string(), None, variance)
         }
         None => {
-            let (pixels, info) = cached_or_new_reference(&p, &args.out, 0.4 * args.budget, &progress)?;
-            (pixels, "reference.exr".to_string(), Some(info))
+            let (pixels, info, variance) = cached_or_new_reference(&p, &args.out, 0.4 * args.budget, &progress)?;
+            (pixels, "reference.exr".to_string(), Some(info), variance)
         }
     };
+    let reference_noise = reference_variance.and_then(|v| reference_noise_rel_mse(&reference, &v).ok());
+    if let Some(noise) = reference_noise {
+        progress.stage(&format!("the reference's own noise adds about {noise:.2e} to every relMSE against it"));
+    }
     let remaining = (args.budget - started.elapsed().as_secs_f64()).max(0.05 * args.budget);
     let share = remaining / (methods.len() + 1) as f64;
     let camera = PinholeCamera::new(&p.scene.camera, p.settings.view().width, p.settings.view().height);
@@ -208,6 +214,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
         ambient: p.settings.solver.ambient,
         reference: &reference_name,
         reference_info,
+        reference_noise_rel_mse: reference_noise,
         methods: all.clone(),
         skipped: skipped.clone(),
         points: &points,
@@ -223,6 +230,10 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     for s in &summary {
         let [t, t2] = s.seconds_to_targets();
         println!("| {} | {t} | {t2} | {:.4} |", s.method, s.lowest_rel_mse);
+    }
+    if let Some(noise) = reference_noise {
+        println!();
+        println!("The reference's own noise adds about {noise:.2e} to every relMSE above (from its variance).");
     }
     for s in &skipped {
         println!("skipped: {s}");
@@ -240,9 +251,10 @@ fn cached_or_new_reference(
     out: &Path,
     seconds: f64,
     progress: &Progress,
-) -> Result<(Vec<[f32; 3]>, ReferenceInfo), String> {
+) -> Result<(Vec<[f32; 3]>, ReferenceInfo, Option<Vec<[f32; 3]>>), String> {
     let seed = p.settings.view().seed ^ 0x5245_4645_5245_4e43; // independent of the path method's samples
     let (exr, json) = (out.join("reference.exr"), out.join("reference.json"));
+    let variance_exr = out.join("reference-variance.exr");
     if let (Ok(text), Ok((w, h, pixels))) = (std::fs::read_to_string(&json), read_exr(&exr)) {
         if let Ok(info) = serde_json::from_str::<ReferenceInfo>(&text) {
             if info.scene == p.scene.source
@@ -250,7 +262,8 @@ fn cached_or_new_reference(
                 && (w, h) == (info.width, info.height)
             {
                 progress.stage(&format!("reusing the cached reference ({} spp, {:.1}s)", info.spp, info.seconds));
-                return Ok((pixels, info));
+                let variance = read_variance(&variance_exr, w, h);
+                return Ok((pixels, info, variance));
             }
         }
     }
@@ -277,9 +290,17 @@ fn cached_or_new_reference(
     };
     write_exr(&exr, settings.width, settings.height, &image.mean.pixels)
         .map_err(|e| format!("{}: {e}", exr.display()))?;
+    write_exr(&variance_exr, settings.width, settings.height, &image.variance.pixels)
+        .map_err(|e| format!("{}: {e}", variance_exr.display()))?;
     write_json(&json, &info).map_err(|e| format!("{}: {e}", json.display()))?;
     progress.stage(&format!("reference: path traced at {} spp in {:.1}s", image.spp, stats.seconds));
-    Ok((image.mean.pixels, info))
+    Ok((image.mean.pixels, info, Some(image.variance.pixels)))
+}
+
+/// The variance image at `path` when there is one of `width` × `height` (else none:
+/// the reference's noise is then not estimated).
+fn read_variance(path: &Path, width: u32, height: u32) -> Option<Vec<[f32; 3]>> {
+    read_exr(path).ok().filter(|(w, h, _)| (*w, *h) == (width, height)).map(|(_, _, pixels)| pixels)
 }
 
 /// A first-pass method at snapshots after 1, 2, 4, … shots, each shown through the view pass.

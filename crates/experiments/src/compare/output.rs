@@ -35,6 +35,9 @@ pub(super) struct CompareReport<'a> {
     pub(super) ambient: bool,
     pub(super) reference: &'a str,
     pub(super) reference_info: Option<ReferenceInfo>,
+    /// What the reference's own noise adds, in expectation, to every relMSE against it
+    /// (from its variance: compare's own reference, or `variance.exr` beside a given one).
+    pub(super) reference_noise_rel_mse: Option<f64>,
     pub(super) methods: Vec<&'static str>,
     pub(super) skipped: Vec<String>,
     pub(super) points: &'a [Point],
@@ -119,11 +122,14 @@ pub(super) fn write_html(path: &Path, report: &CompareReport) -> std::io::Result
         writeln!(w, "<h1>One pass against two: {}</h1>", escape(report.scene))?;
         writeln!(
             w,
-            "<p>{}×{} pixels, budget {:.0} s, reference <code>{}</code>.</p>",
+            "<p>{}×{} pixels, budget {:.0} s, reference <code>{}</code>{}.</p>",
             report.width,
             report.height,
             report.budget_seconds,
-            escape(report.reference)
+            escape(report.reference),
+            report
+                .reference_noise_rel_mse
+                .map_or(String::new(), |n| format!(", whose own noise adds about {n:.2e} to every relMSE"))
         )?;
         writeln!(w, "<img src=\"errors.svg\" alt=\"error against run time\" width=\"760\">")?;
         writeln!(
