@@ -138,8 +138,8 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
             (pixels, path.display().to_string(), None, variance)
         }
         None => {
-            let (pixels, info, variance) = cached_or_new_reference(&p, &args.out, 0.4 * args.budget, &progress)?;
-            (pixels, "reference.exr".to_string(), Some(info), variance)
+            let made = cached_or_new_reference(&p, &args.out, 0.4 * args.budget, &progress)?;
+            (made.pixels, "reference.exr".to_string(), Some(made.info), made.variance)
         }
     };
     let reference_noise = reference_variance.and_then(|v| reference_noise_rel_mse(&reference, &v).ok());
@@ -245,13 +245,21 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     Ok(())
 }
 
+/// compare's own reference: the image, how it was made, and its variance (absent
+/// from a cache written before the variance was kept).
+struct CachedReference {
+    pixels: Vec<[f32; 3]>,
+    info: ReferenceInfo,
+    variance: Option<Vec<[f32; 3]>>,
+}
+
 /// The reference path-traced image, from the cache in `out` when it matches the settings.
 fn cached_or_new_reference(
     p: &Prepared,
     out: &Path,
     seconds: f64,
     progress: &Progress,
-) -> Result<(Vec<[f32; 3]>, ReferenceInfo, Option<Vec<[f32; 3]>>), String> {
+) -> Result<CachedReference, String> {
     let seed = p.settings.view().seed ^ 0x5245_4645_5245_4e43; // independent of the path method's samples
     let (exr, json) = (out.join("reference.exr"), out.join("reference.json"));
     let variance_exr = out.join("reference-variance.exr");
@@ -263,7 +271,7 @@ fn cached_or_new_reference(
             {
                 progress.stage(&format!("reusing the cached reference ({} spp, {:.1}s)", info.spp, info.seconds));
                 let variance = read_variance(&variance_exr, w, h);
-                return Ok((pixels, info, variance));
+                return Ok(CachedReference { pixels, info, variance });
             }
         }
     }
@@ -294,7 +302,7 @@ fn cached_or_new_reference(
         .map_err(|e| format!("{}: {e}", variance_exr.display()))?;
     write_json(&json, &info).map_err(|e| format!("{}: {e}", json.display()))?;
     progress.stage(&format!("reference: path traced at {} spp in {:.1}s", image.spp, stats.seconds));
-    Ok((image.mean.pixels, info, Some(image.variance.pixels)))
+    Ok(CachedReference { pixels: image.mean.pixels, info, variance: Some(image.variance.pixels) })
 }
 
 /// The variance image at `path` when there is one of `width` × `height` (else none:
