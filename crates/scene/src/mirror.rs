@@ -94,7 +94,8 @@ pub struct BoundedChains {
     pub chains: Vec<ImageChain>,
     /// The depth they reach: the depth asked for, or less when the limit cut it.
     pub depth: u32,
-    /// Chains of `depth` apertures that light could follow further (cut by the cap).
+    /// Chains of `depth` apertures that light could follow further: cut by the depth
+    /// asked for or, when the limit lowered `depth`, by the limit.
     pub cut_at_depth: u64,
 }
 

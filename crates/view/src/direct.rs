@@ -68,7 +68,8 @@ pub struct LightSummary {
     pub virtual_emitters: usize,
     /// The mirror depth asked for (`--mirror-depth`; zero without mirror light).
     pub max_depth: u32,
-    /// Chains light could follow past the depth cap, not followed.
+    /// Chains light could follow past the depth reached (the cap, or the lower depth
+    /// [`MAX_CHAINS_PER_EMITTER`] left), not followed.
     pub chains_cut_at_depth: u64,
     /// Emitter elements whose chains were cut to a lower depth by [`MAX_CHAINS_PER_EMITTER`].
     pub emitters_depth_limited: usize,
