@@ -273,6 +273,8 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
             stop_reason: solution.stop,
             visibility_rays: solution.stats.visibility_rays,
             mirror_rays: solution.stats.mirror_rays,
+            rays_per_shot: solution.stats.visibility_rays as f64 / solution.stats.shots.max(1) as f64,
+            visibility: solution.stats.visibility,
             seconds: solution.stats.seconds,
             mirrors: solution.mirrors,
         },

@@ -2,7 +2,7 @@
 //! for the path tracer. Both record the resolved settings of every stage.
 
 use espelho_radiosity::adapt::MirrorMeshReport;
-use espelho_radiosity::{MirrorReport, StopReason};
+use espelho_radiosity::{MirrorReport, StopReason, VisibilityCounts};
 use espelho_view::view::ViewStats;
 use espelho_view::LightSummary;
 use serde::Serialize;
@@ -53,6 +53,10 @@ pub struct ReportFirstPass {
     pub stop_reason: StopReason,
     pub visibility_rays: u64,
     pub mirror_rays: u64,
+    /// Visibility rays per shot, direct transfer only (`visibility_rays / shots`).
+    pub rays_per_shot: f64,
+    /// How the direct transfer's (receiver, shooter) pairs spent their rays, by the rule of `[solver] visibility`.
+    pub visibility: VisibilityCounts,
     pub seconds: f64,
     /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
     pub mirrors: Option<MirrorReport>,

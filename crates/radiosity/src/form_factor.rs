@@ -2,6 +2,8 @@
 
 use std::f64::consts::PI;
 
+use glam::DVec3;
+
 /// One delta-area term of the patch-to-vertex form factor, \[WEH89\] / seed Eq. 2:
 /// `ΔA · cos θ₁ · cos θ₂ / (π r² + ΔA)`, zero when either cosine is not positive.
 ///
@@ -13,6 +15,93 @@ pub fn disk_term(cos_receiver: f64, cos_shooter: f64, distance_squared: f64, del
         return 0.0;
     }
     delta_area * cos_receiver * cos_shooter / (PI * distance_squared + delta_area)
+}
+
+/// Below this ratio of a triangle's diameter to its distance the contour integral
+/// gives way to the differential form (see [`point_to_triangle`]).
+///
+/// Lambert's sum cancels: its terms are O(d/r) and their sum O((d/r)²), so f64
+/// rounding leaves a relative error of about 1e-16/(d/r)², 1e-10 at d/r = 1e-3. The
+/// differential form A cos θ_R cos θ_E/(π r²) is off by O((d/r)²), 3e-7 for a disk
+/// at d/r = 1e-3. Switching there keeps both sides below 1e-6.
+pub const FAR_FIELD_RATIO: f64 = 1e-3;
+
+/// The unoccluded form factor from a differential area at `point`, with unit
+/// `normal`, to the triangle `corners` emitting on the side of its unit normal
+/// `emitting_normal`: Lambert's contour integral over the part of the triangle
+/// above the receiver's tangent plane \[BRW89\], docs/method.md ("Exact unoccluded
+/// form factors").
+///
+/// F = (1/2π) Σᵢ γᵢ n·(Rᵢ × Rᵢ₊₁)/|Rᵢ × Rᵢ₊₁| over the edges of the clipped polygon,
+/// γᵢ the angle between the unit rays Rᵢ, Rᵢ₊₁ from `point` to consecutive corners.
+/// Zero when `point` is not strictly in front of the triangle's plane or the triangle
+/// is wholly below the horizon. Exact to 1e-6 at any distance (the far field by
+/// [`FAR_FIELD_RATIO`]). Precondition: `point` is not on the triangle (a receiver
+/// touching its shooter is evaluated a little inside its own surface, see
+/// `receivers::LIMIT_OFFSET`); visibility is the caller's.
+pub fn point_to_triangle(point: DVec3, normal: DVec3, corners: &[DVec3; 3], emitting_normal: DVec3) -> f64 {
+    if (point - corners[0]).dot(emitting_normal) <= 0.0 {
+        return 0.0;
+    }
+    let heights = corners.map(|c| (c - point).dot(normal));
+    if heights.iter().all(|&h| h <= 0.0) {
+        return 0.0;
+    }
+    let clipped = heights.iter().any(|&h| h < 0.0);
+    if !clipped {
+        let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+        let to = centroid - point;
+        let r2 = to.length_squared();
+        let diameter2 = corners[0]
+            .distance_squared(corners[1])
+            .max(corners[1].distance_squared(corners[2]))
+            .max(corners[2].distance_squared(corners[0]));
+        if diameter2 < FAR_FIELD_RATIO * FAR_FIELD_RATIO * r2 {
+            let area = 0.5 * (corners[1] - corners[0]).cross(corners[2] - corners[0]).length();
+            let r = r2.sqrt();
+            return area * to.dot(normal) / r * (-to.dot(emitting_normal) / r) / (PI * r2);
+        }
+    }
+    // The part above the tangent plane (Sutherland–Hodgman against one plane: at most four corners).
+    let mut polygon = [DVec3::ZERO; 4];
+    let mut count = 0;
+    for i in 0..3 {
+        let (j, hi, hj) = ((i + 1) % 3, heights[i], heights[(i + 1) % 3]);
+        if hi >= 0.0 {
+            polygon[count] = corners[i] - point;
+            count += 1;
+        }
+        if (hi >= 0.0) != (hj >= 0.0) {
+            let t = hi / (hi - hj);
+            let x = corners[i] + t * (corners[j] - corners[i]) - point;
+            // On the plane exactly: rounding must not leave it a hair below.
+            polygon[count] = x - x.dot(normal) * normal;
+            count += 1;
+        }
+    }
+    let sum = contour_sum(normal, &polygon[..count]);
+    (sum.abs() / (2.0 * PI)).min(1.0)
+}
+
+/// Σᵢ γᵢ n·(Rᵢ × Rᵢ₊₁)/|Rᵢ × Rᵢ₊₁| over a closed polygon given relative to the point.
+fn contour_sum(normal: DVec3, relative: &[DVec3]) -> f64 {
+    let mut sum = 0.0;
+    for i in 0..relative.len() {
+        let (a, b) = (relative[i].normalize_or_zero(), relative[(i + 1) % relative.len()].normalize_or_zero());
+        let cross = a.cross(b);
+        let sine = cross.length();
+        if sine > 0.0 {
+            sum += sine.atan2(a.dot(b)) / sine * normal.dot(cross);
+        }
+    }
+    sum
+}
+
+/// [`point_to_triangle`] over a convex planar polygon, as a fan of triangles.
+pub fn point_to_convex_polygon(point: DVec3, normal: DVec3, polygon: &[DVec3], emitting_normal: DVec3) -> f64 {
+    (1..polygon.len().saturating_sub(1))
+        .map(|i| point_to_triangle(point, normal, &[polygon[0], polygon[i], polygon[i + 1]], emitting_normal))
+        .sum()
 }
 
 /// Radiosity a receiver vertex gains from a shot, seed Eq. 3 as corrected in
@@ -75,6 +164,70 @@ mod tests {
         assert_eq!(disk_term(-0.1, 1.0, 1.0, 1.0), 0.0);
         assert_eq!(disk_term(1.0, 0.0, 1.0, 1.0), 0.0);
         assert!(disk_term(1.0, 1.0, 0.0, 1.0).is_finite());
+    }
+
+    /// The rectangle [x0, x1] × [z0, z1] at height `c`, facing down, as two triangles' corners.
+    fn ceiling_rect(x0: f64, x1: f64, z0: f64, z1: f64, c: f64) -> [DVec3; 4] {
+        [DVec3::new(x0, c, z0), DVec3::new(x1, c, z0), DVec3::new(x1, c, z1), DVec3::new(x0, c, z1)]
+    }
+
+    #[test]
+    fn contour_form_factor_is_exact_under_a_rectangle_at_any_distance() {
+        use crate::analytic::parallel_rectangle;
+        let (x0, x1, z0, z1) = (-1.0, 2.0, -0.5, 1.0);
+        let mut worst: f64 = 0.0;
+        for exponent in -9..=6 {
+            let c = 10f64.powi(exponent);
+            let rect = ceiling_rect(x0, x1, z0, z1, c);
+            for (x, z) in [(0.0, 0.0), (0.5, 0.25), (1.99, 0.99), (3.0, 2.0), (-2.0, 0.2), (x0, 0.0), (x1, z1)] {
+                let exact = parallel_rectangle(x, z, x0, x1, z0, z1, c);
+                let f = point_to_convex_polygon(DVec3::new(x, 0.0, z), DVec3::Y, &rect, -DVec3::Y);
+                // The signed sum of Howell's corner terms itself cancels outside a
+                // near rectangle's shadow: an absolute floor of 1e-14 there.
+                let error = (f - exact).abs() / exact.max(1e-8);
+                worst = worst.max(error);
+                assert!(error < 1e-6, "c = {c:e} at ({x}, {z}): {f:e} against {exact:e}");
+            }
+        }
+        eprintln!("worst relative error under a rectangle: {worst:.2e}");
+    }
+
+    #[test]
+    fn touching_a_shooter_gives_the_limit_from_the_front() {
+        // A wall triangle in x = 0 with a corner of angle α at the origin, one edge on
+        // the floor: from the floor at (h, 0, 0), h → 0, it fills the wedge, F → (1 − cos α)/4.
+        for alpha in [0.3f64, 1.0, std::f64::consts::FRAC_PI_2, 2.5] {
+            let wall = [DVec3::ZERO, DVec3::new(0.0, 0.0, 1.0), DVec3::new(0.0, alpha.sin(), alpha.cos())];
+            for h in [1e-7, 1e-9] {
+                let f = point_to_triangle(DVec3::new(h, 0.0, 0.0), DVec3::Y, &wall, DVec3::X);
+                let limit = (1.0 - alpha.cos()) / 4.0;
+                assert!((f - limit).abs() < 2e-6, "α = {alpha}, h = {h:e}: {f} against {limit}");
+            }
+        }
+        // Under a ceiling element, touching it: the whole hemisphere.
+        let rect = ceiling_rect(-1.0, 1.0, -1.0, 1.0, 1e-9);
+        let f = point_to_convex_polygon(DVec3::ZERO, DVec3::Y, &rect, -DVec3::Y);
+        assert!((f - 1.0).abs() < 1e-6, "{f}");
+        // In the shooter's plane, or behind it: nothing.
+        let wall = [DVec3::ZERO, DVec3::Z, DVec3::Y];
+        assert_eq!(point_to_triangle(DVec3::new(0.0, 0.0, 2.0), DVec3::Y, &wall, DVec3::X), 0.0);
+        assert_eq!(point_to_triangle(DVec3::new(-1e-9, 0.0, 0.0), DVec3::Y, &wall, DVec3::X), 0.0);
+    }
+
+    #[test]
+    fn the_part_below_the_horizon_is_clipped() {
+        use crate::analytic::point_to_polygon;
+        // A wall at x = 1 facing −x, from z = −1 to 1, seen from the origin facing up:
+        // only its upper half counts.
+        let c = DVec3::new;
+        let lower = [c(1.0, -1.0, -1.0), c(1.0, -1.0, 1.0), c(1.0, 1.0, 1.0), c(1.0, 1.0, -1.0)];
+        let upper = [c(1.0, 0.0, -1.0), c(1.0, 0.0, 1.0), c(1.0, 1.0, 1.0), c(1.0, 1.0, -1.0)];
+        let f = point_to_convex_polygon(DVec3::ZERO, DVec3::Y, &lower, -DVec3::X);
+        let exact = point_to_polygon(DVec3::ZERO, DVec3::Y, &upper);
+        assert!((f - exact).abs() < 1e-12, "{f} against {exact}");
+        // Wholly below: zero.
+        let below = [c(1.0, -1.0, -1.0), c(1.0, -1.0, 1.0), c(1.0, -0.5, 1.0)];
+        assert_eq!(point_to_triangle(DVec3::ZERO, DVec3::Y, &below, -DVec3::X), 0.0);
     }
 
     #[test]

@@ -26,9 +26,11 @@ mod settings;
 pub mod shoot;
 mod solution;
 mod solver;
+pub mod visibility;
 
 pub use mirrors::{MirrorBalance, MirrorMode};
-pub use receivers::BOUNDARY_INSET;
+pub use receivers::LIMIT_OFFSET;
 pub use settings::{Accumulation, SolverSettings};
 pub use solution::{MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 pub use solver::Solver;
+pub use visibility::{VisibilityCounts, VisibilityMode};

@@ -1,31 +1,36 @@
 //! The receivers of the first pass: every diffuse vertex, with the point at which
 //! its form factors are evaluated, and what the shots have given it so far.
 
-use espelho_raycast::offset::SurfacePoint;
+use espelho_raycast::offset::{point_error, Endpoint, SurfacePoint};
 use espelho_scene::{MaterialKind, Mesh, Scene};
-use glam::DVec3;
 
 use crate::form_factor::emitted_radiosity;
 
-/// How far towards the centroid of its elements a vertex on a surface's boundary,
-/// where another surface abuts it, is moved before its form factors are evaluated,
-/// as a fraction of the distance (1: at the centroid of the elements that share it).
+/// How far a vertex is moved into its own surface before its form factors are
+/// evaluated, as a fraction of the way to the centroid of its first element.
 ///
-/// At a boundary where another surface abuts (a floor meeting a wall), the vertex
-/// lies in the plane of the abutting surface, so every point of that surface sees
-/// it at grazing incidence and the point form factor to it is exactly zero, while
-/// the limit from inside the surface (what interpolation over the element needs) is
-/// not. Evaluating at the centroid recovers the limit; the price is a shift of the
-/// boundary value by a third of an element, the order of the interpolation error.
-/// The measurements that chose 1 are in docs/method.md ("Abutting boundaries").
-pub const BOUNDARY_INSET: f64 = 1.0;
+/// Where a surface meets another (a floor under a wall) the vertex lies in the other
+/// surface's plane, where the point form factor to it is exactly zero, while its
+/// limit from inside the receiving surface, what interpolation over the element
+/// needs, is not (1/2 at a straight junction). The contour integral is continuous on
+/// the front side, so evaluating it this far in gives the limit to about the same
+/// fraction; everywhere else it moves the answer by as little. (The limit depends on
+/// the direction of approach element by element, not in sum over a surface.)
+pub const LIMIT_OFFSET: f64 = 1e-7;
 
 /// One receiving vertex.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Receiver {
     pub(crate) vertex: u32,
-    /// Where its form factors are evaluated, with its surface's normal.
+    /// Where its form factors are evaluated (the vertex moved [`LIMIT_OFFSET`] into
+    /// its first element), with its surface's normal and its rounding scale.
     pub(crate) point: SurfacePoint,
+    /// Where its visibility rays start: the vertex pushed off its surface along the
+    /// normal and into its first element by twice its error bound each, so that a
+    /// vertex on another surface's plane is not on that surface.
+    pub(crate) origin: Endpoint,
+    /// A third of the area of its elements: the area its radiosity stands for.
+    pub(crate) area: f64,
     pub(crate) reflectance: [f64; 3],
     /// Emitted radiosity E = π L_e of the vertex's surface.
     pub(crate) emission: [f64; 3],
@@ -51,39 +56,38 @@ impl Receivers {
                 vertex_scale[v as usize] = vertex_scale[v as usize].max(mesh.attributes.scale[e]);
             }
         }
-        // Where each vertex's form factors are evaluated: at the vertex, except where
-        // its surface's boundary abuts another surface (see `BOUNDARY_INSET`).
-        let boundary = mesh.abutting_vertices(scene);
-        let mut centroid_sum = vec![(DVec3::ZERO, 0u32); mesh.positions.len()];
+        // The first element of each vertex (the lowest index), and its area share.
+        let mut first_element = vec![u32::MAX; mesh.positions.len()];
+        let mut area = vec![0.0f64; mesh.positions.len()];
         for (e, element) in mesh.elements.iter().enumerate() {
-            let c = mesh.centroid(e);
             for v in element.vertices {
-                centroid_sum[v as usize].0 += c;
-                centroid_sum[v as usize].1 += 1;
+                if first_element[v as usize] == u32::MAX {
+                    first_element[v as usize] = e as u32;
+                }
+                area[v as usize] += element.area / 3.0;
             }
         }
-        let evaluation_point = |v: usize| {
-            let p = mesh.positions[v];
-            let (sum, count) = centroid_sum[v];
-            if boundary[v] && count > 0 {
-                p + BOUNDARY_INSET * (sum / count as f64 - p)
-            } else {
-                p
-            }
-        };
         let list = (0..mesh.positions.len() as u32)
             .filter_map(|v| {
                 let s = &scene.surfaces[mesh.vertex_surface[v as usize] as usize];
                 let m = scene.material_of(s);
-                (m.kind == MaterialKind::Diffuse).then_some(Receiver {
-                    vertex: v,
-                    point: SurfacePoint {
-                        position: evaluation_point(v as usize),
-                        normal: s.normal,
-                        scale: vertex_scale[v as usize],
-                    },
-                    reflectance: m.reflectance,
-                    emission: emitted_radiosity(m.emitted_radiance),
+                let first = first_element[v as usize];
+                (m.kind == MaterialKind::Diffuse && first != u32::MAX).then(|| {
+                    let p = mesh.positions[v as usize];
+                    let towards = mesh.centroid(first as usize) - p;
+                    let scale = vertex_scale[v as usize];
+                    let error = 2.0 * point_error(scale);
+                    Receiver {
+                        vertex: v,
+                        point: SurfacePoint { position: p + LIMIT_OFFSET * towards, normal: s.normal, scale },
+                        origin: Endpoint {
+                            point: p + (s.normal + towards.normalize_or_zero()) * error,
+                            guard: 2.0 * error,
+                        },
+                        area: area[v as usize],
+                        reflectance: m.reflectance,
+                        emission: emitted_radiosity(m.emitted_radiance),
+                    }
                 })
             })
             .collect::<Vec<Receiver>>();

@@ -40,6 +40,47 @@ pub fn stratified_triangle_points(corners: [DVec3; 3], n: u32, rng: &mut Sampler
     points
 }
 
+/// `points` on triangle `corners` in random order, then reordered so that the first
+/// ones lie in different quarters of the triangle's midpoint subdivision (the three
+/// corner triangles and the inverted middle one): a pilot of up to four rays that
+/// covers the whole shooter, each a uniform point of its quarter.
+pub fn pilot_first(corners: [DVec3; 3], mut points: Vec<DVec3>, rng: &mut Sampler) -> Vec<DVec3> {
+    for i in (1..points.len()).rev() {
+        let j = ((rng.uniform() * (i + 1) as f64) as usize).min(i);
+        points.swap(i, j);
+    }
+    let [a, b, c] = corners;
+    let (e1, e2) = (b - a, c - a);
+    let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let denominator = d11 * d22 - d12 * d12;
+    let quarter = |p: DVec3| {
+        let w = p - a;
+        let (d1, d2) = (w.dot(e1), w.dot(e2));
+        let u = (d22 * d1 - d12 * d2) / denominator;
+        let v = (d11 * d2 - d12 * d1) / denominator;
+        if u > 0.5 {
+            1
+        } else if v > 0.5 {
+            2
+        } else if u + v < 0.5 {
+            0
+        } else {
+            3
+        }
+    };
+    let mut front = 0;
+    let mut seen = [false; 4];
+    for i in 0..points.len() {
+        let q = quarter(points[i]);
+        if !seen[q] {
+            seen[q] = true;
+            points[front..=i].rotate_right(1);
+            front += 1;
+        }
+    }
+    points
+}
+
 /// A uniform point in the triangle spanned by `e1`, `e2` from the origin.
 fn uniform_in_triangle(e1: DVec3, e2: DVec3, rng: &mut Sampler) -> DVec3 {
     let (mut u, mut v) = (rng.uniform(), rng.uniform());
@@ -70,5 +111,43 @@ mod tests {
         let pts = stratified_triangle_points(corners, 16, &mut rng);
         let m = pts.iter().copied().sum::<DVec3>() / 16.0;
         assert!((m.x - 1.0 / 3.0).abs() < 0.05 && (m.y - 1.0 / 3.0).abs() < 0.05, "{m}");
+    }
+
+    #[test]
+    fn the_pilot_covers_the_four_quarters() {
+        let corners = [DVec3::ZERO, DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.5, 1.0, 0.0)];
+        for shot in 0..20 {
+            let mut rng = Sampler::new(5, 1, shot);
+            let points = stratified_triangle_points(corners, 16, &mut rng);
+            let mut sorted = pilot_first(corners, points.clone(), &mut rng);
+            // A permutation of the same points...
+            let key = |p: &DVec3| (p.x.to_bits(), p.y.to_bits());
+            let mut a: Vec<_> = points.iter().map(key).collect();
+            a.sort();
+            let pilot: Vec<DVec3> = sorted[..4].to_vec();
+            sorted.sort_by_key(key);
+            let b: Vec<_> = sorted.iter().map(key).collect();
+            assert_eq!(a, b);
+            // ...whose first four are one per quarter: in barycentric terms, one with
+            // u > 1/2, one with v > 1/2, one with u + v < 1/2, one in the middle.
+            let bary = |p: DVec3| (p.y, (p.x - 0.5 * p.y) / 2.0);
+            let mut quarters: Vec<u8> = pilot
+                .iter()
+                .map(|&p| {
+                    let (v, u) = bary(p);
+                    if u > 0.5 {
+                        1
+                    } else if v > 0.5 {
+                        2
+                    } else if u + v < 0.5 {
+                        0
+                    } else {
+                        3
+                    }
+                })
+                .collect();
+            quarters.sort();
+            assert_eq!(quarters, vec![0, 1, 2, 3], "shot {shot}");
+        }
     }
 }

@@ -4,17 +4,18 @@ use espelho_settings::{at_least_one, positive, Invalid, Settings};
 use serde::{Deserialize, Serialize};
 
 use crate::mirrors::MirrorMode;
+use crate::visibility::VisibilityMode;
 
 /// When the progressive loop stops, how it samples, and how it carries light by way of mirrors (`[solver]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
-    /// Sample points (delta-areas) per shooter in the form factor; a perfect square is best
+    /// Visibility samples per shooter where its visibility is partial or its share large; a perfect square is best
     #[arg(long, default_value_t = SolverSettings::default().samples)]
     pub samples: u32,
-    /// Sample multiplier for receivers in a shooter's near field (within two of its diameters)
-    #[arg(long, default_value_t = SolverSettings::default().near_field_factor)]
-    pub near_field_factor: u32,
+    /// How visibility rays are spent: by each receiver's share of the shot, or all samples everywhere
+    #[arg(long, value_enum, default_value_t = SolverSettings::default().visibility)]
+    pub visibility: VisibilityMode,
     /// Stop the first pass when unshot power is this fraction of emitted power
     #[arg(long, default_value_t = SolverSettings::default().residual)]
     pub residual: f64,
@@ -56,7 +57,7 @@ impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
             samples: 16,
-            near_field_factor: 16,
+            visibility: VisibilityMode::Adaptive,
             residual: 1e-3,
             max_shots: 1_000_000,
             max_seconds: 600.0,
@@ -76,7 +77,6 @@ impl Settings for SolverSettings {
 
     fn validate(&self) -> Result<(), Invalid> {
         at_least_one("samples", self.samples)?;
-        at_least_one("near_field_factor", self.near_field_factor)?;
         if !(self.residual.is_finite() && (0.0..1.0).contains(&self.residual)) {
             return Err(Invalid::new("residual", format!("expected a fraction in [0, 1), found {}", self.residual)));
         }

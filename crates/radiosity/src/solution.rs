@@ -4,6 +4,7 @@ use serde::Serialize;
 
 use crate::form_factor::radiance_from_radiosity;
 use crate::mirrors::{MirrorBalance, MirrorMode};
+use crate::visibility::VisibilityCounts;
 
 /// Why the progressive loop stopped.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -38,6 +39,8 @@ pub struct SolverStats {
     pub visibility_rays: u64,
     /// Rays cast for light by way of mirrors.
     pub mirror_rays: u64,
+    /// How the direct shots' visibility rays were spent.
+    pub visibility: VisibilityCounts,
     pub seconds: f64,
 }
 

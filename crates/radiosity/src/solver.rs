@@ -15,7 +15,7 @@ use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::settings::SolverSettings;
-use crate::shoot::{shoot, ShotSamples};
+use crate::shoot::{shoot, ShotSamples, ShotTask};
 use crate::solution::{without_direct, Snapshot, Solution, SolverStats, StopReason};
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
@@ -197,10 +197,19 @@ impl<'a> Solver<'a> {
             }
             let emission = unshot_emission.get_mut(best).map_or([0.0; 3], std::mem::take);
             let samples = ShotSamples::new(mesh, &self.settings, best, stats.shots);
-            stats.visibility_rays +=
-                shoot(&receivers.list, self.settings.accumulation, caster, &samples, shot_radiosity, &mut receipts);
+            let task = ShotTask {
+                caster,
+                samples: &samples,
+                shot: shot_radiosity,
+                accumulation: self.settings.accumulation,
+                visibility: self.settings.visibility,
+                share_scale: receivers.list.len() as f64 / samples.area,
+            };
+            let (rays, counts) = shoot(&receivers.list, &task, &mut receipts);
+            stats.visibility_rays += rays;
+            stats.visibility.add(&counts);
             if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {
-                let shot = MirrorShot { caster, shooter: best, radiosity: shot_radiosity, samples: &samples };
+                let shot = MirrorShot { shooter: best, task };
                 stats.mirror_rays += transport.shoot(&mirror_context, state, &shot, &mut receipts);
             }
             if emission.iter().any(|&e| e > 0.0) {

@@ -11,7 +11,6 @@
 //! term is scaled by Π ρ_S.
 
 use espelho_raycast::offset::{segment_between_endpoints, SurfacePoint};
-use espelho_raycast::{Ray, RayCaster};
 use espelho_scene::mirror::{Apertures, ImageChain};
 use espelho_scene::{Mesh, Scene};
 use glam::DVec3;
@@ -19,35 +18,23 @@ use rayon::prelude::*;
 
 use super::paths::{CentreRays, MirrorState};
 use super::{MirrorContext, MirrorMode, MirrorShot, MirrorTransport};
-use crate::form_factor::{disk_term, vertex_gain};
+use crate::form_factor::{point_to_triangle, vertex_gain};
 use crate::receivers::Receipts;
-use crate::shoot::ShotSamples;
+use crate::shoot::{kernel, ShotSamples, ShotTask};
+use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts};
 
 /// A chain of apertures as seen from one shooter, with the shooter's samples through it.
 #[derive(Debug, Clone)]
 struct ShooterImage {
     chain: ImageChain,
-    /// The shooter's samples and centroid reflected through the chain.
-    far: Vec<DVec3>,
-    near: Vec<DVec3>,
-    centroid: DVec3,
-}
-
-/// One Eq. 2 term waiting for its legs' visibility.
-#[derive(Debug, Clone, Copy)]
-struct Pending {
-    receiver: u32,
-    term: f64,
-    chain: u32,
-    first_ray: u32,
-    rays: u32,
+    /// The shooter's samples reflected through the chain.
+    points: Vec<DVec3>,
 }
 
 #[derive(Debug, Default)]
 struct Buffers {
-    rays: Vec<Ray>,
-    pending: Vec<Pending>,
-    blocked: Vec<bool>,
+    pairs: Vec<Pair>,
+    batch: Batch,
     crossings: Vec<(usize, DVec3)>,
 }
 
@@ -73,34 +60,29 @@ impl Images {
             .chains(samples.corners, samples.normal, max_depth)
             .into_iter()
             .map(|chain| {
-                let image = |p: DVec3| self.apertures.image_of(&chain.apertures, p);
-                ShooterImage {
-                    far: samples.far_points.iter().map(|&p| image(p)).collect(),
-                    near: samples.near_points.iter().map(|&p| image(p)).collect(),
-                    centroid: image(samples.centroid),
-                    chain,
-                }
+                let points = samples.points.iter().map(|&p| self.apertures.image_of(&chain.apertures, p)).collect();
+                ShooterImage { chain, points }
             })
             .collect()
     }
 
-    /// One shot's light by way of mirrors, by the method of images. Returns the rays cast.
+    /// One shot's light by way of mirrors, by the method of images: for each chain,
+    /// the exact unoccluded form factor to the shooter's image, times the visible
+    /// fraction its samples find (a sample counts as clear when its unfolded path
+    /// crosses every aperture inside it and every real leg is clear). Returns the rays cast.
     fn images_shot(
         &self,
         ctx: &MirrorContext,
-        caster: &dyn RayCaster,
-        shot: [f64; 3],
-        samples: &ShotSamples,
+        task: &ShotTask,
         state: &mut MirrorState,
         receipts: &mut Receipts,
     ) -> u64 {
+        let samples = task.samples;
         let images = self.shooter_images(samples, ctx.max_depth);
         if images.is_empty() {
             return 0;
         }
         let apertures = &self.apertures.0;
-        let shooter_end =
-            |p: DVec3| SurfacePoint { position: p, normal: samples.normal, scale: samples.scale }.endpoint();
         let Receipts { gains, radiosity, .. } = receipts;
         let results: Vec<(u64, [f64; 3])> = ctx
             .receivers
@@ -109,87 +91,77 @@ impl Images {
             .zip(gains.par_chunks_mut(CHUNK))
             .zip(radiosity.par_chunks_mut(CHUNK))
             .map_init(Buffers::default, |buffers, ((chunk, chunk_gains), chunk_radiosity)| {
-                let Buffers { rays, pending, blocked, crossings } = buffers;
-                rays.clear();
-                pending.clear();
-                for (i, r) in chunk.iter().enumerate() {
+                let Buffers { pairs, batch, crossings } = buffers;
+                pairs.clear();
+                for (slot, r) in chunk.iter().enumerate() {
                     let p = r.point.position;
-                    let from = r.point.endpoint();
                     for (ci, image) in images.iter().enumerate() {
                         let chain = &image.chain;
                         let last = &apertures[*chain.apertures.last().unwrap_or(&0)];
-                        if (p - last.point).dot(last.normal) <= 0.0 || (p - chain.corners[0]).dot(chain.normal) <= 0.0 {
+                        if (p - last.point).dot(last.normal) <= 0.0 {
                             continue;
                         }
-                        let near = (p - image.centroid).length_squared() < samples.near_distance_squared;
-                        let (virtual_points, real_points, delta_area) = if near {
-                            (&image.near, &samples.near_points, samples.near_area)
-                        } else {
-                            (&image.far, &samples.far_points, samples.far_area)
-                        };
-                        for (y_virtual, y_real) in virtual_points.iter().zip(real_points) {
-                            let d = *y_virtual - p;
-                            let r2 = d.length_squared();
-                            let inverse_length = 1.0 / r2.sqrt();
-                            let term = disk_term(
-                                d.dot(r.point.normal) * inverse_length,
-                                -d.dot(chain.normal) * inverse_length,
-                                r2,
-                                delta_area,
-                            );
-                            if term <= 0.0 {
-                                continue;
-                            }
-                            // Unfold: cross each aperture, last to first, inside its boundary.
-                            crossings.clear();
-                            if !self.apertures.unfold(&chain.apertures, p, *y_virtual, crossings) {
-                                continue;
-                            }
-                            let first_ray = rays.len();
-                            let mut leg_start = from;
-                            for &(ai, x) in crossings.iter() {
-                                let a = &apertures[ai];
-                                let end = SurfacePoint { position: x, normal: a.normal, scale: a.scale }.endpoint();
-                                rays.push(segment_between_endpoints(&leg_start, &end));
-                                leg_start = end;
-                            }
-                            rays.push(segment_between_endpoints(&leg_start, &shooter_end(*y_real)));
-                            pending.push(Pending {
-                                receiver: i as u32,
-                                term,
-                                chain: ci as u32,
-                                first_ray: first_ray as u32,
-                                rays: (rays.len() - first_ray) as u32,
-                            });
+                        let f = point_to_triangle(p, r.point.normal, &chain.corners, chain.normal);
+                        if f > 0.0 {
+                            let share = f * r.area * task.share_scale;
+                            let plan =
+                                visibility::plan(task.visibility, share, || samples.roulette(r.vertex, 1 + ci as u64));
+                            let single = samples.single_sample(r.vertex, 1 + ci as u64);
+                            pairs.push(Pair::new(slot as u32, ci as u32, f, plan, single));
                         }
                     }
                 }
-                blocked.clear();
-                blocked.resize(rays.len(), false);
-                caster.occluded(rays, blocked);
-                let mut form_factors = vec![[0.0f64; 3]; chunk.len()];
-                for t in pending.iter() {
-                    let legs = &blocked[t.first_ray as usize..(t.first_ray + t.rays) as usize];
-                    if legs.iter().all(|b| !b) {
-                        let throughput = images[t.chain as usize].chain.throughput;
-                        for c in 0..3 {
-                            form_factors[t.receiver as usize][c] += t.term * throughput[c];
+                let mut counts = VisibilityCounts::default();
+                let cast = visibility::estimate(
+                    task.caster,
+                    batch,
+                    pairs,
+                    samples.points.len(),
+                    &mut counts,
+                    |pair, i, rays| {
+                        let r = &chunk[pair.slot as usize];
+                        let image = &images[pair.target as usize];
+                        let y_virtual = image.points[i];
+                        let weight = kernel(r.point.position, r.point.normal, y_virtual, image.chain.normal);
+                        if weight <= 0.0 {
+                            return SampleLegs::Ignore;
                         }
+                        // Unfold: cross each aperture, last to first, inside its boundary.
+                        crossings.clear();
+                        if !self.apertures.unfold(&image.chain.apertures, r.point.position, y_virtual, crossings) {
+                            return SampleLegs::Blocked(weight);
+                        }
+                        let mut leg_start = r.origin;
+                        for &(ai, x) in crossings.iter() {
+                            let a = &apertures[ai];
+                            let end = SurfacePoint { position: x, normal: a.normal, scale: a.scale }.endpoint();
+                            rays.push(segment_between_endpoints(&leg_start, &end));
+                            leg_start = end;
+                        }
+                        rays.push(segment_between_endpoints(&leg_start, &samples.ends[i]));
+                        SampleLegs::Cast(weight)
+                    },
+                );
+                let mut form_factors = vec![[0.0f64; 3]; chunk.len()];
+                for pair in pairs.iter() {
+                    let throughput = images[pair.target as usize].chain.throughput;
+                    let f = pair.visible_form_factor();
+                    for c in 0..3 {
+                        form_factors[pair.slot as usize][c] += f * throughput[c];
                     }
                 }
                 let mut deposited = [0.0; 3];
                 for (((r, f), gain), b) in
                     chunk.iter().zip(&form_factors).zip(chunk_gains.iter_mut()).zip(chunk_radiosity.iter_mut())
                 {
-                    let extra = [0, 1, 2].map(|c| vertex_gain(r.reflectance, shot, f[c])[c]);
-                    let share = self.rays.vertex_area_sum[r.vertex as usize] / 3.0;
+                    let extra = [0, 1, 2].map(|c| vertex_gain(r.reflectance, task.shot, f[c])[c]);
                     for c in 0..3 {
                         gain[c] += extra[c];
-                        b[c] += extra[c];
-                        deposited[c] += extra[c] * share;
+                        b[c] = ctx.accumulation.store(b[c] + extra[c]);
+                        deposited[c] += extra[c] * r.area;
                     }
                 }
-                (rays.len() as u64, deposited)
+                (cast, deposited)
             })
             .collect();
         let mut cast = 0;
@@ -216,6 +188,6 @@ impl MirrorTransport for Images {
     fn shoot(&self, ctx: &MirrorContext, state: &mut MirrorState, shot: &MirrorShot, receipts: &mut Receipts) -> u64 {
         // The one-ray paths keep the power account; the deposits are this estimator's own.
         let rays = self.rays.shoot(ctx, state, shot, None, None);
-        rays + self.images_shot(ctx, shot.caster, shot.radiosity, shot.samples, state, receipts)
+        rays + self.images_shot(ctx, &shot.task, state, receipts)
     }
 }

@@ -16,13 +16,12 @@ pub(crate) mod images;
 pub mod paper;
 pub(crate) mod paths;
 
-use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
 use serde::{Deserialize, Serialize};
 
 use crate::receivers::{Receipts, Receivers};
 use crate::settings::Accumulation;
-use crate::shoot::ShotSamples;
+use crate::shoot::ShotTask;
 use crate::solution::MirrorReport;
 use paths::{CentreRays, MirrorState};
 
@@ -127,13 +126,10 @@ pub(crate) struct MirrorContext<'a> {
 /// One shot as mirror transport sees it.
 #[derive(Clone, Copy)]
 pub(crate) struct MirrorShot<'a> {
-    pub(crate) caster: &'a dyn RayCaster,
     /// The shooting element.
     pub(crate) shooter: usize,
-    /// The radiosity it shoots, per channel.
-    pub(crate) radiosity: [f64; 3],
-    /// The shot's sample points on the shooter (the method of images uses them).
-    pub(crate) samples: &'a ShotSamples,
+    /// The shot as the direct transfer sees it: caster, samples, radiosity, visibility rule.
+    pub(crate) task: ShotTask<'a>,
 }
 
 /// One way of carrying a shot's light to diffuse receivers by way of mirrors.

@@ -4,14 +4,16 @@
 //! geometry, so each shooter's paths are traced at its first shot, summed per
 //! receiving element, and scaled by every later shot of it.
 
-use espelho_raycast::offset::{ray_from, SurfacePoint};
-use espelho_raycast::{Coherence, Hit, RayCaster};
+use espelho_raycast::offset::{ray_from, segment_between_endpoints, SurfacePoint};
+use espelho_raycast::{Coherence, Hit};
 use espelho_scene::{MaterialKind, Mesh, Scene, Surface};
 use glam::DVec3;
 
 use super::{MirrorBalance, MirrorContext, MirrorShot};
-use crate::form_factor::{disk_term, paper_form_factor};
+use crate::form_factor::{paper_form_factor, point_to_triangle};
 use crate::receivers::Receipts;
+use crate::shoot::{kernel, ShotTask};
+use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts};
 
 /// How a traced mirror path ends.
 #[derive(Debug, Clone, Copy)]
@@ -154,10 +156,11 @@ impl CentreRays {
         valence: Option<&[u32]>,
         deposit: Option<(DepositRule, &mut Receipts)>,
     ) -> u64 {
-        let MirrorShot { caster, shooter, radiosity: shot, .. } = *shot;
+        let MirrorShot { shooter, task } = *shot;
+        let shot = task.shot;
         let mut rays = 0;
         if state.paths[shooter].is_none() {
-            let (paths, cast) = self.trace(ctx, caster, shooter, valence);
+            let (paths, cast) = self.trace(ctx, &task, shooter, valence);
             state.paths[shooter] = Some(ShooterPaths::from_paths(&paths));
             rays = cast;
         }
@@ -168,50 +171,78 @@ impl CentreRays {
         rays
     }
 
-    /// Traces one centre ray to every mirror patch the shooter faces, and on
-    /// through reflections to the first diffuse element, the depth cap, or nothing.
-    /// Returns the paths and the rays cast.
+    /// Finds the mirror patches the shooter sees and F(E → S) to each, then follows
+    /// one centre ray from each seen patch's centre through reflections to the first
+    /// diffuse element, the depth cap, or nothing. Returns the paths and the rays cast.
+    ///
+    /// F(E → S) is the exact unoccluded factor by reciprocity, A_S F(dS → E) / A_E
+    /// with F(dS → E) Lambert's contour integral at the patch's centre, times the
+    /// visible fraction that the shot's samples on E find towards that centre
+    /// ([`crate::visibility`], the patch's share being F(E → S) against an even share
+    /// among the receivers).
     fn trace(
         &self,
         ctx: &MirrorContext,
-        caster: &dyn RayCaster,
+        task: &ShotTask,
         shooter: usize,
         valence: Option<&[u32]>,
     ) -> (Vec<MirrorPath>, u64) {
         let mesh = ctx.mesh;
         let attributes = &mesh.attributes;
+        let samples = task.samples;
         let c_e = mesh.centroid(shooter);
         let n_e = attributes.normal[shooter];
         let a_e = mesh.elements[shooter].area;
-        let from = SurfacePoint { position: c_e, normal: n_e, scale: attributes.scale[shooter] };
+        let corners_e = mesh.corners(&mesh.elements[shooter]);
+        let even_share = ctx.receivers.list.len() as f64;
 
-        // Candidates: mirror patches in front of the shooter and facing it; one ray each.
-        let mut candidates = Vec::new();
-        let mut rays = Vec::new();
+        // Candidates: mirror patches in front of the shooter and facing it.
+        let mut pairs = Vec::new();
+        let mut ends = Vec::new();
         for &s in &self.patches {
-            let d = mesh.centroid(s as usize) - c_e;
-            let distance = d.length();
-            let (cos_e, cos_s) = (n_e.dot(d) / distance, -attributes.normal[s as usize].dot(d) / distance);
-            // F(E → S): Eq. 2 with N = 1 from the shooter's centre, the patch as the disk.
-            let form_factor = disk_term(cos_e, cos_s, distance * distance, mesh.elements[s as usize].area);
-            if form_factor > 0.0 {
-                let mut ray = ray_from(&from, d);
-                ray.t_max = (distance * (1.0 + 1e-6)) as f32;
-                rays.push(ray);
-                candidates.push((s, form_factor, cos_e));
+            let c_s = mesh.centroid(s as usize);
+            let n_s = attributes.normal[s as usize];
+            let a_s = mesh.elements[s as usize].area;
+            let form_factor = a_s / a_e * point_to_triangle(c_s, n_s, &corners_e, n_e);
+            if form_factor > 0.0 && (c_s - c_e).dot(n_e) > 0.0 {
+                let target = ends.len() as u32;
+                let plan = visibility::plan(task.visibility, form_factor * even_share, || {
+                    samples.roulette(u32::MAX - s, target as u64)
+                });
+                pairs.push(Pair::new(0, target, form_factor, plan, samples.single_sample(s, 0)));
+                ends.push((s, SurfacePoint { position: c_s, normal: n_s, scale: attributes.scale[s as usize] }));
             }
         }
-        let mut cast = rays.len() as u64;
-        let mut hits = vec![None; rays.len()];
-        caster.closest_hits(&rays, Coherence::Incoherent, &mut hits);
+        let mut batch = Batch::default();
+        let mut counts = VisibilityCounts::default();
+        let mut cast = visibility::estimate(
+            task.caster,
+            &mut batch,
+            &mut pairs,
+            samples.points.len(),
+            &mut counts,
+            |pair, i, rays| {
+                let (_, end) = &ends[pair.target as usize];
+                let weight = kernel(end.position, end.normal, samples.points[i], n_e);
+                if weight <= 0.0 {
+                    return SampleLegs::Ignore;
+                }
+                rays.push(segment_between_endpoints(&samples.ends[i], &end.endpoint()));
+                SampleLegs::Cast(weight)
+            },
+        );
 
         let mut paths = Vec::new();
         let mut alive = Vec::new();
-        for ((s, form_factor, cos_e), (hit, ray)) in candidates.into_iter().zip(hits.iter().zip(&rays)) {
-            // The patch must be the first thing the centre ray meets.
-            let Some(hit) = hit.filter(|h| h.element == s) else { continue };
+        for pair in &pairs {
+            let form_factor = pair.visible_form_factor();
+            if form_factor <= 0.0 {
+                continue;
+            }
+            let (s, end) = ends[pair.target as usize];
             paths.push(MirrorPath { form_factor, throughput: [1.0; 3], absorbed: [0.0; 3], end: PathEnd::Escaped });
-            let direction = ray.direction.as_dvec3().normalize();
+            let direction = (end.position - c_e).normalize();
+            let hit = Hit { t: 0.0, element: s, u: 1.0 / 3.0, v: 1.0 / 3.0 };
             alive.push(Chain {
                 path: paths.len() - 1,
                 hit,
@@ -219,7 +250,7 @@ impl CentreRays {
                 mirrors: Vec::new(),
                 length: 0.0,
                 last: c_e,
-                cos_e,
+                cos_e: n_e.dot(direction),
             });
         }
         let mut depth = 0;
@@ -252,7 +283,7 @@ impl CentreRays {
             depth += 1;
             cast += reflected_rays.len() as u64;
             let mut hits = vec![None; reflected_rays.len()];
-            caster.closest_hits(&reflected_rays, Coherence::Incoherent, &mut hits);
+            task.caster.closest_hits(&reflected_rays, Coherence::Incoherent, &mut hits);
             alive = Vec::new();
             for (mut chain, hit) in reflected.into_iter().zip(hits) {
                 // Nothing hit, or the back of a face: the light leaves (counted as escaped).

@@ -1,0 +1,277 @@
+//! Visibility of a shooter from a receiver, estimated with rays spent where they
+//! can change the answer (docs/method.md, "Visibility where it matters").
+//!
+//! The unoccluded form factor F is exact ([`crate::form_factor::point_to_triangle`]);
+//! what rays estimate is the visible fraction V, weighted by the point kernel
+//! cos θ_R cos θ_E / r² of each sample, so that F·V is exact when the shooter is
+//! wholly visible or wholly hidden. How many rays a receiver gets follows its
+//! *share* of the shot: the fraction of the shooter's power that reaches the
+//! receiver's area unoccluded, relative to an even share among all receivers,
+//! `share = F · A_v · N / A_E` (reciprocity: A_v F(v → E) = A_E F(E → v)).
+//!
+//! | share | rays |
+//! |---|---|
+//! | F = 0 (behind, or below the horizon) | none |
+//! | below [`ROULETTE_SHARE`] | one, with probability share / [`ROULETTE_SHARE`] (Russian roulette, weighted by its inverse: unbiased) |
+//! | below [`SINGLE_SHARE`] | one |
+//! | below [`FULL_SHARE`] | the pilot (one sample in each quarter of the shooter); all the samples if its rays disagree |
+//! | from [`FULL_SHARE`] | all the samples |
+//!
+//! Every decision depends on the geometry, the shot's samples and the receiver's
+//! own random stream, never on which thread does the work.
+
+use espelho_raycast::sampling::Sampler;
+use espelho_raycast::{Ray, RayCaster};
+use serde::{Deserialize, Serialize};
+
+/// Below this share a receiver plays Russian roulette for its one ray.
+pub const ROULETTE_SHARE: f64 = 1e-3;
+/// Below this share one ray decides a receiver's visibility.
+pub const SINGLE_SHARE: f64 = 0.25;
+/// From this share on a receiver takes every sample at once (the near field: a
+/// thin occluder between a receiver and a shooter this close could slip between
+/// the pilot's four rays).
+pub const FULL_SHARE: f64 = 64.0;
+/// The pilot's size: one sample in each quarter of the shooter's midpoint subdivision.
+pub const PILOT: usize = 4;
+
+/// How visibility rays are spent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum VisibilityMode {
+    /// By the receiver's share of the shot (the table in docs/method.md).
+    #[default]
+    Adaptive,
+    /// Every sample for every receiver that sees the shooter: the yardstick.
+    Full,
+}
+
+impl VisibilityMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            VisibilityMode::Adaptive => "adaptive",
+            VisibilityMode::Full => "full",
+        }
+    }
+}
+
+impl std::fmt::Display for VisibilityMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How many (receiver, shooter) pairs took each number of rays, summed over shots.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct VisibilityCounts {
+    /// Pairs that lost the roulette: no ray.
+    pub roulette_skipped: u64,
+    /// Pairs that won it: one ray, weighted.
+    pub roulette_cast: u64,
+    pub single: u64,
+    /// Pilots whose rays agreed, and those that went on to every sample.
+    pub pilot_agreed: u64,
+    pub pilot_refined: u64,
+    pub full: u64,
+}
+
+impl VisibilityCounts {
+    pub(crate) fn add(&mut self, other: &VisibilityCounts) {
+        self.roulette_skipped += other.roulette_skipped;
+        self.roulette_cast += other.roulette_cast;
+        self.single += other.single;
+        self.pilot_agreed += other.pilot_agreed;
+        self.pilot_refined += other.pilot_refined;
+        self.full += other.full;
+    }
+}
+
+/// What a pair's first round of rays is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Plan {
+    /// No ray: the pair gives nothing this shot (lost the roulette).
+    Skip,
+    /// One ray, its result divided by `probability`.
+    Roulette {
+        probability: f64,
+    },
+    Single,
+    Pilot,
+    Full,
+}
+
+/// The plan for a pair of `share` (positive), drawing from the pair's own stream
+/// (`seed`, shot, receiver and target) only when it plays roulette.
+pub(crate) fn plan(mode: VisibilityMode, share: f64, stream: impl FnOnce() -> Sampler) -> Plan {
+    if mode == VisibilityMode::Full || share >= FULL_SHARE {
+        Plan::Full
+    } else if share >= SINGLE_SHARE {
+        Plan::Pilot
+    } else if share >= ROULETTE_SHARE {
+        Plan::Single
+    } else {
+        let probability = share / ROULETTE_SHARE;
+        if stream().uniform() < probability {
+            Plan::Roulette { probability }
+        } else {
+            Plan::Skip
+        }
+    }
+}
+
+/// What one sample of a pair comes to before any ray is cast.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum SampleLegs {
+    /// Zero kernel (behind the receiver, say): not counted.
+    Ignore,
+    /// Blocked without a ray (an unfolded path that misses an aperture), of this weight.
+    Blocked(f64),
+    /// The rays pushed for it, all of which must be clear, of this weight.
+    Cast(f64),
+}
+
+/// One (receiver, target) pair of a task: its unoccluded form factor and what its rays found.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Pair {
+    /// The receiver's index within the task, and the target's (an image chain; 0 for the shooter itself).
+    pub(crate) slot: u32,
+    pub(crate) target: u32,
+    pub(crate) form_factor: f64,
+    pub(crate) plan: Plan,
+    /// The sample a single ray goes to.
+    pub(crate) single: u32,
+    clear: f64,
+    blocked: f64,
+}
+
+impl Pair {
+    pub(crate) fn new(slot: u32, target: u32, form_factor: f64, plan: Plan, single: u32) -> Pair {
+        Pair { slot, target, form_factor, plan, single, clear: 0.0, blocked: 0.0 }
+    }
+
+    /// F · V for this pair: the unoccluded factor times the kernel-weighted visible
+    /// fraction (one where no sample had weight: the part above the horizon then
+    /// lies between the samples, a sliver seen at grazing incidence), divided by
+    /// the roulette's probability.
+    pub(crate) fn visible_form_factor(&self) -> f64 {
+        let total = self.clear + self.blocked;
+        let visible = if total > 0.0 { self.clear / total } else { 1.0 };
+        match self.plan {
+            Plan::Skip => 0.0,
+            Plan::Roulette { probability } => self.form_factor * visible / probability,
+            _ => self.form_factor * visible,
+        }
+    }
+}
+
+/// A sample's rays within a task's batch.
+#[derive(Debug, Clone, Copy)]
+struct Group {
+    pair: u32,
+    first_ray: u32,
+    end_ray: u32,
+    weight: f64,
+}
+
+/// A worker's scratch space for [`estimate`], reused from task to task.
+#[derive(Debug, Default)]
+pub(crate) struct Batch {
+    rays: Vec<Ray>,
+    groups: Vec<Group>,
+    blocked: Vec<bool>,
+}
+
+/// Estimates the visibility of every pair of a task in at most two rounds of rays:
+/// the plan's first round for all pairs in one batch, then every remaining sample of
+/// the pilots whose rays disagreed, in a second. `legs(pair, sample, rays)` pushes the
+/// rays of one sample of `samples` and says what it weighs. Returns the rays cast.
+pub(crate) fn estimate(
+    caster: &dyn RayCaster,
+    batch: &mut Batch,
+    pairs: &mut [Pair],
+    samples: usize,
+    counts: &mut VisibilityCounts,
+    mut legs: impl FnMut(&Pair, usize, &mut Vec<Ray>) -> SampleLegs,
+) -> u64 {
+    let pilot = PILOT.min(samples);
+    let mut cast = 0;
+    for round in 0..2 {
+        batch.rays.clear();
+        batch.groups.clear();
+        for (index, pair) in pairs.iter_mut().enumerate() {
+            let range = match (round, pair.plan) {
+                (_, Plan::Skip) => 0..0,
+                (0, Plan::Roulette { .. } | Plan::Single) => pair.single as usize..pair.single as usize + 1,
+                (0, Plan::Pilot) => 0..pilot,
+                (0, Plan::Full) => 0..samples,
+                (1, Plan::Pilot) if pair.clear > 0.0 && pair.blocked > 0.0 => pilot..samples,
+                _ => 0..0,
+            };
+            for sample in range {
+                let first_ray = batch.rays.len() as u32;
+                match legs(pair, sample, &mut batch.rays) {
+                    SampleLegs::Ignore => {}
+                    SampleLegs::Blocked(weight) => pair.blocked += weight,
+                    SampleLegs::Cast(weight) => batch.groups.push(Group {
+                        pair: index as u32,
+                        first_ray,
+                        end_ray: batch.rays.len() as u32,
+                        weight,
+                    }),
+                }
+            }
+        }
+        if !batch.groups.is_empty() {
+            batch.blocked.clear();
+            batch.blocked.resize(batch.rays.len(), false);
+            caster.occluded(&batch.rays, &mut batch.blocked);
+            cast += batch.rays.len() as u64;
+            for g in &batch.groups {
+                let pair = &mut pairs[g.pair as usize];
+                if batch.blocked[g.first_ray as usize..g.end_ray as usize].iter().any(|&b| b) {
+                    pair.blocked += g.weight;
+                } else {
+                    pair.clear += g.weight;
+                }
+            }
+        }
+    }
+    for pair in pairs.iter() {
+        match pair.plan {
+            Plan::Skip => counts.roulette_skipped += 1,
+            Plan::Roulette { .. } => counts.roulette_cast += 1,
+            Plan::Single => counts.single += 1,
+            Plan::Pilot if pair.clear > 0.0 && pair.blocked > 0.0 => counts.pilot_refined += 1,
+            Plan::Pilot => counts.pilot_agreed += 1,
+            Plan::Full => counts.full += 1,
+        }
+    }
+    cast
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plan_follows_the_share() {
+        let stream = || Sampler::new(1, 2, 3);
+        assert_eq!(plan(VisibilityMode::Adaptive, 100.0, stream), Plan::Full);
+        assert_eq!(plan(VisibilityMode::Adaptive, 1.0, stream), Plan::Pilot);
+        assert_eq!(plan(VisibilityMode::Adaptive, 0.1, stream), Plan::Single);
+        assert_eq!(plan(VisibilityMode::Full, 0.1, stream), Plan::Full);
+        // Roulette is unbiased: over many streams, the weighted count is the expectation.
+        let share = 2e-4;
+        let trials = 200_000;
+        let weighted: f64 = (0..trials)
+            .map(|i| match plan(VisibilityMode::Adaptive, share, || Sampler::new(7, 11, i)) {
+                Plan::Roulette { probability } => 1.0 / probability,
+                Plan::Skip => 0.0,
+                other => panic!("{other:?}"),
+            })
+            .sum::<f64>()
+            / trials as f64;
+        // p = 0.2: the mean of 1/p Bernoulli(p) has standard error √((1 − p)/(p n)) ≈ 0.0045.
+        assert!((weighted - 1.0).abs() < 0.02, "{weighted}");
+    }
+}
