@@ -26,6 +26,10 @@ pub fn disk_term(cos_receiver: f64, cos_shooter: f64, distance_squared: f64, del
 /// at d/r = 1e-3. Switching there keeps both sides below 1e-6.
 pub const FAR_FIELD_RATIO: f64 = 1e-3;
 
+/// Heights above a plane smaller than this fraction of the coordinates' magnitude
+/// are rounding (f64 carries 2.2e-16 of it; the difference of two points, a few ulps).
+pub const IN_PLANE_TOLERANCE: f64 = 1e-13;
+
 /// The unoccluded form factor from a differential area at `point`, with unit
 /// `normal`, to the triangle `corners` emitting on the side of its unit normal
 /// `emitting_normal`: Lambert's contour integral over the part of the triangle
@@ -40,7 +44,10 @@ pub const FAR_FIELD_RATIO: f64 = 1e-3;
 /// touching its shooter is evaluated a little inside its own surface, see
 /// `receivers::LIMIT_OFFSET`); visibility is the caller's.
 pub fn point_to_triangle(point: DVec3, normal: DVec3, corners: &[DVec3; 3], emitting_normal: DVec3) -> f64 {
-    if (point - corners[0]).dot(emitting_normal) <= 0.0 {
+    // In the triangle's plane to within rounding (a vertex of the shooter's own
+    // surface), the point sees it edge-on: nothing, whatever the sign of the rounding.
+    let magnitude = point.abs().max_element().max(corners[0].abs().max_element());
+    if (point - corners[0]).dot(emitting_normal) <= IN_PLANE_TOLERANCE * magnitude {
         return 0.0;
     }
     let heights = corners.map(|c| (c - point).dot(normal));
@@ -212,6 +219,11 @@ mod tests {
         let wall = [DVec3::ZERO, DVec3::Z, DVec3::Y];
         assert_eq!(point_to_triangle(DVec3::new(0.0, 0.0, 2.0), DVec3::Y, &wall, DVec3::X), 0.0);
         assert_eq!(point_to_triangle(DVec3::new(-1e-9, 0.0, 0.0), DVec3::Y, &wall, DVec3::X), 0.0);
+        // Inside the triangle and in its plane up to rounding (a vertex of the shooter's
+        // own surface, moved into it): nothing, not the whole hemisphere.
+        let far = [DVec3::new(500.0, 0.0, 0.0), DVec3::new(600.0, 0.0, 0.0), DVec3::new(500.0, 0.0, 100.0)];
+        let inside = DVec3::new(520.0, 3e-14, 20.0);
+        assert_eq!(point_to_triangle(inside, DVec3::Y, &far, DVec3::Y), 0.0);
     }
 
     #[test]
