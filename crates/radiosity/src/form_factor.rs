@@ -44,57 +44,91 @@ pub const IN_PLANE_TOLERANCE: f64 = 1e-13;
 /// touching its shooter is evaluated a little inside its own surface, see
 /// `receivers::LIMIT_OFFSET`); visibility is the caller's.
 pub fn point_to_triangle(point: DVec3, normal: DVec3, corners: &[DVec3; 3], emitting_normal: DVec3) -> f64 {
-    // In the triangle's plane to within rounding (a vertex of the shooter's own
-    // surface), the point sees it edge-on: nothing, whatever the sign of the rounding.
-    let magnitude = point.abs().max_element().max(corners[0].abs().max_element());
-    if (point - corners[0]).dot(emitting_normal) <= IN_PLANE_TOLERANCE * magnitude {
-        return 0.0;
-    }
-    let heights = corners.map(|c| (c - point).dot(normal));
-    if heights.iter().all(|&h| h <= 0.0) {
-        return 0.0;
-    }
-    let clipped = heights.iter().any(|&h| h < 0.0);
-    if !clipped {
-        let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
-        let to = centroid - point;
-        let r2 = to.length_squared();
-        let diameter2 = corners[0]
+    Triangle::new(*corners, emitting_normal).form_factor_from(point, normal)
+}
+
+/// An emitting triangle prepared for many [`point_to_triangle`] evaluations (one shot's
+/// shooter seen from every receiver): what does not depend on the receiver, once.
+#[derive(Debug, Clone, Copy)]
+pub struct Triangle {
+    pub corners: [DVec3; 3],
+    /// Unit normal of the emitting side.
+    pub normal: DVec3,
+    centroid: DVec3,
+    area: f64,
+    /// Squared diameter over [`FAR_FIELD_RATIO`]²: the far field starts at this squared distance.
+    far_field_squared: f64,
+    /// Largest coordinate magnitude of the corners.
+    magnitude: f64,
+}
+
+impl Triangle {
+    pub fn new(corners: [DVec3; 3], normal: DVec3) -> Triangle {
+        let diameter_squared = corners[0]
             .distance_squared(corners[1])
             .max(corners[1].distance_squared(corners[2]))
             .max(corners[2].distance_squared(corners[0]));
-        if diameter2 < FAR_FIELD_RATIO * FAR_FIELD_RATIO * r2 {
-            let area = 0.5 * (corners[1] - corners[0]).cross(corners[2] - corners[0]).length();
-            let r = r2.sqrt();
-            return area * to.dot(normal) / r * (-to.dot(emitting_normal) / r) / (PI * r2);
+        Triangle {
+            corners,
+            normal,
+            centroid: (corners[0] + corners[1] + corners[2]) / 3.0,
+            area: 0.5 * (corners[1] - corners[0]).cross(corners[2] - corners[0]).length(),
+            far_field_squared: diameter_squared / (FAR_FIELD_RATIO * FAR_FIELD_RATIO),
+            magnitude: corners.iter().map(|c| c.abs().max_element()).fold(0.0, f64::max),
         }
     }
-    // The part above the tangent plane (Sutherland–Hodgman against one plane: at most four corners).
-    let mut polygon = [DVec3::ZERO; 4];
-    let mut count = 0;
-    for i in 0..3 {
-        let (j, hi, hj) = ((i + 1) % 3, heights[i], heights[(i + 1) % 3]);
-        if hi >= 0.0 {
-            polygon[count] = corners[i] - point;
-            count += 1;
+
+    /// [`point_to_triangle`] from `point` with unit `normal`.
+    pub fn form_factor_from(&self, point: DVec3, normal: DVec3) -> f64 {
+        let corners = &self.corners;
+        // In the triangle's plane to within rounding (a vertex of the shooter's own
+        // surface), the point sees it edge-on: nothing, whatever the sign of the rounding.
+        let magnitude = point.abs().max_element().max(self.magnitude);
+        if (point - corners[0]).dot(self.normal) <= IN_PLANE_TOLERANCE * magnitude {
+            return 0.0;
         }
-        if (hi >= 0.0) != (hj >= 0.0) {
-            let t = hi / (hi - hj);
-            let x = corners[i] + t * (corners[j] - corners[i]) - point;
-            // On the plane exactly: rounding must not leave it a hair below.
-            polygon[count] = x - x.dot(normal) * normal;
-            count += 1;
+        let relative = corners.map(|c| c - point);
+        let heights = relative.map(|r| r.dot(normal));
+        if heights.iter().all(|&h| h <= 0.0) {
+            return 0.0;
         }
+        let clipped = heights.iter().any(|&h| h < 0.0);
+        if !clipped {
+            let to = self.centroid - point;
+            let r2 = to.length_squared();
+            if r2 > self.far_field_squared {
+                let r = r2.sqrt();
+                return self.area * to.dot(normal) / r * (-to.dot(self.normal) / r) / (PI * r2);
+            }
+        }
+        // The part above the tangent plane (Sutherland–Hodgman against one plane: at
+        // most four corners), as unit rays from the point.
+        let mut rays = [DVec3::ZERO; 4];
+        let mut count = 0;
+        for i in 0..3 {
+            let (j, hi, hj) = ((i + 1) % 3, heights[i], heights[(i + 1) % 3]);
+            if hi >= 0.0 {
+                rays[count] = relative[i].normalize_or_zero();
+                count += 1;
+            }
+            if (hi >= 0.0) != (hj >= 0.0) {
+                let t = hi / (hi - hj);
+                let x = relative[i] + t * (relative[j] - relative[i]);
+                // On the plane exactly: rounding must not leave it a hair below.
+                rays[count] = (x - x.dot(normal) * normal).normalize_or_zero();
+                count += 1;
+            }
+        }
+        let sum = contour_sum(normal, &rays[..count]);
+        (sum.abs() / (2.0 * PI)).min(1.0)
     }
-    let sum = contour_sum(normal, &polygon[..count]);
-    (sum.abs() / (2.0 * PI)).min(1.0)
 }
 
-/// Σᵢ γᵢ n·(Rᵢ × Rᵢ₊₁)/|Rᵢ × Rᵢ₊₁| over a closed polygon given relative to the point.
-fn contour_sum(normal: DVec3, relative: &[DVec3]) -> f64 {
+/// Σᵢ γᵢ n·(Rᵢ × Rᵢ₊₁)/|Rᵢ × Rᵢ₊₁| over a closed polygon given as unit rays from the point.
+fn contour_sum(normal: DVec3, rays: &[DVec3]) -> f64 {
     let mut sum = 0.0;
-    for i in 0..relative.len() {
-        let (a, b) = (relative[i].normalize_or_zero(), relative[(i + 1) % relative.len()].normalize_or_zero());
+    for i in 0..rays.len() {
+        let (a, b) = (rays[i], rays[(i + 1) % rays.len()]);
         let cross = a.cross(b);
         let sine = cross.length();
         if sine > 0.0 {

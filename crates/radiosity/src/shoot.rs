@@ -10,7 +10,7 @@ use espelho_scene::Mesh;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::form_factor::{point_to_triangle, vertex_gain};
+use crate::form_factor::{vertex_gain, Triangle};
 use crate::receivers::{Receipts, Receiver};
 use crate::sampling;
 use crate::settings::{Accumulation, SolverSettings};
@@ -24,6 +24,8 @@ pub(crate) const ROULETTE_STREAM: u64 = 0x524f_554c;
 /// The sample points of one shot on its shooter, shared by direct and mirror transfer.
 #[derive(Debug)]
 pub(crate) struct ShotSamples {
+    /// The shooter, corners and emitting normal, ready for its form factors.
+    pub(crate) triangle: Triangle,
     pub(crate) corners: [DVec3; 3],
     pub(crate) normal: DVec3,
     pub(crate) area: f64,
@@ -50,7 +52,16 @@ impl ShotSamples {
             &mut rng,
         );
         let ends = points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect();
-        ShotSamples { corners, normal, area: element.area, points, ends, seed: settings.seed, shot_index }
+        ShotSamples {
+            triangle: Triangle::new(corners, normal),
+            corners,
+            normal,
+            area: element.area,
+            points,
+            ends,
+            seed: settings.seed,
+            shot_index,
+        }
     }
 
     /// The sample a receiver's single ray goes to: one of the pilot's, turning with
@@ -158,7 +169,7 @@ fn shoot_chunk(
     let ShotBuffers { pairs, batch } = buffers;
     pairs.clear();
     for (slot, r) in chunk.iter().enumerate() {
-        let f = point_to_triangle(r.point.position, r.point.normal, &samples.corners, n_s);
+        let f = samples.triangle.form_factor_from(r.point.position, r.point.normal);
         if f > 0.0 {
             let share = f * r.area * task.share_scale;
             let plan = visibility::plan(task.visibility, share, || samples.roulette(r.vertex, 0));

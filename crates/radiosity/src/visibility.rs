@@ -26,8 +26,12 @@ use serde::{Deserialize, Serialize};
 
 /// Below this share a receiver plays Russian roulette for its one ray.
 pub const ROULETTE_SHARE: f64 = 1e-3;
-/// Below this share one ray decides a receiver's visibility.
-pub const SINGLE_SHARE: f64 = 0.25;
+/// Below this share (less than an even share of the shot) one ray decides a
+/// receiver's visibility. Measured on the built-in scene against every sample
+/// everywhere (`--visibility full`, seed to seed 0.06% mean vertex difference): 0.25
+/// gave 0.09%, 1 gave 0.14%, 4 gave 0.28%, one ray everywhere 0.31%, at 38, 23, 11 and
+/// 9 million rays; the image error against the path tracer did not move (docs/method.md).
+pub const SINGLE_SHARE: f64 = 1.0;
 /// From this share on a receiver takes every sample at once (the near field: a
 /// thin occluder between a receiver and a shooter this close could slip between
 /// the pilot's four rays).

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 
 use super::paths::{CentreRays, MirrorState};
 use super::{MirrorContext, MirrorMode, MirrorShot, MirrorTransport};
-use crate::form_factor::{point_to_triangle, vertex_gain};
+use crate::form_factor::{vertex_gain, Triangle};
 use crate::receivers::Receipts;
 use crate::shoot::{kernel, ShotSamples, ShotTask};
 use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts};
@@ -27,6 +27,8 @@ use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts};
 #[derive(Debug, Clone)]
 struct ShooterImage {
     chain: ImageChain,
+    /// The shooter's image, ready for its form factors.
+    triangle: Triangle,
     /// The shooter's samples reflected through the chain.
     points: Vec<DVec3>,
 }
@@ -61,7 +63,7 @@ impl Images {
             .into_iter()
             .map(|chain| {
                 let points = samples.points.iter().map(|&p| self.apertures.image_of(&chain.apertures, p)).collect();
-                ShooterImage { chain, points }
+                ShooterImage { triangle: Triangle::new(chain.corners, chain.normal), chain, points }
             })
             .collect()
     }
@@ -101,7 +103,7 @@ impl Images {
                         if (p - last.point).dot(last.normal) <= 0.0 {
                             continue;
                         }
-                        let f = point_to_triangle(p, r.point.normal, &chain.corners, chain.normal);
+                        let f = image.triangle.form_factor_from(p, r.point.normal);
                         if f > 0.0 {
                             let share = f * r.area * task.share_scale;
                             let plan =

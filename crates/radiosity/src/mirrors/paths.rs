@@ -10,7 +10,7 @@ use espelho_scene::{MaterialKind, Mesh, Scene, Surface};
 use glam::DVec3;
 
 use super::{MirrorBalance, MirrorContext, MirrorShot};
-use crate::form_factor::{paper_form_factor, point_to_triangle};
+use crate::form_factor::{paper_form_factor, Triangle};
 use crate::receivers::Receipts;
 use crate::shoot::{kernel, ShotTask};
 use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts};
@@ -109,6 +109,8 @@ pub(crate) type DepositRule =
 pub(crate) struct CentreRays {
     /// Mirror elements with a diffuse surface in front of them.
     patches: Vec<u32>,
+    /// Each patch as a receiving triangle of the shooters' form factors.
+    patch_triangles: Vec<Triangle>,
     /// Σ of the areas of the elements around each vertex.
     pub(crate) vertex_area_sum: Vec<f64>,
 }
@@ -133,7 +135,11 @@ impl CentreRays {
                 vertex_area_sum[v as usize] += e.area;
             }
         }
-        CentreRays { patches, vertex_area_sum }
+        let patch_triangles = patches
+            .iter()
+            .map(|&s| Triangle::new(mesh.corners(&mesh.elements[s as usize]), mesh.attributes.normal[s as usize]))
+            .collect();
+        CentreRays { patches, patch_triangles, vertex_area_sum }
     }
 
     pub(crate) fn patch_count(&self) -> usize {
@@ -200,10 +206,10 @@ impl CentreRays {
         // Candidates: mirror patches in front of the shooter and facing it.
         let mut pairs = Vec::new();
         let mut ends = Vec::new();
-        for &s in &self.patches {
+        for (&s, triangle) in self.patches.iter().zip(&self.patch_triangles) {
             let c_s = mesh.centroid(s as usize);
             let n_s = attributes.normal[s as usize];
-            let form_factor = point_to_triangle(c_e, n_e, &mesh.corners(&mesh.elements[s as usize]), n_s);
+            let form_factor = triangle.form_factor_from(c_e, n_e);
             if form_factor > 0.0 && (c_s - c_e).dot(n_e) > 0.0 {
                 let target = ends.len() as u32;
                 let plan = visibility::plan(task.visibility, form_factor * even_share, || {
