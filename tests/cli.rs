@@ -780,11 +780,13 @@ fn metrics_on_vertex_radiance_of_two_solutions_on_one_mesh() {
         assert!(o.status.success(), "{}", stderr(&o));
         out.join("mesh.ply")
     };
-    let a = render("a", &["--samples", "1", "--seed", "1"]);
-    let b = render("b", &["--samples", "64", "--seed", "2"]);
+    // (The form factors are exact and nothing occludes here: another sampling gives
+    // the same answer, so the two solutions differ in how far they were shot.)
+    let a = render("a", &["--residual", "0.05", "--seed", "1"]);
+    let b = render("b", &["--residual", "1e-4", "--seed", "2"]);
     let c = render("c", &["--max-edge", "0.5"]);
     let metrics = |x: &Path, y: &Path| espelho(&["metrics", x.to_str().unwrap(), y.to_str().unwrap()]);
-    // Two samplings of the same mesh differ, by a little; a solution against itself not at all.
+    // Two solutions of the same mesh differ, by a little; a solution against itself not at all.
     let o = metrics(&a, &b);
     assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

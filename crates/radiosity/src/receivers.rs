@@ -3,30 +3,33 @@
 
 use espelho_raycast::offset::{point_error, Endpoint, SurfacePoint};
 use espelho_scene::{MaterialKind, Mesh, Scene};
+use glam::DVec3;
 
 use crate::form_factor::emitted_radiosity;
 
 /// How far a vertex is moved into its own surface before its form factors are
-/// evaluated, as a fraction of the way to the centroid of its first element.
+/// evaluated, as a fraction of the way towards its elements (the mean of their
+/// centroids; see `Receivers::new`).
 ///
 /// Where a surface meets another (a floor under a wall) the vertex lies in the other
 /// surface's plane, where the point form factor to it is exactly zero, while its
 /// limit from inside the receiving surface, what interpolation over the element
 /// needs, is not (1/2 at a straight junction). The contour integral is continuous on
 /// the front side, so evaluating it this far in gives the limit to about the same
-/// fraction; everywhere else it moves the answer by as little. (The limit depends on
-/// the direction of approach element by element, not in sum over a surface.)
+/// fraction; everywhere else it moves the answer by as little. Along a straight
+/// junction the limit is the same from every direction; at a corner of the receiving
+/// surface it is not, and the direction taken is the bisector of the corner.
 pub const LIMIT_OFFSET: f64 = 1e-7;
 
 /// One receiving vertex.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Receiver {
     pub(crate) vertex: u32,
-    /// Where its form factors are evaluated (the vertex moved [`LIMIT_OFFSET`] into
-    /// its first element), with its surface's normal and its rounding scale.
+    /// Where its form factors are evaluated (the vertex moved [`LIMIT_OFFSET`] towards
+    /// its elements), with its surface's normal and its rounding scale.
     pub(crate) point: SurfacePoint,
     /// Where its visibility rays start: the vertex pushed off its surface along the
-    /// normal and into its first element by twice its error bound each, so that a
+    /// normal and towards its elements by twice its error bound each, so that a
     /// vertex on another surface's plane is not on that surface.
     pub(crate) origin: Endpoint,
     /// A third of the area of its elements: the area its radiosity stands for.
@@ -56,38 +59,48 @@ impl Receivers {
                 vertex_scale[v as usize] = vertex_scale[v as usize].max(mesh.attributes.scale[e]);
             }
         }
-        // The first element of each vertex (the lowest index), and its area share.
-        let mut first_element = vec![u32::MAX; mesh.positions.len()];
+        // Where each vertex's elements lie from it: the mean of their centroids (the
+        // bisector of its surface's angle at a corner), or, where that mean is the vertex
+        // itself to within a thousandth (inside a surface), its first element's
+        // centroid. And the area it stands for.
+        let mut centroid_sum = vec![(DVec3::ZERO, 0u32); mesh.positions.len()];
+        let mut first_centroid = vec![None; mesh.positions.len()];
         let mut area = vec![0.0f64; mesh.positions.len()];
         for (e, element) in mesh.elements.iter().enumerate() {
+            let c = mesh.centroid(e);
             for v in element.vertices {
-                if first_element[v as usize] == u32::MAX {
-                    first_element[v as usize] = e as u32;
-                }
-                area[v as usize] += element.area / 3.0;
+                let v = v as usize;
+                centroid_sum[v].0 += c;
+                centroid_sum[v].1 += 1;
+                first_centroid[v].get_or_insert(c);
+                area[v] += element.area / 3.0;
             }
         }
+        let inward = |v: usize| -> Option<DVec3> {
+            let p = mesh.positions[v];
+            let first = first_centroid[v]? - p;
+            let (sum, count) = centroid_sum[v];
+            let mean = sum / count as f64 - p;
+            Some(if mean.length_squared() > 1e-6 * first.length_squared() { mean } else { first })
+        };
         let list = (0..mesh.positions.len() as u32)
             .filter_map(|v| {
                 let s = &scene.surfaces[mesh.vertex_surface[v as usize] as usize];
                 let m = scene.material_of(s);
-                let first = first_element[v as usize];
-                (m.kind == MaterialKind::Diffuse && first != u32::MAX).then(|| {
-                    let p = mesh.positions[v as usize];
-                    let towards = mesh.centroid(first as usize) - p;
-                    let scale = vertex_scale[v as usize];
-                    let error = 2.0 * point_error(scale);
-                    Receiver {
-                        vertex: v,
-                        point: SurfacePoint { position: p + LIMIT_OFFSET * towards, normal: s.normal, scale },
-                        origin: Endpoint {
-                            point: p + (s.normal + towards.normalize_or_zero()) * error,
-                            guard: 2.0 * error,
-                        },
-                        area: area[v as usize],
-                        reflectance: m.reflectance,
-                        emission: emitted_radiosity(m.emitted_radiance),
-                    }
+                let towards = inward(v as usize).filter(|_| m.kind == MaterialKind::Diffuse)?;
+                let p = mesh.positions[v as usize];
+                let scale = vertex_scale[v as usize];
+                let error = 2.0 * point_error(scale);
+                Some(Receiver {
+                    vertex: v,
+                    point: SurfacePoint { position: p + LIMIT_OFFSET * towards, normal: s.normal, scale },
+                    origin: Endpoint {
+                        point: p + (s.normal + towards.normalize_or_zero()) * error,
+                        guard: 2.0 * error,
+                    },
+                    area: area[v as usize],
+                    reflectance: m.reflectance,
+                    emission: emitted_radiosity(m.emitted_radiance),
                 })
             })
             .collect::<Vec<Receiver>>();

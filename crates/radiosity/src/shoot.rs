@@ -18,8 +18,6 @@ use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts, Visibil
 
 /// Stream of the shot's sample points.
 const SHOT_STREAM: u64 = 0x5348_4f54;
-/// Stream of a receiver's roulette, per shot.
-pub(crate) const ROULETTE_STREAM: u64 = 0x524f_554c;
 
 /// The sample points of one shot on its shooter, shared by direct and mirror transfer.
 #[derive(Debug)]
@@ -28,13 +26,11 @@ pub(crate) struct ShotSamples {
     pub(crate) triangle: Triangle,
     pub(crate) corners: [DVec3; 3],
     pub(crate) normal: DVec3,
-    pub(crate) area: f64,
     /// `samples` stratified points in random order, except that the first
     /// [`visibility::PILOT`] lie in different quarters of the shooter (the pilot).
     pub(crate) points: Vec<DVec3>,
     pub(crate) ends: Vec<Endpoint>,
-    /// The run's seed and this shot's number: the receivers' roulette streams.
-    pub(crate) seed: u64,
+    /// This shot's number.
     pub(crate) shot_index: u64,
 }
 
@@ -52,16 +48,7 @@ impl ShotSamples {
             &mut rng,
         );
         let ends = points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect();
-        ShotSamples {
-            triangle: Triangle::new(corners, normal),
-            corners,
-            normal,
-            area: element.area,
-            points,
-            ends,
-            seed: settings.seed,
-            shot_index,
-        }
+        ShotSamples { triangle: Triangle::new(corners, normal), corners, normal, points, ends, shot_index }
     }
 
     /// The sample a receiver's single ray goes to: one of the pilot's, turning with
@@ -69,11 +56,6 @@ impl ShotSamples {
     pub(crate) fn single_sample(&self, vertex: u32, target: u64) -> u32 {
         let pilot = visibility::PILOT.min(self.points.len()) as u64;
         ((vertex as u64 + self.shot_index + target) % pilot) as u32
-    }
-
-    /// The roulette stream of receiver `vertex` for target `target` of this shot.
-    pub(crate) fn roulette(&self, vertex: u32, target: u64) -> Sampler {
-        Sampler::new(self.seed ^ ROULETTE_STREAM, self.shot_index, (vertex as u64) << 16 | target)
     }
 }
 
@@ -108,7 +90,8 @@ pub(crate) struct ShotTask<'s> {
     pub(crate) shot: [f64; 3],
     pub(crate) accumulation: Accumulation,
     pub(crate) visibility: VisibilityMode,
-    /// N / A_E: turns F · A_v into the receiver's share of the shot.
+    /// Turns a receiver's unoccluded power F · A_v into its share of the shot
+    /// (see [`unoccluded`]).
     pub(crate) share_scale: f64,
 }
 
@@ -125,25 +108,64 @@ thread_local! {
     static SHOT_BUFFERS: std::cell::RefCell<ShotBuffers> = std::cell::RefCell::new(ShotBuffers::default());
 }
 
-/// Shoots the task's radiosity to every receiver: writes each receiver's gain into
-/// `receipts.gains`, adds it to `receipts.radiosity`, returns the rays cast and how
-/// they were spent.
-pub(crate) fn shoot(receivers: &[Receiver], task: &ShotTask, receipts: &mut Receipts) -> (u64, VisibilityCounts) {
+/// The unoccluded form factor from every receiver to the shooter of `samples`, into
+/// `form_factors`; returns the share scale, the number of receivers that see the
+/// shooter over their total unoccluded power Σ F · A_v (zero when none sees it).
+/// Fixed chunks, summed in order: the same whatever the thread count.
+pub(crate) fn unoccluded(receivers: &[Receiver], samples: &ShotSamples, form_factors: &mut [f64]) -> f64 {
+    let parts: Vec<(f64, u64)> = receivers
+        .par_chunks(UNOCCLUDED_CHUNK)
+        .zip(form_factors.par_chunks_mut(UNOCCLUDED_CHUNK))
+        .with_max_len(1)
+        .map(|(chunk, out)| {
+            let (mut power, mut seen) = (0.0, 0);
+            for (r, f) in chunk.iter().zip(out.iter_mut()) {
+                *f = samples.triangle.form_factor_from(r.point.position, r.point.normal);
+                if *f > 0.0 {
+                    power += *f * r.area;
+                    seen += 1;
+                }
+            }
+            (power, seen)
+        })
+        .collect();
+    let (power, seen) = parts.iter().fold((0.0, 0), |(p, n), &(q, m)| (p + q, n + m));
+    if power > 0.0 {
+        seen as f64 / power
+    } else {
+        0.0
+    }
+}
+
+/// Receivers per task of [`unoccluded`]: a contour integral each, about 0.1 µs.
+const UNOCCLUDED_CHUNK: usize = 64;
+
+/// Shoots the task's radiosity to every receiver, given their unoccluded form
+/// factors: writes each receiver's gain into `receipts.gains`, adds it to
+/// `receipts.radiosity`, returns the rays cast and how they were spent.
+pub(crate) fn shoot(
+    receivers: &[Receiver],
+    form_factors: &[f64],
+    task: &ShotTask,
+    receipts: &mut Receipts,
+) -> (u64, VisibilityCounts) {
     let (gains, radiosity) = (receipts.gains.as_mut_slice(), receipts.radiosity.as_mut_slice());
     // Fixed runs of receivers, one task each, whatever the thread count, and all the
-    // per-shot work inside this one parallel region, so that no worker idles long
-    // enough between shots to fall asleep.
+    // casting inside this one parallel region, so that no worker idles long enough
+    // between shots to fall asleep.
     receivers
         .par_chunks(CHUNK_RECEIVERS)
+        .zip(form_factors.par_chunks(CHUNK_RECEIVERS))
         .zip(gains.par_chunks_mut(CHUNK_RECEIVERS))
         .zip(radiosity.par_chunks_mut(CHUNK_RECEIVERS))
         .with_max_len(1)
-        .map(|((chunk, chunk_gains), chunk_radiosity)| {
+        .map(|(((chunk, chunk_factors), chunk_gains), chunk_radiosity)| {
+            let run = Run { receivers: chunk, form_factors: chunk_factors };
             // A caster that enters rayon may start another task of the shot while this
             // one holds the buffers: that task gets fresh ones.
             SHOT_BUFFERS.with(|cell| match cell.try_borrow_mut() {
-                Ok(mut buffers) => shoot_chunk(task, chunk, &mut buffers, chunk_gains, chunk_radiosity),
-                Err(_) => shoot_chunk(task, chunk, &mut ShotBuffers::default(), chunk_gains, chunk_radiosity),
+                Ok(mut buffers) => shoot_chunk(task, run, &mut buffers, chunk_gains, chunk_radiosity),
+                Err(_) => shoot_chunk(task, run, &mut ShotBuffers::default(), chunk_gains, chunk_radiosity),
             })
         })
         .reduce(
@@ -155,11 +177,18 @@ pub(crate) fn shoot(receivers: &[Receiver], task: &ShotTask, receipts: &mut Rece
         )
 }
 
-/// One task of [`shoot`]: writes the gains of `chunk`'s receivers into `gains`, adds
-/// them to `radiosity` (both as long as the chunk), returns the rays cast and their counts.
+/// A run of receivers with their unoccluded form factors.
+#[derive(Clone, Copy)]
+struct Run<'a> {
+    receivers: &'a [Receiver],
+    form_factors: &'a [f64],
+}
+
+/// One task of [`shoot`]: writes the gains of the run's receivers into `gains`, adds
+/// them to `radiosity` (both as long as the run), returns the rays cast and their counts.
 fn shoot_chunk(
     task: &ShotTask,
-    chunk: &[Receiver],
+    run: Run,
     buffers: &mut ShotBuffers,
     gains: &mut [[f64; 3]],
     radiosity: &mut [[f64; 3]],
@@ -168,17 +197,15 @@ fn shoot_chunk(
     let n_s = samples.normal;
     let ShotBuffers { pairs, batch } = buffers;
     pairs.clear();
-    for (slot, r) in chunk.iter().enumerate() {
-        let f = samples.triangle.form_factor_from(r.point.position, r.point.normal);
+    for (slot, (r, &f)) in run.receivers.iter().zip(run.form_factors).enumerate() {
         if f > 0.0 {
-            let share = f * r.area * task.share_scale;
-            let plan = visibility::plan(task.visibility, share, || samples.roulette(r.vertex, 0));
+            let plan = visibility::plan(task.visibility, f * r.area * task.share_scale);
             pairs.push(Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)));
         }
     }
     let mut counts = VisibilityCounts::default();
     let cast = visibility::estimate(task.caster, batch, pairs, samples.points.len(), &mut counts, |pair, i, rays| {
-        let r = &chunk[pair.slot as usize];
+        let r = &run.receivers[pair.slot as usize];
         let weight = kernel(r.point.position, r.point.normal, samples.points[i], n_s);
         if weight <= 0.0 {
             return SampleLegs::Ignore;
@@ -188,7 +215,7 @@ fn shoot_chunk(
         SampleLegs::Cast(weight)
     });
     let mut pending = pairs.iter().peekable();
-    for (slot, ((r, gain), b)) in chunk.iter().zip(gains.iter_mut()).zip(radiosity.iter_mut()).enumerate() {
+    for (slot, ((r, gain), b)) in run.receivers.iter().zip(gains.iter_mut()).zip(radiosity.iter_mut()).enumerate() {
         let mut f = 0.0;
         while let Some(pair) = pending.next_if(|p| p.slot as usize == slot) {
             f += pair.visible_form_factor();

@@ -15,7 +15,7 @@ use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::settings::SolverSettings;
-use crate::shoot::{shoot, ShotSamples, ShotTask};
+use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
 use crate::solution::{without_direct, Snapshot, Solution, SolverStats, StopReason};
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
@@ -145,6 +145,8 @@ impl<'a> Solver<'a> {
         let mut unshot_emission: Vec<[f64; 3]> = if self.settings.keep_direct { unshot.clone() } else { Vec::new() };
         let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
         let mut stats = SolverStats::default();
+        // Each shot's unoccluded form factors, receiver by receiver.
+        let mut form_factors = vec![0.0f64; receivers.list.len()];
         let mirror_context = MirrorContext {
             mesh,
             receivers,
@@ -197,15 +199,16 @@ impl<'a> Solver<'a> {
             }
             let emission = unshot_emission.get_mut(best).map_or([0.0; 3], std::mem::take);
             let samples = ShotSamples::new(mesh, &self.settings, best, stats.shots);
+            let share_scale = unoccluded(&receivers.list, &samples, &mut form_factors);
             let task = ShotTask {
                 caster,
                 samples: &samples,
                 shot: shot_radiosity,
                 accumulation: self.settings.accumulation,
                 visibility: self.settings.visibility,
-                share_scale: receivers.list.len() as f64 / samples.area,
+                share_scale,
             };
-            let (rays, counts) = shoot(&receivers.list, &task, &mut receipts);
+            let (rays, counts) = shoot(&receivers.list, &form_factors, &task, &mut receipts);
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
             if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {

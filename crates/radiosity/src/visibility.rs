@@ -5,28 +5,24 @@
 //! what rays estimate is the visible fraction V, weighted by the point kernel
 //! cos θ_R cos θ_E / r² of each sample, so that F·V is exact when the shooter is
 //! wholly visible or wholly hidden. How many rays a receiver gets follows its
-//! *share* of the shot: the fraction of the shooter's power that reaches the
-//! receiver's area unoccluded, relative to an even share among all receivers,
-//! `share = F · A_v · N / A_E` (reciprocity: A_v F(v → E) = A_E F(E → v)).
+//! *share* of the shot: the power it receives unoccluded, F · A_v (by reciprocity
+//! A_E F(E → v)), over the mean of that power among the receivers that see the
+//! shooter at all.
 //!
 //! | share | rays |
 //! |---|---|
-//! | F = 0 (behind, or below the horizon) | none |
-//! | below [`ROULETTE_SHARE`] | one, with probability share / [`ROULETTE_SHARE`] (Russian roulette, weighted by its inverse: unbiased) |
+//! | F = 0 (behind the shooter, or the shooter below the horizon) | none |
 //! | below [`SINGLE_SHARE`] | one |
-//! | below [`FULL_SHARE`] | the pilot (one sample in each quarter of the shooter); all the samples if its rays disagree |
-//! | from [`FULL_SHARE`] | all the samples |
+//! | below [`FULL_SHARE`] | the pilot (one sample in each quarter of the shooter); every sample if its rays disagree |
+//! | from [`FULL_SHARE`] | every sample |
 //!
-//! Every decision depends on the geometry, the shot's samples and the receiver's
-//! own random stream, never on which thread does the work.
+//! Every decision depends on the geometry and the shot's samples, never on which
+//! thread does the work.
 
-use espelho_raycast::sampling::Sampler;
 use espelho_raycast::{Ray, RayCaster};
 use serde::{Deserialize, Serialize};
 
-/// Below this share a receiver plays Russian roulette for its one ray.
-pub const ROULETTE_SHARE: f64 = 1e-3;
-/// Below this share (less than an even share of the shot) one ray decides a
+/// Below this share (less than the mean among the receivers) one ray decides a
 /// receiver's visibility. Measured on the built-in scene against every sample
 /// everywhere (`--visibility full`, seed to seed 0.06% mean vertex difference): 0.25
 /// gave 0.09%, 1 gave 0.14%, 4 gave 0.28%, one ray everywhere 0.31%, at 38, 23, 11 and
@@ -68,10 +64,6 @@ impl std::fmt::Display for VisibilityMode {
 /// How many (receiver, shooter) pairs took each number of rays, summed over shots.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct VisibilityCounts {
-    /// Pairs that lost the roulette: no ray.
-    pub roulette_skipped: u64,
-    /// Pairs that won it: one ray, weighted.
-    pub roulette_cast: u64,
     pub single: u64,
     /// Pilots whose rays agreed, and those that went on to every sample.
     pub pilot_agreed: u64,
@@ -81,8 +73,6 @@ pub struct VisibilityCounts {
 
 impl VisibilityCounts {
     pub(crate) fn add(&mut self, other: &VisibilityCounts) {
-        self.roulette_skipped += other.roulette_skipped;
-        self.roulette_cast += other.roulette_cast;
         self.single += other.single;
         self.pilot_agreed += other.pilot_agreed;
         self.pilot_refined += other.pilot_refined;
@@ -93,33 +83,19 @@ impl VisibilityCounts {
 /// What a pair's first round of rays is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Plan {
-    /// No ray: the pair gives nothing this shot (lost the roulette).
-    Skip,
-    /// One ray, its result divided by `probability`.
-    Roulette {
-        probability: f64,
-    },
     Single,
     Pilot,
     Full,
 }
 
-/// The plan for a pair of `share` (positive), drawing from the pair's own stream
-/// (`seed`, shot, receiver and target) only when it plays roulette.
-pub(crate) fn plan(mode: VisibilityMode, share: f64, stream: impl FnOnce() -> Sampler) -> Plan {
+/// The plan for a pair of `share`.
+pub(crate) fn plan(mode: VisibilityMode, share: f64) -> Plan {
     if mode == VisibilityMode::Full || share >= FULL_SHARE {
         Plan::Full
     } else if share >= SINGLE_SHARE {
         Plan::Pilot
-    } else if share >= ROULETTE_SHARE {
-        Plan::Single
     } else {
-        let probability = share / ROULETTE_SHARE;
-        if stream().uniform() < probability {
-            Plan::Roulette { probability }
-        } else {
-            Plan::Skip
-        }
+        Plan::Single
     }
 }
 
@@ -155,16 +131,10 @@ impl Pair {
 
     /// F · V for this pair: the unoccluded factor times the kernel-weighted visible
     /// fraction (one where no sample had weight: the part above the horizon then
-    /// lies between the samples, a sliver seen at grazing incidence), divided by
-    /// the roulette's probability.
+    /// lies between the samples, a sliver seen at grazing incidence).
     pub(crate) fn visible_form_factor(&self) -> f64 {
         let total = self.clear + self.blocked;
-        let visible = if total > 0.0 { self.clear / total } else { 1.0 };
-        match self.plan {
-            Plan::Skip => 0.0,
-            Plan::Roulette { probability } => self.form_factor * visible / probability,
-            _ => self.form_factor * visible,
-        }
+        self.form_factor * if total > 0.0 { self.clear / total } else { 1.0 }
     }
 }
 
@@ -204,8 +174,7 @@ pub(crate) fn estimate(
         batch.groups.clear();
         for (index, pair) in pairs.iter_mut().enumerate() {
             let range = match (round, pair.plan) {
-                (_, Plan::Skip) => 0..0,
-                (0, Plan::Roulette { .. } | Plan::Single) => pair.single as usize..pair.single as usize + 1,
+                (0, Plan::Single) => pair.single as usize..pair.single as usize + 1,
                 (0, Plan::Pilot) => 0..pilot,
                 (0, Plan::Full) => 0..samples,
                 (1, Plan::Pilot) if pair.clear > 0.0 && pair.blocked > 0.0 => pilot..samples,
@@ -242,8 +211,6 @@ pub(crate) fn estimate(
     }
     for pair in pairs.iter() {
         match pair.plan {
-            Plan::Skip => counts.roulette_skipped += 1,
-            Plan::Roulette { .. } => counts.roulette_cast += 1,
             Plan::Single => counts.single += 1,
             Plan::Pilot if pair.clear > 0.0 && pair.blocked > 0.0 => counts.pilot_refined += 1,
             Plan::Pilot => counts.pilot_agreed += 1,
@@ -259,23 +226,9 @@ mod tests {
 
     #[test]
     fn the_plan_follows_the_share() {
-        let stream = || Sampler::new(1, 2, 3);
-        assert_eq!(plan(VisibilityMode::Adaptive, 100.0, stream), Plan::Full);
-        assert_eq!(plan(VisibilityMode::Adaptive, 1.0, stream), Plan::Pilot);
-        assert_eq!(plan(VisibilityMode::Adaptive, 0.1, stream), Plan::Single);
-        assert_eq!(plan(VisibilityMode::Full, 0.1, stream), Plan::Full);
-        // Roulette is unbiased: over many streams, the weighted count is the expectation.
-        let share = 2e-4;
-        let trials = 200_000;
-        let weighted: f64 = (0..trials)
-            .map(|i| match plan(VisibilityMode::Adaptive, share, || Sampler::new(7, 11, i)) {
-                Plan::Roulette { probability } => 1.0 / probability,
-                Plan::Skip => 0.0,
-                other => panic!("{other:?}"),
-            })
-            .sum::<f64>()
-            / trials as f64;
-        // p = 0.2: the mean of 1/p Bernoulli(p) has standard error √((1 − p)/(p n)) ≈ 0.0045.
-        assert!((weighted - 1.0).abs() < 0.02, "{weighted}");
+        assert_eq!(plan(VisibilityMode::Adaptive, 100.0), Plan::Full);
+        assert_eq!(plan(VisibilityMode::Adaptive, 1.0), Plan::Pilot);
+        assert_eq!(plan(VisibilityMode::Adaptive, 0.1), Plan::Single);
+        assert_eq!(plan(VisibilityMode::Full, 0.1), Plan::Full);
     }
 }

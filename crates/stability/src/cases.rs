@@ -329,17 +329,30 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
     obj.polygon("floor", &faces[0]).polygon("light", &faces[2]);
     let scene = obj.scene("newmtl floor\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 1 1 1\n");
     let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
-    let exact = |p: DVec3| 0.5 * point_to_polygon(p + DVec3::X * 1e-12, DVec3::Y, &faces[2]);
-    let (edge, interior): (Vec<usize>, Vec<usize>) = run.vertices_of(0).partition(|&v| run.mesh.positions[v].x == 0.0);
+    // The limit from inside the floor: along any direction on the shared edge, along
+    // the bisector of the floor's corner at its ends (where it depends on the direction).
+    let inward = |p: DVec3| {
+        if p.z == 0.0 || p.z == 1.0 {
+            DVec3::new(1.0, 0.0, 1.0 - 2.0 * p.z).normalize()
+        } else {
+            DVec3::X
+        }
+    };
+    let exact = |p: DVec3| 0.5 * point_to_polygon(p + inward(p) * 1e-12, DVec3::Y, &faces[2]);
+    let (shared, interior): (Vec<usize>, Vec<usize>) =
+        run.vertices_of(0).partition(|&v| run.mesh.positions[v].x == 0.0);
+    let (corners, edge): (Vec<usize>, Vec<usize>) =
+        shared.iter().partition(|&&v| run.mesh.positions[v].z == 0.0 || run.mesh.positions[v].z == 1.0);
     let pairs =
         |vs: &[usize]| vs.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v]))).collect::<Vec<_>>();
+    let exact_bound = "1e-5: the unoccluded factor is Lambert's contour integral, exact to 1e-6 at any distance (form_factor::FAR_FIELD_RATIO), and nothing occludes, so every visibility sample is clear; measured 0 to print precision";
     reports.push(run.report(
         "contact",
         "receiver touching the shooter: interior vertices".into(),
-        "r → 0 next to a shared edge (near-field sampling)",
+        "r → 0 next to a shared edge",
         "ρ L_e F(v → wall), contour formula",
         ErrorStats::relative(pairs(&interior)),
-        (0.01, Bounded::Max, "1%: the near field's 256 stratified samples per shooter element, where the kernel varies fastest (the row next to the edge); measured 0.2%"),
+        (1e-5, Bounded::Max, exact_bound),
     ));
     reports.push(run.report(
         "contact",
@@ -347,7 +360,15 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
         "the limit F → 1/2 at the edge, where the point form factor is 0",
         "the limit from inside the floor, contour formula",
         ErrorStats::relative(pairs(&edge)),
-        (0.2, Bounded::Mean, "20% on the mean: these vertices are evaluated at the centroid of their elements (BOUNDARY_INSET), a third of an element in, where F is lower than its limit at the edge by about its gradient times that distance (46% at the corners, where the limit is steepest); finite and positive is the point"),
+        (1e-5, Bounded::Max, "1e-5 (the target is 1% on the mean): each vertex is evaluated 1e-7 of the way towards its elements (receivers::LIMIT_OFFSET), where the contour integral is within about that of its limit"),
+    ));
+    reports.push(run.report(
+        "contact",
+        "receiver touching the shooter: corners of the shared edge".into(),
+        "the limit at a corner of the receiver, which depends on the direction of approach",
+        "the limit along the bisector of the floor's corner, contour formula",
+        ErrorStats::relative(pairs(&corners)),
+        (1e-5, Bounded::Max, "1e-5 (the target is 2%): a corner vertex is moved along the mean direction of its elements, the bisector of the floor's corner here, where the limit is taken"),
     ));
 
     // A wall at x = 1.5 facing −x; the emitter, at height 1, faces down: the wall's
@@ -372,7 +393,7 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
         "receivers in the shooter's plane and behind it",
         "contour formula below the plane, exactly 0 in it and above",
         ErrorStats::relative(pairs.iter().copied().filter(|&(_, e)| e > 1e-3)),
-        (0.01, Bounded::Max, "1% where F > 1e-3 (measured 0.05%): nearer the plane F → 0 and relative errors grow; there the test asserts finiteness, and exact zeros in and above the plane"),
+        (1e-5, Bounded::Max, "1e-5 where F > 1e-3 (measured 0): the contour integral is exact and clipped to the wall's horizon; nearer the plane F → 0 and relative errors grow; there the test asserts finiteness, and exact zeros in and above the plane"),
     );
     r.extra.insert("nonzero_where_exact_is_zero".into(), ErrorStats::zero_mismatches(pairs.iter().copied()) as f64);
     r.extra.insert("non_finite_anywhere".into(), ErrorStats::relative(pairs.iter().copied()).non_finite as f64);
@@ -406,7 +427,7 @@ fn grazing_mirror() -> Result<Vec<CaseReport>, String> {
         .map_err(|e| e.to_string())?;
     let mut reports = Vec::new();
     for (mode, bound) in [
-        (MirrorMode::Images, (0.01, Bounded::Max, "1% (measured 0.02%): the direct and the mirrored term are each sampled with 16 points over a far emitter; the image construction is exact")),
+        (MirrorMode::Images, (1e-5, Bounded::Max, "1e-5 (measured 5e-10): the direct and the mirrored term are each the exact contour integral, over the emitter and over its image, and every visibility sample is clear (the image is seen wholly inside the mirror)")),
         (MirrorMode::Flux, (0.2, Bounded::Mean, "20% on the mean (measured 10%, 45% at the worst vertex): one ray per 0.1 mirror patch at 88°, whose beam spreads over wall elements 0.04 tall along a 10 long path; finite and non-negative, with the error stated")),
     ] {
         let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { mirrors: mode, residual: 0.0, ..settings() })?;

@@ -106,8 +106,7 @@ impl Images {
                         let f = image.triangle.form_factor_from(p, r.point.normal);
                         if f > 0.0 {
                             let share = f * r.area * task.share_scale;
-                            let plan =
-                                visibility::plan(task.visibility, share, || samples.roulette(r.vertex, 1 + ci as u64));
+                            let plan = visibility::plan(task.visibility, share);
                             let single = samples.single_sample(r.vertex, 1 + ci as u64);
                             pairs.push(Pair::new(slot as u32, ci as u32, f, plan, single));
                         }

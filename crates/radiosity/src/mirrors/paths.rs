@@ -8,6 +8,7 @@ use espelho_raycast::offset::{ray_from, segment_between_endpoints, SurfacePoint}
 use espelho_raycast::{Coherence, Hit};
 use espelho_scene::{MaterialKind, Mesh, Scene, Surface};
 use glam::DVec3;
+use rayon::prelude::*;
 
 use super::{MirrorBalance, MirrorContext, MirrorShot};
 use crate::form_factor::{paper_form_factor, Triangle};
@@ -88,6 +89,9 @@ impl ShooterPaths {
         sum
     }
 }
+
+/// Mirror patches per task when a shooter's patches are found and their visibility estimated.
+const PATCH_CHUNK: usize = 64;
 
 /// What a mirror transport keeps during one solve.
 #[derive(Debug, Default)]
@@ -184,8 +188,8 @@ impl CentreRays {
     /// F(E → S) is the exact unoccluded factor from the shooter's centre, where the
     /// centre ray leaves (Lambert's contour integral over the patch), times the
     /// visible fraction that the shot's samples on E find towards the patch's centre
-    /// ([`crate::visibility`], the patch's share being F(E → S) against an even share
-    /// among the receivers). The factor from the shooter's centre, rather than by
+    /// ([`crate::visibility`], the patch's share being F(E → S) against the mean over
+    /// the patches it sees). The factor from the shooter's centre, rather than by
     /// reciprocity from the patch's, measured closer to one in the mirror furnace
     /// (mean row-sum bias 0.05% against 0.14%).
     fn trace(
@@ -201,42 +205,69 @@ impl CentreRays {
         let c_e = mesh.centroid(shooter);
         let n_e = attributes.normal[shooter];
         let a_e = mesh.elements[shooter].area;
-        let even_share = ctx.receivers.list.len() as f64;
 
-        // Candidates: mirror patches in front of the shooter and facing it.
-        let mut pairs = Vec::new();
-        let mut ends = Vec::new();
-        for (&s, triangle) in self.patches.iter().zip(&self.patch_triangles) {
-            let c_s = mesh.centroid(s as usize);
-            let n_s = attributes.normal[s as usize];
-            let form_factor = triangle.form_factor_from(c_e, n_e);
-            if form_factor > 0.0 && (c_s - c_e).dot(n_e) > 0.0 {
-                let target = ends.len() as u32;
-                let plan = visibility::plan(task.visibility, form_factor * even_share, || {
-                    samples.roulette(u32::MAX - s, target as u64)
-                });
-                pairs.push(Pair::new(0, target, form_factor, plan, samples.single_sample(s, 0)));
-                ends.push((s, SurfacePoint { position: c_s, normal: n_s, scale: attributes.scale[s as usize] }));
-            }
-        }
-        let mut batch = Batch::default();
-        let mut counts = VisibilityCounts::default();
-        let mut cast = visibility::estimate(
-            task.caster,
-            &mut batch,
-            &mut pairs,
-            samples.points.len(),
-            &mut counts,
-            |pair, i, rays| {
-                let (_, end) = &ends[pair.target as usize];
-                let weight = kernel(end.position, end.normal, samples.points[i], n_e);
-                if weight <= 0.0 {
-                    return SampleLegs::Ignore;
-                }
-                rays.push(segment_between_endpoints(&samples.ends[i], &end.endpoint()));
-                SampleLegs::Cast(weight)
-            },
-        );
+        // Candidates: mirror patches in front of the shooter and facing it (a large
+        // mirror has thousands: in parallel, in fixed chunks).
+        let candidates: Vec<(u32, f64)> = self
+            .patches
+            .par_iter()
+            .zip(&self.patch_triangles)
+            .with_min_len(PATCH_CHUNK)
+            .filter_map(|(&s, triangle)| {
+                let f = triangle.form_factor_from(c_e, n_e);
+                (f > 0.0 && (mesh.centroid(s as usize) - c_e).dot(n_e) > 0.0).then_some((s, f))
+            })
+            .collect();
+        // A patch's share is against the patches' mean: a large mirror in front of a
+        // shooter takes most of its power, and against the receivers' mean every patch
+        // would take every sample.
+        let mean = candidates.iter().map(|c| c.1).sum::<f64>() / candidates.len().max(1) as f64;
+        let mut pairs: Vec<Pair> = candidates
+            .iter()
+            .enumerate()
+            .map(|(target, &(s, f))| {
+                let plan = visibility::plan(task.visibility, f / mean);
+                Pair::new(0, target as u32, f, plan, samples.single_sample(s, 0))
+            })
+            .collect();
+        let ends: Vec<(u32, SurfacePoint)> = candidates
+            .iter()
+            .map(|&(s, _)| {
+                let e = s as usize;
+                (
+                    s,
+                    SurfacePoint {
+                        position: mesh.centroid(e),
+                        normal: attributes.normal[e],
+                        scale: attributes.scale[e],
+                    },
+                )
+            })
+            .collect();
+        let (mut cast, _) = pairs
+            .par_chunks_mut(PATCH_CHUNK)
+            .with_max_len(1)
+            .map_init(Batch::default, |batch, chunk| {
+                let mut counts = VisibilityCounts::default();
+                let cast = visibility::estimate(
+                    task.caster,
+                    batch,
+                    chunk,
+                    samples.points.len(),
+                    &mut counts,
+                    |pair, i, rays| {
+                        let (_, end) = &ends[pair.target as usize];
+                        let weight = kernel(end.position, end.normal, samples.points[i], n_e);
+                        if weight <= 0.0 {
+                            return SampleLegs::Ignore;
+                        }
+                        rays.push(segment_between_endpoints(&samples.ends[i], &end.endpoint()));
+                        SampleLegs::Cast(weight)
+                    },
+                );
+                (cast, counts)
+            })
+            .reduce(|| (0, VisibilityCounts::default()), |a, b| (a.0 + b.0, a.1));
 
         let mut paths = Vec::new();
         let mut alive = Vec::new();
