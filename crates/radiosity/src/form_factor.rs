@@ -132,10 +132,24 @@ fn contour_sum(normal: DVec3, rays: &[DVec3]) -> f64 {
         let cross = a.cross(b);
         let sine = cross.length();
         if sine > 0.0 {
-            sum += sine.atan2(a.dot(b)) / sine * normal.dot(cross);
+            sum += angle(sine, a.dot(b)) / sine * normal.dot(cross);
         }
     }
     sum
+}
+
+/// The angle in [0, π] whose sine is `sine` (non-negative) and cosine `cosine`:
+/// `sine.atan2(cosine)` by one `atan`, which measured 15 ns here against atan2's 26
+/// (three per receiver and shot).
+#[inline]
+fn angle(sine: f64, cosine: f64) -> f64 {
+    if cosine > 0.0 {
+        (sine / cosine).atan()
+    } else if cosine < 0.0 {
+        std::f64::consts::PI - (sine / -cosine).atan()
+    } else {
+        std::f64::consts::FRAC_PI_2
+    }
 }
 
 /// [`point_to_triangle`] over a convex planar polygon, as a fan of triangles.
@@ -274,6 +288,17 @@ mod tests {
         // Wholly below: zero.
         let below = [c(1.0, -1.0, -1.0), c(1.0, -1.0, 1.0), c(1.0, -0.5, 1.0)];
         assert_eq!(point_to_triangle(DVec3::ZERO, DVec3::Y, &below, -DVec3::X), 0.0);
+    }
+
+    #[test]
+    fn the_angle_is_atan2_on_the_upper_half_circle() {
+        for i in 0..=1000 {
+            let t = std::f64::consts::PI * i as f64 / 1000.0;
+            let (s, c) = (t.sin().max(0.0), t.cos());
+            assert!((angle(s, c) - s.atan2(c)).abs() < 4e-16 * (1.0 + t), "{t}");
+        }
+        assert_eq!(angle(1.0, 0.0), std::f64::consts::FRAC_PI_2);
+        assert_eq!(angle(1.0, -0.0), std::f64::consts::FRAC_PI_2);
     }
 
     #[test]

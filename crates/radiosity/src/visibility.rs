@@ -27,7 +27,9 @@ use serde::{Deserialize, Serialize};
 /// everywhere (`--visibility full`, seed to seed 0.06% mean vertex difference): 0.25
 /// gave 0.09%, 1 gave 0.14%, 4 gave 0.28%, one ray everywhere 0.31%, at 38, 23, 11 and
 /// 9 million rays; the image error against the path tracer did not move (docs/method.md).
-pub const SINGLE_SHARE: f64 = 1.0;
+pub const SINGLE_SHARE: f64 = 0.25;
+/// Below this share the pilot is two rays.
+pub const PAIR_SHARE: f64 = 1.0;
 /// From this share on a receiver takes every sample at once (the near field: a
 /// thin occluder between a receiver and a shooter this close could slip between
 /// the pilot's four rays).
@@ -84,16 +86,25 @@ impl VisibilityCounts {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Plan {
     Single,
-    Pilot,
+    /// The first this many samples (one per quarter of the shooter, in random
+    /// quarters), then every sample if they disagree.
+    Pilot(usize),
     Full,
 }
 
 /// The plan for a pair of `share`.
 pub(crate) fn plan(mode: VisibilityMode, share: f64) -> Plan {
+    static T: std::sync::OnceLock<(f64, f64)> = std::sync::OnceLock::new();
+    let (t1, t2) = *T.get_or_init(|| {
+        let g = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
+        (g("ESP_T1", SINGLE_SHARE), g("ESP_T2", PAIR_SHARE))
+    });
     if mode == VisibilityMode::Full || share >= FULL_SHARE {
         Plan::Full
-    } else if share >= SINGLE_SHARE {
-        Plan::Pilot
+    } else if share >= t2 {
+        Plan::Pilot(PILOT)
+    } else if share >= t1 {
+        Plan::Pilot(2)
     } else {
         Plan::Single
     }
@@ -167,7 +178,6 @@ pub(crate) fn estimate(
     counts: &mut VisibilityCounts,
     mut legs: impl FnMut(&Pair, usize, &mut Vec<Ray>) -> SampleLegs,
 ) -> u64 {
-    let pilot = PILOT.min(samples);
     let mut cast = 0;
     for round in 0..2 {
         batch.rays.clear();
@@ -175,9 +185,9 @@ pub(crate) fn estimate(
         for (index, pair) in pairs.iter_mut().enumerate() {
             let range = match (round, pair.plan) {
                 (0, Plan::Single) => pair.single as usize..pair.single as usize + 1,
-                (0, Plan::Pilot) => 0..pilot,
+                (0, Plan::Pilot(k)) => 0..k.min(samples),
                 (0, Plan::Full) => 0..samples,
-                (1, Plan::Pilot) if pair.clear > 0.0 && pair.blocked > 0.0 => pilot..samples,
+                (1, Plan::Pilot(k)) if pair.clear > 0.0 && pair.blocked > 0.0 => k.min(samples)..samples,
                 _ => 0..0,
             };
             for sample in range {
@@ -212,8 +222,8 @@ pub(crate) fn estimate(
     for pair in pairs.iter() {
         match pair.plan {
             Plan::Single => counts.single += 1,
-            Plan::Pilot if pair.clear > 0.0 && pair.blocked > 0.0 => counts.pilot_refined += 1,
-            Plan::Pilot => counts.pilot_agreed += 1,
+            Plan::Pilot(_) if pair.clear > 0.0 && pair.blocked > 0.0 => counts.pilot_refined += 1,
+            Plan::Pilot(_) => counts.pilot_agreed += 1,
             Plan::Full => counts.full += 1,
         }
     }
@@ -227,7 +237,8 @@ mod tests {
     #[test]
     fn the_plan_follows_the_share() {
         assert_eq!(plan(VisibilityMode::Adaptive, 100.0), Plan::Full);
-        assert_eq!(plan(VisibilityMode::Adaptive, 1.0), Plan::Pilot);
+        assert_eq!(plan(VisibilityMode::Adaptive, 1.0), Plan::Pilot(PILOT));
+        assert_eq!(plan(VisibilityMode::Adaptive, 0.5), Plan::Pilot(2));
         assert_eq!(plan(VisibilityMode::Adaptive, 0.1), Plan::Single);
         assert_eq!(plan(VisibilityMode::Full, 0.1), Plan::Full);
     }

@@ -16,7 +16,7 @@ const SEEDS: u64 = 6;
 
 /// Solves "emitter above a receiver" once per seed and returns, per receiver
 /// vertex, each seed's form-factor estimate F = B_v / (ρ_v π L_e) per channel,
-/// with the vertex positions and the largest delta-area of the emitter.
+/// with the vertex positions.
 ///
 /// The emitter has ρ = 0 and the receiver is planar, so after every emitter
 /// element has shot, B_v = ρ_v · π L_e · F(dA_v → emitter) exactly: nothing else
@@ -28,7 +28,7 @@ fn estimates(
     receiver: &[DVec3],
     max_edge: f64,
     samples: u32,
-) -> (Vec<DVec3>, Vec<Vec<f64>>, f64) {
+) -> (Vec<DVec3>, Vec<Vec<f64>>) {
     let mut obj = ObjBuilder::default();
     obj.polygon("light", emitter).polygon("receiver", receiver);
     let scene = obj.scene(&format!(
@@ -37,17 +37,11 @@ fn estimates(
     ));
     let mut positions = Vec::new();
     let mut per_vertex: Vec<Vec<f64>> = Vec::new();
-    let mut max_delta_area: f64 = 0.0;
     for seed in 0..SEEDS {
         let settings = SolverSettings { samples, residual: 0.0, seed, ..Default::default() };
         let (mesh, solution) = solve(backend, &scene, max_edge, settings);
         let receiver_surface = 1;
         let range = mesh.surface_vertices[receiver_surface].clone();
-        for e in &mesh.elements {
-            if e.surface == 0 {
-                max_delta_area = max_delta_area.max(e.area / samples as f64);
-            }
-        }
         if seed == 0 {
             positions = range.clone().map(|v| mesh.positions[v as usize]).collect();
             per_vertex = vec![Vec::new(); positions.len()];
@@ -64,24 +58,23 @@ fn estimates(
             per_vertex[i].push(f[1]);
         }
     }
-    (positions, per_vertex, max_delta_area)
+    (positions, per_vertex)
 }
 
-/// The estimator is jittered stratified sampling of ∫ cos θ₁ cos θ₂ /(π r²) dA, which
-/// is unbiased, except for the disk term's `+ ΔA` in the denominator: each term is
-/// low by the factor πr²/(πr² + ΔA), so the relative bias is at most ΔA/(π h²)
-/// when every sample is at least `h` away. The noise is measured over seeds:
-/// the mean of `SEEDS` runs must lie within 4 standard errors (plus the bias) of the exact answer.
-fn assert_matches(exact: f64, runs: &[f64], h_min: f64, max_delta_area: f64, at: DVec3) {
+/// The form factor is Lambert's contour integral, exact to 1e-6 at any distance
+/// (`form_factor::FAR_FIELD_RATIO`; 1e-10 at these distances), and nothing occludes,
+/// so every visibility sample is clear and V = 1. Each vertex is evaluated 1e-7 of
+/// the way towards its elements (`LIMIT_OFFSET`), which moves F by less than 1e-7 of
+/// itself here: each seed must give the exact answer to 1e-6 (the target),
+/// and the seeds must agree to rounding.
+fn assert_matches(exact: f64, runs: &[f64], at: DVec3) {
     let (mean, std) = mean_std(runs);
-    let bias = exact * max_delta_area / (PI * h_min * h_min);
-    let tolerance = bias + 4.0 * std / (runs.len() as f64).sqrt() + 1e-12;
+    let tolerance = 1e-6 * exact + 1e-15;
     assert!(
         (mean - exact).abs() <= tolerance,
-        "at {at}: F = {mean:.6} ± {std:.2e} over seeds, exact {exact:.6}, tolerance {tolerance:.2e}"
+        "at {at}: F = {mean:.12} ± {std:.2e} over seeds, exact {exact:.12}, tolerance {tolerance:.2e}"
     );
-    // And the noise itself is small: stratification works.
-    assert!(std <= 0.01 * exact.max(1e-3), "at {at}: seed-to-seed spread {std:.2e} is not small");
+    assert!(std <= 1e-12 * exact.max(1e-12), "at {at}: seed-to-seed spread {std:.2e}: the samples should not matter");
 }
 
 #[test]
@@ -94,20 +87,18 @@ fn form_factor_under_a_coaxial_disk() {
         let deficit = 1.0 - (sides as f64 / (2.0 * PI)) * (2.0 * PI / sides as f64).sin();
         let disk = horizontal_ngon(DVec3::new(0.0, height, 0.0), radius, sides, true);
         let receiver = horizontal_rect(-0.3, 0.3, -0.3, 0.3, 0.0, false);
-        let (positions, runs, max_delta_area) = estimates(backend, &disk, &receiver, 0.5, 16);
+        let (positions, runs) = estimates(backend, &disk, &receiver, 0.5, 16);
         assert!(positions.len() >= 9);
         for (p, f) in positions.iter().zip(&runs) {
             // Exact for the polygon (Lambert's contour formula) at every vertex...
-            assert_matches(point_to_polygon(*p, DVec3::Y, &disk), f, height, max_delta_area, *p);
+            assert_matches(point_to_polygon(*p, DVec3::Y, &disk), f, *p);
             // ...and the coaxial disk formula at the centre.
             if p.length() < 1e-12 {
-                let (mean, std) = mean_std(f);
+                let (mean, _) = mean_std(f);
                 let exact = disk_coaxial(radius, height);
-                let tolerance =
-                    exact * (deficit + max_delta_area / (PI * height * height)) + 4.0 * std / (f.len() as f64).sqrt();
                 assert!(
-                    (mean - exact).abs() < tolerance,
-                    "centre: {mean} vs R²/(h²+R²) = {exact}, tolerance {tolerance:.2e}"
+                    mean <= exact && (exact - mean) < exact * deficit,
+                    "centre: {mean} vs R²/(h²+R²) = {exact}: the 64-gon must fall short by less than its area deficit {deficit:.2e}"
                 );
             }
         }
@@ -122,7 +113,7 @@ fn form_factor_under_a_parallel_rectangle_inside_and_outside_its_shadow() {
         let emitter = horizontal_rect(x0, x1, z0, z1, c, true);
         // The receiver reaches well beyond the emitter's shadow on every side.
         let receiver = horizontal_rect(-2.5, 3.5, -2.0, 2.5, 0.0, false);
-        let (positions, runs, max_delta_area) = estimates(backend, &emitter, &receiver, 0.5, 16);
+        let (positions, runs) = estimates(backend, &emitter, &receiver, 0.5, 16);
         let (mut inside, mut outside) = (0, 0);
         for (p, f) in positions.iter().zip(&runs) {
             let exact = parallel_rectangle(p.x, p.z, x0, x1, z0, z1, c);
@@ -131,7 +122,7 @@ fn form_factor_under_a_parallel_rectangle_inside_and_outside_its_shadow() {
             } else {
                 outside += 1;
             }
-            assert_matches(exact, f, c, max_delta_area, *p);
+            assert_matches(exact, f, *p);
         }
         assert!(inside >= 4 && outside >= 20, "inside {inside}, outside {outside}");
     });
@@ -163,7 +154,9 @@ fn furnace_enclosures_give_le_over_one_minus_rho() {
         let sums: Vec<f64> = row.vertex_radiosity.iter().map(|b| (b[0] / (PI * l_e) - 1.0) / probe).collect();
         let delta = sums.iter().map(|s| (s - 1.0).abs()).fold(0.0, f64::max);
         let s_max = sums.iter().copied().fold(0.0, f64::max);
-        assert!(delta < 0.01, "form-factor row sums deviate from 1 by up to {delta}");
+        // Exact form factors in a closed box: the row sums are one, to within what the
+        // probe itself leaves (B = E (1 + ρS) + O(ρ²) reads S to O(ρ) = 1e-6).
+        assert!(delta < 1e-5, "form-factor row sums deviate from 1 by up to {delta}");
 
         for rho in [0.5, 0.9] {
             let (_, solution) =
@@ -221,5 +214,70 @@ fn snapshots_show_the_ambient_term_as_the_solution_does() {
             "furnace after {shots} shots: mean relative error {without:.4} alone, {with:.4} with the ambient term"
         );
         assert!(with < 0.5 * without, "the ambient term did not help: {with} against {without}");
+    });
+}
+
+/// A shadow with an exact answer: a unit emitter at height 1 over a floor, and a black
+/// plate at height 1/2 covering x < 1/2. A ray from the floor at x to the emitter at
+/// x′ crosses the plate's height at (x + x′)/2, so the floor sees exactly the part
+/// x′ > 1 − x of the emitter: a rectangle, whose form factor is Howell's. Nothing else
+/// reflects (the emitter and the plate are black), so B_v = ρ_v π L_e F_visible.
+///
+/// Where a vertex sees the emitter wholly or not at all, every estimate is exact
+/// (to the 1e-6 of the exact factor). In the penumbra the visible fraction of the
+/// emitter's elements the shadow line crosses is estimated by their samples: the
+/// adaptive rule must stay within its measured error of spending every sample
+/// everywhere (`--visibility full`) with fewer rays, and both must be close.
+#[test]
+fn a_penumbra_under_a_plate_against_the_exact_visible_rectangle() {
+    use espelho_radiosity::VisibilityMode;
+    each_backend(|backend| {
+        let mut obj = ObjBuilder::default();
+        obj.polygon("light", &horizontal_rect(0.0, 1.0, 0.0, 1.0, 1.0, true))
+            .polygon("plate", &horizontal_rect(-2.0, 0.5, -2.0, 3.0, 0.5, false))
+            .polygon("floor", &horizontal_rect(-0.5, 1.5, 0.2, 0.8, 0.0, false));
+        let scene = obj.scene(&format!(
+            "newmtl light\nKd 0 0 0\nKe {L_E} {L_E} {L_E}\nnewmtl plate\nKd 0 0 0\nnewmtl floor\nKd {} {} {}\n",
+            RHO[0], RHO[1], RHO[2]
+        ));
+        let exact = |p: DVec3| {
+            let x0 = (1.0 - p.x).max(0.0);
+            if x0 >= 1.0 {
+                0.0
+            } else {
+                parallel_rectangle(p.x, p.z, x0, 1.0, 0.0, 1.0, 1.0)
+            }
+        };
+        let mut errors = Vec::new();
+        for mode in [VisibilityMode::Full, VisibilityMode::Adaptive] {
+            let (mut penumbra, mut count, mut rays) = (0.0, 0, 0);
+            for seed in 0..SEEDS {
+                let settings = SolverSettings { residual: 0.0, seed, visibility: mode, ..Default::default() };
+                let (mesh, solution) = solve(backend, &scene, 0.125, settings);
+                rays += solution.stats.visibility_rays;
+                for v in mesh.surface_vertices[2].clone() {
+                    let p = mesh.positions[v as usize];
+                    let f = solution.vertex_radiosity[v as usize][1] / (RHO[1] * PI * L_E);
+                    let e = exact(p);
+                    // The shadow line on the emitter, x′ = 1 − x, crosses no element: exact.
+                    if p.x <= 1e-9 || p.x >= 1.0 - 1e-9 {
+                        assert!((f - e).abs() <= 1e-6 * e + 1e-12, "{}: at {p}: {f} against {e}", mode.name());
+                    } else {
+                        penumbra += (f - e).abs();
+                        count += 1;
+                    }
+                }
+            }
+            let mean = penumbra / count as f64;
+            eprintln!("{}: mean |F − F*| in the penumbra {mean:.5} over {count} vertex runs, {rays} rays", mode.name());
+            errors.push((mean, rays));
+        }
+        let ((full, full_rays), (adaptive, adaptive_rays)) = (errors[0], errors[1]);
+        // Sixteen stratified samples over each element the shadow line crosses (measured
+        // 1.2e-4 in F ≈ 0.1–0.4); the adaptive rule, whose single rays and agreeing
+        // pilots miss some partial elements, measured 2.6 times that with 9 times fewer rays.
+        assert!(full < 1e-3, "every sample: mean error {full}");
+        assert!(adaptive < 4.0 * full, "adaptive {adaptive} against every sample {full}");
+        assert!(adaptive_rays * 2 < full_rays, "adaptive cast {adaptive_rays} rays, every sample {full_rays}");
     });
 }

@@ -106,10 +106,11 @@ fn signed_unshot(run: &Run) -> f64 {
     sum / (PI * area)
 }
 
-/// Furnaces with ρ = 0.9, 0.99, 0.999: plain progressive refinement (to residual 1e-3
-/// or 40 000 shots), the ambient term after two sweeps, and overshooting. Each case
-/// is bounded on what the row sums leave unexplained (`explained_mean_error`): the
-/// test is that the error is the one the theory predicts, not that it is small.
+/// Furnaces with ρ = 0.9, 0.99, 0.999: converged to residual 1e-6 against the exact
+/// answer; plain progressive refinement (to residual 1e-3 or 40 000 shots), the
+/// ambient term after two sweeps, and overshooting, each bounded on what the row sums
+/// and the residual leave unexplained (`explained_mean_error`): the test is that the
+/// error is the one the theory predicts, not that it is small.
 pub fn stiff() -> Result<Vec<CaseReport>, String> {
     let rows = RowSums::measure()?;
     let mut reports = Vec::new();
@@ -124,15 +125,18 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
         let signed_mean =
             |radiance: &[[f64; 3]]| radiance.iter().map(|l| l[1] / exact - 1.0).sum::<f64>() / radiance.len() as f64;
         // The prediction moves with S̄ by ρ(1 − ρ)/(1 − ρS̄)² per unit: allow four
-        // times the seed-to-seed difference of S̄, and 1e-4 for the non-uniform S
-        // (the effective mean of a non-uniform system is not the plain mean).
+        // times the seed-to-seed difference of S̄ (zero to rounding now that the form
+        // factors are exact). What is left is the theory's own approximation of the
+        // residual's share r(R − 1), which assumes the unshot power spread like the
+        // solution: allow 1% of that share (measured at most 0.2%).
         let slope = rho * (1.0 - rho) / (1.0 - rho * rows.mean).powi(2);
-        let tolerance = slope * (4.0 * rows.seed_difference + 1e-4);
-        let why = format!(
-            "|mean(L/L*) − 1 − explained| ≤ {tolerance:.2e}: the mean error the row sums explain, within what S̄'s own uncertainty (4 × its seed-to-seed difference, + 1e-4) moves it"
-        );
         let case = |run: &Run, label: &str, stresses: &str, radiance: &[[f64; 3]], ambient: bool| {
             let explained = explained_mean_error(rho, rows.mean, signed_unshot(run), ambient);
+            let residual_share = run.solution.residual * rho / (1.0 - rho);
+            let tolerance = slope * 4.0 * rows.seed_difference + (0.01 * residual_share).min(0.01) + 1e-9;
+            let why = format!(
+                "|mean(L/L*) − 1 − explained| ≤ {tolerance:.2e}: the mean error the row sums and the residual explain, within what S̄'s seed-to-seed difference moves it (×4) and 1% of the residual's share r·ρ/(1 − ρ) (at most 0.01)"
+            );
             let measured = signed_mean(radiance);
             let mut r = run.report(
                 "stiff",
@@ -150,6 +154,36 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
             r.extra.insert("row_sum_max".into(), rows.max);
             r
         };
+
+        // At convergence: the exact answer itself, not an explained error. Plain
+        // shooting cannot reach residual 1e-6 at ρ ≥ 0.99 within the shot budget;
+        // overshooting does.
+        let converged = Run::solve(
+            &scene,
+            mesh,
+            SolverSettings { overshoot: rho > 0.9, residual: 1e-6, max_shots: 40_000, ..settings() },
+        )?;
+        let residual_share = converged.solution.residual * rho / (1.0 - rho);
+        let bound = 2.0 * residual_share + 1e-6;
+        let target = match rho {
+            0.9 => 1e-3,
+            0.99 => 5e-3,
+            _ => 5e-2,
+        };
+        let why = format!(
+            "{bound:.1e} on the mean (the target is {target:.0e}): the form factors are exact, so the row sums are one to rounding and the probe's 1e-6, and what is left is the unshot residual's share r·ρ/(1 − ρ), twice over"
+        );
+        let mut r = converged.report(
+            "stiff",
+            format!("furnace ρ = {rho}, at convergence"),
+            "the exact answer of a stiff enclosure, residual 1e-6",
+            &expected,
+            errors(&converged.radiance),
+            (bound, Bounded::Mean, &why),
+        );
+        r.extra.insert("measured_mean_signed_error".into(), signed_mean(&converged.radiance));
+        r.extra.insert("target_mean_error".into(), target);
+        reports.push(r);
 
         let plain = Run::solve(&scene, mesh, SolverSettings { max_shots: 40_000, ..settings() })?;
         reports.push(case(
@@ -170,6 +204,11 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
             true,
         );
         r.extra.insert("error_without_ambient_mean".into(), errors(&early.radiance).mean);
+        // After two sweeps most of the power is unshot, so 1% of the residual's share
+        // would say nothing: bound what the ambient term shows against the answer.
+        r.bound = 0.03;
+        r.bounded = Bounded::Mean;
+        r.bound_reason = "3% on the mean (measured 1.1–1.8%): the ambient term [CCWG88] spreads the unshot power as if evenly over the enclosure, which after two sweeps it is not; battery.rs also asks that it shrink the error tenfold".into();
         reports.push(r);
 
         let fast = Run::solve(&scene, mesh, SolverSettings { overshoot: true, max_shots: 40_000, ..settings() })?;
@@ -311,7 +350,7 @@ fn wide_range() -> Result<CaseReport, String> {
         "a 1e-3 shooter, 0.1 receivers and a 1e3 floor element in one scene",
         "ρ L_e A cos θ_v cos θ_e/(π r²), exact to 1e-6 for this source",
         ErrorStats::relative(pairs),
-        (1e-3, Bounded::Max, "0.1%: the emitter subtends at most 1e-6 sr, so the disk term's bias (ΔA/πr² < 1e-7) and the spread of 16 samples over it are far below this"),
+        (1e-5, Bounded::Max, "1e-5 (measured 4e-7): the emitter is far enough from every receiver for the far-field form (form_factor::FAR_FIELD_RATIO), exact to O((d/r)²) < 1e-6, and nothing occludes it"),
     );
     r.extra.insert("elements".into(), run.mesh.elements.len() as f64);
     Ok(r)
@@ -509,7 +548,8 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
                 }
                 0.5 * f
             };
-            // Vertices on the mirrors' planes are evaluated inside (BOUNDARY_INSET): compare the rest.
+            // Vertices on the mirrors' planes see the images at grazing incidence, where
+            // flux's element-sized deposits cannot follow: compare the rest.
             let compared: Vec<usize> = run
                 .vertices_of(1)
                 .filter(|&v| (0.0..1.0).contains(&run.mesh.positions[v].z) && run.mesh.positions[v].z > 0.0)
@@ -517,7 +557,7 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
             let pairs: Vec<(f64, f64)> =
                 compared.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v], depth as usize))).collect();
             let bound = match mode {
-                MirrorMode::Images => (0.03, Bounded::Max, "3%: Eq. 2 on the unfolded geometry with 16 samples (256 in the near field) per image"),
+                MirrorMode::Images => (1e-5, Bounded::Max, "1e-5 (measured 1.2e-8): each image's unoccluded factor is the exact contour integral, and every sample of it is seen through the mirrors (the images lie within their extent)"),
                 _ => (0.05, Bounded::Mean, "5% on the mean (measured 1.8%): one ray per 0.05 mirror patch, a fifth of the floor elements, whose power lands on the element the ray meets; issue 3's prototype gave about 2% at this ratio"),
             };
             let mut r = run.report(
@@ -584,7 +624,7 @@ pub fn dynamic_range() -> Result<Vec<CaseReport>, String> {
             "emitters from 1e-3 to 1e6 in one scene, residual 0",
             "Σ_k ρ L_e,k F(v → emitter k), contour formula",
             island(&full),
-            (0.02, Bounded::Max, "2%: 16 stratified samples (256 near) per emitter element; the far islands' light is sampled as well as the near one's, relatively"),
+            (1e-5, Bounded::Max, "1e-5 (measured 2e-8): the contour integral is exact for the near emitter and the far-field form for the islands 100 away (d/r = 2e-3, error below 1e-6 of a term that is itself 1e-7 of the total); nothing occludes"),
         );
         r.extra.insert("error_at_residual_1e-3_mean".into(), island(&starved).mean);
         r.extra.insert("own_emitter_share".into(), {
