@@ -781,9 +781,10 @@ fn metrics_on_vertex_radiance_of_two_solutions_on_one_mesh() {
         out.join("mesh.ply")
     };
     // (The form factors are exact and nothing occludes here: another sampling gives
-    // the same answer, so the two solutions differ in how far they were shot.)
-    let a = render("a", &["--residual", "0.05", "--seed", "1"]);
-    let b = render("b", &["--residual", "1e-4", "--seed", "2"]);
+    // the same answer, so the two solutions differ in how far they were shot: 8 of
+    // the light's 32 elements, against all of them.)
+    let a = render("a", &["--max-shots", "8", "--seed", "1"]);
+    let b = render("b", &["--seed", "2"]);
     let c = render("c", &["--max-edge", "0.5"]);
     let metrics = |x: &Path, y: &Path| espelho(&["metrics", x.to_str().unwrap(), y.to_str().unwrap()]);
     // Two solutions of the same mesh differ, by a little; a solution against itself not at all.
@@ -791,7 +792,7 @@ fn metrics_on_vertex_radiance_of_two_solutions_on_one_mesh() {
     assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let rel_mse = report["metrics"]["overall"]["rel_mse"].as_f64().unwrap();
-    assert!(rel_mse > 0.0 && rel_mse < 0.1, "{rel_mse}");
+    assert!(rel_mse > 0.1 && rel_mse < 1.0, "{rel_mse}");
     assert!(report["vertices"].as_u64().unwrap() > 8);
     let report: serde_json::Value = serde_json::from_slice(&metrics(&a, &a).stdout).unwrap();
     assert_eq!(report["metrics"]["overall"]["rmse"], 0.0);

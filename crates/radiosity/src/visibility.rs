@@ -12,8 +12,9 @@
 //! | share | rays |
 //! |---|---|
 //! | F = 0 (behind the shooter, or the shooter below the horizon) | none |
-//! | below [`SINGLE_SHARE`] | one |
-//! | below [`FULL_SHARE`] | the pilot (one sample in each quarter of the shooter); every sample if its rays disagree |
+//! | below [`SINGLE_SHARE`] (¼) | one |
+//! | below [`PAIR_SHARE`] (1) | a pilot of two (in two quarters of the shooter); every sample if they disagree |
+//! | below [`FULL_SHARE`] (64) | a pilot of four (one in each quarter); every sample if they disagree |
 //! | from [`FULL_SHARE`] | every sample |
 //!
 //! Every decision depends on the geometry and the shot's samples, never on which
@@ -22,13 +23,18 @@
 use espelho_raycast::{Ray, RayCaster};
 use serde::{Deserialize, Serialize};
 
-/// Below this share (less than the mean among the receivers) one ray decides a
-/// receiver's visibility. Measured on the built-in scene against every sample
-/// everywhere (`--visibility full`, seed to seed 0.06% mean vertex difference): 0.25
-/// gave 0.09%, 1 gave 0.14%, 4 gave 0.28%, one ray everywhere 0.31%, at 38, 23, 11 and
-/// 9 million rays; the image error against the path tracer did not move (docs/method.md).
+/// Below this share one ray decides a receiver's visibility of the shooter.
+///
+/// Measured on the built-in scene at residual 1e-3 (docs/first-pass.md): with every
+/// sample everywhere (`--visibility full`, 160 million rays) two seeds differ at the
+/// vertices by 0.11% on the mean and 0.58% at the 95th percentile; with these
+/// thresholds (25 million rays) by 0.29% and 1.5%; with one ray below the mean and
+/// the four-ray pilot above (19 million) by 0.44% and 2.2%; with the four-ray pilot
+/// everywhere (45 million) by 0.19% and 1.0%. The image error against the path tracer
+/// is the same in all of them: the mesh, not the visibility, sets it.
 pub const SINGLE_SHARE: f64 = 0.25;
-/// Below this share the pilot is two rays.
+/// Below this share (less than the mean among the receivers that see the shooter)
+/// the pilot is two rays.
 pub const PAIR_SHARE: f64 = 1.0;
 /// From this share on a receiver takes every sample at once (the near field: a
 /// thin occluder between a receiver and a shooter this close could slip between
@@ -94,16 +100,11 @@ pub(crate) enum Plan {
 
 /// The plan for a pair of `share`.
 pub(crate) fn plan(mode: VisibilityMode, share: f64) -> Plan {
-    static T: std::sync::OnceLock<(f64, f64)> = std::sync::OnceLock::new();
-    let (t1, t2) = *T.get_or_init(|| {
-        let g = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
-        (g("ESP_T1", SINGLE_SHARE), g("ESP_T2", PAIR_SHARE))
-    });
     if mode == VisibilityMode::Full || share >= FULL_SHARE {
         Plan::Full
-    } else if share >= t2 {
+    } else if share >= PAIR_SHARE {
         Plan::Pilot(PILOT)
-    } else if share >= t1 {
+    } else if share >= SINGLE_SHARE {
         Plan::Pilot(2)
     } else {
         Plan::Single

@@ -250,6 +250,37 @@ fn radiance(
     l
 }
 
+/// Stream of [`radiance_along`]'s paths.
+const POINT_STREAM: u64 = 0x504f_494e;
+
+/// The radiance arriving along `ray` (from what it first meets), estimated by
+/// `samples` paths of the path tracer: the mean and the variance of the mean, per
+/// channel. Path `i` draws from stream (`seed`, `index`, `i`), so a set of points is
+/// reproducible. For checks of the first pass at chosen points (tests and studies).
+pub fn radiance_along(
+    scene: &PathScene,
+    caster: &dyn RayCaster,
+    ray: Ray,
+    samples: u32,
+    (seed, index): (u64, u64),
+    max_bounces: u32,
+) -> ([f64; 3], [f64; 3]) {
+    let mut counters = Counters::default();
+    let (mut sum, mut squares) = ([0.0f64; 3], [0.0f64; 3]);
+    for i in 0..samples {
+        let mut rng = Sampler::new(seed, POINT_STREAM ^ index << 32, i as u64);
+        let l = radiance(scene, caster, ray, &mut rng, max_bounces, &mut counters);
+        for c in 0..3 {
+            sum[c] += l[c];
+            squares[c] += l[c] * l[c];
+        }
+    }
+    let n = samples.max(1) as f64;
+    let mean = sum.map(|s| s / n);
+    let variance = [0, 1, 2].map(|c| ((squares[c] / n - mean[c] * mean[c]).max(0.0)) / (n - 1.0).max(1.0));
+    (mean, variance)
+}
+
 /// Per-pixel running sums: Σx and Σx² per channel.
 type Sums = Vec<[[f64; 3]; 2]>;
 
