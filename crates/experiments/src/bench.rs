@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use espelho_radiosity::{MirrorMode, Solver};
+use espelho_radiosity::{MirrorMode, Solver, VisibilityMode};
 use espelho_raycast::record::RecordingCaster;
 use espelho_raycast::{Query, Ray, StagedBatch};
 use espelho_view::camera::PinholeCamera;
@@ -76,9 +76,13 @@ impl Row {
 struct ModeRow {
     scene: String,
     mode: &'static str,
+    /// How visibility rays were spent (`[solver] visibility`).
+    visibility: &'static str,
     seconds: f64,
     shots: u64,
     visibility_rays: u64,
+    /// Direct visibility rays per shot.
+    rays_per_shot: f64,
     mirror_rays: u64,
     /// Seconds over the `off` solve of the same scene.
     relative_to_off: f64,
@@ -126,13 +130,16 @@ fn bare_loop(staged: &mut [Box<dyn StagedBatch + '_>]) -> usize {
 /// mirrors with the default mode (which then runs no mirror code) and with `off`:
 /// best of `rounds` (at least one), each round solving every row in turn (as the ray-rate rounds do).
 fn mode_rows(p: &Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds: u32) -> Vec<ModeRow> {
-    let solve =
-        |scene: &espelho_scene::Scene, mesh: &espelho_scene::Mesh, caster: &dyn espelho_raycast::RayCaster, mode| {
-            let settings = espelho_radiosity::SolverSettings { mirrors: mode, ..p.settings.solver };
-            let t = Instant::now();
-            let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
-            (t.elapsed().as_secs_f64(), s.stats)
-        };
+    let solve = |scene: &espelho_scene::Scene,
+                 mesh: &espelho_scene::Mesh,
+                 caster: &dyn espelho_raycast::RayCaster,
+                 mode,
+                 visibility| {
+        let settings = espelho_radiosity::SolverSettings { mirrors: mode, visibility, ..p.settings.solver };
+        let t = Instant::now();
+        let s = pool.install(|| Solver::new(scene, mesh, settings).solve(caster, &mut |_, _| {}));
+        (t.elapsed().as_secs_f64(), s.stats)
+    };
     let mut rows: Vec<ModeRow> = Vec::new();
     let bare = p.scene.without_mirrors();
     let bare_mesh = espelho_scene::Mesh::build(&bare, &p.settings.mesh);
@@ -143,25 +150,37 @@ fn mode_rows(p: &Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds
             return rows;
         }
     };
-    let cases: Vec<(&espelho_scene::Scene, &espelho_scene::Mesh, &dyn espelho_raycast::RayCaster, MirrorMode)> =
-        MirrorMode::ALL
-            .iter()
-            .map(|&mode| (&p.scene, &p.mesh, p.caster.as_ref(), mode))
-            .chain([MirrorMode::Off, MirrorMode::Flux].map(|mode| (&bare, &bare_mesh, bare_caster.as_ref(), mode)))
-            .collect();
+    type Case<'a> = (&'a espelho_scene::Scene, &'a espelho_scene::Mesh, &'a dyn espelho_raycast::RayCaster, MirrorMode);
+    let adaptive = VisibilityMode::Adaptive;
+    let mut cases: Vec<(Case, VisibilityMode)> = MirrorMode::ALL
+        .iter()
+        .map(|&mode| ((&p.scene, &p.mesh, p.caster.as_ref(), mode), adaptive))
+        .chain(
+            [MirrorMode::Off, MirrorMode::Flux].map(|mode| ((&bare, &bare_mesh, bare_caster.as_ref(), mode), adaptive)),
+        )
+        .collect();
+    // The yardstick of the visibility rule: every sample for every receiver.
+    cases.push(((&p.scene, &p.mesh, p.caster.as_ref(), MirrorMode::Flux), VisibilityMode::Full));
     for round in 1..=rounds {
-        for (k, &(scene, mesh, caster, mode)) in cases.iter().enumerate() {
-            let (seconds, stats) = solve(scene, mesh, caster, mode);
-            progress.stage(&format!("{}: {} in {seconds:.2}s (round {round})", scene.source, mode.name()));
+        for (k, &((scene, mesh, caster, mode), visibility)) in cases.iter().enumerate() {
+            let (seconds, stats) = solve(scene, mesh, caster, mode, visibility);
+            progress.stage(&format!(
+                "{}: {}, visibility {} in {seconds:.2}s (round {round})",
+                scene.source,
+                mode.name(),
+                visibility.name()
+            ));
             if let Some(row) = rows.get_mut(k) {
                 row.seconds = row.seconds.min(seconds);
             } else {
                 rows.push(ModeRow {
                     scene: scene.source.clone(),
                     mode: mode.name(),
+                    visibility: visibility.name(),
                     seconds,
                     shots: stats.shots,
                     visibility_rays: stats.visibility_rays,
+                    rays_per_shot: stats.visibility_rays as f64 / stats.shots.max(1) as f64,
                     mirror_rays: stats.mirror_rays,
                     relative_to_off: f64::NAN,
                 });
@@ -169,8 +188,11 @@ fn mode_rows(p: &Prepared, progress: &Progress, pool: &rayon::ThreadPool, rounds
         }
     }
     // Each row over the `off` row of its scene.
-    let off: Vec<(String, f64)> =
-        rows.iter().filter(|r| r.mode == MirrorMode::Off.name()).map(|r| (r.scene.clone(), r.seconds)).collect();
+    let off: Vec<(String, f64)> = rows
+        .iter()
+        .filter(|r| r.mode == MirrorMode::Off.name() && r.visibility == adaptive.name())
+        .map(|r| (r.scene.clone(), r.seconds))
+        .collect();
     for row in &mut rows {
         if let Some((_, seconds)) = off.iter().find(|(scene, _)| *scene == row.scene) {
             row.relative_to_off = row.seconds / seconds;
@@ -336,12 +358,20 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
             mode_rounds
         );
         println!();
-        println!("| scene | mirrors | seconds | shots | visibility rays | mirror rays | time / off |");
-        println!("|---|---|---:|---:|---:|---:|---:|");
+        println!("| scene | mirrors | visibility | seconds | shots | visibility rays | rays per shot | mirror rays | time / off |");
+        println!("|---|---|---|---:|---:|---:|---:|---:|---:|");
         for m in &report.modes {
             println!(
-                "| {} | {} | {:.2} | {} | {} | {} | {:.3} |",
-                m.scene, m.mode, m.seconds, m.shots, m.visibility_rays, m.mirror_rays, m.relative_to_off
+                "| {} | {} | {} | {:.2} | {} | {} | {:.0} | {} | {:.3} |",
+                m.scene,
+                m.mode,
+                m.visibility,
+                m.seconds,
+                m.shots,
+                m.visibility_rays,
+                m.rays_per_shot,
+                m.mirror_rays,
+                m.relative_to_off
             );
         }
     }

@@ -187,45 +187,6 @@ impl Mesh {
         boundary
     }
 
-    /// Whether each vertex lies on its surface's boundary *and* on another surface
-    /// that is not coplanar with its own (a floor vertex where a wall stands on it).
-    /// There, the point form factor to the abutting surface degenerates (see the solver).
-    ///
-    /// Cost: boundary vertices times surfaces, with a bounding-box rejection.
-    pub fn abutting_vertices(&self, scene: &Scene) -> Vec<bool> {
-        let boundary = self.boundary_vertices();
-        let boxes: Vec<(DVec3, DVec3, f64)> = scene
-            .surfaces
-            .iter()
-            .map(|s| {
-                let lo = s.corners.iter().copied().fold(DVec3::splat(f64::INFINITY), DVec3::min);
-                let hi = s.corners.iter().copied().fold(DVec3::splat(f64::NEG_INFINITY), DVec3::max);
-                (lo, hi, crate::polygon::PLANARITY_TOLERANCE * crate::polygon::diameter(&s.corners))
-            })
-            .collect();
-        (0..self.positions.len())
-            .map(|v| {
-                if !boundary[v] {
-                    return false;
-                }
-                let p = self.positions[v];
-                let own = self.vertex_surface[v] as usize;
-                let normal = scene.surfaces[own].normal;
-                scene.surfaces.iter().enumerate().any(|(t, surface)| {
-                    let (lo, hi, tolerance) = boxes[t];
-                    t != own
-                        && surface.normal.dot(normal).abs() < 1.0 - 1e-9
-                        && p.cmpge(lo - tolerance).all()
-                        && p.cmple(hi + tolerance).all()
-                        && surface.triangles.iter().any(|tri| {
-                            let [a, b, c] = tri.map(|i| surface.corners[i]);
-                            crate::polygon::distance_to_triangle(p, a, b, c) <= tolerance
-                        })
-                })
-            })
-            .collect()
-    }
-
     fn push_vertex(&mut self, surface: u32, p: DVec3) -> u32 {
         self.positions.push(p);
         self.vertex_surface.push(surface);
