@@ -305,7 +305,7 @@ pub fn scale() -> Result<Vec<CaseReport>, String> {
             (
                 1e-5,
                 Bounded::P95,
-                "1e-5 at the 95th percentile (measured 3e-7, max 3e-5): the mesh, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal may decide a few grazing samples differently; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 2.5e-2 (seed_to_seed_p95)",
+                "1e-5 at the 95th percentile (measured 2e-10, max 3e-9): the mesh, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal may decide a few grazing samples differently; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 9e-2 at this residual (seed_to_seed_p95)",
             ),
         );
         r.extra.insert("seed_to_seed_p95".into(), noise.p95);
@@ -624,7 +624,7 @@ pub fn dynamic_range() -> Result<Vec<CaseReport>, String> {
             "emitters from 1e-3 to 1e6 in one scene, residual 0",
             "Σ_k ρ L_e,k F(v → emitter k), contour formula",
             island(&full),
-            (1e-5, Bounded::Max, "1e-5 (measured 2e-8): the contour integral is exact for the near emitter and the far-field form for the islands 100 away (d/r = 2e-3, error below 1e-6 of a term that is itself 1e-7 of the total); nothing occludes"),
+            (1e-5, Bounded::Max, "1e-5 (measured 2e-8): the contour integral is exact to 1e-6 at any distance, for the island's own emitter and for the others 100 away, and nothing occludes"),
         );
         r.extra.insert("error_at_residual_1e-3_mean".into(), island(&starved).mean);
         r.extra.insert("own_emitter_share".into(), {
