@@ -456,14 +456,26 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
     }
     assert_eq!(bench["mode_rounds"], 2);
     // Every mode once for the scene, then `off` and `flux` without its mirrors: the
-    // latter runs no mirror code, so the very same shots and rays as `off`.
+    // latter runs no mirror code, so the very same shots and rays as `off`; last,
+    // `flux` with every visibility sample (the yardstick of the visibility rule).
     let modes = bench["modes"].as_array().unwrap();
-    let names: Vec<&str> = modes.iter().map(|m| m["mode"].as_str().unwrap()).collect();
-    assert_eq!(names, ["off", "paper", "flux", "images", "off", "flux"]);
+    let names: Vec<(&str, &str)> =
+        modes.iter().map(|m| (m["mode"].as_str().unwrap(), m["visibility"].as_str().unwrap())).collect();
+    let adaptive = |mode| (mode, "adaptive");
+    assert_eq!(
+        names,
+        ["off", "paper", "flux", "images", "off", "flux"]
+            .map(adaptive)
+            .into_iter()
+            .chain([("flux", "full")])
+            .collect::<Vec<_>>()
+    );
     let (off, flux) = (&modes[4], &modes[5]);
     assert_eq!(off["shots"], flux["shots"]);
     assert_eq!(off["visibility_rays"], flux["visibility_rays"]);
     assert_eq!(flux["mirror_rays"], 0);
+    // The yardstick casts more rays per shot than the rule it measures.
+    assert!(modes[6]["rays_per_shot"].as_f64().unwrap() > modes[2]["rays_per_shot"].as_f64().unwrap());
     for m in modes {
         let relative = m["relative_to_off"].as_f64().unwrap();
         if m["mode"] == "off" {

@@ -4,19 +4,6 @@ use std::f64::consts::PI;
 
 use glam::DVec3;
 
-/// One delta-area term of the patch-to-vertex form factor, \[WEH89\] / seed Eq. 2:
-/// `ΔA · cos θ₁ · cos θ₂ / (π r² + ΔA)`, zero when either cosine is not positive.
-///
-/// `delta_area` is the shooter's area over the number of samples, approximated by
-/// a disk; the `+ ΔA` in the denominator is the exact coaxial-disk form factor
-/// and keeps the term finite as r → 0. Visibility is the caller's.
-pub fn disk_term(cos_receiver: f64, cos_shooter: f64, distance_squared: f64, delta_area: f64) -> f64 {
-    if cos_receiver <= 0.0 || cos_shooter <= 0.0 {
-        return 0.0;
-    }
-    delta_area * cos_receiver * cos_shooter / (PI * distance_squared + delta_area)
-}
-
 /// Below this ratio of a triangle's diameter to its distance the contour integral
 /// gives way to the differential form (see [`point_to_triangle`]).
 ///
@@ -208,18 +195,6 @@ pub fn paper_form_factor(
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn disk_term_is_the_coaxial_disk_form_factor() {
-        // A disk of radius R at height h straight above a differential area: F = R²/(h² + R²).
-        let (r, h): (f64, f64) = (2.0, 3.0);
-        let area = PI * r * r;
-        let f = disk_term(1.0, 1.0, h * h, area);
-        assert!((f - r * r / (h * h + r * r)).abs() < 1e-15);
-        assert_eq!(disk_term(-0.1, 1.0, 1.0, 1.0), 0.0);
-        assert_eq!(disk_term(1.0, 0.0, 1.0, 1.0), 0.0);
-        assert!(disk_term(1.0, 1.0, 0.0, 1.0).is_finite());
-    }
 
     /// The rectangle [x0, x1] × [z0, z1] at height `c`, facing down, as two triangles' corners.
     fn ceiling_rect(x0: f64, x1: f64, z0: f64, z1: f64, c: f64) -> [DVec3; 4] {

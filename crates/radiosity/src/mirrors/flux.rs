@@ -10,7 +10,8 @@ use crate::receivers::Receipts;
 /// The energy-consistent deposit of one mirror path (`flux`).
 ///
 /// Derivation. The power leaving shooter E towards mirror patch S is
-/// P = ΔB_E · A_E · F(E → S) (seed Eq. 2 with one sample, [`crate::form_factor::disk_term`]). A pure mirror redirects it
+/// P = ΔB_E · A_E · F(E → S) (the exact unoccluded factor from E's centre times the
+/// visible fraction, see `paths::CentreRays`). A pure mirror redirects it
 /// without spreading it, so after the chain it is P · Π ρ_S, and it arrives where
 /// the reflected centre ray lands: on receiving element R. R reflects ρ_R of it,
 /// which spread over R is a radiosity gain ΔB_R = ρ_R P Πρ_S / A_R. The vertices

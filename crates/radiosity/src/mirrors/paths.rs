@@ -244,17 +244,17 @@ impl CentreRays {
                 )
             })
             .collect();
-        let (mut cast, _) = pairs
+        // (How the patches spent their rays is not counted: the counts are the direct transfer's.)
+        let mut cast: u64 = pairs
             .par_chunks_mut(PATCH_CHUNK)
             .with_max_len(1)
             .map_init(Batch::default, |batch, chunk| {
-                let mut counts = VisibilityCounts::default();
-                let cast = visibility::estimate(
+                visibility::estimate(
                     task.caster,
                     batch,
                     chunk,
                     samples.points.len(),
-                    &mut counts,
+                    &mut VisibilityCounts::default(),
                     |pair, i, rays| {
                         let (_, end) = &ends[pair.target as usize];
                         let weight = kernel(end.position, end.normal, samples.points[i], n_e);
@@ -264,10 +264,9 @@ impl CentreRays {
                         rays.push(segment_between_endpoints(&samples.ends[i], &end.endpoint()));
                         SampleLegs::Cast(weight)
                     },
-                );
-                (cast, counts)
+                )
             })
-            .reduce(|| (0, VisibilityCounts::default()), |a, b| (a.0 + b.0, a.1));
+            .sum();
 
         let mut paths = Vec::new();
         let mut alive = Vec::new();
