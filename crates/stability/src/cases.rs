@@ -384,31 +384,39 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
         shared.iter().partition(|&&v| run.mesh.positions[v].z == 0.0 || run.mesh.positions[v].z == 1.0);
     let pairs =
         |vs: &[usize]| vs.iter().map(|&v| (run.radiance[v][1], exact(run.mesh.positions[v]))).collect::<Vec<_>>();
-    let exact_bound = "1e-5: the unoccluded factor is Lambert's contour integral, exact to 1e-6 at any distance (form_factor::FAR_FIELD_RATIO), and nothing occludes, so every visibility sample is clear; measured 0 to print precision";
-    reports.push(run.report(
-        "contact",
-        "receiver touching the shooter: interior vertices".into(),
-        "r → 0 next to a shared edge",
-        "ρ L_e F(v → wall), contour formula",
-        ErrorStats::relative(pairs(&interior)),
-        (1e-5, Bounded::Max, exact_bound),
-    ));
-    reports.push(run.report(
-        "contact",
-        "receiver touching the shooter: vertices on the shared edge".into(),
-        "the limit F → 1/2 at the edge, where the point form factor is 0",
-        "the limit from inside the floor, contour formula",
-        ErrorStats::relative(pairs(&edge)),
-        (1e-5, Bounded::Max, "1e-5 (the target is 1% on the mean): each vertex is evaluated 1e-7 of the way towards its elements (receivers::LIMIT_OFFSET), where the contour integral is within about that of its limit"),
-    ));
-    reports.push(run.report(
-        "contact",
-        "receiver touching the shooter: corners of the shared edge".into(),
-        "the limit at a corner of the receiver, which depends on the direction of approach",
-        "the limit along the bisector of the floor's corner, contour formula",
-        ErrorStats::relative(pairs(&corners)),
-        (1e-5, Bounded::Max, "1e-5 (the target is 2%): a corner vertex is moved along the mean direction of its elements, the bisector of the floor's corner here, where the limit is taken"),
-    ));
+    let cases: [(&[usize], &str, &str, &str, &str); 3] = [
+        (
+            &interior,
+            "interior vertices",
+            "r → 0 next to a shared edge",
+            "ρ L_e F(v → wall), contour formula",
+            "1e-5 (measured 3e-8): the unoccluded factor is Lambert's contour integral, exact to 1e-6 at any distance (form_factor::FAR_FIELD_RATIO), and nothing occludes, so every visibility sample is clear",
+        ),
+        (
+            &edge,
+            "vertices on the shared edge",
+            "the limit F → 1/2 at the edge, where the point form factor is 0",
+            "the limit from inside the floor, contour formula",
+            "1e-5 (the target is 1% on the mean): each vertex is evaluated 1e-7 of the way towards its elements (receivers::LIMIT_OFFSET), where the contour integral is within about that of its limit",
+        ),
+        (
+            &corners,
+            "corners of the shared edge",
+            "the limit at a corner of the receiver, which depends on the direction of approach",
+            "the limit along the bisector of the floor's corner, contour formula",
+            "1e-5 (the target is 2%): a corner vertex is moved along the mean direction of its elements, the bisector of the floor's corner here, where the limit is taken",
+        ),
+    ];
+    for (vertices, label, stresses, expected, reason) in cases {
+        reports.push(run.report(
+            "contact",
+            format!("receiver touching the shooter: {label}"),
+            stresses,
+            expected,
+            ErrorStats::relative(pairs(vertices)),
+            (1e-5, Bounded::Max, reason),
+        ));
+    }
 
     // A wall at x = 1.5 facing −x; the emitter, at height 1, faces down: the wall's
     // vertices at y = 1 see it edge-on (F = 0), those above see its back.
