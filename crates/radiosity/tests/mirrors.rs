@@ -167,6 +167,10 @@ fn mirror_furnace_gives_le_over_one_minus_rho() {
             );
             if mode != MirrorMode::Paper {
                 assert!(worst <= tolerance, "{}: worst {worst} > tolerance {tolerance}", mode.name());
+                // `images` is exact here (measured 0 to print precision). `flux` measured
+                // 1.9%: its deposits are element means, which beside the direct light's
+                // point-exact limits leave the vertices where the walls meet the mirror
+                // up to 12% off (0.8% when the direct part was an element mean too).
                 assert!(mean_delta < 0.02, "{}: mean row-sum deviation {mean_delta}", mode.name());
             }
         }
