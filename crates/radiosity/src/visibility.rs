@@ -235,6 +235,66 @@ pub(crate) fn estimate(
 mod tests {
     use super::*;
 
+    /// Blocks a ray when its origin's x is negative: each test sample is a ray whose
+    /// origin says whether it is clear.
+    struct SignCaster;
+
+    impl RayCaster for SignCaster {
+        fn name(&self) -> &'static str {
+            "sign"
+        }
+        fn closest_hits(&self, _: &[Ray], _: espelho_raycast::Coherence, _: &mut [Option<espelho_raycast::Hit>]) {
+            unreachable!("visibility casts occlusion rays only")
+        }
+        fn occluded(&self, rays: &[Ray], occluded: &mut [bool]) {
+            for (r, o) in rays.iter().zip(occluded) {
+                *o = r.origin.x < 0.0;
+            }
+        }
+        fn stage(&self, _: espelho_raycast::Query, _: &[Ray]) -> Box<dyn espelho_raycast::StagedBatch + '_> {
+            unreachable!("not benchmarked")
+        }
+    }
+
+    #[test]
+    fn pilots_stop_when_they_agree_and_go_on_when_they_disagree() {
+        // Per pair, which of its 16 samples are blocked; every sample weighs its index + 1.
+        let blocked: [&[usize]; 5] = [&[], &[1], &[10], &[0, 3, 5], &[0]];
+        let plans = [Plan::Pilot(4), Plan::Pilot(4), Plan::Pilot(4), Plan::Full, Plan::Single];
+        let mut pairs: Vec<Pair> =
+            plans.iter().enumerate().map(|(i, &plan)| Pair::new(i as u32, 0, 0.5, plan, 0)).collect();
+        let mut counts = VisibilityCounts::default();
+        let mut batch = Batch::default();
+        let cast = estimate(&SignCaster, &mut batch, &mut pairs, 16, &mut counts, |pair, i, rays| {
+            let x = if blocked[pair.slot as usize].contains(&i) { -1.0 } else { 1.0 };
+            rays.push(Ray { origin: glam::Vec3::new(x, 0.0, 0.0), direction: glam::Vec3::X, t_min: 0.0, t_max: 1.0 });
+            SampleLegs::Cast(i as f64 + 1.0)
+        });
+        // Clear pilot: 4 rays, all visible. Disagreeing pilot: all 16, sample 1 (weight 2)
+        // of 136 blocked. A miss outside the pilot: 4 rays, taken as visible. Full: 16.
+        // Single: sample 0, blocked.
+        assert_eq!(cast, 4 + 16 + 4 + 16 + 1);
+        let f: Vec<f64> = pairs.iter().map(Pair::visible_form_factor).collect();
+        assert_eq!(f[0], 0.5);
+        assert!((f[1] - 0.5 * 134.0 / 136.0).abs() < 1e-15, "{}", f[1]);
+        assert_eq!(f[2], 0.5);
+        assert!((f[3] - 0.5 * (136.0 - 1.0 - 4.0 - 6.0) / 136.0).abs() < 1e-15, "{}", f[3]);
+        assert_eq!(f[4], 0.0);
+        assert_eq!(counts, VisibilityCounts { single: 1, pilot_agreed: 2, pilot_refined: 1, full: 1 });
+        // Samples blocked without a ray count against, and weightless ones not at all.
+        let mut pairs = vec![Pair::new(0, 0, 1.0, Plan::Full, 0)];
+        let cast = estimate(&SignCaster, &mut batch, &mut pairs, 4, &mut counts, |_, i, rays| match i {
+            0 => SampleLegs::Ignore,
+            1 => SampleLegs::Blocked(1.0),
+            _ => {
+                rays.push(Ray { origin: glam::Vec3::X, direction: glam::Vec3::X, t_min: 0.0, t_max: 1.0 });
+                SampleLegs::Cast(1.0)
+            }
+        });
+        assert_eq!(cast, 2);
+        assert!((pairs[0].visible_form_factor() - 2.0 / 3.0).abs() < 1e-15);
+    }
+
     #[test]
     fn the_plan_follows_the_share() {
         assert_eq!(plan(VisibilityMode::Adaptive, 100.0), Plan::Full);
