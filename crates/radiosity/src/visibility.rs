@@ -145,8 +145,15 @@ impl Pair {
     /// fraction (one where no sample had weight: the part above the horizon then
     /// lies between the samples, a sliver seen at grazing incidence).
     pub(crate) fn visible_form_factor(&self) -> f64 {
+        self.visible_form_factor_or(1.0)
+    }
+
+    /// [`Pair::visible_form_factor`] with `unseen` as the visible fraction where no
+    /// sample had weight: zero for the method of images, where a sliver no sample
+    /// reached is not known to be seen through the mirrors at all.
+    pub(crate) fn visible_form_factor_or(&self, unseen: f64) -> f64 {
         let total = self.clear + self.blocked;
-        self.form_factor * if total > 0.0 { self.clear / total } else { 1.0 }
+        self.form_factor * if total > 0.0 { self.clear / total } else { unseen }
     }
 }
 

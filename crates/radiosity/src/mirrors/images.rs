@@ -146,7 +146,7 @@ impl Images {
                 let mut form_factors = vec![[0.0f64; 3]; chunk.len()];
                 for pair in pairs.iter() {
                     let throughput = images[pair.target as usize].chain.throughput;
-                    let f = pair.visible_form_factor();
+                    let f = pair.visible_form_factor_or(0.0);
                     for c in 0..3 {
                         form_factors[pair.slot as usize][c] += f * throughput[c];
                     }
