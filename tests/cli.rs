@@ -25,9 +25,8 @@ const BAD: &[(&str, &str, &str)] = &[
     ("zero_spp", "scene.toml: image.spp", "expected at least 1"),
     ("missing_mesh_file", "nope.obj", "cannot read"),
     ("missing_mtl_file", "scene.obj:1", "nope.mtl"),
-    ("kd_above_one", "scene.mtl:2", "Kd [0.5, 1.2, 0.5] is outside [0, 1)"),
-    ("kd_negative", "scene.mtl:2", "is outside [0, 1)"),
-    ("kd_equal_to_one", "scene.mtl:2", "is outside [0, 1)"),
+    ("kd_above_one", "scene.mtl:2", "Kd [0.5, 1.2, 0.5] is outside [0, 1]"),
+    ("kd_negative", "scene.mtl:2", "is outside [0, 1]"),
     ("mirror_ks_above_one", "scene.mtl:8", "mirror Ks [1.5, 0.9, 0.9] is outside [0, 1]"),
     ("mirror_without_ks", "scene.mtl:7", "needs Ks"),
     ("negative_emission", "scene.mtl:5", "is negative"),
@@ -39,7 +38,7 @@ const BAD: &[(&str, &str, &str)] = &[
     ("too_few_indices", "scene.obj:7", "needs at least 3 vertices"),
     ("unknown_material", "scene.obj:7", "usemtl `marble`"),
     ("no_emitter", "scene.obj", "no emitter"),
-    ("unknown_obj_statement", "scene.obj:8", "unknown OBJ statement `curv`"),
+    ("unknown_obj_statement", "scene.obj:8", "unknown OBJ statement `frobnicate`"),
     ("garbage_obj", "scene.obj", "not UTF-8"),
     ("unknown_mirror_mode", "scene.toml: solver.mirrors", "expected one of `off`, `paper`, `flux`, `images`"),
     ("unknown_direct", "scene.toml: render.direct", "unknown variant `pxl`, expected `mesh` or `pixel`"),
@@ -287,11 +286,21 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
         ("scene.obj:15", "vertex normals (vn) point against its winding"),
         ("scene.obj:20", "degenerate face (zero area) dropped"),
         ("scene.obj:25", "1 corner(s) of the face coincide with a neighbour (duplicate vertices) and were merged"),
+        // Statements real files hold that a radiosity scene does not use: one warning per kind.
+        ("scene.obj:26", "`l` skipped (2 statements): lines have no area"),
+        ("scene.obj:28", "`s` skipped: smoothing groups are not used yet; faces are shaded flat"),
+        ("scene.obj:29", "`cstype` skipped: free-form curves and surfaces are not supported"),
+        // Materials as real files have them.
+        ("scene.mtl:3", "material `white`: Kd is given again (first at line 2); the first is used"),
+        ("scene.mtl:4", "`map_Kd` skipped: textures are not supported; the material's constant colour is used"),
+        ("scene.mtl:9", "material `paper`: Kd [1.0, 1.0, 1.0] reflects all the light it receives"),
+        ("scene.mtl", "illum 2 (highlights) is not supported: `varnish` (line 14) rendered as Lambertian"),
+        ("scene.mtl", "illum 7 (glass and refraction) is not supported: `glass` (line 11) rendered as Lambertian"),
     ] {
         assert!(warnings.iter().any(|w| w.contains(line) && w.contains(says)), "no `{says}` at {line}: {warnings:?}");
         assert!(stderr(&o).contains(says), "not on stderr: {says}");
     }
-    assert_eq!(warnings.len(), 3, "{warnings:?}");
+    assert_eq!(warnings.len(), 11, "{warnings:?}");
     // Two surfaces are left (the degenerate face dropped, the merged quad kept as a triangle) beside the floor.
     assert_eq!(report["mesh"]["surfaces"], 3);
 }

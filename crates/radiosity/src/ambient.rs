@@ -14,6 +14,11 @@ pub(crate) struct Ambient {
     mean_reflectance: [f64; 3],
 }
 
+/// The largest interreflection factor the ambient term for display takes: R of a
+/// furnace with ρ = 1 − 1e-6. Only a scene whose every diffuse surface reflects all
+/// light (Kd 1, allowed since real files have it) reaches it, where R is infinite.
+const DISPLAY_MAX_FACTOR: f64 = 1e6;
+
 impl Ambient {
     pub(crate) fn new(mesh: &Mesh) -> Ambient {
         let mut ambient = Ambient { diffuse_area: 0.0, mean_reflectance: [0.0; 3] };
@@ -37,7 +42,7 @@ impl Ambient {
     /// for a uniform closed furnace), signed when overshooting has left negative
     /// unshot radiosity.
     pub(crate) fn radiosity(&self, mesh: &Mesh, element_unshot: &[[f64; 3]]) -> [f64; 3] {
-        self.with_capture(mesh, element_unshot, [1.0; 3], f64::INFINITY)
+        self.with_capture(mesh, element_unshot, [1.0; 3], DISPLAY_MAX_FACTOR)
     }
 
     /// [`Ambient::radiosity`] once the last shot's `gains` (not yet gathered into

@@ -252,6 +252,8 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     let base = toml_path.parent().unwrap_or(Path::new(""));
     let obj_path = base.join(&file.mesh);
     let obj = obj::parse_obj(&obj_path, &source.read(&obj_path)?)?;
+    let mut warnings = Vec::new();
+    warn_skipped(&obj_path, &obj.skipped, &mut warnings);
 
     // Materials from every mtllib, names unique across them.
     let mut materials: Vec<Material> = Vec::new();
@@ -265,8 +267,21 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
             }
             other => other,
         })?;
-        for m in obj::parse_mtl(&mtl_path, &text)? {
-            let material = check_material(&mtl_path, &m)?;
+        let (mtl, skipped) = obj::parse_mtl(&mtl_path, &text)?;
+        warn_skipped(&mtl_path, &skipped, &mut warnings);
+        let mut unsupported: Vec<(u32, String, usize)> = Vec::new();
+        for m in mtl {
+            for (key, first, again) in &m.repeated {
+                warnings.push(format!(
+                    "{}:{again}: material `{}`: {key} is given again (first at line {first}); the first is used",
+                    mtl_path.display(),
+                    m.name
+                ));
+            }
+            let material = check_material(&mtl_path, &m, &mut warnings)?;
+            if let Some(illum) = m.illum.filter(|i| !matches!(i, 0 | 1 | 3 | 5)) {
+                unsupported.push((illum, m.name.clone(), m.line_of("illum")));
+            }
             if by_name.contains_key(&material.name) {
                 return Err(SceneError::line(
                     &mtl_path,
@@ -277,9 +292,9 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
             by_name.insert(material.name.clone(), materials.len() as u32);
             materials.push(material);
         }
+        warn_unsupported_illum(&mtl_path, &mut unsupported, &mut warnings);
     }
 
-    let mut warnings = Vec::new();
     let mut surfaces = Vec::new();
     for face in &obj.faces {
         let material = *by_name.get(&face.material).ok_or_else(|| {
@@ -430,7 +445,45 @@ fn edge_overrides(
     Ok(overrides)
 }
 
-fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneError> {
+/// One warning per kind of statement a file holds and the renderer does not use.
+fn warn_skipped(path: &Path, skipped: &[obj::Skipped], warnings: &mut Vec<String>) {
+    for s in skipped {
+        let times = if s.count == 1 { String::new() } else { format!(" ({} statements)", s.count) };
+        warnings.push(format!(
+            "{}:{}: `{}` skipped{times}: {}",
+            path.display(),
+            s.first_line,
+            s.keyword,
+            obj::describe_skipped(&s.keyword)
+        ));
+    }
+}
+
+/// One warning per MTL illumination model that espelho does not render as written,
+/// naming its materials (the first few) and how they are rendered instead.
+fn warn_unsupported_illum(path: &Path, found: &mut [(u32, String, usize)], warnings: &mut Vec<String>) {
+    found.sort_by_key(|f| (f.0, f.2));
+    for chunk in found.chunk_by(|a, b| a.0 == b.0) {
+        let illum = chunk[0].0;
+        let what = match illum {
+            2 => "highlights",
+            4 | 6 | 7 | 9 => "glass and refraction",
+            8 => "reflection without ray tracing",
+            10 => "shadows cast onto invisible surfaces",
+            _ => "an illumination model outside 0..10",
+        };
+        let named: Vec<String> =
+            chunk.iter().take(4).map(|(_, name, line)| format!("`{name}` (line {line})")).collect();
+        let more = if chunk.len() > 4 { format!(" and {} more", chunk.len() - 4) } else { String::new() };
+        warnings.push(format!(
+            "{}: illum {illum} ({what}) is not supported: {}{more} rendered as Lambertian with their Kd (specular and transparent parts ignored)",
+            path.display(),
+            named.join(", ")
+        ));
+    }
+}
+
+fn check_material(path: &Path, m: &obj::MtlMaterial, warnings: &mut Vec<String>) -> Result<Material, SceneError> {
     let at = |key: &str, msg: String| SceneError::line(path, m.line_of(key), format!("material `{}`: {msg}", m.name));
     let mirror = matches!(m.illum, Some(3) | Some(5));
     let emitted = m.ke.unwrap_or([0.0; 3]);
@@ -454,8 +507,16 @@ fn check_material(path: &Path, m: &obj::MtlMaterial) -> Result<Material, SceneEr
         });
     }
     let kd = m.kd.ok_or_else(|| at("Kd", "Kd (diffuse reflectance) is missing".into()))?;
-    if kd.iter().any(|&r| !(0.0..1.0).contains(&r)) {
-        return Err(at("Kd", format!("Kd {kd:?} is outside [0, 1)")));
+    if kd.iter().any(|&r| !(0.0..=1.0).contains(&r)) {
+        return Err(at("Kd", format!("Kd {kd:?} is outside [0, 1]")));
+    }
+    if kd.contains(&1.0) {
+        warnings.push(format!(
+            "{}:{}: material `{}`: Kd {kd:?} reflects all the light it receives; in a closed scene the first pass then never reaches its residual and stops at its budget",
+            path.display(),
+            m.line_of("Kd"),
+            m.name
+        ));
     }
     Ok(Material { name: m.name.clone(), kind: MaterialKind::Diffuse, reflectance: kd, emitted_radiance: emitted })
 }

@@ -35,6 +35,43 @@ pub struct ObjData {
     pub faces: Vec<ObjFace>,
     /// `mtllib` file names with the line that names them.
     pub material_libraries: Vec<(String, usize)>,
+    /// Statements read and not used, one entry per keyword in order of first use.
+    pub skipped: Vec<Skipped>,
+}
+
+/// A kind of statement a file holds that the renderer does not use (a warning, once per kind).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Skipped {
+    pub keyword: String,
+    /// 1-based line of its first use, and how many there are.
+    pub first_line: usize,
+    pub count: usize,
+}
+
+/// Records one more `keyword` at `line` in `skipped`.
+fn skip(skipped: &mut Vec<Skipped>, keyword: &str, line: usize) {
+    match skipped.iter_mut().find(|s| s.keyword == keyword) {
+        Some(s) => s.count += 1,
+        None => skipped.push(Skipped { keyword: keyword.to_string(), first_line: line, count: 1 }),
+    }
+}
+
+/// Why an unused OBJ or MTL statement is skipped, for its warning.
+pub fn describe_skipped(keyword: &str) -> &'static str {
+    match keyword {
+        "vt" => "texture coordinates are not used",
+        "vp" => "parameter-space vertices are not used",
+        "s" => "smoothing groups are not used yet; faces are shaded flat",
+        "l" => "lines have no area",
+        "p" => "points have no area",
+        "mg" => "merging groups are not used",
+        "cstype" | "deg" | "bmat" | "step" | "curv" | "curv2" | "surf" | "parm" | "trim" | "hole" | "scrv" | "sp"
+        | "end" | "con" => "free-form curves and surfaces are not supported",
+        k if k.starts_with("map_") || matches!(k, "bump" | "disp" | "decal" | "refl" | "norm") => {
+            "textures are not supported; the material's constant colour is used"
+        }
+        _ => "display and rendering attributes are not used",
+    }
 }
 
 /// One `newmtl` block of an MTL file.
@@ -49,6 +86,8 @@ pub struct MtlMaterial {
     pub illum: Option<u32>,
     /// 1-based line of each of the statements above that was given, for messages.
     pub lines: HashMap<&'static str, usize>,
+    /// Statements given again in this material: (keyword, first line, line again); the first is kept.
+    pub repeated: Vec<(&'static str, usize, usize)>,
 }
 
 impl MtlMaterial {
@@ -58,9 +97,39 @@ impl MtlMaterial {
     }
 }
 
-/// OBJ statements that are valid but carry nothing a Lambertian/mirror radiosity scene uses.
-const OBJ_IGNORED: &[&str] =
-    &["vt", "vp", "s", "l", "p", "mg", "lod", "bevel", "c_interp", "d_interp", "shadow_obj", "trace_obj"];
+/// OBJ statements that are valid but carry nothing a Lambertian/mirror radiosity
+/// scene uses: skipped, with one warning per kind.
+const OBJ_IGNORED: &[&str] = &[
+    "vt",
+    "vp",
+    "s",
+    "l",
+    "p",
+    "mg",
+    "lod",
+    "bevel",
+    "c_interp",
+    "d_interp",
+    "shadow_obj",
+    "trace_obj",
+    "cstype",
+    "deg",
+    "bmat",
+    "step",
+    "curv",
+    "curv2",
+    "surf",
+    "parm",
+    "trim",
+    "hole",
+    "scrv",
+    "sp",
+    "end",
+    "con",
+];
+/// Texture coordinates: unused, and said nothing of (a texture map is what a user
+/// hears about, from the MTL file).
+const OBJ_SILENT: &[&str] = &["vt"];
 /// MTL statements that are valid but carry nothing the renderer uses.
 const MTL_IGNORED: &[&str] = &[
     "Ka",
@@ -89,6 +158,11 @@ const MTL_IGNORED: &[&str] = &[
     "disp",
     "decal",
     "refl",
+    "norm",
+];
+/// The texture maps among [`MTL_IGNORED`]: skipped with a warning (the constant colour is used).
+const MTL_TEXTURES: &[&str] = &[
+    "map_Ka", "map_Kd", "map_Ks", "map_Ke", "map_Ns", "map_d", "map_Bump", "map_bump", "bump", "disp", "decal", "refl",
     "norm",
 ];
 
@@ -229,7 +303,13 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 let name = words.collect::<Vec<_>>().join(" ");
                 object = if name.is_empty() { String::from("(unnamed)") } else { name };
             }
-            k if OBJ_IGNORED.contains(&k) => {}
+            // Smoothing turned off is what espelho does anyway.
+            "s" if matches!(words.next(), Some("off" | "0") | None) => {}
+            k if OBJ_IGNORED.contains(&k) => {
+                if !OBJ_SILENT.contains(&k) {
+                    skip(&mut data.skipped, k, line);
+                }
+            }
             other => {
                 return Err(SceneError::line(path, line, format!("unknown OBJ statement `{}`", truncate(other))));
             }
@@ -239,8 +319,9 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
 }
 
 /// Parses the text of an MTL file; `path` is used in messages only.
-pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError> {
+pub fn parse_mtl(path: &Path, text: &str) -> Result<(Vec<MtlMaterial>, Vec<Skipped>), SceneError> {
     let mut materials: Vec<MtlMaterial> = Vec::new();
+    let mut skipped = Vec::new();
     let mut seen: HashMap<String, usize> = HashMap::new();
     for (line, keyword, mut words) in statements(text) {
         if keyword == "newmtl" {
@@ -259,12 +340,38 @@ pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError
             continue;
         }
         if MTL_IGNORED.contains(&keyword) {
+            if MTL_TEXTURES.contains(&keyword) {
+                skip(&mut skipped, keyword, line);
+            }
             continue;
         }
         let Some(current) = materials.last_mut() else {
             return Err(SceneError::line(path, line, format!("`{}` before any `newmtl`", truncate(keyword))));
         };
         if let Some(k) = ["Kd", "Ks", "Ke", "illum"].into_iter().find(|k| *k == keyword) {
+            if let Some(&first) = current.lines.get(k) {
+                // Given again: the first stands (it is checked like the first; a
+                // malformed repeat is still an error).
+                current.repeated.push((k, first, line));
+                let mut check = MtlMaterial::default();
+                match k {
+                    "illum" => {
+                        let word = words.next().unwrap_or("");
+                        word.parse::<u32>().map_err(|_| {
+                            SceneError::line(path, line, format!("illum: expected an integer 0..10, found `{word}`"))
+                        })?;
+                    }
+                    _ => check.kd = Some(parse_f64x3(path, line, k, &mut words)?),
+                }
+                if let Some(extra) = words.next() {
+                    return Err(SceneError::line(
+                        path,
+                        line,
+                        format!("{k}: unexpected extra value `{}`", truncate(extra)),
+                    ));
+                }
+                continue;
+            }
             current.lines.insert(k, line);
         }
         match keyword {
@@ -287,7 +394,7 @@ pub fn parse_mtl(path: &Path, text: &str) -> Result<Vec<MtlMaterial>, SceneError
             ));
         }
     }
-    Ok(materials)
+    Ok((materials, skipped))
 }
 
 /// Shortens hostile input before it goes into a message.
@@ -328,5 +435,26 @@ mod tests {
         assert!(e.contains("repeated"), "{e}");
         let e = parse_mtl(Path::new("t.mtl"), "newmtl a\nKd 0.5 0.5\n").unwrap_err().to_string();
         assert!(e.starts_with("t.mtl:2:") && e.contains("Kd"), "{e}");
+        // A malformed repeat is an error too.
+        let e = parse_mtl(Path::new("t.mtl"), "newmtl a\nKd 0.5 0.5 0.5\nKd 1 x 1\n").unwrap_err().to_string();
+        assert!(e.starts_with("t.mtl:3:") && e.contains("Kd"), "{e}");
+    }
+
+    #[test]
+    fn repeats_keep_the_first_and_unused_statements_are_counted_by_kind() {
+        let (m, skipped) =
+            parse_mtl(Path::new("t.mtl"), "newmtl a\nKd 0.2 0.3 0.4\nmap_Kd wood.png\nKd 1 1 1\nmap_Kd x.png\n")
+                .unwrap();
+        assert_eq!(m[0].kd, Some([0.2, 0.3, 0.4]));
+        assert_eq!(m[0].repeated, vec![("Kd", 2, 4)]);
+        assert_eq!(skipped, vec![Skipped { keyword: "map_Kd".into(), first_line: 3, count: 2 }]);
+        let d = parse_obj(
+            p(),
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nl 1 2\nl 2 3\ns 1\ns off\ncstype bspline\nusemtl m\nf 1 2 3\n",
+        )
+        .unwrap();
+        let kinds: Vec<(&str, usize, usize)> =
+            d.skipped.iter().map(|s| (s.keyword.as_str(), s.first_line, s.count)).collect();
+        assert_eq!(kinds, vec![("l", 5, 2), ("s", 7, 1), ("cstype", 9, 1)]);
     }
 }
