@@ -281,3 +281,29 @@ fn a_penumbra_under_a_plate_against_the_exact_visible_rectangle() {
         assert!(adaptive_rays * 2 < full_rays, "adaptive cast {adaptive_rays} rays, every sample {full_rays}");
     });
 }
+
+/// A closed box that reflects all light (Kd 1, which real files have): the first pass
+/// cannot reach a residual and stops at its shot budget, and the ambient term for
+/// display, whose interreflection factor 1/(1 − ρ) is infinite there, stays finite
+/// (capped) and above the radiosity shown without it.
+#[test]
+fn an_all_white_enclosure_stops_at_its_budget_with_a_finite_ambient_term() {
+    each_backend(|backend| {
+        let (l_e, shots) = (1.0, 60);
+        let settings = SolverSettings { max_shots: shots, residual: 1e-3, ambient: true, ..Default::default() };
+        let scene = furnace(1.0, l_e);
+        let mesh =
+            espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings { max_edge: 0.5, mirror_max_edge: 0.5 });
+        let caster = backend.build(&mesh).expect("Embree builds");
+        let solver = espelho_radiosity::Solver::new(&scene, &mesh, settings);
+        let solution = solver.solve(caster.as_ref(), &mut |_, _| {});
+        assert_eq!(solution.stats.shots, shots);
+        assert_eq!(solution.stop, espelho_radiosity::StopReason::ShotBudget);
+        assert!(solution.residual > 0.9, "nothing is absorbed: the residual stays near one ({})", solution.residual);
+        let shown = solver.display_radiance(&solution);
+        let plain = solution.vertex_radiance();
+        for (s, p) in shown.iter().zip(&plain) {
+            assert!(s[0].is_finite() && s[0] > p[0], "shown {s:?}, without the ambient term {p:?}");
+        }
+    });
+}
