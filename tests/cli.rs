@@ -22,6 +22,11 @@ const BAD: &[(&str, &str, &str)] = &[
     ("toml_syntax_error", "scene.toml: TOML parse error at line 1", "invalid basic string"),
     ("missing_camera", "scene.toml", "missing field `camera`"),
     ("bad_fov", "scene.toml: camera.fov_y", "expected degrees in (0, 180)"),
+    (
+        "unknown_material_override",
+        "scene.toml: materials.lamp",
+        "no material of that name in the mesh's MTL files (they define `light`, `white`)",
+    ),
     ("zero_spp", "scene.toml: image.spp", "expected at least 1"),
     ("missing_mesh_file", "nope.obj", "cannot read"),
     ("missing_mtl_file", "scene.obj:1", "nope.mtl"),

@@ -295,6 +295,22 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
         warn_unsupported_illum(&mtl_path, &mut unsupported, &mut warnings);
     }
 
+    if let Some(overrides) = &file.materials {
+        for (name, change) in overrides {
+            let Some(&index) = by_name.get(name) else {
+                let mut known: Vec<&str> = by_name.keys().map(String::as_str).collect();
+                known.sort_unstable();
+                let shown = known.iter().take(8).map(|k| format!("`{k}`")).collect::<Vec<_>>().join(", ");
+                let more = if known.len() > 8 { format!(" and {} more", known.len() - 8) } else { String::new() };
+                return Err(SceneError::invalid(
+                    toml_path,
+                    format!("materials.{name}: no material of that name in the mesh's MTL files (they define {shown}{more})"),
+                ));
+            };
+            override_material(toml_path, name, change, &mut materials[index as usize])?;
+        }
+    }
+
     let mut surfaces = Vec::new();
     for face in &obj.faces {
         let material = *by_name.get(&face.material).ok_or_else(|| {
@@ -519,6 +535,51 @@ fn check_material(path: &Path, m: &obj::MtlMaterial, warnings: &mut Vec<String>)
         ));
     }
     Ok(Material { name: m.name.clone(), kind: MaterialKind::Diffuse, reflectance: kd, emitted_radiance: emitted })
+}
+
+/// Applies `[materials.NAME]` of scene file `path` to `material`, checked as MTL values are.
+fn override_material(
+    path: &Path,
+    name: &str,
+    change: &config::MaterialOverride,
+    material: &mut Material,
+) -> Result<(), SceneError> {
+    let bad = |key: &str, msg: String| SceneError::invalid(path, format!("materials.{name}.{key}: {msg}"));
+    let finite = |v: [f64; 3]| v.iter().all(|x| x.is_finite());
+    let was_mirror = material.kind == MaterialKind::Mirror;
+    if let Some(mirror) = change.mirror {
+        material.kind = if mirror { MaterialKind::Mirror } else { MaterialKind::Diffuse };
+    }
+    let is_mirror = material.kind == MaterialKind::Mirror;
+    match change.reflectance {
+        Some(rho) if !finite(rho) || rho.iter().any(|r| !(0.0..=1.0).contains(r)) => {
+            return Err(bad("reflectance", format!("expected three numbers in [0, 1], found {rho:?}")));
+        }
+        Some(rho) => material.reflectance = rho,
+        // Kd is not a mirror's reflectance, nor Ks a diffuse one.
+        None if is_mirror != was_mirror => {
+            let what = if is_mirror {
+                "a material made a mirror needs `reflectance` (its ρ_s)"
+            } else {
+                "a mirror made Lambertian needs `reflectance` (its Kd)"
+            };
+            return Err(bad("mirror", what.into()));
+        }
+        None => {}
+    }
+    if let Some(l) = change.emission {
+        if !finite(l) || l.iter().any(|&x| x < 0.0) {
+            return Err(bad("emission", format!("expected three finite numbers >= 0, found {l:?}")));
+        }
+        material.emitted_radiance = l;
+    }
+    if is_mirror && material.is_emitter() {
+        return Err(bad(
+            "emission",
+            "a mirror cannot emit (set `emission = [0, 0, 0]` to make an emitter a mirror)".into(),
+        ));
+    }
+    Ok(())
 }
 
 fn check_camera(path: &Path, c: &config::CameraFile) -> Result<Camera, SceneError> {
