@@ -290,7 +290,7 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
     for (line, says) in [
         ("scene.obj:15", "vertex normals (vn) point against its winding"),
         ("scene.obj:20", "degenerate face (zero area) dropped"),
-        ("scene.obj:25", "1 corner(s) of the face coincide with a neighbour (duplicate vertices) and were merged"),
+        ("scene.obj:25", "corners of the face that coincide with a neighbour (duplicate vertices) were merged"),
         // Statements real files hold that a radiosity scene does not use: one warning per kind.
         ("scene.obj:26", "`l` skipped (2 statements): lines have no area"),
         ("scene.obj:28", "`s` skipped: smoothing groups are not used yet; faces are shaded flat"),

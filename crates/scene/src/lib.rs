@@ -312,6 +312,7 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     }
 
     let mut surfaces = Vec::new();
+    let mut notes = FaceNotes::default();
     for face in &obj.faces {
         let material = *by_name.get(&face.material).ok_or_else(|| {
             SceneError::line(
@@ -328,27 +329,19 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
             corners.pop();
         }
         if corners.len() < before {
-            warnings.push(format!(
-                "{}:{}: {} corner(s) of the face coincide with a neighbour (duplicate vertices) and were merged",
-                obj_path.display(),
-                face.line,
-                before - corners.len()
-            ));
+            notes.merged_corners.push(face.line);
         }
         let surfaces_before = surfaces.len();
-        add_face(&obj_path, face, material, corners, &mut surfaces, &mut warnings);
+        add_face(face, material, corners, &mut surfaces, &mut notes);
         // Vertex normals that point against the winding: the winding decides the front.
         if !face.normal_indices.is_empty() && surfaces.len() > surfaces_before {
             let given: DVec3 = face.normal_indices.iter().map(|&n| obj.normals[n]).sum();
             if given.dot(surfaces[surfaces_before].normal) < 0.0 {
-                warnings.push(format!(
-                    "{}:{}: the face's vertex normals (vn) point against its winding; the winding decides the front (and the side Ke emits from)",
-                    obj_path.display(),
-                    face.line
-                ));
+                notes.normals_against_winding.push(face.line);
             }
         }
     }
+    notes.into_warnings(&obj_path, &mut warnings);
     if surfaces.is_empty() {
         return Err(SceneError::invalid(&obj_path, "the mesh has no faces with area"));
     }
@@ -360,20 +353,58 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     Ok(Scene { source: name, materials, surfaces, camera, settings, edge_overrides, warnings })
 }
 
+/// What the faces of one OBJ file gave warnings for, by kind: the lines of the faces.
+#[derive(Debug, Default)]
+struct FaceNotes {
+    degenerate: Vec<usize>,
+    non_planar: Vec<usize>,
+    merged_corners: Vec<usize>,
+    normals_against_winding: Vec<usize>,
+}
+
+impl FaceNotes {
+    /// The warnings: one per face where a kind has a few, one for the kind where it
+    /// has many (a real mesh can have hundreds of non-planar faces).
+    fn into_warnings(self, path: &Path, warnings: &mut Vec<String>) {
+        const EACH: usize = 3;
+        for (lines, what) in [
+            (self.degenerate, "degenerate face (zero area) dropped"),
+            (self.non_planar, "non-planar face split into triangles, each its own surface"),
+            (self.merged_corners, "corners of the face that coincide with a neighbour (duplicate vertices) were merged"),
+            (
+                self.normals_against_winding,
+                "the face's vertex normals (vn) point against its winding; the winding decides the front (and the side Ke emits from)",
+            ),
+        ] {
+            if lines.len() <= EACH {
+                warnings.extend(lines.iter().map(|line| format!("{}:{line}: {what}", path.display())));
+            } else {
+                let first: Vec<String> = lines.iter().take(EACH).map(|l| l.to_string()).collect();
+                warnings.push(format!(
+                    "{}:{}: {what} (and {} more faces like it, lines {}, …)",
+                    path.display(),
+                    lines[0],
+                    lines.len() - 1,
+                    first.join(", ")
+                ));
+            }
+        }
+    }
+}
+
 /// Adds one OBJ face as one surface, or as one surface per triangle when it is not planar.
 fn add_face(
-    path: &Path,
     face: &obj::ObjFace,
     material: u32,
     corners: Vec<DVec3>,
     surfaces: &mut Vec<Surface>,
-    warnings: &mut Vec<String>,
+    notes: &mut FaceNotes,
 ) {
     let newell = polygon::newell_normal(&corners);
     let size = polygon::diameter(&corners);
     // A face whose area is below rounding of its own size is degenerate.
     if newell.length() <= 1e-12 * size * size || size == 0.0 {
-        warnings.push(format!("{}:{}: degenerate face (zero area) dropped", path.display(), face.line));
+        notes.degenerate.push(face.line);
         return;
     }
     let normal = newell.normalize();
@@ -400,12 +431,7 @@ fn add_face(
     } else {
         polygon::ear_clip(&corners, normal)
     };
-    warnings.push(format!(
-        "{}:{}: non-planar face split into {} triangles",
-        path.display(),
-        face.line,
-        triangles.len()
-    ));
+    notes.non_planar.push(face.line);
     for t in triangles {
         let tri: Vec<DVec3> = t.iter().map(|&i| corners[i]).collect();
         let n = polygon::newell_normal(&tri);

@@ -162,3 +162,21 @@ fn edge_lengths_by_object_and_material_override_the_settings() {
     assert_eq!(count(0), 2, "a keeps the settings' edge");
     assert!(count(2) > 10 * count(1), "c is finer than b: {} vs {}", count(2), count(1));
 }
+
+#[test]
+fn many_faces_of_one_kind_give_one_warning_for_the_kind() {
+    // Five twisted quads: one warning naming the first, the count and the first lines.
+    let mut obj = String::from("mtllib s.mtl\nusemtl w\n");
+    for k in 0..5 {
+        let x = 3 * k;
+        obj += &format!("v {x} 0 0\nv {} 0 0\nv {} 1 0.2\nv {x} 1 0\nf -4 -3 -2 -1\n", x + 1, x + 1);
+    }
+    let scene = scene_from(&obj);
+    assert_eq!(scene.surfaces.len(), 10, "every twisted quad becomes two triangles");
+    assert_eq!(scene.warnings.len(), 1, "{:?}", scene.warnings);
+    let w = &scene.warnings[0];
+    assert!(
+        w.contains("s.obj:7: non-planar face split") && w.contains("and 4 more faces like it, lines 7, 12, 17"),
+        "{w}"
+    );
+}
