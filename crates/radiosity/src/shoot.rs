@@ -3,7 +3,7 @@
 //! estimated with the shot's stratified sample rays where they can change it
 //! ([`crate::visibility`]), and the gain of Eq. 3 with the receiver's reflectance.
 
-use espelho_raycast::offset::{segment, Endpoint, SurfacePoint};
+use espelho_raycast::offset::{segment_between_endpoints, Endpoint, SurfacePoint};
 use espelho_raycast::sampling::Sampler;
 use espelho_raycast::RayCaster;
 use espelho_scene::Mesh;
@@ -24,8 +24,6 @@ const SHOT_STREAM: u64 = 0x5348_4f54;
 pub(crate) struct ShotSamples {
     /// The shooter, corners and emitting normal, ready for its form factors.
     pub(crate) triangle: Triangle,
-    pub(crate) corners: [DVec3; 3],
-    pub(crate) normal: DVec3,
     /// `samples` stratified points in random order, except that the first
     /// [`visibility::PILOT`] lie in different quarters of the shooter (the pilot).
     pub(crate) points: Vec<DVec3>,
@@ -48,7 +46,7 @@ impl ShotSamples {
             &mut rng,
         );
         let ends = points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect();
-        ShotSamples { triangle: Triangle::new(corners, normal), corners, normal, points, ends, shot_index }
+        ShotSamples { triangle: Triangle::new(corners, normal), points, ends, shot_index }
     }
 
     /// The sample a receiver's single ray goes to: one of the pilot's, turning with
@@ -194,7 +192,7 @@ fn shoot_chunk(
     radiosity: &mut [[f64; 3]],
 ) -> (u64, VisibilityCounts) {
     let samples = task.samples;
-    let n_s = samples.normal;
+    let n_s = samples.triangle.normal;
     let ShotBuffers { pairs, batch } = buffers;
     pairs.clear();
     for (slot, (r, &f)) in run.receivers.iter().zip(run.form_factors).enumerate() {
@@ -210,8 +208,7 @@ fn shoot_chunk(
         if weight <= 0.0 {
             return SampleLegs::Ignore;
         }
-        let d = samples.ends[i].point - r.origin.point;
-        rays.push(segment(&r.origin, &samples.ends[i], d, 1.0 / d.length()));
+        rays.push(segment_between_endpoints(&r.origin, &samples.ends[i]));
         SampleLegs::Cast(weight)
     });
     let mut pending = pairs.iter().peekable();

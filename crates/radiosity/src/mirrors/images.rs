@@ -59,7 +59,7 @@ impl Images {
     /// Every chain of apertures light from the shooter can follow, with its samples.
     fn shooter_images(&self, samples: &ShotSamples, max_depth: u32) -> Vec<ShooterImage> {
         self.apertures
-            .chains(samples.corners, samples.normal, max_depth)
+            .chains(samples.triangle.corners, samples.triangle.normal, max_depth)
             .into_iter()
             .map(|chain| {
                 let points = samples.points.iter().map(|&p| self.apertures.image_of(&chain.apertures, p)).collect();

@@ -4,7 +4,7 @@
 //! geometry, so each shooter's paths are traced at its first shot, summed per
 //! receiving element, and scaled by every later shot of it.
 
-use espelho_raycast::offset::{ray_from, segment_between_endpoints, SurfacePoint};
+use espelho_raycast::offset::{ray_from, segment_between_endpoints, Endpoint, SurfacePoint};
 use espelho_raycast::{Coherence, Hit};
 use espelho_scene::{MaterialKind, Mesh, Scene, Surface};
 use glam::DVec3;
@@ -230,18 +230,17 @@ impl CentreRays {
                 Pair::new(0, target as u32, f, plan, samples.single_sample(s, 0))
             })
             .collect();
-        let ends: Vec<(u32, SurfacePoint)> = candidates
+        // Each candidate's centre, and that centre as the end of its visibility rays.
+        let ends: Vec<(u32, SurfacePoint, Endpoint)> = candidates
             .iter()
             .map(|&(s, _)| {
                 let e = s as usize;
-                (
-                    s,
-                    SurfacePoint {
-                        position: mesh.centroid(e),
-                        normal: attributes.normal[e],
-                        scale: attributes.scale[e],
-                    },
-                )
+                let centre = SurfacePoint {
+                    position: mesh.centroid(e),
+                    normal: attributes.normal[e],
+                    scale: attributes.scale[e],
+                };
+                (s, centre, centre.endpoint())
             })
             .collect();
         // (How the patches spent their rays is not counted: the counts are the direct transfer's.)
@@ -256,12 +255,12 @@ impl CentreRays {
                     samples.points.len(),
                     &mut VisibilityCounts::default(),
                     |pair, i, rays| {
-                        let (_, end) = &ends[pair.target as usize];
-                        let weight = kernel(end.position, end.normal, samples.points[i], n_e);
+                        let (_, centre, end) = &ends[pair.target as usize];
+                        let weight = kernel(centre.position, centre.normal, samples.points[i], n_e);
                         if weight <= 0.0 {
                             return SampleLegs::Ignore;
                         }
-                        rays.push(segment_between_endpoints(&samples.ends[i], &end.endpoint()));
+                        rays.push(segment_between_endpoints(&samples.ends[i], end));
                         SampleLegs::Cast(weight)
                     },
                 )
@@ -275,7 +274,7 @@ impl CentreRays {
             if form_factor <= 0.0 {
                 continue;
             }
-            let (s, end) = ends[pair.target as usize];
+            let (s, end, _) = ends[pair.target as usize];
             paths.push(MirrorPath { form_factor, throughput: [1.0; 3], absorbed: [0.0; 3], end: PathEnd::Escaped });
             let direction = (end.position - c_e).normalize();
             let hit = Hit { t: 0.0, element: s, u: 1.0 / 3.0, v: 1.0 / 3.0 };
