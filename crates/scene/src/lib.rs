@@ -4,9 +4,11 @@
 //!
 //! Units are whatever the files use; nothing here assumes metres.
 
+pub mod bisect;
 pub mod builder;
 mod config;
 mod error;
+pub mod join;
 pub mod mesh;
 pub mod mirror;
 pub mod obj;
@@ -51,26 +53,40 @@ impl Material {
     }
 }
 
-/// A planar polygon of the scene with one material: what the mesher subdivides.
+/// A connected piece of the scene with one material, planar or smooth: what the
+/// mesher subdivides. Made of the OBJ's faces joined across shared edges
+/// (see the `join` module): coplanar ones into a planar surface, smooth ones into a
+/// curved one.
 #[derive(Debug, Clone)]
 pub struct Surface {
-    /// Corners in counter-clockwise order seen from the front.
+    /// The corners: in counter-clockwise order seen from the front when `outline` is
+    /// set (one polygon), else the vertices of `triangles` in no particular order.
     pub corners: Vec<DVec3>,
-    /// Triangulation of the corners (indices into `corners`); used unless the surface is a convex quad.
+    /// Triangulation of the corners (indices into `corners`), counter-clockwise from
+    /// the front; used unless the surface is a convex quad.
     pub triangles: Vec<[usize; 3]>,
-    /// Unit normal of the front face.
+    /// Unit normal of the front face; on a curved surface the area-weighted mean of
+    /// its faces' normals (each element then has its own).
     pub normal: DVec3,
     pub area: f64,
     pub material: u32,
-    /// Object or group name and OBJ line, for messages and reports.
+    /// Object or group name and OBJ line of its first face, for messages and reports.
     pub object: String,
     pub line: usize,
+    /// Whether `corners` is the surface's outline, in order.
+    pub outline: bool,
+    /// Whether all its faces lie in one plane (`normal`'s).
+    pub planar: bool,
+    /// The shading normal at each corner, where the surface is smooth across some edge
+    /// (its own or, on a mirror, its neighbours'): interpolated over elements by the
+    /// first pass's receivers and the view pass. `None`: flat, `normal` everywhere.
+    pub shading_normals: Option<Vec<DVec3>>,
 }
 
 impl Surface {
     /// Whether the mesher may lay a grid over it (a convex quadrilateral).
     pub fn is_convex_quad(&self) -> bool {
-        self.corners.len() == 4 && polygon::is_convex(&self.corners, self.normal)
+        self.outline && self.planar && self.corners.len() == 4 && polygon::is_convex(&self.corners, self.normal)
     }
 }
 
@@ -311,7 +327,11 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
         }
     }
 
-    let mut surfaces = Vec::new();
+    // Positions welded at the scene's scale, then each face over the welded vertices.
+    let (lo, hi) = obj.positions.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+    let diagonal = if obj.positions.is_empty() { 0.0 } else { (hi - lo).length() };
+    let (welded_of, vertices) = join::weld(&obj.positions, join::WELD_TOLERANCE * diagonal);
+    let mut facets = Vec::new();
     let mut notes = FaceNotes::default();
     for face in &obj.faces {
         let material = *by_name.get(&face.material).ok_or_else(|| {
@@ -321,27 +341,38 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
                 format!("usemtl `{}`: no such material in the mtllib files", face.material),
             )
         })?;
-        let mut corners: Vec<DVec3> = face.indices.iter().map(|&i| obj.positions[i]).collect();
-        // Distinct indices with the same position (duplicate `v` lines): merge them.
+        let given: Option<Vec<DVec3>> = (face.normal_indices.len() == face.indices.len())
+            .then(|| face.normal_indices.iter().map(|&n| obj.normals[n].normalize_or_zero()).collect::<Vec<_>>())
+            .filter(|n| n.iter().all(|n| *n != DVec3::ZERO));
+        let mut corners: Vec<(u32, Option<DVec3>)> = face
+            .indices
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| (welded_of[i], given.as_ref().map(|g| g[k])))
+            .collect();
+        // Corners that weld into their neighbour (duplicate `v` lines, or closer than
+        // the weld tolerance): one corner.
         let before = corners.len();
-        corners.dedup();
-        if corners.len() > 1 && corners.first() == corners.last() {
+        corners.dedup_by_key(|c| c.0);
+        if corners.len() > 1 && corners.first().map(|c| c.0) == corners.last().map(|c| c.0) {
             corners.pop();
         }
         if corners.len() < before {
             notes.merged_corners.push(face.line);
         }
-        let surfaces_before = surfaces.len();
-        add_face(face, material, corners, &mut surfaces, &mut notes);
+        let facets_before = facets.len();
+        add_face(&obj_path, face, material, &corners, &vertices, &mut facets, &mut notes)?;
         // Vertex normals that point against the winding: the winding decides the front.
-        if !face.normal_indices.is_empty() && surfaces.len() > surfaces_before {
-            let given: DVec3 = face.normal_indices.iter().map(|&n| obj.normals[n]).sum();
-            if given.dot(surfaces[surfaces_before].normal) < 0.0 {
+        if let (Some(given), Some(first)) = (&given, facets.get(facets_before)) {
+            if given.iter().sum::<DVec3>().dot(first.normal) < 0.0 {
                 notes.normals_against_winding.push(face.line);
+                facets[facets_before..].iter_mut().for_each(|f| f.given_normals = None);
             }
         }
     }
     notes.into_warnings(&obj_path, &mut warnings);
+    let crease_cosine = meshing.crease_angle().to_radians().cos();
+    let (surfaces, _joined) = join::join(&vertices, &facets, &materials, crease_cosine);
     if surfaces.is_empty() {
         return Err(SceneError::invalid(&obj_path, "the mesh has no faces with area"));
     }
@@ -369,7 +400,7 @@ impl FaceNotes {
         const EACH: usize = 3;
         for (lines, what) in [
             (self.degenerate, "degenerate face (zero area) dropped"),
-            (self.non_planar, "non-planar face split into triangles, each its own surface"),
+            (self.non_planar, "non-planar face split into triangles (joined again where the crease angle allows)"),
             (self.merged_corners, "corners of the face that coincide with a neighbour (duplicate vertices) were merged"),
             (
                 self.normals_against_winding,
@@ -392,62 +423,79 @@ impl FaceNotes {
     }
 }
 
-/// Adds one OBJ face as one surface, or as one surface per triangle when it is not planar.
+/// Adds one OBJ face (its welded corners, with the file's normals where it gave them)
+/// as one facet, or as one facet per triangle when it is not planar. A face whose
+/// triangles do not cover its area (edges that cross) is refused with its line.
 fn add_face(
+    path: &Path,
     face: &obj::ObjFace,
     material: u32,
-    corners: Vec<DVec3>,
-    surfaces: &mut Vec<Surface>,
+    corners: &[(u32, Option<DVec3>)],
+    vertices: &[DVec3],
+    facets: &mut Vec<join::Facet>,
     notes: &mut FaceNotes,
-) {
-    let newell = polygon::newell_normal(&corners);
-    let size = polygon::diameter(&corners);
+) -> Result<(), SceneError> {
+    let points: Vec<DVec3> = corners.iter().map(|c| vertices[c.0 as usize]).collect();
+    let size = polygon::diameter(&points);
+    let newell = if points.len() >= 3 { polygon::newell_normal(&points) } else { DVec3::ZERO };
     // A face whose area is below rounding of its own size is degenerate.
     if newell.length() <= 1e-12 * size * size || size == 0.0 {
         notes.degenerate.push(face.line);
-        return;
+        return Ok(());
     }
     let normal = newell.normalize();
-    if polygon::is_planar(&corners, normal) {
-        let triangles = if corners.len() == 3 { vec![[0, 1, 2]] } else { polygon::ear_clip(&corners, normal) };
-        surfaces.push(Surface {
-            area: newell.length() / 2.0,
-            corners,
-            triangles,
-            normal,
-            material,
-            object: face.object.clone(),
-            line: face.line,
-        });
-        return;
-    }
-    // Not planar: split into triangles, each its own surface. A quad is cut along its shorter diagonal.
-    let triangles = if corners.len() == 4 {
-        if corners[0].distance(corners[2]) <= corners[1].distance(corners[3]) {
+    let area = newell.length() / 2.0;
+    let facet = |ids: Vec<usize>, triangles: Vec<[usize; 3]>, normal: DVec3, area: f64| join::Facet {
+        ids: ids.iter().map(|&k| corners[k].0).collect(),
+        given_normals: ids.iter().map(|&k| corners[k].1).collect(),
+        triangles,
+        normal,
+        area,
+        material,
+        object: face.object.clone(),
+        line: face.line,
+        smoothing: face.smoothing,
+    };
+    let planar = polygon::is_planar(&points, normal);
+    let triangles = if points.len() == 3 {
+        vec![[0, 1, 2]]
+    } else if points.len() == 4 && !planar {
+        // A non-planar quad is cut along its shorter diagonal.
+        if points[0].distance(points[2]) <= points[1].distance(points[3]) {
             vec![[0, 1, 2], [0, 2, 3]]
         } else {
             vec![[0, 1, 3], [1, 2, 3]]
         }
     } else {
-        polygon::ear_clip(&corners, normal)
+        polygon::ear_clip(&points, normal)
     };
+    // The triangles must cover the face's area, once (a check, not an assumption).
+    let covered: f64 = triangles
+        .iter()
+        .map(|t| 0.5 * (points[t[1]] - points[t[0]]).cross(points[t[2]] - points[t[0]]).dot(normal).abs())
+        .sum();
+    if (covered - area).abs() > 1e-9 * area.max(size * size * 1e-3) {
+        return Err(SceneError::line(
+            path,
+            face.line,
+            format!(
+                "face: its triangles cover {covered:.6e} but the face's area is {area:.6e}: the polygon crosses itself (a face with holes must join each hole by a bridge edge that crosses nothing)"
+            ),
+        ));
+    }
+    if planar {
+        facets.push(facet((0..points.len()).collect(), triangles, normal, area));
+        return Ok(());
+    }
     notes.non_planar.push(face.line);
     for t in triangles {
-        let tri: Vec<DVec3> = t.iter().map(|&i| corners[i]).collect();
-        let n = polygon::newell_normal(&tri);
+        let n = (points[t[1]] - points[t[0]]).cross(points[t[2]] - points[t[0]]);
         if n.length() <= 1e-12 * size * size {
             continue;
         }
-        surfaces.push(Surface {
-            area: n.length() / 2.0,
-            corners: tri,
-            triangles: vec![[0, 1, 2]],
-            normal: n.normalize(),
-            material,
-            object: face.object.clone(),
-            line: face.line,
-        });
+        facets.push(facet(t.to_vec(), vec![[0, 1, 2]], n.normalize(), n.length() / 2.0));
     }
+    Ok(())
 }
 
 /// Resolves `[meshing.edges]`: each key names an OBJ object (or group) or a

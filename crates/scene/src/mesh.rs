@@ -2,8 +2,9 @@
 //!
 //! Within a surface the mesh is conforming (no T-junctions) and vertices are
 //! shared; across surfaces nothing is shared, since a vertex carries one
-//! surface's normal and reflectance. Elements are also the shooting patches
-//! (no separate coarser patch level).
+//! surface's normal and reflectance. A convex quadrilateral gets a grid; any other
+//! surface its triangles refined by longest-edge bisection ([`crate::bisect`]).
+//! Elements are also the shooting patches (no separate coarser patch level).
 
 use std::collections::HashMap;
 use std::ops::Range;
@@ -34,8 +35,11 @@ pub struct Element {
 /// adaptation alike (indexed by element).
 #[derive(Debug, Clone, Default)]
 pub struct ElementAttributes {
-    /// Unit normal of the element's front face (its surface's).
+    /// Unit normal of the element's front face: its surface's on a planar surface, its
+    /// own on a curved one. Rays are offset along it.
     pub normal: Vec<DVec3>,
+    /// Whether the element is shaded with its vertices' normals ([`Mesh::shading_normal`]).
+    pub smooth: Vec<bool>,
     /// Largest coordinate magnitude of the element's corners: the scale of its
     /// rounding error ([`crate::polygon::coordinate_scale`]).
     pub scale: Vec<f64>,
@@ -49,8 +53,21 @@ pub struct ElementAttributes {
 impl ElementAttributes {
     fn new(scene: &Scene, mesh: &Mesh) -> ElementAttributes {
         let material = |e: &Element| scene.material_of(&scene.surfaces[e.surface as usize]);
+        let surface = |e: &Element| &scene.surfaces[e.surface as usize];
         ElementAttributes {
-            normal: mesh.elements.iter().map(|e| scene.surfaces[e.surface as usize].normal).collect(),
+            normal: mesh
+                .elements
+                .iter()
+                .map(|e| {
+                    let s = surface(e);
+                    if s.planar {
+                        return s.normal;
+                    }
+                    let [a, b, c] = mesh.corners(e);
+                    (b - a).cross(c - a).try_normalize().unwrap_or(s.normal)
+                })
+                .collect(),
+            smooth: mesh.elements.iter().map(|e| surface(e).shading_normals.is_some()).collect(),
             scale: mesh.elements.iter().map(|e| crate::polygon::coordinate_scale(&mesh.corners(e))).collect(),
             kind: mesh.elements.iter().map(|e| material(e).kind).collect(),
             reflectance: mesh.elements.iter().map(|e| material(e).reflectance).collect(),
@@ -81,6 +98,9 @@ impl ElementAttributes {
 #[derive(Debug, Clone, Default)]
 pub struct Mesh {
     pub positions: Vec<DVec3>,
+    /// The shading normal at each vertex: its surface's normal where the surface is
+    /// flat, interpolated from the file's or the faces' normals where it is smooth.
+    pub vertex_normal: Vec<DVec3>,
     /// The surface each vertex lies on.
     pub vertex_surface: Vec<u32>,
     /// Whether each vertex lies on a diffuse surface (a receiver of the first pass).
@@ -113,7 +133,7 @@ impl Mesh {
             if surface.is_convex_quad() {
                 mesh.add_quad_grid(index as u32, surface, target);
             } else {
-                mesh.add_triangulated(index as u32, surface, target);
+                mesh.add_bisected(index as u32, surface, target);
             }
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
@@ -140,8 +160,20 @@ impl Mesh {
                     let (nu, nv) = quad_segments(surface, target);
                     2 * nu as u64 * nv as u64
                 } else {
-                    let n = triangulated_segments(surface, target) as u64;
-                    n * n * surface.triangles.len() as u64
+                    // Bisection leaves triangles at least half the target across.
+                    let c = &surface.corners;
+                    surface
+                        .triangles
+                        .iter()
+                        .map(|t| {
+                            let longest = [(0, 1), (1, 2), (2, 0)]
+                                .map(|(i, j)| c[t[i]].distance(c[t[j]]))
+                                .into_iter()
+                                .fold(0.0, f64::max);
+                            let n = segments(longest, target) as u64;
+                            n * n
+                        })
+                        .sum::<u64>()
                 }
             })
             .sum()
@@ -168,6 +200,18 @@ impl Mesh {
         (1.0 - u - v) * a + u * b + v * c
     }
 
+    /// The shading normal of element `e` at barycentric weights (u, v) of its second
+    /// and third corner: its vertices' normals interpolated where it is smooth, its
+    /// face normal where it is flat.
+    #[inline]
+    pub fn shading_normal(&self, e: usize, u: f64, v: f64) -> DVec3 {
+        if !self.attributes.smooth[e] {
+            return self.attributes.normal[e];
+        }
+        let [a, b, c] = self.elements[e].vertices.map(|i| self.vertex_normal[i as usize]);
+        ((1.0 - u - v) * a + u * b + v * c).try_normalize().unwrap_or(self.attributes.normal[e])
+    }
+
     /// Whether each vertex lies on the boundary of its surface (on an edge that only one element uses).
     pub fn boundary_vertices(&self) -> Vec<bool> {
         let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
@@ -187,8 +231,9 @@ impl Mesh {
         boundary
     }
 
-    fn push_vertex(&mut self, surface: u32, p: DVec3) -> u32 {
+    fn push_vertex(&mut self, surface: u32, p: DVec3, normal: DVec3) -> u32 {
         self.positions.push(p);
+        self.vertex_normal.push(normal);
         self.vertex_surface.push(surface);
         (self.positions.len() - 1) as u32
     }
@@ -235,10 +280,17 @@ impl Mesh {
             nu = (nu + 1).min(MAX_SEGMENTS);
             nv = (nv + 1).min(MAX_SEGMENTS);
         };
+        let normal_at = |s: f64, t: f64| match &surface.shading_normals {
+            Some(n) => ((1.0 - s) * (1.0 - t) * n[0] + s * (1.0 - t) * n[1] + s * t * n[2] + (1.0 - s) * t * n[3])
+                .try_normalize()
+                .unwrap_or(surface.normal),
+            None => surface.normal,
+        };
         let mut ids = Vec::with_capacity((nu + 1) * (nv + 1));
         for j in 0..=nv {
             for i in 0..=nu {
-                ids.push(self.push_vertex(surface_index, at(i as f64 / nu as f64, j as f64 / nv as f64)));
+                let (s, t) = (i as f64 / nu as f64, j as f64 / nv as f64);
+                ids.push(self.push_vertex(surface_index, at(s, t), normal_at(s, t)));
             }
         }
         let id = |i: usize, j: usize| ids[j * (nu + 1) + i];
@@ -256,59 +308,20 @@ impl Mesh {
         }
     }
 
-    /// Any other polygon: its triangulation, every triangle cut uniformly into
-    /// n² triangles with the same n, so that points on shared edges coincide.
-    /// Edge points are computed from the edge's lower-numbered corner, so both
-    /// triangles on an edge get the same vertex.
-    fn add_triangulated(&mut self, surface_index: u32, surface: &Surface, target: f64) {
-        let corners = &surface.corners;
-        let n = triangulated_segments(surface, target);
-        #[derive(Hash, PartialEq, Eq)]
-        enum Key {
-            Corner(usize),
-            Edge(usize, usize, usize),
+    /// Any other surface: its triangles refined by longest-edge bisection until no
+    /// edge is longer than `target` (conforming across the surface's own edges, so
+    /// the faces it was joined from mesh as one).
+    fn add_bisected(&mut self, surface_index: u32, surface: &Surface, target: f64) {
+        let normals = surface.shading_normals.clone().unwrap_or_else(|| vec![surface.normal; surface.corners.len()]);
+        let triangles = surface.triangles.iter().map(|t| t.map(|i| i as u32)).collect();
+        let mut bisection = crate::bisect::Bisection::new(surface.corners.clone(), normals, triangles);
+        bisection.refine(target);
+        let first = self.positions.len() as u32;
+        for (p, n) in bisection.points.iter().zip(&bisection.normals) {
+            self.push_vertex(surface_index, *p, *n);
         }
-        let mut shared: HashMap<Key, u32> = HashMap::new();
-        for t in &surface.triangles {
-            // Grid point (i, j) is corner t[0] + i/n (t[1]-t[0]) + j/n (t[2]-t[0]).
-            let mut grid = vec![0u32; (n + 1) * (n + 1)];
-            for j in 0..=n {
-                for i in 0..=(n - j) {
-                    let k = n - i - j;
-                    // Barycentric weights (k, i, j)/n on corners (t0, t1, t2).
-                    let weights = [(t[0], k), (t[1], i), (t[2], j)];
-                    let nonzero: Vec<(usize, usize)> = weights.iter().copied().filter(|w| w.1 > 0).collect();
-                    let key = match nonzero.as_slice() {
-                        [(c, _)] => Some(Key::Corner(*c)),
-                        [(a, wa), (b, wb)] => {
-                            let (lo, hi, w_hi) = if a < b { (*a, *b, *wb) } else { (*b, *a, *wa) };
-                            Some(Key::Edge(lo, hi, w_hi))
-                        }
-                        _ => None,
-                    };
-                    let p = match &key {
-                        Some(Key::Corner(c)) => corners[*c],
-                        Some(Key::Edge(lo, hi, w)) => corners[*lo].lerp(corners[*hi], *w as f64 / n as f64),
-                        None => {
-                            (k as f64 * corners[t[0]] + i as f64 * corners[t[1]] + j as f64 * corners[t[2]]) / n as f64
-                        }
-                    };
-                    let id = match key {
-                        Some(key) => *shared.entry(key).or_insert_with(|| self.push_vertex(surface_index, p)),
-                        None => self.push_vertex(surface_index, p),
-                    };
-                    grid[j * (n + 1) + i] = id;
-                }
-            }
-            let g = |i: usize, j: usize| grid[j * (n + 1) + i];
-            for j in 0..n {
-                for i in 0..(n - j) {
-                    self.push_element(surface_index, [g(i, j), g(i + 1, j), g(i, j + 1)]);
-                    if i + j + 1 < n {
-                        self.push_element(surface_index, [g(i + 1, j), g(i + 1, j + 1), g(i, j + 1)]);
-                    }
-                }
-            }
+        for t in &bisection.triangles {
+            self.push_element(surface_index, t.map(|i| first + i));
         }
     }
 }
@@ -330,18 +343,6 @@ fn quad_segments(surface: &Surface, target: f64) -> (usize, usize) {
         segments(c[0].distance(c[1]).max(c[3].distance(c[2])), side),
         segments(c[1].distance(c[2]).max(c[0].distance(c[3])), side),
     )
-}
-
-/// The subdivision of a triangulated surface: every triangle into n² by its longest edge.
-fn triangulated_segments(surface: &Surface, target: f64) -> usize {
-    let c = &surface.corners;
-    let longest = surface
-        .triangles
-        .iter()
-        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
-        .map(|(a, b)| c[a].distance(c[b]))
-        .fold(0.0, f64::max);
-    segments(longest, target)
 }
 
 /// Number of segments that make pieces of `length` no longer than `target` (to within

@@ -22,15 +22,29 @@ pub struct ObjFace {
     pub material: String,
     /// The object or group name in force (`o` or `g`), for messages.
     pub object: String,
+    /// The smoothing group in force (`s`).
+    pub smoothing: Smoothing,
     /// 1-based line of the `f` statement.
     pub line: usize,
+}
+
+/// The OBJ smoothing group a face is in (`s N`, `s off`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Smoothing {
+    /// No `s` statement before the face: the crease angle decides.
+    #[default]
+    Unspecified,
+    /// `s off` or `s 0`: the face is shaded flat.
+    Off,
+    /// `s N`: smooth with faces of the same group, where the crease angle allows.
+    Group(u32),
 }
 
 /// What an OBJ file holds that the renderer uses.
 #[derive(Debug, Clone, Default)]
 pub struct ObjData {
     pub positions: Vec<DVec3>,
-    /// `vn` normals: used only to warn when a face's winding disagrees with them.
+    /// `vn` normals: the shading normals of smooth surfaces, and a check of each face's winding.
     pub normals: Vec<DVec3>,
     pub faces: Vec<ObjFace>,
     /// `mtllib` file names with the line that names them.
@@ -61,7 +75,6 @@ pub fn describe_skipped(keyword: &str) -> &'static str {
     match keyword {
         "vt" => "texture coordinates are not used",
         "vp" => "parameter-space vertices are not used",
-        "s" => "smoothing groups are not used yet; faces are shaded flat",
         "l" => "lines have no area",
         "p" => "points have no area",
         "mg" => "merging groups are not used",
@@ -102,7 +115,6 @@ impl MtlMaterial {
 const OBJ_IGNORED: &[&str] = &[
     "vt",
     "vp",
-    "s",
     "l",
     "p",
     "mg",
@@ -229,6 +241,7 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
     let mut data = ObjData::default();
     let mut material = String::new();
     let mut object = String::from("(unnamed)");
+    let mut smoothing = Smoothing::Unspecified;
     for (line, keyword, mut words) in statements(text) {
         match keyword {
             "v" => {
@@ -283,6 +296,7 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                     normal_indices,
                     material: material.clone(),
                     object: object.clone(),
+                    smoothing,
                     line,
                 });
             }
@@ -303,8 +317,18 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 let name = words.collect::<Vec<_>>().join(" ");
                 object = if name.is_empty() { String::from("(unnamed)") } else { name };
             }
-            // Smoothing turned off is what espelho does anyway.
-            "s" if matches!(words.next(), Some("off" | "0") | None) => {}
+            "s" => {
+                smoothing = match words.next() {
+                    Some("off" | "0") | None => Smoothing::Off,
+                    Some(n) => Smoothing::Group(n.parse().map_err(|_| {
+                        SceneError::line(
+                            path,
+                            line,
+                            format!("s: expected a smoothing group number or `off`, found `{}`", truncate(n)),
+                        )
+                    })?),
+                };
+            }
             k if OBJ_IGNORED.contains(&k) => {
                 if !OBJ_SILENT.contains(&k) {
                     skip(&mut data.skipped, k, line);
@@ -455,6 +479,6 @@ mod tests {
         .unwrap();
         let kinds: Vec<(&str, usize, usize)> =
             d.skipped.iter().map(|s| (s.keyword.as_str(), s.first_line, s.count)).collect();
-        assert_eq!(kinds, vec![("l", 5, 2), ("s", 7, 1), ("cstype", 9, 1)]);
+        assert_eq!(kinds, vec![("l", 5, 2), ("cstype", 9, 1)]);
     }
 }

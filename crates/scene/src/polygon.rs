@@ -59,9 +59,14 @@ pub fn is_convex(points: &[DVec3], normal: DVec3) -> bool {
 /// Splits a simple polygon (planar or nearly so) into triangles by ear clipping
 /// in the plane of `normal`, keeping the winding. Returns corner-index triples.
 ///
-/// Precondition: the polygon does not intersect itself. A polygon for which no
-/// ear can be found (self-intersecting) is finished with a fan, which keeps
-/// every input corner and never loops forever.
+/// The polygon may touch itself where a hole is joined to its outline by a bridge
+/// edge walked both ways (a keyhole face: the bridge's ends appear twice); a corner
+/// at the same place as an ear's own corner does not block that ear.
+///
+/// Precondition: the polygon does not cross itself. A polygon for which no ear can be
+/// found (one that crosses itself) is finished with a fan, which keeps every input
+/// corner and never loops forever; its triangles then cover more than its area, which
+/// the caller checks.
 pub fn ear_clip(points: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
     let mut remaining: Vec<usize> = (0..points.len()).collect();
     let mut triangles = Vec::with_capacity(points.len().saturating_sub(2));
@@ -74,7 +79,14 @@ pub fn ear_clip(points: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
                 return false;
             }
             remaining.iter().all(|&p| {
-                p == a || p == b || p == c || !(area2(a, b, p) >= 0.0 && area2(b, c, p) >= 0.0 && area2(c, a, p) >= 0.0)
+                let at = points[p];
+                p == a
+                    || p == b
+                    || p == c
+                    || at == points[a]
+                    || at == points[b]
+                    || at == points[c]
+                    || !(area2(a, b, p) >= 0.0 && area2(b, c, p) >= 0.0 && area2(c, a, p) >= 0.0)
             })
         });
         match ear {
@@ -136,6 +148,44 @@ mod tests {
         assert!((distance_to_triangle(DVec3::new(0.5, -2.0, 0.0), a, b, c) - 2.0).abs() < 1e-15);
         assert!((distance_to_triangle(DVec3::new(1.0, 1.0, 0.0), a, b, c) - 0.5f64.sqrt()).abs() < 1e-15);
         assert!((distance_to_triangle(DVec3::new(2.0, 0.0, 0.0), a, b, c) - 1.0).abs() < 1e-15);
+    }
+
+    /// Area of `tris` over `pts` in the z = 0 plane, each triangle's counted signed.
+    fn signed_area(pts: &[DVec3], tris: &[[usize; 3]]) -> f64 {
+        tris.iter().map(|t| 0.5 * (pts[t[1]] - pts[t[0]]).cross(pts[t[2]] - pts[t[0]]).z).sum()
+    }
+
+    #[test]
+    fn ear_clip_covers_a_keyhole_face() {
+        // A 4 × 4 square with a 2 × 2 hole, joined by a bridge from (0, 0) to (1, 1)
+        // walked both ways: area 16 − 4 = 12.
+        let pts: Vec<DVec3> = [
+            [0., 0.],
+            [4., 0.],
+            [4., 4.],
+            [0., 4.],
+            [0., 0.],
+            [1., 1.],
+            [1., 3.],
+            [3., 3.],
+            [3., 1.],
+            [1., 1.],
+        ]
+        .iter()
+        .map(|p| DVec3::new(p[0], p[1], 0.0))
+        .collect();
+        let n = newell_normal(&pts);
+        assert!((n.length() / 2.0 - 12.0).abs() < 1e-12, "Newell area {}", n.length() / 2.0);
+        let tris = ear_clip(&pts, n.normalize());
+        assert_eq!(tris.len(), pts.len() - 2, "{tris:?}");
+        // Every triangle counter-clockwise and the whole exactly the face.
+        for t in &tris {
+            assert!(signed_area(&pts, &[*t]) > 0.0, "{t:?} is flipped or flat");
+        }
+        assert!((signed_area(&pts, &tris) - 12.0).abs() < 1e-12, "area {}", signed_area(&pts, &tris));
+        // Nothing covers the hole's centre.
+        let centre = DVec3::new(2.0, 2.0, 0.0);
+        assert!(tris.iter().all(|t| distance_to_triangle(centre, pts[t[0]], pts[t[1]], pts[t[2]]) > 0.5));
     }
 
     #[test]

@@ -26,6 +26,12 @@ pub struct MeshingSettings {
     #[arg(skip)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub edges: Option<BTreeMap<String, f64>>,
+    /// Faces that meet at a smaller angle than this, in degrees, are shaded as one
+    /// smooth surface (where `vn` and `s` do not say otherwise); 0 joins only coplanar
+    /// faces [default: 30] (scene file only: surfaces are joined as the scene loads).
+    #[arg(skip)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub crease_angle: Option<f64>,
 }
 
 impl Settings for MeshingSettings {
@@ -38,11 +44,28 @@ impl Settings for MeshingSettings {
         if let Some(e) = self.mirror_max_edge {
             positive("mirror_max_edge", e)?;
         }
+        if let Some(a) = self.crease_angle {
+            if !(0.0..=180.0).contains(&a) {
+                return Err(Invalid::new("crease_angle", format!("expected degrees in [0, 180], found {a}")));
+            }
+        }
         Ok(())
     }
 }
 
+/// The crease angle when the scene file gives none, in degrees. A tessellated sphere
+/// or cylinder of twelve or more sides bends by less between faces (360°/12 = 30°),
+/// while the corners architecture and furniture are built of (45° chamfers and
+/// square edges) bend by more; it is also the usual default of modelling tools
+/// ("auto smooth").
+pub const DEFAULT_CREASE_ANGLE: f64 = 30.0;
+
 impl MeshingSettings {
+    /// The crease angle in degrees: as given, else [`DEFAULT_CREASE_ANGLE`].
+    pub fn crease_angle(&self) -> f64 {
+        self.crease_angle.unwrap_or(DEFAULT_CREASE_ANGLE)
+    }
+
     /// The edge lengths for `scene`: as given, else a twentieth of its bounding-box
     /// diagonal on diffuse surfaces and half the diffuse edge on mirrors (mirror
     /// patches must be small compared with the distances involved).

@@ -25,8 +25,13 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
         for e in elements {
             assert_eq!(e.surface as usize, s);
             let c = mesh.corners(e);
-            // Same winding as the surface.
-            assert!((c[1] - c[0]).cross(c[2] - c[0]).dot(surface.normal) > 0.0, "surface {s}: flipped element");
+            // Same winding as the surface (on a curved one, as its vertices' normals).
+            let up = if surface.planar {
+                surface.normal
+            } else {
+                e.vertices.iter().map(|&v| mesh.vertex_normal[v as usize]).sum::<DVec3>()
+            };
+            assert!((c[1] - c[0]).cross(c[2] - c[0]).dot(up) > 0.0, "surface {s}: flipped element");
             area += e.area;
             for k in 0..3 {
                 let (a, b) = (e.vertices[k], e.vertices[(k + 1) % 3]);
@@ -37,14 +42,22 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
             }
         }
         assert!((area - surface.area).abs() <= 1e-9 * surface.area, "surface {s}: area {area} != {}", surface.area);
-        let n = surface.corners.len();
+        // The surface's boundary: the edges of its triangulation that one triangle uses.
+        let mut uses: HashMap<(usize, usize), u32> = HashMap::new();
+        for t in &surface.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+        let boundary: Vec<(DVec3, DVec3)> =
+            uses.iter().filter(|(_, &n)| n == 1).map(|(&(a, b), _)| (surface.corners[a], surface.corners[b])).collect();
         for ((a, b), count) in edges {
             assert!(count <= 2, "edge used {count} times");
             if count == 1 {
                 // An unshared edge must lie on the polygon's boundary; anything else is a crack or a T-junction.
                 let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-                let on_boundary = (0..n).any(|i| {
-                    let (c0, c1) = (surface.corners[i], surface.corners[(i + 1) % n]);
+                let on_boundary = boundary.iter().any(|&(c0, c1)| {
                     distance_to_segment(pa, c0, c1) <= 1e-9 * size && distance_to_segment(pb, c0, c1) <= 1e-9 * size
                 });
                 assert!(on_boundary, "surface {s}: interior edge {pa}-{pb} has one element (T-junction)");
@@ -94,7 +107,11 @@ fn non_planar_quads_are_split_and_degenerate_faces_dropped() {
     let obj =
         "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\nv 1 1 0.2\nv 0 1 0\nf 1 2 3 4\nv 2 0 0\nv 3 0 0\nv 4 0 0\nf 5 6 7\n";
     let scene = scene_from(obj);
-    assert_eq!(scene.surfaces.len(), 2, "the twisted quad becomes two triangles");
+    // The twisted quad becomes two triangles, which bend by 11° and so are joined
+    // again into one curved surface (below the default crease angle).
+    assert_eq!(scene.surfaces.len(), 1);
+    assert!(!scene.surfaces[0].planar && scene.surfaces[0].shading_normals.is_some());
+    assert_eq!(scene.surfaces[0].triangles.len(), 2);
     assert_eq!(scene.warnings.len(), 2, "{:?}", scene.warnings);
     assert!(scene.warnings.iter().any(|w| w.contains("s.obj:7") && w.contains("non-planar")));
     assert!(scene.warnings.iter().any(|w| w.contains("s.obj:11") && w.contains("degenerate")));
@@ -134,8 +151,12 @@ fn builtin_scene_is_the_cornell_box_with_a_visible_mirror() {
             assert!((c - bc).dot(s.normal) > 0.0, "{block} face points inwards");
         }
     }
-    // The red wall is the one non-planar face, split in two.
-    assert_eq!(by_object(&scene, "left_wall").count(), 2);
+    // The red wall is the one non-planar face, split in two and joined again into a
+    // curved surface (its halves bend by 0.3°).
+    assert_eq!(by_object(&scene, "left_wall").count(), 1);
+    assert!(by_object(&scene, "left_wall").all(|s| !s.planar && s.triangles.len() == 2));
+    // Nothing else is joined: every other face (of 18) is its own surface.
+    assert_eq!(scene.surfaces.len(), 18);
     assert_eq!(scene.warnings.len(), 1);
 }
 
@@ -172,11 +193,212 @@ fn many_faces_of_one_kind_give_one_warning_for_the_kind() {
         obj += &format!("v {x} 0 0\nv {} 0 0\nv {} 1 0.2\nv {x} 1 0\nf -4 -3 -2 -1\n", x + 1, x + 1);
     }
     let scene = scene_from(&obj);
-    assert_eq!(scene.surfaces.len(), 10, "every twisted quad becomes two triangles");
+    assert_eq!(scene.surfaces.len(), 5, "every twisted quad becomes two triangles, joined again");
     assert_eq!(scene.warnings.len(), 1, "{:?}", scene.warnings);
     let w = &scene.warnings[0];
     assert!(
         w.contains("s.obj:7: non-planar face split") && w.contains("and 4 more faces like it, lines 7, 12, 17"),
         "{w}"
     );
+}
+
+/// A scene from an OBJ, an MTL and extra scene-file lines (after the camera).
+fn scene_with(obj: &str, mtl: &str, extra: &str) -> Result<Scene, espelho_scene::SceneError> {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("s.obj"), obj).unwrap();
+    std::fs::write(dir.path().join("s.mtl"), mtl).unwrap();
+    std::fs::write(
+        dir.path().join("s.toml"),
+        format!(
+            "mesh = \"s.obj\"\n[camera]\neye = [0.0, 0.0, 5.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 40.0\n{extra}"
+        ),
+    )
+    .unwrap();
+    Scene::load(&dir.path().join("s.toml"))
+}
+
+const MTL: &str = "newmtl w\nKd 0.5 0.5 0.5\nKe 1 1 1\nnewmtl g\nKd 0.2 0.8 0.2\nnewmtl m\nillum 3\nKs 0.9 0.9 0.9\n";
+
+/// A unit cube centred on the origin, each side two triangles, wound outwards; every
+/// triangle its own copy of its corners (as some exporters write them).
+fn cube_of_triangles() -> String {
+    let mut obj = String::from("mtllib s.mtl\nusemtl w\n");
+    let c = |i: u32| DVec3::new((i & 1) as f64 - 0.5, ((i >> 1) & 1) as f64 - 0.5, ((i >> 2) & 1) as f64 - 0.5);
+    for side in [[0u32, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]] {
+        for tri in [[side[0], side[1], side[2]], [side[0], side[2], side[3]]] {
+            for v in tri {
+                let p = c(v);
+                obj += &format!("v {} {} {}\n", p.x, p.y, p.z);
+            }
+            obj += "f -3 -2 -1\n";
+        }
+    }
+    obj
+}
+
+#[test]
+fn a_cube_of_twelve_triangles_is_six_square_surfaces() {
+    let scene = scene_with(&cube_of_triangles(), MTL, "").unwrap();
+    assert_eq!(scene.surfaces.len(), 6);
+    for s in &scene.surfaces {
+        assert!(s.planar && s.shading_normals.is_none(), "a cube's sides are flat");
+        assert!(s.is_convex_quad(), "two triangles of a square make the square again");
+        assert!((s.area - 1.0).abs() < 1e-12);
+        // Outward.
+        let c = s.corners.iter().copied().sum::<DVec3>() / 4.0;
+        assert!(c.dot(s.normal) > 0.0);
+    }
+    let mesh = check_mesh(&scene, &MeshSettings { max_edge: 0.3, mirror_max_edge: 0.3 });
+    // Vertices are shared inside each side: 5 × 5 grid points (4 × 4 cells of ≤ 0.3 diagonal... or finer).
+    for s in 0..6 {
+        let r = &mesh.surface_vertices[s];
+        let cells = mesh.surface_elements[s].len() / 2;
+        let side = (cells as f64).sqrt().round() as usize;
+        assert_eq!(side * side, cells);
+        assert_eq!(r.len(), (side + 1) * (side + 1), "side {s}: a seam between its two triangles");
+    }
+    // With a crease angle of 0 only coplanar faces join: still six.
+    assert_eq!(scene_with(&cube_of_triangles(), MTL, "[meshing]\ncrease_angle = 0\n").unwrap().surfaces.len(), 6);
+}
+
+/// A UV sphere of radius 1: `rings` latitude bands, `sides` longitude segments; poles
+/// as triangle fans, every other band quads. Optionally with `vn` (the exact normal).
+fn uv_sphere(rings: usize, sides: usize, material: &str, normals: bool, group: &dyn Fn(usize) -> &'static str) -> String {
+    let mut obj = format!("mtllib s.mtl\nusemtl {material}\n");
+    let point = |i: usize, j: usize| {
+        let theta = std::f64::consts::PI * i as f64 / rings as f64;
+        let phi = std::f64::consts::TAU * j as f64 / sides as f64;
+        DVec3::new(theta.sin() * phi.cos(), theta.cos(), -theta.sin() * phi.sin())
+    };
+    let index = |i: usize, j: usize| -> usize {
+        match i {
+            0 => 1,
+            i if i == rings => 2 + (rings - 1) * sides,
+            i => 2 + (i - 1) * sides + j % sides,
+        }
+    };
+    obj += &format!("v 0 1 0\n");
+    for i in 1..rings {
+        for j in 0..sides {
+            let p = point(i, j);
+            obj += &format!("v {} {} {}\n", p.x, p.y, p.z);
+        }
+    }
+    obj += "v 0 -1 0\n";
+    if normals {
+        obj += "vn 0 1 0\n";
+        for i in 1..rings {
+            for j in 0..sides {
+                let p = point(i, j);
+                obj += &format!("vn {} {} {}\n", p.x, p.y, p.z);
+            }
+        }
+        obj += "vn 0 -1 0\n";
+    }
+    let corner = |k: usize| if normals { format!("{k}//{k}") } else { k.to_string() };
+    for i in 0..rings {
+        obj += group(i);
+        for j in 0..sides {
+            let (a, b, c, d) = (index(i, j), index(i + 1, j), index(i + 1, j + 1), index(i, j + 1));
+            if i == 0 {
+                obj += &format!("f {} {} {}\n", corner(a), corner(b), corner(c));
+            } else if i == rings - 1 {
+                obj += &format!("f {} {} {}\n", corner(a), corner(b), corner(d));
+            } else {
+                obj += &format!("f {} {} {} {}\n", corner(a), corner(b), corner(c), corner(d));
+            }
+        }
+    }
+    obj
+}
+
+#[test]
+fn a_tessellated_sphere_is_one_smooth_surface_with_radial_normals() {
+    let obj = uv_sphere(12, 24, "w", false, &|_| "");
+    let scene = scene_with(&obj, MTL, "").unwrap();
+    assert_eq!(scene.surfaces.len(), 1, "{} surfaces", scene.surfaces.len());
+    let s = &scene.surfaces[0];
+    assert!(!s.planar);
+    let normals = s.shading_normals.as_ref().expect("smooth");
+    for (p, n) in s.corners.iter().zip(normals) {
+        // Angle-weighted normals of a UV sphere are radial to within a degree.
+        assert!(n.dot(p.normalize()) > 1f64.to_radians().cos(), "normal {n} at {p}");
+    }
+    assert_eq!(s.corners.len(), 2 + 11 * 24, "every vertex shared once");
+    let mesh = check_mesh(&scene, &MeshSettings { max_edge: 0.2, mirror_max_edge: 0.2 });
+    // Interpolated normals inside elements stay close to radial too.
+    for e in 0..mesh.elements.len() {
+        let n = mesh.shading_normal(e, 1.0 / 3.0, 1.0 / 3.0);
+        assert!(n.dot(mesh.centroid(e).normalize()) > 2f64.to_radians().cos());
+    }
+    // A crease angle below every bend makes every face flat and its own.
+    let flat = scene_with(&obj, MTL, "[meshing]\ncrease_angle = 1\n").unwrap();
+    assert_eq!(flat.surfaces.len(), 12 * 24);
+    assert!(flat.surfaces.iter().all(|s| s.planar && s.shading_normals.is_none()));
+    // `s off` does the same; two smoothing groups make two surfaces.
+    let off = scene_with(&uv_sphere(12, 24, "w", false, &|_| "s off\n"), MTL, "").unwrap();
+    assert_eq!(off.surfaces.len(), 12 * 24);
+    let halves = scene_with(&uv_sphere(12, 24, "w", false, &|i| if i < 6 { "s 1\n" } else { "s 2\n" }), MTL, "").unwrap();
+    assert_eq!(halves.surfaces.len(), 2);
+}
+
+#[test]
+fn given_vertex_normals_decide_where_a_surface_is_smooth() {
+    // A sphere of 4 bands and 8 sides: its faces bend by far more than a crease angle
+    // of 1°, but its `vn` are the exact normals, shared by neighbouring faces: one
+    // smooth surface with them.
+    let obj = uv_sphere(4, 8, "w", true, &|_| "");
+    let scene = scene_with(&obj, MTL, "[meshing]\ncrease_angle = 1\n").unwrap();
+    assert_eq!(scene.surfaces.len(), 1);
+    let s = &scene.surfaces[0];
+    for (p, n) in s.corners.iter().zip(s.shading_normals.as_ref().unwrap()) {
+        assert!((n - p.normalize()).length() < 1e-9, "the file's normal is used: {n} at {p}");
+    }
+    // Without them the same faces are all creases.
+    let without = scene_with(&uv_sphere(4, 8, "w", false, &|_| ""), MTL, "[meshing]\ncrease_angle = 1\n").unwrap();
+    assert_eq!(without.surfaces.len(), 32);
+}
+
+#[test]
+fn mirrors_join_only_where_coplanar_but_share_normals_where_smooth() {
+    let obj = uv_sphere(12, 24, "m", false, &|_| "")
+        + "usemtl w\nv 5 5 5\nv 6 5 5\nv 5 6 5\nf -3 -2 -1\n";
+    let scene = scene_with(&obj, MTL, "").unwrap();
+    let mirrors: Vec<_> = scene.surfaces.iter().filter(|s| scene.material_of(s).kind == MaterialKind::Mirror).collect();
+    assert_eq!(mirrors.len(), 12 * 24, "every facet is its own planar mirror");
+    for s in &mirrors {
+        assert!(s.planar);
+        let normals = s.shading_normals.as_ref().expect("a smooth mirror has shading normals");
+        for (p, n) in s.corners.iter().zip(normals) {
+            assert!(n.dot(p.normalize()) > 1f64.to_radians().cos());
+        }
+    }
+}
+
+#[test]
+fn faces_of_different_materials_or_windings_are_not_joined() {
+    let two = "mtllib s.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl w\nf 1 2 3\nusemtl g\nf 1 3 4\n";
+    assert_eq!(scene_with(two, MTL, "").unwrap().surfaces.len(), 2);
+    let flipped = "mtllib s.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl w\nf 1 2 3\nf 1 4 3\n";
+    assert_eq!(scene_with(flipped, MTL, "").unwrap().surfaces.len(), 2);
+    let same = "mtllib s.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl w\nf 1 2 3\nf 1 3 4\n";
+    let joined = scene_with(same, MTL, "").unwrap();
+    assert_eq!(joined.surfaces.len(), 1);
+    assert!(joined.surfaces[0].is_convex_quad());
+}
+
+#[test]
+fn a_keyhole_face_is_triangulated_and_a_crossing_one_refused_with_its_line() {
+    // A 4 × 4 square with a 2 × 2 hole joined by a bridge: area 12.
+    let keyhole = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 4 0 0\nv 4 4 0\nv 0 4 0\nv 1 1 0\nv 1 3 0\nv 3 3 0\nv 3 1 0\n\
+                   f 1 2 3 4 1 5 6 7 8 5\n";
+    // The face repeats vertices 1 and 5 by index, as keyhole faces do.
+    let scene = scene_with(&keyhole.replace("f 1 2 3 4 1 5 6 7 8 5", "v 0 0 0\nv 1 1 0\nf 1 2 3 4 9 5 6 7 8 10"), MTL, "")
+        .unwrap();
+    assert_eq!(scene.surfaces.len(), 1);
+    assert!((scene.surfaces[0].area - 12.0).abs() < 1e-12, "area {}", scene.surfaces[0].area);
+    check_mesh(&scene, &MeshSettings { max_edge: 0.4, mirror_max_edge: 0.4 });
+    let bowtie = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 2 2 0\nv 2 0 0\nv 0 1 0\nf 1 2 3 4\nv 3 0 0\nv 4 0 0\nv 3 1 0\nf 5 6 7\n";
+    let e = scene_with(bowtie, MTL, "").unwrap_err().to_string();
+    assert!(e.contains("s.obj:7") && e.contains("crosses itself"), "{e}");
 }
