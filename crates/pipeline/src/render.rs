@@ -398,7 +398,7 @@ pub fn write_mesh(path: &Path, p: &Prepared, radiance: &[[f64; 3]], exposure: f6
     let vertices: Vec<PlyVertex> = (0..p.mesh.positions.len())
         .map(|v| PlyVertex {
             position: p.mesh.positions[v].to_array(),
-            normal: p.scene.surfaces[p.mesh.vertex_surface[v] as usize].normal.to_array(),
+            normal: p.mesh.vertex_normal[v].to_array(),
             radiance: radiance[v],
         })
         .collect();

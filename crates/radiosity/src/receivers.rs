@@ -26,11 +26,14 @@ pub const LIMIT_OFFSET: f64 = 1e-7;
 pub(crate) struct Receiver {
     pub(crate) vertex: u32,
     /// Where its form factors are evaluated (the vertex moved [`LIMIT_OFFSET`] towards
-    /// its elements), with its surface's normal and its rounding scale.
+    /// its elements), with its shading normal (its surface's where that is flat; the
+    /// interpolated one of a smooth surface, whose cosine the receiver takes) and its
+    /// rounding scale.
     pub(crate) point: SurfacePoint,
     /// Where its visibility rays start: the vertex pushed off its surface along the
-    /// normal and towards its elements by twice its error bound each, so that a
-    /// vertex on another surface's plane is not on that surface.
+    /// normal of its faces (their mean, on a curved surface: above every one of them)
+    /// and towards its elements by twice its error bound each, so that a vertex on
+    /// another surface's plane is not on that surface.
     pub(crate) origin: Endpoint,
     /// A third of the area of its elements: the area its radiosity stands for.
     pub(crate) area: f64,
@@ -66,10 +69,13 @@ impl Receivers {
         let mut centroid_sum = vec![(DVec3::ZERO, 0u32); mesh.positions.len()];
         let mut first_centroid = vec![None; mesh.positions.len()];
         let mut area = vec![0.0f64; mesh.positions.len()];
+        // The faces' normals around each vertex of a curved surface, summed.
+        let mut face_normals = vec![DVec3::ZERO; mesh.positions.len()];
         for (e, element) in mesh.elements.iter().enumerate() {
             let c = mesh.centroid(e);
             for v in element.vertices {
                 let v = v as usize;
+                face_normals[v] += mesh.attributes.normal[e];
                 centroid_sum[v].0 += c;
                 centroid_sum[v].1 += 1;
                 first_centroid[v].get_or_insert(c);
@@ -91,11 +97,16 @@ impl Receivers {
                 let p = mesh.positions[v as usize];
                 let scale = vertex_scale[v as usize];
                 let error = 2.0 * point_error(scale);
+                let face_normal = if s.planar { s.normal } else { face_normals[v as usize].normalize_or(s.normal) };
                 Some(Receiver {
                     vertex: v,
-                    point: SurfacePoint { position: p + LIMIT_OFFSET * towards, normal: s.normal, scale },
+                    point: SurfacePoint {
+                        position: p + LIMIT_OFFSET * towards,
+                        normal: mesh.vertex_normal[v as usize],
+                        scale,
+                    },
                     origin: Endpoint {
-                        point: p + (s.normal + towards.normalize_or_zero()) * error,
+                        point: p + (face_normal + towards.normalize_or_zero()) * error,
                         guard: 2.0 * error,
                     },
                     area: area[v as usize],

@@ -102,7 +102,8 @@ impl Bisection {
         let m = self.points.len() as u32;
         self.points.push(plo.lerp(phi, 0.5));
         let (nlo, nhi) = (self.normals[lo as usize], self.normals[hi as usize]);
-        self.normals.push((nlo + nhi).try_normalize().unwrap_or(nlo));
+        // Equal normals (a flat surface) stay exactly as they are.
+        self.normals.push(if nlo == nhi { nlo } else { (nlo + nhi).try_normalize().unwrap_or(nlo) });
         let on_edge = self.edges.remove(&e).unwrap_or([NONE; 2]);
         for t in on_edge.into_iter().filter(|&t| t != NONE) {
             let tri = self.triangles[t as usize];

@@ -159,14 +159,17 @@ impl<'a> DirectLights<'a> {
         self.emitters.is_empty()
     }
 
-    /// Queues the shadow tests of one light sample at the diffuse point `at` of
-    /// reflectance `reflectance`: the emitter and a point on it chosen by `u`
+    /// Queues the shadow tests of one light sample at the diffuse point `at` (rays
+    /// offset along its face normal; cosines taken about `shading`, its shading normal)
+    /// of reflectance `reflectance`: the emitter and a point on it chosen by `u`
     /// ([`Emitters::choose`], in proportion to power), tried directly and through each
     /// of the emitter's chains. Each test's radiance is `weight ×` the estimate
     /// ρ/π · L_e · Π ρ_s · cos θ_x cos θ_y / r² / pdf (r on the unfolded path).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn queue(
         &self,
         at: &SurfacePoint,
+        shading: DVec3,
         reflectance: [f64; 3],
         u: [f64; 2],
         weight: [f64; 3],
@@ -190,7 +193,7 @@ impl<'a> DirectLights<'a> {
         let d = y - p;
         let r2 = d.length_squared();
         let inverse_length = 1.0 / r2.sqrt();
-        let geometry = geometry_term(at.normal.dot(d) * inverse_length, -emitter_normal.dot(d) * inverse_length, r2);
+        let geometry = receiving_geometry(at, shading, d, inverse_length, emitter_normal, r2);
         if geometry > 0.0 {
             queue.tests.push(LightTest {
                 pixel,
@@ -211,7 +214,7 @@ impl<'a> DirectLights<'a> {
             let d = y_virtual - p;
             let r2 = d.length_squared();
             let inverse_length = 1.0 / r2.sqrt();
-            let geometry = geometry_term(at.normal.dot(d) * inverse_length, -chain.normal.dot(d) * inverse_length, r2);
+            let geometry = receiving_geometry(at, shading, d, inverse_length, chain.normal, r2);
             if geometry <= 0.0 {
                 continue;
             }
@@ -258,7 +261,7 @@ impl<'a> DirectLights<'a> {
         let mut rays = 0;
         for (i, u) in points.iter().enumerate() {
             queue.clear();
-            self.queue(at, reflectance, *u, [1.0; 3], i as u32, &mut queue);
+            self.queue(at, at.normal, reflectance, *u, [1.0; 3], i as u32, &mut queue);
             let mut blocked = vec![false; queue.rays.len()];
             caster.occluded(&queue.rays, &mut blocked);
             rays += queue.rays.len() as u64;
@@ -296,6 +299,24 @@ pub fn geometry_term(cos_receiver: f64, cos_emitter: f64, distance_squared: f64)
         return 0.0;
     }
     cos_receiver * cos_emitter / distance_squared
+}
+
+/// [`geometry_term`] at a receiving point `at` with shading normal `shading`, of light
+/// arriving along `d` (length 1/`inverse_length`, squared `distance_squared`) from
+/// an emitter (or its image) of normal `emitter_normal`: the receiver's cosine is the
+/// shading normal's, and light from below the true face is none.
+fn receiving_geometry(
+    at: &SurfacePoint,
+    shading: DVec3,
+    d: DVec3,
+    inverse_length: f64,
+    emitter_normal: DVec3,
+    distance_squared: f64,
+) -> f64 {
+    if at.normal.dot(d) <= 0.0 {
+        return 0.0;
+    }
+    geometry_term(shading.dot(d) * inverse_length, -emitter_normal.dot(d) * inverse_length, distance_squared)
 }
 
 /// The stream of the light samples (per pixel, beside the camera's).

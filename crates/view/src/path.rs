@@ -173,14 +173,22 @@ fn radiance(
         }
         let p = scene.mesh.point_at(e, hit.u, hit.v);
         travelled += origin.distance(p);
+        // Offsets and sidedness on the true face `n`; reflection and cosines about the
+        // shading normal `shading` (the same vector where the surface is flat). A
+        // direction the shading normal sends below the true face is lost.
         let here = SurfacePoint { position: p, normal: n, scale: attributes.scale[e] };
+        let shading = scene.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
         let reflectance = attributes.reflectance[e];
         match attributes.kind[e] {
             MaterialKind::Mirror => {
                 for (t, r) in throughput.iter_mut().zip(reflectance) {
                     *t *= r;
                 }
-                ray = ray_from(&here, d + 2.0 * cos_in * n);
+                let reflected = d - 2.0 * d.dot(shading) * shading;
+                if reflected.dot(n) <= 0.0 {
+                    break;
+                }
+                ray = ray_from(&here, reflected);
                 counters.bounce += 1;
                 // A bounce that met a mirror is no longer one NEE could have produced.
                 bounce_pdf = None;
@@ -208,8 +216,8 @@ fn radiance(
                 let to = y - p;
                 let r2 = to.length_squared();
                 let w = to / r2.sqrt();
-                let (cos_x, cos_y) = (w.dot(n), -w.dot(attributes.normal[k]));
-                if cos_x > 0.0 && cos_y > 0.0 {
+                let (cos_x, cos_y) = (w.dot(shading), -w.dot(attributes.normal[k]));
+                if cos_x > 0.0 && cos_y > 0.0 && w.dot(n) > 0.0 {
                     let there = SurfacePoint { position: y, normal: attributes.normal[k], scale: attributes.scale[k] };
                     counters.shadow += 1;
                     if !occluded(caster, segment_between(&here, &there)) {
@@ -238,8 +246,11 @@ fn radiance(
                 if throughput.iter().all(|&t| t == 0.0) {
                     break;
                 }
-                let w = cosine_direction(n, rng);
-                bounce_pdf = Some(w.dot(n) / PI);
+                let w = cosine_direction(shading, rng);
+                if w.dot(n) <= 0.0 {
+                    break;
+                }
+                bounce_pdf = Some(w.dot(shading) / PI);
                 ray = ray_from(&here, w);
                 counters.bounce += 1;
                 origin = p;

@@ -288,11 +288,12 @@ fn render_tile(
                                 normal,
                                 scale: attributes.scale[e],
                             };
+                            let shading = view.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
                             let weight = path.throughput.map(|t| t / n as f64);
                             let points = &light_points[path.pixel as usize];
                             for j in 0..n {
                                 let u = points[(path.sample * n + j) as usize];
-                                lights.queue(&at, rho, u, weight, path.pixel, &mut light_queue);
+                                lights.queue(&at, shading, rho, u, weight, path.pixel, &mut light_queue);
                             }
                         }
                     }
@@ -300,8 +301,14 @@ fn render_tile(
                 Some(_) if settings.mode == ViewMode::FirstHit => {}
                 Some(_) if depth == settings.max_depth => stats.depth_cap_hits += 1,
                 Some(rho) => {
+                    // About the shading normal (the face's where the mirror is flat);
+                    // a reflection it sends below the true face is lost.
                     let d = incoming.normalize();
-                    let reflected = d - 2.0 * d.dot(normal) * normal;
+                    let shading = view.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
+                    let reflected = d - 2.0 * d.dot(shading) * shading;
+                    if reflected.dot(normal) <= 0.0 {
+                        continue;
+                    }
                     let position = view.mesh.point_at(e, hit.u, hit.v);
                     let from = SurfacePoint { position, normal, scale: attributes.scale[e] };
                     next_rays.push(ray_from(&from, reflected));
