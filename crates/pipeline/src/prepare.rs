@@ -106,10 +106,15 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
     let t = Instant::now();
     let scene = load_scene(request)?;
     phases.push(Phase { name: "load", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    let joined = &scene.joined;
     progress.stage(&format!(
-        "loaded {} ({} surfaces, {} materials)",
+        "loaded {} ({} faces joined into {} surfaces, {} of them curved; {} positions welded into {} vertices; {} materials)",
         scene.source,
+        joined.faces,
         scene.surfaces.len(),
+        joined.curved,
+        joined.positions,
+        joined.welded,
         scene.materials.len()
     ));
     let settings = RunSettings::resolve(&request.flags, &scene).map_err(|e| e.to_string())?;
@@ -127,7 +132,9 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         (mesh, report)
     };
     phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
-    for m in &mirror_meshing {
+    // One line per mirror surface while they are few (a tessellated mirror has hundreds).
+    const EACH: usize = 4;
+    for m in mirror_meshing.iter().take(if mirror_meshing.len() > EACH { EACH - 1 } else { EACH }) {
         progress.stage(&format!(
             "mirror {} (line {}): {} patches, edge {} ({})",
             m.object,
@@ -135,6 +142,14 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
             m.patches,
             significant(m.edge),
             m.reason
+        ));
+    }
+    if mirror_meshing.len() > EACH {
+        let rest = &mirror_meshing[EACH - 1..];
+        let patches: usize = rest.iter().map(|m| m.patches).sum();
+        progress.stage(&format!(
+            "and {} more mirror surfaces: {patches} patches (report.json lists each)",
+            rest.len()
         ));
     }
     progress.stage(&format!(

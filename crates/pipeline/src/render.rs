@@ -265,6 +265,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
             diffuse_elements: p.mesh.elements.len() - mirror_elements,
             mirror_elements,
             receiver_vertices: p.mesh.vertex_diffuse.iter().filter(|&&d| d).count(),
+            joined: p.scene.joined,
             mirrors: &p.mirror_meshing,
         },
         first_pass: ReportFirstPass {

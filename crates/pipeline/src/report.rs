@@ -41,6 +41,8 @@ pub struct ReportMesh<'a> {
     pub diffuse_elements: usize,
     pub mirror_elements: usize,
     pub receiver_vertices: usize,
+    /// The OBJ's positions and faces, and how they were welded and joined into `surfaces`.
+    pub joined: espelho_scene::join::JoinCounts,
     /// Patches of each mirror surface, and why that many.
     pub mirrors: &'a [MirrorMeshReport],
 }

@@ -60,7 +60,7 @@ pub const MIRROR_COPLANAR_COSINE: f64 = 1.0 - 1e-9;
 const SAME_NORMAL_COSINE: f64 = 1.0 - 1e-6;
 
 /// What joining found, for the log and the report.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct JoinCounts {
     /// OBJ positions and the vertices they welded into.
     pub positions: usize,
@@ -158,6 +158,7 @@ pub(crate) fn join(
     crease_cosine: f64,
 ) -> (Vec<Surface>, JoinCounts) {
     let mut counts = JoinCounts { welded: vertices.len(), faces: facets.len(), ..JoinCounts::default() };
+    // (`positions` is the caller's to fill: the OBJ's count, before welding.)
     // Corner c of facet f is corner_base[f] + c.
     let mut corner_base = Vec::with_capacity(facets.len() + 1);
     corner_base.push(0u32);

@@ -116,6 +116,8 @@ pub struct Scene {
     pub edge_overrides: Vec<Option<f64>>,
     /// Non-fatal findings (degenerate faces dropped, non-planar faces split), one line each.
     pub warnings: Vec<String>,
+    /// How the OBJ's positions were welded and its faces joined into surfaces.
+    pub joined: join::JoinCounts,
 }
 
 /// Where scene files are read from: the file system or the strings built into the binary.
@@ -372,7 +374,8 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     }
     notes.into_warnings(&obj_path, &mut warnings);
     let crease_cosine = meshing.crease_angle().to_radians().cos();
-    let (surfaces, _joined) = join::join(&vertices, &facets, &materials, crease_cosine);
+    let (surfaces, mut joined) = join::join(&vertices, &facets, &materials, crease_cosine);
+    joined.positions = obj.positions.len();
     if surfaces.is_empty() {
         return Err(SceneError::invalid(&obj_path, "the mesh has no faces with area"));
     }
@@ -381,7 +384,7 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
         return Err(SceneError::invalid(&obj_path, "the scene has no emitter (no face uses a material with Ke > 0)"));
     }
     let edge_overrides = edge_overrides(toml_path, &meshing, &materials, &surfaces)?;
-    Ok(Scene { source: name, materials, surfaces, camera, settings, edge_overrides, warnings })
+    Ok(Scene { source: name, materials, surfaces, camera, settings, edge_overrides, warnings, joined })
 }
 
 /// What the faces of one OBJ file gave warnings for, by kind: the lines of the faces.
