@@ -293,7 +293,6 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
         ("scene.obj:25", "corners of the face that coincide with a neighbour (duplicate vertices) were merged"),
         // Statements real files hold that a radiosity scene does not use: one warning per kind.
         ("scene.obj:26", "`l` skipped (2 statements): lines have no area"),
-        ("scene.obj:28", "`s` skipped: smoothing groups are not used yet; faces are shaded flat"),
         ("scene.obj:29", "`cstype` skipped: free-form curves and surfaces are not supported"),
         // Materials as real files have them.
         ("scene.mtl:3", "material `white`: Kd is given again (first at line 2); the first is used"),
@@ -305,7 +304,7 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
         assert!(warnings.iter().any(|w| w.contains(line) && w.contains(says)), "no `{says}` at {line}: {warnings:?}");
         assert!(stderr(&o).contains(says), "not on stderr: {says}");
     }
-    assert_eq!(warnings.len(), 11, "{warnings:?}");
+    assert_eq!(warnings.len(), 10, "{warnings:?}");
     // Two surfaces are left (the degenerate face dropped, the merged quad kept as a triangle) beside the floor.
     assert_eq!(report["mesh"]["surfaces"], 3);
 }

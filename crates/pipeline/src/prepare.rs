@@ -147,10 +147,7 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
     if mirror_meshing.len() > EACH {
         let rest = &mirror_meshing[EACH - 1..];
         let patches: usize = rest.iter().map(|m| m.patches).sum();
-        progress.stage(&format!(
-            "and {} more mirror surfaces: {patches} patches (report.json lists each)",
-            rest.len()
-        ));
+        progress.stage(&format!("and {} more mirror surfaces: {patches} patches (report.json lists each)", rest.len()));
     }
     progress.stage(&format!(
         "meshed: {} elements (estimated {estimated_elements}), {} vertices (max edge {}, mirrors {})",

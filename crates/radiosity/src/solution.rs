@@ -110,4 +110,9 @@ pub struct MirrorReport {
     /// Mirror patches (elements).
     pub patches: usize,
     pub balance: MirrorBalance,
+    /// `images`: shots whose chains of apertures numbered more than
+    /// `images::MAX_CHAINS_PER_SHOT` at `max_depth`, and so were followed to a lower
+    /// depth; and the lowest depth such a shot reached (absent while none was cut).
+    pub depth_limited_shots: u64,
+    pub least_depth: Option<u32>,
 }

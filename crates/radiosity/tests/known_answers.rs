@@ -307,3 +307,73 @@ fn an_all_white_enclosure_stops_at_its_budget_with_a_finite_ambient_term() {
         }
     });
 }
+
+/// A UV sphere of radius 1 at the origin (`rings` bands of `sides` faces; triangles at
+/// the poles, quads between), wound outwards.
+fn uv_sphere_faces(rings: usize, sides: usize) -> Vec<Vec<DVec3>> {
+    let point = |i: usize, j: usize| {
+        let theta = PI * i as f64 / rings as f64;
+        let phi = 2.0 * PI * j as f64 / sides as f64;
+        DVec3::new(theta.sin() * phi.cos(), theta.cos(), -theta.sin() * phi.sin())
+    };
+    let mut faces = Vec::new();
+    for i in 0..rings {
+        for j in 0..sides {
+            let (a, b, c, d) = (point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1));
+            faces.push(match i {
+                0 => vec![a, b, c],
+                i if i == rings - 1 => vec![a, b, d],
+                _ => vec![a, b, c, d],
+            });
+        }
+    }
+    faces
+}
+
+/// A tessellated sphere under a small distant light: its faces are joined into one
+/// smooth surface, so every position of the tessellation is one receiver with the
+/// interpolated normal, and B_v = ρ π L_e F(v → light) with F the exact factor of a
+/// point of the *true* sphere (radial normal): the cos θ falloff, within what the
+/// vertex normal's deviation δ from radial allows, |ΔF| ≤ sin δ · F_top. The bound
+/// asserted, 0.01 F_top, is δ = 0.6°; measured 0.0031 F_top (the angle-weighted
+/// normals of a UV sphere are radial to 0.2°). Flat-shaded (crease angle 0), every
+/// vertex takes one face's normal, off radial by up to half a band (5.6°), and
+/// measures 0.089 F_top.
+#[test]
+fn a_smooth_sphere_under_a_distant_light_follows_the_cosine() {
+    let light = horizontal_rect(-1.0, 1.0, -1.0, 1.0, 20.0, true);
+    let mut obj = ObjBuilder::default();
+    obj.polygon("light", &light);
+    for face in uv_sphere_faces(16, 32) {
+        obj.polygon("ball", &face);
+    }
+    let mtl = "newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl ball\nKd 0.5 0.5 0.5\n";
+    let exact = |p: DVec3| point_to_polygon(p, p.normalize(), &light);
+    let f_top = exact(DVec3::Y);
+    for (extra, smooth) in [("", true), ("[meshing]\ncrease_angle = 0\n", false)] {
+        let scene = obj.try_scene_with(mtl, extra).unwrap();
+        assert_eq!(scene.surfaces.len(), if smooth { 2 } else { 1 + 16 * 32 });
+        each_backend(|backend| {
+            let settings = SolverSettings { residual: 0.0, ..Default::default() };
+            let (mesh, solution) = solve(backend, &scene, 10.0, settings);
+            let mut worst: f64 = 0.0;
+            let mut by_position: std::collections::HashMap<[u64; 3], Vec<f64>> = Default::default();
+            for v in 0..mesh.positions.len() {
+                let p = mesh.positions[v];
+                if !mesh.vertex_diffuse[v] || p.y > 10.0 || p.y < 0.2 {
+                    continue; // the light, and vertices near the terminator (the light dips below their horizon)
+                }
+                let f = solution.vertex_radiosity[v][1] / (0.5 * PI);
+                worst = worst.max((f - exact(p)).abs() / f_top);
+                by_position.entry(p.to_array().map(f64::to_bits)).or_default().push(f);
+            }
+            if smooth {
+                assert!(worst < 0.01, "{}: worst |F − F_exact| / F_top = {worst:.4}", backend.name());
+                assert!(by_position.values().all(|v| v.len() == 1), "a position with two receivers: a seam");
+            } else {
+                // Facets: each vertex takes one face's normal, off radial by up to half a band.
+                assert!(worst > 0.05, "{}: flat shading should be off by the facets' tilt: {worst:.4}", backend.name());
+            }
+        });
+    }
+}

@@ -169,7 +169,8 @@ mod tests {
     #[test]
     fn refinement_conforms_covers_and_meets_the_target() {
         // A long thin triangle beside a small one sharing an edge.
-        let points = vec![DVec3::ZERO, DVec3::new(10.0, 0.0, 0.0), DVec3::new(0.0, 1.0, 0.0), DVec3::new(-1.0, 0.5, 0.0)];
+        let points =
+            vec![DVec3::ZERO, DVec3::new(10.0, 0.0, 0.0), DVec3::new(0.0, 1.0, 0.0), DVec3::new(-1.0, 0.5, 0.0)];
         let normals = vec![DVec3::Z; 4];
         let mut b = Bisection::new(points, normals, vec![[0, 1, 2], [0, 2, 3]]);
         b.refine(0.7);

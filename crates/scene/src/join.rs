@@ -239,7 +239,8 @@ pub(crate) fn join(
             let c = corner_base[f] + k as u32;
             let root = corners.root(c) as usize;
             let p = vertices[facet.ids[k] as usize];
-            let (prev, next) = (vertices[facet.ids[(k + n - 1) % n] as usize], vertices[facet.ids[(k + 1) % n] as usize]);
+            let (prev, next) =
+                (vertices[facet.ids[(k + n - 1) % n] as usize], vertices[facet.ids[(k + 1) % n] as usize]);
             let angle = (prev - p).angle_between(next - p);
             fan_angle_sum[root] += facet.normal * if angle.is_finite() { angle } else { 0.0 };
             match &facet.given_normals {
@@ -279,7 +280,12 @@ pub(crate) fn join(
         let normal = if group.len() == 1 {
             first.normal
         } else {
-            group.iter().map(|&f| facets[f].normal * facets[f].area).sum::<DVec3>().try_normalize().unwrap_or(first.normal)
+            group
+                .iter()
+                .map(|&f| facets[f].normal * facets[f].area)
+                .sum::<DVec3>()
+                .try_normalize()
+                .unwrap_or(first.normal)
         };
         local.clear();
         let mut surface_corners = Vec::new();
@@ -375,13 +381,8 @@ mod tests {
 
     #[test]
     fn weld_joins_copies_within_the_tolerance_and_keeps_the_first() {
-        let p = [
-            DVec3::ZERO,
-            DVec3::X,
-            DVec3::new(1e-9, 0.0, 0.0),
-            DVec3::new(1.0, 0.0, 2e-9),
-            DVec3::new(0.5, 0.0, 0.0),
-        ];
+        let p =
+            [DVec3::ZERO, DVec3::X, DVec3::new(1e-9, 0.0, 0.0), DVec3::new(1.0, 0.0, 2e-9), DVec3::new(0.5, 0.0, 0.0)];
         let (of, v) = weld(&p, 1e-8);
         assert_eq!(of, vec![0, 1, 0, 1, 2]);
         assert_eq!(v, vec![DVec3::ZERO, DVec3::X, DVec3::new(0.5, 0.0, 0.0)]);

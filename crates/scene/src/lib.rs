@@ -330,7 +330,8 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     }
 
     // Positions welded at the scene's scale, then each face over the welded vertices.
-    let (lo, hi) = obj.positions.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+    let (lo, hi) =
+        obj.positions.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
     let diagonal = if obj.positions.is_empty() { 0.0 } else { (hi - lo).length() };
     let (welded_of, vertices) = join::weld(&obj.positions, join::WELD_TOLERANCE * diagonal);
     let mut facets = Vec::new();
@@ -346,12 +347,8 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
         let given: Option<Vec<DVec3>> = (face.normal_indices.len() == face.indices.len())
             .then(|| face.normal_indices.iter().map(|&n| obj.normals[n].normalize_or_zero()).collect::<Vec<_>>())
             .filter(|n| n.iter().all(|n| *n != DVec3::ZERO));
-        let mut corners: Vec<(u32, Option<DVec3>)> = face
-            .indices
-            .iter()
-            .enumerate()
-            .map(|(k, &i)| (welded_of[i], given.as_ref().map(|g| g[k])))
-            .collect();
+        let mut corners: Vec<(u32, Option<DVec3>)> =
+            face.indices.iter().enumerate().map(|(k, &i)| (welded_of[i], given.as_ref().map(|g| g[k]))).collect();
         // Corners that weld into their neighbour (duplicate `v` lines, or closer than
         // the weld tolerance): one corner.
         let before = corners.len();

@@ -106,11 +106,31 @@ pub struct Apertures(pub Vec<Aperture>);
 impl Apertures {
     /// Groups the scene's mirror surfaces into apertures: coplanar (normals within
     /// 1e-9, corners within the planarity tolerance), of one material, and touching
-    /// (sharing a corner within that tolerance).
+    /// (sharing a corner within that tolerance). Candidates come from a grid of the
+    /// largest tolerance over the mirrors' corners, so the work grows with the number
+    /// of corners, not with its square.
     pub fn from_scene(scene: &Scene) -> Apertures {
         let mirrors: Vec<usize> = (0..scene.surfaces.len())
             .filter(|&s| scene.material_of(&scene.surfaces[s]).kind == MaterialKind::Mirror)
             .collect();
+        let sizes: Vec<f64> = mirrors.iter().map(|&s| diameter(&scene.surfaces[s].corners)).collect();
+        let cell = PLANARITY_TOLERANCE * sizes.iter().copied().fold(0.0, f64::max);
+        let key = |p: DVec3| -> [i64; 3] {
+            if cell > 0.0 {
+                (p / cell).floor().as_i64vec3().to_array()
+            } else {
+                [0; 3]
+            }
+        };
+        let mut grid: std::collections::HashMap<[i64; 3], Vec<u32>> = std::collections::HashMap::new();
+        for (i, &s) in mirrors.iter().enumerate() {
+            for c in &scene.surfaces[s].corners {
+                let slot = grid.entry(key(*c)).or_default();
+                if slot.last() != Some(&(i as u32)) {
+                    slot.push(i as u32);
+                }
+            }
+        }
         // Union-find over mirror surfaces.
         let mut parent: Vec<usize> = (0..mirrors.len()).collect();
         fn root(parent: &mut [usize], mut i: usize) -> usize {
@@ -120,11 +140,22 @@ impl Apertures {
             }
             i
         }
+        let mut candidates: Vec<usize> = Vec::new();
         for i in 0..mirrors.len() {
-            for j in i + 1..mirrors.len() {
+            candidates.clear();
+            for c in &scene.surfaces[mirrors[i]].corners {
+                let [x, y, z] = key(*c);
+                for d in 0..27i64 {
+                    if let Some(slot) = grid.get(&[x + d % 3 - 1, y + (d / 3) % 3 - 1, z + d / 9 - 1]) {
+                        candidates.extend(slot.iter().map(|&j| j as usize).filter(|&j| j > i));
+                    }
+                }
+            }
+            candidates.sort_unstable();
+            candidates.dedup();
+            for &j in &candidates {
                 let (a, b) = (&scene.surfaces[mirrors[i]], &scene.surfaces[mirrors[j]]);
-                let size = diameter(&a.corners).max(diameter(&b.corners));
-                let tolerance = PLANARITY_TOLERANCE * size;
+                let tolerance = PLANARITY_TOLERANCE * sizes[i].max(sizes[j]);
                 let coplanar = a.normal.dot(b.normal) > 1.0 - 1e-9
                     && b.corners.iter().all(|c| (*c - a.corners[0]).dot(a.normal).abs() <= tolerance);
                 let touching = a.corners.iter().any(|p| b.corners.iter().any(|q| p.distance(*q) <= tolerance));
@@ -135,12 +166,14 @@ impl Apertures {
             }
         }
         let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
+        let mut group_of_root: std::collections::HashMap<usize, usize> = std::collections::HashMap::new();
         for (i, &s) in mirrors.iter().enumerate() {
             let r = root(&mut parent, i);
-            match groups.iter_mut().find(|g| g.0 == r) {
-                Some(g) => g.1.push(s),
-                None => groups.push((r, vec![s])),
-            }
+            let g = *group_of_root.entry(r).or_insert_with(|| {
+                groups.push((r, Vec::new()));
+                groups.len() - 1
+            });
+            groups[g].1.push(s);
         }
         Apertures(
             groups

@@ -159,21 +159,11 @@ mod tests {
     fn ear_clip_covers_a_keyhole_face() {
         // A 4 × 4 square with a 2 × 2 hole, joined by a bridge from (0, 0) to (1, 1)
         // walked both ways: area 16 − 4 = 12.
-        let pts: Vec<DVec3> = [
-            [0., 0.],
-            [4., 0.],
-            [4., 4.],
-            [0., 4.],
-            [0., 0.],
-            [1., 1.],
-            [1., 3.],
-            [3., 3.],
-            [3., 1.],
-            [1., 1.],
-        ]
-        .iter()
-        .map(|p| DVec3::new(p[0], p[1], 0.0))
-        .collect();
+        let pts: Vec<DVec3> =
+            [[0., 0.], [4., 0.], [4., 4.], [0., 4.], [0., 0.], [1., 1.], [1., 3.], [3., 3.], [3., 1.], [1., 1.]]
+                .iter()
+                .map(|p| DVec3::new(p[0], p[1], 0.0))
+                .collect();
         let n = newell_normal(&pts);
         assert!((n.length() / 2.0 - 12.0).abs() < 1e-12, "Newell area {}", n.length() / 2.0);
         let tris = ear_clip(&pts, n.normalize());

@@ -263,7 +263,13 @@ fn a_cube_of_twelve_triangles_is_six_square_surfaces() {
 
 /// A UV sphere of radius 1: `rings` latitude bands, `sides` longitude segments; poles
 /// as triangle fans, every other band quads. Optionally with `vn` (the exact normal).
-fn uv_sphere(rings: usize, sides: usize, material: &str, normals: bool, group: &dyn Fn(usize) -> &'static str) -> String {
+fn uv_sphere(
+    rings: usize,
+    sides: usize,
+    material: &str,
+    normals: bool,
+    group: &dyn Fn(usize) -> &'static str,
+) -> String {
     let mut obj = format!("mtllib s.mtl\nusemtl {material}\n");
     let point = |i: usize, j: usize| {
         let theta = std::f64::consts::PI * i as f64 / rings as f64;
@@ -338,7 +344,8 @@ fn a_tessellated_sphere_is_one_smooth_surface_with_radial_normals() {
     // `s off` does the same; two smoothing groups make two surfaces.
     let off = scene_with(&uv_sphere(12, 24, "w", false, &|_| "s off\n"), MTL, "").unwrap();
     assert_eq!(off.surfaces.len(), 12 * 24);
-    let halves = scene_with(&uv_sphere(12, 24, "w", false, &|i| if i < 6 { "s 1\n" } else { "s 2\n" }), MTL, "").unwrap();
+    let halves =
+        scene_with(&uv_sphere(12, 24, "w", false, &|i| if i < 6 { "s 1\n" } else { "s 2\n" }), MTL, "").unwrap();
     assert_eq!(halves.surfaces.len(), 2);
 }
 
@@ -361,8 +368,7 @@ fn given_vertex_normals_decide_where_a_surface_is_smooth() {
 
 #[test]
 fn mirrors_join_only_where_coplanar_but_share_normals_where_smooth() {
-    let obj = uv_sphere(12, 24, "m", false, &|_| "")
-        + "usemtl w\nv 5 5 5\nv 6 5 5\nv 5 6 5\nf -3 -2 -1\n";
+    let obj = uv_sphere(12, 24, "m", false, &|_| "") + "usemtl w\nv 5 5 5\nv 6 5 5\nv 5 6 5\nf -3 -2 -1\n";
     let scene = scene_with(&obj, MTL, "").unwrap();
     let mirrors: Vec<_> = scene.surfaces.iter().filter(|s| scene.material_of(s).kind == MaterialKind::Mirror).collect();
     assert_eq!(mirrors.len(), 12 * 24, "every facet is its own planar mirror");
@@ -393,12 +399,14 @@ fn a_keyhole_face_is_triangulated_and_a_crossing_one_refused_with_its_line() {
     let keyhole = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 4 0 0\nv 4 4 0\nv 0 4 0\nv 1 1 0\nv 1 3 0\nv 3 3 0\nv 3 1 0\n\
                    f 1 2 3 4 1 5 6 7 8 5\n";
     // The face repeats vertices 1 and 5 by index, as keyhole faces do.
-    let scene = scene_with(&keyhole.replace("f 1 2 3 4 1 5 6 7 8 5", "v 0 0 0\nv 1 1 0\nf 1 2 3 4 9 5 6 7 8 10"), MTL, "")
-        .unwrap();
+    let scene =
+        scene_with(&keyhole.replace("f 1 2 3 4 1 5 6 7 8 5", "v 0 0 0\nv 1 1 0\nf 1 2 3 4 9 5 6 7 8 10"), MTL, "")
+            .unwrap();
     assert_eq!(scene.surfaces.len(), 1);
     assert!((scene.surfaces[0].area - 12.0).abs() < 1e-12, "area {}", scene.surfaces[0].area);
     check_mesh(&scene, &MeshSettings { max_edge: 0.4, mirror_max_edge: 0.4 });
-    let bowtie = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 2 2 0\nv 2 0 0\nv 0 1 0\nf 1 2 3 4\nv 3 0 0\nv 4 0 0\nv 3 1 0\nf 5 6 7\n";
+    let bowtie =
+        "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 2 2 0\nv 2 0 0\nv 0 1 0\nf 1 2 3 4\nv 3 0 0\nv 4 0 0\nv 3 1 0\nf 5 6 7\n";
     let e = scene_with(bowtie, MTL, "").unwrap_err().to_string();
     assert!(e.contains("s.obj:7") && e.contains("crosses itself"), "{e}");
 }

@@ -40,6 +40,13 @@ struct Buffers {
     crossings: Vec<(usize, DVec3)>,
 }
 
+/// Most chains one shot follows. The chains multiply with the apertures (K (K − 1)^(d − 1)
+/// at depth d: a box of four mirror walls at depth 8 gives 8 748; a tessellated curved
+/// mirror, whose every facet is an aperture, far more), and each costs a form factor
+/// and a visibility test per receiver. Past this many the shot's depth gives way
+/// (shallow chains carry the most light), and the report counts such shots.
+pub const MAX_CHAINS_PER_SHOT: usize = 4096;
+
 /// Receivers per task of [`Images::images_shot`].
 const CHUNK: usize = 32;
 
@@ -56,10 +63,22 @@ impl Images {
         Images { rays: CentreRays::new(scene, mesh), apertures: Apertures::from_scene(scene) }
     }
 
-    /// Every chain of apertures light from the shooter can follow, with its samples.
-    fn shooter_images(&self, samples: &ShotSamples, max_depth: u32) -> Vec<ShooterImage> {
-        self.apertures
-            .chains(samples.triangle.corners, samples.triangle.normal, max_depth)
+    /// Every chain of apertures light from the shooter can follow, with its samples,
+    /// at most [`MAX_CHAINS_PER_SHOT`] of them: past that the depth gives way (the
+    /// shot is counted in `state`).
+    fn shooter_images(&self, samples: &ShotSamples, max_depth: u32, state: &mut MirrorState) -> Vec<ShooterImage> {
+        let bounded = self.apertures.bounded_chains(
+            samples.triangle.corners,
+            samples.triangle.normal,
+            max_depth,
+            MAX_CHAINS_PER_SHOT,
+        );
+        if bounded.depth < max_depth {
+            state.depth_limited_shots += 1;
+            state.least_depth = state.least_depth.min(bounded.depth);
+        }
+        bounded
+            .chains
             .into_iter()
             .map(|chain| {
                 let points = samples.points.iter().map(|&p| self.apertures.image_of(&chain.apertures, p)).collect();
@@ -80,7 +99,7 @@ impl Images {
         receipts: &mut Receipts,
     ) -> u64 {
         let samples = task.samples;
-        let images = self.shooter_images(samples, ctx.max_depth);
+        let images = self.shooter_images(samples, ctx.max_depth, state);
         if images.is_empty() {
             return 0;
         }

@@ -159,6 +159,8 @@ pub(crate) trait MirrorTransport: std::fmt::Debug + Send + Sync {
             max_depth: ctx.max_depth,
             patches: self.centre_rays().patch_count(),
             balance: state.balance,
+            depth_limited_shots: state.depth_limited_shots,
+            least_depth: (state.least_depth != u32::MAX).then_some(state.least_depth),
         }
     }
 }

@@ -99,6 +99,10 @@ pub(crate) struct MirrorState {
     /// Traced paths per shooter, filled at its first shot.
     paths: Vec<Option<ShooterPaths>>,
     pub(crate) balance: MirrorBalance,
+    /// Shots whose chains of apertures were cut to a lower depth (`images`), and the
+    /// lowest depth a shot was cut to (`u32::MAX` while none was).
+    pub(crate) depth_limited_shots: u64,
+    pub(crate) least_depth: u32,
 }
 
 /// How a receiving element's vertices gain from the power that arrives on it by way
@@ -151,7 +155,12 @@ impl CentreRays {
     }
 
     pub(crate) fn begin(&self, mesh: &Mesh) -> MirrorState {
-        MirrorState { paths: vec![None; mesh.elements.len()], balance: MirrorBalance::default() }
+        MirrorState {
+            paths: vec![None; mesh.elements.len()],
+            balance: MirrorBalance::default(),
+            depth_limited_shots: 0,
+            least_depth: u32::MAX,
+        }
     }
 
     /// Accounts `shot` along its shooter's paths (tracing them at its first shot) in
