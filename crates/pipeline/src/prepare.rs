@@ -118,6 +118,7 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         scene.materials.len()
     ));
     let settings = RunSettings::resolve(&request.flags, &scene).map_err(|e| e.to_string())?;
+    interrupted("loading")?;
 
     let t = Instant::now();
     let mesh_settings = settings.mesh;
@@ -132,6 +133,7 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         (mesh, report)
     };
     phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    interrupted("meshing")?;
     // One line per mirror surface while they are few (a tessellated mirror has hundreds).
     const EACH: usize = 4;
     for m in mirror_meshing.iter().take(if mirror_meshing.len() > EACH { EACH - 1 } else { EACH }) {
@@ -161,6 +163,7 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
     let caster = backend.build(&mesh).map_err(|e| e.to_string())?;
     phases.push(Phase { name: "build_bvh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     progress.stage(&format!("built the {} scene", backend.name()));
+    interrupted("building the ray-casting scene")?;
     Ok(Prepared {
         scene,
         mesh,
@@ -172,6 +175,15 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         pool,
         mirror_meshing,
     })
+}
+
+/// An error once Ctrl-C has been pressed during setup (`stage` names the one just
+/// done): there is no solution yet to write, so the command ends there.
+fn interrupted(stage: &str) -> Result<(), String> {
+    if crate::INTERRUPTED.load(std::sync::atomic::Ordering::SeqCst) {
+        return Err(format!("interrupted while {stage}, before the first pass: nothing written"));
+    }
+    Ok(())
 }
 
 /// A length to four significant digits, for progress lines (`0.1744`, `28.5`).

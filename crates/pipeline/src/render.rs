@@ -90,8 +90,17 @@ impl Shown {
 
 /// Runs the first pass with progress (stopping early on Ctrl-C); returns the solution
 /// and the vertex radiance to show (with the ambient term when asked for).
-pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown) {
-    let solver = Solver::new(&p.scene, &p.mesh, p.settings.solver).with_interrupt(&crate::INTERRUPTED);
+pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
+    let t = Instant::now();
+    let solver =
+        p.pool.install(|| Solver::new(&p.scene, &p.mesh, p.settings.solver)).with_interrupt(&crate::INTERRUPTED);
+    let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
+    progress.stage(&format!(
+        "first pass set up: {} receivers{} in {:.2}s",
+        solver.receiver_count(),
+        if p.scene.has_mirrors() { ", mirror apertures and patches" } else { "" },
+        setup.seconds
+    ));
     let spinner = progress.spinner("first pass");
     let solution = p.pool.install(|| {
         solver.solve(p.caster.as_ref(), &mut |shots, residual| {
@@ -126,7 +135,7 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown) {
     }
     let full = solver.shown_radiance(&solution);
     let indirect = (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
-    (solution, Shown { full, indirect })
+    (solution, Shown { full, indirect }, setup)
 }
 
 /// The lights of `--direct pixel` (with their mirror images when the first pass
@@ -212,7 +221,8 @@ pub fn view(p: &Prepared, shown: &Shown, lights: Option<&DirectLights>, progress
 
 /// First pass, view pass, outputs.
 fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<(), String> {
-    let (solution, shown) = solve(p, progress);
+    let (solution, shown, setup) = solve(p, progress);
+    p.phases.push(setup);
     p.phases.push(Phase {
         name: "first_pass",
         seconds: solution.stats.seconds,

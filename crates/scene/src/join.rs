@@ -44,9 +44,11 @@ pub(crate) struct Facet {
 }
 
 /// Relative weld tolerance: positions closer than this times the scene's bounding-box
-/// diagonal are one vertex. OBJ exporters print six or seven significant digits, so
-/// copies of one point differ by up to about 1e-7 of the coordinates; 1e-6 of the
-/// diagonal joins those and nothing a model means to keep apart.
+/// diagonal are one vertex, unless that would shorten an edge at either by more than
+/// [`WELD_EDGE_FRACTION`] of itself. OBJ exporters print six or seven significant
+/// digits, so copies of one point differ by up to about 1e-7 of the coordinates;
+/// 1e-6 of the diagonal joins those, and the edge limit keeps a small feature of a
+/// large scene (a 1e-3 light over a 1e3 floor) as it is.
 pub const WELD_TOLERANCE: f64 = 1e-6;
 
 /// Two diffuse faces are coplanar when their normals' dot product is at least this
@@ -76,11 +78,34 @@ pub struct JoinCounts {
     pub non_manifold: usize,
 }
 
-/// Welds `positions` closer than `tolerance`: returns each position's vertex and the
-/// vertices (each at the first position of its cluster). A grid of cells of the
-/// tolerance's size makes it linear; the first earlier vertex within the tolerance
-/// among the 27 neighbouring cells wins, so the result depends only on the order.
-pub fn weld(positions: &[DVec3], tolerance: f64) -> (Vec<u32>, Vec<DVec3>) {
+/// Of the edges at a position, the fraction of the shortest within which it may be
+/// welded: welding never shortens a face's edge by more than 1% of itself, so a tiny
+/// face in a large scene keeps its shape whatever the scene's size.
+pub const WELD_EDGE_FRACTION: f64 = 1e-2;
+
+/// Each position's weld limit: [`WELD_EDGE_FRACTION`] of the shortest nonzero edge of
+/// the faces (corner index lists) that use it; infinite where no face does.
+pub fn weld_limits(positions: &[DVec3], faces: &[&[usize]]) -> Vec<f64> {
+    let mut limit = vec![f64::INFINITY; positions.len()];
+    for face in faces {
+        for k in 0..face.len() {
+            let (a, b) = (face[k], face[(k + 1) % face.len()]);
+            let d = positions[a].distance(positions[b]) * WELD_EDGE_FRACTION;
+            if d > 0.0 {
+                limit[a] = limit[a].min(d);
+                limit[b] = limit[b].min(d);
+            }
+        }
+    }
+    limit
+}
+
+/// Welds `positions` closer than `tolerance` and than both their `limits`: returns
+/// each position's vertex and the vertices (each at the first position of its
+/// cluster). A grid of cells of the tolerance's size makes it linear; the first
+/// earlier vertex within reach among the 27 neighbouring cells wins, so the result
+/// depends only on the order. Precondition: one limit per position.
+pub fn weld(positions: &[DVec3], tolerance: f64, limits: &[f64]) -> (Vec<u32>, Vec<DVec3>) {
     let mut vertices: Vec<DVec3> = Vec::new();
     let mut of_position = Vec::with_capacity(positions.len());
     if !(tolerance > 0.0) {
@@ -97,7 +122,10 @@ pub fn weld(positions: &[DVec3], tolerance: f64) -> (Vec<u32>, Vec<DVec3>) {
     }
     let cell = |p: DVec3| (p / tolerance).floor().as_i64vec3().to_array();
     let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
-    for p in positions {
+    // The limit of each vertex: its first position's.
+    let mut vertex_limit: Vec<f64> = Vec::new();
+    for (i, p) in positions.iter().enumerate() {
+        let reach = tolerance.min(limits[i]);
         let [x, y, z] = cell(*p);
         let mut found: Option<u32> = None;
         for dz in -1..=1 {
@@ -105,7 +133,8 @@ pub fn weld(positions: &[DVec3], tolerance: f64) -> (Vec<u32>, Vec<DVec3>) {
                 for dx in -1..=1 {
                     if let Some(ids) = grid.get(&[x + dx, y + dy, z + dz]) {
                         for &id in ids {
-                            if vertices[id as usize].distance(*p) <= tolerance && found.is_none_or(|f| id < f) {
+                            let d = vertices[id as usize].distance(*p);
+                            if d <= reach && d <= vertex_limit[id as usize] && found.is_none_or(|f| id < f) {
                                 found = Some(id);
                             }
                         }
@@ -115,6 +144,7 @@ pub fn weld(positions: &[DVec3], tolerance: f64) -> (Vec<u32>, Vec<DVec3>) {
         }
         let id = found.unwrap_or_else(|| {
             vertices.push(*p);
+            vertex_limit.push(limits[i]);
             let id = (vertices.len() - 1) as u32;
             grid.entry([x, y, z]).or_default().push(id);
             id
@@ -383,13 +413,18 @@ mod tests {
     fn weld_joins_copies_within_the_tolerance_and_keeps_the_first() {
         let p =
             [DVec3::ZERO, DVec3::X, DVec3::new(1e-9, 0.0, 0.0), DVec3::new(1.0, 0.0, 2e-9), DVec3::new(0.5, 0.0, 0.0)];
-        let (of, v) = weld(&p, 1e-8);
+        let free = [f64::INFINITY; 5];
+        let (of, v) = weld(&p, 1e-8, &free);
         assert_eq!(of, vec![0, 1, 0, 1, 2]);
         assert_eq!(v, vec![DVec3::ZERO, DVec3::X, DVec3::new(0.5, 0.0, 0.0)]);
         // Across a cell boundary.
-        let (of, _) = weld(&[DVec3::new(-1e-10, 0.0, 0.0), DVec3::new(1e-10, 0.0, 0.0)], 1e-8);
+        let (of, _) = weld(&[DVec3::new(-1e-10, 0.0, 0.0), DVec3::new(1e-10, 0.0, 0.0)], 1e-8, &free[..2]);
         assert_eq!(of, vec![0, 0]);
-        let (of, _) = weld(&p, 0.0);
+        let (of, _) = weld(&p, 0.0, &free);
         assert_eq!(of, vec![0, 1, 2, 3, 4]);
+        // A face smaller than the tolerance keeps its corners.
+        let tiny = [DVec3::ZERO, DVec3::new(1e-9, 0.0, 0.0), DVec3::new(0.0, 1e-9, 0.0)];
+        let limits = weld_limits(&tiny, &[&[0, 1, 2]]);
+        assert_eq!(weld(&tiny, 1e-8, &limits).0, vec![0, 1, 2]);
     }
 }

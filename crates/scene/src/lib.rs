@@ -128,8 +128,18 @@ trait Source {
 struct FileSystem;
 
 impl Source for FileSystem {
+    /// Reads a text file; one whose name ends in `.gz` is decompressed first (a large
+    /// mesh ships at an eighth of its size).
     fn read(&self, path: &Path) -> Result<String, SceneError> {
-        let bytes = std::fs::read(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+        let mut bytes = std::fs::read(path).map_err(|source| SceneError::Io { path: path.to_path_buf(), source })?;
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz")) {
+            use std::io::Read;
+            let mut text = Vec::new();
+            flate2::read::MultiGzDecoder::new(bytes.as_slice())
+                .read_to_end(&mut text)
+                .map_err(|e| SceneError::invalid(path, format!("not a readable gzip file: {e}")))?;
+            bytes = text;
+        }
         String::from_utf8(bytes)
             .map_err(|e| SceneError::invalid(path, format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to())))
     }
@@ -333,7 +343,9 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     let (lo, hi) =
         obj.positions.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
     let diagonal = if obj.positions.is_empty() { 0.0 } else { (hi - lo).length() };
-    let (welded_of, vertices) = join::weld(&obj.positions, join::WELD_TOLERANCE * diagonal);
+    let faces: Vec<&[usize]> = obj.faces.iter().map(|f| f.indices.as_slice()).collect();
+    let limits = join::weld_limits(&obj.positions, &faces);
+    let (welded_of, vertices) = join::weld(&obj.positions, join::WELD_TOLERANCE * diagonal, &limits);
     let mut facets = Vec::new();
     let mut notes = FaceNotes::default();
     for face in &obj.faces {
