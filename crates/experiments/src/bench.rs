@@ -44,6 +44,35 @@ pub struct BenchArgs {
     /// every mode once; the best of each is reported.
     #[arg(long, default_value_t = 3)]
     pub mode_rounds: u32,
+    /// Also solve the first pass (the scene's mirror mode, every core) to this residual,
+    /// within the `--max-seconds` budget, and report its time: the large scenes' figure.
+    #[arg(long)]
+    pub solve_to: Option<f64>,
+}
+
+/// From the start of the command to the first shot: the stages of setup.
+#[derive(Debug, Serialize)]
+struct Setup {
+    /// Load (parse, weld, join), mesh, build the ray-casting scene, and set up the
+    /// first pass (receivers, mirror patches), in seconds each.
+    phases: Vec<(String, f64)>,
+    /// From the command's start to the moment the first shot could begin.
+    start_to_first_shot_seconds: f64,
+    faces: usize,
+    surfaces: usize,
+    receivers: usize,
+}
+
+/// One full first-pass solve to `--solve-to`.
+#[derive(Debug, Serialize)]
+struct SolveRow {
+    residual_target: f64,
+    max_seconds: f64,
+    seconds: f64,
+    shots: u64,
+    residual: f64,
+    stop_reason: String,
+    threads: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -104,6 +133,18 @@ struct BenchReport {
     mode_rounds: u32,
     /// Full first-pass solves to the residual, one per mirror mode, on all cores: best of `mode_rounds`.
     modes: Vec<ModeRow>,
+    setup: Setup,
+    solve_to: Option<SolveRow>,
+    /// The process's peak resident memory (VmHWM) at the end, in bytes, where the system tells.
+    peak_memory_bytes: Option<u64>,
+}
+
+/// The process's peak resident set size, from `/proc/self/status` (Linux).
+fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
 }
 
 /// Seconds taken by one run of `work`.
@@ -227,6 +268,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     let progress = Progress::new();
     // At least one round of each kind, whatever was asked.
     let (repeat, mode_rounds) = (args.repeat.max(1), args.mode_rounds.max(1));
+    let started = Instant::now();
     let p = prepare(&args.scene.request(flags), &progress)?;
     let view = ViewSettings { mode: ViewMode::ReflectMirrors, ..p.settings.view() };
     let caster = p.caster.as_ref();
@@ -247,6 +289,48 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     settings.max_seconds = f64::INFINITY;
     // Visibility alone: mirror transport (closest-hit rays, timed below by mode) would mix query kinds.
     settings.mirrors = MirrorMode::Off;
+    let t = Instant::now();
+    let full_solver = pools.last().expect("a pool").install(|| Solver::new(&p.scene, &p.mesh, p.settings.solver));
+    let first_pass_setup = t.elapsed().as_secs_f64();
+    let setup = Setup {
+        phases: p
+            .phases
+            .iter()
+            .map(|ph| (ph.name.to_string(), ph.seconds))
+            .chain([("first_pass_setup".to_string(), first_pass_setup)])
+            .collect(),
+        start_to_first_shot_seconds: started.elapsed().as_secs_f64(),
+        faces: p.scene.joined.faces,
+        surfaces: p.scene.surfaces.len(),
+        receivers: full_solver.receiver_count(),
+    };
+    progress.stage(&format!(
+        "start to first shot: {:.2}s ({})",
+        setup.start_to_first_shot_seconds,
+        setup.phases.iter().map(|(n, s)| format!("{n} {s:.2}s")).collect::<Vec<_>>().join(", ")
+    ));
+    let solve_to = args.solve_to.map(|residual| {
+        let settings = espelho_radiosity::SolverSettings { residual, ..p.settings.solver };
+        let solver = Solver::new(&p.scene, &p.mesh, settings).with_interrupt(&espelho_pipeline::INTERRUPTED);
+        let pool = pools.last().expect("a pool");
+        let t = Instant::now();
+        let s = pool.install(|| solver.solve(caster, &mut |_, _| {}));
+        let row = SolveRow {
+            residual_target: residual,
+            max_seconds: settings.max_seconds,
+            seconds: t.elapsed().as_secs_f64(),
+            shots: s.stats.shots,
+            residual: s.residual,
+            stop_reason: s.stop.describe().to_string(),
+            threads: pool.current_num_threads(),
+        };
+        progress.stage(&format!(
+            "first pass to residual {residual}: {:.3e} after {} shots in {:.1}s ({})",
+            row.residual, row.shots, row.seconds, row.stop_reason
+        ));
+        row
+    });
+    drop(full_solver);
     let solver = Solver::new(&p.scene, &p.mesh, settings);
     let recorder = RecordingCaster::new(caster);
     let solution = solver.solve(&recorder, &mut |_, _| {});
@@ -322,12 +406,32 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         repeat,
         mode_rounds: if args.skip_modes { 0 } else { mode_rounds },
         modes,
+        setup,
+        solve_to,
+        peak_memory_bytes: peak_memory_bytes(),
     };
     println!(
         "espelho bench: {} ({} elements; {} shots; view {})",
         report.scene, report.elements, report.shots, report.view
     );
     println!("machine: {}", report.machine);
+    println!(
+        "setup: {} faces into {} surfaces, {} receivers; start to first shot {:.2}s ({})",
+        report.setup.faces,
+        report.setup.surfaces,
+        report.setup.receivers,
+        report.setup.start_to_first_shot_seconds,
+        report.setup.phases.iter().map(|(n, s)| format!("{n} {s:.2}s")).collect::<Vec<_>>().join(", ")
+    );
+    if let Some(r) = &report.solve_to {
+        println!(
+            "first pass to residual {} on {} threads: {:.3e} after {} shots in {:.1}s ({}; budget {}s)",
+            r.residual_target, r.threads, r.residual, r.shots, r.seconds, r.stop_reason, r.max_seconds
+        );
+    }
+    if let Some(bytes) = report.peak_memory_bytes {
+        println!("peak memory: {:.2} GiB", bytes as f64 / (1u64 << 30) as f64);
+    }
     println!();
     println!("| pass | threads | rays | renderer (Mrays/s) | bare Embree (Mrays/s) | renderer / bare |");
     println!("|---|---:|---:|---:|---:|---:|");
