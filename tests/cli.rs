@@ -56,6 +56,9 @@ const BAD: &[(&str, &str, &str)] = &[
     ("garbage_toml", "scene.toml", "not UTF-8"),
     ("normal_index_out_of_range", "scene.obj:14", "normal index 9 is out of range"),
     ("huge_mesh", "scene.toml: meshing would make about 1342177280 elements", "GiB available: raise --max-edge"),
+    ("crossing_face", "scene.obj:7", "the polygon crosses itself"),
+    ("bad_smoothing_group", "scene.obj:3", "s: expected a smoothing group number or `off`, found `smooth`"),
+    ("bad_crease_angle", "scene.toml", "crease_angle: expected degrees in [0, 180], found 270"),
 ];
 
 #[test]
