@@ -299,7 +299,8 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
         ("scene.obj:29", "`cstype` skipped: free-form curves and surfaces are not supported"),
         // Materials as real files have them.
         ("scene.mtl:3", "material `white`: Kd is given again (first at line 2); the first is used"),
-        ("scene.mtl:4", "`map_Kd` skipped: textures are not supported; the material's constant colour is used"),
+        ("scene.mtl:4", "material `white`: map_Kd `wood.png` cannot be read"),
+        ("scene.mtl:17", "`bump` skipped: only diffuse texture maps (map_Kd) are used"),
         ("scene.mtl:9", "material `paper`: Kd [1.0, 1.0, 1.0] reflects all the light it receives"),
         ("scene.mtl", "illum 2 (highlights) is not supported: `varnish` (line 14) rendered as Lambertian"),
         ("scene.mtl", "illum 7 (glass and refraction) is not supported: `glass` (line 11) rendered as Lambertian"),
@@ -307,7 +308,7 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
         assert!(warnings.iter().any(|w| w.contains(line) && w.contains(says)), "no `{says}` at {line}: {warnings:?}");
         assert!(stderr(&o).contains(says), "not on stderr: {says}");
     }
-    assert_eq!(warnings.len(), 10, "{warnings:?}");
+    assert_eq!(warnings.len(), 11, "{warnings:?}");
     // Two surfaces are left (the degenerate face dropped, the merged quad kept as a triangle) beside the floor.
     assert_eq!(report["mesh"]["surfaces"], 3);
 }

@@ -222,3 +222,72 @@ fn path_tracer_agrees_with_radiosity_where_radiosity_is_exact_up_to_meshing() {
         );
     });
 }
+
+/// Texture modulation is exact where each point sees only the light: a checkered
+/// floor (texels 0.1 and 0.9 of Kd 0.8) under an emitter, nothing else. The first pass
+/// solves with the mean reflectance, B = ρ̄ E at the vertices, and the view pass shows
+/// B/π × texel/ρ̄-ratio = ρ(x) E/π, the path tracer's expectation at every pixel up to
+/// the meshing's interpolation of E: each pixel within 4 of the path tracer's standard
+/// errors plus the meshing error (a coarse mesh against a fine one), as above.
+#[test]
+fn texture_modulation_matches_the_path_tracer_under_direct_light() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut image = image::RgbImage::new(4, 4);
+    for (x, y, p) in image.enumerate_pixels_mut() {
+        // sRGB 89 and 243 are linear 0.1 and 0.9 to 1e-3.
+        *p = if (x + y) % 2 == 0 { image::Rgb([243, 243, 243]) } else { image::Rgb([89, 89, 89]) };
+    }
+    image.save(dir.path().join("checker.png")).unwrap();
+    std::fs::write(
+        dir.path().join("s.obj"),
+        "mtllib s.mtl\nusemtl floor\nv -2 0 -2\nv -2 0 2\nv 2 0 2\nv 2 0 -2\nvt 0 0\nvt 0 1\nvt 1 1\nvt 1 0\n\
+         f 1/1 2/2 3/3 4/4\nusemtl light\nv -1.5 1 -1.5\nv 1.5 1 -1.5\nv 1.5 1 1.5\nv -1.5 1 1.5\nf 5 6 7 8\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("s.mtl"),
+        "newmtl floor\nKd 0.8 0.8 0.8\nmap_Kd checker.png\nnewmtl light\nKd 0 0 0\nKe 2 2 2\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("s.toml"),
+        "mesh = \"s.obj\"\n[camera]\neye = [0.0, 0.9, 0.0]\ntarget = [0.0, 0.0, 0.0]\nup = [0.0, 0.0, 1.0]\nfov_y = 60.0\n",
+    )
+    .unwrap();
+    let s = Scene::load(&dir.path().join("s.toml")).unwrap();
+    assert!(s.materials[0].texture.is_some(), "{:?}", s.warnings);
+    each_backend(|backend| {
+        use espelho_radiosity::{Solver, SolverSettings};
+        use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
+        let size = 16;
+        let two_pass = |max_edge: f64| {
+            let mesh = Mesh::build(&s, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+            let caster = backend.build(&mesh).unwrap();
+            let solution = Solver::new(&s, &mesh, SolverSettings { residual: 0.0, ..Default::default() })
+                .solve(caster.as_ref(), &mut |_, _| {});
+            let radiance = solution.vertex_radiance();
+            let view = ViewScene::new(&mesh, &radiance);
+            let camera = PinholeCamera::new(&s.camera, size, size);
+            let settings =
+                ViewSettings { width: size, height: size, spp: 16, seed: 1, max_depth: 8, mode: ViewMode::FirstHit };
+            render_view(&view, &camera, caster.as_ref(), &settings, &|_, _| {}).0
+        };
+        let (coarse, fine) = (two_pass(0.5), two_pass(0.25));
+        let path = trace(backend, &s, size, 256, 2);
+        let (mut bright, mut dark) = (0, 0);
+        for i in 0..(size * size) as usize {
+            let (f, c, p) = (fine.pixels[i][0] as f64, coarse.pixels[i][0] as f64, path.mean.pixels[i][0] as f64);
+            let sigma = (path.variance.pixels[i][0] as f64).sqrt();
+            let meshing = (c - f).abs();
+            assert!(
+                (f - p).abs() <= 4.0 * sigma + meshing + 1e-6,
+                "pixel {i}: two-pass {f}, path {p} ± {sigma}, meshing error {meshing}"
+            );
+            // The checker shows: pixels well above and well below the mean.
+            bright +=
+                usize::from(f > 1.5 * fine.pixels.iter().map(|p| p[0] as f64).sum::<f64>() / (size * size) as f64);
+            dark += usize::from(f < 0.5 * fine.pixels.iter().map(|p| p[0] as f64).sum::<f64>() / (size * size) as f64);
+        }
+        assert!(bright > 10 && dark > 10, "the texture is not visible: {bright} bright, {dark} dark pixels");
+    });
+}

@@ -13,12 +13,13 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
-/// A triangle mesh being refined: points, a shading normal per point, and
-/// counter-clockwise triangles over them.
+/// A triangle mesh being refined: points, a shading normal and texture coordinates
+/// per point, and counter-clockwise triangles over them.
 #[derive(Debug, Clone, Default)]
 pub struct Bisection {
     pub points: Vec<DVec3>,
     pub normals: Vec<DVec3>,
+    pub texcoords: Vec<[f64; 2]>,
     pub triangles: Vec<[u32; 3]>,
     /// The triangles on each undirected edge (low vertex, high vertex): one, or two.
     edges: HashMap<(u32, u32), [u32; 2]>,
@@ -31,9 +32,15 @@ fn key(a: u32, b: u32) -> (u32, u32) {
 }
 
 impl Bisection {
-    /// Precondition: `normals` has one entry per point, and every triangle's indices are
-    /// points; an edge used by more than two triangles is treated as a boundary of each.
-    pub fn new(points: Vec<DVec3>, normals: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Bisection {
+    /// Precondition: `normals` and `texcoords` have one entry per point, and every
+    /// triangle's indices are points; an edge used by more than two triangles is
+    /// treated as a boundary of each.
+    pub fn new(
+        points: Vec<DVec3>,
+        normals: Vec<DVec3>,
+        texcoords: Vec<[f64; 2]>,
+        triangles: Vec<[u32; 3]>,
+    ) -> Bisection {
         let mut edges: HashMap<(u32, u32), [u32; 2]> = HashMap::with_capacity(triangles.len() * 3 / 2 + 1);
         for (t, tri) in triangles.iter().enumerate() {
             for k in 0..3 {
@@ -45,7 +52,7 @@ impl Bisection {
                 }
             }
         }
-        Bisection { points, normals, triangles, edges }
+        Bisection { points, normals, texcoords, triangles, edges }
     }
 
     fn length_squared(&self, (a, b): (u32, u32)) -> f64 {
@@ -104,6 +111,8 @@ impl Bisection {
         let (nlo, nhi) = (self.normals[lo as usize], self.normals[hi as usize]);
         // Equal normals (a flat surface) stay exactly as they are.
         self.normals.push(if nlo == nhi { nlo } else { (nlo + nhi).try_normalize().unwrap_or(nlo) });
+        let (tlo, thi) = (self.texcoords[lo as usize], self.texcoords[hi as usize]);
+        self.texcoords.push([0.5 * (tlo[0] + thi[0]), 0.5 * (tlo[1] + thi[1])]);
         let on_edge = self.edges.remove(&e).unwrap_or([NONE; 2]);
         for t in on_edge.into_iter().filter(|&t| t != NONE) {
             let tri = self.triangles[t as usize];
@@ -172,7 +181,7 @@ mod tests {
         let points =
             vec![DVec3::ZERO, DVec3::new(10.0, 0.0, 0.0), DVec3::new(0.0, 1.0, 0.0), DVec3::new(-1.0, 0.5, 0.0)];
         let normals = vec![DVec3::Z; 4];
-        let mut b = Bisection::new(points, normals, vec![[0, 1, 2], [0, 2, 3]]);
+        let mut b = Bisection::new(points, normals, vec![[0.0; 2]; 4], vec![[0, 1, 2], [0, 2, 3]]);
         b.refine(0.7);
         let area: f64 = b
             .triangles
@@ -193,7 +202,8 @@ mod tests {
         }
         assert!(conforming(&b), "a T-vertex");
         // Deterministic.
-        let mut again = Bisection::new(b.points[..4].to_vec(), vec![DVec3::Z; 4], vec![[0, 1, 2], [0, 2, 3]]);
+        let mut again =
+            Bisection::new(b.points[..4].to_vec(), vec![DVec3::Z; 4], vec![[0.0; 2]; 4], vec![[0, 1, 2], [0, 2, 3]]);
         again.refine(0.7);
         assert_eq!(again.triangles, b.triangles);
     }
@@ -205,10 +215,12 @@ mod tests {
         let mut b = Bisection::new(
             vec![DVec3::ZERO, DVec3::X, DVec3::new(0.5, 0.1, 0.0)],
             vec![n0, n1, DVec3::Z],
+            vec![[0.0, 0.0], [1.0, 0.5], [0.0, 1.0]],
             vec![[0, 1, 2]],
         );
         b.refine(0.6);
         assert_eq!(b.points[3], DVec3::new(0.5, 0.0, 0.0));
+        assert_eq!(b.texcoords[3], [0.5, 0.25]);
         assert!((b.normals[3] - DVec3::Z).length() < 1e-15);
     }
 }

@@ -41,6 +41,8 @@ pub(crate) struct Facet {
     pub smoothing: Smoothing,
     /// The file's unit vertex normal at each corner, when it gave one for every corner.
     pub given_normals: Option<Vec<DVec3>>,
+    /// Texture coordinates at each corner, where the material has a texture.
+    pub texcoords: Option<Vec<[f64; 2]>>,
 }
 
 /// Relative weld tolerance: positions closer than this times the scene's bounding-box
@@ -108,7 +110,7 @@ pub fn weld_limits(positions: &[DVec3], faces: &[&[usize]]) -> Vec<f64> {
 pub fn weld(positions: &[DVec3], tolerance: f64, limits: &[f64]) -> (Vec<u32>, Vec<DVec3>) {
     let mut vertices: Vec<DVec3> = Vec::new();
     let mut of_position = Vec::with_capacity(positions.len());
-    if !(tolerance > 0.0) {
+    if tolerance.is_nan() || tolerance <= 0.0 {
         let mut exact: HashMap<[u64; 3], u32> = HashMap::new();
         for p in positions {
             let key = p.to_array().map(|x| (x + 0.0).to_bits());
@@ -225,7 +227,16 @@ pub(crate) fn join(
             counts.non_manifold += 1;
             continue;
         }
-        if a.material != b.material {
+        // One material, and texture coordinates that agree at both ends (a seam of
+        // the texture is a seam of the mesh).
+        let texture_seam = match (&a.texcoords, &b.texcoords) {
+            (None, None) => false,
+            (Some(ta), Some(tb)) => {
+                ta[k as usize] != tb[((l + 1) % nb) as usize] || ta[((k + 1) % na) as usize] != tb[l as usize]
+            }
+            _ => true,
+        };
+        if a.material != b.material || texture_seam {
             continue;
         }
         let mirror = materials[a.material as usize].kind == MaterialKind::Mirror;
@@ -320,6 +331,7 @@ pub(crate) fn join(
         local.clear();
         let mut surface_corners = Vec::new();
         let mut normals = Vec::new();
+        let mut texcoords = Vec::new();
         let mut triangles = Vec::new();
         for &f in group {
             let facet = &facets[f];
@@ -329,6 +341,7 @@ pub(crate) fn join(
                     *local.entry(root).or_insert_with(|| {
                         surface_corners.push(vertices[facet.ids[k] as usize]);
                         normals.push(fan_normal(root as usize, facet.normal));
+                        texcoords.push(facet.texcoords.as_ref().map_or([0.0; 2], |t| t[k]));
                         surface_corners.len() - 1
                     })
                 })
@@ -347,6 +360,7 @@ pub(crate) fn join(
             outline: group.len() == 1,
             planar: !is_curved,
             shading_normals: shaded.then_some(normals),
+            texcoords: first.texcoords.is_some().then_some(texcoords),
         };
         if group.len() == 2 && !is_curved {
             as_quad(&mut surface);
@@ -395,9 +409,11 @@ fn as_quad(surface: &mut Surface) {
             let points: Vec<DVec3> = order.iter().map(|&i| surface.corners[i]).collect();
             if polygon::is_convex(&points, surface.normal) {
                 let normals = surface.shading_normals.as_ref().map(|n| order.iter().map(|&i| n[i]).collect());
+                let texcoords = surface.texcoords.as_ref().map(|t| order.iter().map(|&i| t[i]).collect());
                 surface.corners = points;
                 surface.triangles = vec![[0, 1, 2], [0, 2, 3]];
                 surface.shading_normals = normals;
+                surface.texcoords = texcoords;
                 surface.outline = true;
             }
             return;

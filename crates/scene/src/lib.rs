@@ -14,6 +14,7 @@ pub mod mirror;
 pub mod obj;
 pub mod polygon;
 mod settings;
+pub mod texture;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -44,6 +45,9 @@ pub struct Material {
     pub reflectance: [f64; 3],
     /// Emitted radiance L_e (Ke), one-sided on the front face; zero for mirrors.
     pub emitted_radiance: [f64; 3],
+    /// The `map_Kd` texture, when it could be read: `reflectance` is then Kd times its
+    /// mean, and a point's reflectance that times [`texture::Texture::modulation`].
+    pub texture: Option<std::sync::Arc<texture::Texture>>,
 }
 
 impl Material {
@@ -81,6 +85,9 @@ pub struct Surface {
     /// (its own or, on a mirror, its neighbours'): interpolated over elements by the
     /// first pass's receivers and the view pass. `None`: flat, `normal` everywhere.
     pub shading_normals: Option<Vec<DVec3>>,
+    /// Texture coordinates at each corner, where the material has a texture and the
+    /// faces gave `vt`.
+    pub texcoords: Option<Vec<[f64; 2]>>,
 }
 
 impl Surface {
@@ -123,11 +130,17 @@ pub struct Scene {
 /// Where scene files are read from: the file system or the strings built into the binary.
 trait Source {
     fn read(&self, path: &Path) -> Result<String, SceneError>;
+    /// A binary file (a texture), as it is.
+    fn read_bytes(&self, path: &Path) -> Result<Vec<u8>, std::io::Error>;
 }
 
 struct FileSystem;
 
 impl Source for FileSystem {
+    fn read_bytes(&self, path: &Path) -> Result<Vec<u8>, std::io::Error> {
+        std::fs::read(path)
+    }
+
     /// Reads a text file; one whose name ends in `.gz` is decompressed first (a large
     /// mesh ships at an eighth of its size).
     fn read(&self, path: &Path) -> Result<String, SceneError> {
@@ -148,6 +161,12 @@ impl Source for FileSystem {
 struct Embedded<'a>(&'a [(&'a str, &'a str)]);
 
 impl Source for Embedded<'_> {
+    fn read_bytes(&self, path: &Path) -> Result<Vec<u8>, std::io::Error> {
+        self.read(path)
+            .map(String::into_bytes)
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::NotFound, e.to_string()))
+    }
+
     fn read(&self, path: &Path) -> Result<String, SceneError> {
         self.0.iter().find(|(name, _)| Path::new(name) == path).map(|(_, text)| text.to_string()).ok_or_else(|| {
             SceneError::Io {
@@ -286,6 +305,8 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     // Materials from every mtllib, names unique across them.
     let mut materials: Vec<Material> = Vec::new();
     let mut by_name: HashMap<String, u32> = HashMap::new();
+    // (material, its MTL file, the map's file name, its line)
+    let mut texture_maps: Vec<(usize, PathBuf, String, usize)> = Vec::new();
     let obj_dir = obj_path.parent().unwrap_or(Path::new(""));
     for (lib, line) in &obj.material_libraries {
         let mtl_path: PathBuf = obj_dir.join(lib);
@@ -318,6 +339,9 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
                 ));
             }
             by_name.insert(material.name.clone(), materials.len() as u32);
+            if let Some(name) = &m.map_kd {
+                texture_maps.push((materials.len(), mtl_path.clone(), name.clone(), m.line_of("map_Kd")));
+            }
             materials.push(material);
         }
         warn_unsupported_illum(&mtl_path, &mut unsupported, &mut warnings);
@@ -336,6 +360,33 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
                 ));
             };
             override_material(toml_path, name, change, &mut materials[index as usize])?;
+        }
+    }
+
+    // Texture maps, after the overrides (a reflectance given there is the new Kd the
+    // map multiplies): read, decoded, and their mean folded into the reflectance.
+    for (index, mtl_path, name, line) in texture_maps {
+        let material = &mut materials[index];
+        let file = mtl_path.parent().unwrap_or(Path::new("")).join(&name);
+        let decoded = source
+            .read_bytes(&file)
+            .map_err(|e| e.to_string())
+            .and_then(|bytes| texture::Texture::decode(&file, &bytes));
+        match decoded {
+            Ok(t) if material.kind == MaterialKind::Diffuse => {
+                material.reflectance = [0, 1, 2].map(|c| material.reflectance[c] * t.mean[c]);
+                material.texture = Some(std::sync::Arc::new(t));
+            }
+            Ok(_) => warnings.push(format!(
+                "{}:{line}: material `{}`: map_Kd on a mirror is not used (a mirror reflects Ks)",
+                mtl_path.display(),
+                material.name
+            )),
+            Err(e) => warnings.push(format!(
+                "{}:{line}: material `{}`: map_Kd `{name}` cannot be read ({e}); its constant Kd is used",
+                mtl_path.display(),
+                material.name
+            )),
         }
     }
 
@@ -359,13 +410,25 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
         let given: Option<Vec<DVec3>> = (face.normal_indices.len() == face.indices.len())
             .then(|| face.normal_indices.iter().map(|&n| obj.normals[n].normalize_or_zero()).collect::<Vec<_>>())
             .filter(|n| n.iter().all(|n| *n != DVec3::ZERO));
-        let mut corners: Vec<(u32, Option<DVec3>)> =
-            face.indices.iter().enumerate().map(|(k, &i)| (welded_of[i], given.as_ref().map(|g| g[k]))).collect();
+        // Texture coordinates matter only where a texture was read.
+        let uv: Option<Vec<[f64; 2]>> = (materials[material as usize].texture.is_some()
+            && face.texcoord_indices.len() == face.indices.len())
+        .then(|| face.texcoord_indices.iter().map(|&t| obj.texcoords[t]).collect());
+        let mut corners: Vec<Corner> = face
+            .indices
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| Corner {
+                vertex: welded_of[i],
+                normal: given.as_ref().map(|g| g[k]),
+                texcoord: uv.as_ref().map(|t| t[k]),
+            })
+            .collect();
         // Corners that weld into their neighbour (duplicate `v` lines, or closer than
         // the weld tolerance): one corner.
         let before = corners.len();
-        corners.dedup_by_key(|c| c.0);
-        if corners.len() > 1 && corners.first().map(|c| c.0) == corners.last().map(|c| c.0) {
+        corners.dedup_by_key(|c| c.vertex);
+        if corners.len() > 1 && corners.first().map(|c| c.vertex) == corners.last().map(|c| c.vertex) {
             corners.pop();
         }
         if corners.len() < before {
@@ -435,6 +498,15 @@ impl FaceNotes {
     }
 }
 
+/// One corner of an OBJ face: its welded vertex, and the file's normal and texture
+/// coordinates where it gave them (and they are used).
+#[derive(Debug, Clone, Copy)]
+struct Corner {
+    vertex: u32,
+    normal: Option<DVec3>,
+    texcoord: Option<[f64; 2]>,
+}
+
 /// Adds one OBJ face (its welded corners, with the file's normals where it gave them)
 /// as one facet, or as one facet per triangle when it is not planar. A face whose
 /// triangles do not cover its area (edges that cross) is refused with its line.
@@ -442,12 +514,12 @@ fn add_face(
     path: &Path,
     face: &obj::ObjFace,
     material: u32,
-    corners: &[(u32, Option<DVec3>)],
+    corners: &[Corner],
     vertices: &[DVec3],
     facets: &mut Vec<join::Facet>,
     notes: &mut FaceNotes,
 ) -> Result<(), SceneError> {
-    let points: Vec<DVec3> = corners.iter().map(|c| vertices[c.0 as usize]).collect();
+    let points: Vec<DVec3> = corners.iter().map(|c| vertices[c.vertex as usize]).collect();
     let size = polygon::diameter(&points);
     let newell = if points.len() >= 3 { polygon::newell_normal(&points) } else { DVec3::ZERO };
     // A face whose area is below rounding of its own size is degenerate.
@@ -458,8 +530,9 @@ fn add_face(
     let normal = newell.normalize();
     let area = newell.length() / 2.0;
     let facet = |ids: Vec<usize>, triangles: Vec<[usize; 3]>, normal: DVec3, area: f64| join::Facet {
-        ids: ids.iter().map(|&k| corners[k].0).collect(),
-        given_normals: ids.iter().map(|&k| corners[k].1).collect(),
+        ids: ids.iter().map(|&k| corners[k].vertex).collect(),
+        given_normals: ids.iter().map(|&k| corners[k].normal).collect(),
+        texcoords: ids.iter().map(|&k| corners[k].texcoord).collect(),
         triangles,
         normal,
         area,
@@ -606,6 +679,7 @@ fn check_material(path: &Path, m: &obj::MtlMaterial, warnings: &mut Vec<String>)
             kind: MaterialKind::Mirror,
             reflectance: ks,
             emitted_radiance: [0.0; 3],
+            texture: None,
         });
     }
     let kd = m.kd.ok_or_else(|| at("Kd", "Kd (diffuse reflectance) is missing".into()))?;
@@ -620,7 +694,13 @@ fn check_material(path: &Path, m: &obj::MtlMaterial, warnings: &mut Vec<String>)
             m.name
         ));
     }
-    Ok(Material { name: m.name.clone(), kind: MaterialKind::Diffuse, reflectance: kd, emitted_radiance: emitted })
+    Ok(Material {
+        name: m.name.clone(),
+        kind: MaterialKind::Diffuse,
+        reflectance: kd,
+        emitted_radiance: emitted,
+        texture: None,
+    })
 }
 
 /// Applies `[materials.NAME]` of scene file `path` to `material`, checked as MTL values are.

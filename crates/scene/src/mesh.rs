@@ -40,6 +40,9 @@ pub struct ElementAttributes {
     pub normal: Vec<DVec3>,
     /// Whether the element is shaded with its vertices' normals ([`Mesh::shading_normal`]).
     pub smooth: Vec<bool>,
+    /// The element's texture, as an index into [`Mesh::textures`], where its material
+    /// has one and its faces gave texture coordinates.
+    pub texture: Vec<Option<u32>>,
     /// Largest coordinate magnitude of the element's corners: the scale of its
     /// rounding error ([`crate::polygon::coordinate_scale`]).
     pub scale: Vec<f64>,
@@ -51,7 +54,8 @@ pub struct ElementAttributes {
 }
 
 impl ElementAttributes {
-    fn new(scene: &Scene, mesh: &Mesh) -> ElementAttributes {
+    /// Precondition: `textures` lists the materials of [`Mesh::textures`], in order.
+    fn new(scene: &Scene, mesh: &Mesh, textures: &[u32]) -> ElementAttributes {
         let material = |e: &Element| scene.material_of(&scene.surfaces[e.surface as usize]);
         let surface = |e: &Element| &scene.surfaces[e.surface as usize];
         ElementAttributes {
@@ -68,6 +72,15 @@ impl ElementAttributes {
                 })
                 .collect(),
             smooth: mesh.elements.iter().map(|e| surface(e).shading_normals.is_some()).collect(),
+            texture: mesh
+                .elements
+                .iter()
+                .map(|e| {
+                    let s = surface(e);
+                    let textured = s.texcoords.is_some() && scene.materials[s.material as usize].texture.is_some();
+                    textured.then(|| textures.iter().position(|&m| m == s.material).expect("listed") as u32)
+                })
+                .collect(),
             scale: mesh.elements.iter().map(|e| crate::polygon::coordinate_scale(&mesh.corners(e))).collect(),
             kind: mesh.elements.iter().map(|e| material(e).kind).collect(),
             reflectance: mesh.elements.iter().map(|e| material(e).reflectance).collect(),
@@ -101,6 +114,10 @@ pub struct Mesh {
     /// The shading normal at each vertex: its surface's normal where the surface is
     /// flat, interpolated from the file's or the faces' normals where it is smooth.
     pub vertex_normal: Vec<DVec3>,
+    /// Texture coordinates at each vertex (zero where its surface has no texture).
+    pub vertex_texcoord: Vec<[f64; 2]>,
+    /// The textures elements refer to ([`ElementAttributes::texture`]).
+    pub textures: Vec<std::sync::Arc<crate::texture::Texture>>,
     /// The surface each vertex lies on.
     pub vertex_surface: Vec<u32>,
     /// Whether each vertex lies on a diffuse surface (a receiver of the first pass).
@@ -138,7 +155,10 @@ impl Mesh {
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
-        mesh.attributes = ElementAttributes::new(scene, &mesh);
+        let textured: Vec<u32> =
+            (0..scene.materials.len() as u32).filter(|&m| scene.materials[m as usize].texture.is_some()).collect();
+        mesh.textures = textured.iter().filter_map(|&m| scene.materials[m as usize].texture.clone()).collect();
+        mesh.attributes = ElementAttributes::new(scene, &mesh, &textured);
         mesh.vertex_diffuse = mesh
             .vertex_surface
             .iter()
@@ -212,6 +232,17 @@ impl Mesh {
         ((1.0 - u - v) * a + u * b + v * c).try_normalize().unwrap_or(self.attributes.normal[e])
     }
 
+    /// What multiplies element `e`'s mean reflectance, and the radiance interpolated
+    /// over it, at barycentric weights (u, v): its texture's texel over the texture's
+    /// mean ([`crate::texture::Texture::modulation`]), or one where it has no texture.
+    #[inline]
+    pub fn texture_modulation(&self, e: usize, u: f64, v: f64) -> [f64; 3] {
+        let Some(t) = self.attributes.texture[e] else { return [1.0; 3] };
+        let [a, b, c] = self.elements[e].vertices.map(|i| self.vertex_texcoord[i as usize]);
+        let uv = [0, 1].map(|k| (1.0 - u - v) * a[k] + u * b[k] + v * c[k]);
+        self.textures[t as usize].modulation(uv)
+    }
+
     /// Whether each vertex lies on the boundary of its surface (on an edge that only one element uses).
     pub fn boundary_vertices(&self) -> Vec<bool> {
         let mut uses: HashMap<(u32, u32), u32> = HashMap::new();
@@ -231,9 +262,10 @@ impl Mesh {
         boundary
     }
 
-    fn push_vertex(&mut self, surface: u32, p: DVec3, normal: DVec3) -> u32 {
+    fn push_vertex(&mut self, surface: u32, p: DVec3, normal: DVec3, texcoord: [f64; 2]) -> u32 {
         self.positions.push(p);
         self.vertex_normal.push(normal);
+        self.vertex_texcoord.push(texcoord);
         self.vertex_surface.push(surface);
         (self.positions.len() - 1) as u32
     }
@@ -286,11 +318,17 @@ impl Mesh {
                 .unwrap_or(surface.normal),
             None => surface.normal,
         };
+        let texcoord_at = |s: f64, t: f64| match &surface.texcoords {
+            Some(c) => [0, 1].map(|k| {
+                (1.0 - s) * (1.0 - t) * c[0][k] + s * (1.0 - t) * c[1][k] + s * t * c[2][k] + (1.0 - s) * t * c[3][k]
+            }),
+            None => [0.0; 2],
+        };
         let mut ids = Vec::with_capacity((nu + 1) * (nv + 1));
         for j in 0..=nv {
             for i in 0..=nu {
                 let (s, t) = (i as f64 / nu as f64, j as f64 / nv as f64);
-                ids.push(self.push_vertex(surface_index, at(s, t), normal_at(s, t)));
+                ids.push(self.push_vertex(surface_index, at(s, t), normal_at(s, t), texcoord_at(s, t)));
             }
         }
         let id = |i: usize, j: usize| ids[j * (nu + 1) + i];
@@ -314,11 +352,12 @@ impl Mesh {
     fn add_bisected(&mut self, surface_index: u32, surface: &Surface, target: f64) {
         let normals = surface.shading_normals.clone().unwrap_or_else(|| vec![surface.normal; surface.corners.len()]);
         let triangles = surface.triangles.iter().map(|t| t.map(|i| i as u32)).collect();
-        let mut bisection = crate::bisect::Bisection::new(surface.corners.clone(), normals, triangles);
+        let texcoords = surface.texcoords.clone().unwrap_or_else(|| vec![[0.0; 2]; surface.corners.len()]);
+        let mut bisection = crate::bisect::Bisection::new(surface.corners.clone(), normals, texcoords, triangles);
         bisection.refine(target);
         let first = self.positions.len() as u32;
-        for (p, n) in bisection.points.iter().zip(&bisection.normals) {
-            self.push_vertex(surface_index, *p, *n);
+        for ((p, n), t) in bisection.points.iter().zip(&bisection.normals).zip(&bisection.texcoords) {
+            self.push_vertex(surface_index, *p, *n, *t);
         }
         for t in &bisection.triangles {
             self.push_element(surface_index, t.map(|i| first + i));

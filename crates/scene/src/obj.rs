@@ -18,6 +18,8 @@ pub struct ObjFace {
     pub indices: Vec<usize>,
     /// 0-based indices into [`ObjData::normals`] where the face gave them (`v//vn`, `v/vt/vn`).
     pub normal_indices: Vec<usize>,
+    /// 0-based indices into [`ObjData::texcoords`] where the face gave them (`v/vt`, `v/vt/vn`).
+    pub texcoord_indices: Vec<usize>,
     /// The material named by the last `usemtl` before this face.
     pub material: String,
     /// The object or group name in force (`o` or `g`), for messages.
@@ -46,6 +48,8 @@ pub struct ObjData {
     pub positions: Vec<DVec3>,
     /// `vn` normals: the shading normals of smooth surfaces, and a check of each face's winding.
     pub normals: Vec<DVec3>,
+    /// `vt` texture coordinates (u, v), for `map_Kd`.
+    pub texcoords: Vec<[f64; 2]>,
     pub faces: Vec<ObjFace>,
     /// `mtllib` file names with the line that names them.
     pub material_libraries: Vec<(String, usize)>,
@@ -73,7 +77,6 @@ fn skip(skipped: &mut Vec<Skipped>, keyword: &str, line: usize) {
 /// Why an unused OBJ or MTL statement is skipped, for its warning.
 pub fn describe_skipped(keyword: &str) -> &'static str {
     match keyword {
-        "vt" => "texture coordinates are not used",
         "vp" => "parameter-space vertices are not used",
         "l" => "lines have no area",
         "p" => "points have no area",
@@ -81,7 +84,7 @@ pub fn describe_skipped(keyword: &str) -> &'static str {
         "cstype" | "deg" | "bmat" | "step" | "curv" | "curv2" | "surf" | "parm" | "trim" | "hole" | "scrv" | "sp"
         | "end" | "con" => "free-form curves and surfaces are not supported",
         k if k.starts_with("map_") || matches!(k, "bump" | "disp" | "decal" | "refl" | "norm") => {
-            "textures are not supported; the material's constant colour is used"
+            "only diffuse texture maps (map_Kd) are used"
         }
         _ => "display and rendering attributes are not used",
     }
@@ -97,6 +100,8 @@ pub struct MtlMaterial {
     pub ks: Option<[f64; 3]>,
     pub ke: Option<[f64; 3]>,
     pub illum: Option<u32>,
+    /// The `map_Kd` texture's file name, as written (relative to the MTL file).
+    pub map_kd: Option<String>,
     /// 1-based line of each of the statements above that was given, for messages.
     pub lines: HashMap<&'static str, usize>,
     /// Statements given again in this material: (keyword, first line, line again); the first is kept.
@@ -113,7 +118,6 @@ impl MtlMaterial {
 /// OBJ statements that are valid but carry nothing a Lambertian/mirror radiosity
 /// scene uses: skipped, with one warning per kind.
 const OBJ_IGNORED: &[&str] = &[
-    "vt",
     "vp",
     "l",
     "p",
@@ -141,7 +145,7 @@ const OBJ_IGNORED: &[&str] = &[
 ];
 /// Texture coordinates: unused, and said nothing of (a texture map is what a user
 /// hears about, from the MTL file).
-const OBJ_SILENT: &[&str] = &["vt"];
+const OBJ_SILENT: &[&str] = &[];
 /// MTL statements that are valid but carry nothing the renderer uses.
 const MTL_IGNORED: &[&str] = &[
     "Ka",
@@ -159,7 +163,6 @@ const MTL_IGNORED: &[&str] = &[
     "aniso",
     "anisor",
     "map_Ka",
-    "map_Kd",
     "map_Ks",
     "map_Ke",
     "map_Ns",
@@ -172,11 +175,9 @@ const MTL_IGNORED: &[&str] = &[
     "refl",
     "norm",
 ];
-/// The texture maps among [`MTL_IGNORED`]: skipped with a warning (the constant colour is used).
-const MTL_TEXTURES: &[&str] = &[
-    "map_Ka", "map_Kd", "map_Ks", "map_Ke", "map_Ns", "map_d", "map_Bump", "map_bump", "bump", "disp", "decal", "refl",
-    "norm",
-];
+/// The texture maps among [`MTL_IGNORED`] (every map but `map_Kd`): skipped with a warning.
+const MTL_TEXTURES: &[&str] =
+    &["map_Ka", "map_Ks", "map_Ke", "map_Ns", "map_d", "map_Bump", "map_bump", "bump", "disp", "decal", "refl", "norm"];
 
 fn parse_f64(path: &Path, line: usize, what: &str, word: Option<&str>) -> Result<f64, SceneError> {
     let word = word.ok_or_else(|| SceneError::line(path, line, format!("{what}: missing number")))?;
@@ -226,7 +227,11 @@ fn resolve_index(
     let count = count as i64;
     let resolved = if index > 0 { index - 1 } else { count + index };
     if index == 0 || resolved < 0 || resolved >= count {
-        let plural = if what == "vertex" { "vertices" } else { "normals" };
+        let plural = match what {
+            "vertex" => "vertices",
+            "normal" => "normals",
+            _ => "texture coordinates",
+        };
         return Err(SceneError::line(
             path,
             line,
@@ -263,19 +268,45 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 let n = parse_f64x3(path, line, "vertex normal", &mut words)?;
                 data.normals.push(DVec3::from_array(n));
             }
+            "vt" => {
+                // u, and v when given (a third coordinate, w, is allowed and unused).
+                let u = parse_f64(path, line, "texture coordinate u", words.next())?;
+                let v = match words.next() {
+                    Some(w) => parse_f64(path, line, "texture coordinate v", Some(w))?,
+                    None => 0.0,
+                };
+                data.texcoords.push([u, v]);
+            }
             "f" => {
                 let mut indices = Vec::new();
                 let mut normal_indices = Vec::new();
+                let mut texcoord_indices = Vec::new();
                 for word in words.by_ref() {
                     if let Some(n) = word.split('/').nth(2).filter(|n| !n.is_empty()) {
                         normal_indices.push(resolve_index(path, line, word, n, data.normals.len(), "normal")?);
                     }
+                    if let Some(t) = word.split('/').nth(1).filter(|t| !t.is_empty()) {
+                        texcoord_indices.push(resolve_index(
+                            path,
+                            line,
+                            word,
+                            t,
+                            data.texcoords.len(),
+                            "texture coordinate",
+                        )?);
+                    }
                     let first = word.split('/').next().unwrap_or("");
                     let resolved = resolve_index(path, line, word, first, data.positions.len(), "vertex")?;
-                    if indices.contains(&resolved) {
+                    // A vertex may come back later in the face (the bridge of a keyhole
+                    // face, walked both ways), but not next to itself.
+                    if indices.last() == Some(&resolved) {
                         return Err(SceneError::line(path, line, format!("face: vertex {} is repeated", resolved + 1)));
                     }
                     indices.push(resolved);
+                }
+                if indices.len() > 1 && indices.first() == indices.last() {
+                    let v = indices[0] + 1;
+                    return Err(SceneError::line(path, line, format!("face: vertex {v} is repeated (first and last)")));
                 }
                 if indices.len() < 3 {
                     return Err(SceneError::line(
@@ -294,6 +325,7 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<ObjData, SceneError> {
                 data.faces.push(ObjFace {
                     indices,
                     normal_indices,
+                    texcoord_indices,
                     material: material.clone(),
                     object: object.clone(),
                     smoothing,
@@ -372,6 +404,20 @@ pub fn parse_mtl(path: &Path, text: &str) -> Result<(Vec<MtlMaterial>, Vec<Skipp
         let Some(current) = materials.last_mut() else {
             return Err(SceneError::line(path, line, format!("`{}` before any `newmtl`", truncate(keyword))));
         };
+        if keyword == "map_Kd" {
+            // Options (`-s 1 1 1`, `-o …`, `-clamp on`, …) come before the file name, which is last.
+            let words: Vec<&str> = words.collect();
+            let Some(name) = words.last().filter(|w| !w.starts_with('-')) else {
+                return Err(SceneError::line(path, line, "map_Kd: missing texture file name"));
+            };
+            if let Some(&first) = current.lines.get("map_Kd") {
+                current.repeated.push(("map_Kd", first, line));
+            } else {
+                current.lines.insert("map_Kd", line);
+                current.map_kd = Some(name.to_string());
+            }
+            continue;
+        }
         if let Some(k) = ["Kd", "Ks", "Ke", "illum"].into_iter().find(|k| *k == keyword) {
             if let Some(&first) = current.lines.get(k) {
                 // Given again: the first stands (it is checked like the first; a
@@ -440,13 +486,23 @@ mod tests {
 
     #[test]
     fn negative_and_slashed_indices_resolve() {
-        let d = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nusemtl m\nf -3/1/1 2//-1 3\n").unwrap();
+        let d =
+            parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nvt 0.5 1\nusemtl m\nf -3/1/1 2//-1 3/-1\n").unwrap();
         assert_eq!(d.faces[0].indices, vec![0, 1, 2]);
         assert_eq!(d.faces[0].normal_indices, vec![0, 0]);
-        assert_eq!(d.faces[0].line, 6);
-        // A normal index needs its `vn`.
+        assert_eq!(d.faces[0].texcoord_indices, vec![0, 0]);
+        assert_eq!(d.texcoords, vec![[0.5, 1.0]]);
+        assert_eq!(d.faces[0].line, 7);
+        // A normal index needs its `vn`, a texture coordinate index its `vt`.
         let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1//1 2 3\n").unwrap_err().to_string();
         assert!(e.contains("t.obj:5: face: normal index 1 is out of range"), "{e}");
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1/2 2 3\n").unwrap_err().to_string();
+        assert!(e.contains("t.obj:5: face: texture coordinate index 2 is out of range"), "{e}");
+        // A keyhole face may come back to a vertex, but not repeat it next to itself.
+        let d = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nusemtl m\nf 1 2 3 1 4 3\n").unwrap();
+        assert_eq!(d.faces[0].indices, vec![0, 1, 2, 0, 3, 2]);
+        let e = parse_obj(p(), "v 0 0 0\nv 1 0 0\nv 0 1 0\nusemtl m\nf 1 2 3 1\n").unwrap_err().to_string();
+        assert!(e.contains("vertex 1 is repeated (first and last)"), "{e}");
     }
 
     #[test]
@@ -466,12 +522,21 @@ mod tests {
 
     #[test]
     fn repeats_keep_the_first_and_unused_statements_are_counted_by_kind() {
-        let (m, skipped) =
-            parse_mtl(Path::new("t.mtl"), "newmtl a\nKd 0.2 0.3 0.4\nmap_Kd wood.png\nKd 1 1 1\nmap_Kd x.png\n")
-                .unwrap();
+        let (m, skipped) = parse_mtl(
+            Path::new("t.mtl"),
+            "newmtl a\nKd 0.2 0.3 0.4\nmap_Kd wood.png\nKd 1 1 1\nmap_Kd x.png\nmap_Ks s.png\nbump b.png\n",
+        )
+        .unwrap();
         assert_eq!(m[0].kd, Some([0.2, 0.3, 0.4]));
-        assert_eq!(m[0].repeated, vec![("Kd", 2, 4)]);
-        assert_eq!(skipped, vec![Skipped { keyword: "map_Kd".into(), first_line: 3, count: 2 }]);
+        assert_eq!(m[0].map_kd.as_deref(), Some("wood.png"));
+        assert_eq!(m[0].repeated, vec![("Kd", 2, 4), ("map_Kd", 3, 5)]);
+        assert_eq!(
+            skipped,
+            vec![
+                Skipped { keyword: "map_Ks".into(), first_line: 6, count: 1 },
+                Skipped { keyword: "bump".into(), first_line: 7, count: 1 }
+            ]
+        );
         let d = parse_obj(
             p(),
             "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nl 1 2\nl 2 3\ns 1\ns off\ncstype bspline\nusemtl m\nf 1 2 3\n",

@@ -283,7 +283,7 @@ fn uv_sphere(
             i => 2 + (i - 1) * sides + j % sides,
         }
     };
-    obj += &format!("v 0 1 0\n");
+    obj += "v 0 1 0\n";
     for i in 1..rings {
         for j in 0..sides {
             let p = point(i, j);

@@ -178,7 +178,9 @@ fn radiance(
         // direction the shading normal sends below the true face is lost.
         let here = SurfacePoint { position: p, normal: n, scale: attributes.scale[e] };
         let shading = scene.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
-        let reflectance = attributes.reflectance[e];
+        // A textured surface's reflectance here: its mean times texel over mean.
+        let modulation = scene.mesh.texture_modulation(e, hit.u as f64, hit.v as f64);
+        let reflectance = [0, 1, 2].map(|c| attributes.reflectance[e][c] * modulation[c]);
         match attributes.kind[e] {
             MaterialKind::Mirror => {
                 for (t, r) in throughput.iter_mut().zip(reflectance) {

@@ -97,7 +97,8 @@ impl<'a> ViewScene<'a> {
         self
     }
 
-    /// Radiance at a hit on a diffuse element, interpolated from its vertices (barycentric).
+    /// Radiance at a hit on a diffuse element, interpolated from its vertices
+    /// (barycentric), times its texture modulation where it has a texture.
     pub fn interpolated_radiance(&self, hit: &Hit) -> [f64; 3] {
         let [a, b, c] = self.mesh.elements[hit.element as usize].vertices;
         let (u, v) = (hit.u as f64, hit.v as f64);
@@ -106,6 +107,13 @@ impl<'a> ViewScene<'a> {
         for (weight, vertex) in w.iter().zip([a, b, c]) {
             for (channel, value) in l.iter_mut().zip(self.vertex_radiance[vertex as usize]) {
                 *channel += weight * value;
+            }
+        }
+        // Texture modulation: the radiance of the mean reflectance times texel over mean.
+        if self.mesh.attributes.texture[hit.element as usize].is_some() {
+            let m = self.mesh.texture_modulation(hit.element as usize, u, v);
+            for (channel, factor) in l.iter_mut().zip(m) {
+                *channel *= factor;
             }
         }
         l
@@ -281,7 +289,8 @@ fn render_tile(
                         sum[c] += path.throughput[c] * l[c];
                     }
                     if let Some((lights, n)) = view.direct {
-                        let rho = attributes.reflectance[e];
+                        let m = view.mesh.texture_modulation(e, hit.u as f64, hit.v as f64);
+                        let rho = [0, 1, 2].map(|c| attributes.reflectance[e][c] * m[c]);
                         if rho.iter().any(|&r| r > 0.0) {
                             let at = SurfacePoint {
                                 position: view.mesh.point_at(e, hit.u, hit.v),
