@@ -231,7 +231,7 @@ fn render_writes_every_output_in_its_format() {
     assert!(report["first_pass"]["visibility_rays"].as_u64().unwrap() > 0);
     assert!(report["view_pass"]["reflected_rays"].as_u64().unwrap() > 0, "the camera sees the mirror");
     let phases: Vec<&str> = report["phases"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
-    assert_eq!(phases, ["load", "mesh", "build_bvh", "first_pass", "view_pass", "write"]);
+    assert_eq!(phases, ["load", "mesh", "build_bvh", "first_pass_setup", "first_pass", "view_pass", "write"]);
 }
 
 #[test]
