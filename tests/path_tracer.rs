@@ -32,6 +32,22 @@ fn trace(backend: Backend, scene: &Scene, size: u32, spp: u32, seed: u64) -> Pat
     render_path(&path_scene, &camera, caster.as_ref(), &settings, &mut |_| {}, &|_, _| {}).0
 }
 
+/// The classic two-pass image of `scene` (first hits only) at `size`², its first pass
+/// solved to the end on a mesh of `max_edge`.
+fn first_hit_two_pass(backend: Backend, scene: &Scene, size: u32, max_edge: f64) -> espelho_view::view::Image {
+    use espelho_radiosity::{Solver, SolverSettings};
+    use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
+    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+    let caster = backend.build(&mesh).unwrap();
+    let solution = Solver::new(scene, &mesh, SolverSettings { residual: 0.0, ..Default::default() })
+        .solve(caster.as_ref(), &mut |_, _| {});
+    let radiance = solution.vertex_radiance();
+    let view = ViewScene::new(&mesh, &radiance);
+    let camera = PinholeCamera::new(&scene.camera, size, size);
+    let settings = ViewSettings { width: size, height: size, spp: 16, seed: 1, max_depth: 8, mode: ViewMode::FirstHit };
+    render_view(&view, &camera, caster.as_ref(), &settings, &|_, _| {}).0
+}
+
 /// Furnace: inside a closed cube whose faces all emit L_e with reflectance ρ, every
 /// pixel's expectation is L_e/(1 − ρ). The mean over pixels must be within 4 of
 /// its standard errors (from the reported variances) of the exact answer, and the
@@ -170,8 +186,6 @@ fn path_tracer_is_deterministic_and_progressive() {
 #[test]
 fn path_tracer_agrees_with_radiosity_where_radiosity_is_exact_up_to_meshing() {
     each_backend(|backend| {
-        use espelho_radiosity::{Solver, SolverSettings};
-        use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
         let obj = "mtllib s.mtl\nusemtl floor\nv -2 0 -2\nv -2 0 2\nv 2 0 2\nv 2 0 -2\nf 1 2 3 4\n\
                    usemtl light\nv -1.5 1 -1.5\nv 1.5 1 -1.5\nv 1.5 1 1.5\nv -1.5 1 1.5\nf 5 6 7 8\n";
         let s = scene(
@@ -182,18 +196,7 @@ fn path_tracer_agrees_with_radiosity_where_radiosity_is_exact_up_to_meshing() {
             60.0,
         );
         let size = 16;
-        let two_pass = |max_edge: f64| {
-            let mesh = Mesh::build(&s, &MeshSettings { max_edge, mirror_max_edge: max_edge });
-            let caster = backend.build(&mesh).unwrap();
-            let solution = Solver::new(&s, &mesh, SolverSettings { residual: 0.0, ..Default::default() })
-                .solve(caster.as_ref(), &mut |_, _| {});
-            let radiance = solution.vertex_radiance();
-            let view = ViewScene::new(&mesh, &radiance);
-            let camera = PinholeCamera::new(&s.camera, size, size);
-            let settings =
-                ViewSettings { width: size, height: size, spp: 16, seed: 1, max_depth: 8, mode: ViewMode::FirstHit };
-            render_view(&view, &camera, caster.as_ref(), &settings, &|_, _| {}).0
-        };
+        let two_pass = |max_edge: f64| first_hit_two_pass(backend, &s, size, max_edge);
         let (coarse, fine) = (two_pass(0.5), two_pass(0.25));
         let path = trace(backend, &s, size, 256, 2);
         let mut worst: f64 = 0.0;
@@ -257,21 +260,8 @@ fn texture_modulation_matches_the_path_tracer_under_direct_light() {
     let s = Scene::load(&dir.path().join("s.toml")).unwrap();
     assert!(s.materials[0].texture.is_some(), "{:?}", s.warnings);
     each_backend(|backend| {
-        use espelho_radiosity::{Solver, SolverSettings};
-        use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
         let size = 16;
-        let two_pass = |max_edge: f64| {
-            let mesh = Mesh::build(&s, &MeshSettings { max_edge, mirror_max_edge: max_edge });
-            let caster = backend.build(&mesh).unwrap();
-            let solution = Solver::new(&s, &mesh, SolverSettings { residual: 0.0, ..Default::default() })
-                .solve(caster.as_ref(), &mut |_, _| {});
-            let radiance = solution.vertex_radiance();
-            let view = ViewScene::new(&mesh, &radiance);
-            let camera = PinholeCamera::new(&s.camera, size, size);
-            let settings =
-                ViewSettings { width: size, height: size, spp: 16, seed: 1, max_depth: 8, mode: ViewMode::FirstHit };
-            render_view(&view, &camera, caster.as_ref(), &settings, &|_, _| {}).0
-        };
+        let two_pass = |max_edge: f64| first_hit_two_pass(backend, &s, size, max_edge);
         let (coarse, fine) = (two_pass(0.5), two_pass(0.25));
         let path = trace(backend, &s, size, 256, 2);
         let (mut bright, mut dark) = (0, 0);

@@ -283,23 +283,16 @@ fn uv_sphere(
             i => 2 + (i - 1) * sides + j % sides,
         }
     };
-    obj += "v 0 1 0\n";
-    for i in 1..rings {
-        for j in 0..sides {
-            let p = point(i, j);
-            obj += &format!("v {} {} {}\n", p.x, p.y, p.z);
-        }
-    }
-    obj += "v 0 -1 0\n";
-    if normals {
-        obj += "vn 0 1 0\n";
+    // The points of a unit sphere at the origin are their own normals.
+    for keyword in if normals { &["v", "vn"][..] } else { &["v"][..] } {
+        obj += &format!("{keyword} 0 1 0\n");
         for i in 1..rings {
             for j in 0..sides {
                 let p = point(i, j);
-                obj += &format!("vn {} {} {}\n", p.x, p.y, p.z);
+                obj += &format!("{keyword} {} {} {}\n", p.x, p.y, p.z);
             }
         }
-        obj += "vn 0 -1 0\n";
+        obj += &format!("{keyword} 0 -1 0\n");
     }
     let corner = |k: usize| if normals { format!("{k}//{k}") } else { k.to_string() };
     for i in 0..rings {

@@ -85,3 +85,29 @@ fn a_missing_texture_is_a_warning_and_the_constant_colour_is_used() {
         "{w}"
     );
 }
+
+#[test]
+fn a_texture_on_a_mirror_is_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("checker.png"), checker_png()).unwrap();
+    std::fs::write(
+        dir.path().join("s.obj"),
+        "mtllib s.mtl\nv 0 0 0\nv 1 0 0\nv 1 0 1\nusemtl glass\nf 1 3 2\nusemtl light\nv 0 1 0\nv 1 1 0\nv 1 1 1\nf 4 5 6\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("s.mtl"),
+        "newmtl glass\nillum 3\nKs 0.9 0.9 0.9\nmap_Kd checker.png\nnewmtl light\nKd 0 0 0\nKe 1 1 1\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("s.toml"),
+        "mesh = \"s.obj\"\n[camera]\neye = [0.5, 3.0, 0.5]\ntarget = [0.5, 0.0, 0.5]\nup = [0.0, 0.0, 1.0]\nfov_y = 40.0\n",
+    )
+    .unwrap();
+    let scene = Scene::load(&dir.path().join("s.toml")).unwrap();
+    let mirror = &scene.materials[0];
+    assert!(mirror.texture.is_none() && mirror.reflectance == [0.9; 3]);
+    assert_eq!(scene.warnings.len(), 1, "{:?}", scene.warnings);
+    assert!(scene.warnings[0].contains("s.mtl:4") && scene.warnings[0].contains("map_Kd on a mirror is not used"));
+}
