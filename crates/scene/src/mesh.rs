@@ -2,8 +2,9 @@
 //!
 //! Within a surface the mesh is conforming (no T-junctions) and vertices are
 //! shared; across surfaces nothing is shared, since a vertex carries one
-//! surface's normal and reflectance. A convex quadrilateral gets a grid; any other
-//! surface its triangles refined by longest-edge bisection ([`crate::bisect`]).
+//! surface's normal and reflectance. A convex quadrilateral gets a grid; a surface of
+//! triangles alike in size a uniform split of each; any other its triangles refined
+//! by longest-edge bisection ([`crate::bisect`]).
 //! Elements are also the shooting patches (no separate coarser patch level).
 
 use std::collections::HashMap;
@@ -149,6 +150,8 @@ impl Mesh {
             let first_element = mesh.elements.len() as u32;
             if surface.is_convex_quad() {
                 mesh.add_quad_grid(index as u32, surface, target);
+            } else if uniform_fits(surface, target) {
+                mesh.add_uniform(index as u32, surface, target);
             } else {
                 mesh.add_bisected(index as u32, surface, target);
             }
@@ -179,21 +182,11 @@ impl Mesh {
                 if surface.is_convex_quad() {
                     let (nu, nv) = quad_segments(surface, target);
                     2 * nu as u64 * nv as u64
+                } else if uniform_fits(surface, target) {
+                    let n = uniform_segments(surface, target) as u64;
+                    n * n * surface.triangles.len() as u64
                 } else {
-                    // Bisection leaves triangles at least half the target across.
-                    let c = &surface.corners;
-                    surface
-                        .triangles
-                        .iter()
-                        .map(|t| {
-                            let longest = [(0, 1), (1, 2), (2, 0)]
-                                .map(|(i, j)| c[t[i]].distance(c[t[j]]))
-                                .into_iter()
-                                .fold(0.0, f64::max);
-                            let n = segments(longest, target) as u64;
-                            n * n
-                        })
-                        .sum::<u64>()
+                    local_elements(surface, target)
                 }
             })
             .sum()
@@ -346,6 +339,96 @@ impl Mesh {
         }
     }
 
+    /// A surface whose triangles are alike in size: every triangle cut uniformly into
+    /// n² similar triangles with the same n, so that points on shared edges coincide.
+    /// Edge points are computed from the edge's lower-numbered corner, so both
+    /// triangles on an edge get the same vertex. Normals and texture coordinates are
+    /// interpolated alike (normals normalised; a flat surface keeps its own).
+    fn add_uniform(&mut self, surface_index: u32, surface: &Surface, target: f64) {
+        let corners = &surface.corners;
+        let n = uniform_segments(surface, target);
+        #[derive(Hash, PartialEq, Eq)]
+        enum Key {
+            Corner(usize),
+            Edge(usize, usize, usize),
+        }
+        // Position, normal and texture coordinates at barycentric weights over corners.
+        let at = |weights: &[(usize, usize)]| -> (DVec3, DVec3, [f64; 2]) {
+            let mut p = DVec3::ZERO;
+            let mut normal = DVec3::ZERO;
+            let mut uv = [0.0; 2];
+            for &(c, w) in weights {
+                let w = w as f64 / n as f64;
+                p += w * corners[c];
+                if let Some(normals) = &surface.shading_normals {
+                    normal += w * normals[c];
+                }
+                if let Some(t) = &surface.texcoords {
+                    uv = [uv[0] + w * t[c][0], uv[1] + w * t[c][1]];
+                }
+            }
+            let normal = if surface.shading_normals.is_some() {
+                normal.try_normalize().unwrap_or(surface.normal)
+            } else {
+                surface.normal
+            };
+            (p, normal, uv)
+        };
+        let mut shared: HashMap<Key, u32> = HashMap::new();
+        for t in &surface.triangles {
+            // Grid point (i, j) is corner t[0] + i/n (t[1]-t[0]) + j/n (t[2]-t[0]).
+            let mut grid = vec![0u32; (n + 1) * (n + 1)];
+            for j in 0..=n {
+                for i in 0..=(n - j) {
+                    let k = n - i - j;
+                    // Barycentric weights (k, i, j)/n on corners (t0, t1, t2).
+                    let weights = [(t[0], k), (t[1], i), (t[2], j)];
+                    let nonzero: Vec<(usize, usize)> = weights.iter().copied().filter(|w| w.1 > 0).collect();
+                    let key = match nonzero.as_slice() {
+                        [(c, _)] => Some(Key::Corner(*c)),
+                        [(a, wa), (b, wb)] => {
+                            let (lo, hi, w_hi) = if a < b { (*a, *b, *wb) } else { (*b, *a, *wa) };
+                            Some(Key::Edge(lo, hi, w_hi))
+                        }
+                        _ => None,
+                    };
+                    let (p, normal, uv) = match &key {
+                        Some(Key::Corner(c)) => {
+                            let (_, normal, uv) = at(&[(*c, n)]);
+                            (corners[*c], normal, uv)
+                        }
+                        Some(Key::Edge(lo, hi, w)) => {
+                            let (_, normal, uv) = at(&[(*lo, n - w), (*hi, *w)]);
+                            (corners[*lo].lerp(corners[*hi], *w as f64 / n as f64), normal, uv)
+                        }
+                        None => {
+                            let (_, normal, uv) = at(&weights);
+                            let p = (k as f64 * corners[t[0]] + i as f64 * corners[t[1]] + j as f64 * corners[t[2]])
+                                / n as f64;
+                            (p, normal, uv)
+                        }
+                    };
+                    let id = match key {
+                        Some(key) => {
+                            *shared.entry(key).or_insert_with(|| self.push_vertex(surface_index, p, normal, uv))
+                        }
+                        None => self.push_vertex(surface_index, p, normal, uv),
+                    };
+                    grid[j * (n + 1) + i] = id;
+                }
+            }
+            let g = |i: usize, j: usize| grid[j * (n + 1) + i];
+            for j in 0..n {
+                for i in 0..(n - j) {
+                    self.push_element(surface_index, [g(i, j), g(i + 1, j), g(i, j + 1)]);
+                    if i + j + 1 < n {
+                        self.push_element(surface_index, [g(i + 1, j), g(i + 1, j + 1), g(i, j + 1)]);
+                    }
+                }
+            }
+        }
+    }
+
     /// Any other surface: its triangles refined by longest-edge bisection until no
     /// edge is longer than `target` (conforming across the surface's own edges, so
     /// the faces it was joined from mesh as one).
@@ -382,6 +465,44 @@ fn quad_segments(surface: &Surface, target: f64) -> (usize, usize) {
         segments(c[0].distance(c[1]).max(c[3].distance(c[2])), side),
         segments(c[1].distance(c[2]).max(c[0].distance(c[3])), side),
     )
+}
+
+/// The uniform subdivision of a triangulated surface: every triangle into n² by the
+/// surface's longest edge.
+fn uniform_segments(surface: &Surface, target: f64) -> usize {
+    let c = &surface.corners;
+    let longest = surface
+        .triangles
+        .iter()
+        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+        .map(|(a, b)| c[a].distance(c[b]))
+        .fold(0.0, f64::max);
+    segments(longest, target)
+}
+
+/// Elements if each triangle were cut by its own longest edge: what bisection makes, about.
+fn local_elements(surface: &Surface, target: f64) -> u64 {
+    let c = &surface.corners;
+    surface
+        .triangles
+        .iter()
+        .map(|t| {
+            let longest =
+                [(0, 1), (1, 2), (2, 0)].map(|(i, j)| c[t[i]].distance(c[t[j]])).into_iter().fold(0.0, f64::max);
+            let n = segments(longest, target) as u64;
+            n * n
+        })
+        .sum()
+}
+
+/// Whether a surface's triangles are alike enough in size for one uniform n over all
+/// of them (at most a quarter more elements than cutting each by its own size): then
+/// the uniform split, whose elements are similar to the triangles and exactly the
+/// target's size, beats bisection, which halves edges and so lands anywhere between
+/// half the target and the target (up to twice the elements on one triangle).
+fn uniform_fits(surface: &Surface, target: f64) -> bool {
+    let n = uniform_segments(surface, target) as u64;
+    4 * n * n * surface.triangles.len() as u64 <= 5 * local_elements(surface, target)
 }
 
 /// Number of segments that make pieces of `length` no longer than `target` (to within
