@@ -2,7 +2,7 @@
 //! faces joined into the surfaces the mesher subdivides.
 //!
 //! Two faces that share an edge (the same two welded vertices, opposite directions,
-//! and no third face on it) and a material are joined
+//! and no third face on it), a material and an OBJ object (`o`/`g`) are joined
 //! - into one **planar** surface when they are coplanar (meshed together: no seam
 //!   and no T-junction between them);
 //! - into one **curved** surface when the edge is smooth: the file's vertex normals
@@ -236,7 +236,9 @@ pub(crate) fn join(
             }
             _ => true,
         };
-        if a.material != b.material || texture_seam {
+        // One OBJ object too, so that `[meshing.edges]` by object and the report's
+        // object names mean what they say.
+        if a.material != b.material || a.object != b.object || texture_seam {
             continue;
         }
         let mirror = materials[a.material as usize].kind == MaterialKind::Mirror;
@@ -329,6 +331,7 @@ pub(crate) fn join(
                 .unwrap_or(first.normal)
         };
         local.clear();
+        let mut smooth_fans = false;
         let mut surface_corners = Vec::new();
         let mut normals = Vec::new();
         let mut texcoords = Vec::new();
@@ -340,7 +343,11 @@ pub(crate) fn join(
                     let root = corners.root(corner_base[f] + k as u32);
                     *local.entry(root).or_insert_with(|| {
                         surface_corners.push(vertices[facet.ids[k] as usize]);
-                        normals.push(fan_normal(root as usize, facet.normal));
+                        // A flat fan of a planar surface takes the surface's normal
+                        // (its faces' differ from it by rounding only).
+                        let flat = if is_curved { facet.normal } else { normal };
+                        smooth_fans |= fan_smooth[root as usize];
+                        normals.push(fan_normal(root as usize, flat));
                         texcoords.push(facet.texcoords.as_ref().map_or([0.0; 2], |t| t[k]));
                         surface_corners.len() - 1
                     })
@@ -348,7 +355,9 @@ pub(crate) fn join(
                 .collect();
             triangles.extend(facet.triangles.iter().map(|t| t.map(|i| index[i])));
         }
-        let shaded = normals.iter().any(|n| n.dot(normal) < 1.0 - 1e-12) || is_curved;
+        // Shading normals where the surface is curved, or where a planar one (a mirror
+        // facet) has smooth neighbours.
+        let shaded = is_curved || smooth_fans;
         let mut surface = Surface {
             corners: surface_corners,
             triangles,
