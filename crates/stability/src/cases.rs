@@ -305,7 +305,7 @@ pub fn scale() -> Result<Vec<CaseReport>, String> {
             (
                 1e-5,
                 Bounded::P95,
-                "1e-5 at the 95th percentile (measured 2e-10, max 3e-9): the mesh, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal may decide a few grazing samples differently; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 9e-2 at this residual (seed_to_seed_p95)",
+                "1e-5 at the 95th percentile (measured 2e-10, max 3e-9): the mesh, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal may decide a few grazing samples differently; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 4e-2 at this residual (seed_to_seed_p95)",
             ),
         );
         r.extra.insert("seed_to_seed_p95".into(), noise.p95);
