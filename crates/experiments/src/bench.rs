@@ -139,14 +139,6 @@ struct BenchReport {
     peak_memory_bytes: Option<u64>,
 }
 
-/// The process's peak resident set size, from `/proc/self/status` (Linux).
-fn peak_memory_bytes() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
-
 /// Seconds taken by one run of `work`.
 fn time(work: impl FnOnce()) -> f64 {
     let t = Instant::now();
@@ -408,7 +400,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         modes,
         setup,
         solve_to,
-        peak_memory_bytes: peak_memory_bytes(),
+        peak_memory_bytes: espelho_pipeline::peak_memory_bytes(),
     };
     println!(
         "espelho bench: {} ({} elements; {} shots; view {})",

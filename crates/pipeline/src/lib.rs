@@ -21,3 +21,12 @@ pub use settings::{Flags, RunSettings};
 /// marked partial. A second Ctrl-C exits at once (outputs are written atomically, so
 /// no file is left half-written either way).
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+/// The process's peak resident set size in bytes, from `/proc/self/status`
+/// (`VmHWM`, Linux); `None` where the system does not tell.
+pub fn peak_memory_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}

@@ -132,6 +132,15 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
             b.arrived.iter().sum::<f64>(),
             b.deposited.iter().sum::<f64>()
         ));
+        if let Some(depth) = m.least_depth {
+            progress.stage(&format!(
+                "mirrors ({}): {} shots met more than {} chains of apertures and followed fewer reflections than --mirror-depth {} (down to {depth}); --mirrors flux follows any depth",
+                m.mode.name(),
+                m.depth_limited_shots,
+                espelho_radiosity::mirrors::MAX_CHAINS_PER_SHOT,
+                m.max_depth
+            ));
+        }
     }
     let full = solver.shown_radiance(&solution);
     let indirect = (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
@@ -293,6 +302,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
         direct_lights: lights.as_ref().map(|l| l.summary),
         phases: &p.phases,
         warnings: &p.scene.warnings,
+        peak_memory_bytes: crate::peak_memory_bytes(),
     };
     write_json(&out.join("report.json"), &report).map_err(|e| io("report.json", e))?;
     progress.stage(&format!("wrote image.exr, image.png, mesh.ply and report.json in {}", out.display()));
@@ -398,6 +408,7 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<
         settings: &p.settings,
         phases: &p.phases,
         warnings: &p.scene.warnings,
+        peak_memory_bytes: crate::peak_memory_bytes(),
     };
     write_json(&out.join("report.json"), &report).map_err(|e| io("report.json", e))?;
     progress.stage(&format!("wrote image.exr, variance.exr, image.png and report.json in {}", out.display()));

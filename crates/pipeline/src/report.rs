@@ -30,6 +30,9 @@ pub struct Report<'a> {
     pub direct_lights: Option<LightSummary>,
     pub phases: &'a [Phase],
     pub warnings: &'a [String],
+    /// The process's peak resident memory when the report was written, in bytes
+    /// (`VmHWM`, where the system tells).
+    pub peak_memory_bytes: Option<u64>,
 }
 
 /// The mesh's counts.
@@ -93,4 +96,7 @@ pub struct PathReport<'a> {
     pub settings: &'a RunSettings,
     pub phases: &'a [Phase],
     pub warnings: &'a [String],
+    /// The process's peak resident memory when the report was written, in bytes
+    /// (`VmHWM`, where the system tells).
+    pub peak_memory_bytes: Option<u64>,
 }

@@ -319,3 +319,45 @@ fn edge_on_and_touching_mirrors_give_finite_non_negative_results() {
         }
     });
 }
+
+/// A concave mirror (the inside of a tessellated hemisphere, 16 × 32 facets, each its
+/// own aperture) over a diffuse floor: its facets face one another, so chains of two
+/// number about 512 × 511, far past `MAX_CHAINS_PER_SHOT`. `images` then follows each
+/// shot to depth 1 only and says so; `flux`, whose paths do not multiply, is never cut.
+#[test]
+fn images_caps_the_chains_of_a_curved_mirror_and_reports_it() {
+    let (rings, sides) = (8, 32);
+    let point = |i: usize, j: usize| {
+        let theta = std::f64::consts::FRAC_PI_2 * i as f64 / rings as f64;
+        let phi = std::f64::consts::TAU * j as f64 / sides as f64;
+        DVec3::new(theta.sin() * phi.cos(), 0.2 + theta.cos(), -theta.sin() * phi.sin()) * 2.0
+    };
+    let mut obj = ObjBuilder::default();
+    for i in 0..rings {
+        for j in 0..sides {
+            let (a, b, c, d) = (point(i, j), point(i + 1, j), point(i + 1, j + 1), point(i, j + 1));
+            // Wound to face inwards (towards the centre).
+            if i == 0 {
+                obj.polygon("chrome", &[a, c, b]);
+            } else {
+                obj.polygon("chrome", &[a, d, c, b]);
+            }
+        }
+    }
+    obj.polygon("floor", &horizontal_rect(-1.0, 1.0, -1.0, 1.0, 0.0, false));
+    obj.polygon("light", &horizontal_rect(-0.1, 0.1, -0.1, 0.1, 1.0, true));
+    let scene = obj.scene(
+        "newmtl chrome\nillum 3\nKs 0.9 0.9 0.9\nnewmtl floor\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 10 10 10\n",
+    );
+    assert!(scene.surfaces.len() > rings * sides, "every facet its own mirror surface");
+    each_backend(|backend| {
+        for (mode, cut) in [(MirrorMode::Images, true), (MirrorMode::Flux, false)] {
+            let settings =
+                SolverSettings { mirrors: mode, mirror_depth: 2, max_shots: 3, residual: 0.0, ..Default::default() };
+            let (_, solution) = solve(backend, &scene, 1.0, settings);
+            let m = solution.mirrors.expect("mirror transport ran");
+            assert_eq!(m.depth_limited_shots > 0, cut, "{}: {} shots cut", mode.name(), m.depth_limited_shots);
+            assert_eq!(m.least_depth, cut.then_some(1), "{}", mode.name());
+        }
+    });
+}

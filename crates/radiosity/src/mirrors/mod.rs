@@ -13,6 +13,7 @@
 
 pub mod flux;
 pub(crate) mod images;
+pub use images::MAX_CHAINS_PER_SHOT;
 pub mod paper;
 pub(crate) mod paths;
 
