@@ -403,3 +403,23 @@ fn a_keyhole_face_is_triangulated_and_a_crossing_one_refused_with_its_line() {
     let e = scene_with(bowtie, MTL, "").unwrap_err().to_string();
     assert!(e.contains("s.obj:7") && e.contains("crosses itself"), "{e}");
 }
+
+#[test]
+fn the_shipped_smooth_scene_has_its_smooth_surfaces() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/smooth/smooth.toml");
+    let scene = Scene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
+    let of = |object: &'static str| scene.surfaces.iter().filter(move |s| s.object == object);
+    // The diffuse sphere (by its vn) and the torus (by the crease angle): one curved surface each.
+    for object in ["ball", "ring"] {
+        assert_eq!(of(object).count(), 1, "{object}");
+        assert!(of(object).all(|s| !s.planar && s.shading_normals.is_some()), "{object}");
+    }
+    // The mirror ball: one planar facet per face, each with the smooth normals of its fan.
+    assert_eq!(of("mirror_ball").count(), 16 * 32);
+    assert!(of("mirror_ball").all(|s| s.planar && s.shading_normals.is_some()));
+    // The box: six flat walls and the light.
+    assert_eq!(scene.surfaces.iter().filter(|s| s.planar && s.shading_normals.is_none()).count(), 7);
+    let settings = scene.meshing().mesh_settings(&scene);
+    check_mesh(&scene, &settings);
+}
