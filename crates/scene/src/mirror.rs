@@ -113,7 +113,17 @@ impl Apertures {
         let mirrors: Vec<usize> = (0..scene.surfaces.len())
             .filter(|&s| scene.material_of(&scene.surfaces[s]).kind == MaterialKind::Mirror)
             .collect();
-        let sizes: Vec<f64> = mirrors.iter().map(|&s| diameter(&scene.surfaces[s].corners)).collect();
+        // Each mirror's size: its diameter, or for a joined mirror of many corners the
+        // diagonal of their bounding box (at most √3 times as large), which is linear.
+        let size = |corners: &[DVec3]| {
+            if corners.len() <= 64 {
+                return diameter(corners);
+            }
+            let (lo, hi) =
+                corners.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+            (hi - lo).length()
+        };
+        let sizes: Vec<f64> = mirrors.iter().map(|&s| size(&scene.surfaces[s].corners)).collect();
         let cell = PLANARITY_TOLERANCE * sizes.iter().copied().fold(0.0, f64::max);
         let key = |p: DVec3| -> [i64; 3] {
             if cell > 0.0 {
