@@ -320,9 +320,9 @@ fn edge_on_and_touching_mirrors_give_finite_non_negative_results() {
     });
 }
 
-/// A concave mirror (the inside of a tessellated hemisphere, 16 × 32 facets, each its
+/// A concave mirror (the inside of a tessellated hemisphere, 8 × 32 facets, each its
 /// own aperture) over a diffuse floor: its facets face one another, so chains of two
-/// number about 512 × 511, far past `MAX_CHAINS_PER_SHOT`. `images` then follows each
+/// number up to 256 × 255, far past `MAX_CHAINS_PER_SHOT`. `images` then follows each
 /// shot to depth 1 only and says so; `flux`, whose paths do not multiply, is never cut.
 #[test]
 fn images_caps_the_chains_of_a_curved_mirror_and_reports_it() {
