@@ -104,7 +104,10 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
     let mut phases = Vec::new();
 
     let t = Instant::now();
-    let scene = load_scene(request)?;
+    let working = progress.working("loading");
+    let scene = load_scene(request);
+    working.finish_and_clear();
+    let scene = scene?;
     phases.push(Phase { name: "load", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     let joined = &scene.joined;
     progress.stage(&format!(
@@ -124,14 +127,16 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
     let mesh_settings = settings.mesh;
     let estimated_elements = Mesh::estimate_elements(&scene, &mesh_settings, &scene.edge_overrides);
     check_memory(estimated_elements, &mesh_settings).map_err(|e| format!("{}: {e}", scene.source))?;
-    let (mesh, mirror_meshing) = if scene.has_mirrors() && settings.meshing.mirror_adapt {
-        let adapted = adapt_mirrors(&scene, &mesh_settings, &backend).map_err(|e| e.to_string())?;
-        (adapted.mesh, adapted.reports)
+    let working = progress.working("meshing");
+    let meshed = if scene.has_mirrors() && settings.meshing.mirror_adapt {
+        adapt_mirrors(&scene, &mesh_settings, &backend).map(|a| (a.mesh, a.reports)).map_err(|e| e.to_string())
     } else {
         let mesh = Mesh::build(&scene, &mesh_settings);
         let report = fixed_mirror_report(&scene, &mesh, &mesh_settings);
-        (mesh, report)
+        Ok((mesh, report))
     };
+    working.finish_and_clear();
+    let (mesh, mirror_meshing) = meshed?;
     phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     interrupted("meshing")?;
     // One line per mirror surface while they are few (a tessellated mirror has hundreds).
@@ -160,7 +165,10 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
     ));
 
     let t = Instant::now();
-    let caster = backend.build(&mesh).map_err(|e| e.to_string())?;
+    let working = progress.working("building");
+    let caster = backend.build(&mesh);
+    working.finish_and_clear();
+    let caster = caster.map_err(|e| e.to_string())?;
     phases.push(Phase { name: "build_bvh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     progress.stage(&format!("built the {} scene", backend.name()));
     interrupted("building the ray-casting scene")?;

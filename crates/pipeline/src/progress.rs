@@ -44,6 +44,15 @@ impl Progress {
         bar
     }
 
+    /// A spinner that turns by itself while a phase without steps of its own runs
+    /// (loading, meshing, building the ray-casting scene); finish it when the phase
+    /// ends. Hidden when not on a terminal.
+    pub fn working(&self, label: &str) -> ProgressBar {
+        let bar = self.spinner(label);
+        bar.enable_steady_tick(std::time::Duration::from_millis(100));
+        bar
+    }
+
     /// A spinner with a message (hidden when not on a terminal).
     pub fn spinner(&self, label: &str) -> ProgressBar {
         if !self.terminal {

@@ -92,8 +92,10 @@ impl Shown {
 /// and the vertex radiance to show (with the ambient term when asked for).
 pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
     let t = Instant::now();
+    let working = progress.working("setting up");
     let solver =
         p.pool.install(|| Solver::new(&p.scene, &p.mesh, p.settings.solver)).with_interrupt(&crate::INTERRUPTED);
+    working.finish_and_clear();
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
     progress.stage(&format!(
         "first pass set up: {} receivers{} in {:.2}s",
