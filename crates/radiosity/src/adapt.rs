@@ -191,7 +191,7 @@ fn worst_landing_gap(mesh: &Mesh, caster: &dyn RayCaster, s: usize) -> f64 {
             let d = ray.direction.as_dvec3().normalize();
             let point = mesh.point_at(p, hit.u, hit.v);
             let spawn = SurfacePoint { position: point, normal: n, scale: attributes.scale[p] };
-            second.push(ray_from(&spawn, d - 2.0 * d.dot(n) * n));
+            second.push(ray_from(&spawn, d.reflect(n)));
             second_which.push(p);
         }
         let mut hits = vec![None; second.len()];

@@ -352,14 +352,12 @@ impl Mesh {
             Corner(usize),
             Edge(usize, usize, usize),
         }
-        // Position, normal and texture coordinates at barycentric weights over corners.
-        let at = |weights: &[(usize, usize)]| -> (DVec3, DVec3, [f64; 2]) {
-            let mut p = DVec3::ZERO;
+        // Normal and texture coordinates at barycentric weights (in n-ths) over corners.
+        let attributes_at = |weights: &[(usize, usize)]| -> (DVec3, [f64; 2]) {
             let mut normal = DVec3::ZERO;
             let mut uv = [0.0; 2];
             for &(c, w) in weights {
                 let w = w as f64 / n as f64;
-                p += w * corners[c];
                 if let Some(normals) = &surface.shading_normals {
                     normal += w * normals[c];
                 }
@@ -372,7 +370,7 @@ impl Mesh {
             } else {
                 surface.normal
             };
-            (p, normal, uv)
+            (normal, uv)
         };
         let mut shared: HashMap<Key, u32> = HashMap::new();
         for t in &surface.triangles {
@@ -392,21 +390,16 @@ impl Mesh {
                         }
                         _ => None,
                     };
-                    let (p, normal, uv) = match &key {
-                        Some(Key::Corner(c)) => {
-                            let (_, normal, uv) = at(&[(*c, n)]);
-                            (corners[*c], normal, uv)
-                        }
-                        Some(Key::Edge(lo, hi, w)) => {
-                            let (_, normal, uv) = at(&[(*lo, n - w), (*hi, *w)]);
-                            (corners[*lo].lerp(corners[*hi], *w as f64 / n as f64), normal, uv)
-                        }
-                        None => {
-                            let (_, normal, uv) = at(&weights);
-                            let p = (k as f64 * corners[t[0]] + i as f64 * corners[t[1]] + j as f64 * corners[t[2]])
-                                / n as f64;
-                            (p, normal, uv)
-                        }
+                    let (p, (normal, uv)) = match &key {
+                        Some(Key::Corner(c)) => (corners[*c], attributes_at(&[(*c, n)])),
+                        Some(Key::Edge(lo, hi, w)) => (
+                            corners[*lo].lerp(corners[*hi], *w as f64 / n as f64),
+                            attributes_at(&[(*lo, n - w), (*hi, *w)]),
+                        ),
+                        None => (
+                            (k as f64 * corners[t[0]] + i as f64 * corners[t[1]] + j as f64 * corners[t[2]]) / n as f64,
+                            attributes_at(&weights),
+                        ),
                     };
                     let id = match key {
                         Some(key) => {

@@ -8,7 +8,7 @@
 
 use glam::DVec3;
 
-use crate::polygon::{coordinate_scale, diameter, PLANARITY_TOLERANCE};
+use crate::polygon::{coordinate_scale, size as polygon_size, PLANARITY_TOLERANCE};
 use crate::{MaterialKind, Scene};
 
 /// One planar mirror window: one or more coplanar touching mirror surfaces of one material.
@@ -38,7 +38,7 @@ impl Aperture {
     /// Reflection of a direction through the aperture's plane.
     #[inline]
     pub fn reflect_vector(&self, v: DVec3) -> DVec3 {
-        v - 2.0 * v.dot(self.normal) * self.normal
+        v.reflect(self.normal)
     }
 
     /// Whether any of `points` lies strictly on the front side of the plane.
@@ -113,17 +113,8 @@ impl Apertures {
         let mirrors: Vec<usize> = (0..scene.surfaces.len())
             .filter(|&s| scene.material_of(&scene.surfaces[s]).kind == MaterialKind::Mirror)
             .collect();
-        // Each mirror's size: its diameter, or for a joined mirror of many corners the
-        // diagonal of their bounding box (at most √3 times as large), which is linear.
-        let size = |corners: &[DVec3]| {
-            if corners.len() <= 64 {
-                return diameter(corners);
-            }
-            let (lo, hi) =
-                corners.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
-            (hi - lo).length()
-        };
-        let sizes: Vec<f64> = mirrors.iter().map(|&s| size(&scene.surfaces[s].corners)).collect();
+        // Each mirror's size (a joined mirror can have many corners).
+        let sizes: Vec<f64> = mirrors.iter().map(|&s| polygon_size(&scene.surfaces[s].corners)).collect();
         let cell = PLANARITY_TOLERANCE * sizes.iter().copied().fold(0.0, f64::max);
         let key = |p: DVec3| -> [i64; 3] {
             if cell > 0.0 {

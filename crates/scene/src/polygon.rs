@@ -32,6 +32,17 @@ pub fn diameter(points: &[DVec3]) -> f64 {
     d
 }
 
+/// The polygon's diameter while it has few corners, else the diagonal of its
+/// bounding box (at most √3 times the diameter), which is linear in the corners: a
+/// size for tolerances, for point sets as large as a joined surface's.
+pub fn size(points: &[DVec3]) -> f64 {
+    if points.len() <= 64 {
+        return diameter(points);
+    }
+    let (lo, hi) = points.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+    (hi - lo).length()
+}
+
 /// Relative tolerance for planarity: a corner farther than this times the
 /// polygon's diameter from its mean plane makes the polygon non-planar.
 /// 1e-6 is far above f64 rounding of millimetre or metre coordinates and far

@@ -186,7 +186,7 @@ fn radiance(
                 for (t, r) in throughput.iter_mut().zip(reflectance) {
                     *t *= r;
                 }
-                let reflected = d - 2.0 * d.dot(shading) * shading;
+                let reflected = d.reflect(shading);
                 if reflected.dot(n) <= 0.0 {
                     break;
                 }

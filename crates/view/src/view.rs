@@ -314,7 +314,7 @@ fn render_tile(
                     // a reflection it sends below the true face is lost.
                     let d = incoming.normalize();
                     let shading = view.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
-                    let reflected = d - 2.0 * d.dot(shading) * shading;
+                    let reflected = d.reflect(shading);
                     if reflected.dot(normal) <= 0.0 {
                         continue;
                     }

@@ -319,7 +319,7 @@ impl CentreRays {
                 chain.length += chain.last.distance(point);
                 chain.last = point;
                 chain.mirrors.push((point, mesh.elements[e].area, -chain.direction.dot(n)));
-                chain.direction -= 2.0 * chain.direction.dot(n) * n;
+                chain.direction = chain.direction.reflect(n);
                 let spawn = SurfacePoint { position: point, normal: n, scale: attributes.scale[e] };
                 reflected_rays.push(ray_from(&spawn, chain.direction));
                 reflected.push(chain);
