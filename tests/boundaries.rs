@@ -16,13 +16,7 @@ fn the_block_top_rim_is_lit_as_the_path_tracer_sees_it() {
     each_backend(|backend| {
         let scene = Scene::builtin();
         let meshing = scene.meshing();
-        let mesh = Mesh::build(
-            &scene,
-            &MeshSettings {
-                max_edge: meshing.max_edge.expect("the built-in scene sets max_edge"),
-                mirror_max_edge: meshing.mirror_max_edge.expect("and mirror_max_edge"),
-            },
-        );
+        let mesh = Mesh::build(&scene, &meshing.mesh_settings(&scene));
         let caster = backend.build(&mesh).unwrap();
         let settings = SolverSettings { max_seconds: f64::INFINITY, ..Default::default() };
         let solution = Solver::new(&scene, &mesh, settings).solve(caster.as_ref(), &mut |_, _| {});

@@ -22,7 +22,7 @@ fn scene(obj: &ObjBuilder, mtl: &str, eye: [f64; 3], target: [f64; 3], up: [f64;
 }
 
 fn build(backend: Backend, scene: &Scene, max_edge: f64) -> (Mesh, Box<dyn RayCaster>) {
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, max_edge));
     let caster = backend.build(&mesh).unwrap();
     (mesh, caster)
 }

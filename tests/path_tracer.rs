@@ -16,7 +16,7 @@ fn scene(obj: &str, mtl: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Sce
 }
 
 fn trace(backend: Backend, scene: &Scene, size: u32, spp: u32, seed: u64) -> PathImage {
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge: 10.0, mirror_max_edge: 10.0 });
+    let mesh = Mesh::build(scene, &MeshSettings::elements(10.0, 10.0));
     let caster = backend.build(&mesh).unwrap();
     let path_scene = PathScene::new(&mesh);
     let camera = PinholeCamera::new(&scene.camera, size, size);
@@ -37,7 +37,7 @@ fn trace(backend: Backend, scene: &Scene, size: u32, spp: u32, seed: u64) -> Pat
 fn first_hit_two_pass(backend: Backend, scene: &Scene, size: u32, max_edge: f64) -> espelho_view::view::Image {
     use espelho_radiosity::{Solver, SolverSettings};
     use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, max_edge));
     let caster = backend.build(&mesh).unwrap();
     let solution = Solver::new(scene, &mesh, SolverSettings { residual: 0.0, ..Default::default() })
         .solve(caster.as_ref(), &mut |_, _| {});
@@ -151,7 +151,7 @@ fn path_tracer_is_deterministic_and_progressive() {
                 .install(|| trace(backend, &s, 16, 8, 9))
         };
         assert_eq!(run(1), run(2));
-        let mesh = Mesh::build(&s, &MeshSettings { max_edge: 10.0, mirror_max_edge: 10.0 });
+        let mesh = Mesh::build(&s, &MeshSettings::elements(10.0, 10.0));
         let caster = backend.build(&mesh).unwrap();
         let path_scene = PathScene::new(&mesh);
         let camera = PinholeCamera::new(&s.camera, 16, 16);

@@ -147,7 +147,7 @@ pub fn run_study(args: &StudyArgs, given: std::collections::BTreeSet<String>) ->
             .collect()
     };
     let with = |mode| SolverSettings { mirrors: mode, ..p.settings.solver };
-    let settings = MeshSettings { max_edge: p.settings.mesh.max_edge, mirror_max_edge: base_edge };
+    let settings = MeshSettings { mirror_max_edge: base_edge, ..p.settings.mesh };
 
     let reference_mesh = Mesh::build_with_edges(&p.scene, &settings, &mirrors_at(base_edge));
     let reference = run(&p.scene, &reference_mesh, with(MirrorMode::Images), &p.backend, &p.pool)?;

@@ -157,11 +157,13 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         progress.stage(&format!("and {} more mirror surfaces: {patches} patches (report.json lists each)", rest.len()));
     }
     progress.stage(&format!(
-        "meshed: {} elements (estimated {estimated_elements}), {} vertices (max edge {}, mirrors {})",
+        "meshed: {} elements (estimated {estimated_elements}), {} vertices, {} shooting patches (max edge {}, mirrors {}, patches {})",
         mesh.elements.len(),
         mesh.positions.len(),
+        mesh.patches.len(),
         significant(mesh_settings.max_edge),
-        significant(mesh_settings.mirror_max_edge)
+        significant(mesh_settings.mirror_max_edge),
+        if mesh_settings.patch_edge > 0.0 { significant(mesh_settings.patch_edge) } else { "one element".to_string() }
     ));
 
     let t = Instant::now();

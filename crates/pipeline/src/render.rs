@@ -284,6 +284,8 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
             elements: p.mesh.elements.len(),
             vertices: p.mesh.positions.len(),
             diffuse_elements: p.mesh.elements.len() - mirror_elements,
+            patches: p.mesh.patches.len(),
+            patch_edge: p.settings.mesh.patch_edge,
             mirror_elements,
             receiver_vertices: p.mesh.vertex_diffuse.iter().filter(|&&d| d).count(),
             joined: p.scene.joined,

@@ -115,14 +115,165 @@ impl Triangle {
 fn contour_sum(normal: DVec3, rays: &[DVec3]) -> f64 {
     let mut sum = 0.0;
     for i in 0..rays.len() {
-        let (a, b) = (rays[i], rays[(i + 1) % rays.len()]);
-        let cross = a.cross(b);
-        let sine = cross.length();
-        if sine > 0.0 {
-            sum += angle(sine, a.dot(b)) / sine * normal.dot(cross);
-        }
+        sum += edge_term(normal, rays[i], rays[(i + 1) % rays.len()]);
     }
     sum
+}
+
+/// One edge's term of Lambert's contour sum, γ n·(a × b)/|a × b|, between the unit rays `a` and `b`.
+#[inline]
+fn edge_term(normal: DVec3, a: DVec3, b: DVec3) -> f64 {
+    let cross = a.cross(b);
+    let sine = cross.length();
+    if sine > 0.0 {
+        angle(sine, a.dot(b)) / sine * normal.dot(cross)
+    } else {
+        0.0
+    }
+}
+
+/// A shooting patch, one or more triangles of one surface, prepared for many point
+/// form factors: [`point_to_triangle`] summed over its triangles, which on a planar
+/// patch wholly above the receiver's horizon is one contour integral over its
+/// outline (the interior edges' terms cancel in pairs, \[BRW89\]).
+#[derive(Debug, Clone)]
+pub struct Shooter {
+    pub triangles: Vec<Triangle>,
+    /// A planar patch of more than one triangle: its outline.
+    outline: Option<Outline>,
+    area: f64,
+    centroid: DVec3,
+    /// The far field of the whole patch starts at this squared distance (see [`FAR_FIELD_RATIO`]).
+    far_field_squared: f64,
+    magnitude: f64,
+    /// Each triangle's radiosity relative to the patch's mean, when they differ
+    /// ([`Shooter::with_weights`]).
+    weights: Option<Vec<f64>>,
+}
+
+/// The boundary of a planar patch: the edges only one of its triangles uses, each
+/// directed as in that triangle (counter-clockwise seen from the front).
+#[derive(Debug, Clone)]
+struct Outline {
+    points: Vec<DVec3>,
+    edges: Vec<[u32; 2]>,
+    normal: DVec3,
+}
+
+impl Shooter {
+    /// A patch of the triangles `corners`, each with the unit normal of its emitting
+    /// side, given by the indices of its corners in `vertices` (shared corners share
+    /// an index). `planar`: all lie in one plane, facing one way.
+    /// Precondition: at least one triangle.
+    pub fn new(vertices: &[[u32; 3]], corners: &[[DVec3; 3]], normals: &[DVec3], planar: bool) -> Shooter {
+        let triangles: Vec<Triangle> = corners.iter().zip(normals).map(|(&c, &n)| Triangle::new(c, n)).collect();
+        let area: f64 = triangles.iter().map(|t| t.area).sum();
+        let centroid = triangles.iter().map(|t| t.centroid * t.area).sum::<DVec3>() / area;
+        let diameter_squared = corners
+            .iter()
+            .flatten()
+            .map(|c| c.distance_squared(centroid))
+            .fold(0.0, f64::max)
+            * 4.0;
+        let magnitude = triangles.iter().map(|t| t.magnitude).fold(0.0, f64::max);
+        let outline = (planar && triangles.len() > 1).then(|| {
+            let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+            for t in vertices {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+                }
+            }
+            let mut index: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
+            let mut points = Vec::new();
+            let mut edges = Vec::new();
+            let mut local = |v: u32, p: DVec3, points: &mut Vec<DVec3>| -> u32 {
+                *index.entry(v).or_insert_with(|| {
+                    points.push(p);
+                    (points.len() - 1) as u32
+                })
+            };
+            for (t, c) in vertices.iter().zip(corners) {
+                for k in 0..3 {
+                    let (a, b) = (t[k], t[(k + 1) % 3]);
+                    if uses[&(a.min(b), a.max(b))] == 1 {
+                        let i = local(a, c[k], &mut points);
+                        let j = local(b, c[(k + 1) % 3], &mut points);
+                        edges.push([i, j]);
+                    }
+                }
+            }
+            Outline { points, edges, normal: normals[0] }
+        });
+        Shooter {
+            triangles,
+            outline,
+            area,
+            centroid,
+            far_field_squared: diameter_squared / (FAR_FIELD_RATIO * FAR_FIELD_RATIO),
+            magnitude,
+            weights: None,
+        }
+    }
+
+    /// Σ wᵢ F(dA → Tᵢ) over the triangles (wᵢ = 1 unless weighted).
+    fn triangle_sum(&self, point: DVec3, normal: DVec3) -> f64 {
+        match &self.weights {
+            Some(weights) => {
+                self.triangles.iter().zip(weights).map(|(t, &w)| if w > 0.0 { w * t.form_factor_from(point, normal) } else { 0.0 }).sum()
+            }
+            None => self.triangles.iter().map(|t| t.form_factor_from(point, normal)).sum(),
+        }
+    }
+
+    /// The patch with triangle i emitting `weights[i]` times the mean radiosity
+    /// (Σ wᵢ Aᵢ = A): the form factor becomes Σ wᵢ F(dA → Tᵢ), the light the patch
+    /// sends as its triangles hold it. Precondition: one weight per triangle.
+    pub fn with_weights(mut self, weights: Vec<f64>) -> Shooter {
+        self.weights = Some(weights);
+        self
+    }
+
+    /// The unoccluded form factor from a differential area at `point` with unit
+    /// `normal` to the whole patch: Σ [`point_to_triangle`] over its triangles, exact
+    /// as they are. Precondition: `point` is not on the patch.
+    pub fn form_factor_from(&self, point: DVec3, normal: DVec3) -> f64 {
+        let Some(outline) = &self.outline else {
+            return self.triangle_sum(point, normal);
+        };
+        let magnitude = point.abs().max_element().max(self.magnitude);
+        if (point - outline.points[0]).dot(outline.normal) <= IN_PLANE_TOLERANCE * magnitude {
+            return 0.0;
+        }
+        let mut below = false;
+        let mut above = false;
+        for &p in &outline.points {
+            let h = (p - point).dot(normal);
+            below |= h < 0.0;
+            above |= h > 0.0;
+        }
+        if !above {
+            return 0.0;
+        }
+        if below || self.weights.is_some() {
+            // The receiver's horizon cuts the patch (each triangle clips itself), or its
+            // triangles hold different radiosities.
+            return self.triangle_sum(point, normal);
+        }
+        let to = self.centroid - point;
+        let r2 = to.length_squared();
+        if r2 > self.far_field_squared {
+            let r = r2.sqrt();
+            return self.area * to.dot(normal) / r * (-to.dot(outline.normal) / r) / (PI * r2);
+        }
+        let mut sum = 0.0;
+        for &[i, j] in &outline.edges {
+            let a = (outline.points[i as usize] - point).normalize_or_zero();
+            let b = (outline.points[j as usize] - point).normalize_or_zero();
+            sum += edge_term(normal, a, b);
+        }
+        (sum.abs() / (2.0 * PI)).min(1.0)
+    }
 }
 
 /// The angle in [0, π] whose sine is `sine` (non-negative) and cosine `cosine`:

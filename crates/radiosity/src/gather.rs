@@ -20,7 +20,7 @@ const GATHER_TIE: f64 = 1e-12;
 pub(crate) struct Gathered {
     /// Unshot power Σ |ΔB| A, summed over channels.
     pub(crate) power: f64,
-    /// The next shooter.
+    /// The next shooting patch.
     pub(crate) best: usize,
     /// When overshooting, the power the last shot delivered per channel (else zero).
     pub(crate) captured: [f64; 3],
@@ -31,9 +31,6 @@ pub(crate) struct Gathered {
 struct GatherPart {
     /// Σ |ΔB| A over the block, summed over channels.
     power: f64,
-    /// The block's largest shooter key and its element.
-    best_key: f64,
-    best: usize,
     /// Power delivered per channel, when overshooting.
     captured: [f64; 3],
 }
@@ -49,9 +46,9 @@ pub(crate) struct Gather<'a> {
 
 impl Gather<'_> {
     /// Adds the last shot's `gains` to every receiving element's unshot radiosity and
-    /// picks the next shooter: the most unshot power or, when overshooting, the most
-    /// |ΔB + ρ·ambient|·A, what each element has left to shoot once the light still to
-    /// come has arrived (see [`crate::overshoot`]); the lowest index on ties within a
+    /// picks the next shooting patch: the most unshot power or, when overshooting, the
+    /// most |ΔB + ρ·ambient|·A, what each patch has left to shoot once the light still
+    /// to come has arrived (see [`crate::overshoot`]); the lowest index on ties within a
     /// relative 1e-12. Without overshooting `ambient` is zero.
     ///
     /// A receiving element gains the mean gain of its vertices: the area-weighted
@@ -66,42 +63,69 @@ impl Gather<'_> {
             .map(|(block, chunk)| {
                 let first = block * GATHER_BLOCK;
                 if overshoot {
-                    self.gather_block::<true>(first, chunk, gains, ambient)
+                    self.gather_block::<true>(first, chunk, gains)
                 } else {
-                    self.gather_block::<false>(first, chunk, gains, ambient)
+                    self.gather_block::<false>(first, chunk, gains)
                 }
             })
             .collect();
         let mut total = 0.0;
-        let (mut best_key, mut best, mut captured) = (-1.0, 0, [0.0f64; 3]);
+        let mut captured = [0.0f64; 3];
         for part in partial {
             total += part.power;
             for (sum, delivered) in captured.iter_mut().zip(part.captured) {
                 *sum += delivered;
             }
-            if part.best_key > best_key * (1.0 + GATHER_TIE) {
-                best_key = part.best_key;
-                best = part.best;
+        }
+        let best = self.best_patch(unshot, ambient);
+        Gathered { power: total, best, captured }
+    }
+
+    /// The patch with the most unshot power |ΔB_p| A_p (with overshooting, |ΔB_p +
+    /// ρ·ambient| A_p), ΔB_p the area-weighted mean of its elements' ([`patch_unshot`]);
+    /// the lowest index on ties within [`GATHER_TIE`]. Fixed blocks, compared in order.
+    fn best_patch(&self, unshot: &[[f64; 3]], ambient: [f64; 3]) -> usize {
+        let mesh = self.mesh;
+        let patches = &mesh.patches;
+        let overshoot = self.overshoot;
+        let parts: Vec<(f64, usize)> = (0..patches.len().div_ceil(GATHER_BLOCK))
+            .into_par_iter()
+            .map(|block| {
+                let first = block * GATHER_BLOCK;
+                let mut best = (-1.0f64, first);
+                for p in first..(first + GATHER_BLOCK).min(patches.len()) {
+                    let b = patch_unshot(mesh, unshot, p);
+                    let rho = if overshoot {
+                        mesh.attributes.diffuse_reflectance(patches.elements_of(p)[0] as usize).unwrap_or([0.0; 3])
+                    } else {
+                        [0.0; 3]
+                    };
+                    let key = (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * patches.area[p];
+                    if key > best.0 * (1.0 + GATHER_TIE) {
+                        best = (key, p);
+                    }
+                }
+                best
+            })
+            .collect();
+        let mut best = (-1.0f64, 0);
+        for part in parts {
+            if part.0 > best.0 * (1.0 + GATHER_TIE) {
+                best = part;
             }
         }
-        Gathered { power: total, best, captured }
+        best.1
     }
 
     /// One block of [`Gather::gather_unshot`]: elements `first..first + unshot.len()`.
     /// `OVERSHOOT` is the setting, a constant so that the plain loop does none of
     /// overshooting's work.
-    fn gather_block<const OVERSHOOT: bool>(
-        &self,
-        first: usize,
-        unshot: &mut [[f64; 3]],
-        gains: &[[f64; 3]],
-        ambient: [f64; 3],
-    ) -> GatherPart {
+    fn gather_block<const OVERSHOOT: bool>(&self, first: usize, unshot: &mut [[f64; 3]], gains: &[[f64; 3]]) -> GatherPart {
         let elements = &self.mesh.elements[first..first + unshot.len()];
         let receivers = &self.receivers.of_element[first..first + unshot.len()];
         let attributes = &self.mesh.attributes;
         let accumulation = self.accumulation;
-        let mut part = GatherPart { power: 0.0, best_key: -1.0, best: first, captured: [0.0; 3] };
+        let mut part = GatherPart { power: 0.0, captured: [0.0; 3] };
         for (k, ((b, element), receivers)) in unshot.iter_mut().zip(elements).zip(receivers).enumerate() {
             let rho = if OVERSHOOT { attributes.diffuse_reflectance(first + k).unwrap_or([0.0; 3]) } else { [0.0; 3] };
             let area = element.area;
@@ -116,15 +140,26 @@ impl Gather<'_> {
                 }
             }
             // |ΔB|: overshooting leaves negative unshot radiosity to correct.
-            let power = (b[0].abs() + b[1].abs() + b[2].abs()) * area;
-            part.power += power;
-            let key =
-                if OVERSHOOT { (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * area } else { power };
-            if key > part.best_key * (1.0 + GATHER_TIE) {
-                part.best_key = key;
-                part.best = first + k;
-            }
+            part.power += (b[0].abs() + b[1].abs() + b[2].abs()) * area;
         }
         part
+    }
+}
+
+/// Patch `p`'s unshot radiosity: the area-weighted mean of its elements' (an element
+/// alone: its own, exactly), which it shoots uniformly \[CCWG88, substructuring\].
+pub(crate) fn patch_unshot(mesh: &Mesh, unshot: &[[f64; 3]], p: usize) -> [f64; 3] {
+    match mesh.patches.elements_of(p) {
+        [e] => unshot[*e as usize],
+        elements => {
+            let mut power = [0.0f64; 3];
+            for &e in elements {
+                let a = mesh.elements[e as usize].area;
+                for c in 0..3 {
+                    power[c] += unshot[e as usize][c] * a;
+                }
+            }
+            power.map(|x| x / mesh.patches.area[p])
+        }
     }
 }

@@ -44,11 +44,7 @@ pub fn stratified_triangle_points(corners: [DVec3; 3], n: u32, rng: &mut Sampler
 /// ones lie in different quarters of the triangle's midpoint subdivision (the three
 /// corner triangles and the inverted middle one): a pilot of up to four rays that
 /// covers the whole shooter, each a uniform point of its quarter.
-pub fn pilot_first(corners: [DVec3; 3], mut points: Vec<DVec3>, rng: &mut Sampler) -> Vec<DVec3> {
-    for i in (1..points.len()).rev() {
-        let j = ((rng.uniform() * (i + 1) as f64) as usize).min(i);
-        points.swap(i, j);
-    }
+pub fn pilot_first(corners: [DVec3; 3], points: Vec<DVec3>, rng: &mut Sampler) -> Vec<DVec3> {
     let [a, b, c] = corners;
     let (e1, e2) = (b - a, c - a);
     let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
@@ -68,17 +64,68 @@ pub fn pilot_first(corners: [DVec3; 3], mut points: Vec<DVec3>, rng: &mut Sample
             3
         }
     };
+    pilot_first_by(points, rng, |p| quarter(*p))
+}
+
+/// `items` shuffled, then reordered so that the first ones lie in different quarters
+/// as `quarter` (0 to 3) tells them: the pilot of [`pilot_first`] for any shooter.
+pub fn pilot_first_by<T>(mut items: Vec<T>, rng: &mut Sampler, quarter: impl Fn(&T) -> usize) -> Vec<T> {
+    for i in (1..items.len()).rev() {
+        let j = ((rng.uniform() * (i + 1) as f64) as usize).min(i);
+        items.swap(i, j);
+    }
     let mut front = 0;
     let mut seen = [false; 4];
-    for i in 0..points.len() {
-        let q = quarter(points[i]);
+    for i in 0..items.len() {
+        let q = quarter(&items[i]);
         if !seen[q] {
             seen[q] = true;
-            points[front..=i].rotate_right(1);
+            items[front..=i].rotate_right(1);
             front += 1;
         }
     }
-    points
+    items
+}
+
+/// `n` points on a patch of triangles (`corners`, of `areas`, in an order where
+/// neighbours are near, such as Morton order), stratified: `per_element` in each
+/// triangle by [`stratified_triangle_points`] when `n` is that many per triangle,
+/// else one in each of `n` equal slices of the patch's area taken in the triangles'
+/// order. Each comes with its triangle and its quarter of the patch's area in that
+/// order (where the pilot goes), then the pilot is put first ([`pilot_first_by`]).
+pub fn stratified_patch_points(
+    corners: &[[DVec3; 3]],
+    areas: &[f64],
+    per_element: u32,
+    n: u32,
+    rng: &mut Sampler,
+) -> Vec<(DVec3, u32, usize)> {
+    let total: f64 = areas.iter().sum();
+    let mut before = Vec::with_capacity(areas.len());
+    let mut sum = 0.0;
+    for a in areas {
+        before.push(sum);
+        sum += a;
+    }
+    let quarter = |position: f64| ((4.0 * position / total) as usize).min(3);
+    let mut points = Vec::with_capacity(n as usize);
+    if n as usize == per_element as usize * corners.len() {
+        for (e, c) in corners.iter().enumerate() {
+            for (j, p) in stratified_triangle_points(*c, per_element, rng).into_iter().enumerate() {
+                let position = before[e] + areas[e] * (j as f64 + 0.5) / per_element as f64;
+                points.push((p, e as u32, quarter(position)));
+            }
+        }
+    } else {
+        for i in 0..n {
+            let position = (i as f64 + rng.uniform()) / n as f64 * total;
+            let e = before.partition_point(|&b| b <= position).saturating_sub(1);
+            let [a, b, c] = corners[e];
+            let p = a + uniform_in_triangle(b - a, c - a, rng);
+            points.push((p, e as u32, quarter((i as f64 + 0.5) / n as f64 * total)));
+        }
+    }
+    pilot_first_by(points, rng, |item| item.2)
 }
 
 /// A uniform point in the triangle spanned by `e1`, `e2` from the origin.

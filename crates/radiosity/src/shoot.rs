@@ -10,7 +10,7 @@ use espelho_scene::Mesh;
 use glam::DVec3;
 use rayon::prelude::*;
 
-use crate::form_factor::{vertex_gain, Triangle};
+use crate::form_factor::{vertex_gain, Shooter, Triangle};
 use crate::receivers::{Receipts, Receiver};
 use crate::sampling;
 use crate::settings::{Accumulation, SolverSettings};
@@ -18,35 +18,101 @@ use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts, Visibil
 
 /// Stream of the shot's sample points.
 const SHOT_STREAM: u64 = 0x5348_4f54;
+/// Stream of the sample points of one element of a patch, for its mirror transport.
+const ELEMENT_STREAM: u64 = 0x454c_4d54;
+
+/// Most sample points of one patch's shot: `samples` per element up to this many, then
+/// this many stratified over the patch's area.
+pub const MAX_PATCH_SAMPLES: u32 = 256;
 
 /// The sample points of one shot on its shooter, shared by direct and mirror transfer.
 #[derive(Debug)]
 pub(crate) struct ShotSamples {
-    /// The shooter, corners and emitting normal, ready for its form factors.
-    pub(crate) triangle: Triangle,
-    /// `samples` stratified points in random order, except that the first
+    /// The shooter, triangles and emitting normals, ready for its form factors.
+    pub(crate) shooter: Shooter,
+    /// The sample points, stratified, in random order except that the first
     /// [`visibility::PILOT`] lie in different quarters of the shooter (the pilot).
     pub(crate) points: Vec<DVec3>,
+    /// The emitting normal at each point (its element's).
+    pub(crate) normals: Vec<DVec3>,
+    /// Each point's element's radiosity relative to the patch's mean (one on an element alone).
+    pub(crate) weights: Vec<f64>,
     pub(crate) ends: Vec<Endpoint>,
     /// This shot's number.
     pub(crate) shot_index: u64,
 }
 
 impl ShotSamples {
-    /// The sample points of shot number `shot_index`, from element `shooter`.
-    pub(crate) fn new(mesh: &Mesh, settings: &SolverSettings, shooter: usize, shot_index: u64) -> ShotSamples {
+    /// The sample points of shot number `shot_index`, from patch `patch`: `samples` per
+    /// element (up to [`MAX_PATCH_SAMPLES`] in all) stratified over its elements. A
+    /// patch of one element samples exactly as an element shooter always has.
+    pub(crate) fn new(
+        mesh: &Mesh,
+        settings: &SolverSettings,
+        patch: usize,
+        unshot: &[[f64; 3]],
+        shot_index: u64,
+    ) -> ShotSamples {
+        let elements = mesh.patches.elements_of(patch);
+        if let [e] = elements {
+            return ShotSamples::of_element(mesh, settings, *e as usize, Sampler::new(settings.seed, SHOT_STREAM, shot_index), shot_index);
+        }
+        let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
+        let corners: Vec<[DVec3; 3]> = elements.iter().map(|&e| mesh.corners(&mesh.elements[e as usize])).collect();
+        let areas: Vec<f64> = elements.iter().map(|&e| mesh.elements[e as usize].area).collect();
+        let per_element = settings.samples;
+        let n = (per_element as u64 * elements.len() as u64).min(MAX_PATCH_SAMPLES.max(per_element) as u64) as u32;
+        let samples = sampling::stratified_patch_points(&corners, &areas, per_element, n, &mut rng);
+        let mut points = Vec::with_capacity(samples.len());
+        let mut normals = Vec::with_capacity(samples.len());
+        let mut ends = Vec::with_capacity(samples.len());
+        let weights = patch_weights(mesh, patch, unshot);
+        let mut sample_weights = Vec::with_capacity(samples.len());
+        for (p, k, _) in samples {
+            let e = elements[k as usize] as usize;
+            let normal = mesh.attributes.normal[e];
+            points.push(p);
+            normals.push(normal);
+            sample_weights.push(weights.as_ref().map_or(1.0, |w| w[k as usize]));
+            ends.push(SurfacePoint { position: p, normal, scale: mesh.attributes.scale[e] }.endpoint());
+        }
+        let vertices: Vec<[u32; 3]> = elements.iter().map(|&e| mesh.elements[e as usize].vertices).collect();
+        let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
+        // Planar when every element faces the same way (a planar surface gives them its normal).
+        let planar = element_normals.iter().all(|&n| n == element_normals[0]);
+        let mut shooter = Shooter::new(&vertices, &corners, &element_normals, planar);
+        if let Some(w) = weights {
+            shooter = shooter.with_weights(w);
+        }
+        ShotSamples { shooter, points, normals, weights: sample_weights, ends, shot_index }
+    }
+
+    /// The samples of element `shooter` alone, for element `index` of patch shot
+    /// `shot_index`'s mirror transport (which follows light element by element).
+    pub(crate) fn of_patch_element(mesh: &Mesh, settings: &SolverSettings, shooter: usize, shot_index: u64, index: usize) -> ShotSamples {
+        let rng = Sampler::new(settings.seed, ELEMENT_STREAM, (shot_index << 24) | index as u64);
+        ShotSamples::of_element(mesh, settings, shooter, rng, shot_index)
+    }
+
+    fn of_element(mesh: &Mesh, settings: &SolverSettings, shooter: usize, mut rng: Sampler, shot_index: u64) -> ShotSamples {
         let element = &mesh.elements[shooter];
         let corners = mesh.corners(element);
         let normal = mesh.attributes.normal[shooter];
         let scale = mesh.attributes.scale[shooter];
-        let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
         let points = sampling::pilot_first(
             corners,
             sampling::stratified_triangle_points(corners, settings.samples, &mut rng),
             &mut rng,
         );
         let ends = points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect();
-        ShotSamples { triangle: Triangle::new(corners, normal), points, ends, shot_index }
+        let shooter = Shooter::new(&[element.vertices], &[corners], &[normal], true);
+        ShotSamples { shooter, normals: vec![normal; points.len()], weights: vec![1.0; points.len()], points, ends, shot_index }
+    }
+
+    /// The shooter's one triangle. Precondition: the samples are of one element.
+    pub(crate) fn triangle(&self) -> &Triangle {
+        debug_assert_eq!(self.shooter.triangles.len(), 1, "one element's samples");
+        &self.shooter.triangles[0]
     }
 
     /// The sample a receiver's single ray goes to: one of the pilot's, turning with
@@ -55,6 +121,22 @@ impl ShotSamples {
         let pilot = visibility::PILOT.min(self.points.len()) as u64;
         ((vertex as u64 + self.shot_index + target) % pilot) as u32
     }
+}
+
+/// Each element of patch `p`'s unshot radiosity relative to the patch's mean (summed
+/// over channels, negative parts taken as zero), so that Σ wᵢ Aᵢ = A_p; `None` when
+/// they are all alike to a relative 1e-9 or nothing positive is left (overshooting):
+/// then the patch shoots uniformly.
+fn patch_weights(mesh: &Mesh, p: usize, unshot: &[[f64; 3]]) -> Option<Vec<f64>> {
+    let elements = mesh.patches.elements_of(p);
+    let level: Vec<f64> = elements.iter().map(|&e| unshot[e as usize].iter().sum::<f64>().max(0.0)).collect();
+    let power: f64 = level.iter().zip(elements).map(|(b, &e)| b * mesh.elements[e as usize].area).sum();
+    let (lo, hi) = level.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &b| (lo.min(b), hi.max(b)));
+    if power <= 0.0 || hi - lo <= 1e-9 * hi {
+        return None;
+    }
+    let mean = power / mesh.patches.area[p];
+    Some(level.iter().map(|b| b / mean).collect())
 }
 
 /// The point kernel cos θ_R cos θ_E / r² from `from` (normal `normal`) to the sample
@@ -118,7 +200,7 @@ pub(crate) fn unoccluded(receivers: &[Receiver], samples: &ShotSamples, form_fac
         .map(|(chunk, out)| {
             let (mut power, mut seen) = (0.0, 0);
             for (r, f) in chunk.iter().zip(out.iter_mut()) {
-                *f = samples.triangle.form_factor_from(r.point.position, r.point.normal);
+                *f = samples.shooter.form_factor_from(r.point.position, r.point.normal);
                 if *f > 0.0 {
                     power += *f * r.area;
                     seen += 1;
@@ -192,19 +274,20 @@ fn shoot_chunk(
     radiosity: &mut [[f64; 3]],
 ) -> (u64, VisibilityCounts) {
     let samples = task.samples;
-    let n_s = samples.triangle.normal;
     let ShotBuffers { pairs, batch } = buffers;
+    let patch = samples.shooter.triangles.len() > 1;
     pairs.clear();
     for (slot, (r, &f)) in run.receivers.iter().zip(run.form_factors).enumerate() {
         if f > 0.0 {
-            let plan = visibility::plan(task.visibility, f * r.area * task.share_scale);
+            let share = f * r.area * task.share_scale;
+            let plan = if patch { visibility::patch_plan(task.visibility, share) } else { visibility::plan(task.visibility, share) };
             pairs.push(Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)));
         }
     }
     let mut counts = VisibilityCounts::default();
     let cast = visibility::estimate(task.caster, batch, pairs, samples.points.len(), &mut counts, |pair, i, rays| {
         let r = &run.receivers[pair.slot as usize];
-        let weight = kernel(r.point.position, r.point.normal, samples.points[i], n_s);
+        let weight = kernel(r.point.position, r.point.normal, samples.points[i], samples.normals[i]) * samples.weights[i];
         if weight <= 0.0 {
             return SampleLegs::Ignore;
         }

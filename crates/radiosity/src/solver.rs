@@ -10,7 +10,7 @@ use espelho_scene::{Mesh, Scene};
 use crate::ambient::{with_ambient, Ambient};
 use crate::awake;
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
-use crate::gather::Gather;
+use crate::gather::{patch_unshot, Gather};
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
@@ -181,24 +181,29 @@ impl<'a> Solver<'a> {
             if self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
                 break (residual, StopReason::Interrupted);
             }
-            let mut shot_radiosity = std::mem::take(&mut unshot[best]);
+            let patch = mesh.patches.elements_of(best);
+            let patch_area = mesh.patches.area[best];
             if self.settings.overshoot {
-                unshot[best] = shot_radiosity;
                 // The fraction of the power shot so far that diffuse elements received.
                 let fraction =
                     [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
                 ambient = self.ambient.with_capture(mesh, &unshot, fraction, OVERSHOOT_MAX_FACTOR);
-                let extra = overshoot_radiosity(mesh, best, ambient);
+            }
+            let samples = ShotSamples::new(mesh, &self.settings, best, &unshot, stats.shots);
+            let mut shot_radiosity = take_patch(mesh, &mut unshot, best);
+            if self.settings.overshoot {
+                let extra = overshoot_radiosity(mesh, patch[0] as usize, ambient);
                 for c in 0..3 {
                     shot_radiosity[c] += extra[c];
                 }
-                unshot[best] = extra.map(|x| -x);
+                for &e in patch {
+                    unshot[e as usize] = extra.map(|x| -x);
+                }
             }
             for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
-                *total += b * mesh.elements[best].area;
+                *total += b * patch_area;
             }
-            let emission = unshot_emission.get_mut(best).map_or([0.0; 3], std::mem::take);
-            let samples = ShotSamples::new(mesh, &self.settings, best, stats.shots);
+            let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, &mut unshot_emission, best) };
             let share_scale = unoccluded(&receivers.list, &samples, &mut form_factors);
             let task = ShotTask {
                 caster,
@@ -212,8 +217,21 @@ impl<'a> Solver<'a> {
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
             if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {
-                let shot = MirrorShot { shooter: best, task };
-                stats.mirror_rays += transport.shoot(&mirror_context, state, &shot, &mut receipts);
+                // Mirror transport follows light element by element: each element of the
+                // patch shoots the patch's radiosity from samples of its own.
+                for (index, &e) in patch.iter().enumerate() {
+                    let e = e as usize;
+                    let own;
+                    let element_task = if patch.len() == 1 {
+                        task
+                    } else {
+                        own = ShotSamples::of_patch_element(mesh, &self.settings, e, stats.shots, index);
+                        // The element's share of the patch's unoccluded power, for planning rays.
+                        ShotTask { samples: &own, share_scale: share_scale * patch_area / mesh.elements[e].area, ..task }
+                    };
+                    let shot = MirrorShot { shooter: e, task: element_task };
+                    stats.mirror_rays += transport.shoot(&mirror_context, state, &shot, &mut receipts);
+                }
             }
             if emission.iter().any(|&e| e > 0.0) {
                 receipts.add_direct(direct_fraction(emission, shot_radiosity), self.settings.accumulation);
@@ -260,4 +278,14 @@ impl<'a> Solver<'a> {
 /// carries its emission plus whatever it has received (and, overshooting, more).
 fn direct_fraction(emission: [f64; 3], shot: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|c| if shot[c] > 0.0 { (emission[c] / shot[c]).min(1.0) } else { 0.0 })
+}
+
+/// Takes patch `p`'s unshot radiosity out of `unshot` (its elements left at zero):
+/// [`patch_unshot`], what the patch shoots.
+fn take_patch(mesh: &Mesh, unshot: &mut [[f64; 3]], p: usize) -> [f64; 3] {
+    let b = patch_unshot(mesh, unshot, p);
+    for &e in mesh.patches.elements_of(p) {
+        unshot[e as usize] = [0.0; 3];
+    }
+    b
 }

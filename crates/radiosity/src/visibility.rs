@@ -111,6 +111,22 @@ pub(crate) fn plan(mode: VisibilityMode, share: f64) -> Plan {
     }
 }
 
+/// The plan for a pair of `share` whose shooter is a patch of several elements: one
+/// level up from [`plan`] (no single rays; pilots of four from a share of one).
+///
+/// One ray across a whole patch misjudges partial visibility more often than across
+/// an element, and it stands for the rays of several element shots. Measured on the
+/// built-in scene at 128 × 128, patches of two element edges, three seeds
+/// (docs/first-pass.md, "Patches"): the element plan's relMSE was 5% above element
+/// shooting's; this plan's equals it, with 1.6 times the rays per shot.
+pub(crate) fn patch_plan(mode: VisibilityMode, share: f64) -> Plan {
+    match plan(mode, share) {
+        Plan::Single => Plan::Pilot(2),
+        Plan::Pilot(_) => Plan::Pilot(PILOT),
+        Plan::Full => Plan::Full,
+    }
+}
+
 /// What one sample of a pair comes to before any ray is cast.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum SampleLegs {

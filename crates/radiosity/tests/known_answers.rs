@@ -189,7 +189,7 @@ fn snapshots_show_the_ambient_term_as_the_solution_does() {
         let (rho, l_e, max_edge) = (0.5, 1.5, 0.25);
         let scene = furnace(rho, l_e);
         let mesh =
-            espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings { max_edge, mirror_max_edge: max_edge });
+            espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(max_edge, max_edge));
         let caster = backend.build(&mesh).expect("Embree builds");
         let shots = 40;
         let settings = SolverSettings { max_shots: shots, residual: 0.0, ..Default::default() };
@@ -293,7 +293,7 @@ fn an_all_white_enclosure_stops_at_its_budget_with_a_finite_ambient_term() {
         let settings = SolverSettings { max_shots: shots, residual: 1e-3, ambient: true, ..Default::default() };
         let scene = furnace(1.0, l_e);
         let mesh =
-            espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings { max_edge: 0.5, mirror_max_edge: 0.5 });
+            espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(0.5, 0.5));
         let caster = backend.build(&mesh).expect("Embree builds");
         let solver = espelho_radiosity::Solver::new(&scene, &mesh, settings);
         let solution = solver.solve(caster.as_ref(), &mut |_, _| {});

@@ -24,7 +24,7 @@ fn solve_with(
     mirror_max_edge: f64,
     s: SolverSettings,
 ) -> (Mesh, Solution) {
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge });
+    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, mirror_max_edge));
     let caster = backend.build(&mesh).unwrap();
     let solution = espelho_radiosity::Solver::new(scene, &mesh, s).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
@@ -57,7 +57,7 @@ fn receiver_form_factors(
     mode: MirrorMode,
     seed: u64,
 ) -> (Vec<DVec3>, Vec<f64>, Solution) {
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge: 0.25, mirror_max_edge: mirror_edge });
+    let mesh = Mesh::build(scene, &MeshSettings::elements(0.25, mirror_edge));
     let emitter_shots = mesh.surface_elements[0].len() as u64;
     let s = SolverSettings { max_shots: emitter_shots, ..settings(mode, seed) };
     let (mesh, solution) = solve_with(backend, scene, 0.25, mirror_edge, s);
@@ -231,7 +231,7 @@ fn two_mirrors_in_sequence_match_the_image_of_an_image() {
              newmtl a\nillum 3\nKs 0.9 0.9 0.9\nnewmtl b\nillum 3\nKs 0.8 0.8 0.8\n"
         ));
         let image: Vec<DVec3> = emitter.iter().map(|p| DVec3::new(p.x, 5.0, p.z)).collect();
-        let mesh = Mesh::build(&scene, &MeshSettings { max_edge: 0.25, mirror_max_edge: 0.125 });
+        let mesh = Mesh::build(&scene, &MeshSettings::elements(0.25, 0.125));
         let shots = mesh.surface_elements[0].len() as u64;
         let range = mesh.surface_vertices[1].clone();
         for mode in [MirrorMode::Images, MirrorMode::Flux, MirrorMode::Paper] {

@@ -12,6 +12,7 @@ pub mod join;
 pub mod mesh;
 pub mod mirror;
 pub mod obj;
+pub mod patch;
 pub mod polygon;
 mod settings;
 pub mod texture;
@@ -25,6 +26,7 @@ use serde::Deserialize;
 
 pub use error::SceneError;
 pub use mesh::{Element, ElementAttributes, Mesh, MeshSettings};
+pub use patch::Patches;
 pub use settings::MeshingSettings;
 
 /// How a surface reflects light.

@@ -5,7 +5,7 @@
 //! surface's normal and reflectance. A convex quadrilateral gets a grid; a surface of
 //! triangles alike in size a uniform split of each; any other its triangles refined
 //! by longest-edge bisection ([`crate::bisect`]).
-//! Elements are also the shooting patches (no separate coarser patch level).
+//! Elements are grouped into shooting patches ([`crate::patch`]) once meshed.
 
 use std::collections::HashMap;
 use std::ops::Range;
@@ -21,6 +21,16 @@ pub struct MeshSettings {
     pub max_edge: f64,
     /// Longest element edge on mirrors.
     pub mirror_max_edge: f64,
+    /// Longest side of a shooting patch's grid cell ([`crate::patch`]); zero: every
+    /// diffuse element shoots for itself.
+    pub patch_edge: f64,
+}
+
+impl MeshSettings {
+    /// Elements no longer than `max_edge` (`mirror_max_edge` on mirrors), each its own shooter.
+    pub fn elements(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
+        MeshSettings { max_edge, mirror_max_edge, patch_edge: 0.0 }
+    }
 }
 
 /// A triangular element: corners in counter-clockwise order seen from the front.
@@ -130,6 +140,8 @@ pub struct Mesh {
     pub surface_elements: Vec<Range<u32>>,
     /// Each surface's vertices, contiguous.
     pub surface_vertices: Vec<Range<u32>>,
+    /// The diffuse elements grouped into shooting patches.
+    pub patches: crate::patch::Patches,
 }
 
 impl Mesh {
@@ -167,6 +179,7 @@ impl Mesh {
             .iter()
             .map(|&s| scene.material_of(&scene.surfaces[s as usize]).kind == MaterialKind::Diffuse)
             .collect();
+        mesh.patches = crate::patch::Patches::build(&mesh, &scene.surfaces, settings.patch_edge);
         mesh
     }
 
@@ -502,7 +515,7 @@ fn uniform_fits(surface: &Surface, target: f64) -> bool {
 /// a relative 1e-12, so that a side that is a whole number of targets gets that number
 /// whatever rounding the scene's units bring: the same scene in millimetres and in
 /// metres meshes alike).
-fn segments(length: f64, target: f64) -> usize {
+pub(crate) fn segments(length: f64, target: f64) -> usize {
     ((length / target * (1.0 - 1e-12)).ceil() as usize).clamp(1, MAX_SEGMENTS)
 }
 

@@ -19,6 +19,11 @@ pub struct MeshingSettings {
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mirror_max_edge: Option<f64>,
+    /// Longest side of a shooting patch (elements are grouped into patches that shoot
+    /// as one), in scene units; 0: every element shoots [default: 3 diffuse element edges]
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub patch_edge: Option<f64>,
     /// Refine each mirror until neighbouring patches' rays land within half a receiving element
     #[arg(long)]
     pub mirror_adapt: bool,
@@ -44,6 +49,11 @@ impl Settings for MeshingSettings {
         if let Some(e) = self.mirror_max_edge {
             positive("mirror_max_edge", e)?;
         }
+        if let Some(e) = self.patch_edge {
+            if !(e.is_finite() && e >= 0.0) {
+                return Err(Invalid::new("patch_edge", format!("expected a length of 0 or more, found {e}")));
+            }
+        }
         if let Some(a) = self.crease_angle {
             if !(0.0..=180.0).contains(&a) {
                 return Err(Invalid::new("crease_angle", format!("expected degrees in [0, 180], found {a}")));
@@ -60,6 +70,11 @@ impl Settings for MeshingSettings {
 /// ("auto smooth").
 pub const DEFAULT_CREASE_ANGLE: f64 = 30.0;
 
+/// The patch edge when none is given, in diffuse element edges: measured on the
+/// built-in scene (docs/first-pass.md, "Patches"), where it takes the fewest shots to
+/// residual 1e-3 at no higher image error.
+pub const PATCH_EDGE_FACTOR: f64 = 3.0;
+
 impl MeshingSettings {
     /// The crease angle in degrees: as given, else [`DEFAULT_CREASE_ANGLE`].
     pub fn crease_angle(&self) -> f64 {
@@ -68,10 +83,15 @@ impl MeshingSettings {
 
     /// The edge lengths for `scene`: as given, else a twentieth of its bounding-box
     /// diagonal on diffuse surfaces and half the diffuse edge on mirrors (mirror
-    /// patches must be small compared with the distances involved).
+    /// patches must be small compared with the distances involved), and shooting
+    /// patches [`PATCH_EDGE_FACTOR`] diffuse edges long.
     pub fn mesh_settings(&self, scene: &Scene) -> MeshSettings {
         let (lo, hi) = scene.bounds();
         let max_edge = self.max_edge.unwrap_or((hi - lo).length() / 20.0);
-        MeshSettings { max_edge, mirror_max_edge: self.mirror_max_edge.unwrap_or(max_edge / 2.0) }
+        MeshSettings {
+            max_edge,
+            mirror_max_edge: self.mirror_max_edge.unwrap_or(max_edge / 2.0),
+            patch_edge: self.patch_edge.unwrap_or(PATCH_EDGE_FACTOR * max_edge),
+        }
     }
 }

@@ -83,7 +83,7 @@ fn scene_from(obj: &str) -> Scene {
 fn builtin_scene_meshes_conformingly() {
     let scene = Scene::builtin();
     for max_edge in [200.0, 60.0, 23.0] {
-        let mesh = check_mesh(&scene, &MeshSettings { max_edge, mirror_max_edge: max_edge / 3.0 });
+        let mesh = check_mesh(&scene, &MeshSettings::elements(max_edge, max_edge / 3.0));
         assert!(!mesh.elements.is_empty());
     }
 }
@@ -98,7 +98,7 @@ fn concave_polygons_pentagons_and_skewed_quads_mesh_conformingly() {
     let scene = scene_from(obj);
     assert_eq!(scene.surfaces.len(), 4);
     for max_edge in [5.0, 0.7, 0.13] {
-        check_mesh(&scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+        check_mesh(&scene, &MeshSettings::elements(max_edge, max_edge));
     }
 }
 
@@ -115,7 +115,7 @@ fn non_planar_quads_are_split_and_degenerate_faces_dropped() {
     assert_eq!(scene.warnings.len(), 2, "{:?}", scene.warnings);
     assert!(scene.warnings.iter().any(|w| w.contains("s.obj:7") && w.contains("non-planar")));
     assert!(scene.warnings.iter().any(|w| w.contains("s.obj:11") && w.contains("degenerate")));
-    check_mesh(&scene, &MeshSettings { max_edge: 0.3, mirror_max_edge: 0.3 });
+    check_mesh(&scene, &MeshSettings::elements(0.3, 0.3));
 }
 
 #[test]
@@ -178,7 +178,7 @@ fn edge_lengths_by_object_and_material_override_the_settings() {
     let scene = Scene::load(&dir.path().join("s.toml")).unwrap();
     // Material `m` gives b 0.5; object c's own 0.1 wins over its material's.
     assert_eq!(scene.edge_overrides, vec![None, Some(0.5), Some(0.1)]);
-    let mesh = check_mesh(&scene, &MeshSettings { max_edge: 2.0, mirror_max_edge: 2.0 });
+    let mesh = check_mesh(&scene, &MeshSettings::elements(2.0, 2.0));
     let count = |s: usize| mesh.surface_elements[s].len();
     assert_eq!(count(0), 2, "a keeps the settings' edge");
     assert!(count(2) > 10 * count(1), "c is finer than b: {} vs {}", count(2), count(1));
@@ -248,7 +248,7 @@ fn a_cube_of_twelve_triangles_is_six_square_surfaces() {
         let c = s.corners.iter().copied().sum::<DVec3>() / 4.0;
         assert!(c.dot(s.normal) > 0.0);
     }
-    let mesh = check_mesh(&scene, &MeshSettings { max_edge: 0.3, mirror_max_edge: 0.3 });
+    let mesh = check_mesh(&scene, &MeshSettings::elements(0.3, 0.3));
     // Vertices are shared inside each side: 5 × 5 grid points (4 × 4 cells of ≤ 0.3 diagonal... or finer).
     for s in 0..6 {
         let r = &mesh.surface_vertices[s];
@@ -324,7 +324,7 @@ fn a_tessellated_sphere_is_one_smooth_surface_with_radial_normals() {
         assert!(n.dot(p.normalize()) > 1f64.to_radians().cos(), "normal {n} at {p}");
     }
     assert_eq!(s.corners.len(), 2 + 11 * 24, "every vertex shared once");
-    let mesh = check_mesh(&scene, &MeshSettings { max_edge: 0.2, mirror_max_edge: 0.2 });
+    let mesh = check_mesh(&scene, &MeshSettings::elements(0.2, 0.2));
     // Interpolated normals inside elements stay close to radial too.
     for e in 0..mesh.elements.len() {
         let n = mesh.shading_normal(e, 1.0 / 3.0, 1.0 / 3.0);
@@ -397,7 +397,7 @@ fn a_keyhole_face_is_triangulated_and_a_crossing_one_refused_with_its_line() {
             .unwrap();
     assert_eq!(scene.surfaces.len(), 1);
     assert!((scene.surfaces[0].area - 12.0).abs() < 1e-12, "area {}", scene.surfaces[0].area);
-    check_mesh(&scene, &MeshSettings { max_edge: 0.4, mirror_max_edge: 0.4 });
+    check_mesh(&scene, &MeshSettings::elements(0.4, 0.4));
     let bowtie =
         "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 2 2 0\nv 2 0 0\nv 0 1 0\nf 1 2 3 4\nv 3 0 0\nv 4 0 0\nv 3 1 0\nf 5 6 7\n";
     let e = scene_with(bowtie, MTL, "").unwrap_err().to_string();

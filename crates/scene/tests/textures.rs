@@ -50,7 +50,7 @@ fn a_texture_gives_its_mean_to_the_first_pass_and_its_texels_to_points() {
     assert_eq!(texture.mean, [0.5; 3]);
     assert_eq!(floor.reflectance, [0.4, 0.3, 0.2]);
     assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);
-    let mesh = Mesh::build(&scene, &MeshSettings { max_edge: 0.3, mirror_max_edge: 0.3 });
+    let mesh = Mesh::build(&scene, &MeshSettings::elements(0.3, 0.3));
     // Texture coordinates follow the positions (u = x, v = z here), through the grid.
     for v in mesh.surface_vertices[0].clone() {
         let (p, t) = (mesh.positions[v as usize], mesh.vertex_texcoord[v as usize]);

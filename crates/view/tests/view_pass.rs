@@ -24,7 +24,7 @@ fn render(
     radiance: impl Fn(DVec3) -> [f64; 3],
     settings: ViewSettings,
 ) -> (Mesh, Image, ViewStats) {
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, max_edge));
     let vertex_radiance: Vec<[f64; 3]> = mesh.positions.iter().map(|p| radiance(*p)).collect();
     let caster = backend.build(&mesh).unwrap();
     let view = ViewScene::new(&mesh, &vertex_radiance);

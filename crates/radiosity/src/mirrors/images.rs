@@ -68,8 +68,8 @@ impl Images {
     /// shot is counted in `state`).
     fn shooter_images(&self, samples: &ShotSamples, max_depth: u32, state: &mut MirrorState) -> Vec<ShooterImage> {
         let bounded = self.apertures.bounded_chains(
-            samples.triangle.corners,
-            samples.triangle.normal,
+            samples.triangle().corners,
+            samples.triangle().normal,
             max_depth,
             MAX_CHAINS_PER_SHOT,
         );

@@ -12,7 +12,7 @@ pub use espelho_scene::builder::{horizontal_rect, unit_cube_faces, ObjBuilder};
 /// Meshes and solves a scene with `backend` (tests run over every backend with
 /// [`espelho_raycast::each_backend`]).
 pub fn solve(backend: Backend, scene: &Scene, max_edge: f64, settings: SolverSettings) -> (Mesh, Solution) {
-    let mesh = Mesh::build(scene, &MeshSettings { max_edge, mirror_max_edge: max_edge });
+    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, max_edge));
     let caster = backend.build(&mesh).unwrap_or_else(|e| panic!("{} builds: {e}", backend.name()));
     let solution = Solver::new(scene, &mesh, settings).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
