@@ -173,6 +173,9 @@ pub(crate) struct ShotTask<'s> {
     /// Turns a receiver's unoccluded power F · A_v into its share of the shot
     /// (see [`unoccluded`]).
     pub(crate) share_scale: f64,
+    /// The samples an element shooter takes (`[solver] samples`): what a patch's
+    /// disagreeing pilot goes on to at a share of one.
+    pub(crate) per_element: u32,
 }
 
 /// Scratch space a worker thread reuses from chunk to chunk and shot to shot.
@@ -280,8 +283,17 @@ fn shoot_chunk(
     for (slot, (r, &f)) in run.receivers.iter().zip(run.form_factors).enumerate() {
         if f > 0.0 {
             let share = f * r.area * task.share_scale;
-            let plan = if patch { visibility::patch_plan(task.visibility, share) } else { visibility::plan(task.visibility, share) };
-            pairs.push(Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)));
+            let pair = if patch {
+                let plan = visibility::patch_plan(task.visibility, share);
+                let refine = match task.visibility {
+                    VisibilityMode::Full => u32::MAX,
+                    VisibilityMode::Adaptive => visibility::patch_refinement(share, task.per_element, samples.points.len()),
+                };
+                Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)).refining_to(refine)
+            } else {
+                Pair::new(slot as u32, 0, f, visibility::plan(task.visibility, share), samples.single_sample(r.vertex, 0))
+            };
+            pairs.push(pair);
         }
     }
     let mut counts = VisibilityCounts::default();

@@ -212,6 +212,7 @@ impl<'a> Solver<'a> {
                 accumulation: self.settings.accumulation,
                 visibility: self.settings.visibility,
                 share_scale,
+                per_element: self.settings.samples,
             };
             let (rays, counts) = shoot(&receivers.list, &form_factors, &task, &mut receipts);
             stats.visibility_rays += rays;

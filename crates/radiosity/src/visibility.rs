@@ -112,7 +112,8 @@ pub(crate) fn plan(mode: VisibilityMode, share: f64) -> Plan {
 }
 
 /// The plan for a pair of `share` whose shooter is a patch of several elements: one
-/// level up from [`plan`] (no single rays; pilots of four from a share of one).
+/// level up from [`plan`] (no single rays; pilots of four from a share of one); a
+/// pilot that disagrees goes on to [`patch_refinement`] samples.
 ///
 /// One ray across a whole patch misjudges partial visibility more often than across
 /// an element, and it stands for the rays of several element shots. Measured on the
@@ -125,6 +126,13 @@ pub(crate) fn patch_plan(mode: VisibilityMode, share: f64) -> Plan {
         Plan::Pilot(_) => Plan::Pilot(PILOT),
         Plan::Full => Plan::Full,
     }
+}
+
+/// How many of a patch's `samples` a disagreeing pilot of `share` goes on to:
+/// `per_element` (an element shooter's whole set) times the share, at least once,
+/// at most all: the rays follow the power at stake, as the plan does.
+pub(crate) fn patch_refinement(share: f64, per_element: u32, samples: usize) -> u32 {
+    ((per_element as f64 * share.max(1.0)).ceil() as usize).min(samples) as u32
 }
 
 /// What one sample of a pair comes to before any ray is cast.
@@ -148,13 +156,23 @@ pub(crate) struct Pair {
     pub(crate) plan: Plan,
     /// The sample a single ray goes to.
     pub(crate) single: u32,
+    /// How many samples a pilot that disagrees goes on to (all of them unless limited).
+    refine_to: u32,
     clear: f64,
     blocked: f64,
 }
 
 impl Pair {
     pub(crate) fn new(slot: u32, target: u32, form_factor: f64, plan: Plan, single: u32) -> Pair {
-        Pair { slot, target, form_factor, plan, single, clear: 0.0, blocked: 0.0 }
+        Pair { slot, target, form_factor, plan, single, refine_to: u32::MAX, clear: 0.0, blocked: 0.0 }
+    }
+
+    /// The pair with a pilot that disagrees going on to the first `samples` samples
+    /// only (the samples after the pilot are in random order, so any first few are a
+    /// uniform choice of the strata).
+    pub(crate) fn refining_to(mut self, samples: u32) -> Pair {
+        self.refine_to = samples;
+        self
     }
 
     /// F · V for this pair: the unoccluded factor times the kernel-weighted visible
@@ -211,7 +229,9 @@ pub(crate) fn estimate(
                 (0, Plan::Single) => pair.single as usize..pair.single as usize + 1,
                 (0, Plan::Pilot(k)) => 0..k.min(samples),
                 (0, Plan::Full) => 0..samples,
-                (1, Plan::Pilot(k)) if pair.clear > 0.0 && pair.blocked > 0.0 => k.min(samples)..samples,
+                (1, Plan::Pilot(k)) if pair.clear > 0.0 && pair.blocked > 0.0 => {
+                    k.min(samples)..(pair.refine_to as usize).min(samples)
+                }
                 _ => 0..0,
             };
             for sample in range {
