@@ -13,6 +13,14 @@ use glam::DVec3;
 /// at d/r = 1e-3. Switching there keeps both sides below 1e-6.
 pub const FAR_FIELD_RATIO: f64 = 1e-3;
 
+/// Within a patch of several triangles, beyond this ratio of a triangle's diameter to
+/// its distance each triangle is taken in the differential form (see
+/// [`Shooter::form_factor_from`]): its relative error is of order (d/r)², at most
+/// 0.5% here (the unit test `far_triangles_of_a_patch_are_within_half_a_percent`), far
+/// below the error of taking a patch's radiosity as constant over each element, and
+/// it costs no arc tangents.
+pub const PATCH_FAR_FIELD_RATIO: f64 = 0.1;
+
 /// Heights above a plane smaller than this fraction of the coordinates' magnitude
 /// are rounding (f64 carries 2.2e-16 of it; the difference of two points, a few ulps).
 pub const IN_PLANE_TOLERANCE: f64 = 1e-13;
@@ -216,13 +224,27 @@ impl Shooter {
         }
     }
 
-    /// Σ wᵢ F(dA → Tᵢ) over the triangles (wᵢ = 1 unless weighted).
+    /// Σ wᵢ F(dA → Tᵢ) over the triangles (wᵢ = 1 unless weighted), each triangle
+    /// farther than [`PATCH_FAR_FIELD_RATIO`] of its diameter taken in the
+    /// differential form.
     fn triangle_sum(&self, point: DVec3, normal: DVec3) -> f64 {
-        match &self.weights {
-            Some(weights) => {
-                self.triangles.iter().zip(weights).map(|(t, &w)| if w > 0.0 { w * t.form_factor_from(point, normal) } else { 0.0 }).sum()
+        let one = |t: &Triangle| {
+            let to = t.centroid - point;
+            let r2 = to.length_squared();
+            if r2 * PATCH_FAR_FIELD_RATIO * PATCH_FAR_FIELD_RATIO > t.far_field_squared * FAR_FIELD_RATIO * FAR_FIELD_RATIO {
+                let (a, b) = (to.dot(normal), -to.dot(t.normal));
+                if a <= 0.0 || b <= 0.0 {
+                    0.0
+                } else {
+                    t.area * a * b / (PI * r2 * r2)
+                }
+            } else {
+                t.form_factor_from(point, normal)
             }
-            None => self.triangles.iter().map(|t| t.form_factor_from(point, normal)).sum(),
+        };
+        match &self.weights {
+            Some(weights) => self.triangles.iter().zip(weights).map(|(t, &w)| if w > 0.0 { w * one(t) } else { 0.0 }).sum(),
+            None => self.triangles.iter().map(one).sum(),
         }
     }
 

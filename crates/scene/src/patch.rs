@@ -8,12 +8,18 @@
 //! no patch is a sliver; an element belongs to the cell of its centroid. Within a
 //! patch the elements are in Morton order of their centroids, so that the quarters
 //! of the patch's area in that order are its quadrants, more or less: where the
-//! shot's pilot rays go (see `espelho_radiosity`'s sampling). Mirrors have no
-//! patches (they never shoot).
+//! shot's pilot rays go (see `espelho_radiosity`'s sampling). A cell of more than
+//! [`MAX_PATCH_ELEMENTS`] is cut into runs of that order. Mirrors have no patches
+//! (they never shoot).
 
 use glam::DVec3;
 
 use crate::{Mesh, Surface};
+
+/// Most elements in one patch: a cell that holds more (a finely tessellated object)
+/// is cut into runs of its Morton order. A shot evaluates every element's form
+/// factor at every receiver that sees the patch, so this bounds the cost of one shot.
+pub const MAX_PATCH_ELEMENTS: usize = 64;
 
 /// The partition of a mesh's diffuse elements into shooting patches.
 #[derive(Debug, Clone, Default)]
@@ -94,10 +100,15 @@ impl Patches {
             let mut start = 0;
             while start < keyed.len() {
                 let end = start + keyed[start..].iter().take_while(|k| k.0 == keyed[start].0).count();
-                scratch.clear();
-                scratch.extend(keyed[start..end].iter().map(|k| k.2));
-                let area = scratch.iter().map(|&e| mesh.elements[e as usize].area).sum();
-                patches.push(&scratch, area);
+                // A cell of more than MAX_PATCH_ELEMENTS: consecutive runs in Morton order.
+                let runs = (end - start).div_ceil(MAX_PATCH_ELEMENTS);
+                for run in 0..runs {
+                    let (a, b) = (start + (end - start) * run / runs, start + (end - start) * (run + 1) / runs);
+                    scratch.clear();
+                    scratch.extend(keyed[a..b].iter().map(|k| k.2));
+                    let area = scratch.iter().map(|&e| mesh.elements[e as usize].area).sum();
+                    patches.push(&scratch, area);
+                }
                 start = end;
             }
         }
