@@ -166,14 +166,6 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         if mesh_settings.patch_edge > 0.0 { significant(mesh_settings.patch_edge) } else { "one element".to_string() }
     ));
 
-    if std::env::var("ESP_PATCHES").is_ok() {
-        let mut sizes: Vec<usize> = (0..mesh.patches.len()).map(|p| mesh.patches.elements_of(p).len()).collect();
-        sizes.sort();
-        let n = sizes.len();
-        let total: usize = sizes.iter().sum();
-        let sq: usize = sizes.iter().map(|k| k * k).sum();
-        eprintln!("patches {n} elements {total} median {} p90 {} p99 {} max {} sum k^2/sum k {}", sizes[n / 2], sizes[n * 9 / 10], sizes[n * 99 / 100], sizes[n - 1], sq / total);
-    }
     let t = Instant::now();
     let working = progress.working("building");
     let caster = backend.build(&mesh);

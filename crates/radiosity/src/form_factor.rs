@@ -21,6 +21,13 @@ pub const FAR_FIELD_RATIO: f64 = 1e-3;
 /// it costs no arc tangents.
 pub const PATCH_FAR_FIELD_RATIO: f64 = 0.1;
 
+/// In the part of a patch's factor that its triangles' differing radiosities add
+/// ([`Shooter::form_factor_from`]), beyond this ratio of a triangle's diameter to its
+/// distance the triangle is taken in the differential form: the part is a correction
+/// of the exact uniform factor, so its error of order (d/r)² is a fraction of a
+/// fraction.
+pub const CORRECTION_RATIO: f64 = 1.0 / 3.0;
+
 /// Heights above a plane smaller than this fraction of the coordinates' magnitude
 /// are rounding (f64 carries 2.2e-16 of it; the difference of two points, a few ulps).
 pub const IN_PLANE_TOLERANCE: f64 = 1e-13;
@@ -70,6 +77,25 @@ impl Triangle {
             area: 0.5 * (corners[1] - corners[0]).cross(corners[2] - corners[0]).length(),
             far_field_squared: diameter_squared / (FAR_FIELD_RATIO * FAR_FIELD_RATIO),
             magnitude: corners.iter().map(|c| c.abs().max_element()).fold(0.0, f64::max),
+        }
+    }
+
+    /// [`Triangle::form_factor_from`], or the differential form where the triangle's
+    /// diameter is less than `ratio` of its distance.
+    #[inline]
+    fn form_factor_within(&self, point: DVec3, normal: DVec3, ratio: f64) -> f64 {
+        let to = self.centroid - point;
+        let r2 = to.length_squared();
+        // far_field_squared is d²/FAR_FIELD_RATIO²: d² < ratio² r² here.
+        if r2 * ratio * ratio > self.far_field_squared * FAR_FIELD_RATIO * FAR_FIELD_RATIO {
+            let (a, b) = (to.dot(normal), -to.dot(self.normal));
+            if a <= 0.0 || b <= 0.0 {
+                0.0
+            } else {
+                self.area * a * b / (PI * r2 * r2)
+            }
+        } else {
+            self.form_factor_from(point, normal)
         }
     }
 
@@ -160,12 +186,53 @@ pub struct Shooter {
 }
 
 /// The boundary of a planar patch: the edges only one of its triangles uses, each
-/// directed as in that triangle (counter-clockwise seen from the front).
+/// directed as in that triangle (counter-clockwise seen from the front), chained
+/// into closed loops (an outer one, one per hole).
 #[derive(Debug, Clone)]
 struct Outline {
+    /// The loops' corners, loop after loop.
     points: Vec<DVec3>,
-    edges: Vec<[u32; 2]>,
+    /// Each loop's range in `points`.
+    loops: Vec<std::ops::Range<usize>>,
     normal: DVec3,
+}
+
+impl Outline {
+    /// Lambert's contour sum over the loops, each clipped to the receiver's side of
+    /// its tangent plane (Sutherland–Hodgman: on a loop that is not convex it leaves
+    /// segments along the plane that go back and forth, whose terms cancel, so the
+    /// sum is the clipped region's), as in [`Triangle::form_factor_from`].
+    fn clipped_form_factor(&self, point: DVec3, normal: DVec3) -> f64 {
+        let mut sum = 0.0;
+        for range in &self.loops {
+            let corners = &self.points[range.clone()];
+            let mut first = None;
+            let mut previous = DVec3::ZERO;
+            let mut emit = |ray: DVec3, sum: &mut f64| {
+                match first {
+                    None => first = Some(ray),
+                    Some(_) => *sum += edge_term(normal, previous, ray),
+                }
+                previous = ray;
+            };
+            for i in 0..corners.len() {
+                let j = (i + 1) % corners.len();
+                let (ri, rj) = (corners[i] - point, corners[j] - point);
+                let (hi, hj) = (ri.dot(normal), rj.dot(normal));
+                if hi >= 0.0 {
+                    emit(ri.normalize_or_zero(), &mut sum);
+                }
+                if (hi >= 0.0) != (hj >= 0.0) {
+                    let x = ri + hi / (hi - hj) * (rj - ri);
+                    emit((x - x.dot(normal) * normal).normalize_or_zero(), &mut sum);
+                }
+            }
+            if let Some(first) = first {
+                sum += edge_term(normal, previous, first);
+            }
+        }
+        (sum.abs() / (2.0 * PI)).min(1.0)
+    }
 }
 
 impl Shooter {
@@ -192,26 +259,33 @@ impl Shooter {
                     *uses.entry((a.min(b), a.max(b))).or_default() += 1;
                 }
             }
-            let mut index: std::collections::HashMap<u32, u32> = std::collections::HashMap::new();
-            let mut points = Vec::new();
-            let mut edges = Vec::new();
-            let mut local = |v: u32, p: DVec3, points: &mut Vec<DVec3>| -> u32 {
-                *index.entry(v).or_insert_with(|| {
-                    points.push(p);
-                    (points.len() - 1) as u32
-                })
-            };
+            // Directed boundary edges by their start; walked into loops (where two
+            // loops touch at a corner, either way round closes both: the contour sum
+            // only needs every edge once).
+            let mut next: std::collections::BTreeMap<u32, Vec<(u32, DVec3)>> = std::collections::BTreeMap::new();
             for (t, c) in vertices.iter().zip(corners) {
                 for k in 0..3 {
                     let (a, b) = (t[k], t[(k + 1) % 3]);
                     if uses[&(a.min(b), a.max(b))] == 1 {
-                        let i = local(a, c[k], &mut points);
-                        let j = local(b, c[(k + 1) % 3], &mut points);
-                        edges.push([i, j]);
+                        next.entry(a).or_default().push((b, c[k]));
                     }
                 }
             }
-            Outline { points, edges, normal: normals[0] }
+            let mut points = Vec::new();
+            let mut loops = Vec::new();
+            while let Some((&start, _)) = next.iter().find(|(_, out)| !out.is_empty()) {
+                let first = points.len();
+                let mut at = start;
+                while let Some((to, p)) = next.get_mut(&at).and_then(|out| out.pop()) {
+                    points.push(p);
+                    at = to;
+                    if at == start {
+                        break;
+                    }
+                }
+                loops.push(first..points.len());
+            }
+            Outline { points, loops, normal: normals[0] }
         });
         Shooter {
             triangles,
@@ -228,20 +302,7 @@ impl Shooter {
     /// farther than [`PATCH_FAR_FIELD_RATIO`] of its diameter taken in the
     /// differential form.
     fn triangle_sum(&self, point: DVec3, normal: DVec3) -> f64 {
-        let one = |t: &Triangle| {
-            let to = t.centroid - point;
-            let r2 = to.length_squared();
-            if r2 * PATCH_FAR_FIELD_RATIO * PATCH_FAR_FIELD_RATIO > t.far_field_squared * FAR_FIELD_RATIO * FAR_FIELD_RATIO {
-                let (a, b) = (to.dot(normal), -to.dot(t.normal));
-                if a <= 0.0 || b <= 0.0 {
-                    0.0
-                } else {
-                    t.area * a * b / (PI * r2 * r2)
-                }
-            } else {
-                t.form_factor_from(point, normal)
-            }
-        };
+        let one = |t: &Triangle| t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO);
         match &self.weights {
             Some(weights) => self.triangles.iter().zip(weights).map(|(t, &w)| if w > 0.0 { w * one(t) } else { 0.0 }).sum(),
             None => self.triangles.iter().map(one).sum(),
@@ -277,24 +338,34 @@ impl Shooter {
         if !above {
             return 0.0;
         }
-        if below || self.weights.is_some() {
-            // The receiver's horizon cuts the patch (each triangle clips itself), or its
-            // triangles hold different radiosities.
-            return self.triangle_sum(point, normal);
-        }
+        let uniform = if below {
+            outline.clipped_form_factor(point, normal)
+        } else {
+            self.outline_form_factor(outline, point, normal)
+        };
+        let Some(weights) = &self.weights else { return uniform };
+        // Triangles holding different radiosities: the uniform patch's factor, exact,
+        // plus Σ (wᵢ − 1) F(dA → Tᵢ) with each triangle beyond CORRECTION_RATIO in
+        // the differential form.
+        let correction: f64 = self
+            .triangles
+            .iter()
+            .zip(weights)
+            .map(|(t, &w)| (w - 1.0) * t.form_factor_within(point, normal, CORRECTION_RATIO))
+            .sum();
+        (uniform + correction).max(0.0)
+    }
+
+    /// The factor of the whole patch, uniform, by its outline. Precondition: the
+    /// patch is planar and wholly above the receiver's horizon.
+    fn outline_form_factor(&self, outline: &Outline, point: DVec3, normal: DVec3) -> f64 {
         let to = self.centroid - point;
         let r2 = to.length_squared();
         if r2 > self.far_field_squared {
             let r = r2.sqrt();
             return self.area * to.dot(normal) / r * (-to.dot(outline.normal) / r) / (PI * r2);
         }
-        let mut sum = 0.0;
-        for &[i, j] in &outline.edges {
-            let a = (outline.points[i as usize] - point).normalize_or_zero();
-            let b = (outline.points[j as usize] - point).normalize_or_zero();
-            sum += edge_term(normal, a, b);
-        }
-        (sum.abs() / (2.0 * PI)).min(1.0)
+        outline.clipped_form_factor(point, normal)
     }
 }
 
