@@ -244,12 +244,7 @@ impl Shooter {
         let triangles: Vec<Triangle> = corners.iter().zip(normals).map(|(&c, &n)| Triangle::new(c, n)).collect();
         let area: f64 = triangles.iter().map(|t| t.area).sum();
         let centroid = triangles.iter().map(|t| t.centroid * t.area).sum::<DVec3>() / area;
-        let diameter_squared = corners
-            .iter()
-            .flatten()
-            .map(|c| c.distance_squared(centroid))
-            .fold(0.0, f64::max)
-            * 4.0;
+        let diameter_squared = corners.iter().flatten().map(|c| c.distance_squared(centroid)).fold(0.0, f64::max) * 4.0;
         let magnitude = triangles.iter().map(|t| t.magnitude).fold(0.0, f64::max);
         let outline = (planar && triangles.len() > 1).then(|| {
             let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
@@ -304,7 +299,9 @@ impl Shooter {
     fn triangle_sum(&self, point: DVec3, normal: DVec3) -> f64 {
         let one = |t: &Triangle| t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO);
         match &self.weights {
-            Some(weights) => self.triangles.iter().zip(weights).map(|(t, &w)| if w > 0.0 { w * one(t) } else { 0.0 }).sum(),
+            Some(weights) => {
+                self.triangles.iter().zip(weights).map(|(t, &w)| if w > 0.0 { w * one(t) } else { 0.0 }).sum()
+            }
             None => self.triangles.iter().map(one).sum(),
         }
     }
@@ -542,5 +539,118 @@ mod tests {
         assert!((two - eq10 / 10.0).abs() < 1e-15 * eq10);
         // Grazing shooter: finite and zero, no division by cos θ_E.
         assert_eq!(paper_form_factor(cos_r, 0.0, r, a_e, &[(a_s, cos_s, r_s)]), 0.0);
+    }
+
+    /// A 4 × 4 grid of unit squares in the plane y = 0 facing down (−y), two triangles
+    /// each, without the cells listed in `holes`: vertex ids, corners and normals.
+    fn grid_patch(holes: &[(usize, usize)]) -> (Vec<[u32; 3]>, Vec<[DVec3; 3]>, Vec<DVec3>) {
+        let id = |i: usize, j: usize| (j * 5 + i) as u32;
+        let at = |v: u32| DVec3::new((v % 5) as f64, 0.0, (v / 5) as f64);
+        let mut vertices = Vec::new();
+        for j in 0..4 {
+            for i in 0..4 {
+                if holes.contains(&(i, j)) {
+                    continue;
+                }
+                // Counter-clockwise seen from below (−y): a, d, c and a, c, b.
+                let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                vertices.push([a, b, c]);
+                vertices.push([a, c, d]);
+            }
+        }
+        let normal = DVec3::new(0.0, -1.0, 0.0);
+        // Orient every triangle to face −y.
+        for t in vertices.iter_mut() {
+            let [p, q, r] = t.map(at);
+            if (q - p).cross(r - p).dot(normal) < 0.0 {
+                t.swap(1, 2);
+            }
+        }
+        let corners = vertices.iter().map(|t| t.map(at)).collect();
+        (vertices.clone(), corners, vec![normal; vertices.len()])
+    }
+
+    /// Receiving points below and beside the patch, facing every way: many see it
+    /// whole, many cut by their horizon.
+    fn probes() -> Vec<(DVec3, DVec3)> {
+        let mut out = Vec::new();
+        for (k, x) in [-1.5, 0.3, 2.0, 3.7, 6.0].iter().enumerate() {
+            for (m, z) in [-0.5, 1.2, 2.5, 5.0].iter().enumerate() {
+                for h in [0.05, 0.7, 3.0, 40.0] {
+                    let tilt = (k as f64 - 2.0) * 0.6;
+                    let turn = (m as f64) * 1.3;
+                    let n = DVec3::new(tilt.sin() * turn.cos(), tilt.cos(), tilt.sin() * turn.sin()).normalize();
+                    out.push((DVec3::new(*x, -h, *z), n));
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_patch_s_outline_gives_the_sum_of_its_triangles_holes_and_horizons_included() {
+        for holes in [&[][..], &[(1, 1), (2, 1)][..], &[(0, 0), (3, 3), (1, 2)][..]] {
+            let (vertices, corners, normals) = grid_patch(holes);
+            let patch = Shooter::new(&vertices, &corners, &normals, true);
+            let mut clipped = 0;
+            for (p, n) in probes() {
+                let exact: f64 = corners.iter().map(|c| point_to_triangle(p, n, c, normals[0])).sum();
+                let f = patch.form_factor_from(p, n);
+                assert!((f - exact).abs() <= 1e-12 + 1e-10 * exact, "{holes:?} at {p} facing {n}: {f} against {exact}");
+                clipped += corners.iter().flatten().any(|c| (*c - p).dot(n) < 0.0) as usize;
+            }
+            assert!(clipped > 20, "the probes cut the patch by their horizon often ({clipped})");
+        }
+    }
+
+    #[test]
+    fn a_weighted_patch_is_within_a_percent_of_its_weighted_triangles() {
+        let (vertices, corners, normals) = grid_patch(&[(2, 2)]);
+        let area: f64 = corners.iter().map(|c| 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length()).sum();
+        // Radiosity rising across the patch, tenfold, then scaled so that Σ wᵢ Aᵢ = A.
+        let raw: Vec<f64> = corners.iter().map(|c| 1.0 + 3.0 * (c[0].x + c[1].x + c[2].x) / 3.0).collect();
+        let power: f64 =
+            raw.iter().zip(&corners).map(|(w, c)| w * 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length()).sum();
+        let weights: Vec<f64> = raw.iter().map(|w| w * area / power).collect();
+        let patch = Shooter::new(&vertices, &corners, &normals, true).with_weights(weights.clone());
+        let mut worst: f64 = 0.0;
+        for (p, n) in probes() {
+            let exact: f64 =
+                corners.iter().zip(&weights).map(|(c, w)| w * point_to_triangle(p, n, c, normals[0])).sum();
+            if exact > 1e-9 {
+                worst = worst.max((patch.form_factor_from(p, n) - exact).abs() / exact);
+            }
+        }
+        eprintln!("weighted patch: worst relative error {worst:.2e}");
+        assert!(worst < 0.01, "worst relative error {worst}");
+    }
+
+    #[test]
+    fn far_triangles_of_a_patch_are_within_half_a_percent() {
+        // Triangles of every shape and tilt, at exactly PATCH_FAR_FIELD_RATIO of their
+        // diameter, seen from every side: the differential form against the contour.
+        let mut worst: f64 = 0.0;
+        for shape in 0..6 {
+            let s = shape as f64;
+            let corners = [DVec3::ZERO, DVec3::new(1.0, 0.0, 0.1 * s), DVec3::new(0.2 * s, 0.0, 1.0 + 0.3 * s)];
+            let normal = (corners[1] - corners[0]).cross(corners[2] - corners[0]).normalize();
+            let t = Triangle::new(corners, normal);
+            let d = t.far_field_squared.sqrt() * FAR_FIELD_RATIO;
+            for k in 0..40 {
+                let (a, b) = (0.4 + 2.4 * k as f64 / 40.0, 0.7 * k as f64);
+                let dir = DVec3::new(a.sin() * b.cos(), a.cos(), a.sin() * b.sin());
+                let dir = if dir.dot(normal) < 0.0 { -dir } else { dir };
+                let point = t.centroid + dir * (d / PATCH_FAR_FIELD_RATIO) * 1.0001;
+                let n = (-dir + DVec3::new(0.3 * (k % 3) as f64 - 0.3, 0.0, 0.2)).normalize();
+                let exact = t.form_factor_from(point, n);
+                if exact > 0.0 && (t.corners.iter().all(|c| (*c - point).dot(n) > 0.0)) {
+                    let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
+                    assert!(approximate != exact, "the differential form is used");
+                    worst = worst.max((approximate - exact).abs() / exact);
+                }
+            }
+        }
+        eprintln!("far triangles: worst relative error {worst:.2e}");
+        assert!(worst < 0.005, "worst relative error {worst}");
     }
 }

@@ -120,7 +120,12 @@ impl Gather<'_> {
     /// One block of [`Gather::gather_unshot`]: elements `first..first + unshot.len()`.
     /// `OVERSHOOT` is the setting, a constant so that the plain loop does none of
     /// overshooting's work.
-    fn gather_block<const OVERSHOOT: bool>(&self, first: usize, unshot: &mut [[f64; 3]], gains: &[[f64; 3]]) -> GatherPart {
+    fn gather_block<const OVERSHOOT: bool>(
+        &self,
+        first: usize,
+        unshot: &mut [[f64; 3]],
+        gains: &[[f64; 3]],
+    ) -> GatherPart {
         let elements = &self.mesh.elements[first..first + unshot.len()];
         let receivers = &self.receivers.of_element[first..first + unshot.len()];
         let attributes = &self.mesh.attributes;

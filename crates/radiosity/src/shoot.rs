@@ -55,7 +55,13 @@ impl ShotSamples {
     ) -> ShotSamples {
         let elements = mesh.patches.elements_of(patch);
         if let [e] = elements {
-            return ShotSamples::of_element(mesh, settings, *e as usize, Sampler::new(settings.seed, SHOT_STREAM, shot_index), shot_index);
+            return ShotSamples::of_element(
+                mesh,
+                settings,
+                *e as usize,
+                Sampler::new(settings.seed, SHOT_STREAM, shot_index),
+                shot_index,
+            );
         }
         let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
         let corners: Vec<[DVec3; 3]> = elements.iter().map(|&e| mesh.corners(&mesh.elements[e as usize])).collect();
@@ -89,12 +95,24 @@ impl ShotSamples {
 
     /// The samples of element `shooter` alone, for element `index` of patch shot
     /// `shot_index`'s mirror transport (which follows light element by element).
-    pub(crate) fn of_patch_element(mesh: &Mesh, settings: &SolverSettings, shooter: usize, shot_index: u64, index: usize) -> ShotSamples {
+    pub(crate) fn of_patch_element(
+        mesh: &Mesh,
+        settings: &SolverSettings,
+        shooter: usize,
+        shot_index: u64,
+        index: usize,
+    ) -> ShotSamples {
         let rng = Sampler::new(settings.seed, ELEMENT_STREAM, (shot_index << 24) | index as u64);
         ShotSamples::of_element(mesh, settings, shooter, rng, shot_index)
     }
 
-    fn of_element(mesh: &Mesh, settings: &SolverSettings, shooter: usize, mut rng: Sampler, shot_index: u64) -> ShotSamples {
+    fn of_element(
+        mesh: &Mesh,
+        settings: &SolverSettings,
+        shooter: usize,
+        mut rng: Sampler,
+        shot_index: u64,
+    ) -> ShotSamples {
         let element = &mesh.elements[shooter];
         let corners = mesh.corners(element);
         let normal = mesh.attributes.normal[shooter];
@@ -106,7 +124,14 @@ impl ShotSamples {
         );
         let ends = points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect();
         let shooter = Shooter::new(&[element.vertices], &[corners], &[normal], true);
-        ShotSamples { shooter, normals: vec![normal; points.len()], weights: vec![1.0; points.len()], points, ends, shot_index }
+        ShotSamples {
+            shooter,
+            normals: vec![normal; points.len()],
+            weights: vec![1.0; points.len()],
+            points,
+            ends,
+            shot_index,
+        }
     }
 
     /// The shooter's one triangle. Precondition: the samples are of one element.
@@ -287,11 +312,19 @@ fn shoot_chunk(
                 let plan = visibility::patch_plan(task.visibility, share);
                 let refine = match task.visibility {
                     VisibilityMode::Full => u32::MAX,
-                    VisibilityMode::Adaptive => visibility::patch_refinement(share, task.per_element, samples.points.len()),
+                    VisibilityMode::Adaptive => {
+                        visibility::patch_refinement(share, task.per_element, samples.points.len())
+                    }
                 };
                 Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)).refining_to(refine)
             } else {
-                Pair::new(slot as u32, 0, f, visibility::plan(task.visibility, share), samples.single_sample(r.vertex, 0))
+                Pair::new(
+                    slot as u32,
+                    0,
+                    f,
+                    visibility::plan(task.visibility, share),
+                    samples.single_sample(r.vertex, 0),
+                )
             };
             pairs.push(pair);
         }
@@ -299,7 +332,8 @@ fn shoot_chunk(
     let mut counts = VisibilityCounts::default();
     let cast = visibility::estimate(task.caster, batch, pairs, samples.points.len(), &mut counts, |pair, i, rays| {
         let r = &run.receivers[pair.slot as usize];
-        let weight = kernel(r.point.position, r.point.normal, samples.points[i], samples.normals[i]) * samples.weights[i];
+        let weight =
+            kernel(r.point.position, r.point.normal, samples.points[i], samples.normals[i]) * samples.weights[i];
         if weight <= 0.0 {
             return SampleLegs::Ignore;
         }

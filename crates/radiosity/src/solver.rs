@@ -203,7 +203,8 @@ impl<'a> Solver<'a> {
             for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
                 *total += b * patch_area;
             }
-            let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, &mut unshot_emission, best) };
+            let emission =
+                if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, &mut unshot_emission, best) };
             let share_scale = unoccluded(&receivers.list, &samples, &mut form_factors);
             let task = ShotTask {
                 caster,
@@ -228,7 +229,11 @@ impl<'a> Solver<'a> {
                     } else {
                         own = ShotSamples::of_patch_element(mesh, &self.settings, e, stats.shots, index);
                         // The element's share of the patch's unoccluded power, for planning rays.
-                        ShotTask { samples: &own, share_scale: share_scale * patch_area / mesh.elements[e].area, ..task }
+                        ShotTask {
+                            samples: &own,
+                            share_scale: share_scale * patch_area / mesh.elements[e].area,
+                            ..task
+                        }
                     };
                     let shot = MirrorShot { shooter: e, task: element_task };
                     stats.mirror_rays += transport.shoot(&mirror_context, state, &shot, &mut receipts);

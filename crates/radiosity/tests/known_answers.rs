@@ -158,15 +158,17 @@ fn furnace_enclosures_give_le_over_one_minus_rho() {
         // probe itself leaves (B = E (1 + ρS) + O(ρ²) reads S to O(ρ) = 1e-6).
         assert!(delta < 1e-5, "form-factor row sums deviate from 1 by up to {delta}");
 
-        for rho in [0.5, 0.9] {
-            let (_, solution) =
-                solve(backend, &furnace(rho, l_e), max_edge, SolverSettings { residual: 1e-4, ..Default::default() });
+        // Elements shooting, and patches of 3 × 3 quads (the default size).
+        for (rho, patch_edge) in [(0.5, 0.0), (0.9, 0.0), (0.5, 3.0 * max_edge), (0.9, 3.0 * max_edge)] {
+            let settings = SolverSettings { residual: 1e-4, ..Default::default() };
+            let (mesh, solution) = solve_with_patches(backend, &furnace(rho, l_e), max_edge, patch_edge, settings);
+            assert!(patch_edge == 0.0 || mesh.patches.len() * 8 <= mesh.elements.len(), "patches of several elements");
             let e = PI * l_e;
             let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
             let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, e);
             let exact = l_e / (1.0 - rho);
             let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
-            eprintln!("furnace rho {rho}: worst relative error {worst:.5}, tolerance {tolerance:.5}, row-sum deviation {delta:.5}");
+            eprintln!("furnace rho {rho}, patch edge {patch_edge}: worst relative error {worst:.5}, tolerance {tolerance:.5}, row-sum deviation {delta:.5}");
             assert!(
                 worst <= tolerance,
                 "rho {rho}: worst relative error {worst:.4} > tolerance {tolerance:.4} (row-sum deviation {delta:.4})"
@@ -188,8 +190,7 @@ fn snapshots_show_the_ambient_term_as_the_solution_does() {
     each_backend(|backend| {
         let (rho, l_e, max_edge) = (0.5, 1.5, 0.25);
         let scene = furnace(rho, l_e);
-        let mesh =
-            espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(max_edge, max_edge));
+        let mesh = espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(max_edge, max_edge));
         let caster = backend.build(&mesh).expect("Embree builds");
         let shots = 40;
         let settings = SolverSettings { max_shots: shots, residual: 0.0, ..Default::default() };
@@ -292,8 +293,7 @@ fn an_all_white_enclosure_stops_at_its_budget_with_a_finite_ambient_term() {
         let (l_e, shots) = (1.0, 60);
         let settings = SolverSettings { max_shots: shots, residual: 1e-3, ambient: true, ..Default::default() };
         let scene = furnace(1.0, l_e);
-        let mesh =
-            espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(0.5, 0.5));
+        let mesh = espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(0.5, 0.5));
         let caster = backend.build(&mesh).expect("Embree builds");
         let solver = espelho_radiosity::Solver::new(&scene, &mesh, settings);
         let solution = solver.solve(caster.as_ref(), &mut |_, _| {});

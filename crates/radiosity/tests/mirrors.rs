@@ -24,7 +24,17 @@ fn solve_with(
     mirror_max_edge: f64,
     s: SolverSettings,
 ) -> (Mesh, Solution) {
-    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, mirror_max_edge));
+    solve_with_patches(backend, scene, MeshSettings::elements(max_edge, mirror_max_edge), s)
+}
+
+/// [`solve_with`] on any mesh settings (shooting patches among them).
+fn solve_with_patches(
+    backend: Backend,
+    scene: &Scene,
+    mesh_settings: MeshSettings,
+    s: SolverSettings,
+) -> (Mesh, Solution) {
+    let mesh = Mesh::build(scene, &mesh_settings);
     let caster = backend.build(&mesh).unwrap();
     let solution = espelho_radiosity::Solver::new(scene, &mesh, s).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
@@ -57,10 +67,25 @@ fn receiver_form_factors(
     mode: MirrorMode,
     seed: u64,
 ) -> (Vec<DVec3>, Vec<f64>, Solution) {
-    let mesh = Mesh::build(scene, &MeshSettings::elements(0.25, mirror_edge));
-    let emitter_shots = mesh.surface_elements[0].len() as u64;
+    receiver_form_factors_from_patches(backend, scene, mirror_edge, 0.0, mode, seed)
+}
+
+/// [`receiver_form_factors`] with the emitter shooting in patches of `patch_edge`.
+fn receiver_form_factors_from_patches(
+    backend: Backend,
+    scene: &Scene,
+    mirror_edge: f64,
+    patch_edge: f64,
+    mode: MirrorMode,
+    seed: u64,
+) -> (Vec<DVec3>, Vec<f64>, Solution) {
+    let mesh_settings = MeshSettings { patch_edge, ..MeshSettings::elements(0.25, mirror_edge) };
+    let mesh = Mesh::build(scene, &mesh_settings);
+    let emitter = mesh.surface_elements[0].clone();
+    let emitter_shots =
+        (0..mesh.patches.len()).filter(|&p| emitter.contains(&mesh.patches.elements_of(p)[0])).count() as u64;
     let s = SolverSettings { max_shots: emitter_shots, ..settings(mode, seed) };
-    let (mesh, solution) = solve_with(backend, scene, 0.25, mirror_edge, s);
+    let (mesh, solution) = solve_with_patches(backend, scene, mesh_settings, s);
     let range = mesh.surface_vertices[1].clone();
     let positions = range.clone().map(|v| mesh.positions[v as usize]).collect();
     let f = range.map(|v| solution.vertex_radiosity[v as usize][0] / (0.5 * PI * L_E)).collect();
@@ -78,20 +103,26 @@ fn exact_one_mirror(p: DVec3, image: &[DVec3]) -> f64 {
 fn images_matches_the_method_of_images_exactly() {
     each_backend(|backend| {
         let (scene, image) = one_mirror_scene();
-        let runs: Vec<(Vec<DVec3>, Vec<f64>, Solution)> =
-            (0..4).map(|seed| receiver_form_factors(backend, &scene, 0.5, MirrorMode::Images, seed)).collect();
-        let positions = &runs[0].0;
-        // A delta-area is at most the largest triangle with edges ≤ 0.25, over 16 samples.
-        let delta_area = 3f64.sqrt() / 4.0 * 0.25f64.powi(2) / 16.0;
-        for (i, p) in positions.iter().enumerate() {
-            let estimates: Vec<f64> = runs.iter().map(|r| r.1[i]).collect();
-            let (mean, std) = mean_std(&estimates);
-            let exact = exact_one_mirror(*p, &image);
-            let tolerance = exact * delta_area / (PI * 4.0) + 4.0 * std / 2.0 + 1e-9;
-            assert!(
+        // Elements shooting, and the emitter in four patches of 2 × 2 quads.
+        for patch_edge in [0.0, 0.5] {
+            let runs: Vec<(Vec<DVec3>, Vec<f64>, Solution)> = (0..4)
+                .map(|seed| {
+                    receiver_form_factors_from_patches(backend, &scene, 0.5, patch_edge, MirrorMode::Images, seed)
+                })
+                .collect();
+            let positions = &runs[0].0;
+            // A delta-area is at most the largest triangle with edges ≤ 0.25, over 16 samples.
+            let delta_area = 3f64.sqrt() / 4.0 * 0.25f64.powi(2) / 16.0;
+            for (i, p) in positions.iter().enumerate() {
+                let estimates: Vec<f64> = runs.iter().map(|r| r.1[i]).collect();
+                let (mean, std) = mean_std(&estimates);
+                let exact = exact_one_mirror(*p, &image);
+                let tolerance = exact * delta_area / (PI * 4.0) + 4.0 * std / 2.0 + 1e-9;
+                assert!(
                 (mean - exact).abs() <= tolerance,
-                "at {p}: images {mean:.6} ± {std:.1e}, exact {exact:.6}, tolerance {tolerance:.1e}"
+                "patch edge {patch_edge}, at {p}: images {mean:.6} ± {std:.1e}, exact {exact:.6}, tolerance {tolerance:.1e}"
             );
+            }
         }
     });
 }
@@ -142,10 +173,13 @@ fn mirror_furnace(rho: f64) -> Scene {
 fn mirror_furnace_gives_le_over_one_minus_rho() {
     each_backend(|backend| {
         let (max_edge, mirror_edge) = (0.25, 0.0625);
-        for mode in [MirrorMode::Images, MirrorMode::Flux, MirrorMode::Paper] {
+        let modes = [MirrorMode::Images, MirrorMode::Flux, MirrorMode::Paper];
+        // Elements shooting, and patches of 3 × 3 quads (the default size).
+        for (mode, patch_edge) in modes.iter().flat_map(|&m| [(m, 0.0), (m, 3.0 * max_edge)]) {
             let probe = 1e-6;
+            let mesh_settings = MeshSettings { patch_edge, ..MeshSettings::elements(max_edge, mirror_edge) };
             let s = SolverSettings { residual: 1e-9, ..settings(mode, 0) };
-            let (mesh, row) = solve_with(backend, &mirror_furnace(probe), max_edge, mirror_edge, s);
+            let (mesh, row) = solve_with_patches(backend, &mirror_furnace(probe), mesh_settings, s);
             let diffuse: Vec<usize> =
                 [0, 2, 3, 4, 5].iter().flat_map(|&s| mesh.surface_vertices[s].clone().map(|v| v as usize)).collect();
             let sums: Vec<f64> =
@@ -155,14 +189,14 @@ fn mirror_furnace_gives_le_over_one_minus_rho() {
             let s_max = sums.iter().copied().fold(0.0, f64::max);
             let rho = 0.5;
             let s = SolverSettings { residual: 1e-4, ..settings(mode, 0) };
-            let (_, solution) = solve_with(backend, &mirror_furnace(rho), max_edge, mirror_edge, s);
+            let (_, solution) = solve_with_patches(backend, &mirror_furnace(rho), mesh_settings, s);
             let exact = L_E / (1.0 - rho);
             let worst =
                 diffuse.iter().map(|&v| (solution.vertex_radiosity[v][0] / PI / exact - 1.0).abs()).fold(0.0, f64::max);
             let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
             let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * L_E);
             eprintln!(
-                "mirror furnace, {}: row sums off by up to {delta:.4} (mean {mean_delta:.4}); rho {rho}: worst error {worst:.4}, tolerance {tolerance:.4}",
+                "mirror furnace, {}, patch edge {patch_edge}: row sums off by up to {delta:.4} (mean {mean_delta:.4}); rho {rho}: worst error {worst:.4}, tolerance {tolerance:.4}",
                 mode.name()
             );
             if mode != MirrorMode::Paper {

@@ -423,3 +423,75 @@ fn the_shipped_smooth_scene_has_its_smooth_surfaces() {
     let settings = scene.meshing().mesh_settings(&scene);
     check_mesh(&scene, &settings);
 }
+
+/// Checks that `mesh.patches` partitions the diffuse elements into patches of one
+/// surface each, no more than [`espelho_scene::patch::MAX_PATCH_ELEMENTS`], whose
+/// elements' centroids span no more than `patch_edge` along any axis of the surface's
+/// plane (or of space, on a curved surface), with the patch's area their sum.
+fn check_patches(scene: &Scene, mesh: &Mesh, patch_edge: f64) {
+    let patches = &mesh.patches;
+    let mut seen = vec![0u32; mesh.elements.len()];
+    for p in 0..patches.len() {
+        let elements = patches.elements_of(p);
+        assert!(!elements.is_empty() && elements.len() <= espelho_scene::patch::MAX_PATCH_ELEMENTS);
+        let surface = mesh.elements[elements[0] as usize].surface;
+        let mut area = 0.0;
+        for &e in elements {
+            seen[e as usize] += 1;
+            assert_eq!(patches.of_element[e as usize] as usize, p);
+            assert_eq!(mesh.elements[e as usize].surface, surface, "a patch within one surface");
+            area += mesh.elements[e as usize].area;
+        }
+        assert!((area - patches.area[p]).abs() <= 1e-12 * area);
+        if patch_edge > 0.0 {
+            let s = &scene.surfaces[surface as usize];
+            let centroids: Vec<DVec3> = elements.iter().map(|&e| mesh.centroid(e as usize)).collect();
+            let (x, y, z) = if s.planar {
+                let u = (s.corners[1] - s.corners[0]).normalize();
+                (u, s.normal.cross(u), s.normal)
+            } else {
+                (DVec3::X, DVec3::Y, DVec3::Z)
+            };
+            for axis in [x, y, z] {
+                let (lo, hi) = centroids
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| (lo.min(c.dot(axis)), hi.max(c.dot(axis))));
+                // The grid's axes are the surface's own, so the span along another
+                // in-plane axis can be up to √2 longer.
+                assert!(hi - lo <= patch_edge * std::f64::consts::SQRT_2 * (1.0 + 1e-9), "patch {p} spans {}", hi - lo);
+            }
+        } else {
+            assert_eq!(elements.len(), 1);
+        }
+    }
+    for (e, &count) in seen.iter().enumerate() {
+        let expected = u32::from(!mesh.attributes.is_mirror(e));
+        assert_eq!(count, expected, "element {e} in {count} patches");
+    }
+}
+
+#[test]
+fn patches_partition_the_diffuse_elements_by_surface_and_size() {
+    let scene = Scene::builtin();
+    let settings = scene.meshing().mesh_settings(&scene);
+    for factor in [0.0, 1.0, 3.0, 8.0] {
+        let patch_edge = factor * settings.max_edge;
+        let mesh = Mesh::build(&scene, &MeshSettings { patch_edge, ..settings });
+        check_patches(&scene, &mesh, patch_edge);
+        let diffuse = (0..mesh.elements.len()).filter(|&e| !mesh.attributes.is_mirror(e)).count();
+        if factor == 0.0 {
+            assert_eq!(mesh.patches.len(), diffuse);
+        }
+        if factor == 3.0 {
+            // The default: about nine quads (eighteen elements) to a patch where walls are large.
+            assert!(mesh.patches.len() * 5 < diffuse, "{} patches for {diffuse} elements", mesh.patches.len());
+        }
+    }
+    // Curved and tessellated surfaces: the shipped smooth scene.
+    let smooth =
+        Scene::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/smooth/smooth.toml")))
+            .expect("the shipped smooth scene loads");
+    let settings = smooth.meshing().mesh_settings(&smooth);
+    let mesh = Mesh::build(&smooth, &settings);
+    check_patches(&smooth, &mesh, settings.patch_edge);
+}

@@ -12,7 +12,18 @@ pub use espelho_scene::builder::{horizontal_rect, unit_cube_faces, ObjBuilder};
 /// Meshes and solves a scene with `backend` (tests run over every backend with
 /// [`espelho_raycast::each_backend`]).
 pub fn solve(backend: Backend, scene: &Scene, max_edge: f64, settings: SolverSettings) -> (Mesh, Solution) {
-    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, max_edge));
+    solve_with_patches(backend, scene, max_edge, 0.0, settings)
+}
+
+/// [`solve`] with shooting patches of `patch_edge` (0: every element shoots).
+pub fn solve_with_patches(
+    backend: Backend,
+    scene: &Scene,
+    max_edge: f64,
+    patch_edge: f64,
+    settings: SolverSettings,
+) -> (Mesh, Solution) {
+    let mesh = Mesh::build(scene, &MeshSettings { patch_edge, ..MeshSettings::elements(max_edge, max_edge) });
     let caster = backend.build(&mesh).unwrap_or_else(|e| panic!("{} builds: {e}", backend.name()));
     let solution = Solver::new(scene, &mesh, settings).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
