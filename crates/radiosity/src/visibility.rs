@@ -111,6 +111,17 @@ pub(crate) fn plan(mode: VisibilityMode, share: f64) -> Plan {
     }
 }
 
+/// What a patch's disagreeing pilot of share one goes on to, in element shooters'
+/// sample sets.
+///
+/// Measured on the built-in scene at residual 1e-3 (`tests/patches.rs`, area-weighted
+/// vertex difference between two seeds): going on to every sample (up to 256) cast
+/// 36 000 rays a shot; one set times the share, 5 500 rays and 0.83% between seeds;
+/// four sets, 13 000 rays and 0.49%; sixteen, 36 000 and 0.40%. Four is where the
+/// noise stops paying for the rays; the image error against the path tracer is the
+/// same in all (element shooting: 0.10% between seeds at 57 000 rays a shot).
+pub const PATCH_REFINEMENT: f64 = 4.0;
+
 /// The plan for a pair of `share` whose shooter is a patch of several elements: one
 /// level up from [`plan`] (no single rays; pilots of four from a share of one); a
 /// pilot that disagrees goes on to [`patch_refinement`] samples.
@@ -129,10 +140,11 @@ pub(crate) fn patch_plan(mode: VisibilityMode, share: f64) -> Plan {
 }
 
 /// How many of a patch's `samples` a disagreeing pilot of `share` goes on to:
-/// `per_element` (an element shooter's whole set) times the share, at least once,
-/// at most all: the rays follow the power at stake, as the plan does.
+/// [`PATCH_REFINEMENT`] times `per_element` (an element shooter's whole set) times
+/// the share (at least one), at most all: the rays follow the power at stake, as
+/// the plan does.
 pub(crate) fn patch_refinement(share: f64, per_element: u32, samples: usize) -> u32 {
-    ((per_element as f64 * share.max(1.0)).ceil() as usize).min(samples) as u32
+    ((PATCH_REFINEMENT * per_element as f64 * share.max(1.0)).ceil() as usize).min(samples) as u32
 }
 
 /// What one sample of a pair comes to before any ray is cast.

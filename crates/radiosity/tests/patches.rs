@@ -1,0 +1,94 @@
+//! Shooting patches against element shooters on the built-in Cornell box (mirrors
+//! included, `flux`): far fewer shots to the same residual, the same answer to
+//! within what two seeds of element shooting differ by, and the same result
+//! whatever the thread count.
+
+mod common;
+
+use common::*;
+use espelho_radiosity::{Solution, Solver, SolverSettings};
+use espelho_scene::{Mesh, MeshSettings, Scene};
+
+fn solve_builtin(backend: Backend, patch_edge_factor: f64, seed: u64) -> (Mesh, Solution) {
+    let scene = Scene::builtin();
+    let defaults = scene.meshing().mesh_settings(&scene);
+    let mesh_settings = MeshSettings { patch_edge: patch_edge_factor * defaults.max_edge, ..defaults };
+    let mesh = Mesh::build(&scene, &mesh_settings);
+    let caster = backend.build(&mesh).unwrap();
+    let settings = SolverSettings { seed, residual: 1e-3, max_seconds: f64::INFINITY, ..Default::default() };
+    let solution = Solver::new(&scene, &mesh, settings).solve(caster.as_ref(), &mut |_, _| {});
+    (mesh, solution)
+}
+
+/// Σ |a − b| A / Σ b A over receiving vertices, A the area a vertex stands for (a
+/// third of its elements'), on the sum of channels: the difference in the light the
+/// surfaces send, which vertices in deep shadow (radiosity a millionth of the
+/// light's, all noise) cannot dominate.
+fn relative_difference(a: &Solution, b: &Solution, mesh: &Mesh) -> f64 {
+    let mut area = vec![0.0; mesh.positions.len()];
+    for e in &mesh.elements {
+        for v in e.vertices {
+            area[v as usize] += e.area / 3.0;
+        }
+    }
+    let (mut difference, mut total) = (0.0, 0.0);
+    for v in (0..mesh.positions.len()).filter(|&v| mesh.vertex_diffuse[v]) {
+        let (x, y) = (a.vertex_radiosity[v].iter().sum::<f64>(), b.vertex_radiosity[v].iter().sum::<f64>());
+        difference += (x - y).abs() * area[v];
+        total += y * area[v];
+    }
+    difference / total
+}
+
+/// The issue's target, as a count (not a time): patches of three element edges reach
+/// residual 1e-3 in at most a fifth of the element shooters' shots (measured: a
+/// 24th). Their vertex radiosities differ from element shooting's by no more than
+/// twice what two seeds of each differ by: no bias beyond the visibility noise.
+#[test]
+fn patches_take_a_fifth_of_the_shots_for_the_same_answer() {
+    each_backend(|backend| {
+        let (mesh, elements) = solve_builtin(backend, 0.0, 1);
+        let (_, elements_again) = solve_builtin(backend, 0.0, 2);
+        let (patch_mesh, patches) = solve_builtin(backend, 3.0, 1);
+        assert_eq!(mesh.positions.len(), patch_mesh.positions.len(), "the same elements");
+        let noise = relative_difference(&elements_again, &elements, &mesh);
+        let (_, patches_again) = solve_builtin(backend, 3.0, 2);
+        let difference = relative_difference(&patches, &elements, &mesh);
+        let patch_noise = relative_difference(&patches_again, &patches, &mesh);
+        eprintln!(
+            "shots: elements {}, patches {} ({} patches of {} elements); rays: elements {}, patches {}; \
+             difference between seeds: elements {noise:.4}, patches {patch_noise:.4}; patches from elements {difference:.4}",
+            elements.stats.shots,
+            patches.stats.shots,
+            patch_mesh.patches.len(),
+            patch_mesh.elements.len(),
+            elements.stats.visibility_rays,
+            patches.stats.visibility_rays,
+        );
+        assert!(patches.stats.shots * 5 <= elements.stats.shots);
+        // Both differ from the truth by their noise and their bias; twice the two
+        // noises leaves room for no bias larger than them (measured: 0.0068 against 0.0059).
+        assert!(
+            difference <= 2.0 * (noise + patch_noise),
+            "patches differ by {difference}, seeds by {noise} and {patch_noise}"
+        );
+    });
+}
+
+#[test]
+fn patches_give_the_same_result_whatever_the_thread_count() {
+    each_backend(|backend| {
+        let run = |threads| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| solve_builtin(backend, 3.0, 7).1)
+        };
+        let (one, two) = (run(1), run(2));
+        assert_eq!(one.stats.shots, two.stats.shots);
+        assert_eq!(one.vertex_radiosity, two.vertex_radiosity);
+        assert_eq!(one.element_unshot, two.element_unshot);
+        assert_eq!(run(3).vertex_radiosity, two.vertex_radiosity);
+    });
+}
