@@ -811,9 +811,9 @@ fn metrics_on_vertex_radiance_of_two_solutions_on_one_mesh() {
     };
     // (The form factors are exact and nothing occludes here: another sampling gives
     // the same answer, so the two solutions differ in how far they were shot: 8 of
-    // the light's 32 elements, against all of them.)
-    let a = render("a", &["--max-shots", "8", "--seed", "1"]);
-    let b = render("b", &["--seed", "2"]);
+    // the light's 32 elements, each shooting for itself, against all of them.)
+    let a = render("a", &["--max-shots", "8", "--seed", "1", "--patch-edge", "0"]);
+    let b = render("b", &["--seed", "2", "--patch-edge", "0"]);
     let c = render("c", &["--max-edge", "0.5"]);
     let metrics = |x: &Path, y: &Path| espelho(&["metrics", x.to_str().unwrap(), y.to_str().unwrap()]);
     // Two solutions of the same mesh differ, by a little; a solution against itself not at all.

@@ -315,9 +315,16 @@ impl Shooter {
     }
 
     /// The unoccluded form factor from a differential area at `point` with unit
-    /// `normal` to the whole patch: Σ [`point_to_triangle`] over its triangles, exact
-    /// as they are. Precondition: `point` is not on the patch.
+    /// `normal` to the whole patch: Σ wᵢ [`point_to_triangle`] over its triangles.
+    /// Exact (as [`point_to_triangle`] is) for one triangle and for a planar patch of
+    /// uniform radiosity; otherwise far triangles are taken in the differential form
+    /// ([`CORRECTION_RATIO`], [`PATCH_FAR_FIELD_RATIO`]). Precondition: `point` is not
+    /// on the patch.
     pub fn form_factor_from(&self, point: DVec3, normal: DVec3) -> f64 {
+        if let [triangle] = self.triangles.as_slice() {
+            // An element alone: exact, as it always was.
+            return triangle.form_factor_from(point, normal);
+        }
         let Some(outline) = &self.outline else {
             return self.triangle_sum(point, normal);
         };
