@@ -51,6 +51,7 @@ impl ShotSamples {
         settings: &SolverSettings,
         patch: usize,
         unshot: &[[f64; 3]],
+        extra: [f64; 3],
         shot_index: u64,
     ) -> ShotSamples {
         let elements = mesh.patches.elements_of(patch);
@@ -72,7 +73,7 @@ impl ShotSamples {
         let mut points = Vec::with_capacity(samples.len());
         let mut normals = Vec::with_capacity(samples.len());
         let mut ends = Vec::with_capacity(samples.len());
-        let weights = patch_weights(mesh, patch, unshot);
+        let weights = patch_weights(mesh, patch, unshot, extra);
         let mut sample_weights = Vec::with_capacity(samples.len());
         for (p, k, _) in samples {
             let e = elements[k as usize] as usize;
@@ -150,9 +151,18 @@ impl ShotSamples {
 
 /// Each element of patch `p`'s unshot radiosity relative to the patch's mean (summed
 /// over channels, negative parts taken as zero), so that Σ wᵢ Aᵢ = A_p; `None` when
-/// they are all alike to a relative 1e-9 or nothing positive is left (overshooting):
-/// then the patch shoots uniformly.
-fn patch_weights(mesh: &Mesh, p: usize, unshot: &[[f64; 3]]) -> Option<Vec<f64>> {
+/// they are all alike to a relative 1e-9 or nothing positive is left, and whenever
+/// overshooting adds `extra`: then the patch shoots uniformly.
+///
+/// Under overshooting the elements' unshot radiosities are small differences of
+/// large terms, and shots weighted by them (with or without `extra`, negative parts
+/// kept or not) left the ρ = 0.99 furnace 1% to 3% bright at convergence, while
+/// uniform shots converge to it exactly (measured: `known_answers.rs`,
+/// `overshooting_patches_converge_in_the_furnace`).
+fn patch_weights(mesh: &Mesh, p: usize, unshot: &[[f64; 3]], extra: [f64; 3]) -> Option<Vec<f64>> {
+    if extra != [0.0; 3] {
+        return None;
+    }
     let elements = mesh.patches.elements_of(p);
     let level: Vec<f64> = elements.iter().map(|&e| unshot[e as usize].iter().sum::<f64>().max(0.0)).collect();
     let power: f64 = level.iter().zip(elements).map(|(b, &e)| b * mesh.elements[e as usize].area).sum();

@@ -181,6 +181,7 @@ impl<'a> Solver<'a> {
             if self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
                 break (residual, StopReason::Interrupted);
             }
+            if std::env::var("ESP_TRACE").is_ok() { eprintln!("TRACE {} {} {:e}", mesh.positions[0].x, best, gathered.power); }
             let patch = mesh.patches.elements_of(best);
             let patch_area = mesh.patches.area[best];
             if self.settings.overshoot {
@@ -189,10 +190,15 @@ impl<'a> Solver<'a> {
                     [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
                 ambient = self.ambient.with_capture(mesh, &unshot, fraction, OVERSHOOT_MAX_FACTOR);
             }
-            let samples = ShotSamples::new(mesh, &self.settings, best, &unshot, stats.shots);
+            // What overshooting adds to every element of the patch (zero otherwise).
+            let extra = if self.settings.overshoot {
+                overshoot_radiosity(mesh, patch[0] as usize, ambient)
+            } else {
+                [0.0; 3]
+            };
+            let samples = ShotSamples::new(mesh, &self.settings, best, &unshot, extra, stats.shots);
             let mut shot_radiosity = take_patch(mesh, &mut unshot, best);
             if self.settings.overshoot {
-                let extra = overshoot_radiosity(mesh, patch[0] as usize, ambient);
                 for c in 0..3 {
                     shot_radiosity[c] += extra[c];
                 }

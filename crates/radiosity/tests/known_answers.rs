@@ -377,3 +377,29 @@ fn a_smooth_sphere_under_a_distant_light_follows_the_cosine() {
         });
     }
 }
+
+/// Overshooting with patches converges to the furnace's exact answer, as with
+/// elements: at residual 1e-6 the mean is off by no more than the residual's share
+/// r·ρ/(1 − ρ) twice over (docs/stability.md's bound), with patches of a whole face,
+/// of one element and of four quads.
+#[test]
+fn overshooting_patches_converge_in_the_furnace() {
+    each_backend(|backend| {
+        let rho = 0.99;
+        for (max_edge, patch_edge) in [(0.5, 1.5), (0.5, 0.5), (0.25, 0.75)] {
+            let settings = SolverSettings { residual: 1e-6, overshoot: true, max_shots: 40_000, ..Default::default() };
+            let (mesh, solution) = solve_with_patches(backend, &furnace(rho, 1.0), max_edge, patch_edge, settings);
+            assert!(mesh.patches.len() < mesh.elements.len());
+            let exact = 1.0 / (1.0 - rho);
+            let radiance = solution.vertex_radiance();
+            let mean = radiance.iter().map(|l| l[1] / exact - 1.0).sum::<f64>() / radiance.len() as f64;
+            let bound = 2.0 * solution.residual * rho / (1.0 - rho) + 1e-6;
+            eprintln!(
+                "edge {max_edge}, patch edge {patch_edge}: {} shots, residual {:.1e}, mean error {mean:.1e} (bound {bound:.1e})",
+                solution.stats.shots, solution.residual
+            );
+            assert!(solution.residual <= 1e-6);
+            assert!(mean.abs() <= bound, "mean error {mean} > {bound}");
+        }
+    });
+}

@@ -27,7 +27,7 @@ use serde::Deserialize;
 pub use error::SceneError;
 pub use mesh::{Element, ElementAttributes, Mesh, MeshSettings};
 pub use patch::Patches;
-pub use settings::MeshingSettings;
+pub use settings::{MeshingSettings, PATCH_EDGE_FACTOR};
 
 /// How a surface reflects light.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -21,6 +21,10 @@ use crate::{Mesh, Surface};
 /// factor at every receiver that sees the patch, so this bounds the cost of one shot.
 pub const MAX_PATCH_ELEMENTS: usize = 64;
 
+/// How close to a whole number a cell coordinate (in cells, or in 1024ths of a cell
+/// within one) must be to count as it.
+const SNAP: f64 = 1e-6;
+
 /// The partition of a mesh's diffuse elements into shooting patches.
 #[derive(Debug, Clone, Default)]
 pub struct Patches {
@@ -88,10 +92,14 @@ impl Patches {
                     let mut within = [0u32; 3];
                     for axis in 0..3 {
                         let t = if frame.extent[axis] > 0.0 { local[axis] / frame.extent[axis] } else { 0.0 };
+                        // Values within SNAP of a whole number (a centroid on a grid line
+                        // of a regular mesh, up to the rounding of the scene's units) are
+                        // taken as it, so that the same scene in other units groups and
+                        // orders its elements alike.
                         let scaled = (t.clamp(0.0, 1.0) * counts[axis] as f64).min(counts[axis] as f64 - 0.5);
-                        let index = scaled.floor();
+                        let index = (scaled + SNAP).floor();
                         cell = cell * counts[axis] + index as u64;
-                        within[axis] = ((scaled - index) * 1024.0) as u32;
+                        within[axis] = ((scaled - index) * 1024.0 + SNAP).floor().clamp(0.0, 1023.0) as u32;
                     }
                     (cell, morton(within), e)
                 })

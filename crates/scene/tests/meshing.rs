@@ -495,3 +495,20 @@ fn patches_partition_the_diffuse_elements_by_surface_and_size() {
     let mesh = Mesh::build(&smooth, &settings);
     check_patches(&smooth, &mesh, settings.patch_edge);
 }
+
+/// Patches, like the mesh, do not depend on the scene's units: the same elements in
+/// the same patches in the same order at ×1e-4 and ×1e4.
+#[test]
+fn patches_do_not_depend_on_the_units() {
+    let scene = Scene::builtin();
+    let patches = |factor: f64| {
+        let s = MeshSettings { patch_edge: 330.0 * factor, ..MeshSettings::elements(110.0 * factor, 40.0 * factor) };
+        let mesh = Mesh::build(&scene.scaled(factor), &s);
+        (mesh.patches.offsets.clone(), mesh.patches.elements.clone())
+    };
+    let unit = patches(1.0);
+    assert!(unit.0.len() > 10);
+    for factor in [1e-4, 1e4] {
+        assert_eq!(patches(factor), unit, "×{factor:e}");
+    }
+}

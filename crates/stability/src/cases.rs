@@ -13,7 +13,7 @@ use glam::DVec3;
 use crate::{Bounded, CaseReport, ErrorStats, Run};
 
 fn edges(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
-    MeshSettings::elements(max_edge, mirror_max_edge)
+    MeshSettings { patch_edge: espelho_scene::PATCH_EDGE_FACTOR * max_edge, ..MeshSettings::elements(max_edge, mirror_max_edge) }
 }
 
 /// Settings every case starts from: the program's defaults, no time budget (a case
