@@ -180,9 +180,9 @@ pub struct Shooter {
     /// The far field of the whole patch starts at this squared distance (see [`FAR_FIELD_RATIO`]).
     far_field_squared: f64,
     magnitude: f64,
-    /// Each triangle's radiosity relative to the patch's mean, when they differ
-    /// ([`Shooter::with_weights`]).
-    weights: Option<Vec<f64>>,
+    /// Each triangle's radiosity and their mean, per channel, when they differ
+    /// ([`Shooter::with_radiosities`]).
+    radiosities: Option<(Vec<[f64; 3]>, [f64; 3])>,
 }
 
 /// The boundary of a planar patch: the edges only one of its triangles uses, each
@@ -289,45 +289,79 @@ impl Shooter {
             centroid,
             far_field_squared: diameter_squared / (FAR_FIELD_RATIO * FAR_FIELD_RATIO),
             magnitude,
-            weights: None,
+            radiosities: None,
         }
     }
 
-    /// Σ wᵢ F(dA → Tᵢ) over the triangles (wᵢ = 1 unless weighted), each triangle
-    /// farther than [`PATCH_FAR_FIELD_RATIO`] of its diameter taken in the
-    /// differential form.
-    fn triangle_sum(&self, point: DVec3, normal: DVec3) -> f64 {
-        let one = |t: &Triangle| t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO);
-        match &self.weights {
-            Some(weights) => {
-                self.triangles.iter().zip(weights).map(|(t, &w)| if w > 0.0 { w * one(t) } else { 0.0 }).sum()
-            }
-            None => self.triangles.iter().map(one).sum(),
-        }
-    }
-
-    /// The patch with triangle i emitting `weights[i]` times the mean radiosity
-    /// (Σ wᵢ Aᵢ = A): the form factor becomes Σ wᵢ F(dA → Tᵢ), the light the patch
-    /// sends as its triangles hold it. Precondition: one weight per triangle.
-    pub fn with_weights(mut self, weights: Vec<f64>) -> Shooter {
-        self.weights = Some(weights);
+    /// The patch with triangle i holding the radiosity `radiosities[i]` (per channel)
+    /// where the patch shoots `mean`, their area-weighted mean: [`Shooter::shot_from`]
+    /// then sends each triangle's own (which may be negative: overshooting leaves
+    /// negative unshot radiosity). Precondition: one radiosity per triangle.
+    pub fn with_radiosities(mut self, radiosities: Vec<[f64; 3]>, mean: [f64; 3]) -> Shooter {
+        self.radiosities = Some((radiosities, mean));
         self
     }
 
+    /// Whether the triangles hold radiosities of their own ([`Shooter::with_radiosities`]).
+    pub fn weighted(&self) -> bool {
+        self.radiosities.is_some()
+    }
+
     /// The unoccluded form factor from a differential area at `point` with unit
-    /// `normal` to the whole patch: Σ wᵢ [`point_to_triangle`] over its triangles.
-    /// Exact (as [`point_to_triangle`] is) for one triangle and for a planar patch of
-    /// uniform radiosity; otherwise far triangles are taken in the differential form
-    /// ([`CORRECTION_RATIO`], [`PATCH_FAR_FIELD_RATIO`]). Precondition: `point` is not
-    /// on the patch.
+    /// `normal` to the whole patch, uniform: Σ [`point_to_triangle`] over its
+    /// triangles (the weights ignored). Exact (as [`point_to_triangle`] is) for one
+    /// triangle and for a planar patch; on a curved one triangles farther than
+    /// [`PATCH_FAR_FIELD_RATIO`] of their diameter are taken in the differential form.
+    /// Precondition: `point` is not on the patch.
     pub fn form_factor_from(&self, point: DVec3, normal: DVec3) -> f64 {
         if let [triangle] = self.triangles.as_slice() {
             // An element alone: exact, as it always was.
             return triangle.form_factor_from(point, normal);
         }
-        let Some(outline) = &self.outline else {
-            return self.triangle_sum(point, normal);
+        match &self.outline {
+            None => self.triangles.iter().map(|t| t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO)).sum(),
+            Some(outline) => self.uniform_by_outline(outline, point, normal),
+        }
+    }
+
+    /// The uniform factor [`Shooter::form_factor_from`] and, per channel, the
+    /// radiosity the triangles send, Σ ΔBᵢ F(dA → Tᵢ) (zero unless
+    /// [`Shooter::with_radiosities`]). On a planar patch it is the mean times the
+    /// uniform factor by the outline, exact, plus Σ (ΔBᵢ − mean) F(dA → Tᵢ) with each
+    /// triangle beyond [`CORRECTION_RATIO`] in the differential form; on a curved one
+    /// the sum over its triangles, each beyond [`PATCH_FAR_FIELD_RATIO`] in that form.
+    pub fn shot_from(&self, point: DVec3, normal: DVec3) -> (f64, [f64; 3]) {
+        let Some((radiosities, mean)) = &self.radiosities else {
+            return (self.form_factor_from(point, normal), [0.0; 3]);
         };
+        let Some(outline) = &self.outline else {
+            let (mut uniform, mut sent) = (0.0, [0.0; 3]);
+            for (t, b) in self.triangles.iter().zip(radiosities) {
+                let f = t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO);
+                uniform += f;
+                for c in 0..3 {
+                    sent[c] += b[c] * f;
+                }
+            }
+            return (uniform, sent);
+        };
+        let uniform = self.uniform_by_outline(outline, point, normal);
+        if uniform == 0.0 {
+            // Behind the patch or wholly below the horizon: every triangle is.
+            return (0.0, [0.0; 3]);
+        }
+        let mut sent = mean.map(|m| m * uniform);
+        for (t, b) in self.triangles.iter().zip(radiosities) {
+            let g = t.form_factor_within(point, normal, CORRECTION_RATIO);
+            for c in 0..3 {
+                sent[c] += (b[c] - mean[c]) * g;
+            }
+        }
+        (uniform, sent)
+    }
+
+    /// The uniform factor of a planar patch of several triangles by its outline.
+    fn uniform_by_outline(&self, outline: &Outline, point: DVec3, normal: DVec3) -> f64 {
         let magnitude = point.abs().max_element().max(self.magnitude);
         if (point - outline.points[0]).dot(outline.normal) <= IN_PLANE_TOLERANCE * magnitude {
             return 0.0;
@@ -340,24 +374,12 @@ impl Shooter {
             above |= h > 0.0;
         }
         if !above {
-            return 0.0;
-        }
-        let uniform = if below {
+            0.0
+        } else if below {
             outline.clipped_form_factor(point, normal)
         } else {
             self.outline_form_factor(outline, point, normal)
-        };
-        let Some(weights) = &self.weights else { return uniform };
-        // Triangles holding different radiosities: the uniform patch's factor, exact,
-        // plus Σ (wᵢ − 1) F(dA → Tᵢ) with each triangle beyond CORRECTION_RATIO in
-        // the differential form.
-        let correction: f64 = self
-            .triangles
-            .iter()
-            .zip(weights)
-            .map(|(t, &w)| (w - 1.0) * t.form_factor_within(point, normal, CORRECTION_RATIO))
-            .sum();
-        (uniform + correction).max(0.0)
+        }
     }
 
     /// The factor of the whole patch, uniform, by its outline. Precondition: the
@@ -614,18 +636,18 @@ mod tests {
     fn a_weighted_patch_is_within_a_percent_of_its_weighted_triangles() {
         let (vertices, corners, normals) = grid_patch(&[(2, 2)]);
         let area: f64 = corners.iter().map(|c| 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length()).sum();
-        // Radiosity rising across the patch, tenfold, then scaled so that Σ wᵢ Aᵢ = A.
+        // Radiosity rising across the patch, thirteenfold.
         let raw: Vec<f64> = corners.iter().map(|c| 1.0 + 3.0 * (c[0].x + c[1].x + c[2].x) / 3.0).collect();
         let power: f64 =
             raw.iter().zip(&corners).map(|(w, c)| w * 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length()).sum();
-        let weights: Vec<f64> = raw.iter().map(|w| w * area / power).collect();
-        let patch = Shooter::new(&vertices, &corners, &normals, true).with_weights(weights.clone());
+        let mean = power / area;
+        let patch = Shooter::new(&vertices, &corners, &normals, true)
+            .with_radiosities(raw.iter().map(|&b| [b; 3]).collect(), [mean; 3]);
         let mut worst: f64 = 0.0;
         for (p, n) in probes() {
-            let exact: f64 =
-                corners.iter().zip(&weights).map(|(c, w)| w * point_to_triangle(p, n, c, normals[0])).sum();
+            let exact: f64 = corners.iter().zip(&raw).map(|(c, b)| b * point_to_triangle(p, n, c, normals[0])).sum();
             if exact > 1e-9 {
-                worst = worst.max((patch.form_factor_from(p, n) - exact).abs() / exact);
+                worst = worst.max((patch.shot_from(p, n).1[1] - exact).abs() / exact);
             }
         }
         eprintln!("weighted patch: worst relative error {worst:.2e}");

@@ -35,7 +35,8 @@ pub(crate) struct ShotSamples {
     pub(crate) points: Vec<DVec3>,
     /// The emitting normal at each point (its element's).
     pub(crate) normals: Vec<DVec3>,
-    /// Each point's element's radiosity relative to the patch's mean (one on an element alone).
+    /// What each point counts for in the visible fraction: its element's unshot
+    /// radiosity, summed over channels (one where the patch is uniform).
     pub(crate) weights: Vec<f64>,
     pub(crate) ends: Vec<Endpoint>,
     /// This shot's number.
@@ -73,14 +74,15 @@ impl ShotSamples {
         let mut points = Vec::with_capacity(samples.len());
         let mut normals = Vec::with_capacity(samples.len());
         let mut ends = Vec::with_capacity(samples.len());
-        let weights = patch_weights(mesh, patch, unshot, extra);
+        let radiosities = patch_radiosities(mesh, patch, unshot, extra);
         let mut sample_weights = Vec::with_capacity(samples.len());
         for (p, k, _) in samples {
             let e = elements[k as usize] as usize;
             let normal = mesh.attributes.normal[e];
             points.push(p);
             normals.push(normal);
-            sample_weights.push(weights.as_ref().map_or(1.0, |w| w[k as usize]));
+            // A sample counts for visibility as much as its element sends.
+            sample_weights.push(radiosities.as_ref().map_or(1.0, |(b, _)| b[k as usize].iter().map(|x| x.abs()).sum()));
             ends.push(SurfacePoint { position: p, normal, scale: mesh.attributes.scale[e] }.endpoint());
         }
         let vertices: Vec<[u32; 3]> = elements.iter().map(|&e| mesh.elements[e as usize].vertices).collect();
@@ -88,8 +90,8 @@ impl ShotSamples {
         // Planar when every element faces the same way (a planar surface gives them its normal).
         let planar = element_normals.iter().all(|&n| n == element_normals[0]);
         let mut shooter = Shooter::new(&vertices, &corners, &element_normals, planar);
-        if let Some(w) = weights {
-            shooter = shooter.with_weights(w);
+        if let Some((b, mean)) = radiosities {
+            shooter = shooter.with_radiosities(b, mean);
         }
         ShotSamples { shooter, points, normals, weights: sample_weights, ends, shot_index }
     }
@@ -149,29 +151,26 @@ impl ShotSamples {
     }
 }
 
-/// Each element of patch `p`'s unshot radiosity relative to the patch's mean (summed
-/// over channels, negative parts taken as zero), so that Σ wᵢ Aᵢ = A_p; `None` when
-/// they are all alike to a relative 1e-9 or nothing positive is left, and whenever
-/// overshooting adds `extra`: then the patch shoots uniformly.
-///
-/// Under overshooting the elements' unshot radiosities are small differences of
-/// large terms, and shots weighted by them (with or without `extra`, negative parts
-/// kept or not) left the ρ = 0.99 furnace 1% to 3% bright at convergence, while
-/// uniform shots converge to it exactly (measured: `known_answers.rs`,
-/// `overshooting_patches_converge_in_the_furnace`).
-fn patch_weights(mesh: &Mesh, p: usize, unshot: &[[f64; 3]], extra: [f64; 3]) -> Option<Vec<f64>> {
-    if extra != [0.0; 3] {
-        return None;
-    }
+/// What each element of patch `p` shoots, its unshot radiosity plus `extra` (what
+/// overshooting adds to every element), and their area-weighted mean, the patch's
+/// shot; `None` when they are all alike to a relative 1e-9 (then the patch is uniform).
+/// Each element then sends what it holds and keeps −`extra`, as an element shooter
+/// would, negative radiosities included.
+fn patch_radiosities(mesh: &Mesh, p: usize, unshot: &[[f64; 3]], extra: [f64; 3]) -> Option<(Vec<[f64; 3]>, [f64; 3])> {
     let elements = mesh.patches.elements_of(p);
-    let level: Vec<f64> = elements.iter().map(|&e| unshot[e as usize].iter().sum::<f64>().max(0.0)).collect();
-    let power: f64 = level.iter().zip(elements).map(|(b, &e)| b * mesh.elements[e as usize].area).sum();
-    let (lo, hi) = level.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &b| (lo.min(b), hi.max(b)));
-    if power <= 0.0 || hi - lo <= 1e-9 * hi {
+    let held: Vec<[f64; 3]> = elements.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect();
+    let largest = held.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+    if held.iter().all(|b| (0..3).all(|c| (b[c] - held[0][c]).abs() <= 1e-9 * largest)) {
         return None;
     }
-    let mean = power / mesh.patches.area[p];
-    Some(level.iter().map(|b| b / mean).collect())
+    let mut mean = [0.0f64; 3];
+    for (b, &e) in held.iter().zip(elements) {
+        let a = mesh.elements[e as usize].area;
+        for c in 0..3 {
+            mean[c] += b[c] * a;
+        }
+    }
+    Some((held, mean.map(|m| m / mesh.patches.area[p])))
 }
 
 /// The point kernel cos θ_R cos θ_E / r² from `from` (normal `normal`) to the sample
@@ -227,18 +226,31 @@ thread_local! {
 }
 
 /// The unoccluded form factor from every receiver to the shooter of `samples`, into
-/// `form_factors`; returns the share scale, the number of receivers that see the
+/// `form_factors`, and where the shooter's elements hold radiosities of their own,
+/// the radiosity they send unoccluded, Σ ΔBᵢ F(v → i), into `sent` (untouched
+/// otherwise); returns the share scale, the number of receivers that see the
 /// shooter over their total unoccluded power Σ F · A_v (zero when none sees it).
 /// Fixed chunks, summed in order: the same whatever the thread count.
-pub(crate) fn unoccluded(receivers: &[Receiver], samples: &ShotSamples, form_factors: &mut [f64]) -> f64 {
+pub(crate) fn unoccluded(
+    receivers: &[Receiver],
+    samples: &ShotSamples,
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+) -> f64 {
+    let weighted = samples.shooter.weighted();
     let parts: Vec<(f64, u64)> = receivers
         .par_chunks(UNOCCLUDED_CHUNK)
         .zip(form_factors.par_chunks_mut(UNOCCLUDED_CHUNK))
+        .zip(sent.par_chunks_mut(UNOCCLUDED_CHUNK))
         .with_max_len(1)
-        .map(|(chunk, out)| {
+        .map(|((chunk, out), out_sent)| {
             let (mut power, mut seen) = (0.0, 0);
-            for (r, f) in chunk.iter().zip(out.iter_mut()) {
-                *f = samples.shooter.form_factor_from(r.point.position, r.point.normal);
+            for ((r, f), b) in chunk.iter().zip(out.iter_mut()).zip(out_sent.iter_mut()) {
+                if weighted {
+                    (*f, *b) = samples.shooter.shot_from(r.point.position, r.point.normal);
+                } else {
+                    *f = samples.shooter.form_factor_from(r.point.position, r.point.normal);
+                }
                 if *f > 0.0 {
                     power += *f * r.area;
                     seen += 1;
@@ -264,6 +276,7 @@ const UNOCCLUDED_CHUNK: usize = 64;
 pub(crate) fn shoot(
     receivers: &[Receiver],
     form_factors: &[f64],
+    sent: &[[f64; 3]],
     task: &ShotTask,
     receipts: &mut Receipts,
 ) -> (u64, VisibilityCounts) {
@@ -274,11 +287,12 @@ pub(crate) fn shoot(
     receivers
         .par_chunks(CHUNK_RECEIVERS)
         .zip(form_factors.par_chunks(CHUNK_RECEIVERS))
+        .zip(sent.par_chunks(CHUNK_RECEIVERS))
         .zip(gains.par_chunks_mut(CHUNK_RECEIVERS))
         .zip(radiosity.par_chunks_mut(CHUNK_RECEIVERS))
         .with_max_len(1)
-        .map(|(((chunk, chunk_factors), chunk_gains), chunk_radiosity)| {
-            let run = Run { receivers: chunk, form_factors: chunk_factors };
+        .map(|((((chunk, chunk_factors), chunk_sent), chunk_gains), chunk_radiosity)| {
+            let run = Run { receivers: chunk, form_factors: chunk_factors, sent: chunk_sent };
             // A caster that enters rayon may start another task of the shot while this
             // one holds the buffers: that task gets fresh ones.
             SHOT_BUFFERS.with(|cell| match cell.try_borrow_mut() {
@@ -300,6 +314,8 @@ pub(crate) fn shoot(
 struct Run<'a> {
     receivers: &'a [Receiver],
     form_factors: &'a [f64],
+    /// What a weighted shooter sends each receiver unoccluded ([`unoccluded`]).
+    sent: &'a [[f64; 3]],
 }
 
 /// One task of [`shoot`]: writes the gains of the run's receivers into `gains`, adds
@@ -350,13 +366,20 @@ fn shoot_chunk(
         rays.push(segment_between_endpoints(&r.origin, &samples.ends[i]));
         SampleLegs::Cast(weight)
     });
+    let weighted = samples.shooter.weighted();
     let mut pending = pairs.iter().peekable();
     for (slot, ((r, gain), b)) in run.receivers.iter().zip(gains.iter_mut()).zip(radiosity.iter_mut()).enumerate() {
         let mut f = 0.0;
         while let Some(pair) = pending.next_if(|p| p.slot as usize == slot) {
             f += pair.visible_form_factor();
         }
-        *gain = vertex_gain(r.reflectance, task.shot, f);
+        *gain = if weighted {
+            // ρ_v · V · Σ ΔBᵢ F(v → i): the visible fraction of what the elements send.
+            let visible = if run.form_factors[slot] > 0.0 { f / run.form_factors[slot] } else { 0.0 };
+            [0, 1, 2].map(|c| r.reflectance[c] * run.sent[slot][c] * visible)
+        } else {
+            vertex_gain(r.reflectance, task.shot, f)
+        };
         for c in 0..3 {
             b[c] = task.accumulation.store(b[c] + gain[c]);
         }

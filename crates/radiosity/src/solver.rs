@@ -147,6 +147,8 @@ impl<'a> Solver<'a> {
         let mut stats = SolverStats::default();
         // Each shot's unoccluded form factors, receiver by receiver.
         let mut form_factors = vec![0.0f64; receivers.list.len()];
+        // What a patch whose elements differ sends each receiver unoccluded.
+        let mut sent = vec![[0.0f64; 3]; receivers.list.len()];
         let mirror_context = MirrorContext {
             mesh,
             receivers,
@@ -181,7 +183,6 @@ impl<'a> Solver<'a> {
             if self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
                 break (residual, StopReason::Interrupted);
             }
-            if std::env::var("ESP_TRACE").is_ok() { eprintln!("TRACE {} {} {:e}", mesh.positions[0].x, best, gathered.power); }
             let patch = mesh.patches.elements_of(best);
             let patch_area = mesh.patches.area[best];
             if self.settings.overshoot {
@@ -191,11 +192,8 @@ impl<'a> Solver<'a> {
                 ambient = self.ambient.with_capture(mesh, &unshot, fraction, OVERSHOOT_MAX_FACTOR);
             }
             // What overshooting adds to every element of the patch (zero otherwise).
-            let extra = if self.settings.overshoot {
-                overshoot_radiosity(mesh, patch[0] as usize, ambient)
-            } else {
-                [0.0; 3]
-            };
+            let extra =
+                if self.settings.overshoot { overshoot_radiosity(mesh, patch[0] as usize, ambient) } else { [0.0; 3] };
             let samples = ShotSamples::new(mesh, &self.settings, best, &unshot, extra, stats.shots);
             let mut shot_radiosity = take_patch(mesh, &mut unshot, best);
             if self.settings.overshoot {
@@ -211,7 +209,7 @@ impl<'a> Solver<'a> {
             }
             let emission =
                 if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, &mut unshot_emission, best) };
-            let share_scale = unoccluded(&receivers.list, &samples, &mut form_factors);
+            let share_scale = unoccluded(&receivers.list, &samples, &mut form_factors, &mut sent);
             let task = ShotTask {
                 caster,
                 samples: &samples,
@@ -221,7 +219,7 @@ impl<'a> Solver<'a> {
                 share_scale,
                 per_element: self.settings.samples,
             };
-            let (rays, counts) = shoot(&receivers.list, &form_factors, &task, &mut receipts);
+            let (rays, counts) = shoot(&receivers.list, &form_factors, &sent, &task, &mut receipts);
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
             if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {

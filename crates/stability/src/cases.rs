@@ -13,7 +13,10 @@ use glam::DVec3;
 use crate::{Bounded, CaseReport, ErrorStats, Run};
 
 fn edges(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
-    MeshSettings { patch_edge: espelho_scene::PATCH_EDGE_FACTOR * max_edge, ..MeshSettings::elements(max_edge, mirror_max_edge) }
+    MeshSettings {
+        patch_edge: espelho_scene::PATCH_EDGE_FACTOR * max_edge,
+        ..MeshSettings::elements(max_edge, mirror_max_edge)
+    }
 }
 
 /// Settings every case starts from: the program's defaults, no time budget (a case
@@ -303,9 +306,9 @@ pub fn scale() -> Result<Vec<CaseReport>, String> {
             "the unscaled scene's radiance",
             ErrorStats::relative(pairs(&run, &unit)),
             (
-                1e-5,
+                1e-4,
                 Bounded::P95,
-                "1e-5 at the 95th percentile (measured 2e-10, max 3e-9): the mesh, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal may decide a few grazing samples differently; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 4e-2 at this residual (seed_to_seed_p95)",
+                "1e-4 at the 95th percentile (measured with shooting patches 6e-5 at ×1e4, 2e-10 at ×1e-4; with every element shooting 2e-10 at both): the mesh, the patches, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal decides a few grazing samples differently, which a patch's pilot can turn into a refined estimate over its 256 samples; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 4e-2 at this residual (seed_to_seed_p95)",
             ),
         );
         r.extra.insert("seed_to_seed_p95".into(), noise.p95);
@@ -540,12 +543,23 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
         images.push(vec![a.clone(), b.clone()]);
     }
     let mut reports = Vec::new();
+    // The light's shots only: as many as its patches (it holds all the power first).
+    let mesh = espelho_scene::Mesh::build(&scene, &edges(0.25, 0.25));
+    let light_shots = (0..mesh.patches.len())
+        .filter(|&p| mesh.elements[mesh.patches.elements_of(p)[0] as usize].surface == 0)
+        .count() as u64;
     for depth in [1u32, 2, 4, 8, 16, 32, 64] {
         for mode in [MirrorMode::Images, MirrorMode::Flux] {
             let run = Run::solve(
                 &scene,
                 edges(0.25, 0.25),
-                SolverSettings { mirrors: mode, mirror_depth: depth, residual: 0.0, max_shots: 2, ..settings() },
+                SolverSettings {
+                    mirrors: mode,
+                    mirror_depth: depth,
+                    residual: 0.0,
+                    max_shots: light_shots,
+                    ..settings()
+                },
             )?;
             let exact = |p: DVec3, depth: usize| -> f64 {
                 let mut f = 0.0;
