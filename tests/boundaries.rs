@@ -7,7 +7,7 @@
 
 use espelho_radiosity::{Solver, SolverSettings};
 use espelho_raycast::{each_backend, Ray};
-use espelho_scene::{Mesh, MeshSettings, Scene};
+use espelho_scene::{Mesh, Scene};
 use espelho_view::path::{radiance_along, PathScene};
 use glam::DVec3;
 

@@ -195,6 +195,12 @@ impl<'a> Solver<'a> {
             let extra =
                 if self.settings.overshoot { overshoot_radiosity(mesh, patch[0] as usize, ambient) } else { [0.0; 3] };
             let samples = ShotSamples::new(mesh, &self.settings, best, &unshot, extra, stats.shots);
+            // What each element of the patch holds to shoot, for mirror transport.
+            let held: Vec<[f64; 3]> = if self.mirrors.is_some() && patch.len() > 1 {
+                patch.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect()
+            } else {
+                Vec::new()
+            };
             let mut shot_radiosity = take_patch(mesh, &mut unshot, best);
             if self.settings.overshoot {
                 for c in 0..3 {
@@ -224,7 +230,7 @@ impl<'a> Solver<'a> {
             stats.visibility.add(&counts);
             if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {
                 // Mirror transport follows light element by element: each element of the
-                // patch shoots the patch's radiosity from samples of its own.
+                // patch shoots what it holds from samples of its own.
                 for (index, &e) in patch.iter().enumerate() {
                     let e = e as usize;
                     let own;
@@ -235,6 +241,7 @@ impl<'a> Solver<'a> {
                         // The element's share of the patch's unoccluded power, for planning rays.
                         ShotTask {
                             samples: &own,
+                            shot: held[index],
                             share_scale: share_scale * patch_area / mesh.elements[e].area,
                             ..task
                         }
