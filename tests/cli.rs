@@ -59,6 +59,7 @@ const BAD: &[(&str, &str, &str)] = &[
     ("crossing_face", "scene.obj:7", "the polygon crosses itself"),
     ("bad_smoothing_group", "scene.obj:3", "s: expected a smoothing group number or `off`, found `smooth`"),
     ("bad_crease_angle", "scene.toml", "crease_angle: expected degrees in [0, 180], found 270"),
+    ("negative_patch_edge", "scene.toml", "patch_edge: expected a length of 0 or more, found -2"),
 ];
 
 #[test]
