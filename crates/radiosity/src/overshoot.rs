@@ -9,7 +9,7 @@
 //! [`OVERSHOOT_MAX_FACTOR`] (beyond, errors of a percent grow shot by shot), so that
 //! it need not be shot again for it. It is left on the shooter as negative unshot
 //! radiosity, which the light still to come cancels. The next shooter is the
-//! element with the most |ΔB_j + ρ_j · ambient| · A_j (see [`crate::gather`]): a
+//! patch with the most |ΔB_j + ρ_j · ambient| · A_j (see [`crate::gather`]): a
 //! shooter just overshot has zero, so it is not picked again to undo its own
 //! overshoot. The residual stays Σ |ΔB| A.
 
@@ -24,7 +24,8 @@ use espelho_scene::Mesh;
 /// convergence: ε · 64 < 1 (ε is about 1% in the furnace tests; docs/stability.md).
 pub const OVERSHOOT_MAX_FACTOR: f64 = 64.0;
 
-/// How much more than its unshot radiosity `shooter` shoots when overshooting:
+/// How much more than its unshot radiosity element `shooter` (and so every element of
+/// its patch, one material) shoots when overshooting:
 /// `ρ_i · ambient` (zero on a mirror, which never shoots).
 pub(crate) fn overshoot_radiosity(mesh: &Mesh, shooter: usize, ambient: [f64; 3]) -> [f64; 3] {
     let Some(rho) = mesh.attributes.diffuse_reflectance(shooter) else { return [0.0; 3] };
