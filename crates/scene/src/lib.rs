@@ -7,6 +7,7 @@
 pub mod bisect;
 pub mod builder;
 mod config;
+pub mod contact;
 mod error;
 pub mod join;
 pub mod mesh;

@@ -24,12 +24,14 @@ pub struct MeshSettings {
     /// Longest side of a shooting patch's grid cell ([`crate::patch`]); zero: every
     /// diffuse element shoots for itself.
     pub patch_edge: f64,
+    /// Whether planar surfaces are split along contact lines ([`crate::contact`]).
+    pub contact_lines: bool,
 }
 
 impl MeshSettings {
     /// Elements no longer than `max_edge` (`mirror_max_edge` on mirrors), each its own shooter.
     pub fn elements(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
-        MeshSettings { max_edge, mirror_max_edge, patch_edge: 0.0 }
+        MeshSettings { max_edge, mirror_max_edge, patch_edge: 0.0, contact_lines: false }
     }
 }
 
@@ -156,11 +158,19 @@ impl Mesh {
     /// instead of the settings'. Precondition: one entry per surface.
     pub fn build_with_edges(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>]) -> Mesh {
         let mut mesh = Mesh::default();
+        let targets: Vec<f64> = (0..scene.surfaces.len()).map(|i| target_edge(scene, settings, edges, i)).collect();
+        let pieces =
+            if settings.contact_lines { crate::contact::split_all(scene, &targets) } else { vec![None; targets.len()] };
         for (index, surface) in scene.surfaces.iter().enumerate() {
-            let target = target_edge(scene, settings, edges, index);
+            let target = targets[index];
             let first_vertex = mesh.positions.len() as u32;
             let first_element = mesh.elements.len() as u32;
-            if surface.is_convex_quad() {
+            if let Some(pieces) = &pieces[index] {
+                // Split along contact lines: each piece meshed alone, sharing no vertex.
+                for piece in pieces {
+                    mesh.add_bisected(index as u32, piece, target);
+                }
+            } else if surface.is_convex_quad() {
                 mesh.add_quad_grid(index as u32, surface, target);
             } else if uniform_fits(surface, target) {
                 mesh.add_uniform(index as u32, surface, target);

@@ -24,6 +24,11 @@ pub struct MeshingSettings {
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub patch_edge: Option<f64>,
+    /// Split planar surfaces along the footprints of what touches them or stands within
+    /// a tenth of an element of them (contact lines) [default: true]
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub contact_lines: Option<bool>,
     /// Refine each mirror until neighbouring patches' rays land within half a receiving element
     #[arg(long)]
     pub mirror_adapt: bool,
@@ -92,6 +97,7 @@ impl MeshingSettings {
             max_edge,
             mirror_max_edge: self.mirror_max_edge.unwrap_or(max_edge / 2.0),
             patch_edge: self.patch_edge.unwrap_or(PATCH_EDGE_FACTOR * max_edge),
+            contact_lines: self.contact_lines.unwrap_or(true),
         }
     }
 }
