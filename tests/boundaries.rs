@@ -32,7 +32,19 @@ fn the_block_top_rim_is_lit_as_the_path_tracer_sees_it() {
         let paths = PathScene::new(&mesh);
         let samples = 8192;
         let mut compared = 0;
-        for v in mesh.surface_vertices[top].clone().map(|v| v as usize).filter(|&v| boundary[v]) {
+        // The rim: boundary vertices on the top's outline (contact lines add boundary
+        // vertices inside it too, along the mirror tile's footprint).
+        let outline = &scene.surfaces[top].corners;
+        let on_rim = |p: DVec3| {
+            (0..outline.len()).any(|i| {
+                let (a, b) = (outline[i], outline[(i + 1) % outline.len()]);
+                let t = ((p - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+                p.distance(a + t * (b - a)) < 1e-6
+            })
+        };
+        for v in
+            mesh.surface_vertices[top].clone().map(|v| v as usize).filter(|&v| boundary[v] && on_rim(mesh.positions[v]))
+        {
             // The point a tenth of a millimetre inside the rim, seen from straight above.
             let p = mesh.positions[v];
             let inside = p + (centre - p).normalize() * 0.1;

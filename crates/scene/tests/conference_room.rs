@@ -25,12 +25,13 @@ fn the_conference_room_loads_joins_and_meshes() {
     let mesh = Mesh::build(&scene, &settings);
     let estimate = Mesh::estimate_elements(&scene, &settings, &scene.edge_overrides);
     assert!(mesh.elements.len() as u64 <= estimate * 11 / 10, "{} elements, estimated {estimate}", mesh.elements.len());
-    // Element areas sum to each surface's area: joining and bisection lose nothing. (To
-    // 1e-8: a face planar only to the planarity tolerance, 1e-6 of its size, has a
-    // Newell area that differs from its triangles' in the ninth digit.)
+    // Element areas sum to each surface's area: joining, contact lines and bisection
+    // lose nothing. (To 1e-7: a face planar only to the planarity tolerance, 1e-6 of its
+    // size, has a Newell area that differs from its triangles' in the ninth digit, and
+    // contact lines triangulate a surface in its plane, measured 1.1e-8 off.)
     for (s, surface) in scene.surfaces.iter().enumerate() {
         let r = &mesh.surface_elements[s];
         let area: f64 = mesh.elements[r.start as usize..r.end as usize].iter().map(|e| e.area).sum();
-        assert!((area - surface.area).abs() <= 1e-8 * surface.area, "surface {s}: {area} against {}", surface.area);
+        assert!((area - surface.area).abs() <= 1e-7 * surface.area, "surface {s}: {area} against {}", surface.area);
     }
 }

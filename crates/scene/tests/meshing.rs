@@ -52,6 +52,15 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
         }
         let boundary: Vec<(DVec3, DVec3)> =
             uses.iter().filter(|(_, &n)| n == 1).map(|(&(a, b), _)| (surface.corners[a], surface.corners[b])).collect();
+        // Contact lines split a surface into pieces with vertices of their own: an
+        // unshared edge inside the surface must then be matched, end for end, by an
+        // unshared edge of another piece (the same line seen from its other side).
+        let unshared: Vec<(DVec3, DVec3)> = edges
+            .iter()
+            .filter(|(_, &count)| count == 1)
+            .map(|(&(a, b), _)| (mesh.positions[a as usize], mesh.positions[b as usize]))
+            .collect();
+        let same = |p: DVec3, q: DVec3| p.distance(q) <= 1e-9 * size;
         for ((a, b), count) in edges {
             assert!(count <= 2, "edge used {count} times");
             if count == 1 {
@@ -60,7 +69,12 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
                 let on_boundary = boundary.iter().any(|&(c0, c1)| {
                     distance_to_segment(pa, c0, c1) <= 1e-9 * size && distance_to_segment(pb, c0, c1) <= 1e-9 * size
                 });
-                assert!(on_boundary, "surface {s}: interior edge {pa}-{pb} has one element (T-junction)");
+                let matched = unshared
+                    .iter()
+                    .filter(|&&(p, q)| (same(p, pa) && same(q, pb)) || (same(p, pb) && same(q, pa)))
+                    .count()
+                    == 2;
+                assert!(on_boundary || matched, "surface {s}: interior edge {pa}-{pb} has one element (T-junction)");
             }
         }
     }
@@ -511,4 +525,77 @@ fn patches_do_not_depend_on_the_units() {
     for factor in [1e-4, 1e4] {
         assert_eq!(patches(factor), unit, "×{factor:e}");
     }
+}
+
+/// Contact lines on the built-in scene: the floor is split along the two blocks'
+/// footprints and the floor mirror tile's, the ceiling along the light's, the short
+/// block's top along its tile's; no element of those surfaces has a corner strictly
+/// inside a footprint and another strictly outside, every surface keeps its area, and
+/// the surfaces nothing touches are meshed as before.
+#[test]
+fn contact_lines_split_surfaces_along_what_touches_them() {
+    let scene = Scene::builtin();
+    let without = scene.meshing().mesh_settings(&scene);
+    assert!(without.contact_lines, "on by default");
+    let with = Mesh::build(&scene, &without);
+    let plain = Mesh::build(&scene, &MeshSettings { contact_lines: false, ..without });
+    let named = |name: &str| scene.surfaces.iter().position(|s| s.object == name).expect(name);
+    // Footprints in the receiving plane, as (x, z) polygons: the blocks' bottoms, the
+    // tiles' and the light's outlines.
+    let outline_xz = |s: usize| scene.surfaces[s].corners.iter().map(|c| (c.x, c.z)).collect::<Vec<_>>();
+    let short_bottom = vec![(130.0, 65.0), (82.0, 225.0), (240.0, 272.0), (290.0, 114.0)];
+    let tall_bottom = vec![(423.0, 247.0), (265.0, 296.0), (314.0, 456.0), (472.0, 406.0)];
+    let cases = [
+        (named("floor"), vec![short_bottom, tall_bottom, outline_xz(named("floor_mirror"))]),
+        (named("ceiling"), vec![outline_xz(named("light"))]),
+    ];
+    let inside = |poly: &[(f64, f64)], x: f64, z: f64| {
+        let mut c = false;
+        for i in 0..poly.len() {
+            let ((ax, az), (bx, bz)) = (poly[i], poly[(i + 1) % poly.len()]);
+            if (az > z) != (bz > z) && x < ax + (z - az) / (bz - az) * (bx - ax) {
+                c = !c;
+            }
+        }
+        c
+    };
+    let near_edge = |poly: &[(f64, f64)], p: DVec3| {
+        (0..poly.len()).any(|i| {
+            let ((ax, az), (bx, bz)) = (poly[i], poly[(i + 1) % poly.len()]);
+            distance_to_segment(DVec3::new(p.x, 0.0, p.z), DVec3::new(ax, 0.0, az), DVec3::new(bx, 0.0, bz)) < 1e-6
+        })
+    };
+    for (s, footprints) in &cases {
+        let range = with.surface_elements[*s].clone();
+        let area: f64 = range.clone().map(|e| with.elements[e as usize].area).sum();
+        assert!((area - scene.surfaces[*s].area).abs() <= 1e-9 * area, "surface {s} keeps its area");
+        for poly in footprints {
+            let mut on_line = 0;
+            for e in range.clone() {
+                let corners = with.corners(&with.elements[e as usize]);
+                let sides: Vec<Option<bool>> = corners
+                    .iter()
+                    .map(|&p| if near_edge(poly, p) { None } else { Some(inside(poly, p.x, p.z)) })
+                    .collect();
+                on_line += sides.iter().filter(|s| s.is_none()).count();
+                assert!(
+                    !(sides.contains(&Some(true)) && sides.contains(&Some(false))),
+                    "surface {s}: element {e} straddles a footprint: {corners:?}"
+                );
+            }
+            assert!(on_line >= poly.len(), "surface {s}: the footprint's line is in the mesh");
+        }
+        // The unsplit mesh does straddle them: the test can fail.
+        let straddles = plain.surface_elements[*s].clone().any(|e| {
+            let corners = plain.corners(&plain.elements[e as usize]);
+            footprints.iter().any(|poly| {
+                let sides: Vec<bool> = corners.iter().map(|p| inside(poly, p.x, p.z)).collect();
+                sides.contains(&true) && sides.contains(&false)
+            })
+        });
+        assert!(straddles, "surface {s}: the grid straddles its footprints");
+    }
+    // A wall nothing stands on is meshed exactly as without contact lines.
+    let wall = named("back_wall");
+    assert_eq!(with.surface_elements[wall].len(), plain.surface_elements[wall].len());
 }
