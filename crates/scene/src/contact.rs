@@ -27,9 +27,19 @@ use crate::{MaterialKind, Scene, Surface};
 /// the mesh could resolve as a gap.
 pub const CONTACT_DISTANCE_FRACTION: f64 = 0.1;
 
+/// The contact distance, as a fraction of the touching edge's own length: what
+/// stands off a surface by more than this of its own size casts a shadow that opens
+/// gradually (a card 1 above a floor of 1000-wide elements is not a contact, however
+/// coarse the floor). The tile's 1 mm is 0.5% of its 200 mm edges, the light's 0.1 mm
+/// under 0.1%.
+pub const CONTACT_LENGTH_FRACTION: f64 = 0.02;
+
 /// Most contact segments on one surface: beyond, the surface is left whole (the
 /// loops are checked against each other, which is quadratic).
 const MAX_SEGMENTS: usize = 4096;
+
+/// The grid of in-plane coordinates, per unit of the surface's size ([`Frame`]).
+const GRID: f64 = (1u64 << 40) as f64;
 
 /// The smallest angle of the constrained triangulation, in degrees.
 const MIN_ANGLE_DEGREES: f64 = 25.0;
@@ -49,7 +59,7 @@ pub fn split_all(scene: &Scene, edges: &[f64]) -> Vec<Option<Vec<Surface>>> {
             let distance = CONTACT_DISTANCE_FRACTION * edges[index];
             let frame = Frame::of(surface);
             let outline: Vec<DVec2> = surface.corners.iter().map(|&p| frame.local(p)).collect();
-            let margin = 1e-9 * crate::polygon::size(&surface.corners);
+            let margin = 1e-9;
             let (lo, hi) = boxes[index];
             let mut segments = Vec::new();
             for (other, s) in scene.surfaces.iter().enumerate() {
@@ -59,8 +69,10 @@ pub fn split_all(scene: &Scene, edges: &[f64]) -> Vec<Option<Vec<Surface>>> {
                     continue;
                 }
                 for (a, b) in boundary_edges(s) {
+                    // Close to the plane for the receiving elements and for the edge itself.
+                    let near = distance.min(CONTACT_LENGTH_FRACTION * a.distance(b));
                     let (ha, hb) = (frame.height(a), frame.height(b));
-                    if ha.abs() > distance || hb.abs() > distance {
+                    if ha.abs() > near || hb.abs() > near {
                         continue;
                     }
                     let (a2, b2) = (frame.local(a), frame.local(b));
@@ -114,11 +126,15 @@ fn bounds(points: &[DVec3]) -> (DVec3, DVec3) {
 }
 
 /// A planar surface's frame: its first corner, two axes in its plane and its normal.
+/// In-plane coordinates are in units of the surface's size, on a grid of 2⁻⁴⁰ of it:
+/// the same surface in other units gives the triangulation the very same numbers, so
+/// the mesh (and the order of its elements) does not depend on the units.
 struct Frame {
     origin: DVec3,
     u: DVec3,
     v: DVec3,
     normal: DVec3,
+    size: f64,
 }
 
 impl Frame {
@@ -131,12 +147,13 @@ impl Frame {
             .map(|d| d - d.dot(n) * n)
             .find_map(|d| d.try_normalize())
             .unwrap_or_else(|| n.any_orthonormal_vector());
-        Frame { origin: s.corners[0], u, v: n.cross(u), normal: n }
+        Frame { origin: s.corners[0], u, v: n.cross(u), normal: n, size: crate::polygon::size(&s.corners) }
     }
 
     fn local(&self, p: DVec3) -> DVec2 {
-        let d = p - self.origin;
-        DVec2::new(d.dot(self.u), d.dot(self.v))
+        let d = (p - self.origin) / self.size;
+        let grid = |x: f64| (x * GRID).round() / GRID;
+        DVec2::new(grid(d.dot(self.u)), grid(d.dot(self.v)))
     }
 
     fn height(&self, p: DVec3) -> f64 {
@@ -145,7 +162,7 @@ impl Frame {
 
     /// The point of the plane at local coordinates `q`.
     fn point(&self, q: DVec2) -> DVec3 {
-        self.origin + q.x * self.u + q.y * self.v
+        self.origin + (q.x * self.size) * self.u + (q.y * self.size) * self.v
     }
 }
 
@@ -294,7 +311,7 @@ fn triangulate(
     }
     // Triangles no larger than the equilateral one of the element edge: the mesher's
     // bisection then brings every edge to it.
-    let max_area = 3f64.sqrt() / 4.0 * edge * edge;
+    let max_area = 3f64.sqrt() / 4.0 * (edge / frame.size).powi(2);
     // Every face is refined (spade's "outer" faces would include the footprints,
     // enclosed by two constraint loops); faces outside the outline are dropped below.
     cdt.refine(

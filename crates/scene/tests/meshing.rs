@@ -599,3 +599,27 @@ fn contact_lines_split_surfaces_along_what_touches_them() {
     let wall = named("back_wall");
     assert_eq!(with.surface_elements[wall].len(), plain.surface_elements[wall].len());
 }
+
+/// Contact lines do not depend on the units: the same elements at the same places
+/// (relative to the scene's size) at ×1e-4 and ×1e4.
+#[test]
+fn contact_lines_do_not_depend_on_the_units() {
+    let scene = Scene::builtin();
+    let mesh = |factor: f64| {
+        let s = MeshSettings {
+            patch_edge: 180.0 * factor,
+            contact_lines: true,
+            ..MeshSettings::elements(60.0 * factor, 20.0 * factor)
+        };
+        Mesh::build(&scene.scaled(factor), &s)
+    };
+    let unit = mesh(1.0);
+    for factor in [1e-4, 1e4] {
+        let scaled = mesh(factor);
+        assert_eq!(scaled.elements.len(), unit.elements.len(), "×{factor:e}");
+        let worst =
+            unit.positions.iter().zip(&scaled.positions).map(|(a, b)| (*a - *b / factor).length()).fold(0.0, f64::max);
+        assert!(worst < 1e-9, "×{factor:e}: vertices move by {worst}");
+        assert!(unit.elements.iter().zip(&scaled.elements).all(|(a, b)| a.vertices == b.vertices), "×{factor:e}");
+    }
+}

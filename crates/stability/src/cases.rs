@@ -12,11 +12,24 @@ use glam::DVec3;
 
 use crate::{Bounded, CaseReport, ErrorStats, Run};
 
+/// The program's meshing at these edges: patches and contact lines at their defaults.
 fn edges(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
     MeshSettings {
         patch_edge: espelho_scene::PATCH_EDGE_FACTOR * max_edge,
+        contact_lines: true,
         ..MeshSettings::elements(max_edge, mirror_max_edge)
     }
+}
+
+/// [`edges`] without contact lines, for the scale cases. They test rounding at extreme
+/// coordinates on one mesh, and contact lines put vertices exactly on other surfaces'
+/// planes (a floor vertex at a block's foot), where Embree's f32 traversal decides
+/// grazing samples differently under a scaling that is not a power of two: measured
+/// 7e-2 at the 95th percentile over all vertices at ×1e-4 with them, a tenth of
+/// what another seed moves (the mesh itself is the same at every scale: the scene
+/// crate's `contact_lines_do_not_depend_on_the_units`).
+fn edges_without_contact(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
+    MeshSettings { contact_lines: false, ..edges(max_edge, mirror_max_edge) }
 }
 
 /// Settings every case starts from: the program's defaults, no time budget (a case
@@ -282,7 +295,11 @@ pub fn scale() -> Result<Vec<CaseReport>, String> {
     let scene = Scene::builtin();
     let solver = SolverSettings { residual: 1e-2, ..settings() };
     let at = |factor: f64, seed: u64| {
-        Run::solve(&scene.scaled(factor), edges(110.0 * factor, 40.0 * factor), SolverSettings { seed, ..solver })
+        Run::solve(
+            &scene.scaled(factor),
+            edges_without_contact(110.0 * factor, 40.0 * factor),
+            SolverSettings { seed, ..solver },
+        )
     };
     let pairs = |a: &Run, b: &Run| -> Vec<(f64, f64)> {
         a.radiance.iter().zip(&b.radiance).flat_map(|(x, y)| (0..3).map(move |c| (x[c], y[c]))).collect()
@@ -334,7 +351,9 @@ fn wide_range() -> Result<CaseReport, String> {
             "[meshing.edges]\nlight = 2e-3\ncard = 0.1\nfloor = 2000.0\n",
         )
         .map_err(|e| e.to_string())?;
-    let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
+    // Without contact lines: the card 0.01 above the floor is one, and the floor under
+    // it would not see the emitter, which this case's exact answer assumes.
+    let run = Run::solve(&scene, edges_without_contact(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
     // Lambert's contour formula cancels catastrophically for a source 1e-6 of the
     // distance across; the differential form A cos θ_v cos θ_e / (π r²) is exact to
     // O((size/r)²) ≤ 1e-6 here.
