@@ -282,6 +282,15 @@ fn crossing(loops: &[Vec<DVec2>]) -> bool {
     false
 }
 
+/// One piece of a split surface as its triangles are gathered: its corners, each
+/// triangulation vertex's index among them, its triangles.
+#[derive(Default)]
+struct Piece {
+    corners: Vec<DVec3>,
+    index: HashMap<usize, usize>,
+    triangles: Vec<[usize; 3]>,
+}
+
 /// The constrained triangulation of `outline` with `loops` as constraints, refined,
 /// cut into the piece outside every loop and one piece inside each. `None` when the
 /// triangulation cannot be made.
@@ -322,8 +331,7 @@ fn triangulate(
     );
     let areas: Vec<f64> = loops.iter().map(|l| signed_area(l).abs()).collect();
     // Piece 0 is outside every loop; piece k + 1 inside loop k (the smallest that holds it).
-    let mut pieces: Vec<(Vec<DVec3>, HashMap<usize, usize>, Vec<[usize; 3]>)> =
-        (0..=loops.len()).map(|_| (Vec::new(), HashMap::new(), Vec::new())).collect();
+    let mut pieces: Vec<Piece> = (0..=loops.len()).map(|_| Piece::default()).collect();
     for face in cdt.inner_faces() {
         let vertices = face.vertices();
         let p = vertices.map(|v| DVec2::new(v.position().x, v.position().y));
@@ -335,7 +343,7 @@ fn triangulate(
             .filter(|&k| strictly_inside(&loops[k], centroid, 0.0))
             .min_by(|&a, &b| areas[a].total_cmp(&areas[b]))
             .map_or(0, |k| k + 1);
-        let (corners, index, triangles) = &mut pieces[piece];
+        let Piece { corners, index, triangles } = &mut pieces[piece];
         let mut t = [0usize; 3];
         for (k, v) in vertices.iter().enumerate() {
             let key = v.fix().index();
@@ -352,8 +360,8 @@ fn triangulate(
     }
     let made: Vec<Surface> = pieces
         .into_iter()
-        .filter(|(_, _, triangles)| !triangles.is_empty())
-        .map(|(corners, _, triangles)| {
+        .filter(|piece| !piece.triangles.is_empty())
+        .map(|Piece { corners, triangles, .. }| {
             let area = triangles
                 .iter()
                 .map(|t| 0.5 * (corners[t[1]] - corners[t[0]]).cross(corners[t[2]] - corners[t[0]]).length())
