@@ -20,7 +20,7 @@ pub struct MeshingSettings {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mirror_max_edge: Option<f64>,
     /// Longest side of a shooting patch (elements are grouped into patches that shoot
-    /// as one), in scene units; 0: every element shoots [default: 3 diffuse element edges]
+    /// as one), in scene units; 0: every element shoots [default: 2 diffuse element edges]
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub patch_edge: Option<f64>,
@@ -78,7 +78,7 @@ pub const DEFAULT_CREASE_ANGLE: f64 = 30.0;
 /// The patch edge when none is given, in diffuse element edges: measured on the
 /// built-in scene (docs/first-pass.md, "Patches"), where it takes the fewest shots to
 /// residual 1e-3 at no higher image error.
-pub const PATCH_EDGE_FACTOR: f64 = 3.0;
+pub const PATCH_EDGE_FACTOR: f64 = 2.0;
 
 impl MeshingSettings {
     /// The crease angle in degrees: as given, else [`DEFAULT_CREASE_ANGLE`].
