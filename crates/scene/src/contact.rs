@@ -48,6 +48,8 @@ const MIN_ANGLE_DEGREES: f64 = 25.0;
 /// `edges[s]` is surface s's element edge. Precondition: one edge per surface.
 pub fn split_all(scene: &Scene, edges: &[f64]) -> Vec<Option<Vec<Surface>>> {
     let boxes: Vec<(DVec3, DVec3)> = scene.surfaces.iter().map(|s| bounds(&s.corners)).collect();
+    // Every surface's boundary, once: a receiver tests its neighbours' many times.
+    let boundaries: Vec<Vec<(DVec3, DVec3)>> = scene.surfaces.iter().map(boundary_edges).collect();
     scene
         .surfaces
         .iter()
@@ -62,13 +64,13 @@ pub fn split_all(scene: &Scene, edges: &[f64]) -> Vec<Option<Vec<Surface>>> {
             let margin = 1e-9;
             let (lo, hi) = boxes[index];
             let mut segments = Vec::new();
-            for (other, s) in scene.surfaces.iter().enumerate() {
+            for (other, boundary) in boundaries.iter().enumerate() {
                 let (olo, ohi) = boxes[other];
                 let apart = (0..3).any(|a| olo[a] > hi[a] + distance || ohi[a] < lo[a] - distance);
                 if other == index || apart {
                     continue;
                 }
-                for (a, b) in boundary_edges(s) {
+                for &(a, b) in boundary {
                     // Close to the plane for the receiving elements and for the edge itself.
                     let near = distance.min(CONTACT_LENGTH_FRACTION * a.distance(b));
                     let (ha, hb) = (frame.height(a), frame.height(b));
