@@ -141,14 +141,7 @@ struct Frame {
 
 impl Frame {
     fn of(s: &Surface) -> Frame {
-        let n = s.normal;
-        let u = s
-            .corners
-            .iter()
-            .map(|&c| c - s.corners[0])
-            .map(|d| d - d.dot(n) * n)
-            .find_map(|d| d.try_normalize())
-            .unwrap_or_else(|| n.any_orthonormal_vector());
+        let (n, u) = (s.normal, s.in_plane_axis());
         Frame { origin: s.corners[0], u, v: n.cross(u), normal: n, size: crate::polygon::size(&s.corners) }
     }
 

@@ -94,6 +94,19 @@ pub struct Surface {
 }
 
 impl Surface {
+    /// A unit axis in the surface's plane: the first corner-to-corner direction not
+    /// along its normal (any axis across the normal when there is none). With the
+    /// normal it makes the surface's frame for patches and contact lines.
+    pub fn in_plane_axis(&self) -> DVec3 {
+        let n = self.normal;
+        self.corners
+            .iter()
+            .map(|&c| c - self.corners[0])
+            .map(|d| d - d.dot(n) * n)
+            .find_map(|d| d.try_normalize())
+            .unwrap_or_else(|| n.any_orthonormal_vector())
+    }
+
     /// Whether the mesher may lay a grid over it (a convex quadrilateral).
     pub fn is_convex_quad(&self) -> bool {
         self.outline && self.planar && self.corners.len() == 4 && polygon::is_convex(&self.corners, self.normal)

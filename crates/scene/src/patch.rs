@@ -151,15 +151,7 @@ struct Frame {
 impl Frame {
     fn of(surface: &Surface, mesh: &Mesh, elements: &[u32]) -> Frame {
         let axes = if surface.planar {
-            // The first corner-to-corner direction not along the normal.
-            let n = surface.normal;
-            let u = surface
-                .corners
-                .iter()
-                .map(|&c| c - surface.corners[0])
-                .map(|d| d - d.dot(n) * n)
-                .find_map(|d| d.try_normalize())
-                .unwrap_or_else(|| n.any_orthonormal_vector());
+            let (n, u) = (surface.normal, surface.in_plane_axis());
             [u, n.cross(u), n]
         } else {
             [DVec3::X, DVec3::Y, DVec3::Z]
