@@ -4,8 +4,9 @@
 //! element straddles the lit floor and the dark one under the block
 //! (docs/method.md, "Contact lines").
 //!
-//! A footprint is a closed loop of other surfaces' edges that lie within the contact
-//! distance of the receiving surface's plane and strictly inside its outline. The
+//! A footprint is a closed loop of other surfaces' edges that lie in front of the
+//! receiving surface, within the contact distance of its plane, and strictly inside
+//! its outline. The
 //! surface is triangulated with those loops as constraints (a constrained Delaunay
 //! triangulation, refined to angles of at least 25°, by `spade`) and becomes pieces:
 //! the part outside every loop and the part inside each. The pieces keep the surface's
@@ -71,10 +72,13 @@ pub fn split_all(scene: &Scene, edges: &[f64]) -> Vec<Option<Vec<Surface>>> {
                     continue;
                 }
                 for &(a, b) in boundary {
-                    // Close to the plane for the receiving elements and for the edge itself.
+                    // Close to the plane for the receiving elements and for the edge
+                    // itself, and on its front (what lies behind a surface casts nothing
+                    // on it), to within rounding.
                     let near = distance.min(CONTACT_LENGTH_FRACTION * a.distance(b));
+                    let behind = -1e-9 * frame.size;
                     let (ha, hb) = (frame.height(a), frame.height(b));
-                    if ha.abs() > near || hb.abs() > near {
+                    if ha > near || hb > near || ha < behind || hb < behind {
                         continue;
                     }
                     let (a2, b2) = (frame.local(a), frame.local(b));
