@@ -610,6 +610,31 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     let flip = report["flip_mean"].as_f64().unwrap();
     assert!(flip > 0.0 && flip < 1.0, "FLIP of two noisy renders: {flip}");
     assert_eq!(image::open(&map).unwrap().width(), 12);
+    // The band along the built-in scene's contact lines and the rest partition the
+    // pixels: their errors, weighted by their pixels, make the whole image's.
+    let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell/cornell.toml");
+    let o =
+        espelho(&["metrics", ia.to_str().unwrap(), ib.to_str().unwrap(), "--contact-band", cornell.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let band = &r["contact_band"];
+    let n = band["pixels"].as_f64().unwrap();
+    assert!(n > 0.0 && n < 120.0, "band pixels: {n}");
+    let whole = r["metrics"]["overall"]["rel_mse"].as_f64().unwrap() * 120.0;
+    let parts = band["band"]["overall"]["rel_mse"].as_f64().unwrap() * n
+        + band["rest"]["overall"]["rel_mse"].as_f64().unwrap() * (120.0 - n);
+    assert!((whole - parts).abs() <= 1e-9 * whole, "{whole} against {parts}");
+    // A scene without contact lines has no band, and says so.
+    let one_mirror = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/one-mirror/one-mirror.toml");
+    let o = espelho(&[
+        "metrics",
+        ia.to_str().unwrap(),
+        ib.to_str().unwrap(),
+        "--contact-band",
+        one_mirror.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("no contact lines"), "{}", stderr(&o));
     // An image against itself has no error.
     let o = espelho(&["metrics", ia.to_str().unwrap(), ia.to_str().unwrap()]);
     let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

@@ -22,6 +22,11 @@ pub struct MetricsArgs {
     /// Exposure in stops at which both images are shown for FLIP (as `render --exposure`).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub exposure: f64,
+    /// Also report the error in the band along this scene's contact lines (pixels whose
+    /// first visible point lies within one diffuse element edge of one) and off it; the
+    /// images must be of this scene's camera.
+    #[arg(long, value_name = "SCENE.toml")]
+    pub contact_band: Option<std::path::PathBuf>,
 }
 
 #[derive(Serialize)]
@@ -36,6 +41,69 @@ struct Report<'a> {
     /// Mean LDR FLIP, both images shown at `exposure` stops.
     flip_mean: f64,
     exposure: f64,
+    /// With `--contact-band`: the metrics in the band along the contact lines and off it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    contact_band: Option<Band>,
+}
+
+/// The error along a scene's contact lines and away from them.
+#[derive(Serialize)]
+struct Band {
+    /// The band's half-width, in scene units (the scene's diffuse element edge).
+    width: f64,
+    pixels: usize,
+    band: Metrics,
+    rest: Metrics,
+}
+
+/// Which pixels of a `width` × `height` image of `path`'s camera see, first, a point of
+/// a diffuse surface within one diffuse element edge of a contact line (at pixel
+/// centres), and that edge.
+fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<(Vec<bool>, f64), String> {
+    use espelho_raycast::{Backend, Coherence, Ray};
+    use espelho_scene::{Mesh, Scene};
+    let scene = Scene::load(path).map_err(|e| e.to_string())?;
+    let settings = scene.meshing().mesh_settings(&scene);
+    let edges = espelho_scene::mesh::target_edges(&scene, &settings, &scene.edge_overrides);
+    let segments: Vec<_> = espelho_scene::contact::footprints(&scene, &edges)
+        .into_iter()
+        .flatten()
+        .flat_map(|l| (0..l.len()).map(move |i| (l[i], l[(i + 1) % l.len()])).collect::<Vec<_>>())
+        .collect();
+    if segments.is_empty() {
+        return Err(format!("{}: --contact-band: the scene has no contact lines", path.display()));
+    }
+    let mesh = Mesh::build(&scene, &settings);
+    let caster = Backend::Embree.build(&mesh).map_err(|e| e.to_string())?;
+    let camera = espelho_view::camera::PinholeCamera::new(&scene.camera, width, height);
+    let eye = camera.eye();
+    let rays: Vec<Ray> = (0..height)
+        .flat_map(|y| (0..width).map(move |x| (x, y)))
+        .map(|(x, y)| Ray {
+            origin: eye.as_vec3(),
+            direction: camera.direction(x as f64 + 0.5, y as f64 + 0.5).as_vec3(),
+            t_min: 0.0,
+            t_max: f32::INFINITY,
+        })
+        .collect();
+    let mut hits = vec![None; rays.len()];
+    caster.closest_hits(&rays, Coherence::Coherent, &mut hits);
+    let edge = settings.max_edge;
+    let mask = hits
+        .iter()
+        .map(|hit| {
+            hit.is_some_and(|h| {
+                let e = h.element as usize;
+                let p = mesh.point_at(e, h.u, h.v);
+                !mesh.attributes.is_mirror(e)
+                    && segments.iter().any(|&(a, b)| {
+                        let t = ((p - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
+                        p.distance(a + t * (b - a)) <= edge
+                    })
+            })
+        })
+        .collect();
+    Ok((mask, edge))
 }
 
 /// The vertex-radiance report, for two `mesh.ply` of the same mesh.
@@ -105,6 +173,25 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
     }
     let flip =
         flip_mean(&test, &reference, tw, th, args.exposure).map_err(|e| format!("{}: {e}", args.test.display()))?;
+    let contact_band = match &args.contact_band {
+        Some(scene) => {
+            let (mask, width) = contact_band_mask(scene, tw, th)?;
+            let pick = |image: &[[f32; 3]], inside: bool| -> Vec<[f32; 3]> {
+                image.iter().zip(&mask).filter(|(_, &m)| m == inside).map(|(p, _)| *p).collect()
+            };
+            let metrics_of = |inside: bool| {
+                compare(&pick(&test, inside), &pick(&reference, inside))
+                    .map_err(|e| format!("{}: --contact-band: {e}", scene.display()))
+            };
+            Some(Band {
+                width,
+                pixels: mask.iter().filter(|&&m| m).count(),
+                band: metrics_of(true)?,
+                rest: metrics_of(false)?,
+            })
+        }
+        None => None,
+    };
     let report = Report {
         test: &args.test.to_string_lossy(),
         reference: &args.reference.to_string_lossy(),
@@ -114,6 +201,7 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
         metrics,
         flip_mean: flip,
         exposure: args.exposure,
+        contact_band,
     };
     let text = serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?;
     println!("{text}");

@@ -48,55 +48,87 @@ const MIN_ANGLE_DEGREES: f64 = 25.0;
 /// Each surface's pieces when contact lines split it, `None` when they do not.
 /// `edges[s]` is surface s's element edge. Precondition: one edge per surface.
 pub fn split_all(scene: &Scene, edges: &[f64]) -> Vec<Option<Vec<Surface>>> {
-    let boxes: Vec<(DVec3, DVec3)> = scene.surfaces.iter().map(|s| bounds(&s.corners)).collect();
-    // Every surface's boundary, once: a receiver tests its neighbours' many times.
-    let boundaries: Vec<Vec<(DVec3, DVec3)>> = scene.surfaces.iter().map(boundary_edges).collect();
-    scene
-        .surfaces
-        .iter()
-        .enumerate()
-        .map(|(index, surface)| {
-            if !splittable(scene, surface) {
-                return None;
-            }
-            let distance = CONTACT_DISTANCE_FRACTION * edges[index];
-            let frame = Frame::of(surface);
-            let outline: Vec<DVec2> = surface.corners.iter().map(|&p| frame.local(p)).collect();
-            let margin = 1e-9;
-            let (lo, hi) = boxes[index];
-            let mut segments = Vec::new();
-            for (other, boundary) in boundaries.iter().enumerate() {
-                let (olo, ohi) = boxes[other];
-                let apart = (0..3).any(|a| olo[a] > hi[a] + distance || ohi[a] < lo[a] - distance);
-                if other == index || apart {
-                    continue;
-                }
-                for &(a, b) in boundary {
-                    // Close to the plane for the receiving elements and for the edge
-                    // itself, and on its front (what lies behind a surface casts nothing
-                    // on it), to within rounding.
-                    let near = distance.min(CONTACT_LENGTH_FRACTION * a.distance(b));
-                    let behind = -1e-9 * frame.size;
-                    let (ha, hb) = (frame.height(a), frame.height(b));
-                    if ha > near || hb > near || ha < behind || hb < behind {
-                        continue;
-                    }
-                    let (a2, b2) = (frame.local(a), frame.local(b));
-                    if strictly_inside(&outline, a2, margin) && strictly_inside(&outline, b2, margin) {
-                        segments.push((a2, b2));
-                    }
-                }
-            }
-            if segments.is_empty() || segments.len() > MAX_SEGMENTS {
-                return None;
-            }
-            let loops = closed_loops(&segments, margin.max(1e-12));
-            if loops.is_empty() || crossing(&loops) {
-                return None;
-            }
-            triangulate(surface, &frame, &outline, &loops, edges[index])
+    let found = Found::new(scene);
+    (0..scene.surfaces.len())
+        .map(|index| {
+            let (frame, outline, loops) = found.loops(scene, index, edges[index])?;
+            triangulate(&scene.surfaces[index], &frame, &outline, &loops, edges[index])
         })
         .collect()
+}
+
+/// Every surface's contact lines as closed loops in its plane, in scene space (none
+/// where it has none or is not split): what [`split_all`] cuts along, for measuring
+/// the error along them. Precondition: one edge per surface.
+pub fn footprints(scene: &Scene, edges: &[f64]) -> Vec<Vec<Vec<DVec3>>> {
+    let found = Found::new(scene);
+    (0..scene.surfaces.len())
+        .map(|index| match found.loops(scene, index, edges[index]) {
+            Some((frame, _, loops)) => loops.iter().map(|l| l.iter().map(|&q| frame.point(q)).collect()).collect(),
+            None => Vec::new(),
+        })
+        .collect()
+}
+
+/// What the search for contact lines reads of every surface, once: a receiver tests
+/// its neighbours' boundaries many times.
+struct Found {
+    boxes: Vec<(DVec3, DVec3)>,
+    boundaries: Vec<Vec<(DVec3, DVec3)>>,
+}
+
+impl Found {
+    fn new(scene: &Scene) -> Found {
+        Found {
+            boxes: scene.surfaces.iter().map(|s| bounds(&s.corners)).collect(),
+            boundaries: scene.surfaces.iter().map(boundary_edges).collect(),
+        }
+    }
+
+    /// Surface `index`'s frame, outline in it, and contact loops, when it has loops
+    /// that do not cross.
+    fn loops(&self, scene: &Scene, index: usize, edge: f64) -> Option<(Frame, Vec<DVec2>, Vec<Vec<DVec2>>)> {
+        let surface = &scene.surfaces[index];
+        if !splittable(scene, surface) {
+            return None;
+        }
+        let distance = CONTACT_DISTANCE_FRACTION * edge;
+        let frame = Frame::of(surface);
+        let outline: Vec<DVec2> = surface.corners.iter().map(|&p| frame.local(p)).collect();
+        let margin = 1e-9;
+        let (lo, hi) = self.boxes[index];
+        let mut segments = Vec::new();
+        for (other, boundary) in self.boundaries.iter().enumerate() {
+            let (olo, ohi) = self.boxes[other];
+            let apart = (0..3).any(|a| olo[a] > hi[a] + distance || ohi[a] < lo[a] - distance);
+            if other == index || apart {
+                continue;
+            }
+            for &(a, b) in boundary {
+                // Close to the plane for the receiving elements and for the edge
+                // itself, and on its front (what lies behind a surface casts nothing
+                // on it), to within rounding.
+                let near = distance.min(CONTACT_LENGTH_FRACTION * a.distance(b));
+                let behind = -1e-9 * frame.size;
+                let (ha, hb) = (frame.height(a), frame.height(b));
+                if ha > near || hb > near || ha < behind || hb < behind {
+                    continue;
+                }
+                let (a2, b2) = (frame.local(a), frame.local(b));
+                if strictly_inside(&outline, a2, margin) && strictly_inside(&outline, b2, margin) {
+                    segments.push((a2, b2));
+                }
+            }
+        }
+        if segments.is_empty() || segments.len() > MAX_SEGMENTS {
+            return None;
+        }
+        let loops = closed_loops(&segments, margin);
+        if loops.is_empty() || crossing(&loops) {
+            return None;
+        }
+        Some((frame, outline, loops))
+    }
 }
 
 /// A planar diffuse outlined surface without per-corner attributes.

@@ -158,7 +158,7 @@ impl Mesh {
     /// instead of the settings'. Precondition: one entry per surface.
     pub fn build_with_edges(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>]) -> Mesh {
         let mut mesh = Mesh::default();
-        let targets: Vec<f64> = (0..scene.surfaces.len()).map(|i| target_edge(scene, settings, edges, i)).collect();
+        let targets = target_edges(scene, settings, edges);
         let pieces =
             if settings.contact_lines { crate::contact::split_all(scene, &targets) } else { vec![None; targets.len()] };
         for (index, surface) in scene.surfaces.iter().enumerate() {
@@ -462,6 +462,11 @@ impl Mesh {
             self.push_element(surface_index, t.map(|i| first + i));
         }
     }
+}
+
+/// Every surface's target edge ([`target_edge`]), with `edges` as its overrides.
+pub fn target_edges(scene: &Scene, settings: &MeshSettings, edges: &[Option<f64>]) -> Vec<f64> {
+    (0..scene.surfaces.len()).map(|i| target_edge(scene, settings, edges, i)).collect()
 }
 
 /// Surface `index`'s target edge: its `[meshing.edges]` override, else the settings' for its kind.
