@@ -37,9 +37,7 @@ fn the_block_top_rim_is_lit_as_the_path_tracer_sees_it() {
         let outline = &scene.surfaces[top].corners;
         let on_rim = |p: DVec3| {
             (0..outline.len()).any(|i| {
-                let (a, b) = (outline[i], outline[(i + 1) % outline.len()]);
-                let t = ((p - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
-                p.distance(a + t * (b - a)) < 1e-6
+                espelho_scene::polygon::distance_to_segment(p, outline[i], outline[(i + 1) % outline.len()]) < 1e-6
             })
         };
         for v in

@@ -96,10 +96,7 @@ fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<
                 let e = h.element as usize;
                 let p = mesh.point_at(e, h.u, h.v);
                 !mesh.attributes.is_mirror(e)
-                    && segments.iter().any(|&(a, b)| {
-                        let t = ((p - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
-                        p.distance(a + t * (b - a)) <= edge
-                    })
+                    && segments.iter().any(|&(a, b)| espelho_scene::polygon::distance_to_segment(p, a, b) <= edge)
             })
         })
         .collect();

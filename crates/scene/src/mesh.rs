@@ -2,10 +2,13 @@
 //!
 //! Within a surface the mesh is conforming (no T-junctions) and vertices are
 //! shared; across surfaces nothing is shared, since a vertex carries one
-//! surface's normal and reflectance. A convex quadrilateral gets a grid; a surface of
-//! triangles alike in size a uniform split of each; any other its triangles refined
-//! by longest-edge bisection ([`crate::bisect`]).
-//! Elements are grouped into shooting patches ([`crate::patch`]) once meshed.
+//! surface's normal and reflectance. A surface split along contact lines
+//! ([`crate::contact`]) is meshed piece by piece, each piece conforming and sharing
+//! no vertex with the others: a contact line's vertices exist once per side. A convex
+//! quadrilateral gets a grid; a surface of triangles alike in size a uniform split of
+//! each; any other (contact pieces among them) its triangles refined by longest-edge
+//! bisection ([`crate::bisect`]). Elements are grouped into shooting patches
+//! ([`crate::patch`]) once meshed.
 
 use std::collections::HashMap;
 use std::ops::Range;

@@ -114,6 +114,13 @@ pub fn ear_clip(points: &[DVec3], normal: DVec3) -> Vec<[usize; 3]> {
     triangles
 }
 
+/// Distance from `p` to the segment from `a` to `b` (to `a` when they coincide).
+pub fn distance_to_segment(p: DVec3, a: DVec3, b: DVec3) -> f64 {
+    let d = b - a;
+    let t = if d.length_squared() > 0.0 { ((p - a).dot(d) / d.length_squared()).clamp(0.0, 1.0) } else { 0.0 };
+    p.distance(a + t * d)
+}
+
 /// Distance from `p` to the triangle (a, b, c) (closest point by Voronoi regions, Ericson §5.1.5).
 pub fn distance_to_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> f64 {
     let (ab, ac, ap) = (b - a, c - a, p - a);

@@ -2,13 +2,9 @@
 
 use std::collections::HashMap;
 
+use espelho_scene::polygon::distance_to_segment;
 use espelho_scene::{MaterialKind, Mesh, MeshSettings, Scene};
 use glam::DVec3;
-
-fn distance_to_segment(p: DVec3, a: DVec3, b: DVec3) -> f64 {
-    let t = ((p - a).dot(b - a) / (b - a).length_squared()).clamp(0.0, 1.0);
-    p.distance(a + t * (b - a))
-}
 
 /// Checks every property the mesher promises, for every surface of `scene`.
 fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
@@ -497,7 +493,7 @@ fn patches_partition_the_diffuse_elements_by_surface_and_size() {
             assert_eq!(mesh.patches.len(), diffuse);
         }
         if factor == 3.0 {
-            // The default: about nine quads (eighteen elements) to a patch where walls are large.
+            // About nine quads (eighteen elements) to a patch where walls are large.
             assert!(mesh.patches.len() * 5 < diffuse, "{} patches for {diffuse} elements", mesh.patches.len());
         }
     }
@@ -535,10 +531,10 @@ fn patches_do_not_depend_on_the_units() {
 #[test]
 fn contact_lines_split_surfaces_along_what_touches_them() {
     let scene = Scene::builtin();
-    let without = scene.meshing().mesh_settings(&scene);
-    assert!(without.contact_lines, "on by default");
-    let with = Mesh::build(&scene, &without);
-    let plain = Mesh::build(&scene, &MeshSettings { contact_lines: false, ..without });
+    let defaults = scene.meshing().mesh_settings(&scene);
+    assert!(defaults.contact_lines, "on by default");
+    let with = Mesh::build(&scene, &defaults);
+    let plain = Mesh::build(&scene, &MeshSettings { contact_lines: false, ..defaults });
     let named = |name: &str| scene.surfaces.iter().position(|s| s.object == name).expect(name);
     // Footprints in the receiving plane, as (x, z) polygons: the blocks' bottoms, the
     // tiles' and the light's outlines.
