@@ -23,8 +23,8 @@ pub struct MetricsArgs {
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub exposure: f64,
     /// Also report the error in the band along this scene's contact lines (pixels whose
-    /// first visible point lies within one diffuse element edge of one) and off it; the
-    /// images must be of this scene's camera.
+    /// first visible point lies within one diffuse element edge of one) and off it,
+    /// pixels that see an emitter apart; the images must be of this scene's camera.
     #[arg(long, value_name = "SCENE.toml")]
     pub contact_band: Option<std::path::PathBuf>,
 }
@@ -52,14 +52,28 @@ struct Band {
     /// The band's half-width, in scene units (the scene's diffuse element edge).
     width: f64,
     pixels: usize,
+    /// Pixels that see an emitter at their centre or a corner: in neither `band` nor `rest`.
+    emitter_pixels: usize,
     band: Metrics,
     rest: Metrics,
+    emitters: Metrics,
 }
 
-/// Which pixels of a `width` × `height` image of `path`'s camera see, first, a point of
-/// a diffuse surface within one diffuse element edge of a contact line (at pixel
-/// centres), and that edge.
-fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<(Vec<bool>, f64), String> {
+/// Where a pixel falls for `--contact-band`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Zone {
+    /// Its centre sees, first, a diffuse point within one element edge of a contact line.
+    Band,
+    /// Its centre or a corner sees an emitter: its error is the view pass's sampling
+    /// of a silhouette a hundred times brighter than what surrounds it, the same
+    /// whatever the first pass did, so it is kept apart.
+    Emitter,
+    Rest,
+}
+
+/// The zone of each pixel of a `width` × `height` image of `path`'s camera ([`Zone`]),
+/// and the band's half-width.
+fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<(Vec<Zone>, f64), String> {
     use espelho_raycast::{Backend, Coherence, Ray};
     use espelho_scene::{Mesh, Scene};
     let scene = Scene::load(path).map_err(|e| e.to_string())?;
@@ -77,11 +91,14 @@ fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<
     let caster = Backend::Embree.build(&mesh).map_err(|e| e.to_string())?;
     let camera = espelho_view::camera::PinholeCamera::new(&scene.camera, width, height);
     let eye = camera.eye();
+    // The centre of each pixel, then its four corners.
+    const POINTS: [(f64, f64); 5] = [(0.5, 0.5), (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)];
     let rays: Vec<Ray> = (0..height)
         .flat_map(|y| (0..width).map(move |x| (x, y)))
+        .flat_map(|(x, y)| POINTS.map(|(dx, dy)| (x as f64 + dx, y as f64 + dy)))
         .map(|(x, y)| Ray {
             origin: eye.as_vec3(),
-            direction: camera.direction(x as f64 + 0.5, y as f64 + 0.5).as_vec3(),
+            direction: camera.direction(x, y).as_vec3(),
             t_min: 0.0,
             t_max: f32::INFINITY,
         })
@@ -89,15 +106,24 @@ fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<
     let mut hits = vec![None; rays.len()];
     caster.closest_hits(&rays, Coherence::Coherent, &mut hits);
     let edge = settings.max_edge;
+    let emits = |e: usize| mesh.attributes.emitted_radiance[e].iter().any(|&l| l > 0.0);
     let mask = hits
-        .iter()
-        .map(|hit| {
-            hit.is_some_and(|h| {
+        .chunks(POINTS.len())
+        .map(|pixel| {
+            if pixel.iter().flatten().any(|h| emits(h.element as usize)) {
+                return Zone::Emitter;
+            }
+            let band = pixel[0].is_some_and(|h| {
                 let e = h.element as usize;
                 let p = mesh.point_at(e, h.u, h.v);
                 !mesh.attributes.is_mirror(e)
                     && segments.iter().any(|&(a, b)| espelho_scene::polygon::distance_to_segment(p, a, b) <= edge)
-            })
+            });
+            if band {
+                Zone::Band
+            } else {
+                Zone::Rest
+            }
         })
         .collect();
     Ok((mask, edge))
@@ -173,18 +199,21 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
     let contact_band = match &args.contact_band {
         Some(scene) => {
             let (mask, width) = contact_band_mask(scene, tw, th)?;
-            let pick = |image: &[[f32; 3]], inside: bool| -> Vec<[f32; 3]> {
-                image.iter().zip(&mask).filter(|(_, &m)| m == inside).map(|(p, _)| *p).collect()
+            let pick = |image: &[[f32; 3]], zone: Zone| -> Vec<[f32; 3]> {
+                image.iter().zip(&mask).filter(|(_, &m)| m == zone).map(|(p, _)| *p).collect()
             };
-            let metrics_of = |inside: bool| {
-                compare(&pick(&test, inside), &pick(&reference, inside))
+            let metrics_of = |zone: Zone| {
+                compare(&pick(&test, zone), &pick(&reference, zone))
                     .map_err(|e| format!("{}: --contact-band: {e}", scene.display()))
             };
+            let count = |zone: Zone| mask.iter().filter(|&&m| m == zone).count();
             Some(Band {
                 width,
-                pixels: mask.iter().filter(|&&m| m).count(),
-                band: metrics_of(true)?,
-                rest: metrics_of(false)?,
+                pixels: count(Zone::Band),
+                emitter_pixels: count(Zone::Emitter),
+                band: metrics_of(Zone::Band)?,
+                rest: metrics_of(Zone::Rest)?,
+                emitters: metrics_of(Zone::Emitter)?,
             })
         }
         None => None,

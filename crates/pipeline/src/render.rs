@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
+use espelho_radiosity::refine::{RefinementReport, RefiningRun};
 use espelho_radiosity::{MirrorMode, Solution, Solver, StopReason};
 use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
@@ -89,8 +90,13 @@ impl Shown {
 }
 
 /// Runs the first pass with progress (stopping early on Ctrl-C); returns the solution
-/// and the vertex radiance to show (with the ambient term when asked for).
-pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
+/// and the vertex radiance to show (with the ambient term when asked for). With
+/// adaptive subdivision (`[meshing] refine`), `p`'s mesh and caster become the refined
+/// ones, and the rounds' account is returned too.
+pub fn solve(
+    p: &mut Prepared,
+    progress: &Progress,
+) -> Result<(Solution, Shown, Phase, Option<RefinementReport>), String> {
     let t = Instant::now();
     let working = progress.working("setting up");
     let solver =
@@ -104,14 +110,41 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
         setup.seconds
     ));
     let spinner = progress.spinner("first pass");
-    let solution = p.pool.install(|| {
-        solver.solve(p.caster.as_ref(), &mut |shots, residual| {
-            if shots % 16 == 0 {
-                spinner.set_message(format!("{shots} shots, residual {residual:.2e}"));
-                spinner.tick();
-            }
-        })
-    });
+    let mut on_shot = |shots: u64, residual: f64| {
+        if shots % 16 == 0 {
+            spinner.set_message(format!("{shots} shots, residual {residual:.2e}"));
+            spinner.tick();
+        }
+    };
+    let (solution, full, indirect, refinement) = if p.settings.refine.rounds == 0 {
+        let solution = p.pool.install(|| solver.solve(p.caster.as_ref(), &mut on_shot));
+        let full = solver.shown_radiance(&solution);
+        let indirect =
+            (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
+        (solution, full, indirect, None)
+    } else {
+        drop(solver);
+        let run = RefiningRun {
+            settings: p.settings.solver,
+            refine: p.settings.refine,
+            patch_edge: p.settings.mesh.patch_edge,
+            build: &p.backend,
+            interrupt: Some(&crate::INTERRUPTED),
+        };
+        let mesh = std::mem::take(&mut p.mesh);
+        let (scene, caster) = (&p.scene, p.caster.as_ref());
+        let outcome = p.pool.install(|| {
+            run.solve(scene, mesh, caster, &mut on_shot, &mut |line| {
+                spinner.suspend(|| progress.stage(line));
+            })
+        });
+        let outcome = outcome.inspect_err(|_| spinner.finish_and_clear())?;
+        p.mesh = outcome.mesh;
+        if let Some(caster) = outcome.caster {
+            p.caster = caster;
+        }
+        (outcome.solution, outcome.shown, outcome.shown_indirect, Some(outcome.report))
+    };
     spinner.finish_and_clear();
     progress.stage(&format!(
         "first pass: {} shots, residual {:.3e}, stopped by {}, {} rays in {:.2}s",
@@ -144,9 +177,7 @@ pub fn solve(p: &Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
             ));
         }
     }
-    let full = solver.shown_radiance(&solution);
-    let indirect = (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
-    (solution, Shown { full, indirect }, setup)
+    Ok((solution, Shown { full, indirect }, setup, refinement))
 }
 
 /// The lights of `--direct pixel` (with their mirror images when the first pass
@@ -232,7 +263,7 @@ pub fn view(p: &Prepared, shown: &Shown, lights: Option<&DirectLights>, progress
 
 /// First pass, view pass, outputs.
 fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<(), String> {
-    let (solution, shown, setup) = solve(p, progress);
+    let (solution, shown, setup, refinement) = solve(p, progress)?;
     p.phases.push(setup);
     p.phases.push(Phase {
         name: "first_pass",
@@ -301,6 +332,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
             visibility: solution.stats.visibility,
             seconds: solution.stats.seconds,
             mirrors: solution.mirrors,
+            refinement,
         },
         view_pass: view_stats,
         direct_lights: lights.as_ref().map(|l| l.summary),

@@ -69,6 +69,8 @@ pub struct ReportFirstPass {
     pub seconds: f64,
     /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
     pub mirrors: Option<MirrorReport>,
+    /// Adaptive subdivision: each round's refinements by cause; absent when `[meshing] refine` is 0.
+    pub refinement: Option<espelho_radiosity::refine::RefinementReport>,
 }
 
 /// `report.json` of the path tracer.

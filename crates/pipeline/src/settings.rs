@@ -4,7 +4,7 @@
 use std::collections::BTreeSet;
 
 use espelho_radiosity::SolverSettings;
-use espelho_scene::{MeshSettings, MeshingSettings, Scene};
+use espelho_scene::{MeshSettings, MeshingSettings, RefineSettings, Scene};
 use espelho_settings::{check_flags, resolve, SettingError, Settings};
 use espelho_view::view::ViewSettings;
 use espelho_view::{DirectMode, ImageSettings, RenderSettings};
@@ -61,6 +61,8 @@ pub struct RunSettings {
     pub meshing: MeshingSettings,
     /// The edge lengths the mesh was built with.
     pub mesh: MeshSettings,
+    /// Adaptive subdivision during the first pass.
+    pub refine: RefineSettings,
     pub solver: SolverSettings,
     pub image: ImageSettings,
     pub render: RenderSettings,
@@ -98,7 +100,8 @@ impl RunSettings {
             }
         }
         solver.keep_direct = render.direct == DirectMode::Pixel;
-        Ok(RunSettings { mesh, meshing, solver, image, render })
+        let refine = meshing.refine_settings(mesh.max_edge);
+        Ok(RunSettings { mesh, refine, meshing, solver, image, render })
     }
 
     /// The view pass's settings.

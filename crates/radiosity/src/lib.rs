@@ -21,6 +21,7 @@ pub mod gather;
 pub mod mirrors;
 pub mod overshoot;
 mod receivers;
+pub mod refine;
 pub mod sampling;
 mod settings;
 pub mod shoot;

@@ -16,7 +16,8 @@ use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::settings::SolverSettings;
 use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
-use crate::solution::{without_direct, Snapshot, Solution, SolverStats, StopReason};
+use crate::refine::ShotLog;
+use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
 /// constants and the mirror transport, prepared once and used by every solve.
@@ -24,7 +25,7 @@ use crate::solution::{without_direct, Snapshot, Solution, SolverStats, StopReaso
 pub struct Solver<'a> {
     mesh: &'a Mesh,
     settings: SolverSettings,
-    receivers: Receivers,
+    pub(crate) receivers: Receivers,
     ambient: Ambient,
     /// Present when the scene has mirrors and the mode is not `off`: a scene
     /// without mirrors runs no mirror code at all.
@@ -120,18 +121,16 @@ impl<'a> Solver<'a> {
         snapshot_at: &[u64],
         on_snapshot: &mut dyn FnMut(Snapshot),
     ) -> Solution {
-        let start = Instant::now();
-        let mut paused = std::time::Duration::ZERO;
-        let mut next_snapshot = snapshot_at.iter().copied().peekable();
+        let mut state = self.start(false);
+        self.run(&mut state, caster, progress, snapshot_at, on_snapshot, self.settings.residual)
+    }
+
+    /// The state of a new solve: every receiver at its emission, every element's
+    /// emission unshot. With `record`, the shots are logged for refinement ([`crate::refine`]).
+    pub(crate) fn start(&self, record: bool) -> SolveState {
         let mesh = self.mesh;
         let receivers = &self.receivers;
-        // Per receiver (dense): radiosity, and the gain of the last shot.
-        let mut receipts = Receipts {
-            radiosity: receivers.list.iter().map(|r| r.emission).collect(),
-            gains: vec![[0.0f64; 3]; receivers.list.len()],
-            direct: vec![[0.0f64; 3]; receivers.list.len()],
-        };
-        let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
+        let unshot: Vec<[f64; 3]> = (0..mesh.elements.len())
             .map(|e| {
                 if mesh.attributes.is_mirror(e) {
                     [0.0; 3]
@@ -140,11 +139,49 @@ impl<'a> Solver<'a> {
                 }
             })
             .collect();
-        // The part of each element's unshot radiosity that is its own emission, not yet
-        // shot: what its next shot carries of it is direct light (`Receipts::direct`).
-        let mut unshot_emission: Vec<[f64; 3]> = if self.settings.keep_direct { unshot.clone() } else { Vec::new() };
         let emitted: f64 = unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum();
-        let mut stats = SolverStats::default();
+        SolveState {
+            radiosity: receivers.list.iter().map(|r| r.emission).collect(),
+            direct: vec![[0.0f64; 3]; receivers.list.len()],
+            // The part of each element's unshot radiosity that is its own emission, not yet
+            // shot: what its next shot carries of it is direct light (`Receipts::direct`).
+            unshot_emission: if self.settings.keep_direct { unshot.clone() } else { Vec::new() },
+            unshot,
+            emitted,
+            stats: SolverStats::default(),
+            capture: ([0.0; 3], [0.0; 3]),
+            ambient: [0.0; 3],
+            mirrors: None,
+            log: record.then(|| ShotLog::new(receivers.list.len())),
+        }
+    }
+
+    /// Runs progressive refinement from `state` until its residual is at most `until`
+    /// (or the settings' shot or time budget, counted over every run of the state, or an
+    /// interrupt), leaving `state` where the loop stopped; returns the solution there.
+    pub(crate) fn run(
+        &self,
+        state: &mut SolveState,
+        caster: &dyn RayCaster,
+        progress: &mut dyn FnMut(u64, f64),
+        snapshot_at: &[u64],
+        on_snapshot: &mut dyn FnMut(Snapshot),
+        until: f64,
+    ) -> Solution {
+        let start = Instant::now();
+        let earlier = state.stats.seconds;
+        let mut paused = std::time::Duration::ZERO;
+        let mut next_snapshot = snapshot_at.iter().copied().peekable();
+        let mesh = self.mesh;
+        let receivers = &self.receivers;
+        // Per receiver (dense): radiosity, and the gain of the last shot.
+        let mut receipts = Receipts {
+            radiosity: std::mem::take(&mut state.radiosity),
+            gains: vec![[0.0f64; 3]; receivers.list.len()],
+            direct: std::mem::take(&mut state.direct),
+        };
+        let SolveState { unshot, unshot_emission, emitted, stats, capture, ambient, mirrors: mirrors_before, log, .. } = state;
+        let emitted = *emitted;
         // Each shot's unoccluded form factors, receiver by receiver.
         let mut form_factors = vec![0.0f64; receivers.list.len()];
         // What a patch whose elements differ sends each receiver unoccluded.
@@ -158,26 +195,22 @@ impl<'a> Solver<'a> {
         let mut mirror_state = self.mirrors.as_ref().map(|m| m.begin(&mirror_context));
         let gather =
             Gather { mesh, receivers, accumulation: self.settings.accumulation, overshoot: self.settings.overshoot };
-        // The ambient term as of the last shot, when overshooting (zero otherwise).
-        let mut ambient = [0.0f64; 3];
-        // Power received by diffuse elements and power shot, per channel, over all shots.
-        let mut capture = ([0.0f64; 3], [0.0f64; 3]);
         // Shots are short parallel regions: keep the other workers from parking between them.
         let _awake = awake::KeepAwake::start();
         let (residual, stop) = loop {
-            let gathered = gather.gather_unshot(&mut unshot, &receipts.gains, ambient);
+            let gathered = gather.gather_unshot(unshot, &receipts.gains, *ambient);
             let best = gathered.best;
             for (total, part) in capture.0.iter_mut().zip(gathered.captured) {
                 *total += part;
             }
             let residual = if emitted > 0.0 { gathered.power / emitted } else { 0.0 };
-            if residual <= self.settings.residual {
+            if residual <= until {
                 break (residual, StopReason::Residual);
             }
             if stats.shots >= self.settings.max_shots {
                 break (residual, StopReason::ShotBudget);
             }
-            if (start.elapsed() - paused).as_secs_f64() >= self.settings.max_seconds {
+            if earlier + (start.elapsed() - paused).as_secs_f64() >= self.settings.max_seconds {
                 break (residual, StopReason::TimeBudget);
             }
             if self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
@@ -189,19 +222,19 @@ impl<'a> Solver<'a> {
                 // The fraction of the power shot so far that diffuse elements received.
                 let fraction =
                     [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
-                ambient = self.ambient.with_capture(mesh, &unshot, fraction, OVERSHOOT_MAX_FACTOR);
+                *ambient = self.ambient.with_capture(mesh, unshot, fraction, OVERSHOOT_MAX_FACTOR);
             }
             // What overshooting adds to every element of the patch (zero otherwise).
             let extra =
-                if self.settings.overshoot { overshoot_radiosity(mesh, patch[0] as usize, ambient) } else { [0.0; 3] };
-            let samples = ShotSamples::new(mesh, &self.settings, best, &unshot, extra, stats.shots);
+                if self.settings.overshoot { overshoot_radiosity(mesh, patch[0] as usize, *ambient) } else { [0.0; 3] };
+            let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots);
             // What each element of the patch holds to shoot, for mirror transport.
             let held: Vec<[f64; 3]> = if self.mirrors.is_some() && patch.len() > 1 {
                 patch.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect()
             } else {
                 Vec::new()
             };
-            let mut shot_radiosity = take_patch(mesh, &mut unshot, best);
+            let mut shot_radiosity = take_patch(mesh, unshot, best);
             if self.settings.overshoot {
                 for c in 0..3 {
                     shot_radiosity[c] += extra[c];
@@ -213,8 +246,7 @@ impl<'a> Solver<'a> {
             for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
                 *total += b * patch_area;
             }
-            let emission =
-                if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, &mut unshot_emission, best) };
+            let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, unshot_emission, best) };
             let share_scale = unoccluded(&receivers.list, &samples, &mut form_factors, &mut sent);
             let task = ShotTask {
                 caster,
@@ -228,7 +260,10 @@ impl<'a> Solver<'a> {
             let (rays, counts) = shoot(&receivers.list, &form_factors, &sent, &task, &mut receipts);
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
-            if let (Some(transport), Some(state)) = (&self.mirrors, &mut mirror_state) {
+            if let Some(log) = log.as_mut() {
+                log.note(receivers, &task, &form_factors, &sent, &receipts.gains);
+            }
+            if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
                 // Mirror transport follows light element by element: each element of the
                 // patch shoots what it holds from samples of its own.
                 for (index, &e) in patch.iter().enumerate() {
@@ -247,11 +282,15 @@ impl<'a> Solver<'a> {
                         }
                     };
                     let shot = MirrorShot { shooter: e, task: element_task };
-                    stats.mirror_rays += transport.shoot(&mirror_context, state, &shot, &mut receipts);
+                    stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, &shot, &mut receipts);
                 }
             }
+            let fraction = direct_fraction(emission, shot_radiosity);
             if emission.iter().any(|&e| e > 0.0) {
-                receipts.add_direct(direct_fraction(emission, shot_radiosity), self.settings.accumulation);
+                receipts.add_direct(fraction, self.settings.accumulation);
+            }
+            if let Some(log) = log.as_mut() {
+                log.keep(samples, shot_radiosity, share_scale, fraction);
             }
             stats.shots += 1;
             progress(stats.shots, residual);
@@ -262,32 +301,73 @@ impl<'a> Solver<'a> {
                 let direct = receivers.to_vertices(mesh.positions.len(), &receipts.direct);
                 on_snapshot(Snapshot {
                     shots: stats.shots,
-                    seconds: (pause - start - paused).as_secs_f64(),
+                    seconds: earlier + (pause - start - paused).as_secs_f64(),
                     residual,
                     vertex_radiance: vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect(),
                     vertex_direct_radiance: direct.iter().map(|&b| radiance_from_radiosity(b)).collect(),
                     visibility_rays: stats.visibility_rays + stats.mirror_rays,
-                    ambient_radiosity: self.ambient.after_shot(mesh, receivers, &unshot, &receipts.gains),
+                    ambient_radiosity: self.ambient.after_shot(mesh, receivers, unshot, &receipts.gains),
                 });
                 paused += pause.elapsed();
             }
         };
-        stats.seconds = (start.elapsed() - paused).as_secs_f64();
+        stats.seconds = earlier + (start.elapsed() - paused).as_secs_f64();
         let vertex_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.radiosity);
         let vertex_direct_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.direct);
-        let mirrors = self.mirrors.as_ref().zip(mirror_state).map(|(m, state)| m.report(&mirror_context, &state));
-        let ambient_radiosity = self.ambient.radiosity(mesh, &unshot);
-        Solution {
+        let mirrors = self.mirrors.as_ref().zip(mirror_state).map(|(m, ms)| {
+            let mut report = m.report(&mirror_context, &ms);
+            if let Some(before) = mirrors_before.as_ref() {
+                report.balance.add(&before.balance);
+                report.depth_limited_shots += before.depth_limited_shots;
+                report.least_depth = match (report.least_depth, before.least_depth) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                };
+            }
+            report
+        });
+        *mirrors_before = mirrors;
+        let ambient_radiosity = self.ambient.radiosity(mesh, unshot);
+        let solution = Solution {
             vertex_radiosity,
             vertex_direct_radiosity,
-            element_unshot: unshot,
+            element_unshot: unshot.clone(),
             residual,
             stop,
-            stats,
+            stats: *stats,
             mirrors,
             ambient_radiosity,
-        }
+        };
+        state.radiosity = receipts.radiosity;
+        state.direct = receipts.direct;
+        solution
     }
+}
+
+/// Where a progressive solve stands: what the loop carries from shot to shot, per
+/// receiver and per element of one mesh ([`Solver::run`]; carried to a refined mesh
+/// by [`crate::refine`]).
+#[derive(Debug)]
+pub(crate) struct SolveState {
+    /// Radiosity per receiver so far, and its direct part.
+    pub(crate) radiosity: Vec<[f64; 3]>,
+    pub(crate) direct: Vec<[f64; 3]>,
+    /// Unshot radiosity per element, and the part of it that is emission (empty unless
+    /// the direct part is kept).
+    pub(crate) unshot: Vec<[f64; 3]>,
+    pub(crate) unshot_emission: Vec<[f64; 3]>,
+    /// Emitted power Σ E A over channels: what the residual is relative to.
+    pub(crate) emitted: f64,
+    pub(crate) stats: SolverStats,
+    /// Power received by diffuse elements and power shot, per channel, over all shots
+    /// (overshooting's measured capture).
+    pub(crate) capture: ([f64; 3], [f64; 3]),
+    /// The ambient term as of the last shot, when overshooting (zero otherwise).
+    pub(crate) ambient: [f64; 3],
+    /// Mirror transport's account over the runs so far.
+    pub(crate) mirrors: Option<MirrorReport>,
+    /// The shots, for refinement, when recorded.
+    pub(crate) log: Option<ShotLog>,
 }
 
 /// The share of a shot of radiosity `shot` that is its shooter's own `emission`, per

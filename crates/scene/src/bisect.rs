@@ -21,8 +21,20 @@ pub struct Bisection {
     pub normals: Vec<DVec3>,
     pub texcoords: Vec<[f64; 2]>,
     pub triangles: Vec<[u32; 3]>,
+    /// For each point made by a split, the edge it halves (its two ends); `None` for
+    /// the points given.
+    pub parents: Vec<Option<(u32, u32)>>,
+    /// For each triangle, the triangle given that it lies in.
+    pub origin: Vec<u32>,
     /// The triangles on each undirected edge (low vertex, high vertex): one, or two.
     edges: HashMap<(u32, u32), [u32; 2]>,
+    /// Each triangle's squared longest-edge limit ([`Bisection::refine_triangle`]);
+    /// the triangles a split makes inherit the limit of the one they split.
+    limits: Vec<f64>,
+    /// Boundary edges that lie on another boundary edge of the same mesh, by ends of
+    /// equal positions (the two sides of a contact line): a split of one splits the
+    /// other at the same point, so that neither side has a point inside the other's edge.
+    twins: HashMap<(u32, u32), (u32, u32)>,
 }
 
 const NONE: u32 = u32::MAX;
@@ -52,7 +64,64 @@ impl Bisection {
                 }
             }
         }
-        Bisection { points, normals, texcoords, triangles, edges }
+        let given = points.len();
+        let count = triangles.len();
+        Bisection {
+            points,
+            normals,
+            texcoords,
+            triangles,
+            parents: vec![None; given],
+            origin: (0..count as u32).collect(),
+            edges,
+            limits: vec![f64::INFINITY; count],
+            twins: HashMap::new(),
+        }
+    }
+
+    /// Pairs every boundary edge with the boundary edge of equal end positions, if any
+    /// (see `twins`): for meshes whose pieces meet along lines without sharing points.
+    pub fn pair_twins(&mut self) {
+        let bits = |p: DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+        let mut by_position: HashMap<([u64; 3], [u64; 3]), (u32, u32)> = HashMap::new();
+        let mut boundary: Vec<(u32, u32)> =
+            self.edges.iter().filter(|(_, t)| t[1] == NONE).map(|(&e, _)| e).collect();
+        boundary.sort_unstable();
+        for e in boundary {
+            let (p, q) = (bits(self.points[e.0 as usize]), bits(self.points[e.1 as usize]));
+            let k = (p.min(q), p.max(q));
+            match by_position.get(&k) {
+                Some(&other) => {
+                    self.twins.insert(e, other);
+                    self.twins.insert(other, e);
+                }
+                None => {
+                    by_position.insert(k, e);
+                }
+            }
+        }
+    }
+
+    /// The longest edge of triangle `t`, as a length.
+    pub fn longest_edge(&self, t: u32) -> f64 {
+        self.length_squared(self.longest(t)).sqrt()
+    }
+
+    /// Bisects triangle `t`, and the triangles its splits make, until none is longer
+    /// than `limit` (to within a relative 1e-12); the splits propagate to neighbours
+    /// as far as conformity needs, no further. Deterministic. Returns the triangles
+    /// added.
+    pub fn refine_triangle(&mut self, t: u32, limit: f64) -> usize {
+        let before = self.triangles.len();
+        self.limit_triangle(t, limit);
+        self.run(vec![t]);
+        self.triangles.len() - before
+    }
+
+    /// Sets triangle `t`'s limit without refining it: the triangles that splits made
+    /// elsewhere cut from it inherit the limit and are refined to it as they are made.
+    pub fn limit_triangle(&mut self, t: u32, limit: f64) {
+        self.limits[t as usize] = (limit * (1.0 + 1e-12)).powi(2);
     }
 
     fn length_squared(&self, (a, b): (u32, u32)) -> f64 {
@@ -85,9 +154,14 @@ impl Bisection {
     /// Deterministic: triangles are visited in order.
     pub fn refine(&mut self, target: f64) {
         let limit = (target * (1.0 + 1e-12)).powi(2);
-        let mut pending: Vec<u32> = (0..self.triangles.len() as u32).rev().collect();
+        self.limits.iter_mut().for_each(|l| *l = limit);
+        self.run((0..self.triangles.len() as u32).rev().collect());
+    }
+
+    /// Bisects the triangles of `pending` (taken from its end) until each meets its limit.
+    fn run(&mut self, mut pending: Vec<u32>) {
         while let Some(t) = pending.pop() {
-            while self.length_squared(self.longest(t)) > limit {
+            while self.length_squared(self.longest(t)) > self.limits[t as usize] {
                 // Walk the propagation path to a terminal edge and halve it.
                 let mut current = t;
                 let terminal = loop {
@@ -97,17 +171,33 @@ impl Bisection {
                         _ => break e,
                     }
                 };
-                self.split(terminal, &mut pending);
+                let twin = self.twins.remove(&terminal);
+                let midpoint = self.split(terminal, None, &mut pending);
+                if let Some(twin) = twin {
+                    self.twins.remove(&twin);
+                    let other = self.split(twin, Some(self.points[midpoint as usize]), &mut pending);
+                    // The halves pair up by position: the half from each side's end that
+                    // lies where the other side's end does.
+                    let at = |b: &Bisection, v: u32| b.points[v as usize];
+                    for a in [terminal.0, terminal.1] {
+                        let b = if at(self, twin.0) == at(self, a) { twin.0 } else { twin.1 };
+                        let (x, y) = (key(a, midpoint), key(b, other));
+                        self.twins.insert(x, y);
+                        self.twins.insert(y, x);
+                    }
+                }
             }
         }
     }
 
-    /// Halves edge `e` in each triangle on it; the new triangles go on `pending`.
-    fn split(&mut self, e: (u32, u32), pending: &mut Vec<u32>) {
+    /// Halves edge `e` in each triangle on it (at `at`, or its midpoint); the new
+    /// triangles go on `pending`. Returns the new point.
+    fn split(&mut self, e: (u32, u32), at: Option<DVec3>, pending: &mut Vec<u32>) -> u32 {
         let (lo, hi) = e;
         let (plo, phi) = (self.points[lo as usize], self.points[hi as usize]);
         let m = self.points.len() as u32;
-        self.points.push(plo.lerp(phi, 0.5));
+        self.points.push(at.unwrap_or_else(|| plo.lerp(phi, 0.5)));
+        self.parents.push(Some(e));
         let (nlo, nhi) = (self.normals[lo as usize], self.normals[hi as usize]);
         // Equal normals (a flat surface) stay exactly as they are.
         self.normals.push(if nlo == nhi { nlo } else { (nlo + nhi).try_normalize().unwrap_or(nlo) });
@@ -122,6 +212,8 @@ impl Bisection {
             let u = self.triangles.len() as u32;
             self.triangles[t as usize] = [a, m, c];
             self.triangles.push([m, b, c]);
+            self.origin.push(self.origin[t as usize]);
+            self.limits.push(self.limits[t as usize]);
             // Edge b–c moves from t to u; m–c is shared by t and u; a–m is t's, m–b is u's.
             if let Some(slot) = self.edges.get_mut(&key(b, c)) {
                 for s in slot.iter_mut().filter(|s| **s == t) {
@@ -140,6 +232,7 @@ impl Bisection {
             pending.push(u);
             pending.push(t);
         }
+        m
     }
 }
 

@@ -15,6 +15,7 @@ pub mod mirror;
 pub mod obj;
 pub mod patch;
 pub mod polygon;
+pub mod refine;
 mod settings;
 pub mod texture;
 
@@ -28,6 +29,7 @@ use serde::Deserialize;
 pub use error::SceneError;
 pub use mesh::{Element, ElementAttributes, Mesh, MeshSettings};
 pub use patch::Patches;
+pub use refine::{RefineLimits, RefineSettings, Refined};
 pub use settings::{MeshingSettings, PATCH_EDGE_FACTOR};
 
 /// How a surface reflects light.

@@ -183,17 +183,23 @@ impl Mesh {
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
+        mesh.finish(scene, settings.patch_edge);
+        mesh
+    }
+
+    /// Fills in what follows from the vertices and elements: textures, element
+    /// attributes, which vertices receive, and the shooting patches.
+    pub(crate) fn finish(&mut self, scene: &Scene, patch_edge: f64) {
         let textured: Vec<u32> =
             (0..scene.materials.len() as u32).filter(|&m| scene.materials[m as usize].texture.is_some()).collect();
-        mesh.textures = textured.iter().filter_map(|&m| scene.materials[m as usize].texture.clone()).collect();
-        mesh.attributes = ElementAttributes::new(scene, &mesh, &textured);
-        mesh.vertex_diffuse = mesh
+        self.textures = textured.iter().filter_map(|&m| scene.materials[m as usize].texture.clone()).collect();
+        self.attributes = ElementAttributes::new(scene, self, &textured);
+        self.vertex_diffuse = self
             .vertex_surface
             .iter()
             .map(|&s| scene.material_of(&scene.surfaces[s as usize]).kind == MaterialKind::Diffuse)
             .collect();
-        mesh.patches = crate::patch::Patches::build(&mesh, &scene.surfaces, settings.patch_edge);
-        mesh
+        self.patches = crate::patch::Patches::build(self, &scene.surfaces, patch_edge);
     }
 
     /// How many elements [`Mesh::build_with_edges`] would make, from the same segment
@@ -281,7 +287,7 @@ impl Mesh {
         boundary
     }
 
-    fn push_vertex(&mut self, surface: u32, p: DVec3, normal: DVec3, texcoord: [f64; 2]) -> u32 {
+    pub(crate) fn push_vertex(&mut self, surface: u32, p: DVec3, normal: DVec3, texcoord: [f64; 2]) -> u32 {
         self.positions.push(p);
         self.vertex_normal.push(normal);
         self.vertex_texcoord.push(texcoord);
@@ -289,7 +295,7 @@ impl Mesh {
         (self.positions.len() - 1) as u32
     }
 
-    fn push_element(&mut self, surface: u32, vertices: [u32; 3]) {
+    pub(crate) fn push_element(&mut self, surface: u32, vertices: [u32; 3]) {
         let [a, b, c] = vertices.map(|v| self.positions[v as usize]);
         let area = 0.5 * (b - a).cross(c - a).length();
         if area > 0.0 {

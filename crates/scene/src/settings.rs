@@ -32,6 +32,26 @@ pub struct MeshingSettings {
     /// Refine each mirror until neighbouring patches' rays land within half a receiving element
     #[arg(long)]
     pub mirror_adapt: bool,
+    /// Rounds of adaptive subdivision during the first pass (elements cut where the
+    /// radiosity changes or a shadow falls); 0 keeps the mesh as built [default: 0]
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refine: Option<u32>,
+    /// Adaptive subdivision cuts an element whose vertices differ, or see a shooter
+    /// partly, by more than this fraction of the local level [default: 0.25]
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refine_tolerance: Option<f64>,
+    /// Adaptive subdivision cuts no element below this longest edge, in scene units
+    /// [default: an eighth of the diffuse edge]
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_edge: Option<f64>,
+    /// Adaptive subdivision stops before the mesh passes this many elements [default:
+    /// four times the unrefined mesh]
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_elements: Option<u64>,
     /// Edge lengths by OBJ object (`o`/`g`) or material name, mirrors included (scene file only).
     #[arg(skip)]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -59,6 +79,15 @@ impl Settings for MeshingSettings {
                 return Err(Invalid::new("patch_edge", format!("expected a length of 0 or more, found {e}")));
             }
         }
+        if let Some(t) = self.refine_tolerance {
+            positive("refine_tolerance", t)?;
+        }
+        if let Some(e) = self.min_edge {
+            positive("min_edge", e)?;
+        }
+        if self.max_elements == Some(0) {
+            return Err(Invalid::new("max_elements", "expected at least 1, found 0".to_string()));
+        }
         if let Some(a) = self.crease_angle {
             if !(0.0..=180.0).contains(&a) {
                 return Err(Invalid::new("crease_angle", format!("expected degrees in [0, 180], found {a}")));
@@ -80,7 +109,26 @@ pub const DEFAULT_CREASE_ANGLE: f64 = 30.0;
 /// residual 1e-3 at no higher image error.
 pub const PATCH_EDGE_FACTOR: f64 = 2.0;
 
+/// The refinement tolerance when none is given: the fraction of the local level by
+/// which an element's vertices may differ, or see shooters partly, before it is cut
+/// (docs/first-pass.md, "Adaptive subdivision", has the sweep).
+pub const REFINE_TOLERANCE: f64 = 0.25;
+
+/// The minimum edge of adaptive subdivision when none is given, in diffuse element
+/// edges: three halvings.
+pub const MIN_EDGE_FACTOR: f64 = 0.125;
+
 impl MeshingSettings {
+    /// Adaptive subdivision's settings, for a mesh of diffuse edge `max_edge`.
+    pub fn refine_settings(&self, max_edge: f64) -> crate::RefineSettings {
+        crate::RefineSettings {
+            rounds: self.refine.unwrap_or(0),
+            tolerance: self.refine_tolerance.unwrap_or(REFINE_TOLERANCE),
+            min_edge: self.min_edge.unwrap_or(MIN_EDGE_FACTOR * max_edge),
+            max_elements: self.max_elements,
+        }
+    }
+
     /// The crease angle in degrees: as given, else [`DEFAULT_CREASE_ANGLE`].
     pub fn crease_angle(&self) -> f64 {
         self.crease_angle.unwrap_or(DEFAULT_CREASE_ANGLE)

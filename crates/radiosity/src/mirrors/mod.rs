@@ -90,6 +90,22 @@ pub struct MirrorBalance {
 }
 
 impl MirrorBalance {
+    /// Adds `other`'s account to this one (the rounds of a refining solve).
+    pub fn add(&mut self, other: &MirrorBalance) {
+        for c in 0..3 {
+            self.leaving[c] += other.leaving[c];
+            self.arrived[c] += other.arrived[c];
+            self.absorbed_by_mirrors[c] += other.absorbed_by_mirrors[c];
+            self.lost_at_depth_cap[c] += other.lost_at_depth_cap[c];
+            self.escaped[c] += other.escaped[c];
+            self.reflected_by_receivers[c] += other.reflected_by_receivers[c];
+            self.deposited[c] += other.deposited[c];
+        }
+        self.paths += other.paths;
+        self.paths_at_depth_cap += other.paths_at_depth_cap;
+        self.rays += other.rays;
+    }
+
     /// `leaving − (arrived + absorbed + cap + escaped)`, relative to `leaving`, worst channel.
     pub fn path_imbalance(&self) -> f64 {
         (0..3)
