@@ -44,8 +44,8 @@ use serde::Serialize;
 use crate::receivers::{Receipts, Receiver, Receivers};
 use crate::settings::SolverSettings;
 use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
-use crate::solver::{SolveState, Solver};
 use crate::solution::{Solution, StopReason};
+use crate::solver::{SolveState, Solver};
 
 /// Shots logged per receiver as the ones that gave it most: what a new vertex re-gathers.
 pub const TOP_SHOTS: usize = 4;
@@ -94,7 +94,9 @@ impl ShotLog {
     }
 
     /// Notes the direct gains of the shot `task` just made (before mirror transport
-    /// adds to them): each receiver's largest gains and its penumbra.
+    /// adds to them): each receiver's largest gains and its penumbra, the latter
+    /// scaled by `indirect` (the share of the shot that the mesh shows: less than one
+    /// under `--direct pixel`, where direct light is the view pass's).
     pub(crate) fn note(
         &mut self,
         receivers: &Receivers,
@@ -102,14 +104,12 @@ impl ShotLog {
         form_factors: &[f64],
         sent: &[[f64; 3]],
         gains: &[[f64; 3]],
+        indirect: f64,
     ) {
         let shot_number = task.samples.shot_index as u32;
         let weighted = task.samples.shooter.weighted();
-        self.top
-            .par_chunks_mut(NOTE_CHUNK)
-            .zip(self.penumbra.par_chunks_mut(NOTE_CHUNK))
-            .enumerate()
-            .for_each(|(chunk, (top, penumbra))| {
+        self.top.par_chunks_mut(NOTE_CHUNK).zip(self.penumbra.par_chunks_mut(NOTE_CHUNK)).enumerate().for_each(
+            |(chunk, (top, penumbra))| {
                 let first = chunk * NOTE_CHUNK;
                 for (k, (top, penumbra)) in top.iter_mut().zip(penumbra.iter_mut()).enumerate() {
                     let i = first + k;
@@ -118,10 +118,11 @@ impl ShotLog {
                     }
                     let r = &receivers.list[i];
                     let (gain, shade) = penumbra_of(r, task.shot, form_factors[i], sent[i], weighted, gains[i]);
-                    *penumbra += shade;
+                    *penumbra += indirect * shade;
                     insert(top, Mattered { shot: shot_number, gain: gain as f32 });
                 }
-            });
+            },
+        );
     }
 
     /// Keeps the shot just made, number `shots.len()`.
@@ -146,9 +147,22 @@ impl ShotLog {
 
 /// Σ |gain| of a receiver's shot, and its penumbra: the light the shot would have
 /// brought unoccluded (Σ over channels) times 2 min(V, 1 − V).
-fn penumbra_of(r: &Receiver, shot: [f64; 3], form_factor: f64, sent: [f64; 3], weighted: bool, gain: [f64; 3]) -> (f64, f64) {
+fn penumbra_of(
+    r: &Receiver,
+    shot: [f64; 3],
+    form_factor: f64,
+    sent: [f64; 3],
+    weighted: bool,
+    gain: [f64; 3],
+) -> (f64, f64) {
     let unoccluded: f64 = (0..3)
-        .map(|c| if weighted { (r.reflectance[c] * sent[c]).abs() } else { (r.reflectance[c] * shot[c] * form_factor).abs() })
+        .map(|c| {
+            if weighted {
+                (r.reflectance[c] * sent[c]).abs()
+            } else {
+                (r.reflectance[c] * shot[c] * form_factor).abs()
+            }
+        })
         .sum();
     let got: f64 = gain.iter().map(|g| g.abs()).sum();
     if unoccluded <= 0.0 {
@@ -314,7 +328,12 @@ impl RefiningRun<'_> {
                 shots: solution.stats.shots,
                 elements_before: mesh.elements.len(),
                 elements_after: refined.mesh.elements.len(),
-                refined_for_shadow: refined.refined.iter().zip(&causes).filter(|(r, c)| **r && **c == Cause::Shadow).count(),
+                refined_for_shadow: refined
+                    .refined
+                    .iter()
+                    .zip(&causes)
+                    .filter(|(r, c)| **r && **c == Cause::Shadow)
+                    .count(),
                 refined_for_gradient: refined
                     .refined
                     .iter()
@@ -326,7 +345,15 @@ impl RefiningRun<'_> {
                 power_before: diffuse_power(&solver.receivers, &st.radiosity),
                 ..RefinementRound::default()
             };
-            let next = carry_over(&self.settings, &solver.receivers, st, &refined, &receivers, new_caster.as_ref(), &mut entry);
+            let next = carry_over(
+                &self.settings,
+                &solver.receivers,
+                st,
+                &refined,
+                &receivers,
+                new_caster.as_ref(),
+                &mut entry,
+            );
             entry.power_after = diffuse_power(&receivers, &next.radiosity);
             entry.seconds = t.elapsed().as_secs_f64();
             drop(solver);
@@ -355,7 +382,8 @@ impl RefiningRun<'_> {
 /// The diffuse elements to cut, most urgent first, and why each.
 fn candidates(receivers: &Receivers, state: &SolveState, tolerance: f64) -> (Vec<u32>, Vec<Cause>) {
     let log = state.log.as_ref().expect("a refining round logs its shots");
-    let level = |i: u32| state.radiosity[i as usize].iter().sum::<f64>();
+    // What the mesh shows: all of the radiosity, or its indirect part under `--direct pixel`.
+    let level = |i: u32| (0..3).map(|c| state.radiosity[i as usize][c] - state.direct[i as usize][c]).sum::<f64>();
     let (mut power, mut area) = (0.0, 0.0);
     for (i, r) in receivers.list.iter().enumerate() {
         power += level(i as u32) * r.area;
@@ -373,7 +401,8 @@ fn candidates(receivers: &Receivers, state: &SolveState, tolerance: f64) -> (Vec
             if local <= 0.0 {
                 return None;
             }
-            let spread = values.iter().fold(f64::MIN, |m, &v| m.max(v)) - values.iter().fold(f64::MAX, |m, &v| m.min(v));
+            let spread =
+                values.iter().fold(f64::MIN, |m, &v| m.max(v)) - values.iter().fold(f64::MAX, |m, &v| m.min(v));
             let shade = ids.iter().map(|&i| log.penumbra[i as usize]).fold(0.0, f64::max);
             let (gradient, shadow) = (spread / local, shade / local);
             if shadow > tolerance {

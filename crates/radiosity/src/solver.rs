@@ -14,9 +14,9 @@ use crate::gather::{patch_unshot, Gather};
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
+use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
 use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
-use crate::refine::ShotLog;
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
@@ -180,7 +180,9 @@ impl<'a> Solver<'a> {
             gains: vec![[0.0f64; 3]; receivers.list.len()],
             direct: std::mem::take(&mut state.direct),
         };
-        let SolveState { unshot, unshot_emission, emitted, stats, capture, ambient, mirrors: mirrors_before, log, .. } = state;
+        let SolveState {
+            unshot, unshot_emission, emitted, stats, capture, ambient, mirrors: mirrors_before, log, ..
+        } = state;
         let emitted = *emitted;
         // Each shot's unoccluded form factors, receiver by receiver.
         let mut form_factors = vec![0.0f64; receivers.list.len()];
@@ -260,8 +262,15 @@ impl<'a> Solver<'a> {
             let (rays, counts) = shoot(&receivers.list, &form_factors, &sent, &task, &mut receipts);
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
+            let fraction = direct_fraction(emission, shot_radiosity);
             if let Some(log) = log.as_mut() {
-                log.note(receivers, &task, &form_factors, &sent, &receipts.gains);
+                // Under `--direct pixel` the direct light's shadows are the view pass's.
+                let indirect = if self.settings.keep_direct {
+                    1.0 - fraction.iter().fold(0.0, |m: f64, &f| m.max(f))
+                } else {
+                    1.0
+                };
+                log.note(receivers, &task, &form_factors, &sent, &receipts.gains, indirect);
             }
             if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
                 // Mirror transport follows light element by element: each element of the
@@ -285,7 +294,6 @@ impl<'a> Solver<'a> {
                     stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, &shot, &mut receipts);
                 }
             }
-            let fraction = direct_fraction(emission, shot_radiosity);
             if emission.iter().any(|&e| e > 0.0) {
                 receipts.add_direct(fraction, self.settings.accumulation);
             }

@@ -84,8 +84,7 @@ impl Bisection {
     pub fn pair_twins(&mut self) {
         let bits = |p: DVec3| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
         let mut by_position: HashMap<([u64; 3], [u64; 3]), (u32, u32)> = HashMap::new();
-        let mut boundary: Vec<(u32, u32)> =
-            self.edges.iter().filter(|(_, t)| t[1] == NONE).map(|(&e, _)| e).collect();
+        let mut boundary: Vec<(u32, u32)> = self.edges.iter().filter(|(_, t)| t[1] == NONE).map(|(&e, _)| e).collect();
         boundary.sort_unstable();
         for e in boundary {
             let (p, q) = (bits(self.points[e.0 as usize]), bits(self.points[e.1 as usize]));

@@ -95,11 +95,11 @@ impl Mesh {
         let mut vertex_of_old = vec![u32::MAX; self.positions.len()];
         let mut vertex_parents = Vec::with_capacity(self.positions.len());
         let mut element_origin = Vec::with_capacity(count);
-        for s in 0..surfaces {
+        for (s, bisection) in bisections.iter().enumerate() {
             let (vertices, elements) = (self.surface_vertices[s].clone(), self.surface_elements[s].clone());
             let first_vertex = mesh.positions.len() as u32;
             let first_element = mesh.elements.len() as u32;
-            match &bisections[s] {
+            match bisection {
                 Some(b) => {
                     for (k, p) in b.points.iter().enumerate() {
                         mesh.push_vertex(s as u32, *p, b.normals[k], b.texcoords[k]);

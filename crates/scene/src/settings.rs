@@ -33,12 +33,12 @@ pub struct MeshingSettings {
     #[arg(long)]
     pub mirror_adapt: bool,
     /// Rounds of adaptive subdivision during the first pass (elements cut where the
-    /// radiosity changes or a shadow falls); 0 keeps the mesh as built [default: 0]
+    /// radiosity changes or a shadow falls); 0 keeps the mesh as built [default: 1]
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refine: Option<u32>,
     /// Adaptive subdivision cuts an element whose vertices differ, or see a shooter
-    /// partly, by more than this fraction of the local level [default: 0.25]
+    /// partly, by more than this fraction of the local level [default: 0.75]
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub refine_tolerance: Option<f64>,
@@ -112,7 +112,11 @@ pub const PATCH_EDGE_FACTOR: f64 = 2.0;
 /// The refinement tolerance when none is given: the fraction of the local level by
 /// which an element's vertices may differ, or see shooters partly, before it is cut
 /// (docs/first-pass.md, "Adaptive subdivision", has the sweep).
-pub const REFINE_TOLERANCE: f64 = 0.25;
+pub const REFINE_TOLERANCE: f64 = 0.75;
+
+/// Refinement rounds when none is given: one, at residual √target, measured on the
+/// built-in scene (docs/first-pass.md, "Adaptive subdivision").
+pub const REFINE_ROUNDS: u32 = 1;
 
 /// The minimum edge of adaptive subdivision when none is given, in diffuse element
 /// edges: three halvings.
@@ -122,7 +126,7 @@ impl MeshingSettings {
     /// Adaptive subdivision's settings, for a mesh of diffuse edge `max_edge`.
     pub fn refine_settings(&self, max_edge: f64) -> crate::RefineSettings {
         crate::RefineSettings {
-            rounds: self.refine.unwrap_or(0),
+            rounds: self.refine.unwrap_or(REFINE_ROUNDS),
             tolerance: self.refine_tolerance.unwrap_or(REFINE_TOLERANCE),
             min_edge: self.min_edge.unwrap_or(MIN_EDGE_FACTOR * max_edge),
             max_elements: self.max_elements,
