@@ -610,8 +610,9 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     let flip = report["flip_mean"].as_f64().unwrap();
     assert!(flip > 0.0 && flip < 1.0, "FLIP of two noisy renders: {flip}");
     assert_eq!(image::open(&map).unwrap().width(), 12);
-    // The band along the built-in scene's contact lines and the rest partition the
-    // pixels: their errors, weighted by their pixels, make the whole image's.
+    // The band along the built-in scene's contact lines, the rest and the pixels that
+    // see an emitter partition the pixels: their errors, weighted by their pixels,
+    // make the whole image's.
     let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell/cornell.toml");
     let o =
         espelho(&["metrics", ia.to_str().unwrap(), ib.to_str().unwrap(), "--contact-band", cornell.to_str().unwrap()]);
@@ -619,10 +620,13 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let band = &r["contact_band"];
     let n = band["pixels"].as_f64().unwrap();
-    assert!(n > 0.0 && n < 120.0, "band pixels: {n}");
+    let lit = band["emitter_pixels"].as_f64().unwrap();
+    assert!(n > 0.0 && n + lit < 120.0, "band pixels: {n}, emitter pixels {lit}");
     let whole = r["metrics"]["overall"]["rel_mse"].as_f64().unwrap() * 120.0;
+    let emitters = if lit > 0.0 { band["emitters"]["overall"]["rel_mse"].as_f64().unwrap() * lit } else { 0.0 };
     let parts = band["band"]["overall"]["rel_mse"].as_f64().unwrap() * n
-        + band["rest"]["overall"]["rel_mse"].as_f64().unwrap() * (120.0 - n);
+        + band["rest"]["overall"]["rel_mse"].as_f64().unwrap() * (120.0 - n - lit)
+        + emitters;
     assert!((whole - parts).abs() <= 1e-9 * whole, "{whole} against {parts}");
     // A scene without contact lines has no band, and says so.
     let one_mirror = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/one-mirror/one-mirror.toml");

@@ -56,7 +56,8 @@ struct Band {
     emitter_pixels: usize,
     band: Metrics,
     rest: Metrics,
-    emitters: Metrics,
+    /// Absent when no pixel sees an emitter.
+    emitters: Option<Metrics>,
 }
 
 /// Where a pixel falls for `--contact-band`.
@@ -213,7 +214,7 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
                 emitter_pixels: count(Zone::Emitter),
                 band: metrics_of(Zone::Band)?,
                 rest: metrics_of(Zone::Rest)?,
-                emitters: metrics_of(Zone::Emitter)?,
+                emitters: if count(Zone::Emitter) > 0 { Some(metrics_of(Zone::Emitter)?) } else { None },
             })
         }
         None => None,

@@ -16,28 +16,34 @@
 //! Candidates are cut by longest-edge bisection ([`espelho_scene::Mesh::refine`]),
 //! most urgent first, within the element budget and the minimum edge.
 //!
-//! **Carrying the solution over.** Old vertices keep what they hold. A new vertex,
-//! the midpoint of an edge (a, b), takes the mean of its ends, which is what the old
-//! mesh's linear interpolant gives there, and then a *re-gather* from the shots that
-//! mattered: for each shot s of the few that gave its ends the most light (the
-//! [`TOP_SHOTS`] largest gains of each end, logged as the solve runs), the shot is made
-//! again to a, b and the new vertex, and the vertex gains c_s(m) − (c_s(a) + c_s(b))/2,
-//! what the interpolant got wrong about that shot. The other shots' light stays
-//! interpolated. Direct light (for `--direct pixel`) is corrected by the same shot's
-//! direct share. An element's pieces keep its unshot radiosity, plus the mean of
-//! their vertices' corrections: light the re-gather found is light still to shoot,
-//! as any gain is ([`crate::gather`]). With the re-gather off, refinement conserves
-//! power to rounding; with it, the power changes only where the interpolant was wrong.
+//! **Carrying the solution over.** Old vertices keep what they hold, and the points
+//! their form factors are taken at. A new vertex, the midpoint of an edge (a, b),
+//! takes the mean of its ends, which is what the old mesh's linear interpolant gives
+//! there, and then a *re-gather* from the shots whose light the interpolant cannot
+//! carry: the strong shots (at least [`STRONG_SHOT`] of the strongest's power: the
+//! emitters', whose shadows are sharp) and the near ones (a shooter within
+//! [`NEAR_SHOT`] edge lengths of the vertex, where the kernel bends over one edge).
+//! Each is made again to a, b and the midpoint m, and m gains
+//! c_s(m) − (c_s(a) + c_s(b))/2, what the interpolant got wrong about that shot. The
+//! shots are chosen by where their shooters are, never by what they gave the ends:
+//! choosing the shots that gave the ends most would pick exactly those the
+//! interpolant overestimates at m, and bias every correction down (a furnace loses
+//! 7% that way). Direct light (for `--direct pixel`) is corrected by each shot's
+//! direct share. An element's pieces keep what it has shot and hold what they have
+//! received: their unshot radiosity is the element's, plus their mean vertex
+//! radiosity less the element's. Light the re-gather found is light still to shoot,
+//! as any gain is ([`crate::gather`]). Without corrections, refinement would conserve
+//! power to rounding; with them the power changes only where the interpolant was wrong.
 //!
 //! Only the direct path of a logged shot is re-gathered; light that reached a new
 //! vertex by way of mirrors is interpolated.
 
-use std::collections::BTreeMap;
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use espelho_raycast::{BuildCaster, RayCaster};
 use espelho_scene::{Mesh, RefineLimits, RefineSettings, Scene};
+use glam::DVec3;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -47,27 +53,20 @@ use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
 use crate::solution::{Solution, StopReason};
 use crate::solver::{SolveState, Solver};
 
-/// Shots logged per receiver as the ones that gave it most: what a new vertex re-gathers.
-pub const TOP_SHOTS: usize = 4;
-
 /// The local level of the refinement criteria is never below this fraction of the
 /// mean radiosity of the receivers.
 pub const LEVEL_FLOOR: f64 = 0.05;
 
-/// A logged shot's share of a receiver's radiosity below which it is not re-gathered.
-const REGATHER_SHARE: f64 = 0.01;
+/// A logged shot of at least this fraction of the strongest shot's power is
+/// re-gathered at every new vertex.
+pub const STRONG_SHOT: f64 = 0.1;
+
+/// A logged shot whose shooter lies within this many parent-edge lengths of a new
+/// vertex (beyond its own radius) is re-gathered there.
+pub const NEAR_SHOT: f64 = 2.0;
 
 /// Receivers per task of [`ShotLog::note`].
 const NOTE_CHUNK: usize = 1024;
-
-/// One of a receiver's largest gains: the shot (`u32::MAX`: none) and its Σ |gain|.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Mattered {
-    shot: u32,
-    gain: f32,
-}
-
-const NO_SHOT: Mattered = Mattered { shot: u32::MAX, gain: 0.0 };
 
 /// A shot as it was made: enough to make it again to other receivers.
 #[derive(Debug)]
@@ -77,26 +76,29 @@ pub(crate) struct LoggedShot {
     share_scale: f64,
     /// The share of it that was its shooter's emission, per channel.
     direct_fraction: [f64; 3],
+    /// Σ |ΔB| A over channels: the power shot.
+    power: f64,
+    /// A sphere around the shooter's sample points.
+    centre: DVec3,
+    radius: f64,
 }
 
-/// What the solve logs for refinement: the shots, and per receiver the shots that
-/// gave it most and its penumbra.
+/// What the solve logs for refinement: the shots, and each receiver's penumbra.
 #[derive(Debug)]
 pub(crate) struct ShotLog {
-    shots: Vec<Option<LoggedShot>>,
-    top: Vec<[Mattered; TOP_SHOTS]>,
+    shots: Vec<LoggedShot>,
     penumbra: Vec<f64>,
 }
 
 impl ShotLog {
     pub(crate) fn new(receivers: usize) -> ShotLog {
-        ShotLog { shots: Vec::new(), top: vec![[NO_SHOT; TOP_SHOTS]; receivers], penumbra: vec![0.0; receivers] }
+        ShotLog { shots: Vec::new(), penumbra: vec![0.0; receivers] }
     }
 
     /// Notes the direct gains of the shot `task` just made (before mirror transport
-    /// adds to them): each receiver's largest gains and its penumbra, the latter
-    /// scaled by `indirect` (the share of the shot that the mesh shows: less than one
-    /// under `--direct pixel`, where direct light is the view pass's).
+    /// adds to them) in each receiver's penumbra, scaled by `indirect` (the share of
+    /// the shot that the mesh shows: less than one under `--direct pixel`, where
+    /// direct light is the view pass's).
     pub(crate) fn note(
         &mut self,
         receivers: &Receivers,
@@ -106,55 +108,48 @@ impl ShotLog {
         gains: &[[f64; 3]],
         indirect: f64,
     ) {
-        let shot_number = task.samples.shot_index as u32;
         let weighted = task.samples.shooter.weighted();
-        self.top.par_chunks_mut(NOTE_CHUNK).zip(self.penumbra.par_chunks_mut(NOTE_CHUNK)).enumerate().for_each(
-            |(chunk, (top, penumbra))| {
-                let first = chunk * NOTE_CHUNK;
-                for (k, (top, penumbra)) in top.iter_mut().zip(penumbra.iter_mut()).enumerate() {
-                    let i = first + k;
-                    if form_factors[i] <= 0.0 {
-                        continue;
-                    }
+        self.penumbra.par_chunks_mut(NOTE_CHUNK).enumerate().for_each(|(chunk, penumbra)| {
+            let first = chunk * NOTE_CHUNK;
+            for (k, penumbra) in penumbra.iter_mut().enumerate() {
+                let i = first + k;
+                if form_factors[i] > 0.0 {
                     let r = &receivers.list[i];
-                    let (gain, shade) = penumbra_of(r, task.shot, form_factors[i], sent[i], weighted, gains[i]);
-                    *penumbra += indirect * shade;
-                    insert(top, Mattered { shot: shot_number, gain: gain as f32 });
+                    *penumbra += indirect * penumbra_of(r, task.shot, form_factors[i], sent[i], weighted, gains[i]);
                 }
-            },
-        );
-    }
-
-    /// Keeps the shot just made, number `shots.len()`.
-    pub(crate) fn keep(&mut self, samples: ShotSamples, shot: [f64; 3], share_scale: f64, direct_fraction: [f64; 3]) {
-        debug_assert_eq!(samples.shot_index as usize, self.shots.len());
-        self.shots.push(Some(LoggedShot { samples, shot, share_scale, direct_fraction }));
-    }
-
-    /// Drops the shots no receiver lists among its largest.
-    fn prune(&mut self) {
-        let mut used = vec![false; self.shots.len()];
-        for m in self.top.iter().flatten().filter(|m| m.shot != u32::MAX) {
-            used[m.shot as usize] = true;
-        }
-        for (shot, used) in self.shots.iter_mut().zip(used) {
-            if !used {
-                *shot = None;
             }
-        }
+        });
+    }
+
+    /// Keeps the shot just made, of `power` (Σ |ΔB| A over channels).
+    pub(crate) fn keep(
+        &mut self,
+        samples: ShotSamples,
+        shot: [f64; 3],
+        share_scale: f64,
+        direct_fraction: [f64; 3],
+        power: f64,
+    ) {
+        let centre = samples.points.iter().copied().sum::<DVec3>() / samples.points.len().max(1) as f64;
+        let radius = samples.points.iter().map(|p| p.distance(centre)).fold(0.0, f64::max);
+        self.shots.push(LoggedShot { samples, shot, share_scale, direct_fraction, power, centre, radius });
+    }
+
+    /// The shots re-gathered at a new vertex at `p` on an edge of `length`, among
+    /// those of at least `strong` power: [`STRONG_SHOT`] and [`NEAR_SHOT`].
+    fn regathered_at(&self, p: DVec3, length: f64, strong: f64) -> Vec<u32> {
+        (0..self.shots.len() as u32)
+            .filter(|&s| {
+                let shot = &self.shots[s as usize];
+                shot.power >= strong || p.distance(shot.centre) <= shot.radius + NEAR_SHOT * length
+            })
+            .collect()
     }
 }
 
-/// Σ |gain| of a receiver's shot, and its penumbra: the light the shot would have
-/// brought unoccluded (Σ over channels) times 2 min(V, 1 − V).
-fn penumbra_of(
-    r: &Receiver,
-    shot: [f64; 3],
-    form_factor: f64,
-    sent: [f64; 3],
-    weighted: bool,
-    gain: [f64; 3],
-) -> (f64, f64) {
+/// A receiver's penumbra from one shot: the light the shot would have brought
+/// unoccluded (Σ over channels) times 2 min(V, 1 − V).
+fn penumbra_of(r: &Receiver, shot: [f64; 3], form_factor: f64, sent: [f64; 3], weighted: bool, gain: [f64; 3]) -> f64 {
     let unoccluded: f64 = (0..3)
         .map(|c| {
             if weighted {
@@ -166,25 +161,10 @@ fn penumbra_of(
         .sum();
     let got: f64 = gain.iter().map(|g| g.abs()).sum();
     if unoccluded <= 0.0 {
-        return (got, 0.0);
+        return 0.0;
     }
     let visible = (got / unoccluded).clamp(0.0, 1.0);
-    (got, unoccluded * 2.0 * visible.min(1.0 - visible))
-}
-
-/// Puts `m` among `top` if it is larger than the smallest there.
-fn insert(top: &mut [Mattered; TOP_SHOTS], m: Mattered) {
-    let (k, smallest) = top.iter().enumerate().fold((0, f32::INFINITY), |(k, g), (j, t)| {
-        let gain = if t.shot == u32::MAX { -1.0 } else { t.gain };
-        if gain < g {
-            (j, gain)
-        } else {
-            (k, g)
-        }
-    });
-    if m.gain > smallest {
-        top[k] = m;
-    }
+    unoccluded * 2.0 * visible.min(1.0 - visible)
 }
 
 /// Why an element was cut.
@@ -292,16 +272,19 @@ impl RefiningRun<'_> {
         let limits = RefineLimits { min_edge: self.refine.min_edge, max_elements, patch_edge: self.patch_edge };
         let mut mesh = mesh;
         let mut owned: Option<Box<dyn RayCaster>> = None;
-        let mut state: Option<SolveState> = None;
+        let mut state: Option<(SolveState, Receivers)> = None;
         let mut report = RefinementReport { settings: Some(self.refine), rounds: Vec::new() };
         let mut round = 1;
         loop {
-            let mut solver = Solver::new(scene, &mesh, self.settings);
+            let last = round > self.refine.rounds;
+            let (mut solver, carried) = match state.take() {
+                Some((st, receivers)) => (Solver::with_receivers(scene, &mesh, self.settings, receivers), Some(st)),
+                None => (Solver::new(scene, &mesh, self.settings), None),
+            };
             if let Some(flag) = self.interrupt {
                 solver = solver.with_interrupt(flag);
             }
-            let last = round > self.refine.rounds;
-            let mut st = state.take().unwrap_or_else(|| solver.start(!last));
+            let mut st = carried.unwrap_or_else(|| solver.start(!last));
             if last {
                 st.log = None;
             }
@@ -322,7 +305,7 @@ impl RefiningRun<'_> {
             let (candidates, causes) = candidates(&solver.receivers, &st, self.refine.tolerance);
             let refined = mesh.refine(scene, &candidates, &limits);
             let new_caster = self.build.build_caster(&refined.mesh).map_err(|e| e.to_string())?;
-            let receivers = Receivers::new(scene, &refined.mesh);
+            let receivers = carried_receivers(scene, &solver.receivers, &refined);
             let mut entry = RefinementRound {
                 residual: solution.residual,
                 shots: solution.stats.shots,
@@ -373,10 +356,27 @@ impl RefiningRun<'_> {
             report.rounds.push(entry);
             mesh = refined.mesh;
             owned = Some(new_caster);
-            state = Some(next);
+            state = Some((next, receivers));
             round += 1;
         }
     }
+}
+
+/// The receivers of the refined mesh, old vertices keeping the points and ray
+/// origins they had: a vertex where surfaces meet takes its form factors a step into
+/// its surface, towards its elements ([`crate::LIMIT_OFFSET`]), and there the factor
+/// to a shooter that touches it depends on the direction; were the step to turn with
+/// the new elements, what the vertex holds and what a re-gathered shot gives it
+/// would disagree.
+fn carried_receivers(scene: &Scene, old: &Receivers, refined: &espelho_scene::Refined) -> Receivers {
+    let mut receivers = Receivers::new(scene, &refined.mesh);
+    for r in &old.list {
+        let v = refined.vertex_of_old[r.vertex as usize];
+        let i = receivers.of_vertex[v as usize] as usize;
+        receivers.list[i].point = r.point;
+        receivers.list[i].origin = r.origin;
+    }
+    receivers
 }
 
 /// The diffuse elements to cut, most urgent first, and why each.
@@ -419,7 +419,7 @@ fn candidates(receivers: &Receivers, state: &SolveState, tolerance: f64) -> (Vec
 }
 
 /// The state of `state`'s solve carried to the refined mesh (see the module's
-/// documentation), with the new vertices re-gathered from the shots that mattered.
+/// documentation), with the new vertices re-gathered from the shots that need it.
 fn carry_over(
     settings: &SolverSettings,
     old: &Receivers,
@@ -431,131 +431,102 @@ fn carry_over(
 ) -> SolveState {
     let mesh = &refined.mesh;
     let mut log = state.log.expect("a refining round logs its shots");
-    let vertices = mesh.positions.len();
-    let mut old_of_vertex = vec![u32::MAX; vertices];
+    let mut old_of_vertex = vec![u32::MAX; mesh.positions.len()];
     for (v, &n) in refined.vertex_of_old.iter().enumerate() {
-        if n != u32::MAX {
-            old_of_vertex[n as usize] = v as u32;
-        }
+        old_of_vertex[n as usize] = v as u32;
     }
     let n = receivers.list.len();
     let mut radiosity = vec![[0.0f64; 3]; n];
     let mut direct = vec![[0.0f64; 3]; n];
-    let mut top = vec![[NO_SHOT; TOP_SHOTS]; n];
     let mut penumbra = vec![0.0f64; n];
     let keep_direct = !state.direct.is_empty();
-    // Old receivers first; the shots each new vertex re-gathers, from its ends'.
-    let mut regather: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for (i, r) in receivers.list.iter().enumerate() {
-        let v = r.vertex as usize;
-        if refined.vertex_parents[v].is_none() {
-            let o = old.of_vertex[old_of_vertex[v] as usize] as usize;
-            radiosity[i] = state.radiosity[o];
-            if keep_direct {
-                direct[i] = state.direct[o];
-            }
-            top[i] = log.top[o];
-            penumbra[i] = log.penumbra[o];
-        }
-    }
     let receiver = |v: u32| receivers.of_vertex[v as usize] as usize;
-    let mut needed: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
-    for (i, r) in receivers.list.iter().enumerate() {
-        let Some([a, b]) = refined.vertex_parents[r.vertex as usize] else { continue };
-        let (ra, rb) = (receiver(a), receiver(b));
-        let mut shots: Vec<u32> = Vec::new();
-        for (end, &x) in [ra, rb].iter().enumerate() {
-            let level: f64 = radiosity[x].iter().map(|b| b.abs()).sum::<f64>();
-            let own = if end == 0 { &top[ra] } else { &top[rb] };
-            for m in own.iter().filter(|m| m.shot != u32::MAX && m.gain as f64 >= REGATHER_SHARE * level) {
-                if log.shots[m.shot as usize].is_some() && !shots.contains(&m.shot) {
-                    shots.push(m.shot);
+    let parents =
+        |i: usize| refined.vertex_parents[receivers.list[i].vertex as usize].map(|[a, b]| (receiver(a), receiver(b)));
+    // Old receivers keep theirs; each new vertex's shots, and who needs each shot made.
+    let strong = STRONG_SHOT * log.shots.iter().map(|s| s.power).fold(0.0, f64::max);
+    let mut regather: Vec<Vec<u32>> = vec![Vec::new(); n];
+    let mut needed: Vec<Vec<u32>> = vec![Vec::new(); log.shots.len()];
+    for i in 0..n {
+        match parents(i) {
+            None => {
+                let o = old.of_vertex[old_of_vertex[receivers.list[i].vertex as usize] as usize] as usize;
+                radiosity[i] = state.radiosity[o];
+                if keep_direct {
+                    direct[i] = state.direct[o];
                 }
+                penumbra[i] = log.penumbra[o];
+            }
+            Some((a, b)) => {
+                let (pa, pb) = (receivers.list[a].point.position, receivers.list[b].point.position);
+                let shots = log.regathered_at(receivers.list[i].point.position, pa.distance(pb), strong);
+                for &s in &shots {
+                    needed[s as usize].extend([i as u32, a as u32, b as u32]);
+                }
+                regather[i] = shots;
             }
         }
-        // A new vertex's ends come before it: its interpolated values are known.
-        for c in 0..3 {
-            radiosity[i][c] = 0.5 * (radiosity[ra][c] + radiosity[rb][c]);
-            if keep_direct {
-                direct[i][c] = 0.5 * (direct[ra][c] + direct[rb][c]);
-            }
-        }
-        penumbra[i] = 0.5 * (penumbra[ra] + penumbra[rb]);
-        let mut own = [NO_SHOT; TOP_SHOTS];
-        for (k, &s) in shots.iter().take(TOP_SHOTS).enumerate() {
-            own[k] = Mattered { shot: s, gain: 0.0 };
-        }
-        top[i] = own;
-        for &s in &shots {
-            for x in [i as u32, ra as u32, rb as u32] {
-                needed.entry(s).or_default().push(x);
-            }
-        }
-        regather[i] = shots;
     }
     entry.new_vertices = refined.vertex_parents.iter().filter(|p| p.is_some()).count();
-    entry.regathered_shots = needed.len();
-    // Each shot made again to the receivers that need it.
-    let mut made: BTreeMap<(u32, u32), ([f64; 3], f64)> = BTreeMap::new();
-    for (s, mut list) in needed {
-        list.sort_unstable();
-        list.dedup();
-        let shot = log.shots[s as usize].as_ref().expect("kept");
-        let chosen: Vec<Receiver> = list.iter().map(|&i| receivers.list[i as usize]).collect();
-        let (gains, rays, shades) = remake(settings, shot, &chosen, caster);
-        entry.regather_rays += rays;
-        for (k, &i) in list.iter().enumerate() {
-            made.insert((s, i), (gains[k], shades[k]));
-        }
-    }
-    // Corrections in vertex order (ends before midpoints), and each vertex's total
-    // departure from the old mesh's interpolant.
-    let mut departure = vec![[0.0f64; 3]; n];
-    for i in 0..n {
-        let Some([a, b]) = refined.vertex_parents[receivers.list[i].vertex as usize] else { continue };
-        let (ra, rb) = (receiver(a), receiver(b));
-        // The ends are final by now: interpolate them again, then correct.
-        for c in 0..3 {
-            radiosity[i][c] = 0.5 * (radiosity[ra][c] + radiosity[rb][c]);
-            if keep_direct {
-                direct[i][c] = 0.5 * (direct[ra][c] + direct[rb][c]);
+    entry.regathered_shots = needed.iter().filter(|l| !l.is_empty()).count();
+    // Each shot made again to the receivers that need it: (receiver, gain, penumbra), sorted.
+    let made: Vec<Vec<(u32, [f64; 3], f64)>> = needed
+        .into_iter()
+        .enumerate()
+        .map(|(s, mut list)| {
+            list.sort_unstable();
+            list.dedup();
+            if list.is_empty() {
+                return Vec::new();
             }
-        }
-        penumbra[i] = 0.5 * (penumbra[ra] + penumbra[rb]);
+            let chosen: Vec<Receiver> = list.iter().map(|&i| receivers.list[i as usize]).collect();
+            let (gains, rays, shades) = remake(settings, &log.shots[s], &chosen, caster);
+            entry.regather_rays += rays;
+            list.iter().zip(gains).zip(shades).map(|((&i, g), p)| (i, g, p)).collect()
+        })
+        .collect();
+    let at = |s: u32, i: usize| {
+        let list = &made[s as usize];
+        let k = list.binary_search_by_key(&(i as u32), |m| m.0).expect("made for every receiver that needs it");
+        (list[k].1, list[k].2)
+    };
+    // Midpoints in vertex order (ends first): interpolated, then corrected.
+    for i in 0..n {
+        let Some((a, b)) = parents(i) else { continue };
         let mut correction = [0.0f64; 3];
         let mut direct_correction = [0.0f64; 3];
-        for (k, &s) in regather[i].iter().enumerate() {
-            let fraction = log.shots[s as usize].as_ref().expect("kept").direct_fraction;
-            let (m, shade_m) = made[&(s, i as u32)];
-            let (x, shade_a) = made[&(s, ra as u32)];
-            let (y, shade_b) = made[&(s, rb as u32)];
+        let mut shade = 0.5 * (penumbra[a] + penumbra[b]);
+        for &s in &regather[i] {
+            let fraction = log.shots[s as usize].direct_fraction;
+            let ((m, shade_m), (x, shade_a), (y, shade_b)) = (at(s, i), at(s, a), at(s, b));
             for c in 0..3 {
                 let d = m[c] - 0.5 * (x[c] + y[c]);
                 correction[c] += d;
                 direct_correction[c] += fraction[c] * d;
             }
-            penumbra[i] = (penumbra[i] + shade_m - 0.5 * (shade_a + shade_b)).max(0.0);
-            if k < TOP_SHOTS {
-                top[i][k].gain = m.iter().map(|g| g.abs()).sum::<f64>() as f32;
-            }
+            shade += shade_m - 0.5 * (shade_a + shade_b);
         }
+        penumbra[i] = shade.max(0.0);
         for c in 0..3 {
-            radiosity[i][c] += correction[c];
+            radiosity[i][c] = 0.5 * (radiosity[a][c] + radiosity[b][c]) + correction[c];
             if keep_direct {
-                direct[i][c] += direct_correction[c];
+                direct[i][c] = 0.5 * (direct[a][c] + direct[b][c]) + direct_correction[c];
             }
-            departure[i][c] = 0.5 * (departure[ra][c] + departure[rb][c]) + correction[c];
         }
     }
-    // Each element's pieces keep its unshot radiosity, and gain their vertices' departures.
+    // Each element's pieces keep what it has shot, and hold what they have received:
+    // unshot = the old element's unshot + (the piece's mean vertex radiosity − the old
+    // element's). Over the pieces, the interpolated part sums to nothing (the old
+    // interpolant's integral is the old element's mean times its area); what is left
+    // is the corrections.
     let unshot_of = |values: &[[f64; 3]], e: usize| values[refined.element_origin[e] as usize];
     let mut unshot: Vec<[f64; 3]> = (0..mesh.elements.len()).map(|e| unshot_of(&state.unshot, e)).collect();
     for (e, ids) in receivers.of_element.iter().enumerate() {
-        if let Some(ids) = ids {
-            let gain = crate::receivers::mean_vertex_gain(&departure, *ids);
-            for c in 0..3 {
-                unshot[e][c] += gain[c];
-            }
+        let (Some(ids), Some(old_ids)) = (ids, old.of_element[refined.element_origin[e] as usize]) else { continue };
+        let now = crate::receivers::mean_vertex_gain(&radiosity, *ids);
+        let before = crate::receivers::mean_vertex_gain(&state.radiosity, old_ids);
+        for c in 0..3 {
+            unshot[e][c] += now[c] - before[c];
         }
     }
     let unshot_emission = if state.unshot_emission.is_empty() {
@@ -563,9 +534,7 @@ fn carry_over(
     } else {
         (0..mesh.elements.len()).map(|e| unshot_of(&state.unshot_emission, e)).collect()
     };
-    log.top = top;
     log.penumbra = penumbra;
-    log.prune();
     SolveState { radiosity, direct, unshot, unshot_emission, log: Some(log), ..state }
 }
 
@@ -597,7 +566,7 @@ fn remake(
             if form_factors[i] <= 0.0 {
                 return 0.0;
             }
-            penumbra_of(&receivers[i], shot.shot, form_factors[i], sent[i], weighted, receipts.gains[i]).1
+            penumbra_of(&receivers[i], shot.shot, form_factors[i], sent[i], weighted, receipts.gains[i])
         })
         .collect();
     (receipts.gains, rays, shades)

@@ -37,10 +37,20 @@ pub struct Solver<'a> {
 impl<'a> Solver<'a> {
     /// Prepares the solver. Precondition: `mesh` was built from `scene`.
     pub fn new(scene: &Scene, mesh: &'a Mesh, settings: SolverSettings) -> Solver<'a> {
+        Solver::with_receivers(scene, mesh, settings, Receivers::new(scene, mesh))
+    }
+
+    /// [`Solver::new`] with receivers made already. Precondition: they are `mesh`'s.
+    pub(crate) fn with_receivers(
+        scene: &Scene,
+        mesh: &'a Mesh,
+        settings: SolverSettings,
+        receivers: Receivers,
+    ) -> Solver<'a> {
         Solver {
             mesh,
             settings,
-            receivers: Receivers::new(scene, mesh),
+            receivers,
             ambient: Ambient::new(mesh),
             mirrors: mirrors::transport(settings.mirrors, scene, mesh),
             interrupt: None,
@@ -298,7 +308,8 @@ impl<'a> Solver<'a> {
                 receipts.add_direct(fraction, self.settings.accumulation);
             }
             if let Some(log) = log.as_mut() {
-                log.keep(samples, shot_radiosity, share_scale, fraction);
+                let power = shot_radiosity.iter().map(|b| b.abs()).sum::<f64>() * patch_area;
+                log.keep(samples, shot_radiosity, share_scale, fraction, power);
             }
             stats.shots += 1;
             progress(stats.shots, residual);

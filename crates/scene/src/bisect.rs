@@ -35,6 +35,8 @@ pub struct Bisection {
     /// equal positions (the two sides of a contact line): a split of one splits the
     /// other at the same point, so that neither side has a point inside the other's edge.
     twins: HashMap<(u32, u32), (u32, u32)>,
+    /// When tracked ([`Bisection::track_descendants`]): the triangles in each given triangle.
+    descendants: Option<Vec<Vec<u32>>>,
 }
 
 const NONE: u32 = u32::MAX;
@@ -76,7 +78,19 @@ impl Bisection {
             edges,
             limits: vec![f64::INFINITY; count],
             twins: HashMap::new(),
+            descendants: None,
         }
+    }
+
+    /// Keeps, from now on, the list of the triangles in each given triangle
+    /// ([`Bisection::descendants`]). Precondition: nothing is split yet.
+    pub fn track_descendants(&mut self) {
+        self.descendants = Some((0..self.triangles.len() as u32).map(|t| vec![t]).collect());
+    }
+
+    /// The triangles that given triangle `t` is cut into so far. Precondition: tracked.
+    pub fn descendants(&self, t: u32) -> &[u32] {
+        &self.descendants.as_ref().expect("tracked")[t as usize]
     }
 
     /// Pairs every boundary edge with the boundary edge of equal end positions, if any
@@ -212,6 +226,9 @@ impl Bisection {
             self.triangles[t as usize] = [a, m, c];
             self.triangles.push([m, b, c]);
             self.origin.push(self.origin[t as usize]);
+            if let Some(d) = &mut self.descendants {
+                d[self.origin[t as usize] as usize].push(u);
+            }
             self.limits.push(self.limits[t as usize]);
             // Edge b–c moves from t to u; m–c is shared by t and u; a–m is t's, m–b is u's.
             if let Some(slot) = self.edges.get_mut(&key(b, c)) {

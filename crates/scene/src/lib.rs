@@ -30,7 +30,7 @@ pub use error::SceneError;
 pub use mesh::{Element, ElementAttributes, Mesh, MeshSettings};
 pub use patch::Patches;
 pub use refine::{RefineLimits, RefineSettings, Refined};
-pub use settings::{MeshingSettings, PATCH_EDGE_FACTOR};
+pub use settings::{MeshingSettings, MIN_EDGE_FACTOR, PATCH_EDGE_FACTOR, REFINE_ROUNDS, REFINE_TOLERANCE};
 
 /// How a surface reflects light.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -67,28 +67,27 @@ impl Mesh {
         let mut bisections: Vec<Option<Bisection>> = vec![None; surfaces];
         let mut count = self.elements.len();
         let (mut refined, mut at_min_edge, mut over_budget) = (vec![false; candidates.len()], 0, 0);
-        // Each candidate's limit first, so that pieces split off it by an earlier
-        // candidate's propagation are refined as they are made.
-        let mut chosen = Vec::with_capacity(candidates.len());
         for (k, &e) in candidates.iter().enumerate() {
             let s = self.elements[e as usize].surface as usize;
             let b = bisections[s].get_or_insert_with(|| self.surface_bisection(s));
             let t = e - self.surface_elements[s].start;
-            let longest = b.longest_edge(t);
+            // Its longest edge as given: its pieces so far are no longer.
+            let [p, q, r] = self.corners(&self.elements[e as usize]);
+            let longest = p.distance(q).max(q.distance(r)).max(r.distance(p));
             if longest <= limits.min_edge * (1.0 + 1e-9) {
                 at_min_edge += 1;
                 continue;
             }
-            b.limit_triangle(t, (0.5 * longest).max(limits.min_edge));
-            chosen.push((k, s, t, (0.5 * longest).max(limits.min_edge)));
-        }
-        for (k, s, t, limit) in chosen {
             if count + BUDGET_MARGIN > limits.max_elements {
                 over_budget += 1;
                 continue;
             }
-            let b = bisections[s].as_mut().expect("made above");
-            count += b.refine_triangle(t, limit);
+            // Every piece of it that earlier candidates' splits made, to half its edge.
+            let limit = (0.5 * longest).max(limits.min_edge);
+            let pieces = b.descendants(t).to_vec();
+            for piece in pieces {
+                count += b.refine_triangle(piece, limit);
+            }
             refined[k] = true;
         }
         let mut mesh = Mesh::default();
@@ -159,6 +158,7 @@ impl Mesh {
             triangles,
         );
         b.pair_twins();
+        b.track_descendants();
         b
     }
 }

@@ -9,6 +9,14 @@ use glam::DVec3;
 /// Checks every property the mesher promises, for every surface of `scene`.
 fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
     let mesh = Mesh::build(scene, settings);
+    check_built(scene, settings, &mesh);
+    mesh
+}
+
+/// [`check_mesh`] of a mesh made already (built with `settings`, or refined from one
+/// that was): edges within the targets, windings kept, area preserved, no vertex
+/// shared across surfaces, and no T-junction.
+fn check_built(scene: &Scene, settings: &MeshSettings, mesh: &Mesh) {
     for (s, surface) in scene.surfaces.iter().enumerate() {
         let target = scene.edge_overrides[s].unwrap_or(match scene.material_of(surface).kind {
             MaterialKind::Diffuse => settings.max_edge,
@@ -74,7 +82,6 @@ fn check_mesh(scene: &Scene, settings: &MeshSettings) -> Mesh {
             }
         }
     }
-    mesh
 }
 
 fn scene_from(obj: &str) -> Scene {
@@ -618,4 +625,88 @@ fn contact_lines_do_not_depend_on_the_units() {
         assert!(worst < 1e-9, "×{factor:e}: vertices move by {worst}");
         assert!(unit.elements.iter().zip(&scaled.elements).all(|(a, b)| a.vertices == b.vertices), "×{factor:e}");
     }
+}
+
+/// Refinement of the built-in scene (contact lines included) at every third diffuse
+/// element and every element of the floor, whose contact pieces meet along lines:
+/// the refined mesh passes every check of a built one (no T-junction, across the
+/// contact lines too, area kept), each new vertex halves its parent edge, each element
+/// lies in the old element it descends from and the pieces of an old element cover
+/// it, old vertices keep their places, candidates are halved in edge, the element
+/// budget holds, and the same call gives the same mesh.
+#[test]
+fn refined_meshes_conform_and_descend_from_the_mesh_they_refine() {
+    use espelho_scene::RefineLimits;
+    let scene = Scene::builtin();
+    let settings = scene.meshing().mesh_settings(&scene);
+    let mesh = Mesh::build(&scene, &settings);
+    let floor = (0..scene.surfaces.len())
+        .find(|&s| {
+            let surface = &scene.surfaces[s];
+            surface.normal.y > 0.99 && surface.corners.iter().all(|p| p.y.abs() < 1e-9)
+        })
+        .expect("a floor");
+    let candidates: Vec<u32> = (0..mesh.elements.len() as u32)
+        .filter(|&e| !mesh.attributes.is_mirror(e as usize))
+        .filter(|&e| e % 3 == 0 || mesh.elements[e as usize].surface as usize == floor)
+        .collect();
+    let limits =
+        RefineLimits { min_edge: settings.max_edge / 8.0, max_elements: 1 << 20, patch_edge: settings.patch_edge };
+    let refined = mesh.refine(&scene, &candidates, &limits);
+    let new = &refined.mesh;
+    assert!(new.elements.len() > mesh.elements.len() + 3 * candidates.len(), "{} elements", new.elements.len());
+    assert!(refined.refined.iter().all(|&r| r) && refined.at_min_edge == 0 && refined.over_budget == 0);
+    check_built(&scene, &settings, new);
+    for (old, &v) in refined.vertex_of_old.iter().enumerate() {
+        assert_eq!(mesh.positions[old], new.positions[v as usize]);
+    }
+    for (v, parents) in refined.vertex_parents.iter().enumerate() {
+        if let Some([a, b]) = parents {
+            let (pa, pb) = (new.positions[*a as usize], new.positions[*b as usize]);
+            assert!(new.positions[v].distance(0.5 * (pa + pb)) <= 1e-12 * pa.length().max(1.0), "vertex {v}");
+            assert!((*a as usize) < v && (*b as usize) < v, "parents come first");
+        }
+    }
+    let mut covered = vec![0.0; mesh.elements.len()];
+    for (e, element) in new.elements.iter().enumerate() {
+        let origin = refined.element_origin[e] as usize;
+        covered[origin] += element.area;
+        // The centroid lies in the old element (barycentric weights in [0, 1]).
+        let [a, b, c] = mesh.corners(&mesh.elements[origin]);
+        let p = new.centroid(e);
+        let n = (b - a).cross(c - a);
+        let weights = [(b - p).cross(c - p).dot(n), (c - p).cross(a - p).dot(n), (a - p).cross(b - p).dot(n)];
+        assert!(weights.iter().all(|&w| w >= -1e-9 * n.length_squared()), "element {e} outside its origin {origin}");
+    }
+    for (e, element) in mesh.elements.iter().enumerate() {
+        assert!(
+            (covered[e] - element.area).abs() <= 1e-9 * element.area,
+            "element {e}: pieces {} of {}",
+            covered[e],
+            element.area
+        );
+    }
+    // Each candidate's pieces are no longer than half its longest edge.
+    let longest = |m: &Mesh, e: usize| {
+        let [a, b, c] = m.corners(&m.elements[e]);
+        a.distance(b).max(b.distance(c)).max(c.distance(a))
+    };
+    let mut piece_longest = vec![0.0f64; mesh.elements.len()];
+    for e in 0..new.elements.len() {
+        let o = refined.element_origin[e] as usize;
+        piece_longest[o] = piece_longest[o].max(longest(new, e));
+    }
+    for &e in &candidates {
+        let limit = (0.5 * longest(&mesh, e as usize)).max(limits.min_edge);
+        assert!(piece_longest[e as usize] <= limit * (1.0 + 1e-9), "candidate {e}");
+    }
+    let again = mesh.refine(&scene, &candidates, &limits);
+    assert_eq!(again.mesh.positions, new.positions);
+    assert_eq!(again.element_origin, refined.element_origin);
+    // A budget: refinement stops before passing it.
+    let budget = mesh.elements.len() + 200;
+    let limited = mesh.refine(&scene, &candidates, &RefineLimits { max_elements: budget, ..limits });
+    assert!(limited.mesh.elements.len() <= budget, "{} elements over {budget}", limited.mesh.elements.len());
+    assert!(limited.over_budget > 0 && limited.refined.iter().any(|&r| r));
+    check_built(&scene, &settings, &limited.mesh);
 }
