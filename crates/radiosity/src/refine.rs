@@ -190,13 +190,15 @@ pub struct RefinementRound {
     /// Candidates left as they were: at the minimum edge, or beyond the element budget.
     pub left_at_min_edge: usize,
     pub left_over_budget: usize,
-    /// New vertices, the shots re-gathered at them, and the rays that took.
+    /// New vertices, the shots re-gathered at them, and the rays that took (counted in
+    /// the first pass's visibility rays too).
     pub new_vertices: usize,
     pub regathered_shots: usize,
     pub regather_rays: u64,
     /// Diffuse power Σ B A over channels before and after the round's refinement.
     pub power_before: f64,
     pub power_after: f64,
+    /// Time to choose, cut and re-gather (counted in the first pass's seconds too).
     pub seconds: f64,
 }
 
@@ -337,8 +339,12 @@ impl RefiningRun<'_> {
                 new_caster.as_ref(),
                 &mut entry,
             );
+            let mut next = next;
             entry.power_after = diffuse_power(&receivers, &next.radiosity);
             entry.seconds = t.elapsed().as_secs_f64();
+            // Refinement is first-pass work: its time counts against the budget, its rays with the shots'.
+            next.stats.seconds += entry.seconds;
+            next.stats.visibility_rays += entry.regather_rays;
             drop(solver);
             stage(&format!(
                 "refinement round {round}: at residual {:.2e}, {} elements cut for shadows and {} for gradients ({} at the minimum edge, {} over the budget): {} -> {} elements, {} shots re-gathered at {} new vertices in {:.2}s",
