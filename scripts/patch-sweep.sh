@@ -14,10 +14,8 @@ out=${3:-out/patch-sweep}
 factors=${4:-0 2 3 4 6}
 seeds=${5:-1 2 3}
 shift 5 2>/dev/null || shift $#
-size=$(python3 -c "
-import json,subprocess,sys
-r=json.loads(subprocess.run([sys.argv[1],'metrics',sys.argv[2],sys.argv[2]],capture_output=True).stdout)
-print(r['width'], r['height'])" "$bin" "$reference")
+. "$(dirname "$0")/reference-size.sh"
+size=$(reference_size "$bin" "$reference")
 mkdir -p "$out"
 echo "| patch edge (element edges) | seed | patches | shots | first pass s | rays per shot | residual | relMSE |"
 echo "|---:|---:|---:|---:|---:|---:|---:|---:|"

@@ -17,10 +17,8 @@ seeds=${4:-0 1 2 3 4 5}
 shift 4 2>/dev/null || shift $#
 here=$(dirname "$0")/..
 metrics=$here/target/release/espelho
-size=$(python3 -c "
-import json,subprocess,sys
-r=json.loads(subprocess.run([sys.argv[1],'metrics',sys.argv[2],sys.argv[2]],capture_output=True).stdout)
-print(r['width'], r['height'])" "$metrics" "$reference")
+. "$(dirname "$0")/reference-size.sh"
+size=$(reference_size "$metrics" "$reference")
 mkdir -p "$out"
 echo "| seed | shots | first pass s | elements | relMSE | band | rest |"
 echo "|---:|---:|---:|---:|---:|---:|---:|"
