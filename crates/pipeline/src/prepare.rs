@@ -237,6 +237,12 @@ fn check_memory(elements: u64, settings: &MeshSettings) -> Result<(), String> {
     Ok(())
 }
 
+/// The most elements the memory available holds (at [`BYTES_PER_ELEMENT`]), where
+/// the system tells: what adaptive subdivision may grow the mesh to at most.
+pub fn memory_element_budget() -> Option<u64> {
+    available_memory().map(|bytes| bytes / BYTES_PER_ELEMENT)
+}
+
 /// `MemAvailable` of /proc/meminfo, in bytes (None where there is no such file).
 fn available_memory() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;

@@ -15,7 +15,9 @@ use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view_until, Image, ViewScene, ViewStats};
 use espelho_view::{DirectLights, DirectMode, RenderMode};
 
-use crate::prepare::{check_output_dir, check_request, create_output_dir, prepare, Phase, Prepared, Request};
+use crate::prepare::{
+    check_output_dir, check_request, create_output_dir, memory_element_budget, prepare, Phase, Prepared, Request,
+};
 use crate::progress::Progress;
 use crate::report::{PathReport, Report, ReportFirstPass, ReportMesh};
 use crate::settings::RunSettings;
@@ -124,9 +126,13 @@ pub fn solve(
         (solution, full, indirect, None)
     } else {
         drop(solver);
+        // The element budget, as given or four times the mesh, and never past what memory holds.
+        let mut refine = p.settings.refine;
+        let budget = refine.max_elements.unwrap_or(4 * p.mesh.elements.len() as u64);
+        refine.max_elements = Some(memory_element_budget().map_or(budget, |m| budget.min(m)));
         let run = RefiningRun {
             settings: p.settings.solver,
-            refine: p.settings.refine,
+            refine,
             patch_edge: p.settings.mesh.patch_edge,
             build: &p.backend,
             interrupt: Some(&crate::INTERRUPTED),

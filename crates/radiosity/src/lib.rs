@@ -1,7 +1,9 @@
 //! The first pass of espelho: progressive-refinement radiosity \[CCWG88\] with
 //! ray-traced patch-to-vertex form factors \[WEH89\], as docs/method.md states it.
 //!
-//! Elements are both the shooting patches and the receiving elements. Every
+//! Diffuse elements receive at their vertices and shoot in patches (groups of a
+//! surface's elements, [`espelho_scene::Patches`]); with adaptive subdivision
+//! ([`refine`]) the mesh is cut finer between rounds of shooting. Every
 //! quantity is accumulated in f64 per RGB channel. Mirrors never shoot and never
 //! receive; with [`MirrorMode::Off`] they only block and absorb, otherwise the
 //! [`mirrors`] module carries light from each shooter through them to diffuse
@@ -10,7 +12,8 @@
 //! One concept per file: the equations ([`form_factor`]), the settings, the
 //! receivers, one shot ([`shoot`]), the gather between shots ([`gather`]), the
 //! ambient term, overshooting ([`overshoot`]), the loop ([`Solver`]) and what it
-//! returns; mirror transport ([`mirrors`]) and mirror subdivision ([`adapt`]).
+//! returns, refinement between rounds ([`refine`]); mirror transport ([`mirrors`]) and
+//! mirror subdivision ([`adapt`]).
 
 pub mod adapt;
 mod ambient;

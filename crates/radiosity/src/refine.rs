@@ -1,6 +1,6 @@
-//! Adaptive subdivision during the first pass \[Cohen, Greenberg, Immel & Brock 1986;
-//! WEH89\]: rounds of progressive refinement on a mesh that is cut finer where the
-//! radiosity changes, between them.
+//! Adaptive subdivision during the first pass \[CGIB86, WEH89\]: rounds of
+//! progressive refinement, and between them the mesh cut finer where the radiosity
+//! changes (docs/method.md, "Adaptive subdivision").
 //!
 //! A round shoots until the residual reaches its threshold (the thresholds fall
 //! geometrically from 1 to the target: round k of n at `target^(k/(n+1))`). Then each
