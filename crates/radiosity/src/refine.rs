@@ -308,29 +308,21 @@ impl RefiningRun<'_> {
             let refined = mesh.refine(scene, &candidates, &limits);
             let new_caster = self.build.build_caster(&refined.mesh).map_err(|e| e.to_string())?;
             let receivers = carried_receivers(scene, &solver.receivers, &refined);
+            let cut_for =
+                |cause: Cause| refined.refined.iter().zip(&causes).filter(|&(&r, &c)| r && c == cause).count();
             let mut entry = RefinementRound {
                 residual: solution.residual,
                 shots: solution.stats.shots,
                 elements_before: mesh.elements.len(),
                 elements_after: refined.mesh.elements.len(),
-                refined_for_shadow: refined
-                    .refined
-                    .iter()
-                    .zip(&causes)
-                    .filter(|(r, c)| **r && **c == Cause::Shadow)
-                    .count(),
-                refined_for_gradient: refined
-                    .refined
-                    .iter()
-                    .zip(&causes)
-                    .filter(|(r, c)| **r && **c == Cause::Gradient)
-                    .count(),
+                refined_for_shadow: cut_for(Cause::Shadow),
+                refined_for_gradient: cut_for(Cause::Gradient),
                 left_at_min_edge: refined.at_min_edge,
                 left_over_budget: refined.over_budget,
                 power_before: diffuse_power(&solver.receivers, &st.radiosity),
                 ..RefinementRound::default()
             };
-            let next = carry_over(
+            let mut next = carry_over(
                 &self.settings,
                 &solver.receivers,
                 st,
@@ -339,7 +331,6 @@ impl RefiningRun<'_> {
                 new_caster.as_ref(),
                 &mut entry,
             );
-            let mut next = next;
             entry.power_after = diffuse_power(&receivers, &next.radiosity);
             entry.seconds = t.elapsed().as_secs_f64();
             // Refinement is first-pass work: its time counts against the budget, its rays with the shots'.
