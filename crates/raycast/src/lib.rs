@@ -1,5 +1,6 @@
 //! Ray casting for espelho, the crate every pass stands on: a batch interface
-//! ([`RayCaster`]) with the Embree 3 backend behind it, robust ray spawning from
+//! ([`RayCaster`]) with two backends behind it (Embree 3, and the pure-Rust `obvhs`
+//! BVH with a watertight triangle test), robust ray spawning from
 //! floating-point error bounds ([`offset`]), deterministic random streams
 //! ([`sampling`]), a recording caster for benchmarks ([`record`]), and the bare
 //! traversal loops the benchmarks compare against ([`StagedBatch`]).
@@ -7,6 +8,7 @@
 //! The backends' own types stay in this crate: callers see only [`Ray`], [`Hit`],
 //! [`RayCaster`] and [`Backend`].
 
+mod bvh;
 pub mod caster;
 mod embree;
 pub mod offset;
@@ -36,16 +38,19 @@ pub enum BuildError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backend {
     Embree,
+    /// The `obvhs` crate's compressed 8-wide BVH, in Rust.
+    Obvhs,
 }
 
 impl Backend {
     /// All backends, for `--backend`, reports and tests.
-    pub const ALL: &'static [Backend] = &[Backend::Embree];
+    pub const ALL: &'static [Backend] = &[Backend::Embree, Backend::Obvhs];
 
     /// The name used on the command line and in reports.
     pub fn name(self) -> &'static str {
         match self {
             Backend::Embree => "embree",
+            Backend::Obvhs => "obvhs",
         }
     }
 
@@ -61,6 +66,7 @@ impl Backend {
         }
         match self {
             Backend::Embree => Ok(Box::new(embree::EmbreeCaster::new(mesh)?)),
+            Backend::Obvhs => Ok(Box::new(bvh::ObvhsCaster::new(mesh))),
         }
     }
 }
