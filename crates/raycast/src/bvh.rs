@@ -33,19 +33,20 @@ fn to_obvhs(p: Vec3) -> Vec3A {
 }
 
 impl ObvhsCaster {
-    /// Builds the BVH over every element (single-threaded, so the tree is the same
-    /// every time). Precondition: the mesh has at least one element.
+    /// Builds the BVH over every element (single-threaded: `obvhs`'s parallel build
+    /// is a feature left off, so the tree is the same every time). Precondition: the
+    /// mesh has at least one element.
     pub(crate) fn new(mesh: &Mesh) -> ObvhsCaster {
-        let corners: Vec<[Vec3; 3]> =
-            mesh.elements.iter().map(|e| mesh.corners(e).map(|p| p.as_vec3())).collect();
-        let triangles: Vec<Triangle> = corners
-            .iter()
-            .map(|[a, b, c]| Triangle { v0: to_obvhs(*a), v1: to_obvhs(*b), v2: to_obvhs(*c) })
-            .collect();
-        // No spatial pre-splits: each leaf entry is one whole triangle.
+        let corners: Vec<[Vec3; 3]> = mesh.elements.iter().map(|e| mesh.corners(e).map(|p| p.as_vec3())).collect();
+        let triangles: Vec<Triangle> =
+            corners.iter().map(|[a, b, c]| Triangle { v0: to_obvhs(*a), v1: to_obvhs(*b), v2: to_obvhs(*c) }).collect();
+        // The slowest preset, spatial pre-splits included (a triangle may then sit in
+        // several leaves): on the built-in scene its tree traces visibility rays 2.6
+        // times as fast as the medium preset's, for a build of 3.7 s against 0.5 s on
+        // the Conference Room's 365 374 triangles (`espelho bench`, ARCHITECTURE.md).
         let bvh = obvhs::cwbvh::builder::build_cwbvh_from_tris(
             &triangles,
-            BvhBuildParams::medium_build(),
+            BvhBuildParams::very_slow_build(),
             &mut std::time::Duration::default(),
         );
         ObvhsCaster { bvh, corners }
@@ -59,14 +60,14 @@ impl ObvhsCaster {
         let mut hit = RayHit::none();
         self.bvh.ray_traverse(obvhs_ray(ray), &mut hit, |r, id| {
             let element = self.bvh.primitive_indices[id];
-            match precomputed.intersect(&self.corners[element as usize], ray.t_min, r.tmax) {
+            // The traversal's ray is the shifted one: its bound is the nearest hit so far, shifted.
+            let bound = if best.is_some() { r.tmax - NODE_SHIFT } else { ray.t_max };
+            match precomputed.intersect(&self.corners[element as usize], ray.t_min, bound) {
                 Some((t, u, v)) => {
-                    // The traversal keeps hits nearer than its bound; the first at
-                    // exactly t_max counts too, as it does in Embree.
-                    if t < r.tmax || best.is_none() {
+                    if best.is_none_or(|b| t < b.t) {
                         best = Some(Hit { t, element, u, v });
                     }
-                    t
+                    t + NODE_SHIFT
                 }
                 None => f32::INFINITY,
             }
@@ -89,8 +90,23 @@ impl ObvhsCaster {
     }
 }
 
+/// How far back along its direction, in its own parameter, a ray starts for the
+/// node tests. `obvhs` skips every box a ray meets before t = 1e-4 of its direction
+/// (its node `EPSILON`), whatever the ray's own t_min: a segment between surface
+/// points, whose direction is the whole segment, would miss an occluder within a
+/// ten-thousandth of its length from its origin (measured: 123 of 200 000 random
+/// visibility segments on the built-in scene). Started this far back, every box
+/// from t = 0 on is tested; the triangles are tested on the ray as given.
+const NODE_SHIFT: f32 = 2e-4;
+
+/// `ray` for the node tests: started [`NODE_SHIFT`] back, its interval shifted alike.
 fn obvhs_ray(ray: &Ray) -> obvhs::ray::Ray {
-    obvhs::ray::Ray::new(to_obvhs(ray.origin), to_obvhs(ray.direction), ray.t_min, ray.t_max)
+    obvhs::ray::Ray::new(
+        to_obvhs(ray.origin - NODE_SHIFT * ray.direction),
+        to_obvhs(ray.direction),
+        ray.t_min + NODE_SHIFT,
+        ray.t_max + NODE_SHIFT,
+    )
 }
 
 /// What the watertight test precomputes per ray: the axis the direction is largest
@@ -107,7 +123,17 @@ impl Watertight {
     fn new(ray: &Ray) -> Watertight {
         let d = ray.direction;
         let a = d.abs();
-        let kz = if a.x > a.y { if a.x > a.z { 0 } else { 2 } } else if a.y > a.z { 1 } else { 2 };
+        let kz = if a.x > a.y {
+            if a.x > a.z {
+                0
+            } else {
+                2
+            }
+        } else if a.y > a.z {
+            1
+        } else {
+            2
+        };
         let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
         if d[kz] < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
@@ -239,10 +265,7 @@ mod tests {
 
     #[test]
     fn the_watertight_test_finds_a_shared_edge_and_weights_the_corners() {
-        let quad = [
-            [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0)],
-            [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
-        ];
+        let quad = [[Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0)], [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::Y]];
         // Down through points of the shared diagonal (and its ends): never a miss.
         for k in 0..=64 {
             let p = Vec3::splat(k as f32 / 64.0).with_z(1.0);
