@@ -502,7 +502,7 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
         };
         assert_eq!(row["rays"].as_u64().unwrap(), expected, "{row}");
         let (renderer, bare) =
-            (row["renderer_rays_per_second"].as_f64().unwrap(), row["bare_embree_rays_per_second"].as_f64().unwrap());
+            (row["renderer_rays_per_second"].as_f64().unwrap(), row["bare_rays_per_second"].as_f64().unwrap());
         assert!(renderer > 0.0 && bare > 0.0, "{row}");
         assert!((row["ratio"].as_f64().unwrap() - renderer / bare).abs() < 1e-9, "{row}");
     }

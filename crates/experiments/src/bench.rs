@@ -1,11 +1,12 @@
-//! `espelho bench`: ray rates of both passes beside bare Embree loops over the
-//! very same rays, at one thread and at every core.
+//! `espelho bench`: ray rates of both passes beside each backend's bare loop over
+//! the very same rays, at one thread and at every core, for every backend asked for
+//! (`--backend embree,obvhs`: the rays are recorded once, with the first).
 
 use std::time::Instant;
 
 use espelho_radiosity::{MirrorMode, Solver, VisibilityMode};
 use espelho_raycast::record::RecordingCaster;
-use espelho_raycast::{Query, Ray, StagedBatch};
+use espelho_raycast::{Backend, Query, Ray, StagedBatch};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
 use rayon::prelude::*;
@@ -63,6 +64,13 @@ struct Setup {
     receivers: usize,
 }
 
+/// One backend's acceleration structure, built over the mesh.
+#[derive(Debug, Serialize)]
+struct BuildRow {
+    backend: &'static str,
+    seconds: f64,
+}
+
 /// One full first-pass solve to `--solve-to`.
 #[derive(Debug, Serialize)]
 struct SolveRow {
@@ -77,24 +85,27 @@ struct SolveRow {
 
 #[derive(Debug, Serialize)]
 struct Row {
+    backend: &'static str,
     pass: &'static str,
     threads: usize,
     rays: u64,
     renderer_rays_per_second: f64,
-    bare_embree_rays_per_second: f64,
-    /// renderer / bare: the share of Embree's rate the renderer keeps.
+    /// The backend's own bare loop over the same rays.
+    bare_rays_per_second: f64,
+    /// renderer / bare: the share of its backend's rate the renderer keeps.
     ratio: f64,
 }
 
 impl Row {
     /// A row from the rays and the two timings, in seconds.
-    fn new(pass: &'static str, threads: usize, rays: u64, renderer: f64, bare: f64) -> Row {
+    fn new(backend: &'static str, pass: &'static str, threads: usize, rays: u64, renderer: f64, bare: f64) -> Row {
         Row {
+            backend,
             pass,
             threads,
             rays,
             renderer_rays_per_second: rays as f64 / renderer,
-            bare_embree_rays_per_second: rays as f64 / bare,
+            bare_rays_per_second: rays as f64 / bare,
             ratio: bare / renderer,
         }
     }
@@ -125,7 +136,9 @@ struct BenchReport {
     shots: u64,
     view: String,
     rows: Vec<Row>,
-    /// Renderer rate at the most threads over its rate at one thread, per pass.
+    /// Each backend's build over the mesh.
+    builds: Vec<BuildRow>,
+    /// The first backend's renderer rate at the most threads over its rate at one thread, per pass.
     first_pass_scaling: f64,
     view_pass_scaling: f64,
     /// Rounds of the ray-rate timings (`--repeat`) and of the mode solves (`--mode-rounds`; 0 when skipped).
@@ -257,11 +270,24 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         "bench times the first pass with mirrors off and the classic two-pass view pass (direct light from the mesh), then solves every mirror mode itself",
     )?;
     let flags = Flags { given, ..args.flags.clone() };
+    let backends: Vec<Backend> = args
+        .scene
+        .backend
+        .split(',')
+        .map(|name| {
+            Backend::from_name(name.trim()).ok_or_else(|| {
+                let names: Vec<&str> = Backend::ALL.iter().map(|b| b.name()).collect();
+                format!("--backend: unknown backend `{}` (expected a list of: {})", name.trim(), names.join(", "))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let mut scene_args = args.scene.clone();
+    scene_args.backend = backends[0].name().to_string();
     let progress = Progress::new();
     // At least one round of each kind, whatever was asked.
     let (repeat, mode_rounds) = (args.repeat.max(1), args.mode_rounds.max(1));
     let started = Instant::now();
-    let p = prepare(&args.scene.request(flags), &progress)?;
+    let p = prepare(&scene_args.request(flags), &progress)?;
     let view = ViewSettings { mode: ViewMode::ReflectMirrors, ..p.settings.view() };
     let caster = p.caster.as_ref();
     let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
@@ -341,47 +367,73 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     let view_rays: u64 = view_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded the view pass: {view_rays} rays"));
 
-    // The four timings of each thread count, best of `repeat` rounds. Every round runs
-    // all of them in turn, so that a slow spell of a shared host falls on one round of
-    // every column rather than on all the rounds of one.
+    // Every other backend over the same mesh, its build timed.
+    let mut casters: Vec<(Backend, Option<Box<dyn espelho_raycast::RayCaster>>, f64)> =
+        vec![(backends[0], None, p.phases.iter().find(|ph| ph.name == "build_bvh").map_or(0.0, |ph| ph.seconds))];
+    for &backend in &backends[1..] {
+        let t = Instant::now();
+        let built = backend.build(&p.mesh).map_err(|e| format!("{}: {e}", backend.name()))?;
+        let seconds = t.elapsed().as_secs_f64();
+        progress.stage(&format!("built the {} scene in {seconds:.2}s", backend.name()));
+        casters.push((backend, Some(built), seconds));
+    }
+
+    // The four timings of each backend and thread count, best of `repeat` rounds. Every
+    // round runs all of them in turn, so that a slow spell of a shared host falls on
+    // one round of every column rather than on all the rounds of one.
     const FIRST_PASS: &str = "first pass (visibility)";
     const VIEW_PASS: &str = "view pass (closest hit)";
-    let mut best = vec![[f64::INFINITY; 4]; pools.len()];
+    let mut best = vec![vec![[f64::INFINITY; 4]; pools.len()]; casters.len()];
     for round in 1..=repeat {
-        for (pool, best) in pools.iter().zip(&mut best) {
-            let timings = pool.install(|| {
-                [
-                    time(|| {
-                        solver.solve(caster, &mut |_, _| {});
-                    }),
-                    time_fresh(
-                        || shadow_batches.iter().map(|b| caster.stage(Query::Occluded, b)).collect::<Vec<_>>(),
-                        |staged| bare_loop(staged),
-                    ),
-                    time(|| {
-                        render_view(&view_scene, &camera, caster, &view, &|_, _| {});
-                    }),
-                    time_fresh(
-                        || view_batches.iter().map(|(q, b)| caster.stage(*q, b)).collect::<Vec<_>>(),
-                        |staged| bare_loop(staged),
-                    ),
-                ]
-            });
-            for (b, t) in best.iter_mut().zip(timings) {
-                *b = b.min(t);
+        for ((_, own, _), best) in casters.iter().zip(&mut best) {
+            let caster: &dyn espelho_raycast::RayCaster = own.as_deref().unwrap_or(caster);
+            for (pool, best) in pools.iter().zip(best.iter_mut()) {
+                let timings = pool.install(|| {
+                    [
+                        time(|| {
+                            solver.solve(caster, &mut |_, _| {});
+                        }),
+                        time_fresh(
+                            || shadow_batches.iter().map(|b| caster.stage(Query::Occluded, b)).collect::<Vec<_>>(),
+                            |staged| bare_loop(staged),
+                        ),
+                        time(|| {
+                            render_view(&view_scene, &camera, caster, &view, &|_, _| {});
+                        }),
+                        time_fresh(
+                            || view_batches.iter().map(|(q, b)| caster.stage(*q, b)).collect::<Vec<_>>(),
+                            |staged| bare_loop(staged),
+                        ),
+                    ]
+                });
+                for (b, t) in best.iter_mut().zip(timings) {
+                    *b = b.min(t);
+                }
             }
         }
         progress.stage(&format!("timing round {round} of {repeat}"));
     }
     let mut rows = Vec::new();
-    for (b, &threads) in best.iter().zip(&thread_counts) {
-        rows.push(Row::new(FIRST_PASS, threads, shadow_rays, b[0], b[1]));
-        progress.stage(&format!("first pass, {threads} thread(s): renderer {:.3}s, bare Embree {:.3}s", b[0], b[1]));
-        rows.push(Row::new(VIEW_PASS, threads, view_rays, b[2], b[3]));
-        progress.stage(&format!("view pass, {threads} thread(s): renderer {:.3}s, bare Embree {:.3}s", b[2], b[3]));
+    for ((backend, _, _), best) in casters.iter().zip(&best) {
+        let name = backend.name();
+        for (b, &threads) in best.iter().zip(&thread_counts) {
+            rows.push(Row::new(name, FIRST_PASS, threads, shadow_rays, b[0], b[1]));
+            progress
+                .stage(&format!("{name}: first pass, {threads} thread(s): renderer {:.3}s, bare {:.3}s", b[0], b[1]));
+            rows.push(Row::new(name, VIEW_PASS, threads, view_rays, b[2], b[3]));
+            progress
+                .stage(&format!("{name}: view pass, {threads} thread(s): renderer {:.3}s, bare {:.3}s", b[2], b[3]));
+        }
     }
+    let builds: Vec<BuildRow> =
+        casters.iter().map(|(backend, _, seconds)| BuildRow { backend: backend.name(), seconds: *seconds }).collect();
+    // The first backend's scaling (each backend's rows say its own).
     let scaling = |pass: &str| {
-        let rates: Vec<f64> = rows.iter().filter(|r| r.pass == pass).map(|r| r.renderer_rays_per_second).collect();
+        let rates: Vec<f64> = rows
+            .iter()
+            .filter(|r| r.pass == pass && r.backend == backends[0].name())
+            .map(|r| r.renderer_rays_per_second)
+            .collect();
         rates.last().copied().unwrap_or(0.0) / rates[0]
     };
     let modes =
@@ -395,6 +447,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         first_pass_scaling: scaling(FIRST_PASS),
         view_pass_scaling: scaling(VIEW_PASS),
         rows,
+        builds,
         repeat,
         mode_rounds: if args.skip_modes { 0 } else { mode_rounds },
         modes,
@@ -425,22 +478,28 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         println!("peak memory: {:.2} GiB", bytes as f64 / (1u64 << 30) as f64);
     }
     println!();
-    println!("| pass | threads | rays | renderer (Mrays/s) | bare Embree (Mrays/s) | renderer / bare |");
-    println!("|---|---:|---:|---:|---:|---:|");
+    for b in &report.builds {
+        println!("{}: BVH built in {:.3}s", b.backend, b.seconds);
+    }
+    println!();
+    println!("| backend | pass | threads | rays | renderer (Mrays/s) | bare loop (Mrays/s) | renderer / bare |");
+    println!("|---|---|---:|---:|---:|---:|---:|");
     for r in &report.rows {
         println!(
-            "| {} | {} | {} | {:.2} | {:.2} | {:.2} |",
+            "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} |",
+            r.backend,
             r.pass,
             r.threads,
             r.rays,
             r.renderer_rays_per_second / 1e6,
-            r.bare_embree_rays_per_second / 1e6,
+            r.bare_rays_per_second / 1e6,
             r.ratio
         );
     }
     println!();
     println!(
-        "scaling, {} threads over 1: first pass {:.2}x, view pass {:.2}x",
+        "scaling of {}, {} threads over 1: first pass {:.2}x, view pass {:.2}x",
+        backends[0].name(),
         thread_counts.last().unwrap(),
         report.first_pass_scaling,
         report.view_pass_scaling

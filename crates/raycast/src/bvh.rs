@@ -99,11 +99,17 @@ impl ObvhsCaster {
 /// from t = 0 on is tested; the triangles are tested on the ray as given.
 const NODE_SHIFT: f32 = 2e-4;
 
-/// `ray` for the node tests: started [`NODE_SHIFT`] back, its interval shifted alike.
+/// `ray` for the node tests: started [`NODE_SHIFT`] back, its interval shifted alike,
+/// and its direction's negative zeros made positive. `obvhs` takes a zero component's
+/// inverse from its sign (−0 gives −1/ε) but picks the slab's near side by `< 0`
+/// (false for −0), so a ray straight down (0, −1, −0) met every box from the wrong
+/// side and hit nothing.
 fn obvhs_ray(ray: &Ray) -> obvhs::ray::Ray {
+    // x + 0 is +0 for x = ±0 and x otherwise.
+    let direction = ray.direction + Vec3::ZERO;
     obvhs::ray::Ray::new(
-        to_obvhs(ray.origin - NODE_SHIFT * ray.direction),
-        to_obvhs(ray.direction),
+        to_obvhs(ray.origin - NODE_SHIFT * direction),
+        to_obvhs(direction),
         ray.t_min + NODE_SHIFT,
         ray.t_max + NODE_SHIFT,
     )

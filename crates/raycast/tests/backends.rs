@@ -67,6 +67,19 @@ fn backends_agree_on_the_passes_rays() {
             bounces.push(ray_from(&p, d));
         }
     }
+    // Rays along the axes, both signs of zero in the other components (straight down
+    // is `-Vec3::Y`, (−0, −1, −0)), onto the floor and the blocks' tops.
+    for k in 0..2_000 {
+        let (x, z) = (20.0 + (k % 50) as f32 * 10.0, 20.0 + (k / 50) as f32 * 10.0);
+        for direction in [-glam::Vec3::Y, glam::Vec3::new(0.0, -1.0, 0.0)] {
+            bounces.push(espelho_raycast::Ray {
+                origin: glam::Vec3::new(x, 500.0, z),
+                t_min: 0.0,
+                direction,
+                t_max: f32::INFINITY,
+            });
+        }
+    }
     let (reference_name, reference) = &casters[0];
     let mut expected = vec![false; segments.len()];
     reference.occluded(&segments, &mut expected);
