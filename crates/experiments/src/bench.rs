@@ -64,6 +64,13 @@ struct Setup {
     receivers: usize,
 }
 
+/// A backend being timed: its caster (`None`: the prepared one) and its build time.
+struct Timed {
+    backend: Backend,
+    own: Option<Box<dyn espelho_raycast::RayCaster>>,
+    build_seconds: f64,
+}
+
 /// One backend's acceleration structure, built over the mesh.
 #[derive(Debug, Serialize)]
 struct BuildRow {
@@ -368,14 +375,17 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     progress.stage(&format!("recorded the view pass: {view_rays} rays"));
 
     // Every other backend over the same mesh, its build timed.
-    let mut casters: Vec<(Backend, Option<Box<dyn espelho_raycast::RayCaster>>, f64)> =
-        vec![(backends[0], None, p.phases.iter().find(|ph| ph.name == "build_bvh").map_or(0.0, |ph| ph.seconds))];
+    let mut casters = vec![Timed {
+        backend: backends[0],
+        own: None,
+        build_seconds: p.phases.iter().find(|ph| ph.name == "build_bvh").map_or(0.0, |ph| ph.seconds),
+    }];
     for &backend in &backends[1..] {
         let t = Instant::now();
         let built = backend.build(&p.mesh).map_err(|e| format!("{}: {e}", backend.name()))?;
-        let seconds = t.elapsed().as_secs_f64();
-        progress.stage(&format!("built the {} scene in {seconds:.2}s", backend.name()));
-        casters.push((backend, Some(built), seconds));
+        let build_seconds = t.elapsed().as_secs_f64();
+        progress.stage(&format!("built the {} scene in {build_seconds:.2}s", backend.name()));
+        casters.push(Timed { backend, own: Some(built), build_seconds });
     }
 
     // The four timings of each backend and thread count, best of `repeat` rounds. Every
@@ -385,8 +395,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     const VIEW_PASS: &str = "view pass (closest hit)";
     let mut best = vec![vec![[f64::INFINITY; 4]; pools.len()]; casters.len()];
     for round in 1..=repeat {
-        for ((_, own, _), best) in casters.iter().zip(&mut best) {
-            let caster: &dyn espelho_raycast::RayCaster = own.as_deref().unwrap_or(caster);
+        for (timed, best) in casters.iter().zip(&mut best) {
+            let caster: &dyn espelho_raycast::RayCaster = timed.own.as_deref().unwrap_or(caster);
             for (pool, best) in pools.iter().zip(best.iter_mut()) {
                 let timings = pool.install(|| {
                     [
@@ -414,8 +424,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         progress.stage(&format!("timing round {round} of {repeat}"));
     }
     let mut rows = Vec::new();
-    for ((backend, _, _), best) in casters.iter().zip(&best) {
-        let name = backend.name();
+    for (timed, best) in casters.iter().zip(&best) {
+        let name = timed.backend.name();
         for (b, &threads) in best.iter().zip(&thread_counts) {
             rows.push(Row::new(name, FIRST_PASS, threads, shadow_rays, b[0], b[1]));
             progress
@@ -426,7 +436,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         }
     }
     let builds: Vec<BuildRow> =
-        casters.iter().map(|(backend, _, seconds)| BuildRow { backend: backend.name(), seconds: *seconds }).collect();
+        casters.iter().map(|timed| BuildRow { backend: timed.backend.name(), seconds: timed.build_seconds }).collect();
     // The first backend's scaling (each backend's rows say its own).
     let scaling = |pass: &str| {
         let rates: Vec<f64> = rows
