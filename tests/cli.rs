@@ -163,6 +163,16 @@ fn read_exr(path: &Path) -> (usize, usize, Vec<[f32; 3]>) {
 }
 
 /// A small, fast version of the built-in scene.
+/// The backends the binary offers, as it names them when refusing an unknown one:
+/// the end-to-end tests below that take it run over every one (a new backend is
+/// tested by being offered).
+fn backends() -> Vec<String> {
+    let o = espelho(&["render", "--backend", "no-such-backend"]);
+    let message = stderr(&o);
+    let list = message.split("expected one of: ").nth(1).expect("the error lists the backends");
+    list.trim().trim_end_matches(')').split(", ").map(str::to_string).collect()
+}
+
 fn small_builtin(out: &Path, threads: &str) -> Output {
     small_builtin_with(out, threads, &[])
 }
@@ -196,8 +206,16 @@ fn small_builtin_with(out: &Path, threads: &str, more: &[&str]) -> Output {
 
 #[test]
 fn render_writes_every_output_in_its_format() {
+    let all = backends();
+    assert!(all.len() >= 2 && all.contains(&"embree".to_string()), "{all:?}");
+    for backend in &all {
+        render_writes_every_output_with(backend);
+    }
+}
+
+fn render_writes_every_output_with(backend: &str) {
     let dir = tempfile::tempdir().unwrap();
-    let o = small_builtin(dir.path(), "2");
+    let o = small_builtin_with(dir.path(), "2", &["--backend", backend]);
     assert!(o.status.success(), "{}", stderr(&o));
     // A line per stage when not on a terminal.
     for stage in ["loaded built-in:cornell", "meshed:", "first pass:", "view pass:", "wrote"] {
@@ -228,7 +246,7 @@ fn render_writes_every_output_in_its_format() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
     let vertices = header.iter().find_map(|l| l.strip_prefix("element vertex ")).unwrap();
     assert_eq!(report["mesh"]["vertices"].to_string(), vertices);
-    assert_eq!(report["backend"], "embree");
+    assert_eq!(report["backend"], backend);
     assert_eq!(report["first_pass"]["stop_reason"], "residual");
     assert!(report["first_pass"]["residual"].as_f64().unwrap() <= 0.02);
     assert!(report["first_pass"]["visibility_rays"].as_u64().unwrap() > 0);
@@ -271,9 +289,15 @@ fn refinement_is_on_by_default_logged_reported_and_shown_in_the_mesh() {
 
 #[test]
 fn same_seed_gives_the_same_result_whatever_the_thread_count() {
+    for backend in backends() {
+        same_seed_same_result_with(&backend);
+    }
+}
+
+fn same_seed_same_result_with(backend: &str) {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    assert!(small_builtin(a.path(), "1").status.success());
-    assert!(small_builtin(b.path(), "2").status.success());
+    assert!(small_builtin_with(a.path(), "1", &["--backend", backend]).status.success());
+    assert!(small_builtin_with(b.path(), "2", &["--backend", backend]).status.success());
     for file in ["mesh.ply", "image.png"] {
         assert!(
             std::fs::read(a.path().join(file)).unwrap() == std::fs::read(b.path().join(file)).unwrap(),
@@ -283,7 +307,7 @@ fn same_seed_gives_the_same_result_whatever_the_thread_count() {
     assert_eq!(read_exr(&a.path().join("image.exr")).2, read_exr(&b.path().join("image.exr")).2);
     // Direct light per pixel too (light samples, virtual emitters, the first pass's split).
     let (c, d) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let pixel = ["--direct", "pixel", "--light-samples", "2"];
+    let pixel = ["--direct", "pixel", "--light-samples", "2", "--backend", backend];
     assert!(small_builtin_with(c.path(), "1", &pixel).status.success());
     assert!(small_builtin_with(d.path(), "2", &pixel).status.success());
     assert_eq!(read_exr(&c.path().join("image.exr")).2, read_exr(&d.path().join("image.exr")).2);
@@ -476,7 +500,9 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("bench.json");
     let small = ["--max-edge", "150", "--mirror-max-edge", "60", "--width", "16", "--height", "16", "--spp", "1"];
-    let mut args = vec!["bench", "--shots", "5", "--repeat", "1", "--mode-rounds", "2", "--residual", "0.2"];
+    let all = backends().join(",");
+    let mut args =
+        vec!["bench", "--backend", &all, "--shots", "5", "--repeat", "1", "--mode-rounds", "2", "--residual", "0.2"];
     args.extend_from_slice(&small);
     args.extend_from_slice(&["--json", json.to_str().unwrap()]);
     let o = espelho(&args);
@@ -492,6 +518,11 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir_render.path().join("report.json")).unwrap()).unwrap();
     let rows = bench["rows"].as_array().unwrap();
+    // Every backend's rows (two passes at one thread and at every core) and build.
+    for backend in backends() {
+        assert!(rows.iter().filter(|r| r["backend"] == backend.as_str()).count() >= 2, "{backend}");
+        assert!(bench["builds"].as_array().unwrap().iter().any(|b| b["backend"] == backend.as_str()), "{backend}");
+    }
     let view_rays =
         report["view_pass"]["camera_rays"].as_u64().unwrap() + report["view_pass"]["reflected_rays"].as_u64().unwrap();
     for row in rows {
@@ -582,9 +613,17 @@ fn mirrors_study_writes_its_table_and_plot() {
 
 #[test]
 fn path_mode_writes_the_image_its_variance_and_snapshots() {
+    for backend in backends() {
+        path_mode_writes_with(&backend);
+    }
+}
+
+fn path_mode_writes_with(backend: &str) {
     let dir = tempfile::tempdir().unwrap();
     let o = espelho(&[
         "render",
+        "--backend",
+        backend,
         "--mode",
         "path",
         "--out",
@@ -611,6 +650,7 @@ fn path_mode_writes_the_image_its_variance_and_snapshots() {
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
     assert_eq!(report["mode"], "path");
+    assert_eq!(report["backend"], backend);
     assert!(report["shadow_rays"].as_u64().unwrap() > 0);
 }
 
