@@ -27,8 +27,8 @@
 //! c_s(m) − (c_s(a) + c_s(b))/2, what the interpolant got wrong about that shot. The
 //! shots are chosen by where their shooters are, never by what they gave the ends:
 //! choosing the shots that gave the ends most would pick exactly those the
-//! interpolant overestimates at m, and bias every correction down (a furnace loses
-//! 7% that way). Direct light (for `--direct pixel`) is corrected by each shot's
+//! interpolant overestimates at m, and bias every correction down (a furnace's
+//! vertices came out up to 9% low that way). Direct light (for `--direct pixel`) is corrected by each shot's
 //! direct share. An element's pieces keep what it has shot and hold what they have
 //! received: their unshot radiosity is the element's, plus their mean vertex
 //! radiosity less the element's. Light the re-gather found is light still to shoot,

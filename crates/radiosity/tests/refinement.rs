@@ -142,7 +142,7 @@ fn refinement_sharpens_a_shadow_edge_against_the_exact_contour() {
 /// is the one error refinement adds, measured at 5.1e-4 at worst and 1.0e-4 in total
 /// power (against 6e-6 and 5e-6 unrefined). The bounds are twice those. Choosing the
 /// re-gathered shots by what they gave the ends instead, which picks the shots the
-/// interpolant overestimates, lost 7%; interpolating every shot, 2.8e-3 at worst.
+/// interpolant overestimates, left vertices up to 9% low; interpolating every shot, 2.8e-3 at worst.
 #[test]
 fn refinement_in_the_furnace_neither_loses_nor_makes_light() {
     each_backend(|backend| {
