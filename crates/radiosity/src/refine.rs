@@ -28,12 +28,13 @@
 //! shots are chosen by where their shooters are, never by what they gave the ends:
 //! choosing the shots that gave the ends most would pick exactly those the
 //! interpolant overestimates at m, and bias every correction down (a furnace's
-//! vertices came out up to 9% low that way). Direct light (for `--direct pixel`) is corrected by each shot's
-//! direct share. An element's pieces keep what it has shot and hold what they have
-//! received: their unshot radiosity is the element's, plus their mean vertex
-//! radiosity less the element's. Light the re-gather found is light still to shoot,
-//! as any gain is ([`crate::gather`]). Without corrections, refinement would conserve
-//! power to rounding; with them the power changes only where the interpolant was wrong.
+//! vertices came out up to 9% low that way). Direct light (for `--direct pixel`) is
+//! corrected by each shot's direct share. An element's pieces keep what it has shot
+//! and hold what they have received: their unshot radiosity is the element's, plus
+//! their mean vertex radiosity less the element's. Light the re-gather found is light
+//! still to shoot, as any gain is ([`crate::gather`]). Without corrections,
+//! refinement would conserve power to rounding; with them the power changes only
+//! where the interpolant was wrong.
 //!
 //! Only the direct path of a logged shot is re-gathered; light that reached a new
 //! vertex by way of mirrors is interpolated.
