@@ -115,26 +115,16 @@ impl Bisection {
         }
     }
 
-    /// The longest edge of triangle `t`, as a length.
-    pub fn longest_edge(&self, t: u32) -> f64 {
-        self.length_squared(self.longest(t)).sqrt()
-    }
-
     /// Bisects triangle `t`, and the triangles its splits make, until none is longer
     /// than `limit` (to within a relative 1e-12); the splits propagate to neighbours
     /// as far as conformity needs, no further. Deterministic. Returns the triangles
     /// added.
     pub fn refine_triangle(&mut self, t: u32, limit: f64) -> usize {
         let before = self.triangles.len();
-        self.limit_triangle(t, limit);
+        // The triangles later splits cut from `t` inherit its limit.
+        self.limits[t as usize] = (limit * (1.0 + 1e-12)).powi(2);
         self.run(vec![t]);
         self.triangles.len() - before
-    }
-
-    /// Sets triangle `t`'s limit without refining it: the triangles that splits made
-    /// elsewhere cut from it inherit the limit and are refined to it as they are made.
-    pub fn limit_triangle(&mut self, t: u32, limit: f64) {
-        self.limits[t as usize] = (limit * (1.0 + 1e-12)).powi(2);
     }
 
     fn length_squared(&self, (a, b): (u32, u32)) -> f64 {
