@@ -128,7 +128,7 @@ pub fn solve(
         drop(solver);
         // The element budget, as given or four times the mesh, and never past what memory holds.
         let mut refine = p.settings.refine;
-        let budget = refine.max_elements.unwrap_or(4 * p.mesh.elements.len() as u64);
+        let budget = refine.element_budget(p.mesh.elements.len());
         refine.max_elements = Some(memory_element_budget().map_or(budget, |m| budget.min(m)));
         let run = RefiningRun {
             settings: p.settings.solver,

@@ -271,7 +271,7 @@ impl RefiningRun<'_> {
         progress: &mut dyn FnMut(u64, f64),
         stage: &mut dyn FnMut(&str),
     ) -> Result<Refining, String> {
-        let max_elements = self.refine.max_elements.unwrap_or(4 * mesh.elements.len() as u64) as usize;
+        let max_elements = self.refine.element_budget(mesh.elements.len()) as usize;
         let limits = RefineLimits { min_edge: self.refine.min_edge, max_elements, patch_edge: self.patch_edge };
         let mut mesh = mesh;
         let mut owned: Option<Box<dyn RayCaster>> = None;

@@ -22,6 +22,13 @@ pub struct RefineSettings {
     pub max_elements: Option<u64>,
 }
 
+impl RefineSettings {
+    /// The element budget for a mesh of `elements`: as given, else four times it.
+    pub fn element_budget(&self, elements: usize) -> u64 {
+        self.max_elements.unwrap_or(4 * elements as u64)
+    }
+}
+
 /// What [`Mesh::refine`] asks for.
 #[derive(Debug, Clone, Copy)]
 pub struct RefineLimits {
