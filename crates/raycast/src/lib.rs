@@ -9,15 +9,19 @@
 //! [`RayCaster`] and [`Backend`].
 
 mod bvh;
+mod bvh4;
 pub mod caster;
 mod embree;
 pub mod offset;
+mod per_ray;
 pub mod record;
 pub mod sampling;
+mod watertight;
 
 pub use caster::{Coherence, Hit, Query, Ray, RayCaster, StagedBatch};
 
 use espelho_scene::Mesh;
+use per_ray::PerRay;
 
 /// A backend could not build its acceleration structure over a mesh.
 #[derive(Debug, thiserror::Error)]
@@ -32,25 +36,32 @@ pub enum BuildError {
         step: &'static str,
         detail: String,
     },
+    /// The tree is deeper than the traversal's fixed stack can walk.
+    #[error("the BVH is {depth} levels deep; the traversal walks at most {limit}")]
+    TooDeep { depth: usize, limit: usize },
 }
 
 /// The traversal backends that can be chosen at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backend {
     Embree,
-    /// The `obvhs` crate's compressed 8-wide BVH, in Rust.
+    /// The `obvhs` crate's compressed 8-wide BVH and its traversal, in Rust.
     Obvhs,
+    /// `obvhs`'s binary tree collapsed into 4-wide uncompressed nodes, with
+    /// espelho's own SIMD traversal, in Rust.
+    Bvh4,
 }
 
 impl Backend {
     /// All backends, for `--backend`, reports and tests.
-    pub const ALL: &'static [Backend] = &[Backend::Embree, Backend::Obvhs];
+    pub const ALL: &'static [Backend] = &[Backend::Embree, Backend::Obvhs, Backend::Bvh4];
 
     /// The name used on the command line and in reports.
     pub fn name(self) -> &'static str {
         match self {
             Backend::Embree => "embree",
             Backend::Obvhs => "obvhs",
+            Backend::Bvh4 => "bvh4",
         }
     }
 
@@ -66,7 +77,8 @@ impl Backend {
         }
         match self {
             Backend::Embree => Ok(Box::new(embree::EmbreeCaster::new(mesh)?)),
-            Backend::Obvhs => Ok(Box::new(bvh::ObvhsCaster::new(mesh))),
+            Backend::Obvhs => Ok(Box::new(PerRay(bvh::ObvhsCaster::new(mesh)))),
+            Backend::Bvh4 => Ok(Box::new(PerRay(bvh4::Bvh4Caster::new(mesh)?))),
         }
     }
 }

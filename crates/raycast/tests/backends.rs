@@ -5,7 +5,7 @@
 
 use espelho_raycast::offset::{ray_from, segment_between_endpoints, SurfacePoint};
 use espelho_raycast::sampling::Sampler;
-use espelho_raycast::{Backend, Coherence};
+use espelho_raycast::{Backend, Coherence, Hit};
 use espelho_scene::{Mesh, Scene};
 use glam::DVec3;
 
@@ -97,19 +97,24 @@ fn backends_agree_on_the_passes_rays() {
         }
         let mut hits = vec![None; bounces.len()];
         caster.closest_hits(&bounces, Coherence::Incoherent, &mut hits);
-        // Another element at the same distance (a shared edge) is the same answer.
-        let hits_differ = hits
-            .iter()
-            .zip(&expected_hits)
-            .filter(|(a, b)| match (a, b) {
-                (Some(a), Some(b)) => (a.t - b.t).abs() > 1e-4 * a.t.max(b.t),
-                (None, None) => false,
-                _ => true,
-            })
-            .count();
+        // Another element at the same distance (a shared edge) is the same answer, and
+        // so is a hit on an element's outline where the other backend went past it (a
+        // ray lying in the plane of a tile's side, grazing its edge: whether a box
+        // touched at its face is entered decides it, and neither answer is wrong).
+        let on_outline = |h: &Hit| h.u.min(h.v).min(1.0 - h.u - h.v) <= 1e-6;
+        let (mut hits_differ, mut grazing) = (0, 0);
+        for (a, b) in hits.iter().zip(&expected_hits) {
+            match (a, b) {
+                (Some(a), Some(b)) if (a.t - b.t).abs() <= 1e-4 * a.t.max(b.t) => {}
+                (None, None) => {}
+                (Some(a), Some(b)) if on_outline(a) || on_outline(b) => grazing += 1,
+                (Some(h), None) | (None, Some(h)) if on_outline(h) => grazing += 1,
+                _ => hits_differ += 1,
+            }
+        }
         eprintln!(
             "{name} against {reference_name}: {} of {} occlusion answers (all ties at a segment's end) and \
-             {hits_differ} of {} closest hits differ",
+             {hits_differ} of {} closest hits differ (and {grazing} at an element's outline)",
             differ.len(),
             segments.len(),
             bounces.len()
