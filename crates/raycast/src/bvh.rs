@@ -58,9 +58,10 @@ impl ObvhsCaster {
 
 impl SingleRay for ObvhsCaster {
     const NAME: &'static str = "obvhs";
+    type Scratch = ();
 
     #[inline]
-    fn closest(&self, ray: &Ray) -> Option<Hit> {
+    fn closest(&self, ray: &Ray, _: &mut ()) -> Option<Hit> {
         let precomputed = Watertight::new(ray);
         let mut best: Option<Hit> = None;
         let mut hit = RayHit::none();
@@ -82,7 +83,7 @@ impl SingleRay for ObvhsCaster {
     }
 
     #[inline]
-    fn any(&self, ray: &Ray) -> bool {
+    fn any(&self, ray: &Ray, _: &mut ()) -> bool {
         let precomputed = Watertight::new(ray);
         !self.bvh.ray_traverse_miss(obvhs_ray(ray), |_, id| {
             let element = self.bvh.primitive_indices[id] as usize;

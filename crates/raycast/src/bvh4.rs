@@ -23,13 +23,7 @@ use wide::f32x4;
 
 use crate::caster::{Hit, Ray};
 use crate::per_ray::SingleRay;
-use crate::watertight::Watertight;
-use crate::BuildError;
-
-/// Entries of the traversal stack: a 4-wide tree pushes at most three per level,
-/// so this holds a tree 85 levels deep (the builder refuses a deeper one; a tree
-/// over a million triangles is about 15 deep).
-const STACK: usize = 256;
+use crate::watertight::{Triangles4, Watertight};
 
 /// 1 + 2γ₃ (pbrt-v4's `gamma(3)`, γₙ = nε/(1 − nε) with ε half a unit in the last
 /// place): the factor that makes the slab test conservative (Ize 2013).
@@ -43,7 +37,7 @@ struct Node {
     /// `bounds[2a]` are the four children's lower bounds along axis `a`,
     /// `bounds[2a + 1]` their upper bounds.
     bounds: [[f32; 4]; 6],
-    /// An inner child's node index, or a leaf child's first triangle.
+    /// An inner child's node index, or a leaf child's first group of four triangles.
     child: [u32; 4],
     /// A leaf child's number of triangles; 0 for an inner child.
     count: [u32; 4],
@@ -65,18 +59,22 @@ const EMPTY: Node = Node {
 /// The 4-wide tree over the mesh's elements.
 pub(crate) struct Bvh4Caster {
     nodes: Vec<Node>,
-    /// Triangles in leaf order; a triangle cut by a pre-split is in every leaf it
-    /// overlaps.
-    triangles: Vec<[Vec3; 3]>,
-    /// Each entry of `triangles`' element index in `Mesh::elements`.
-    elements: Vec<u32>,
+    /// Leaves' triangles in groups of four, in leaf order (a leaf's last group
+    /// padded with degenerate triangles); a triangle cut by a pre-split is in every
+    /// leaf it overlaps.
+    triangles: Vec<Triangles4>,
+    /// Each lane of `triangles`' element index in `Mesh::elements`.
+    elements: Vec<[u32; 4]>,
+    /// Levels of nodes from the root to the deepest leaf.
+    depth: usize,
 }
 
 impl std::fmt::Debug for Bvh4Caster {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Bvh4Caster")
             .field("nodes", &self.nodes.len())
-            .field("leaf_triangles", &self.triangles.len())
+            .field("triangle_groups", &self.triangles.len())
+            .field("depth", &self.depth)
             .finish_non_exhaustive()
     }
 }
@@ -85,7 +83,7 @@ impl Bvh4Caster {
     /// Builds `obvhs`'s binary tree over every element (single-threaded, so the
     /// same every time) and collapses it four wide. Precondition: the mesh has at
     /// least one element.
-    pub(crate) fn new(mesh: &Mesh) -> Result<Bvh4Caster, BuildError> {
+    pub(crate) fn new(mesh: &Mesh) -> Bvh4Caster {
         let corners: Vec<[Vec3; 3]> = mesh.elements.iter().map(|e| mesh.corners(e).map(|p| p.as_vec3())).collect();
         let v = |p: Vec3| Vec3A::new(p.x, p.y, p.z);
         let triangles: Vec<Triangle> =
@@ -100,8 +98,8 @@ impl Bvh4Caster {
 
 /// Collapses a binary tree four wide: each node takes its binary node's two
 /// children and opens the inner child of largest surface area until it has four.
-fn collapse(bvh2: &Bvh2, corners: &[[Vec3; 3]]) -> Result<Bvh4Caster, BuildError> {
-    let mut tree = Bvh4Caster { nodes: vec![EMPTY], triangles: Vec::new(), elements: Vec::new() };
+fn collapse(bvh2: &Bvh2, corners: &[[Vec3; 3]]) -> Bvh4Caster {
+    let mut tree = Bvh4Caster { nodes: vec![EMPTY], triangles: Vec::new(), elements: Vec::new(), depth: 0 };
     let root = &bvh2.nodes[0];
     // (binary node whose children fill a wide node, that wide node, its depth)
     let mut work: Vec<(usize, usize, usize)> = Vec::new();
@@ -130,10 +128,8 @@ fn collapse(bvh2: &Bvh2, corners: &[[Vec3; 3]]) -> Result<Bvh4Caster, BuildError
             fill_slot(&mut tree, bvh2, corners, child, wide, slot, &mut work, level + 1);
         }
     }
-    if 3 * depth + 1 > STACK {
-        return Err(BuildError::TooDeep { depth, limit: (STACK - 1) / 3 });
-    }
-    Ok(tree)
+    tree.depth = depth;
+    tree
 }
 
 /// Puts binary node `child` in slot `slot` of wide node `wide`: a leaf's triangles
@@ -158,9 +154,14 @@ fn fill_slot(
     if node.prim_count > 0 {
         let start = tree.triangles.len();
         let first = node.first_index as usize;
-        for &element in &bvh2.primitive_indices[first..first + node.prim_count as usize] {
-            tree.triangles.push(corners[element as usize]);
-            tree.elements.push(element);
+        for group in bvh2.primitive_indices[first..first + node.prim_count as usize].chunks(4) {
+            let (mut triangles, mut elements) = (Triangles4::EMPTY, [0; 4]);
+            for (lane, &element) in group.iter().enumerate() {
+                triangles.set(lane, &corners[element as usize]);
+                elements[lane] = element;
+            }
+            tree.triangles.push(triangles);
+            tree.elements.push(elements);
         }
         tree.nodes[wide].child[slot] = start as u32;
         tree.nodes[wide].count[slot] = node.prim_count;
@@ -170,6 +171,15 @@ fn fill_slot(
         tree.nodes[wide].child[slot] = index as u32;
         work.push((child, index, level));
     }
+}
+
+/// The traversal stacks, kept from ray to ray of a batch.
+#[derive(Debug, Default)]
+pub(crate) struct Stacks {
+    /// Nodes still to visit (occlusion).
+    nodes: Vec<u32>,
+    /// Nodes still to visit and the distance at which the ray enters each (closest hit).
+    ordered: Vec<(u32, f32)>,
 }
 
 /// What the slab test precomputes per ray: the origin and inverse direction in
@@ -241,16 +251,16 @@ impl BoxRay {
 
 impl SingleRay for Bvh4Caster {
     const NAME: &'static str = "bvh4";
+    type Scratch = Stacks;
 
     #[inline]
-    fn closest(&self, ray: &Ray) -> Option<Hit> {
+    fn closest(&self, ray: &Ray, stacks: &mut Stacks) -> Option<Hit> {
         let boxes = BoxRay::new(ray);
         let triangles = Watertight::new(ray);
         let mut best: Option<Hit> = None;
         let mut t_max = ray.t_max;
-        // Entries are (node, distance at which the ray enters it).
-        let mut stack = [(0u32, 0.0f32); STACK];
-        let mut top = 0;
+        let stack = &mut stacks.ordered;
+        stack.clear();
         let mut node = 0;
         'nodes: loop {
             let n = &self.nodes[node as usize];
@@ -267,11 +277,17 @@ impl SingleRay for Bvh4Caster {
                     k += 1;
                     continue;
                 }
-                let first = n.child[slot] as usize;
-                for (i, corners) in self.triangles[first..first + count].iter().enumerate() {
-                    if let Some((t, u, v)) = triangles.intersect(corners, ray.t_min, t_max) {
+                for (group, left) in (n.child[slot] as usize..).zip((0..count).step_by(4)) {
+                    let lanes = (1u32 << (count - left).min(4)) - 1;
+                    let hits = triangles.intersect4(&self.triangles[group], lanes, ray.t_min, t_max);
+                    let mut mask = hits.mask;
+                    while mask != 0 {
+                        let lane = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        let t = hits.t[lane];
                         if best.is_none_or(|b| t < b.t) {
-                            best = Some(Hit { t, element: self.elements[first + i], u, v });
+                            let element = self.elements[group][lane];
+                            best = Some(Hit { t, element, u: hits.u[lane], v: hits.v[lane] });
                             t_max = t;
                         }
                     }
@@ -281,17 +297,12 @@ impl SingleRay for Bvh4Caster {
             let inner = &mut inner[..k];
             inner.sort_unstable_by(|a, b| b.1.total_cmp(&a.1));
             if let Some((&(next, _), rest)) = inner.split_last() {
-                for &entry in rest {
-                    stack[top] = entry;
-                    top += 1;
-                }
+                stack.extend_from_slice(rest);
                 node = next;
                 continue;
             }
             // A popped node nearer than the hit found since it was pushed.
-            while top > 0 {
-                top -= 1;
-                let (next, t) = stack[top];
+            while let Some((next, t)) = stack.pop() {
                 if t <= t_max * ROBUST {
                     node = next;
                     continue 'nodes;
@@ -302,11 +313,11 @@ impl SingleRay for Bvh4Caster {
     }
 
     #[inline]
-    fn any(&self, ray: &Ray) -> bool {
+    fn any(&self, ray: &Ray, stacks: &mut Stacks) -> bool {
         let boxes = BoxRay::new(ray);
         let triangles = Watertight::new(ray);
-        let mut stack = [0u32; STACK];
-        let mut top = 0;
+        let stack = &mut stacks.nodes;
+        stack.clear();
         let mut node = 0;
         loop {
             let n = &self.nodes[node as usize];
@@ -316,23 +327,20 @@ impl SingleRay for Bvh4Caster {
                 mask &= mask - 1;
                 let count = n.count[slot] as usize;
                 if count == 0 {
-                    stack[top] = n.child[slot];
-                    top += 1;
+                    stack.push(n.child[slot]);
                     continue;
                 }
-                let first = n.child[slot] as usize;
-                if self.triangles[first..first + count]
-                    .iter()
-                    .any(|corners| triangles.intersect(corners, ray.t_min, ray.t_max).is_some())
-                {
-                    return true;
+                for (group, left) in (n.child[slot] as usize..).zip((0..count).step_by(4)) {
+                    let lanes = (1u32 << (count - left).min(4)) - 1;
+                    if triangles.intersect4(&self.triangles[group], lanes, ray.t_min, ray.t_max).mask != 0 {
+                        return true;
+                    }
                 }
             }
-            if top == 0 {
-                return false;
+            match stack.pop() {
+                Some(next) => node = next,
+                None => return false,
             }
-            top -= 1;
-            node = stack[top];
         }
     }
 }

@@ -36,9 +36,6 @@ pub enum BuildError {
         step: &'static str,
         detail: String,
     },
-    /// The tree is deeper than the traversal's fixed stack can walk.
-    #[error("the BVH is {depth} levels deep; the traversal walks at most {limit}")]
-    TooDeep { depth: usize, limit: usize },
 }
 
 /// The traversal backends that can be chosen at run time.
@@ -78,7 +75,7 @@ impl Backend {
         match self {
             Backend::Embree => Ok(Box::new(embree::EmbreeCaster::new(mesh)?)),
             Backend::Obvhs => Ok(Box::new(PerRay(bvh::ObvhsCaster::new(mesh)))),
-            Backend::Bvh4 => Ok(Box::new(PerRay(bvh4::Bvh4Caster::new(mesh)?))),
+            Backend::Bvh4 => Ok(Box::new(PerRay(bvh4::Bvh4Caster::new(mesh)))),
         }
     }
 }

@@ -9,11 +9,14 @@ pub(crate) trait SingleRay: Send + Sync {
     /// Short name for reports.
     const NAME: &'static str;
 
+    /// Scratch space a traversal reuses from ray to ray of a batch (its stack).
+    type Scratch: Default;
+
     /// The closest hit of `ray` in `[t_min, t_max]`, if any.
-    fn closest(&self, ray: &Ray) -> Option<Hit>;
+    fn closest(&self, ray: &Ray, scratch: &mut Self::Scratch) -> Option<Hit>;
 
     /// Whether anything lies on `ray`'s segment `[t_min, t_max]`.
-    fn any(&self, ray: &Ray) -> bool;
+    fn any(&self, ray: &Ray, scratch: &mut Self::Scratch) -> bool;
 }
 
 /// A [`SingleRay`] traversal behind the batch interface.
@@ -29,16 +32,18 @@ impl<T: std::fmt::Debug> std::fmt::Debug for PerRay<T> {
 /// (never inlined, so that both run the same machine code).
 #[inline(never)]
 fn intersect_all<T: SingleRay>(caster: &T, rays: &[Ray], hits: &mut [Option<Hit>]) {
+    let mut scratch = T::Scratch::default();
     for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
-        *hit = caster.closest(ray);
+        *hit = caster.closest(ray, &mut scratch);
     }
 }
 
 /// Occlusion over a batch: the one loop of the renderer and of the bare baseline.
 #[inline(never)]
 fn occlude_all<T: SingleRay>(caster: &T, rays: &[Ray], occluded: &mut [bool]) {
+    let mut scratch = T::Scratch::default();
     for (ray, answer) in rays.iter().zip(occluded.iter_mut()) {
-        *answer = caster.any(ray);
+        *answer = caster.any(ray, &mut scratch);
     }
 }
 

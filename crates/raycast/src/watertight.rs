@@ -1,8 +1,46 @@
 //! The watertight ray–triangle test that both pure-Rust backends use.
 
 use glam::Vec3;
+use wide::f32x4;
 
 use crate::caster::Ray;
+
+/// Four triangles a coordinate at a time, for [`Watertight::intersect4`]:
+/// `corners[3 * v + a]` holds, lane by lane, corner `v`'s coordinate along axis `a`.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(16))]
+pub(crate) struct Triangles4 {
+    pub(crate) corners: [[f32; 4]; 9],
+}
+
+impl Triangles4 {
+    /// Four degenerate triangles at the origin, to be filled lane by lane.
+    pub(crate) const EMPTY: Triangles4 = Triangles4 { corners: [[0.0; 4]; 9] };
+
+    /// Puts `triangle` in lane `lane`.
+    pub(crate) fn set(&mut self, lane: usize, triangle: &[Vec3; 3]) {
+        for (v, corner) in triangle.iter().enumerate() {
+            for axis in 0..3 {
+                self.corners[3 * v + axis][lane] = corner[axis];
+            }
+        }
+    }
+
+    /// The triangle in lane `lane`.
+    pub(crate) fn lane(&self, lane: usize) -> [Vec3; 3] {
+        [0, 1, 2].map(|v| Vec3::from_array([0, 1, 2].map(|axis| self.corners[3 * v + axis][lane])))
+    }
+}
+
+/// What [`Watertight::intersect4`] finds: bit i of `mask` for a hit in lane i, and
+/// that hit's t and weights of the second and third corners.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Hits4 {
+    pub(crate) mask: u32,
+    pub(crate) t: [f32; 4],
+    pub(crate) u: [f32; 4],
+    pub(crate) v: [f32; 4],
+}
 
 /// What the watertight test precomputes per ray: the axis the direction is largest
 /// along (z after the permutation), the other two chosen to keep the winding, and the
@@ -80,6 +118,56 @@ impl Watertight {
         let inv = 1.0 / det;
         // u weighs the first corner, v the second, w the third.
         Some((t_scaled * inv, v * inv, w * inv))
+    }
+
+    /// [`Watertight::intersect`] on four triangles at once, lane by lane the same
+    /// arithmetic; a lane with an edge function exactly zero is tested by
+    /// `intersect` itself (its f64 retry). Only the lanes set in `lanes` are tested.
+    #[inline]
+    pub(crate) fn intersect4(&self, triangles: &Triangles4, lanes: u32, t_min: f32, t_max: f32) -> Hits4 {
+        let [kx, ky, kz] = self.k;
+        let (sx, sy, sz) = (f32x4::splat(self.shear.x), f32x4::splat(self.shear.y), f32x4::splat(self.shear.z));
+        let (ox, oy, oz) =
+            (f32x4::splat(self.origin[kx]), f32x4::splat(self.origin[ky]), f32x4::splat(self.origin[kz]));
+        // Corner v in the ray's sheared frame.
+        let corner = |v: usize| {
+            let row = |axis: usize| f32x4::from_array(triangles.corners[3 * v + axis]);
+            let (x, y, z) = (row(kx) - ox, row(ky) - oy, row(kz) - oz);
+            (x - sx * z, y - sy * z, sz * z)
+        };
+        let (ax, ay, az) = corner(0);
+        let (bx, by, bz) = corner(1);
+        let (cx, cy, cz) = corner(2);
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        let zero = (u.simd_eq(0.0) | v.simd_eq(0.0) | w.simd_eq(0.0)).to_bitmask() & lanes;
+        let negative = (u.simd_lt(0.0) | v.simd_lt(0.0) | w.simd_lt(0.0)).to_bitmask();
+        let positive = (u.simd_gt(0.0) | v.simd_gt(0.0) | w.simd_gt(0.0)).to_bitmask();
+        let det = u + v + w;
+        let t_scaled = u * az + v * bz + w * cz;
+        // t = t_scaled / det within [t_min, t_max], compared without dividing.
+        let (low, high) = (det * f32x4::splat(t_min), det * f32x4::splat(t_max));
+        let ahead = (det.simd_gt(0.0) & t_scaled.simd_ge(low) & t_scaled.simd_le(high))
+            | (det.simd_lt(0.0) & t_scaled.simd_le(low) & t_scaled.simd_ge(high));
+        let mask = ahead.to_bitmask() & !(negative & positive) & lanes & !zero;
+        let inverse = f32x4::ONE / det;
+        let mut hits = Hits4 {
+            mask,
+            t: (t_scaled * inverse).to_array(),
+            u: (v * inverse).to_array(),
+            v: (w * inverse).to_array(),
+        };
+        let mut retry = zero;
+        while retry != 0 {
+            let lane = retry.trailing_zeros() as usize;
+            retry &= retry - 1;
+            if let Some((t, u, v)) = self.intersect(&triangles.lane(lane), t_min, t_max) {
+                hits.mask |= 1 << lane;
+                (hits.t[lane], hits.u[lane], hits.v[lane]) = (t, u, v);
+            }
+        }
+        hits
     }
 }
 
