@@ -33,7 +33,7 @@ fn bare_loop(staged: &mut [Box<dyn StagedBatch + '_>]) -> usize {
 
 fn first_pass(c: &mut Criterion) {
     let (scene, mesh) = setup();
-    let caster = Backend::Embree.build(&mesh).unwrap();
+    let caster = Backend::EMBREE.build(&mesh).unwrap();
     let caster = caster.as_ref();
     let settings = SolverSettings { max_shots: 50, residual: 0.0, ..Default::default() };
     let solver = Solver::new(&scene, &mesh, settings);
@@ -52,7 +52,7 @@ fn first_pass(c: &mut Criterion) {
 
 fn view_pass(c: &mut Criterion) {
     let (scene, mesh) = setup();
-    let caster = Backend::Embree.build(&mesh).unwrap();
+    let caster = Backend::EMBREE.build(&mesh).unwrap();
     let caster = caster.as_ref();
     let radiance = vec![[1.0; 3]; mesh.positions.len()];
     let view = ViewScene::new(&mesh, &radiance);

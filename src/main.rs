@@ -27,7 +27,7 @@ struct Cli {
 enum Command {
     /// Render a scene (the built-in Cornell box when none is given).
     Render(RenderArgs),
-    /// Measure ray rates of both passes against each backend's bare loop (`--backend embree,obvhs`; use a release build).
+    /// Measure ray rates of both passes against each backend's bare loop (`--backend embree,bvh4,…`; use a release build).
     Bench(bench::BenchArgs),
     /// Error of `paper` and `flux` against `images` over mirror edge lengths (CSV, JSON, SVG plot).
     MirrorsStudy(mirrors_study::StudyArgs),

@@ -283,7 +283,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         .split(',')
         .map(|name| {
             Backend::from_name(name.trim()).ok_or_else(|| {
-                let names: Vec<&str> = Backend::ALL.iter().map(|b| b.name()).collect();
+                let names: Vec<&str> = Backend::EVERY.iter().map(|b| b.name()).collect();
                 format!("--backend: unknown backend `{}` (expected a list of: {})", name.trim(), names.join(", "))
             })
         })

@@ -89,7 +89,7 @@ fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<
         return Err(format!("{}: --contact-band: the scene has no contact lines", path.display()));
     }
     let mesh = Mesh::build(&scene, &settings);
-    let caster = Backend::Embree.build(&mesh).map_err(|e| e.to_string())?;
+    let caster = Backend::EMBREE.build(&mesh).map_err(|e| e.to_string())?;
     let camera = espelho_view::camera::PinholeCamera::new(&scene.camera, width, height);
     let eye = camera.eye();
     // The centre of each pixel, then its four corners.

@@ -68,7 +68,7 @@ pub fn check_request(request: &Request) -> Result<Backend, String> {
     }
     request.flags.check().map_err(|e| e.to_string())?;
     Backend::from_name(&request.backend).ok_or_else(|| {
-        let names: Vec<&str> = Backend::ALL.iter().map(|b| b.name()).collect();
+        let names: Vec<&str> = Backend::EVERY.iter().map(|b| b.name()).collect();
         format!("--backend: unknown backend `{}` (expected one of: {})", request.backend, names.join(", "))
     })
 }
@@ -294,7 +294,7 @@ pub fn create_output_dir(out: &Path) -> Result<(), String> {
 pub struct SceneArgs {
     /// Scene TOML file; the built-in Cornell box when omitted.
     pub scene: Option<PathBuf>,
-    /// Ray-casting backend.
+    /// Ray-casting backend: embree; embree-packet4, -packet8, -packet16 or -stream (Embree's packet and stream calls); obvhs (the obvhs crate's BVH and traversal); bvh4 (obvhs's tree in 4-wide nodes, espelho's traversal)
     #[arg(long, default_value = "embree")]
     pub backend: String,
     /// Worker threads [default: all cores]

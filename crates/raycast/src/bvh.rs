@@ -53,7 +53,6 @@ impl ObvhsCaster {
         );
         ObvhsCaster { bvh, corners }
     }
-
 }
 
 impl SingleRay for ObvhsCaster {

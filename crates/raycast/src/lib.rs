@@ -20,6 +20,7 @@ mod watertight;
 
 pub use caster::{Coherence, Hit, Query, Ray, RayCaster, StagedBatch};
 
+pub use embree::EmbreeQuery;
 use espelho_scene::Mesh;
 use per_ray::PerRay;
 
@@ -41,7 +42,8 @@ pub enum BuildError {
 /// The traversal backends that can be chosen at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Backend {
-    Embree,
+    /// Embree 3, its rays handed over in the given form.
+    Embree(EmbreeQuery),
     /// The `obvhs` crate's compressed 8-wide BVH and its traversal, in Rust.
     Obvhs,
     /// `obvhs`'s binary tree collapsed into 4-wide uncompressed nodes, with
@@ -50,21 +52,48 @@ pub enum Backend {
 }
 
 impl Backend {
-    /// All backends, for `--backend`, reports and tests.
-    pub const ALL: &'static [Backend] = &[Backend::Embree, Backend::Obvhs, Backend::Bvh4];
+    /// Embree, one ray per call: the default.
+    pub const EMBREE: Backend = Backend::Embree(EmbreeQuery::Single);
+
+    /// Every traversal, each once (Embree one ray per call): what the known-answer
+    /// tests run over.
+    pub const ALL: &'static [Backend] = &[Backend::EMBREE, Backend::Obvhs, Backend::Bvh4];
+
+    /// Every backend `--backend` takes: the traversals, and Embree with each of its
+    /// other ways of taking rays.
+    pub const EVERY: &'static [Backend] = &[
+        Backend::EMBREE,
+        Backend::Embree(EmbreeQuery::Packet4),
+        Backend::Embree(EmbreeQuery::Packet8),
+        Backend::Embree(EmbreeQuery::Packet16),
+        Backend::Embree(EmbreeQuery::Stream),
+        Backend::Obvhs,
+        Backend::Bvh4,
+    ];
 
     /// The name used on the command line and in reports.
     pub fn name(self) -> &'static str {
         match self {
-            Backend::Embree => "embree",
+            Backend::Embree(EmbreeQuery::Single) => "embree",
+            Backend::Embree(EmbreeQuery::Packet4) => "embree-packet4",
+            Backend::Embree(EmbreeQuery::Packet8) => "embree-packet8",
+            Backend::Embree(EmbreeQuery::Packet16) => "embree-packet16",
+            Backend::Embree(EmbreeQuery::Stream) => "embree-stream",
             Backend::Obvhs => "obvhs",
             Backend::Bvh4 => "bvh4",
         }
     }
 
+    /// Whether this backend answers every ray as exactly as Embree's one-ray calls:
+    /// watertight, no occluder missed away from a segment's ends. Embree's stream
+    /// form is not (`crates/raycast/tests/backends.rs` measures its misses).
+    pub fn exact(self) -> bool {
+        self != Backend::Embree(EmbreeQuery::Stream)
+    }
+
     /// Parses a backend name as given on the command line.
     pub fn from_name(name: &str) -> Option<Backend> {
-        Backend::ALL.iter().copied().find(|b| b.name() == name)
+        Backend::EVERY.iter().copied().find(|b| b.name() == name)
     }
 
     /// Builds this backend's acceleration structure over the mesh.
@@ -73,7 +102,7 @@ impl Backend {
             return Err(BuildError::EmptyMesh);
         }
         match self {
-            Backend::Embree => Ok(Box::new(embree::EmbreeCaster::new(mesh)?)),
+            Backend::Embree(query) => Ok(Box::new(embree::EmbreeCaster::new(mesh, query)?)),
             Backend::Obvhs => Ok(Box::new(PerRay(bvh::ObvhsCaster::new(mesh)))),
             Backend::Bvh4 => Ok(Box::new(PerRay(bvh4::Bvh4Caster::new(mesh)))),
         }

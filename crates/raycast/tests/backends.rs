@@ -52,7 +52,7 @@ fn end_gap(mesh: &Mesh, r: &espelho_raycast::Ray) -> f64 {
 fn backends_agree_on_the_passes_rays() {
     let scene = Scene::builtin();
     let mesh = Mesh::build(&scene, &scene.meshing().mesh_settings(&scene));
-    let casters: Vec<_> = Backend::ALL.iter().map(|b| (b.name(), b.build(&mesh).unwrap())).collect();
+    let casters: Vec<_> = Backend::EVERY.iter().map(|&b| (b, b.name(), b.build(&mesh).unwrap())).collect();
     let mut rng = Sampler::new(1, 2, 3);
     let n = 200_000;
     let mut segments = Vec::with_capacity(n);
@@ -80,20 +80,27 @@ fn backends_agree_on_the_passes_rays() {
             });
         }
     }
-    let (reference_name, reference) = &casters[0];
+    let (_, reference_name, reference) = &casters[0];
     let mut expected = vec![false; segments.len()];
     reference.occluded(&segments, &mut expected);
     let mut expected_hits = vec![None; bounces.len()];
     reference.closest_hits(&bounces, Coherence::Incoherent, &mut expected_hits);
-    for (name, caster) in &casters[1..] {
+    for &(backend, name, ref caster) in &casters[1..] {
         let mut got = vec![false; segments.len()];
         caster.occluded(&segments, &mut got);
         let differ: Vec<usize> = (0..segments.len()).filter(|&k| got[k] != expected[k]).collect();
         // Where two backends disagree, a triangle must cross the segment within
         // rounding of one of its ends (f32: a few ulps of t ≈ 1): a tie, not a miss.
+        // A backend that is not exact (Embree's stream form) is held to its measured
+        // rate of misses instead, so that a change in it is noticed.
+        let mut misses = 0;
         for &k in &differ {
             let gap = end_gap(&mesh, &segments[k]);
-            assert!(gap <= 4.0 * f32::EPSILON as f64, "{name}: segment {k} differs with no tie ({gap:e} from an end)");
+            if gap > 4.0 * f32::EPSILON as f64 {
+                assert!(!backend.exact(), "{name}: segment {k} differs with no tie ({gap:e} from an end)");
+                assert!(!got[k], "{name}: segment {k} occluded with nothing on it ({gap:e} from an end)");
+                misses += 1;
+            }
         }
         let mut hits = vec![None; bounces.len()];
         caster.closest_hits(&bounces, Coherence::Incoherent, &mut hits);
@@ -113,8 +120,8 @@ fn backends_agree_on_the_passes_rays() {
             }
         }
         eprintln!(
-            "{name} against {reference_name}: {} of {} occlusion answers (all ties at a segment's end) and \
-             {hits_differ} of {} closest hits differ (and {grazing} at an element's outline)",
+            "{name} against {reference_name}: {} of {} occlusion answers differ ({misses} occluders missed, the \
+             others ties at a segment's end) and {hits_differ} of {} closest hits (and {grazing} at an element's outline)",
             differ.len(),
             segments.len(),
             bounces.len()
@@ -122,6 +129,9 @@ fn backends_agree_on_the_passes_rays() {
         // Measured: 12 of 200 000. Before the node-test shift of `bvh.rs`, 123: occluders
         // within a ten-thousandth of a segment from its origin, missed.
         assert!(differ.len() * 10_000 <= segments.len(), "{name}: {} occlusion answers differ", differ.len());
+        // Measured for `embree-stream`: 9 occluders of 200 000 segments missed, two of
+        // them a tenth of the segment from its nearer end.
+        assert!(misses * 20_000 <= segments.len(), "{name}: {misses} occluders missed");
         assert!(hits_differ * 10_000 <= bounces.len(), "{name}: {hits_differ} closest hits differ");
     }
 }

@@ -155,7 +155,7 @@ impl Run {
     /// Meshes (edge overrides included), solves with Embree, and keeps what the cases read.
     pub fn solve(scene: &Scene, mesh: MeshSettings, settings: SolverSettings) -> Result<Run, String> {
         let mesh = Mesh::build(scene, &mesh);
-        let caster = Backend::Embree.build(&mesh).map_err(|e| e.to_string())?;
+        let caster = Backend::EMBREE.build(&mesh).map_err(|e| e.to_string())?;
         let start = Instant::now();
         let solver = Solver::new(scene, &mesh, settings);
         let solution = solver.solve(caster.as_ref(), &mut |_, _| {});
