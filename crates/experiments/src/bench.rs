@@ -5,7 +5,7 @@
 use std::time::Instant;
 
 use espelho_radiosity::{MirrorMode, Solver, VisibilityMode};
-use espelho_raycast::record::RecordingCaster;
+use espelho_raycast::record::{RecordingCaster, TimingCaster};
 use espelho_raycast::{Backend, Query, Ray, StagedBatch};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
@@ -96,24 +96,64 @@ struct Row {
     pass: &'static str,
     threads: usize,
     rays: u64,
+    /// Mean rays per call the pass makes.
+    rays_per_batch: f64,
+    /// Rays over the whole pass's time (the pass's own work included).
     renderer_rays_per_second: f64,
+    /// Rays over the time spent inside the pass's ray-casting calls (conversion to
+    /// the backend's layout included), per thread, times the threads.
+    in_calls_rays_per_second: f64,
     /// The backend's own bare loop over the same rays.
     bare_rays_per_second: f64,
-    /// renderer / bare: the share of its backend's rate the renderer keeps.
+    /// renderer / bare: the share of its backend's rate the whole pass keeps.
     ratio: f64,
+    /// in calls / bare: the share its calls keep.
+    in_calls_ratio: f64,
+    /// The share of the pass's thread time spent in ray-casting calls.
+    share_in_calls: f64,
+}
+
+/// A pass's timings over one backend at one thread count, in seconds: the pass, the
+/// pass with its calls timed and the thread time in those calls, and the bare loop.
+#[derive(Debug, Clone, Copy)]
+struct PassTimes {
+    pass: f64,
+    timed_pass: f64,
+    in_calls: f64,
+    bare: f64,
+}
+
+impl PassTimes {
+    const UNSET: PassTimes =
+        PassTimes { pass: f64::INFINITY, timed_pass: f64::INFINITY, in_calls: f64::INFINITY, bare: f64::INFINITY };
+
+    /// The best of each timing.
+    fn best(self, other: PassTimes) -> PassTimes {
+        PassTimes {
+            pass: self.pass.min(other.pass),
+            timed_pass: self.timed_pass.min(other.timed_pass),
+            in_calls: self.in_calls.min(other.in_calls),
+            bare: self.bare.min(other.bare),
+        }
+    }
 }
 
 impl Row {
-    /// A row from the rays and the two timings, in seconds.
-    fn new(backend: &'static str, pass: &'static str, threads: usize, rays: u64, renderer: f64, bare: f64) -> Row {
+    /// A row from the rays, the calls they came in and the timings.
+    fn new(backend: &'static str, pass: &'static str, threads: usize, rays: u64, batches: usize, t: PassTimes) -> Row {
+        let in_calls = t.in_calls / threads as f64;
         Row {
             backend,
             pass,
             threads,
             rays,
-            renderer_rays_per_second: rays as f64 / renderer,
-            bare_rays_per_second: rays as f64 / bare,
-            ratio: bare / renderer,
+            rays_per_batch: rays as f64 / batches.max(1) as f64,
+            renderer_rays_per_second: rays as f64 / t.pass,
+            in_calls_rays_per_second: rays as f64 / in_calls,
+            bare_rays_per_second: rays as f64 / t.bare,
+            ratio: t.bare / t.pass,
+            in_calls_ratio: t.bare / in_calls,
+            share_in_calls: in_calls / t.timed_pass,
         }
     }
 }
@@ -388,36 +428,55 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         casters.push(Timed { backend, own: Some(built), build_seconds });
     }
 
-    // The four timings of each backend and thread count, best of `repeat` rounds. Every
+    // The timings of each backend, pass and thread count, best of `repeat` rounds. Every
     // round runs all of them in turn, so that a slow spell of a shared host falls on
     // one round of every column rather than on all the rounds of one.
     const FIRST_PASS: &str = "first pass (visibility)";
     const VIEW_PASS: &str = "view pass (closest hit)";
-    let mut best = vec![vec![[f64::INFINITY; 4]; pools.len()]; casters.len()];
+    let mut best = vec![vec![[PassTimes::UNSET; 2]; pools.len()]; casters.len()];
     for round in 1..=repeat {
         for (timed, best) in casters.iter().zip(&mut best) {
             let caster: &dyn espelho_raycast::RayCaster = timed.own.as_deref().unwrap_or(caster);
             for (pool, best) in pools.iter().zip(best.iter_mut()) {
                 let timings = pool.install(|| {
-                    [
-                        time(|| {
-                            solver.solve(caster, &mut |_, _| {});
-                        }),
-                        time_fresh(
-                            || shadow_batches.iter().map(|b| caster.stage(Query::Occluded, b)).collect::<Vec<_>>(),
-                            |staged| bare_loop(staged),
-                        ),
-                        time(|| {
-                            render_view(&view_scene, &camera, caster, &view, &|_, _| {});
-                        }),
-                        time_fresh(
-                            || view_batches.iter().map(|(q, b)| caster.stage(*q, b)).collect::<Vec<_>>(),
-                            |staged| bare_loop(staged),
-                        ),
-                    ]
+                    let first = {
+                        let timing = TimingCaster::new(caster);
+                        let timed_pass = time(|| {
+                            solver.solve(&timing, &mut |_, _| {});
+                        });
+                        PassTimes {
+                            pass: time(|| {
+                                solver.solve(caster, &mut |_, _| {});
+                            }),
+                            timed_pass,
+                            in_calls: timing.seconds(),
+                            bare: time_fresh(
+                                || shadow_batches.iter().map(|b| caster.stage(Query::Occluded, b)).collect::<Vec<_>>(),
+                                |staged| bare_loop(staged),
+                            ),
+                        }
+                    };
+                    let view = {
+                        let timing = TimingCaster::new(caster);
+                        let timed_pass = time(|| {
+                            render_view(&view_scene, &camera, &timing, &view, &|_, _| {});
+                        });
+                        PassTimes {
+                            pass: time(|| {
+                                render_view(&view_scene, &camera, caster, &view, &|_, _| {});
+                            }),
+                            timed_pass,
+                            in_calls: timing.seconds(),
+                            bare: time_fresh(
+                                || view_batches.iter().map(|(q, b)| caster.stage(*q, b)).collect::<Vec<_>>(),
+                                |staged| bare_loop(staged),
+                            ),
+                        }
+                    };
+                    [first, view]
                 });
                 for (b, t) in best.iter_mut().zip(timings) {
-                    *b = b.min(t);
+                    *b = b.best(t);
                 }
             }
         }
@@ -427,12 +486,16 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     for (timed, best) in casters.iter().zip(&best) {
         let name = timed.backend.name();
         for (b, &threads) in best.iter().zip(&thread_counts) {
-            rows.push(Row::new(name, FIRST_PASS, threads, shadow_rays, b[0], b[1]));
-            progress
-                .stage(&format!("{name}: first pass, {threads} thread(s): renderer {:.3}s, bare {:.3}s", b[0], b[1]));
-            rows.push(Row::new(name, VIEW_PASS, threads, view_rays, b[2], b[3]));
-            progress
-                .stage(&format!("{name}: view pass, {threads} thread(s): renderer {:.3}s, bare {:.3}s", b[2], b[3]));
+            for (pass, rays, batches, t) in [
+                (FIRST_PASS, shadow_rays, shadow_batches.len(), b[0]),
+                (VIEW_PASS, view_rays, view_batches.len(), b[1]),
+            ] {
+                rows.push(Row::new(name, pass, threads, rays, batches, t));
+                progress.stage(&format!(
+                    "{name}: {pass}, {threads} thread(s): pass {:.3}s, in calls {:.3}s of {:.3}s, bare {:.3}s",
+                    t.pass, t.in_calls, t.timed_pass, t.bare
+                ));
+            }
         }
     }
     let builds: Vec<BuildRow> =
@@ -492,18 +555,25 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         println!("{}: BVH built in {:.3}s", b.backend, b.seconds);
     }
     println!();
-    println!("| backend | pass | threads | rays | renderer (Mrays/s) | bare loop (Mrays/s) | renderer / bare |");
-    println!("|---|---|---:|---:|---:|---:|---:|");
+    println!(
+        "| backend | pass | threads | rays | rays/call | pass (Mrays/s) | in calls (Mrays/s) | bare loop (Mrays/s) \
+         | pass / bare | calls / bare | time in calls |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in &report.rows {
         println!(
-            "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} |",
+            "| {} | {} | {} | {} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.0}% |",
             r.backend,
             r.pass,
             r.threads,
             r.rays,
+            r.rays_per_batch,
             r.renderer_rays_per_second / 1e6,
+            r.in_calls_rays_per_second / 1e6,
             r.bare_rays_per_second / 1e6,
-            r.ratio
+            r.ratio,
+            r.in_calls_ratio,
+            100.0 * r.share_in_calls
         );
     }
     println!();
