@@ -8,6 +8,7 @@ use espelho_radiosity::{MirrorMode, Solver, VisibilityMode};
 use espelho_raycast::record::{RecordingCaster, TimingCaster};
 use espelho_raycast::{Backend, Query, Ray, StagedBatch};
 use espelho_view::camera::PinholeCamera;
+use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -188,6 +189,7 @@ struct BenchReport {
     /// The first backend's renderer rate at the most threads over its rate at one thread, per pass.
     first_pass_scaling: f64,
     view_pass_scaling: f64,
+    path_tracer_scaling: f64,
     /// Rounds of the ray-rate timings (`--repeat`) and of the mode solves (`--mode-rounds`; 0 when skipped).
     repeat: u32,
     mode_rounds: u32,
@@ -197,6 +199,64 @@ struct BenchReport {
     solve_to: Option<SolveRow>,
     /// The process's peak resident memory (VmHWM) at the end, in bytes, where the system tells.
     peak_memory_bytes: Option<u64>,
+}
+
+const FIRST_PASS: &str = "first pass (visibility)";
+const VIEW_PASS: &str = "view pass (closest hit)";
+const PATH_TRACER: &str = "path tracer (bounces)";
+
+/// A pass of the renderer as the bench times it: its recorded rays and a way to run it.
+struct Pass<'a> {
+    name: &'static str,
+    batches: Vec<(Query, Vec<Ray>)>,
+    rays: u64,
+    run: &'a (dyn Fn(&dyn espelho_raycast::RayCaster) + Sync),
+}
+
+impl Pass<'_> {
+    /// The pass's rays staged in `caster`'s layout for the bare loop, a batch per
+    /// call, except that runs of one-ray calls (the path tracer's) are staged in
+    /// batches of up to 256: millions of one-ray batches would time the allocator
+    /// (and their freeing slowed whatever ran next by a measured 0.4 s).
+    fn staged<'c>(&self, caster: &'c dyn espelho_raycast::RayCaster) -> Vec<Box<dyn StagedBatch + 'c>> {
+        let mut staged = Vec::new();
+        let mut run: Vec<Ray> = Vec::new();
+        let mut run_query = None;
+        for (query, rays) in &self.batches {
+            if rays.len() == 1 && run_query.is_none_or(|q| q == *query) && run.len() < 256 {
+                run.push(rays[0]);
+                run_query = Some(*query);
+                continue;
+            }
+            if let Some(q) = run_query.take() {
+                staged.push(caster.stage(q, &run));
+                run.clear();
+            }
+            if rays.len() == 1 {
+                run.push(rays[0]);
+                run_query = Some(*query);
+            } else {
+                staged.push(caster.stage(*query, rays));
+            }
+        }
+        if let Some(q) = run_query {
+            staged.push(caster.stage(q, &run));
+        }
+        staged
+    }
+
+    /// The pass over `caster` (once with its calls timed, once without) and the bare
+    /// loop over its rays.
+    fn time(&self, caster: &dyn espelho_raycast::RayCaster) -> PassTimes {
+        let timing = TimingCaster::new(caster);
+        let timed_pass = time(|| (self.run)(&timing));
+        PassTimes {
+            pass: time(|| (self.run)(caster)),
+            timed_pass,
+            in_calls: timing.seconds(),
+            bare: time_fresh(|| self.staged(caster), |staged| bare_loop(staged)),
+        }
+    }
 }
 
 /// Seconds taken by one run of `work`.
@@ -399,8 +459,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     let solver = Solver::new(&p.scene, &p.mesh, settings);
     let recorder = RecordingCaster::new(caster);
     let solution = solver.solve(&recorder, &mut |_, _| {});
-    let shadow_batches: Vec<Vec<Ray>> = recorder.into_batches().into_iter().map(|(_, rays)| rays).collect();
-    let shadow_rays: u64 = shadow_batches.iter().map(|b| b.len() as u64).sum();
+    let shadow_batches = recorder.into_batches();
+    let shadow_rays: u64 = shadow_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded {} shots: {shadow_rays} visibility rays", solution.stats.shots));
 
     // View pass: recorded once, then timed.
@@ -410,9 +470,42 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     let camera = PinholeCamera::new(&p.scene.camera, view.width, view.height);
     let recorder = RecordingCaster::new(caster);
     render_view(&view_scene, &camera, &recorder, &view, &|_, _| {});
-    let view_batches: Vec<(Query, Vec<Ray>)> = recorder.into_batches();
+    let view_batches = recorder.into_batches();
     let view_rays: u64 = view_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded the view pass: {view_rays} rays"));
+
+    // The path tracer: its camera rays, bounces and shadow rays, at a quarter of the
+    // view's samples (at least one).
+    let path_scene = PathScene::new(&p.mesh);
+    let path_settings = PathSettings {
+        width: view.width,
+        height: view.height,
+        spp: (view.spp / 4).max(1),
+        seed: view.seed,
+        max_bounces: 1024,
+        max_seconds: f64::INFINITY,
+        interrupt: None,
+    };
+    let path = |caster: &dyn espelho_raycast::RayCaster| {
+        render_path(&path_scene, &camera, caster, &path_settings, &mut |_| {}, &|_, _| {});
+    };
+    let recorder = RecordingCaster::new(caster);
+    path(&recorder);
+    let path_batches = recorder.into_batches();
+    let path_rays: u64 = path_batches.iter().map(|b| b.1.len() as u64).sum();
+    progress.stage(&format!("recorded the path tracer at {} spp: {path_rays} rays", path_settings.spp));
+
+    let first_pass = |caster: &dyn espelho_raycast::RayCaster| {
+        solver.solve(caster, &mut |_, _| {});
+    };
+    let view_pass = |caster: &dyn espelho_raycast::RayCaster| {
+        render_view(&view_scene, &camera, caster, &view, &|_, _| {});
+    };
+    let passes: [Pass; 3] = [
+        Pass { name: FIRST_PASS, batches: shadow_batches, rays: shadow_rays, run: &first_pass },
+        Pass { name: VIEW_PASS, batches: view_batches, rays: view_rays, run: &view_pass },
+        Pass { name: PATH_TRACER, batches: path_batches, rays: path_rays, run: &path },
+    ];
 
     // Every other backend over the same mesh, its build timed.
     let mut casters = vec![Timed {
@@ -431,52 +524,13 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     // The timings of each backend, pass and thread count, best of `repeat` rounds. Every
     // round runs all of them in turn, so that a slow spell of a shared host falls on
     // one round of every column rather than on all the rounds of one.
-    const FIRST_PASS: &str = "first pass (visibility)";
-    const VIEW_PASS: &str = "view pass (closest hit)";
-    let mut best = vec![vec![[PassTimes::UNSET; 2]; pools.len()]; casters.len()];
+    let mut best = vec![vec![[PassTimes::UNSET; 3]; pools.len()]; casters.len()];
     for round in 1..=repeat {
         for (timed, best) in casters.iter().zip(&mut best) {
             let caster: &dyn espelho_raycast::RayCaster = timed.own.as_deref().unwrap_or(caster);
             for (pool, best) in pools.iter().zip(best.iter_mut()) {
-                let timings = pool.install(|| {
-                    let first = {
-                        let timing = TimingCaster::new(caster);
-                        let timed_pass = time(|| {
-                            solver.solve(&timing, &mut |_, _| {});
-                        });
-                        PassTimes {
-                            pass: time(|| {
-                                solver.solve(caster, &mut |_, _| {});
-                            }),
-                            timed_pass,
-                            in_calls: timing.seconds(),
-                            bare: time_fresh(
-                                || shadow_batches.iter().map(|b| caster.stage(Query::Occluded, b)).collect::<Vec<_>>(),
-                                |staged| bare_loop(staged),
-                            ),
-                        }
-                    };
-                    let view = {
-                        let timing = TimingCaster::new(caster);
-                        let timed_pass = time(|| {
-                            render_view(&view_scene, &camera, &timing, &view, &|_, _| {});
-                        });
-                        PassTimes {
-                            pass: time(|| {
-                                render_view(&view_scene, &camera, caster, &view, &|_, _| {});
-                            }),
-                            timed_pass,
-                            in_calls: timing.seconds(),
-                            bare: time_fresh(
-                                || view_batches.iter().map(|(q, b)| caster.stage(*q, b)).collect::<Vec<_>>(),
-                                |staged| bare_loop(staged),
-                            ),
-                        }
-                    };
-                    [first, view]
-                });
-                for (b, t) in best.iter_mut().zip(timings) {
-                    *b = b.best(t);
+                for (pass, best) in passes.iter().zip(best.iter_mut()) {
+                    *best = best.best(pool.install(|| pass.time(caster)));
                 }
             }
         }
@@ -486,14 +540,11 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     for (timed, best) in casters.iter().zip(&best) {
         let name = timed.backend.name();
         for (b, &threads) in best.iter().zip(&thread_counts) {
-            for (pass, rays, batches, t) in [
-                (FIRST_PASS, shadow_rays, shadow_batches.len(), b[0]),
-                (VIEW_PASS, view_rays, view_batches.len(), b[1]),
-            ] {
-                rows.push(Row::new(name, pass, threads, rays, batches, t));
+            for (pass, &t) in passes.iter().zip(b) {
+                rows.push(Row::new(name, pass.name, threads, pass.rays, pass.batches.len(), t));
                 progress.stage(&format!(
-                    "{name}: {pass}, {threads} thread(s): pass {:.3}s, in calls {:.3}s of {:.3}s, bare {:.3}s",
-                    t.pass, t.in_calls, t.timed_pass, t.bare
+                    "{name}: {}, {threads} thread(s): pass {:.3}s, in calls {:.3}s of {:.3}s, bare {:.3}s",
+                    pass.name, t.pass, t.in_calls, t.timed_pass, t.bare
                 ));
             }
         }
@@ -519,6 +570,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         view: format!("{}x{} at {} spp", view.width, view.height, view.spp),
         first_pass_scaling: scaling(FIRST_PASS),
         view_pass_scaling: scaling(VIEW_PASS),
+        path_tracer_scaling: scaling(PATH_TRACER),
         rows,
         builds,
         repeat,
@@ -578,11 +630,12 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     }
     println!();
     println!(
-        "scaling of {}, {} threads over 1: first pass {:.2}x, view pass {:.2}x",
+        "scaling of {}, {} threads over 1: first pass {:.2}x, view pass {:.2}x, path tracer {:.2}x",
         backends[0].name(),
         thread_counts.last().unwrap(),
         report.first_pass_scaling,
-        report.view_pass_scaling
+        report.view_pass_scaling,
+        report.path_tracer_scaling
     );
     if !report.modes.is_empty() {
         println!();

@@ -1,0 +1,118 @@
+#!/usr/bin/env python3
+"""Writes a generated scene for traversal studies: a closed box lit by a ceiling
+panel, with a cloud of icospheres floating in it (no two touching, none touching a
+wall), as OBJ + MTL + scene TOML.
+
+    python3 scripts/generate-spheres.py OUT_DIR [--spheres N] [--subdivisions S] [--seed K]
+
+Each sphere has 20 * 4**S triangles (320 at S = 2); the default, 3 200 spheres of
+320, is 1 024 000 triangles, plus the box's. The same arguments give the same files.
+"""
+import argparse
+import math
+import os
+import random
+
+BOX = 1000.0
+
+
+def icosphere(subdivisions):
+    t = (1.0 + 5.0 ** 0.5) / 2.0
+    verts = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t),
+             (0, -1, -t), (0, 1, -t), (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
+    verts = [tuple(c / math.sqrt(sum(x * x for x in v)) for c in v) for v in verts]
+    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4),
+             (11, 10, 2), (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8),
+             (3, 8, 9), (4, 9, 5), (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    for _ in range(subdivisions):
+        cache = {}
+
+        def mid(a, b):
+            key = (min(a, b), max(a, b))
+            if key not in cache:
+                m = [(verts[a][i] + verts[b][i]) / 2 for i in range(3)]
+                n = math.sqrt(sum(x * x for x in m))
+                verts.append(tuple(x / n for x in m))
+                cache[key] = len(verts) - 1
+            return cache[key]
+
+        new = []
+        for a, b, c in faces:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            new += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        faces = new
+    return verts, faces
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("out")
+    ap.add_argument("--spheres", type=int, default=3200)
+    ap.add_argument("--subdivisions", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    os.makedirs(a.out, exist_ok=True)
+    rng = random.Random(a.seed)
+    unit_verts, unit_faces = icosphere(a.subdivisions)
+    # Centres on a jittered grid: cells of side `cell`, one sphere per cell,
+    # radius at most a third of the cell, so no two touch and none meets a wall.
+    per_axis = math.ceil(a.spheres ** (1 / 3))
+    cell = (BOX - 100.0) / per_axis
+    cells = [(i, j, k) for i in range(per_axis) for j in range(per_axis) for k in range(per_axis)]
+    rng.shuffle(cells)
+    lines = ["mtllib spheres.mtl"]
+    count = 1
+    # The box: floor, ceiling, back, left, right walls, front (closed, behind the camera).
+    s = BOX
+    quads = {
+        "floor": [(0, 0, 0), (s, 0, 0), (s, 0, s), (0, 0, s)],
+        "ceiling": [(0, s, 0), (0, s, s), (s, s, s), (s, s, 0)],
+        "back": [(0, 0, s), (s, 0, s), (s, s, s), (0, s, s)],
+        "front": [(0, 0, 0), (0, s, 0), (s, s, 0), (s, 0, 0)],
+        "left": [(0, 0, 0), (0, 0, s), (0, s, s), (0, s, 0)],
+        "right": [(s, 0, 0), (s, s, 0), (s, s, s), (s, 0, s)],
+    }
+    materials = {"floor": "white", "ceiling": "white", "back": "white", "front": "white",
+                 "left": "red", "right": "green"}
+    for name, quad in quads.items():
+        lines.append(f"o {name}")
+        lines.append(f"usemtl {materials[name]}")
+        lines += [f"v {x:.4f} {y:.4f} {z:.4f}" for x, y, z in quad]
+        # Wound to face into the box.
+        lines.append(f"f {count + 3} {count + 2} {count + 1} {count}")
+        count += 4
+    # The light: a panel just under the ceiling, facing down.
+    lines.append("o light")
+    lines.append("usemtl light")
+    h = s - 1.0
+    for x, z in [(400, 400), (400, 600), (600, 600), (600, 400)]:
+        lines.append(f"v {x:.4f} {h:.4f} {z:.4f}")
+    lines.append(f"f {count + 3} {count + 2} {count + 1} {count}")
+    count += 4
+    for n, (i, j, k) in enumerate(cells[: a.spheres]):
+        r = cell * rng.uniform(0.15, 0.33)
+        c = [50.0 + (q + 0.5) * cell + rng.uniform(-1, 1) * (cell / 2 - r - 1.0) for q in (i, j, k)]
+        lines.append(f"o sphere{n}")
+        lines.append("usemtl grey")
+        lines += [f"v {c[0] + r * x:.4f} {c[1] + r * y:.4f} {c[2] + r * z:.4f}" for x, y, z in unit_verts]
+        lines += [f"f {count + p} {count + q} {count + w}" for p, q, w in unit_faces]
+        count += len(unit_verts)
+    with open(os.path.join(a.out, "spheres.obj"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    with open(os.path.join(a.out, "spheres.mtl"), "w") as f:
+        f.write("newmtl white\nKd 0.75 0.75 0.75\n"
+                "newmtl red\nKd 0.63 0.06 0.04\n"
+                "newmtl green\nKd 0.15 0.48 0.09\n"
+                "newmtl grey\nKd 0.5 0.5 0.5\n"
+                "newmtl light\nKd 0.78 0.78 0.78\nKe 20 20 20\n")
+    triangles = 2 * 6 + 2 + a.spheres * len(unit_faces)
+    with open(os.path.join(a.out, "spheres.toml"), "w") as f:
+        f.write(f"# Generated by scripts/generate-spheres.py {a.out} --spheres {a.spheres} "
+                f"--subdivisions {a.subdivisions} --seed {a.seed}: {triangles} triangles.\n"
+                'mesh = "spheres.obj"\n\n[camera]\neye = [500.0, 500.0, 5.0]\n'
+                "target = [500.0, 500.0, 1000.0]\nup = [0.0, 1.0, 0.0]\nfov_y = 70.0\n")
+    print(f"{a.out}/spheres.toml: {triangles} triangles")
+
+
+if __name__ == "__main__":
+    main()
