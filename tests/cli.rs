@@ -517,17 +517,30 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
     assert!(o.status.success(), "{}", stderr(&o));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir_render.path().join("report.json")).unwrap()).unwrap();
+    // And the path tracer's, at a quarter of the samples (at least one) and the same seed.
+    let dir_path = tempfile::tempdir().unwrap();
+    let mut path = vec!["render", "--out", dir_path.path().to_str().unwrap(), "--mode", "path"];
+    path.extend_from_slice(&small);
+    let o = espelho(&path);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let path: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir_path.path().join("report.json")).unwrap()).unwrap();
+    let path_rays =
+        ["camera_rays", "bounce_rays", "shadow_rays"].iter().map(|k| path[k].as_u64().unwrap()).sum::<u64>();
     let rows = bench["rows"].as_array().unwrap();
-    // Every backend's rows (two passes at one thread and at every core) and build.
+    // Every backend's rows (three passes at one thread and at every core) and build.
     for backend in backends() {
-        assert!(rows.iter().filter(|r| r["backend"] == backend.as_str()).count() >= 2, "{backend}");
+        assert!(rows.iter().filter(|r| r["backend"] == backend.as_str()).count() >= 3, "{backend}");
         assert!(bench["builds"].as_array().unwrap().iter().any(|b| b["backend"] == backend.as_str()), "{backend}");
     }
     let view_rays =
         report["view_pass"]["camera_rays"].as_u64().unwrap() + report["view_pass"]["reflected_rays"].as_u64().unwrap();
     for row in rows {
-        let expected = if row["pass"].as_str().unwrap().starts_with("first") {
+        let pass = row["pass"].as_str().unwrap();
+        let expected = if pass.starts_with("first") {
             report["first_pass"]["visibility_rays"].as_u64().unwrap()
+        } else if pass.starts_with("path") {
+            path_rays
         } else {
             view_rays
         };
@@ -536,6 +549,9 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
             (row["renderer_rays_per_second"].as_f64().unwrap(), row["bare_rays_per_second"].as_f64().unwrap());
         assert!(renderer > 0.0 && bare > 0.0, "{row}");
         assert!((row["ratio"].as_f64().unwrap() - renderer / bare).abs() < 1e-9, "{row}");
+        // The time in calls is a share of the pass's.
+        let share = row["share_in_calls"].as_f64().unwrap();
+        assert!(share > 0.0 && share <= 1.0 + 1e-9, "{row}");
     }
     assert_eq!(bench["mode_rounds"], 2);
     // Every mode once for the scene, then `off` and `flux` without its mirrors: the

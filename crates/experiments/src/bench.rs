@@ -128,12 +128,14 @@ impl PassTimes {
     const UNSET: PassTimes =
         PassTimes { pass: f64::INFINITY, timed_pass: f64::INFINITY, in_calls: f64::INFINITY, bare: f64::INFINITY };
 
-    /// The best of each timing.
+    /// The best of each timing (the time in calls from the same run as the best
+    /// timed pass, so that it stays a share of it).
     fn best(self, other: PassTimes) -> PassTimes {
+        let timed = if other.timed_pass < self.timed_pass { other } else { self };
         PassTimes {
             pass: self.pass.min(other.pass),
-            timed_pass: self.timed_pass.min(other.timed_pass),
-            in_calls: self.in_calls.min(other.in_calls),
+            timed_pass: timed.timed_pass,
+            in_calls: timed.in_calls,
             bare: self.bare.min(other.bare),
         }
     }
