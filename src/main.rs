@@ -8,7 +8,7 @@ use std::sync::atomic::Ordering;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, Args, CommandFactory, FromArgMatches, Parser, Subcommand};
-use espelho_experiments::{bench, compare, metrics, mirrors_study, stability};
+use espelho_experiments::{bench, compare, metrics, mirrors_study, stability, traversal};
 use espelho_pipeline::render::RenderRequest;
 use espelho_pipeline::{Flags, SceneArgs, INTERRUPTED};
 
@@ -37,6 +37,8 @@ enum Command {
     Compare(compare::CompareArgs),
     /// The stability battery: stiff, extreme and degenerate cases against exact answers (Markdown, JSON).
     Stability(stability::StabilityArgs),
+    /// The traversal study's plots and tables from `bench --json` runs, one per scene (scripts/traversal-study.sh).
+    TraversalReport(traversal::TraversalArgs),
 }
 
 /// `espelho render`: every stage's settings apply.
@@ -101,6 +103,7 @@ fn main() -> ExitCode {
         Command::Metrics(args) => metrics::run(&args),
         Command::Compare(args) => compare::run(&args, given),
         Command::Stability(args) => stability::run(&args),
+        Command::TraversalReport(args) => traversal::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

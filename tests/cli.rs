@@ -895,26 +895,36 @@ fn compare_produces_every_file_and_a_report_that_renders() {
 
 #[test]
 fn stability_writes_its_report_and_rejects_unknown_groups() {
-    let dir = tempfile::tempdir().unwrap();
-    let o = espelho(&["stability", "--only", "contact", "--out", dir.path().to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("stability.json")).unwrap()).unwrap();
-    let cases = json.as_array().unwrap();
-    assert!(cases.len() >= 5);
-    for case in cases {
-        assert_eq!(case["group"], "contact");
-        for key in ["case", "stresses", "expected", "error", "bound", "bounded", "residual", "shots", "seconds"] {
-            assert!(!case[key].is_null(), "no `{key}` in {case}");
+    // The contact group, over a backend other than the default (the battery's own
+    // tests run every group over every traversal; here the flag is what is tested).
+    for backend in ["bvh4"] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().to_str().unwrap();
+        let o = espelho(&["stability", "--only", "contact", "--backend", backend, "--out", out]);
+        assert!(o.status.success(), "{backend}: {}", stderr(&o));
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("stability.json")).unwrap()).unwrap();
+        let cases = json.as_array().unwrap();
+        assert!(cases.len() >= 5);
+        for case in cases {
+            assert_eq!(case["group"], "contact");
+            for key in ["case", "stresses", "expected", "error", "bound", "bounded", "residual", "shots", "seconds"] {
+                assert!(!case[key].is_null(), "no `{key}` in {case}");
+            }
+            assert_eq!(case["error"]["non_finite"], 0);
         }
-        assert_eq!(case["error"]["non_finite"], 0);
+        let md = std::fs::read_to_string(dir.path().join("stability.md")).unwrap();
+        assert!(md.contains(&format!("over the `{backend}` backend")), "{md}");
+        assert!(md.contains("| contact | receiver touching the shooter: interior vertices |"), "{md}");
+        assert!(!md.contains("**no**"), "{backend}: {md}");
     }
-    let md = std::fs::read_to_string(dir.path().join("stability.md")).unwrap();
-    assert!(md.contains("| contact | receiver touching the shooter: interior vertices |"), "{md}");
-    assert!(!md.contains("**no**"), "{md}");
+    let dir = tempfile::tempdir().unwrap();
     let bad = espelho(&["stability", "--only", "gravity", "--out", dir.path().to_str().unwrap()]);
     assert_eq!(bad.status.code(), Some(1));
     assert!(stderr(&bad).contains("--only: unknown group `gravity`"), "{}", stderr(&bad));
+    let bad = espelho(&["stability", "--backend", "optix", "--out", dir.path().to_str().unwrap()]);
+    assert_eq!(bad.status.code(), Some(1));
+    assert!(stderr(&bad).contains("--backend: unknown backend `optix` (expected one of: embree"), "{}", stderr(&bad));
 }
 
 #[test]

@@ -77,6 +77,8 @@ struct Timed {
 struct BuildRow {
     backend: &'static str,
     seconds: f64,
+    /// What the backend holds for the mesh (`RayCaster::memory_bytes`).
+    memory_bytes: u64,
 }
 
 /// One full first-pass solve to `--solve-to`.
@@ -383,12 +385,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         .scene
         .backend
         .split(',')
-        .map(|name| {
-            Backend::from_name(name.trim()).ok_or_else(|| {
-                let names: Vec<&str> = Backend::EVERY.iter().map(|b| b.name()).collect();
-                format!("--backend: unknown backend `{}` (expected a list of: {})", name.trim(), names.join(", "))
-            })
-        })
+        .map(|name| Backend::parse(name.trim()).map_err(|e| format!("--backend: {e}")))
         .collect::<Result<_, _>>()?;
     let mut scene_args = args.scene.clone();
     scene_args.backend = backends[0].name().to_string();
@@ -551,8 +548,14 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
             }
         }
     }
-    let builds: Vec<BuildRow> =
-        casters.iter().map(|timed| BuildRow { backend: timed.backend.name(), seconds: timed.build_seconds }).collect();
+    let builds: Vec<BuildRow> = casters
+        .iter()
+        .map(|timed| BuildRow {
+            backend: timed.backend.name(),
+            seconds: timed.build_seconds,
+            memory_bytes: timed.own.as_deref().unwrap_or(caster).memory_bytes(),
+        })
+        .collect();
     // The first backend's scaling (each backend's rows say its own).
     let scaling = |pass: &str| {
         let rates: Vec<f64> = rows
@@ -606,7 +609,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     }
     println!();
     for b in &report.builds {
-        println!("{}: BVH built in {:.3}s", b.backend, b.seconds);
+        println!("{}: BVH built in {:.3}s, holding {:.1} MiB", b.backend, b.seconds, b.memory_bytes as f64 / 1048576.0);
     }
     println!();
     println!(

@@ -1,7 +1,8 @@
 //! The experiments on top of the pipeline, each a command of `espelho` with its
 //! own arguments: `compare` (error against run time for every method), the
-//! `mirrors-study`, `bench` (ray rates against the bare traversal), `metrics` and
-//! the `stability` battery, with their one plotting module ([`plot`]).
+//! `mirrors-study`, `bench` (ray rates against the bare traversal), the
+//! `traversal-report` made from bench runs, `metrics` and the `stability` battery,
+//! with their one plotting module ([`plot`]).
 
 pub mod bench;
 pub mod compare;
@@ -9,6 +10,7 @@ pub mod metrics;
 pub mod mirrors_study;
 pub mod plot;
 pub mod stability;
+pub mod traversal;
 
 /// Refuses the flags of a flattened stage section that do not apply to a command
 /// (each command hides them from its `--help`): the first of `fields` that was given

@@ -19,25 +19,30 @@ pub struct StabilityArgs {
     /// Worker threads (default: all cores); the results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Ray-casting backend the cases are solved over (as `render --backend`).
+    #[arg(long, default_value = "embree")]
+    pub backend: String,
 }
 
 pub fn run(args: &StabilityArgs) -> Result<(), String> {
     if args.threads == Some(0) {
         return Err("--threads: expected at least 1, found 0".into());
     }
+    let backend = espelho_raycast::Backend::parse(&args.backend).map_err(|e| format!("--backend: {e}"))?;
     check_output_dir(&args.out)?;
     let progress = Progress::new();
     let threads = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads.unwrap_or(0))
         .build()
         .map_err(|e| format!("--threads: {e}"))?;
-    let reports = threads
-        .install(|| espelho_stability::run(&args.only, &mut |group| progress.stage(&format!("group {group}"))))?;
+    let reports = threads.install(|| {
+        espelho_stability::run(&args.only, backend, &mut |group| progress.stage(&format!("group {group}")))
+    })?;
     create_output_dir(&args.out)?;
     let json = args.out.join("stability.json");
     write_json(&json, &reports).map_err(|e| format!("{}: cannot write: {e}", json.display()))?;
     let md = args.out.join("stability.md");
-    let text = espelho_stability::markdown(&reports);
+    let text = format!("Solved over the `{}` backend.\n\n{}", backend.name(), espelho_stability::markdown(&reports));
     write_atomically(&md, |w| w.write_all(text.as_bytes()))
         .map_err(|e| format!("{}: cannot write: {e}", md.display()))?;
     let broken: Vec<String> =

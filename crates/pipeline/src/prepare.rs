@@ -67,10 +67,7 @@ pub fn check_request(request: &Request) -> Result<Backend, String> {
         return Err("--threads: expected at least 1, found 0".into());
     }
     request.flags.check().map_err(|e| e.to_string())?;
-    Backend::from_name(&request.backend).ok_or_else(|| {
-        let names: Vec<&str> = Backend::EVERY.iter().map(|b| b.name()).collect();
-        format!("--backend: unknown backend `{}` (expected one of: {})", request.backend, names.join(", "))
-    })
+    Backend::parse(&request.backend).map_err(|e| format!("--backend: {e}"))
 }
 
 /// Loads the scene named by `request`, with its warnings printed.

@@ -59,6 +59,12 @@ impl SingleRay for ObvhsCaster {
     const NAME: &'static str = "obvhs";
     type Scratch = ();
 
+    fn memory_bytes(&self) -> u64 {
+        (std::mem::size_of_val(self.bvh.nodes.as_slice())
+            + std::mem::size_of_val(self.bvh.primitive_indices.as_slice())
+            + std::mem::size_of_val(self.corners.as_slice())) as u64
+    }
+
     #[inline]
     fn closest(&self, ray: &Ray, _: &mut ()) -> Option<Hit> {
         let precomputed = Watertight::new(ray);

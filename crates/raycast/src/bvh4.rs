@@ -253,6 +253,12 @@ impl SingleRay for Bvh4Caster {
     const NAME: &'static str = "bvh4";
     type Scratch = Stacks;
 
+    fn memory_bytes(&self) -> u64 {
+        (std::mem::size_of_val(self.nodes.as_slice())
+            + std::mem::size_of_val(self.triangles.as_slice())
+            + std::mem::size_of_val(self.elements.as_slice())) as u64
+    }
+
     #[inline]
     fn closest(&self, ray: &Ray, stacks: &mut Stacks) -> Option<Hit> {
         let boxes = BoxRay::new(ray);

@@ -63,6 +63,12 @@ pub trait RayCaster: Send + Sync {
     /// Short name for reports (`"embree"`).
     fn name(&self) -> &'static str;
 
+    /// Bytes the backend holds for the mesh: its acceleration structure and its own
+    /// copy of the triangles (0 where it cannot tell).
+    fn memory_bytes(&self) -> u64 {
+        0
+    }
+
     /// Finds the closest hit of each ray. Precondition: `hits.len() == rays.len()`.
     fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]);
 

@@ -30,6 +30,9 @@ pub enum EmbreeQuery {
 pub(crate) struct EmbreeCaster {
     scene: Scene<'static>,
     query: EmbreeQuery,
+    /// Bytes Embree has allocated on this caster's device, net (its memory
+    /// monitor's count: the BVH, the geometry's buffers and the device's own).
+    allocated: std::sync::Arc<std::sync::atomic::AtomicI64>,
 }
 
 impl std::fmt::Debug for EmbreeCaster {
@@ -45,6 +48,12 @@ impl EmbreeCaster {
     pub(crate) fn new(mesh: &Mesh, query: EmbreeQuery) -> Result<EmbreeCaster, BuildError> {
         let err = |step: &'static str, e: embree3::Error| BuildError::Embree { step, detail: format!("{e:?}") };
         let device = Device::new().map_err(|e| err("creating the device", e))?;
+        let allocated = std::sync::Arc::new(std::sync::atomic::AtomicI64::new(0));
+        let count = allocated.clone();
+        device.set_memory_monitor_function(move |bytes, _post| {
+            count.fetch_add(bytes as i64, std::sync::atomic::Ordering::Relaxed);
+            true
+        });
         let mut geometry =
             device.create_geometry(GeometryKind::TRIANGLE).map_err(|e| err("creating the triangle geometry", e))?;
         // Stride 16 (a padding float per vertex): Embree reads vertices with 16-byte loads.
@@ -65,7 +74,7 @@ impl EmbreeCaster {
         scene.set_flags(SceneFlags::ROBUST);
         scene.attach_geometry(&geometry);
         scene.commit();
-        Ok(EmbreeCaster { scene, query })
+        Ok(EmbreeCaster { scene, query, allocated })
     }
 }
 
@@ -296,6 +305,10 @@ impl StagedBatch for Staged<'_> {
 impl RayCaster for EmbreeCaster {
     fn name(&self) -> &'static str {
         crate::Backend::Embree(self.query).name()
+    }
+
+    fn memory_bytes(&self) -> u64 {
+        self.allocated.load(std::sync::atomic::Ordering::Relaxed).max(0) as u64
     }
 
     fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]) {

@@ -1,9 +1,11 @@
 //! Ray casting for espelho, the crate every pass stands on: a batch interface
-//! ([`RayCaster`]) with two backends behind it (Embree 3, and the pure-Rust `obvhs`
-//! BVH with a watertight triangle test), robust ray spawning from
-//! floating-point error bounds ([`offset`]), deterministic random streams
-//! ([`sampling`]), a recording caster for benchmarks ([`record`]), and the bare
-//! traversal loops the benchmarks compare against ([`StagedBatch`]).
+//! ([`RayCaster`]) with three traversals behind it (Embree 3, in each of its ways of
+//! taking rays; the `obvhs` crate's BVH; and `bvh4`, `obvhs`'s tree in 4-wide nodes
+//! with our own SIMD traversal, both in Rust with a watertight triangle test),
+//! robust ray spawning from floating-point error bounds ([`offset`]),
+//! deterministic random streams ([`sampling`]), recording and timing casters for
+//! benchmarks ([`record`]), and the bare traversal loops the benchmarks compare
+//! against ([`StagedBatch`]).
 //!
 //! The backends' own types stay in this crate: callers see only [`Ray`], [`Hit`],
 //! [`RayCaster`] and [`Backend`].
@@ -89,6 +91,14 @@ impl Backend {
     /// form is not (`crates/raycast/tests/backends.rs` measures its misses).
     pub fn exact(self) -> bool {
         self != Backend::Embree(EmbreeQuery::Stream)
+    }
+
+    /// Parses a backend name as given on the command line, or says which there are.
+    pub fn parse(name: &str) -> Result<Backend, String> {
+        Backend::from_name(name).ok_or_else(|| {
+            let names: Vec<&str> = Backend::EVERY.iter().map(|b| b.name()).collect();
+            format!("unknown backend `{name}` (expected one of: {})", names.join(", "))
+        })
     }
 
     /// Parses a backend name as given on the command line.

@@ -12,6 +12,9 @@ pub(crate) trait SingleRay: Send + Sync {
     /// Scratch space a traversal reuses from ray to ray of a batch (its stack).
     type Scratch: Default;
 
+    /// Bytes held for the mesh (tree and triangles).
+    fn memory_bytes(&self) -> u64;
+
     /// The closest hit of `ray` in `[t_min, t_max]`, if any.
     fn closest(&self, ray: &Ray, scratch: &mut Self::Scratch) -> Option<Hit>;
 
@@ -75,6 +78,10 @@ impl<T: SingleRay> StagedBatch for Staged<'_, T> {
 impl<T: SingleRay> RayCaster for PerRay<T> {
     fn name(&self) -> &'static str {
         T::NAME
+    }
+
+    fn memory_bytes(&self) -> u64 {
+        self.0.memory_bytes()
     }
 
     fn closest_hits(&self, rays: &[Ray], _coherence: Coherence, hits: &mut [Option<Hit>]) {

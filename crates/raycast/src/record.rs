@@ -38,6 +38,10 @@ impl RayCaster for RecordingCaster<'_> {
         self.inner.name()
     }
 
+    fn memory_bytes(&self) -> u64 {
+        self.inner.memory_bytes()
+    }
+
     fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]) {
         self.keep(Query::ClosestHit(coherence), rays);
         self.inner.closest_hits(rays, coherence, hits);
@@ -89,6 +93,10 @@ impl<'a> TimingCaster<'a> {
 impl RayCaster for TimingCaster<'_> {
     fn name(&self) -> &'static str {
         self.inner.name()
+    }
+
+    fn memory_bytes(&self) -> u64 {
+        self.inner.memory_bytes()
     }
 
     fn closest_hits(&self, rays: &[Ray], coherence: Coherence, hits: &mut [Option<Hit>]) {

@@ -6,6 +6,7 @@ use std::f64::consts::PI;
 
 use espelho_radiosity::analytic::point_to_polygon;
 use espelho_radiosity::{Accumulation, MirrorMode, SolverSettings};
+use espelho_raycast::Backend;
 use espelho_scene::builder::{horizontal_rect, unit_cube_faces, ObjBuilder};
 use espelho_scene::{MeshSettings, Scene};
 use glam::DVec3;
@@ -60,11 +61,12 @@ fn furnace(rho: f64) -> Scene {
 
 /// Row sums S_v = Σ_j F(dA_v → A_j) of the furnace's vertices as the solver estimates
 /// them: with ρ = 10⁻⁶ and every element shot once, B_v = E (1 + ρ S_v) to O(ρ²).
-fn furnace_row_sums(seed: u64) -> Result<Vec<f64>, String> {
+fn furnace_row_sums(backend: Backend, seed: u64) -> Result<Vec<f64>, String> {
     let rho = 1e-6;
     let scene = furnace(rho);
     let elements = espelho_scene::Mesh::build(&scene, &edges(FURNACE_EDGE, FURNACE_EDGE)).elements.len() as u64;
     let run = Run::solve(
+        backend,
         &scene,
         edges(FURNACE_EDGE, FURNACE_EDGE),
         SolverSettings { residual: 0.0, max_shots: elements, seed, ..settings() },
@@ -84,8 +86,8 @@ struct RowSums {
 }
 
 impl RowSums {
-    fn measure() -> Result<RowSums, String> {
-        let (a, b) = (furnace_row_sums(0)?, furnace_row_sums(1)?);
+    fn measure(backend: Backend) -> Result<RowSums, String> {
+        let (a, b) = (furnace_row_sums(backend, 0)?, furnace_row_sums(backend, 1)?);
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         let all = a.iter().chain(&b);
         Ok(RowSums {
@@ -127,8 +129,8 @@ fn signed_unshot(run: &Run) -> f64 {
 /// ambient term after two sweeps, and overshooting, each bounded on what the row sums
 /// and the residual leave unexplained (`explained_mean_error`): the test is that the
 /// error is the one the theory predicts, not that it is small.
-pub fn stiff() -> Result<Vec<CaseReport>, String> {
-    let rows = RowSums::measure()?;
+pub fn stiff(backend: Backend) -> Result<Vec<CaseReport>, String> {
+    let rows = RowSums::measure(backend)?;
     let mut reports = Vec::new();
     for rho in [0.9, 0.99, 0.999] {
         let scene = furnace(rho);
@@ -175,6 +177,7 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
         // shooting cannot reach residual 1e-6 at ρ ≥ 0.99 within the shot budget;
         // overshooting does.
         let converged = Run::solve(
+            backend,
             &scene,
             mesh,
             SolverSettings { overshoot: rho > 0.9, residual: 1e-6, max_shots: 40_000, ..settings() },
@@ -201,7 +204,7 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
         r.extra.insert("target_mean_error".into(), target);
         reports.push(r);
 
-        let plain = Run::solve(&scene, mesh, SolverSettings { max_shots: 40_000, ..settings() })?;
+        let plain = Run::solve(backend, &scene, mesh, SolverSettings { max_shots: 40_000, ..settings() })?;
         reports.push(case(
             &plain,
             "plain",
@@ -211,7 +214,7 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
         ));
 
         let sweeps = 2 * plain.mesh.elements.len() as u64;
-        let early = Run::solve(&scene, mesh, SolverSettings { max_shots: sweeps, ..settings() })?;
+        let early = Run::solve(backend, &scene, mesh, SolverSettings { max_shots: sweeps, ..settings() })?;
         let mut r = case(
             &early,
             "two sweeps + ambient",
@@ -227,7 +230,8 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
         r.bound_reason = "3% on the mean (measured 1.1–1.8%): the ambient term [CCWG88] spreads the unshot power as if evenly over the enclosure, which after two sweeps it is not; battery.rs also asks that it shrink the error tenfold".into();
         reports.push(r);
 
-        let fast = Run::solve(&scene, mesh, SolverSettings { overshoot: true, max_shots: 40_000, ..settings() })?;
+        let fast =
+            Run::solve(backend, &scene, mesh, SolverSettings { overshoot: true, max_shots: 40_000, ..settings() })?;
         let mut r = case(
             &fast,
             "overshooting",
@@ -239,13 +243,13 @@ pub fn stiff() -> Result<Vec<CaseReport>, String> {
         r.extra.insert("residual_without_overshooting".into(), plain.solution.residual);
         reports.push(r);
     }
-    acceleration_in_a_non_uniform_box(&mut reports)?;
+    acceleration_in_a_non_uniform_box(backend, &mut reports)?;
     Ok(reports)
 }
 
 /// A closed box of unequal walls (ρ from 0.3 to 0.95) lit by a small ceiling emitter:
 /// overshooting and plain shooting to residual 1e-3 against the same box run to 1e-7.
-fn acceleration_in_a_non_uniform_box(reports: &mut Vec<CaseReport>) -> Result<(), String> {
+fn acceleration_in_a_non_uniform_box(backend: Backend, reports: &mut Vec<CaseReport>) -> Result<(), String> {
     let mut obj = ObjBuilder::default();
     let names = ["floor", "ceiling", "left", "right", "back", "front"];
     for (face, name) in unit_cube_faces().iter().zip(names) {
@@ -258,11 +262,12 @@ fn acceleration_in_a_non_uniform_box(reports: &mut Vec<CaseReport>) -> Result<()
          newmtl light\nKd 0 0 0\nKe 10 10 10\n",
     );
     let mesh = edges(0.25, 0.25);
-    let reference = Run::solve(&scene, mesh, SolverSettings { overshoot: true, residual: 1e-7, ..settings() })?;
+    let reference =
+        Run::solve(backend, &scene, mesh, SolverSettings { overshoot: true, residual: 1e-7, ..settings() })?;
     let compare =
         |run: &Run| ErrorStats::relative(run.radiance.iter().zip(&reference.radiance).map(|(l, r)| (l[1], r[1])));
-    let plain = Run::solve(&scene, mesh, settings())?;
-    let fast = Run::solve(&scene, mesh, SolverSettings { overshoot: true, ..settings() })?;
+    let plain = Run::solve(backend, &scene, mesh, settings())?;
+    let fast = Run::solve(backend, &scene, mesh, SolverSettings { overshoot: true, ..settings() })?;
     let bound = (
         0.03,
         Bounded::P95,
@@ -290,12 +295,13 @@ fn acceleration_in_a_non_uniform_box(reports: &mut Vec<CaseReport>) -> Result<()
 
 /// The built-in scene scaled by 1e-4 and 1e4 against itself, and one scene whose
 /// elements range from 10⁻³ to 10³ of its size.
-pub fn scale() -> Result<Vec<CaseReport>, String> {
+pub fn scale(backend: Backend) -> Result<Vec<CaseReport>, String> {
     let mut reports = Vec::new();
     let scene = Scene::builtin();
     let solver = SolverSettings { residual: 1e-2, ..settings() };
     let at = |factor: f64, seed: u64| {
         Run::solve(
+            backend,
             &scene.scaled(factor),
             edges_without_contact(110.0 * factor, 40.0 * factor),
             SolverSettings { seed, ..solver },
@@ -333,13 +339,13 @@ pub fn scale() -> Result<Vec<CaseReport>, String> {
         r.extra.insert("vertices".into(), run.mesh.positions.len() as f64);
         reports.push(r);
     }
-    reports.push(wide_range()?);
+    reports.push(wide_range(backend)?);
     Ok(reports)
 }
 
 /// A 10⁻³ emitter 1 above a unit card meshed at 0.1, over a 10³ floor of two elements:
 /// every receiver sees only the emitter, so L_v = ρ L_e F(v → emitter), exactly.
-fn wide_range() -> Result<CaseReport, String> {
+fn wide_range(backend: Backend) -> Result<CaseReport, String> {
     let mut obj = ObjBuilder::default();
     let h = 0.5e-3;
     obj.object("light").polygon("light", &horizontal_rect(0.5 - h, 0.5 + h, 0.5 - h, 0.5 + h, 1.0, true));
@@ -353,7 +359,8 @@ fn wide_range() -> Result<CaseReport, String> {
         .map_err(|e| e.to_string())?;
     // Without contact lines: the card 0.01 above the floor is one, and the floor under
     // it would not see the emitter, which this case's exact answer assumes.
-    let run = Run::solve(&scene, edges_without_contact(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
+    let run =
+        Run::solve(backend, &scene, edges_without_contact(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
     // Lambert's contour formula cancels catastrophically for a source 1e-6 of the
     // distance across; the differential form A cos θ_v cos θ_e / (π r²) is exact to
     // O((size/r)²) ≤ 1e-6 here.
@@ -382,14 +389,14 @@ fn wide_range() -> Result<CaseReport, String> {
 // Contact and grazing
 
 /// A receiver touching its shooter, a shooter seen edge-on, a mirror at grazing incidence.
-pub fn contact() -> Result<Vec<CaseReport>, String> {
+pub fn contact(backend: Backend) -> Result<Vec<CaseReport>, String> {
     let mut reports = Vec::new();
     let faces = unit_cube_faces();
     // Floor (0) lit by the wall x = 0 (2), which it touches along x = 0.
     let mut obj = ObjBuilder::default();
     obj.polygon("floor", &faces[0]).polygon("light", &faces[2]);
     let scene = obj.scene("newmtl floor\nKd 0.5 0.5 0.5\nnewmtl light\nKd 0 0 0\nKe 1 1 1\n");
-    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
+    let run = Run::solve(backend, &scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
     // The limit from inside the floor: along any direction on the shared edge, along
     // the bisector of the floor's corner at its ends (where it depends on the direction).
     let inward = |p: DVec3| {
@@ -448,7 +455,7 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
     let mut obj = ObjBuilder::default();
     obj.polygon("light", &light).polygon("wall", &wall);
     let scene = obj.scene("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl wall\nKd 0.5 0.5 0.5\n");
-    let run = Run::solve(&scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
+    let run = Run::solve(backend, &scene, edges(0.125, 0.125), SolverSettings { residual: 0.0, ..settings() })?;
     let pairs: Vec<(f64, f64)> = run
         .vertices_of(1)
         .map(|v| {
@@ -468,13 +475,13 @@ pub fn contact() -> Result<Vec<CaseReport>, String> {
     r.extra.insert("non_finite_anywhere".into(), ErrorStats::relative(pairs.iter().copied()).non_finite as f64);
     reports.push(r);
 
-    reports.extend(grazing_mirror()?);
+    reports.extend(grazing_mirror(backend)?);
     Ok(reports)
 }
 
 /// An emitter facing down at height 0.2 over a floor mirror, and a wall 10 away that
 /// sees it directly and by way of the mirror at about 88° from the mirror's normal.
-fn grazing_mirror() -> Result<Vec<CaseReport>, String> {
+fn grazing_mirror(backend: Backend) -> Result<Vec<CaseReport>, String> {
     let rho_s = 0.9;
     let light = horizontal_rect(-0.1, 0.1, 0.4, 0.6, 0.2, true);
     let image: Vec<DVec3> = light.iter().map(|p| DVec3::new(p.x, -p.y, p.z)).collect();
@@ -499,7 +506,7 @@ fn grazing_mirror() -> Result<Vec<CaseReport>, String> {
         (MirrorMode::Images, (1e-5, Bounded::Max, "1e-5 (measured 5e-10): the direct and the mirrored term are each the exact contour integral, over the emitter and over its image, and every visibility sample is clear (the image is seen wholly inside the mirror)")),
         (MirrorMode::Flux, (0.2, Bounded::Mean, "20% on the mean (measured 10%, 45% at the worst vertex): one ray per 0.1 mirror patch at 88°, whose beam spreads over wall elements 0.04 tall along a 10 long path; finite and non-negative, with the error stated")),
     ] {
-        let run = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { mirrors: mode, residual: 0.0, ..settings() })?;
+        let run = Run::solve(backend, &scene, edges(0.1, 0.1), SolverSettings { mirrors: mode, residual: 0.0, ..settings() })?;
         let pairs: Vec<(f64, f64)> = run
             .vertices_of(2)
             .map(|v| {
@@ -537,7 +544,7 @@ fn reflect_z(polygon: &[DVec3], c: f64) -> Vec<DVec3> {
 /// emitter and the floor, with mirror depth 1 to 64. The floor sees the emitter's
 /// images through alternating mirrors, all within the mirrors' extent, so its exact
 /// radiance to depth d is ρ L_e Σ_{k ≤ d} ρ_s^k F(v → image), both orders of mirrors.
-pub fn chains() -> Result<Vec<CaseReport>, String> {
+pub fn chains(backend: Backend) -> Result<Vec<CaseReport>, String> {
     let rho_s: f64 = 0.95;
     let light = horizontal_rect(1.8, 2.2, 0.3, 0.7, 1.0, true);
     let mut obj = ObjBuilder::default();
@@ -570,6 +577,7 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
     for depth in [1u32, 2, 4, 8, 16, 32, 64] {
         for mode in [MirrorMode::Images, MirrorMode::Flux] {
             let run = Run::solve(
+                backend,
                 &scene,
                 edges(0.25, 0.25),
                 SolverSettings {
@@ -635,7 +643,7 @@ pub fn chains() -> Result<Vec<CaseReport>, String> {
 /// Four islands 100 apart in one scene, each a unit floor under a 0.2 emitter, with
 /// radiances 1e-3, 1, 1e3 and 1e6: every floor vertex gets its own emitter's light and
 /// the others' across the gap, ρ L_e,k F(v → emitter k) summed exactly.
-pub fn dynamic_range() -> Result<Vec<CaseReport>, String> {
+pub fn dynamic_range(backend: Backend) -> Result<Vec<CaseReport>, String> {
     let radiances = [1e-3, 1.0, 1e3, 1e6];
     let mut obj = ObjBuilder::default();
     let mut mtl = String::from("newmtl floor\nKd 0.5 0.5 0.5\n");
@@ -653,8 +661,8 @@ pub fn dynamic_range() -> Result<Vec<CaseReport>, String> {
     let exact = |p: DVec3| -> f64 {
         lights.iter().zip(radiances).map(|(poly, l)| 0.5 * l * point_to_polygon(p, DVec3::Y, poly)).sum()
     };
-    let full = Run::solve(&scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
-    let starved = Run::solve(&scene, edges(0.1, 0.1), settings())?;
+    let full = Run::solve(backend, &scene, edges(0.1, 0.1), SolverSettings { residual: 0.0, ..settings() })?;
+    let starved = Run::solve(backend, &scene, edges(0.1, 0.1), settings())?;
     for (k, l) in radiances.iter().enumerate() {
         let island = |run: &Run| -> ErrorStats {
             ErrorStats::relative(run.vertices_of(2 * k).map(|v| (run.radiance[v][1], exact(run.mesh.positions[v]))))
@@ -683,14 +691,15 @@ pub fn dynamic_range() -> Result<Vec<CaseReport>, String> {
 // Precision
 
 /// f32 against f64 accumulation on the stiff furnaces.
-pub fn precision() -> Result<Vec<CaseReport>, String> {
+pub fn precision(backend: Backend) -> Result<Vec<CaseReport>, String> {
     let mut reports = Vec::new();
     for (rho, overshoot) in [(0.9, false), (0.99, true), (0.999, true)] {
         let scene = furnace(rho);
         let exact = 1.0 / (1.0 - rho);
         let base = SolverSettings { overshoot, residual: 1e-6, max_shots: 40_000, ..settings() };
-        let wide = Run::solve(&scene, edges(FURNACE_EDGE, FURNACE_EDGE), base)?;
+        let wide = Run::solve(backend, &scene, edges(FURNACE_EDGE, FURNACE_EDGE), base)?;
         let narrow = Run::solve(
+            backend,
             &scene,
             edges(FURNACE_EDGE, FURNACE_EDGE),
             SolverSettings { accumulation: Accumulation::F32, ..base },

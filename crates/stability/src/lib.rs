@@ -22,7 +22,7 @@ use serde::Serialize;
 pub use cases::{chains, contact, dynamic_range, precision, scale, stiff};
 
 /// A group of cases: its name and the function that runs it.
-pub type Group = (&'static str, fn() -> Result<Vec<CaseReport>, String>);
+pub type Group = (&'static str, fn(Backend) -> Result<Vec<CaseReport>, String>);
 
 /// Every group, in the order the report lists them.
 pub const GROUPS: &[Group] = &[
@@ -152,10 +152,10 @@ pub struct Run {
 }
 
 impl Run {
-    /// Meshes (edge overrides included), solves with Embree, and keeps what the cases read.
-    pub fn solve(scene: &Scene, mesh: MeshSettings, settings: SolverSettings) -> Result<Run, String> {
+    /// Meshes (edge overrides included), solves over `backend`, and keeps what the cases read.
+    pub fn solve(backend: Backend, scene: &Scene, mesh: MeshSettings, settings: SolverSettings) -> Result<Run, String> {
         let mesh = Mesh::build(scene, &mesh);
-        let caster = Backend::EMBREE.build(&mesh).map_err(|e| e.to_string())?;
+        let caster = backend.build(&mesh).map_err(|e| e.to_string())?;
         let start = Instant::now();
         let solver = Solver::new(scene, &mesh, settings);
         let solution = solver.solve(caster.as_ref(), &mut |_, _| {});
@@ -199,9 +199,9 @@ impl Run {
     }
 }
 
-/// Runs the named groups (all when `only` is empty), in [`GROUPS`] order, calling
-/// `on_group(name)` before each.
-pub fn run(only: &[String], on_group: &mut dyn FnMut(&str)) -> Result<Vec<CaseReport>, String> {
+/// Runs the named groups (all when `only` is empty) over `backend`, in [`GROUPS`]
+/// order, calling `on_group(name)` before each.
+pub fn run(only: &[String], backend: Backend, on_group: &mut dyn FnMut(&str)) -> Result<Vec<CaseReport>, String> {
     for name in only {
         if !GROUPS.iter().any(|(g, _)| g == name) {
             let names: Vec<&str> = GROUPS.iter().map(|(g, _)| *g).collect();
@@ -212,7 +212,7 @@ pub fn run(only: &[String], on_group: &mut dyn FnMut(&str)) -> Result<Vec<CaseRe
     for (name, group) in GROUPS {
         if only.is_empty() || only.iter().any(|o| o == name) {
             on_group(name);
-            reports.extend(group()?);
+            reports.extend(group(backend)?);
         }
     }
     Ok(reports)

@@ -68,7 +68,7 @@ proptest! {
             samples, seed, mirrors, overshoot, residual: 1e-3, max_shots: 300,
             max_seconds: f64::INFINITY, ..Default::default()
         };
-        let run = Run::solve(&scene, MeshSettings::elements(0.3, 0.2), settings).unwrap();
+        let run = Run::solve(espelho_raycast::Backend::EMBREE, &scene, MeshSettings::elements(0.3, 0.2), settings).unwrap();
         for l in run.radiance.iter().chain(&run.display) {
             prop_assert!(l.iter().all(|v| v.is_finite()), "non-finite radiance {l:?}");
         }
