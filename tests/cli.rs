@@ -583,6 +583,34 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
             assert!(relative.is_finite() && relative > 0.0, "{m}");
         }
     }
+    // The traversal study's report from this run: its plots, and its tables in the
+    // document's generated section, the rest of the document kept.
+    let doc = dir.path().join("study.md");
+    std::fs::write(&doc, "# Study\n\n<!-- begin generated -->\nstale table\n<!-- end generated -->\n\nReading.\n")
+        .unwrap();
+    let plots = dir.path().join("plots");
+    let (json_arg, plots_arg, doc_arg) = (json.to_str().unwrap(), plots.to_str().unwrap(), doc.to_str().unwrap());
+    let o = espelho(&["traversal-report", json_arg, "--out", plots_arg, "--doc", doc_arg]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&doc).unwrap();
+    assert!(text.starts_with("# Study\n") && text.ends_with("Reading.\n") && !text.contains("stale table"), "{text}");
+    for backend in backends() {
+        assert!(text.contains(&format!(" {backend} |")), "{backend} missing from the tables: {text}");
+    }
+    for svg in ["traversal-visibility.svg", "traversal-closest.svg", "traversal-bounces.svg", "traversal-build.svg"] {
+        assert!(std::fs::read_to_string(plots.join(svg)).unwrap().contains("<svg"), "{svg}");
+    }
+    // A document without the markers is refused before any plot is written.
+    std::fs::write(&doc, "no markers").unwrap();
+    let fresh = dir.path().join("fresh");
+    let o = espelho(&["traversal-report", json_arg, "--out", fresh.to_str().unwrap(), "--doc", doc_arg]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("expected the markers"), "{}", stderr(&o));
+    assert!(!fresh.exists());
+    // A file that is not a bench report is named.
+    let o = espelho(&["traversal-report", doc_arg]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("study.md: not JSON"), "{}", stderr(&o));
 }
 
 #[test]
