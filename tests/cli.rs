@@ -173,6 +173,13 @@ fn backends() -> Vec<String> {
     list.trim().trim_end_matches(')').split(", ").map(str::to_string).collect()
 }
 
+/// The traversals among [`backends`]: each but Embree's packet and stream forms, which
+/// share Embree's tree and traversal (the cheapest end-to-end tests run those too, and
+/// `crates/raycast/tests/backends.rs` holds them to Embree's answers ray by ray).
+fn traversals() -> Vec<String> {
+    backends().into_iter().filter(|b| !b.starts_with("embree-")).collect()
+}
+
 fn small_builtin(out: &Path, threads: &str) -> Output {
     small_builtin_with(out, threads, &[])
 }
@@ -326,85 +333,100 @@ fn render_report(args: &[&str]) -> serde_json::Value {
 
 #[test]
 fn shot_and_time_budgets_stop_the_first_pass_and_say_so() {
-    let report = render_report(&["--max-edge", "150", "--max-shots", "5"]);
-    assert_eq!(report["first_pass"]["stop_reason"], "shot_budget");
-    assert_eq!(report["first_pass"]["shots"], 5);
-    assert_eq!(report["partial"], true);
-    assert_eq!(report["partial_reason"], "shot_budget");
-    let report = render_report(&["--residual", "0", "--max-seconds", "0.5"]);
-    assert_eq!(report["first_pass"]["stop_reason"], "time_budget");
-    assert_eq!(report["partial"], true);
-    assert_eq!(report["partial_reason"], "time_budget");
-    let report = render_report(&["--max-edge", "150"]);
-    assert_eq!(report["partial"], false);
-    assert!(report["partial_reason"].is_null());
+    for backend in traversals() {
+        let b = ["--backend", backend.as_str()];
+        let report = render_report(&[&b[..], &["--max-edge", "150", "--max-shots", "5"]].concat());
+        assert_eq!(report["backend"], backend.as_str());
+        assert_eq!(report["first_pass"]["stop_reason"], "shot_budget");
+        assert_eq!(report["first_pass"]["shots"], 5);
+        assert_eq!(report["partial"], true);
+        assert_eq!(report["partial_reason"], "shot_budget");
+        let report = render_report(&[&b[..], &["--residual", "0", "--max-seconds", "0.5"]].concat());
+        assert_eq!(report["first_pass"]["stop_reason"], "time_budget");
+        assert_eq!(report["partial"], true);
+        assert_eq!(report["partial_reason"], "time_budget");
+        let report = render_report(&[&b[..], &["--max-edge", "150"]].concat());
+        assert_eq!(report["partial"], false);
+        assert!(report["partial_reason"].is_null());
+    }
 }
 
 #[test]
 fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
-    let dir = tempfile::tempdir().unwrap();
-    let o = espelho(&["render", data("warn/scene.toml").to_str().unwrap(), "--out", dir.path().to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
-    let warnings: Vec<String> =
-        report["warnings"].as_array().unwrap().iter().map(|w| w.as_str().unwrap().to_string()).collect();
-    for (line, says) in [
-        ("scene.obj:15", "vertex normals (vn) point against its winding"),
-        ("scene.obj:20", "degenerate face (zero area) dropped"),
-        ("scene.obj:25", "corners of the face that coincide with a neighbour (duplicate vertices) were merged"),
-        // Statements real files hold that a radiosity scene does not use: one warning per kind.
-        ("scene.obj:26", "`l` skipped (2 statements): lines have no area"),
-        ("scene.obj:29", "`cstype` skipped: free-form curves and surfaces are not supported"),
-        // Materials as real files have them.
-        ("scene.mtl:3", "material `white`: Kd is given again (first at line 2); the first is used"),
-        ("scene.mtl:4", "material `white`: map_Kd `wood.png` cannot be read"),
-        ("scene.mtl:17", "`bump` skipped: only diffuse texture maps (map_Kd) are used"),
-        ("scene.mtl:9", "material `paper`: Kd [1.0, 1.0, 1.0] reflects all the light it receives"),
-        ("scene.mtl", "illum 2 (highlights) is not supported: `varnish` (line 14) rendered as Lambertian"),
-        ("scene.mtl", "illum 7 (glass and refraction) is not supported: `glass` (line 11) rendered as Lambertian"),
-    ] {
-        assert!(warnings.iter().any(|w| w.contains(line) && w.contains(says)), "no `{says}` at {line}: {warnings:?}");
-        assert!(stderr(&o).contains(says), "not on stderr: {says}");
+    for backend in traversals() {
+        let dir = tempfile::tempdir().unwrap();
+        let (scene, out) = (data("warn/scene.toml"), dir.path().to_str().unwrap().to_string());
+        let o = espelho(&["render", scene.to_str().unwrap(), "--out", &out, "--backend", &backend]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+        let warnings: Vec<String> =
+            report["warnings"].as_array().unwrap().iter().map(|w| w.as_str().unwrap().to_string()).collect();
+        for (line, says) in [
+            ("scene.obj:15", "vertex normals (vn) point against its winding"),
+            ("scene.obj:20", "degenerate face (zero area) dropped"),
+            ("scene.obj:25", "corners of the face that coincide with a neighbour (duplicate vertices) were merged"),
+            // Statements real files hold that a radiosity scene does not use: one warning per kind.
+            ("scene.obj:26", "`l` skipped (2 statements): lines have no area"),
+            ("scene.obj:29", "`cstype` skipped: free-form curves and surfaces are not supported"),
+            // Materials as real files have them.
+            ("scene.mtl:3", "material `white`: Kd is given again (first at line 2); the first is used"),
+            ("scene.mtl:4", "material `white`: map_Kd `wood.png` cannot be read"),
+            ("scene.mtl:17", "`bump` skipped: only diffuse texture maps (map_Kd) are used"),
+            ("scene.mtl:9", "material `paper`: Kd [1.0, 1.0, 1.0] reflects all the light it receives"),
+            ("scene.mtl", "illum 2 (highlights) is not supported: `varnish` (line 14) rendered as Lambertian"),
+            ("scene.mtl", "illum 7 (glass and refraction) is not supported: `glass` (line 11) rendered as Lambertian"),
+        ] {
+            assert!(
+                warnings.iter().any(|w| w.contains(line) && w.contains(says)),
+                "no `{says}` at {line}: {warnings:?}"
+            );
+            assert!(stderr(&o).contains(says), "not on stderr: {says}");
+        }
+        assert_eq!(warnings.len(), 11, "{warnings:?}");
+        // Two surfaces are left (the degenerate face dropped, the merged quad kept as a triangle) beside the floor.
+        assert_eq!(report["mesh"]["surfaces"], 3);
     }
-    assert_eq!(warnings.len(), 11, "{warnings:?}");
-    // Two surfaces are left (the degenerate face dropped, the merged quad kept as a triangle) beside the floor.
-    assert_eq!(report["mesh"]["surfaces"], 3);
 }
 
 #[test]
 fn an_interrupted_render_writes_what_it_has_marked_partial() {
-    let dir = tempfile::tempdir().unwrap();
-    // Residual 0 and no budget: the first pass would run for 600 s; Ctrl-C stops it.
-    let child = Command::new(env!("CARGO_BIN_EXE_espelho"))
-        .args(["render", "--out", dir.path().to_str().unwrap(), "--residual", "0", "--max-edge", "40"])
-        .args(["--width", "32", "--height", "32", "--spp", "1"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(std::time::Duration::from_secs(3));
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
-    assert!(kill.success());
-    let started = std::time::Instant::now();
-    let output = child.wait_with_output().unwrap();
-    assert!(started.elapsed().as_secs() < 60, "Ctrl-C did not stop the first pass");
-    assert!(output.status.success(), "{}", stderr(&output));
-    assert!(stderr(&output).contains("interrupted"), "{}", stderr(&output));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
-    assert_eq!(report["partial"], true);
-    assert_eq!(report["partial_reason"], "interrupted");
-    assert_eq!(report["first_pass"]["stop_reason"], "interrupted");
-    assert!(report["first_pass"]["shots"].as_u64().unwrap() > 0);
-    // Every output is whole: the image decodes at its size, no temporary is left.
-    let (w, h, pixels) = read_exr(&dir.path().join("image.exr"));
-    assert_eq!((w, h), (32, 32));
-    assert!(pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
-    assert!(pixels.iter().flatten().any(|v| *v > 0.0));
-    let names: Vec<String> =
-        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
-    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
-    assert_eq!(names.len(), 4, "{names:?}");
+    for backend in traversals() {
+        let dir = tempfile::tempdir().unwrap();
+        // Residual 0 and no budget: the first pass would run for 600 s; Ctrl-C stops it.
+        let child = Command::new(env!("CARGO_BIN_EXE_espelho"))
+            .args(["render", "--out", dir.path().to_str().unwrap(), "--residual", "0", "--max-edge", "40"])
+            .args(["--backend", backend.as_str()])
+            .args(["--width", "32", "--height", "32", "--spp", "1"])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_secs(3));
+        let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+        assert!(kill.success());
+        let started = std::time::Instant::now();
+        let output = child.wait_with_output().unwrap();
+        assert!(started.elapsed().as_secs() < 60, "Ctrl-C did not stop the first pass");
+        assert!(output.status.success(), "{}", stderr(&output));
+        assert!(stderr(&output).contains("interrupted"), "{}", stderr(&output));
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+        assert_eq!(report["partial"], true);
+        assert_eq!(report["partial_reason"], "interrupted");
+        assert_eq!(report["first_pass"]["stop_reason"], "interrupted");
+        assert!(report["first_pass"]["shots"].as_u64().unwrap() > 0);
+        // Every output is whole: the image decodes at its size, no temporary is left.
+        let (w, h, pixels) = read_exr(&dir.path().join("image.exr"));
+        assert_eq!((w, h), (32, 32));
+        assert!(pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
+        assert!(pixels.iter().flatten().any(|v| *v > 0.0));
+        let names: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+        assert_eq!(names.len(), 4, "{names:?}");
+    }
 }
 
 /// Ctrl-C during the view pass stops it at the next tile: the image is written whole,
@@ -412,57 +434,71 @@ fn an_interrupted_render_writes_what_it_has_marked_partial() {
 #[test]
 fn an_interrupted_view_pass_writes_its_tiles_so_far_marked_partial() {
     use std::io::BufRead;
-    let dir = tempfile::tempdir().unwrap();
-    // One shot, then a view pass of about 270 million camera rays (tens of seconds on two cores).
-    let mut child = Command::new(env!("CARGO_BIN_EXE_espelho"))
-        .args(["render", "--out", dir.path().to_str().unwrap(), "--max-shots", "1", "--max-edge", "150"])
-        .args(["--width", "1024", "--height", "1024", "--spp", "256"])
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
-    let mut log = String::new();
-    for line in lines.by_ref() {
-        let line = line.unwrap();
-        log.push_str(&line);
-        log.push('\n');
-        if line.contains("first pass:") {
-            break;
+    for backend in traversals() {
+        let dir = tempfile::tempdir().unwrap();
+        // One shot, then a view pass of about 270 million camera rays (tens of seconds on two cores).
+        let mut child = Command::new(env!("CARGO_BIN_EXE_espelho"))
+            .args(["render", "--out", dir.path().to_str().unwrap(), "--max-shots", "1", "--max-edge", "150"])
+            .args(["--backend", backend.as_str()])
+            .args(["--width", "1024", "--height", "1024", "--spp", "256"])
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = std::io::BufReader::new(child.stderr.take().unwrap()).lines();
+        let mut log = String::new();
+        for line in lines.by_ref() {
+            let line = line.unwrap();
+            log.push_str(&line);
+            log.push('\n');
+            if line.contains("first pass:") {
+                break;
+            }
         }
+        assert!(log.contains("first pass:"), "{log}");
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+        assert!(kill.success());
+        let started = std::time::Instant::now();
+        for line in lines {
+            log.push_str(&line.unwrap());
+            log.push('\n');
+        }
+        let status = child.wait().unwrap();
+        assert!(started.elapsed().as_secs() < 10, "Ctrl-C did not stop the view pass:\n{log}");
+        assert!(status.success(), "{log}");
+        assert!(log.contains("view pass interrupted"), "{log}");
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+        assert_eq!(report["partial"], true);
+        assert_eq!(report["partial_reason"], "interrupted");
+        let view = &report["view_pass"];
+        let (tiles, rendered) = (view["tiles"].as_u64().unwrap(), view["tiles_rendered"].as_u64().unwrap());
+        assert_eq!(tiles, 64 * 64);
+        assert!(rendered < tiles, "{view}");
+        // Every camera ray counted is of a tile rendered: 16 x 16 pixels at 256 samples each.
+        assert_eq!(view["camera_rays"].as_u64().unwrap(), rendered * 16 * 16 * 256);
+        let (w, h, pixels) = read_exr(&dir.path().join("image.exr"));
+        assert_eq!((w, h), (1024, 1024));
+        assert!(pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
     }
-    assert!(log.contains("first pass:"), "{log}");
-    std::thread::sleep(std::time::Duration::from_millis(500));
-    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
-    assert!(kill.success());
-    let started = std::time::Instant::now();
-    for line in lines {
-        log.push_str(&line.unwrap());
-        log.push('\n');
-    }
-    let status = child.wait().unwrap();
-    assert!(started.elapsed().as_secs() < 10, "Ctrl-C did not stop the view pass:\n{log}");
-    assert!(status.success(), "{log}");
-    assert!(log.contains("view pass interrupted"), "{log}");
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
-    assert_eq!(report["partial"], true);
-    assert_eq!(report["partial_reason"], "interrupted");
-    let view = &report["view_pass"];
-    let (tiles, rendered) = (view["tiles"].as_u64().unwrap(), view["tiles_rendered"].as_u64().unwrap());
-    assert_eq!(tiles, 64 * 64);
-    assert!(rendered < tiles, "{view}");
-    // Every camera ray counted is of a tile rendered: 16 x 16 pixels at 256 samples each.
-    assert_eq!(view["camera_rays"].as_u64().unwrap(), rendered * 16 * 16 * 256);
-    let (w, h, pixels) = read_exr(&dir.path().join("image.exr"));
-    assert_eq!((w, h), (1024, 1024));
-    assert!(pixels.iter().flatten().all(|v| v.is_finite() && *v >= 0.0));
 }
 
 #[test]
 fn mirror_modes_report_their_transport_and_a_scene_without_mirrors_runs_none() {
-    for mode in ["off", "paper", "flux", "images"] {
-        let report =
-            render_report(&["--max-edge", "150", "--mirror-max-edge", "60", "--residual", "0.05", "--mirrors", mode]);
+    let modes = ["off", "paper", "flux", "images"];
+    for (mode, backend) in traversals().iter().flat_map(|b| modes.map(|m| (m, b.clone()))) {
+        let report = render_report(&[
+            "--max-edge",
+            "150",
+            "--mirror-max-edge",
+            "60",
+            "--residual",
+            "0.05",
+            "--mirrors",
+            mode,
+            "--backend",
+            &backend,
+        ]);
         let mirrors = &report["first_pass"]["mirrors"];
         if mode == "off" {
             assert!(mirrors.is_null(), "off runs no mirror transport: {mirrors}");
@@ -615,14 +651,18 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
 
 #[test]
 fn mirror_adapt_refines_until_the_landing_criterion_holds() {
-    let report =
-        render_report(&["--max-edge", "150", "--mirror-max-edge", "80", "--residual", "0.05", "--mirror-adapt"]);
-    for m in report["mesh"]["mirrors"].as_array().unwrap() {
-        let reason = m["reason"].as_str().unwrap();
-        assert!(reason.starts_with("adaptive"), "{reason}");
-        assert!(m["edge"].as_f64().unwrap() < 80.0, "refined: {m}");
-        if reason.contains("land within") {
-            assert!(m["worst_landing_gap"].as_f64().unwrap() <= 0.5);
+    for backend in traversals() {
+        let b = backend.as_str();
+        let args =
+            ["--max-edge", "150", "--mirror-max-edge", "80", "--residual", "0.05", "--mirror-adapt", "--backend", b];
+        let report = render_report(&args);
+        for m in report["mesh"]["mirrors"].as_array().unwrap() {
+            let reason = m["reason"].as_str().unwrap();
+            assert!(reason.starts_with("adaptive"), "{b}: {reason}");
+            assert!(m["edge"].as_f64().unwrap() < 80.0, "{b}: refined: {m}");
+            if reason.contains("land within") {
+                assert!(m["worst_landing_gap"].as_f64().unwrap() <= 0.5, "{b}: {m}");
+            }
         }
     }
 }
@@ -1066,38 +1106,40 @@ fn a_new_users_mistakes_are_caught_before_any_work_and_leave_nothing_behind() {
 /// set them; `--direct mesh` (the default) reports no lights.
 #[test]
 fn pixel_direct_renders_reports_its_lights_and_takes_its_own_defaults() {
-    let small = ["--max-shots", "40", "--mirrors", "images", "--mirror-depth", "2"];
-    let mesh = render_report(&small);
-    assert!(mesh["direct_lights"].is_null(), "{}", mesh["direct_lights"]);
-    assert_eq!(mesh["view_pass"]["light_rays"], 0);
-    let mut args = small.to_vec();
-    args.extend(["--direct", "pixel", "--light-samples", "2"]);
-    let pixel = render_report(&args);
-    assert_eq!(pixel["settings"]["render"]["direct"], "pixel");
-    assert_eq!(pixel["settings"]["render"]["light_samples"], 2);
-    let lights = &pixel["direct_lights"];
-    assert!(lights["emitters"].as_u64().unwrap() > 0, "{lights}");
-    assert_eq!(lights["apertures"], 2, "{lights}");
-    assert!(lights["virtual_emitters"].as_u64().unwrap() > 0, "{lights}");
-    assert_eq!(lights["max_depth"], 2, "{lights}");
-    assert!(pixel["view_pass"]["light_rays"].as_u64().unwrap() > 0);
-    assert!(pixel["phases"].as_array().unwrap().iter().any(|p| p["name"] == "direct_lights"));
-    let edge = |r: &serde_json::Value, key: &str| r["settings"]["mesh"][key].as_f64().unwrap();
-    for key in ["max_edge", "mirror_max_edge"] {
-        assert!(
-            (edge(&pixel, key) - 1.5 * edge(&mesh, key)).abs() < 1e-9,
-            "{key}: {} vs {}",
-            edge(&pixel, key),
-            edge(&mesh, key)
-        );
+    for backend in traversals() {
+        let small = ["--max-shots", "40", "--mirrors", "images", "--mirror-depth", "2", "--backend", &backend];
+        let mesh = render_report(&small);
+        assert!(mesh["direct_lights"].is_null(), "{}", mesh["direct_lights"]);
+        assert_eq!(mesh["view_pass"]["light_rays"], 0);
+        let mut args = small.to_vec();
+        args.extend(["--direct", "pixel", "--light-samples", "2"]);
+        let pixel = render_report(&args);
+        assert_eq!(pixel["settings"]["render"]["direct"], "pixel");
+        assert_eq!(pixel["settings"]["render"]["light_samples"], 2);
+        let lights = &pixel["direct_lights"];
+        assert!(lights["emitters"].as_u64().unwrap() > 0, "{lights}");
+        assert_eq!(lights["apertures"], 2, "{lights}");
+        assert!(lights["virtual_emitters"].as_u64().unwrap() > 0, "{lights}");
+        assert_eq!(lights["max_depth"], 2, "{lights}");
+        assert!(pixel["view_pass"]["light_rays"].as_u64().unwrap() > 0);
+        assert!(pixel["phases"].as_array().unwrap().iter().any(|p| p["name"] == "direct_lights"));
+        let edge = |r: &serde_json::Value, key: &str| r["settings"]["mesh"][key].as_f64().unwrap();
+        for key in ["max_edge", "mirror_max_edge"] {
+            assert!(
+                (edge(&pixel, key) - 1.5 * edge(&mesh, key)).abs() < 1e-9,
+                "{key}: {} vs {}",
+                edge(&pixel, key),
+                edge(&mesh, key)
+            );
+        }
+        assert_eq!(pixel["settings"]["solver"]["residual"], 0.01);
+        // Flags win over the pixel defaults.
+        args.extend(["--max-edge", "150", "--residual", "0.05"]);
+        let given = render_report(&args);
+        assert_eq!(edge(&given, "max_edge"), 150.0);
+        assert_eq!(given["settings"]["solver"]["residual"], 0.05);
+        // Mirrors off: the view pass follows the first pass and makes no virtual emitters.
+        let off = render_report(&["--max-shots", "10", "--mirrors", "off", "--direct", "pixel", "--backend", &backend]);
+        assert_eq!(off["direct_lights"]["virtual_emitters"], 0, "{}", off["direct_lights"]);
     }
-    assert_eq!(pixel["settings"]["solver"]["residual"], 0.01);
-    // Flags win over the pixel defaults.
-    args.extend(["--max-edge", "150", "--residual", "0.05"]);
-    let given = render_report(&args);
-    assert_eq!(edge(&given, "max_edge"), 150.0);
-    assert_eq!(given["settings"]["solver"]["residual"], 0.05);
-    // Mirrors off: the view pass follows the first pass and makes no virtual emitters.
-    let off = render_report(&["--max-shots", "10", "--mirrors", "off", "--direct", "pixel"]);
-    assert_eq!(off["direct_lights"]["virtual_emitters"], 0, "{}", off["direct_lights"]);
 }
