@@ -829,6 +829,30 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
 
 /// `compare` on a tiny scene: every file, curves that behave, and a report that
 /// loads in headless Chromium with every image it references.
+/// `compare` over each traversal but Embree's (which the test below runs in full):
+/// every method measured, every point with its rays.
+#[test]
+fn compare_runs_over_every_traversal() {
+    for backend in traversals().into_iter().filter(|b| b != "embree") {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("cmp");
+        let scene = data("good/scene.toml");
+        let (scene, out_arg) = (scene.to_str().unwrap(), out.to_str().unwrap());
+        let args = ["compare", scene, "--out", out_arg, "--budget", "2", "--width", "8", "--height", "8"];
+        let o = espelho(&[&args[..], &["--backend", &backend]].concat());
+        assert!(o.status.success(), "{backend}: {}", stderr(&o));
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+        let methods = report["methods"].as_array().unwrap();
+        assert_eq!(methods.len(), 4, "{backend}: {methods:?}");
+        let points = report["points"].as_array().unwrap();
+        for m in methods {
+            assert!(points.iter().any(|p| &p["method"] == m), "{backend}: no point of {m}");
+        }
+        assert!(points.iter().all(|p| p["rays"].as_u64().unwrap() > 0), "{backend}");
+    }
+}
+
 #[test]
 fn compare_produces_every_file_and_a_report_that_renders() {
     let dir = tempfile::tempdir().unwrap();
