@@ -1,9 +1,9 @@
-//! The pure-Rust backend (`--backend obvhs`): a compressed 8-wide BVH from the
-//! `obvhs` crate (PLOC with reinsertion), traversed with its SIMD node test, and
-//! triangles tested by the watertight algorithm of Woop, Benthin & Wald
-//! (`Watertight::intersect`), so that a ray through a shared edge or vertex finds one
-//! of its triangles, as Embree's robust mode does. Private: nothing outside this
-//! crate sees an `obvhs` type.
+//! The first pure-Rust backend (`--backend obvhs`; `bvh4.rs` is the other): a
+//! compressed 8-wide BVH from the `obvhs` crate (PLOC with reinsertion), traversed
+//! with its SIMD node test, and triangles tested by the watertight algorithm of
+//! Woop, Benthin & Wald (`Watertight::intersect`), so that a ray through a shared
+//! edge or vertex finds one of its triangles, as Embree's robust mode does. Private:
+//! nothing outside this crate sees an `obvhs` type.
 
 use espelho_scene::Mesh;
 use glam::Vec3;
