@@ -267,31 +267,33 @@ fn render_writes_every_output_with(backend: &str) {
 /// mesh as built.
 #[test]
 fn refinement_is_on_by_default_logged_reported_and_shown_in_the_mesh() {
-    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let refined = small_builtin(a.path(), "2");
-    assert!(refined.status.success(), "{}", stderr(&refined));
-    assert!(stderr(&refined).contains("refinement round 1: at residual"), "{}", stderr(&refined));
-    let plain = small_builtin_with(b.path(), "2", &["--refine", "0"]);
-    assert!(plain.status.success(), "{}", stderr(&plain));
-    let report = |dir: &Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
-    };
-    let (r, p) = (report(a.path()), report(b.path()));
-    assert!(p["first_pass"]["refinement"].is_null());
-    let rounds = r["first_pass"]["refinement"]["rounds"].as_array().unwrap();
-    assert_eq!(rounds.len(), 1);
-    let round = &rounds[0];
-    let count = |key: &str| round[key].as_u64().unwrap();
-    assert!(count("refined_for_shadow") + count("refined_for_gradient") > 0, "{round}");
-    assert_eq!(count("elements_before"), p["mesh"]["elements"].as_u64().unwrap());
-    assert_eq!(count("elements_after"), r["mesh"]["elements"].as_u64().unwrap());
-    assert!(r["mesh"]["vertices"].as_u64().unwrap() > p["mesh"]["vertices"].as_u64().unwrap());
-    assert_eq!(r["settings"]["refine"]["rounds"], 1);
-    let ply_vertices = |dir: &Path| -> String {
-        let ply = std::fs::read_to_string(dir.join("mesh.ply")).unwrap();
-        ply.lines().find_map(|l| l.strip_prefix("element vertex ").map(str::to_string)).unwrap()
-    };
-    assert_eq!(ply_vertices(a.path()), r["mesh"]["vertices"].to_string());
+    for backend in traversals() {
+        let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let refined = small_builtin_with(a.path(), "2", &["--backend", &backend]);
+        assert!(refined.status.success(), "{}", stderr(&refined));
+        assert!(stderr(&refined).contains("refinement round 1: at residual"), "{}", stderr(&refined));
+        let plain = small_builtin_with(b.path(), "2", &["--refine", "0", "--backend", &backend]);
+        assert!(plain.status.success(), "{}", stderr(&plain));
+        let report = |dir: &Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+        };
+        let (r, p) = (report(a.path()), report(b.path()));
+        assert!(p["first_pass"]["refinement"].is_null());
+        let rounds = r["first_pass"]["refinement"]["rounds"].as_array().unwrap();
+        assert_eq!(rounds.len(), 1);
+        let round = &rounds[0];
+        let count = |key: &str| round[key].as_u64().unwrap();
+        assert!(count("refined_for_shadow") + count("refined_for_gradient") > 0, "{round}");
+        assert_eq!(count("elements_before"), p["mesh"]["elements"].as_u64().unwrap());
+        assert_eq!(count("elements_after"), r["mesh"]["elements"].as_u64().unwrap());
+        assert!(r["mesh"]["vertices"].as_u64().unwrap() > p["mesh"]["vertices"].as_u64().unwrap());
+        assert_eq!(r["settings"]["refine"]["rounds"], 1);
+        let ply_vertices = |dir: &Path| -> String {
+            let ply = std::fs::read_to_string(dir.join("mesh.ply")).unwrap();
+            ply.lines().find_map(|l| l.strip_prefix("element vertex ").map(str::to_string)).unwrap()
+        };
+        assert_eq!(ply_vertices(a.path()), r["mesh"]["vertices"].to_string());
+    }
 }
 
 #[test]
