@@ -180,11 +180,7 @@ fn traversals() -> Vec<String> {
     backends().into_iter().filter(|b| !b.starts_with("embree-")).collect()
 }
 
-fn small_builtin(out: &Path, threads: &str) -> Output {
-    small_builtin_with(out, threads, &[])
-}
-
-/// [`small_builtin`] with more flags.
+/// The built-in scene, small and quick, with `more` flags.
 fn small_builtin_with(out: &Path, threads: &str, more: &[&str]) -> Output {
     let mut args = vec![
         "render",
