@@ -12,6 +12,9 @@ use espelho_experiments::{bench, compare, metrics, mirrors_study, stability, tra
 use espelho_pipeline::render::RenderRequest;
 use espelho_pipeline::{Flags, SceneArgs, INTERRUPTED};
 
+#[cfg(feature = "mpi")]
+mod mpi;
+
 #[derive(Parser, Debug)]
 #[command(
     name = "espelho",
@@ -66,9 +69,52 @@ fn given(matches: &ArgMatches) -> BTreeSet<String> {
         .collect()
 }
 
+/// How many ranks the MPI launcher that started this process says the job has
+/// (OpenMPI's and PMI's variables), `None` when no launcher started it.
+fn launched_ranks() -> Option<usize> {
+    ["OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"].iter().find_map(|name| std::env::var(name).ok()?.parse().ok())
+}
+
 fn main() -> ExitCode {
     let matches = Cli::command().get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    #[cfg(feature = "mpi")]
+    let universe = match launched_ranks().map(|_| ::mpi::initialize_with_threading(::mpi::Threading::Serialized)) {
+        None => None,
+        Some(Some((universe, threading))) if threading >= ::mpi::Threading::Serialized => Some(universe),
+        Some(_) => {
+            eprintln!("espelho: error: MPI could not be initialised with MPI_THREAD_SERIALIZED");
+            return ExitCode::FAILURE;
+        }
+    };
+    #[cfg(feature = "mpi")]
+    let job = universe.as_ref().map(mpi::MpiRanks::new);
+    #[cfg(feature = "mpi")]
+    let ranks: &dyn espelho_cluster::Ranks = match &job {
+        Some(job) => job,
+        None => &espelho_cluster::Single,
+    };
+    #[cfg(not(feature = "mpi"))]
+    let ranks: &dyn espelho_cluster::Ranks = &espelho_cluster::Single;
+    if let Some(n) = launched_ranks().filter(|&n| n > 1 && ranks.size() == 1) {
+        eprintln!(
+            "espelho: error: started by mpirun as one of {n} ranks, but this espelho was built without MPI (build it with `cargo build --release --features mpi`)"
+        );
+        return ExitCode::FAILURE;
+    }
+    if ranks.size() > 1 {
+        #[cfg(feature = "mpi")]
+        mpi::abort_on_panic(ranks.rank());
+        if !ranks.is_root() {
+            espelho_pipeline::QUIET.store(true, Ordering::Relaxed);
+        }
+        if !matches!(cli.command, Command::Render(_)) {
+            if ranks.is_root() {
+                eprintln!("espelho: error: only `render` runs on several ranks (`compare --reference-ranks N` starts its own)");
+            }
+            return ExitCode::FAILURE;
+        }
+    }
     let given = matches.subcommand().map(|(_, m)| given(m)).unwrap_or_default();
     // Only `render` stops cleanly on Ctrl-C; the other commands quit at once (their
     // outputs are written atomically, so nothing is left half-written).
@@ -92,11 +138,9 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => {
             let flags = Flags { given, ..args.flags };
-            espelho_pipeline::render::run(&RenderRequest {
-                request: args.scene.request(flags),
-                out: args.out,
-                snapshots: args.snapshots,
-            })
+            let request =
+                RenderRequest { request: args.scene.request(flags), out: args.out, snapshots: args.snapshots };
+            espelho_pipeline::render::run_on(&request, ranks)
         }
         Command::Bench(args) => bench::run(&args, given),
         Command::MirrorsStudy(args) => mirrors_study::run_study(&args, given),
@@ -107,8 +151,15 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(message) => {
+        // Rank 0 speaks for the job; another rank only of its own failure.
+        Err(message) if ranks.is_root() => {
             eprintln!("espelho: error: {message}");
+            ExitCode::FAILURE
+        }
+        Err(message) => {
+            if !message.starts_with("rank ") {
+                eprintln!("espelho: rank {}: error: {message}", ranks.rank());
+            }
             ExitCode::FAILURE
         }
     }

@@ -22,6 +22,15 @@ pub use settings::{Flags, RunSettings};
 /// no file is left half-written either way).
 pub static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
+/// Set on the ranks of an MPI job other than rank 0: they print no progress, no
+/// stage lines and no warnings (rank 0 prints them once for the job).
+pub static QUIET: AtomicBool = AtomicBool::new(false);
+
+/// Whether this process prints progress and warnings (see [`QUIET`]).
+pub fn speaks() -> bool {
+    !QUIET.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// The process's peak resident set size in bytes, from `/proc/self/status`
 /// (`VmHWM`, Linux); `None` where the system does not tell.
 pub fn peak_memory_bytes() -> Option<u64> {

@@ -85,7 +85,7 @@ pub fn load_scene(request: &Request) -> Result<Scene, String> {
         }
         None => Scene::builtin(),
     };
-    for w in &scene.warnings {
+    for w in scene.warnings.iter().filter(|_| crate::speaks()) {
         eprintln!("espelho: warning: {w}");
     }
     Ok(scene)

@@ -10,6 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 pub struct Progress {
     terminal: bool,
     start: Instant,
+    quiet: bool,
 }
 
 impl Default for Progress {
@@ -20,18 +21,22 @@ impl Default for Progress {
 
 impl Progress {
     /// Starts the clock of the stage lines; bars only when standard error is a terminal.
+    /// Silent on the quiet ranks of an MPI job ([`crate::QUIET`]).
     pub fn new() -> Progress {
-        Progress { terminal: std::io::stderr().is_terminal(), start: Instant::now() }
+        Progress { terminal: std::io::stderr().is_terminal(), start: Instant::now(), quiet: !crate::speaks() }
     }
 
     /// Logs a finished stage.
     pub fn stage(&self, message: &str) {
+        if self.quiet {
+            return;
+        }
         eprintln!("[{:7.2}s] {message}", self.start.elapsed().as_secs_f64());
     }
 
     /// A bar of `total` steps (hidden when not on a terminal).
     pub fn bar(&self, total: u64, label: &str) -> ProgressBar {
-        if !self.terminal {
+        if !self.terminal || self.quiet {
             return ProgressBar::hidden();
         }
         let bar = ProgressBar::new(total);
@@ -55,7 +60,7 @@ impl Progress {
 
     /// A spinner with a message (hidden when not on a terminal).
     pub fn spinner(&self, label: &str) -> ProgressBar {
-        if !self.terminal {
+        if !self.terminal || self.quiet {
             return ProgressBar::hidden();
         }
         let bar = ProgressBar::new_spinner();

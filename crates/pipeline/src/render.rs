@@ -6,12 +6,13 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use espelho_cluster::{Ranks, Single};
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
 use espelho_radiosity::refine::{RefinementReport, RefiningRun};
 use espelho_radiosity::{MirrorMode, Solution, Solver, StopReason};
 use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
-use espelho_view::path::{render_path, PathScene, PathSettings};
+use espelho_view::path::{render_path_on, PathScene, PathSettings};
 use espelho_view::view::{render_view_until, Image, ViewScene, ViewStats};
 use espelho_view::{DirectLights, DirectMode, RenderMode};
 
@@ -19,7 +20,7 @@ use crate::prepare::{
     check_output_dir, check_request, create_output_dir, memory_element_budget, prepare, Phase, Prepared, Request,
 };
 use crate::progress::Progress;
-use crate::report::{PathReport, Report, ReportFirstPass, ReportMesh};
+use crate::report::{PathReport, Report, ReportFirstPass, ReportMesh, ReportRanks};
 use crate::settings::RunSettings;
 
 /// What `espelho render` is asked for.
@@ -38,6 +39,14 @@ const PATH_HAS_NO_DIRECT: &str =
 /// `espelho render`: checks every flag and the output directory before any work,
 /// then runs the pipeline the mode names.
 pub fn run(r: &RenderRequest) -> Result<(), String> {
+    run_on(r, &Single)
+}
+
+/// [`run`] as one rank of a job: every rank loads and meshes the scene, the path
+/// tracer's tiles or the first pass's receivers are shared among them, and rank 0
+/// alone runs the view pass and writes the outputs. A rank that fails before the
+/// work starts stops every rank.
+pub fn run_on(r: &RenderRequest, ranks: &dyn Ranks) -> Result<(), String> {
     check_request(&r.request)?;
     let flags = &r.request.flags;
     if r.snapshots && flags.given("mode") && flags.render.mode != RenderMode::Path {
@@ -51,12 +60,12 @@ pub fn run(r: &RenderRequest) -> Result<(), String> {
     }
     check_output_dir(&r.out)?;
     let progress = Progress::new();
-    let mut p = prepare(&r.request, &progress)?;
+    let mut p = agreed(ranks, prepare(&r.request, &progress))?;
     if p.settings.render.mode == RenderMode::Path {
         if flags.given("direct") || flags.given("light_samples") {
             return Err(PATH_HAS_NO_DIRECT.into());
         }
-        return run_path(r, &mut p, &progress);
+        return run_path(r, &mut p, &progress, ranks);
     }
     if flags.given("light_samples") && p.settings.render.direct != DirectMode::Pixel {
         return Err(format!(
@@ -70,7 +79,20 @@ pub fn run(r: &RenderRequest) -> Result<(), String> {
             p.scene.source, p.settings.render.mode
         ));
     }
-    run_two_pass(r, &mut p, &progress)
+    run_two_pass(r, &mut p, &progress, ranks)
+}
+
+/// `result` where every rank succeeded; otherwise this rank's own error, or, on a
+/// rank that succeeded, which rank failed (its message is its own).
+fn agreed<T>(ranks: &dyn Ranks, result: Result<T, String>) -> Result<T, String> {
+    if ranks.size() == 1 {
+        return result;
+    }
+    let failed = ranks.all_gather_u64(&[u64::from(result.is_err())]);
+    match (result, failed.iter().position(|&f| f != 0)) {
+        (Ok(_), Some(k)) => Err(format!("rank {k} of {} failed before the work began; every rank stops", ranks.size())),
+        (result, _) => result,
+    }
 }
 
 /// The vertex radiance a first pass leaves for the view pass.
@@ -95,14 +117,19 @@ impl Shown {
 /// and the vertex radiance to show (with the ambient term when asked for). With
 /// adaptive subdivision (`[meshing] refine`), `p`'s mesh and caster become the refined
 /// ones, and the rounds' account is returned too.
+/// The receivers of every shot are shared among `ranks` ([`Solver::with_ranks`]).
 pub fn solve(
     p: &mut Prepared,
     progress: &Progress,
+    ranks: &dyn Ranks,
 ) -> Result<(Solution, Shown, Phase, Option<RefinementReport>), String> {
     let t = Instant::now();
     let working = progress.working("setting up");
-    let solver =
-        p.pool.install(|| Solver::new(&p.scene, &p.mesh, p.settings.solver)).with_interrupt(&crate::INTERRUPTED);
+    let solver = p
+        .pool
+        .install(|| Solver::new(&p.scene, &p.mesh, p.settings.solver))
+        .with_interrupt(&crate::INTERRUPTED)
+        .with_ranks(ranks);
     working.finish_and_clear();
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
     progress.stage(&format!(
@@ -136,6 +163,7 @@ pub fn solve(
             patch_edge: p.settings.mesh.patch_edge,
             build: &p.backend,
             interrupt: Some(&crate::INTERRUPTED),
+            ranks,
         };
         let mesh = std::mem::take(&mut p.mesh);
         let (scene, caster) = (&p.scene, p.caster.as_ref());
@@ -267,9 +295,13 @@ pub fn view(p: &Prepared, shown: &Shown, lights: Option<&DirectLights>, progress
     (image, stats)
 }
 
-/// First pass, view pass, outputs.
-fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<(), String> {
-    let (solution, shown, setup, refinement) = solve(p, progress)?;
+/// First pass, view pass, outputs (the view pass and the outputs on rank 0 alone).
+fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> Result<(), String> {
+    let (solution, shown, setup, refinement) = solve(p, progress, ranks)?;
+    let job = ReportRanks::gather(ranks);
+    if !ranks.is_root() {
+        return Ok(());
+    }
     p.phases.push(setup);
     p.phases.push(Phase {
         name: "first_pass",
@@ -313,6 +345,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
         scene: &p.scene.source,
         backend: p.backend.name(),
         threads: p.threads,
+        ranks: job,
         partial: partial_reason.is_some(),
         partial_reason,
         settings: &p.settings,
@@ -351,8 +384,10 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Res
     Ok(())
 }
 
-/// The reference path tracer, no first pass: image, variance, snapshots, report.
-fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<(), String> {
+/// The reference path tracer, no first pass: image, variance, snapshots, report;
+/// its tiles shared among `ranks`, whose rank 0 writes. `--max-seconds`, when
+/// given, stops it after the pass (of 1, 1, 2, 4 … samples) that ends past it.
+fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> Result<(), String> {
     let view = p.settings.view();
     let settings = PathSettings {
         width: view.width,
@@ -360,7 +395,7 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<
         spp: view.spp,
         seed: view.seed,
         max_bounces: 1024,
-        max_seconds: f64::INFINITY,
+        max_seconds: if r.request.flags.given("max_seconds") { p.settings.solver.max_seconds } else { f64::INFINITY },
         interrupt: Some(&crate::INTERRUPTED),
     };
     let exposure = p.settings.image.exposure;
@@ -370,12 +405,13 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<
     let io = |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
     let mut snapshots = Vec::new();
     let mut snapshot_error = None;
-    if r.snapshots {
+    if r.snapshots && ranks.is_root() {
         create_output_dir(&out.join("snapshots"))?;
     }
     let bar = progress.bar(0, "path tracer");
     let (image, stats) = p.pool.install(|| {
-        render_path(
+        render_path_on(
+            ranks,
             &scene,
             &camera,
             p.caster.as_ref(),
@@ -414,6 +450,10 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<
         seconds: stats.seconds,
         rays: stats.camera_rays + stats.bounce_rays + stats.shadow_rays,
     });
+    let job = ReportRanks::gather(ranks);
+    if !ranks.is_root() {
+        return Ok(());
+    }
     let t = Instant::now();
     create_output_dir(out)?;
     write_exr(&out.join("image.exr"), image.mean.width, image.mean.height, &image.mean.pixels)
@@ -430,13 +470,20 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress) -> Result<
         scene: &p.scene.source,
         backend: p.backend.name(),
         threads: p.threads,
+        ranks: job,
         mode: "path",
         width: settings.width,
         height: settings.height,
         spp: image.spp,
         requested_spp: settings.spp,
         partial: image.spp < settings.spp,
-        partial_reason: (image.spp < settings.spp).then_some("interrupted"),
+        partial_reason: (image.spp < settings.spp).then_some(
+            if settings.max_seconds.is_finite() && !crate::INTERRUPTED.load(Ordering::Relaxed) {
+                "time budget"
+            } else {
+                "interrupted"
+            },
+        ),
         seed: settings.seed,
         max_bounces: settings.max_bounces,
         exposure,

@@ -16,6 +16,7 @@ pub struct Report<'a> {
     pub scene: &'a str,
     pub backend: &'a str,
     pub threads: usize,
+    pub ranks: ReportRanks,
     /// Whether the first pass stopped before its residual target (time or shot
     /// budget, or Ctrl-C): the images show the solution so far; or a Ctrl-C stopped
     /// the view pass (`view_pass.tiles_rendered` < `tiles`): the rest is black.
@@ -33,6 +34,23 @@ pub struct Report<'a> {
     /// The process's peak resident memory when the report was written, in bytes
     /// (`VmHWM`, where the system tells).
     pub peak_memory_bytes: Option<u64>,
+}
+
+/// The ranks of the job (one without MPI) and what rank 0 sent to the others.
+#[derive(Debug, Serialize)]
+pub struct ReportRanks {
+    pub count: usize,
+    /// Bytes every rank sent in collectives so far, summed (the first pass's gains,
+    /// the path tracer's tile sums): what a network between machines would carry.
+    pub bytes_sent: u64,
+}
+
+impl ReportRanks {
+    /// What `ranks` have sent so far: a collective, every rank must call it.
+    pub fn gather(ranks: &dyn espelho_cluster::Ranks) -> ReportRanks {
+        let bytes_sent = if ranks.size() > 1 { ranks.all_sum_u64(&[ranks.bytes_sent()])[0] } else { 0 };
+        ReportRanks { count: ranks.size(), bytes_sent }
+    }
 }
 
 /// The mesh's counts.
@@ -79,6 +97,7 @@ pub struct PathReport<'a> {
     pub scene: &'a str,
     pub backend: &'a str,
     pub threads: usize,
+    pub ranks: ReportRanks,
     pub mode: &'static str,
     pub width: u32,
     pub height: u32,

@@ -122,6 +122,12 @@ impl ShotLog {
         });
     }
 
+    /// Replaces every penumbra outside `mine` with its owner's, from every rank: each
+    /// rank of a shared solve ([`crate::Solver::with_ranks`]) notes only its own receivers'.
+    pub(crate) fn share_penumbra(&mut self, ranks: &dyn espelho_cluster::Ranks, mine: std::ops::Range<usize>) {
+        self.penumbra = ranks.all_gather_f64(&self.penumbra[mine]);
+    }
+
     /// Keeps the shot just made, of `power` (Σ |ΔB| A over channels).
     pub(crate) fn keep(
         &mut self,
@@ -238,6 +244,8 @@ pub struct RefiningRun<'a> {
     /// Builds the caster of each refined mesh.
     pub build: &'a dyn BuildCaster,
     pub interrupt: Option<&'a AtomicBool>,
+    /// The ranks every round's shots are shared among ([`Solver::with_ranks`]).
+    pub ranks: &'a dyn espelho_cluster::Ranks,
 }
 
 impl std::fmt::Debug for RefiningRun<'_> {
@@ -287,6 +295,7 @@ impl RefiningRun<'_> {
             if let Some(flag) = self.interrupt {
                 solver = solver.with_interrupt(flag);
             }
+            solver = solver.with_ranks(self.ranks);
             let mut st = carried.unwrap_or_else(|| solver.start(!last));
             if last {
                 st.log = None;

@@ -237,8 +237,31 @@ pub(crate) fn unoccluded(
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
 ) -> f64 {
+    share_scale(unoccluded_parts(receivers, samples, form_factors, sent))
+}
+
+/// The share scale of [`unoccluded`] from its chunks' parts, (Σ F · A_v, receivers
+/// that see the shooter) per [`UNOCCLUDED_CHUNK`] receivers, in receiver order.
+pub(crate) fn share_scale(parts: impl IntoIterator<Item = (f64, u64)>) -> f64 {
+    let (power, seen) = parts.into_iter().fold((0.0, 0), |(p, n), (q, m)| (p + q, n + m));
+    if power > 0.0 {
+        seen as f64 / power
+    } else {
+        0.0
+    }
+}
+
+/// [`unoccluded`]'s form factors and radiosities sent, returning the parts of its
+/// share scale ([`share_scale`]): a rank's share of the receivers, starting on a
+/// chunk boundary, gives the parts the one process would.
+pub(crate) fn unoccluded_parts(
+    receivers: &[Receiver],
+    samples: &ShotSamples,
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+) -> Vec<(f64, u64)> {
     let weighted = samples.shooter.weighted();
-    let parts: Vec<(f64, u64)> = receivers
+    receivers
         .par_chunks(UNOCCLUDED_CHUNK)
         .zip(form_factors.par_chunks_mut(UNOCCLUDED_CHUNK))
         .zip(sent.par_chunks_mut(UNOCCLUDED_CHUNK))
@@ -258,17 +281,11 @@ pub(crate) fn unoccluded(
             }
             (power, seen)
         })
-        .collect();
-    let (power, seen) = parts.iter().fold((0.0, 0), |(p, n), &(q, m)| (p + q, n + m));
-    if power > 0.0 {
-        seen as f64 / power
-    } else {
-        0.0
-    }
+        .collect()
 }
 
 /// Receivers per task of [`unoccluded`]: a contour integral each, about 0.1 µs.
-const UNOCCLUDED_CHUNK: usize = 64;
+pub(crate) const UNOCCLUDED_CHUNK: usize = 64;
 
 /// Shoots the task's radiosity to every receiver, given their unoccluded form
 /// factors: writes each receiver's gain into `receipts.gains`, adds it to
@@ -280,7 +297,18 @@ pub(crate) fn shoot(
     task: &ShotTask,
     receipts: &mut Receipts,
 ) -> (u64, VisibilityCounts) {
-    let (gains, radiosity) = (receipts.gains.as_mut_slice(), receipts.radiosity.as_mut_slice());
+    shoot_into(receivers, form_factors, sent, task, &mut receipts.gains, &mut receipts.radiosity)
+}
+
+/// [`shoot`] into the gains and radiosities of `receivers` alone (slices as long as it).
+pub(crate) fn shoot_into(
+    receivers: &[Receiver],
+    form_factors: &[f64],
+    sent: &[[f64; 3]],
+    task: &ShotTask,
+    gains: &mut [[f64; 3]],
+    radiosity: &mut [[f64; 3]],
+) -> (u64, VisibilityCounts) {
     // Fixed runs of receivers, one task each, whatever the thread count, and all the
     // casting inside this one parallel region, so that no worker idles long enough
     // between shots to fall asleep.

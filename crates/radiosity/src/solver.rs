@@ -4,6 +4,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use espelho_cluster::{share, Ranks, Single};
 use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
 
@@ -16,8 +17,9 @@ use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
-use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
+use crate::shoot::{shoot, shoot_into, unoccluded, unoccluded_parts, ShotSamples, ShotTask, UNOCCLUDED_CHUNK};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
+use crate::visibility::VisibilityCounts;
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
 /// constants and the mirror transport, prepared once and used by every solve.
@@ -32,6 +34,8 @@ pub struct Solver<'a> {
     mirrors: Option<Box<dyn MirrorTransport>>,
     /// Set by another thread (a Ctrl-C handler) to stop the loop after the current shot.
     interrupt: Option<&'a AtomicBool>,
+    /// The ranks the receivers are shared among ([`Solver::with_ranks`]); one by default.
+    ranks: &'a dyn Ranks,
 }
 
 impl<'a> Solver<'a> {
@@ -54,7 +58,20 @@ impl<'a> Solver<'a> {
             ambient: Ambient::new(mesh),
             mirrors: mirrors::transport(settings.mirrors, scene, mesh),
             interrupt: None,
+            ranks: &Single,
         }
+    }
+
+    /// Shares every shot's receivers among `ranks` (each rank makes the shot to a
+    /// contiguous share of them, [`espelho_cluster::share`]), which then exchange
+    /// their gains: every rank holds the whole solution after every shot, and it is
+    /// bit for bit the one process's whatever the rank count (the shares start on
+    /// the boundaries of the blocks the one process works in, and everything summed
+    /// across receivers is summed in the same order). Rank 0's clock and interrupt
+    /// flag decide a stop. Every rank of `ranks` must run the same solve.
+    pub fn with_ranks(mut self, ranks: &'a dyn Ranks) -> Solver<'a> {
+        self.ranks = ranks;
+        self
     }
 
     /// Stops the progressive loop after the shot in progress once `flag` is set
@@ -207,6 +224,9 @@ impl<'a> Solver<'a> {
         let mut mirror_state = self.mirrors.as_ref().map(|m| m.begin(&mirror_context));
         let gather =
             Gather { mesh, receivers, accumulation: self.settings.accumulation, overshoot: self.settings.overshoot };
+        // This rank's receivers: all of them in one process.
+        let ranks = self.ranks;
+        let mine = share(receivers.list.len(), UNOCCLUDED_CHUNK, ranks.rank(), ranks.size());
         // Shots are short parallel regions: keep the other workers from parking between them.
         let _awake = awake::KeepAwake::start();
         let (residual, stop) = loop {
@@ -222,10 +242,19 @@ impl<'a> Solver<'a> {
             if stats.shots >= self.settings.max_shots {
                 break (residual, StopReason::ShotBudget);
             }
-            if earlier + (start.elapsed() - paused).as_secs_f64() >= self.settings.max_seconds {
+            let timed_out = earlier + (start.elapsed() - paused).as_secs_f64() >= self.settings.max_seconds;
+            let interrupted = self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed));
+            // Every rank stops at the same shot: rank 0's clock and flag decide.
+            let (timed_out, interrupted) = if ranks.size() > 1 {
+                let agreed = ranks.broadcast_u64(u64::from(timed_out) | u64::from(interrupted) << 1);
+                (agreed & 1 != 0, agreed & 2 != 0)
+            } else {
+                (timed_out, interrupted)
+            };
+            if timed_out {
                 break (residual, StopReason::TimeBudget);
             }
-            if self.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed)) {
+            if interrupted {
                 break (residual, StopReason::Interrupted);
             }
             let patch = mesh.patches.elements_of(best);
@@ -259,7 +288,19 @@ impl<'a> Solver<'a> {
                 *total += b * patch_area;
             }
             let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, unshot_emission, best) };
-            let share_scale = unoccluded(&receivers.list, &samples, &mut form_factors, &mut sent);
+            let share_scale = if ranks.size() == 1 {
+                unoccluded(&receivers.list, &samples, &mut form_factors, &mut sent)
+            } else {
+                let parts = unoccluded_parts(
+                    &receivers.list[mine.clone()],
+                    &samples,
+                    &mut form_factors[mine.clone()],
+                    &mut sent[mine.clone()],
+                );
+                let power: Vec<f64> = parts.iter().map(|p| p.0).collect();
+                let seen: Vec<u64> = parts.iter().map(|p| p.1).collect();
+                crate::shoot::share_scale(ranks.all_gather_f64(&power).into_iter().zip(ranks.all_gather_u64(&seen)))
+            };
             let task = ShotTask {
                 caster,
                 samples: &samples,
@@ -269,7 +310,19 @@ impl<'a> Solver<'a> {
                 share_scale,
                 per_element: self.settings.samples,
             };
-            let (rays, counts) = shoot(&receivers.list, &form_factors, &sent, &task, &mut receipts);
+            let (rays, counts) = if ranks.size() == 1 {
+                shoot(&receivers.list, &form_factors, &sent, &task, &mut receipts)
+            } else {
+                let local = shoot_into(
+                    &receivers.list[mine.clone()],
+                    &form_factors[mine.clone()],
+                    &sent[mine.clone()],
+                    &task,
+                    &mut receipts.gains[mine.clone()],
+                    &mut receipts.radiosity[mine.clone()],
+                );
+                exchange_gains(ranks, mine.clone(), &mut receipts, self.settings.accumulation, local)
+            };
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
             let fraction = direct_fraction(emission, shot_radiosity);
@@ -331,6 +384,10 @@ impl<'a> Solver<'a> {
             }
         };
         stats.seconds = earlier + (start.elapsed() - paused).as_secs_f64();
+        if let Some(log) = log.as_mut().filter(|_| ranks.size() > 1) {
+            // Each rank noted its own receivers' penumbras: refinement needs them all.
+            log.share_penumbra(ranks, mine.clone());
+        }
         let vertex_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.radiosity);
         let vertex_direct_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.direct);
         let mirrors = self.mirrors.as_ref().zip(mirror_state).map(|(m, ms)| {
@@ -387,6 +444,33 @@ pub(crate) struct SolveState {
     pub(crate) mirrors: Option<MirrorReport>,
     /// The shots, for refinement, when recorded.
     pub(crate) log: Option<ShotLog>,
+}
+
+/// After a shot made by every rank to its share `mine` of the receivers: the gains
+/// of the others' shares into `receipts` (added to their radiosity exactly as their
+/// own rank added them), and the rays and counts of every rank, `local` this one's.
+fn exchange_gains(
+    ranks: &dyn Ranks,
+    mine: std::ops::Range<usize>,
+    receipts: &mut Receipts,
+    accumulation: crate::settings::Accumulation,
+    local: (u64, VisibilityCounts),
+) -> (u64, VisibilityCounts) {
+    let own: Vec<f64> = receipts.gains[mine.clone()].iter().flatten().copied().collect();
+    let all = ranks.all_gather_f64(&own);
+    for (i, g) in all.chunks_exact(3).enumerate() {
+        if mine.contains(&i) {
+            continue;
+        }
+        receipts.gains[i] = [g[0], g[1], g[2]];
+        let b = &mut receipts.radiosity[i];
+        for c in 0..3 {
+            b[c] = accumulation.store(b[c] + g[c]);
+        }
+    }
+    let (rays, c) = local;
+    let sum = ranks.all_sum_u64(&[rays, c.single, c.pilot_agreed, c.pilot_refined, c.full]);
+    (sum[0], VisibilityCounts { single: sum[1], pilot_agreed: sum[2], pilot_refined: sum[3], full: sum[4] })
 }
 
 /// The share of a shot of radiosity `shot` that is its shooter's own `emission`, per

@@ -33,6 +33,7 @@ fn refining_solve(
         patch_edge: mesh_settings.patch_edge,
         build: &backend,
         interrupt: None,
+        ranks: &espelho_cluster::Single,
     };
     run.solve(scene, mesh, caster.as_ref(), &mut |_, _| {}, &mut |_| {}).unwrap()
 }

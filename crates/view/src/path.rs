@@ -23,6 +23,7 @@ use std::f64::consts::PI;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
+use espelho_cluster::{Ranks, Single};
 use espelho_scene::{MaterialKind, Mesh};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -309,7 +310,27 @@ pub fn render_path(
     snapshot: &mut dyn FnMut(&PathImage),
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> (PathImage, PathStats) {
+    render_path_on(&Single, scene, camera, caster, settings, snapshot, progress)
+}
+
+/// [`render_path`] shared among `ranks`: each renders the tiles whose number is its
+/// rank modulo their count (interleaved, so that costly parts of the image are
+/// shared), and after every pass sends its tiles' sums to rank 0, which alone
+/// holds the image, calls `snapshot` and returns it whole. Each pixel's samples are
+/// the same whoever renders them, so rank 0's image is bit for bit the one process's.
+/// Rank 0 decides when to stop (time budget, interrupt) and the others follow.
+/// Elsewhere than on rank 0 the image returned holds nothing; the counts are every rank's.
+pub fn render_path_on(
+    ranks: &dyn Ranks,
+    scene: &PathScene,
+    camera: &PinholeCamera,
+    caster: &dyn RayCaster,
+    settings: &PathSettings,
+    snapshot: &mut dyn FnMut(&PathImage),
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> (PathImage, PathStats) {
     let start = Instant::now();
+    let (rank, size) = (ranks.rank(), ranks.size());
     let (w, h) = (settings.width, settings.height);
     let mut sums: Sums = vec![[[0.0; 3]; 2]; (w * h) as usize];
     let counters = [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)];
@@ -324,16 +345,19 @@ pub fn render_path(
         passes.push((planned, planned + batch));
         planned += batch;
     }
-    let total_work = (tiles as usize * passes.len()) as u64;
+    let mine: Vec<u32> = (0..tiles).filter(|&t| t as usize % size == rank).collect();
+    let total_work = (mine.len() * passes.len()) as u64;
     let mut image = None;
+    let mut counts = [0u64; 4];
     for (first, last) in passes {
         let interrupted = settings.interrupt.is_some_and(|flag| flag.load(Ordering::Relaxed));
-        if image.is_some() && (interrupted || start.elapsed().as_secs_f64() >= settings.max_seconds) {
+        let stop = image.is_some() && (interrupted || start.elapsed().as_secs_f64() >= settings.max_seconds);
+        if if size > 1 { ranks.agree(stop) } else { stop } {
             break;
         }
-        let tile_sums: Vec<Vec<[[f64; 3]; 2]>> = (0..tiles)
-            .into_par_iter()
-            .map(|tile| {
+        let tile_sums: Vec<Vec<[[f64; 3]; 2]>> = mine
+            .par_iter()
+            .map(|&tile| {
                 let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
                 let mut local = Counters::default();
                 let mut out = Vec::new();
@@ -366,30 +390,50 @@ pub fn render_path(
                 out
             })
             .collect();
-        for (tile, values) in tile_sums.into_iter().enumerate() {
-            let tile = tile as u32;
+        let local_counts = counters.each_ref().map(|c| c.load(Ordering::Relaxed));
+        let add = |sums: &mut Sums, tile: u32, values: &mut dyn Iterator<Item = [[f64; 3]; 2]>| {
             let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
-            let tw = TILE.min(w - x0);
-            for (i, v) in values.into_iter().enumerate() {
-                let (x, y) = (x0 + i as u32 % tw, y0 + i as u32 / tw);
-                let s = &mut sums[(y * w + x) as usize];
+            let (tw, th) = (TILE.min(w - x0), TILE.min(h - y0));
+            for i in 0..tw * th {
+                let v = values.next().expect("a sum for every pixel of the tile");
+                let s = &mut sums[((y0 + i / tw) * w + x0 + i % tw) as usize];
                 for k in 0..2 {
                     for c in 0..3 {
                         s[k][c] += v[k][c];
                     }
                 }
             }
+        };
+        if size == 1 {
+            for (&tile, values) in mine.iter().zip(tile_sums) {
+                add(&mut sums, tile, &mut values.into_iter());
+            }
+            counts = local_counts;
+        } else {
+            let flat: Vec<f64> = tile_sums.iter().flatten().flat_map(|s| s.iter().flatten().copied()).collect();
+            counts.copy_from_slice(&ranks.all_sum_u64(&local_counts));
+            let Some(all) = ranks.gather_f64(&flat) else {
+                image = Some(finish(&sums, w, h, last));
+                continue;
+            };
+            // Rank by rank, each rank's tiles in order, six numbers a pixel.
+            let mut values = all.chunks_exact(6).map(|v| [[v[0], v[1], v[2]], [v[3], v[4], v[5]]]);
+            for from in 0..size {
+                for tile in (0..tiles).filter(|&t| t as usize % size == from) {
+                    add(&mut sums, tile, &mut values);
+                }
+            }
         }
         let mut current = finish(&sums, w, h, last);
-        current.rays = counters[0..3].iter().map(|c| c.load(Ordering::Relaxed)).sum();
+        current.rays = counts[0..3].iter().sum();
         snapshot(&current);
         image = Some(current);
     }
     let stats = PathStats {
-        camera_rays: counters[0].load(Ordering::Relaxed),
-        bounce_rays: counters[1].load(Ordering::Relaxed),
-        shadow_rays: counters[2].load(Ordering::Relaxed),
-        capped_paths: counters[3].load(Ordering::Relaxed),
+        camera_rays: counts[0],
+        bounce_rays: counts[1],
+        shadow_rays: counts[2],
+        capped_paths: counts[3],
         seconds: start.elapsed().as_secs_f64(),
     };
     (image.unwrap_or_else(|| finish(&sums, w, h, 0)), stats)
