@@ -1,0 +1,144 @@
+//! The passes shared among the ranks of a job give the one process's bits, with
+//! ranks simulated by threads (`ThreadRanks`, the same collectives as MPI): the
+//! path tracer's image, the first pass's solution with mirrors, patches and
+//! adaptive subdivision, and rank 0's word on when to stop. `tests/mpi.rs` runs
+//! the program itself under `mpirun` (feature `mpi`).
+
+use std::sync::atomic::AtomicBool;
+
+use espelho_cluster::{Ranks, ThreadRanks};
+use espelho_radiosity::refine::RefiningRun;
+use espelho_radiosity::{Solution, Solver, SolverSettings, StopReason};
+use espelho_raycast::{each_backend, Backend};
+use espelho_scene::{Mesh, MeshSettings, RefineSettings, Scene};
+use espelho_view::camera::PinholeCamera;
+use espelho_view::path::{render_path_on, PathImage, PathScene, PathSettings};
+
+/// The built-in scene's mesh, coarse, with patches and contact lines as the program makes them.
+fn mesh_settings() -> MeshSettings {
+    MeshSettings { patch_edge: 160.0, contact_lines: true, ..MeshSettings::elements(80.0, 40.0) }
+}
+
+/// The path tracer's image of the built-in scene on `ranks` (rank 0's; the others' are empty).
+fn trace(backend: Backend, ranks: &dyn Ranks, interrupt: Option<&'static AtomicBool>) -> PathImage {
+    let scene = Scene::builtin();
+    let mesh = Mesh::build(&scene, &mesh_settings());
+    let caster = backend.build(&mesh).unwrap();
+    let camera = PinholeCamera::new(&scene.camera, 40, 24);
+    let settings = PathSettings {
+        width: 40,
+        height: 24,
+        spp: 8,
+        seed: 3,
+        max_bounces: 1024,
+        max_seconds: f64::INFINITY,
+        interrupt,
+    };
+    let path_scene = PathScene::new(&mesh);
+    render_path_on(ranks, &path_scene, &camera, caster.as_ref(), &settings, &mut |_| {}, &|_, _| {}).0
+}
+
+#[test]
+fn the_path_tracer_on_two_and_three_ranks_gives_the_one_process_bits() {
+    each_backend(|backend| {
+        let one = trace(backend, &espelho_cluster::Single, None);
+        for size in [2, 3] {
+            let images = ThreadRanks::run(size, |ranks| trace(backend, ranks, None));
+            assert_eq!(images[0], one, "{backend:?}, {size} ranks: rank 0's image");
+            for other in &images[1..] {
+                assert_eq!(other.spp, one.spp, "every rank ran every pass");
+            }
+        }
+    });
+}
+
+static NEVER: AtomicBool = AtomicBool::new(false);
+static AT_ONCE: AtomicBool = AtomicBool::new(true);
+
+#[test]
+fn rank_zero_decides_when_the_path_tracer_stops() {
+    let backend = Backend::EMBREE;
+    let one = trace(backend, &espelho_cluster::Single, None);
+    // Rank 1 is interrupted, rank 0 is not: every pass is made.
+    let images =
+        ThreadRanks::run(2, |ranks| trace(backend, ranks, Some(if ranks.rank() == 0 { &NEVER } else { &AT_ONCE })));
+    assert_eq!(images[0], one);
+    // Rank 0 is interrupted: every rank stops after the first pass.
+    let images =
+        ThreadRanks::run(2, |ranks| trace(backend, ranks, Some(if ranks.rank() == 0 { &AT_ONCE } else { &NEVER })));
+    assert!(images.iter().all(|i| i.spp == 1), "{:?}", images.iter().map(|i| i.spp).collect::<Vec<_>>());
+}
+
+/// The first pass of the built-in scene (mirror transport by flux) on `ranks`.
+fn first_pass(backend: Backend, ranks: &dyn Ranks, interrupt: &AtomicBool) -> Solution {
+    let scene = Scene::builtin();
+    let mesh = Mesh::build(&scene, &mesh_settings());
+    let caster = backend.build(&mesh).unwrap();
+    let settings = SolverSettings { residual: 1e-2, overshoot: true, keep_direct: true, ..Default::default() };
+    Solver::new(&scene, &mesh, settings)
+        .with_interrupt(interrupt)
+        .with_ranks(ranks)
+        .solve(caster.as_ref(), &mut |_, _| {})
+}
+
+#[test]
+fn the_first_pass_on_two_and_three_ranks_gives_the_one_process_bits() {
+    each_backend(|backend| {
+        let one = first_pass(backend, &espelho_cluster::Single, &NEVER);
+        assert!(one.stats.shots > 20 && one.mirrors.is_some());
+        for size in [2, 3] {
+            let solutions = ThreadRanks::run(size, |ranks| first_pass(backend, ranks, &NEVER));
+            for (rank, s) in solutions.iter().enumerate() {
+                let at = format!("{backend:?}, rank {rank} of {size}");
+                assert_eq!(s.vertex_radiosity, one.vertex_radiosity, "{at}");
+                assert_eq!(s.vertex_direct_radiosity, one.vertex_direct_radiosity, "{at}");
+                assert_eq!(s.element_unshot, one.element_unshot, "{at}");
+                assert_eq!((s.residual, s.stats.shots), (one.residual, one.stats.shots), "{at}");
+                // Every rank's rays, counted once.
+                assert_eq!(s.stats.visibility_rays, one.stats.visibility_rays, "{at}");
+                assert_eq!(s.stats.visibility, one.stats.visibility, "{at}");
+            }
+        }
+    });
+}
+
+#[test]
+fn rank_zero_decides_when_the_first_pass_stops() {
+    let backend = Backend::EMBREE;
+    let one = first_pass(backend, &espelho_cluster::Single, &NEVER);
+    let flags = |rank: usize, stopped: usize| if rank == stopped { &AT_ONCE } else { &NEVER };
+    let solutions = ThreadRanks::run(2, |ranks| first_pass(backend, ranks, flags(ranks.rank(), 1)));
+    assert_eq!(solutions[0].vertex_radiosity, one.vertex_radiosity, "rank 1's interrupt is not the job's");
+    let solutions = ThreadRanks::run(2, |ranks| first_pass(backend, ranks, flags(ranks.rank(), 0)));
+    for s in &solutions {
+        assert_eq!((s.stop, s.stats.shots), (StopReason::Interrupted, 0));
+    }
+}
+
+#[test]
+fn adaptive_subdivision_on_two_ranks_gives_the_one_process_mesh_and_bits() {
+    each_backend(|backend| {
+        let run = |ranks: &dyn Ranks| {
+            let scene = Scene::builtin();
+            let settings = mesh_settings();
+            let mesh = Mesh::build(&scene, &settings);
+            let caster = backend.build(&mesh).unwrap();
+            let refine = RefineSettings { rounds: 2, tolerance: 0.5, min_edge: 10.0, max_elements: None };
+            let run = RefiningRun {
+                settings: SolverSettings { residual: 1e-2, ..Default::default() },
+                refine,
+                patch_edge: settings.patch_edge,
+                build: &backend,
+                interrupt: None,
+                ranks,
+            };
+            let refined = run.solve(&scene, mesh, caster.as_ref(), &mut |_, _| {}, &mut |_| {}).unwrap();
+            (refined.mesh.elements.len(), refined.solution.vertex_radiosity, refined.report.rounds.len())
+        };
+        let one = run(&espelho_cluster::Single);
+        assert!(one.2 > 0, "the scene is refined");
+        for (rank, result) in ThreadRanks::run(2, |ranks| run(ranks)).into_iter().enumerate() {
+            assert_eq!(result, one, "{backend:?}, rank {rank}");
+        }
+    });
+}
