@@ -2,14 +2,21 @@
 # Installs what espelho needs beyond Rust: Debian's Embree 3 (libembree-dev,
 # 3.13.5 on Debian 12), a C++ compiler (g++, for the FLIP metric's C++ source),
 # and with --tests also Debian's Chromium, which the test
-# suite uses to check that compare's report.html renders. Does nothing for what
+# suite uses to check that compare's report.html renders, and with --mpi
+# OpenMPI and libclang for the `mpi` feature. Does nothing for what
 # is already there. Fails loudly when something cannot be installed: the Embree
 # backend is not optional, and the tests never skip.
 set -eu
 packages="libembree-dev g++"
-if [ "${1:-}" = "--tests" ]; then
-    packages="$packages chromium"
-fi
+for option in "$@"; do
+    case "$option" in
+        --tests) packages="$packages chromium" ;;
+        # OpenMPI (mpirun, and its headers for rsmpi) and libclang, with which rsmpi
+        # reads those headers: what `cargo build --features mpi` needs.
+        --mpi) packages="$packages libopenmpi-dev openmpi-bin libclang-dev" ;;
+        *) echo "espelho setup: unknown option $option (expected --tests or --mpi)" >&2; exit 2 ;;
+    esac
+done
 missing=""
 for p in $packages; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then

@@ -737,6 +737,25 @@ fn path_mode_writes_with(backend: &str) {
 }
 
 #[test]
+fn path_mode_stops_at_the_time_budget_after_a_whole_pass() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let o = espelho(
+        &["render", "--mode", "path", "--out", out, "--width", "16", "--height", "12"]
+            .into_iter()
+            .chain(["--spp", "65536", "--max-seconds", "0.001"])
+            .collect::<Vec<_>>(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    // The budget is checked between passes of 1, 1, 2, 4 … samples.
+    let spp = report["spp"].as_u64().unwrap();
+    assert!(spp.is_power_of_two() && spp < 65536 && report["partial"] == true, "{report}");
+    assert_eq!(report["partial_reason"], "time budget");
+}
+
+#[test]
 fn metrics_compares_two_renders_and_writes_an_error_map() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
