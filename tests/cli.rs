@@ -756,6 +756,32 @@ fn path_mode_stops_at_the_time_budget_after_a_whole_pass() {
 }
 
 #[test]
+fn compare_refuses_bad_reference_ranks_and_reports_a_launcher_that_fails() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("c");
+    let o = out.to_str().unwrap();
+    let exr = dir.path().join("ref.exr");
+    for (args, expected) in [
+        (vec!["--reference-ranks", "0"], "--reference-ranks: expected at least 1 rank, found 0"),
+        (
+            vec!["--reference-ranks", "2", "--reference", exr.to_str().unwrap()],
+            "--reference-ranks: the reference is given",
+        ),
+    ] {
+        let run = espelho(&[&["compare", "--out", o][..], &args].concat());
+        assert!(!run.status.success() && stderr(&run).contains(expected), "{}", stderr(&run));
+    }
+    let run = Command::new(env!("CARGO_BIN_EXE_espelho"))
+        .args(["compare", "--out", o, "--budget", "2", "--width", "8", "--height", "8", "--reference-ranks", "2"])
+        .env("ESPELHO_MPIRUN", "false")
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    assert!(stderr(&run).contains("--reference-ranks 2: `false -np 2"), "{}", stderr(&run));
+    assert!(!out.join("reference.exr").exists() && !out.join("compare.json").exists());
+}
+
+#[test]
 fn metrics_compares_two_renders_and_writes_an_error_map() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));

@@ -170,3 +170,32 @@ fn other_commands_refuse_to_run_on_several_ranks() {
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert_eq!(stderr.matches("only `render` runs on several ranks").count(), 1, "{stderr}");
 }
+
+#[test]
+fn compare_has_its_reference_path_traced_on_two_ranks() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("compare");
+    let args = ["compare", "--out", out.to_str().unwrap(), "--budget", "4", "--width", "16", "--height", "12"];
+    let run = Command::new(BIN)
+        .args(args)
+        .args(["--reference-ranks", "2", "--threads", "1"])
+        .env("ESPELHO_MPIRUN", "mpirun --oversubscribe")
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .output()
+        .unwrap();
+    ok(&run, "compare --reference-ranks 2");
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("path traced on 2 ranks"), "{stderr}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
+    let info = &report["reference_info"];
+    assert_eq!(info["ranks"], 2, "{info}");
+    assert!(info["spp"].as_u64().unwrap() >= 1);
+    assert!(out.join("reference.exr").exists() && out.join("reference-variance.exr").exists());
+    assert!(!out.join("reference-ranks").exists(), "the ranks' render is moved into the cache");
+    // The cache serves the next compare, which starts no ranks.
+    let again = Command::new(BIN).args(args).output().unwrap();
+    ok(&again, "compare again");
+    assert!(String::from_utf8_lossy(&again.stderr).contains("reusing the cached reference"));
+}

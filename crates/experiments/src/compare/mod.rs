@@ -40,6 +40,12 @@ pub struct CompareArgs {
     /// A reference image (OpenEXR) instead of a path-traced one.
     #[arg(long)]
     pub reference: Option<std::path::PathBuf>,
+    /// Path-trace the reference on this many MPI ranks: runs `mpirun -np N espelho
+    /// render --mode path …` (an espelho built with `--features mpi`; `ESPELHO_MPIRUN`
+    /// names another launcher). The image is the one process's, bit for bit, at the
+    /// samples the budget allows.
+    #[arg(long, value_name = "N")]
+    pub reference_ranks: Option<usize>,
 }
 
 /// The metrics of an image against the reference, FLIP included.
@@ -60,6 +66,13 @@ struct ReferenceInfo {
     seed: u64,
     spp: u32,
     seconds: f64,
+    /// The ranks it was path traced on (one in this process; absent from older caches).
+    #[serde(default = "one_rank")]
+    ranks: usize,
+}
+
+fn one_rank() -> usize {
+    1
 }
 
 /// A first-pass method: its name, mirror mode, whether eye rays reflect, and where
@@ -80,6 +93,13 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     )?;
     if !(args.budget.is_finite() && args.budget > 0.0) {
         return Err(format!("--budget: expected a positive number of seconds, found {}", args.budget));
+    }
+    match (args.reference_ranks, &args.reference) {
+        (Some(0), _) => return Err("--reference-ranks: expected at least 1 rank, found 0".into()),
+        (Some(_), Some(path)) => {
+            return Err(format!("--reference-ranks: the reference is given (--reference {})", path.display()))
+        }
+        _ => {}
     }
     check_output_dir(&args.out)?;
     let flags = Flags { given, ..args.flags.clone() };
@@ -138,7 +158,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
             (pixels, path.display().to_string(), None, variance)
         }
         None => {
-            let made = cached_or_new_reference(&p, &args.out, 0.4 * args.budget, &progress)?;
+            let made = cached_or_new_reference(&p, args, 0.4 * args.budget, &progress)?;
             (made.pixels, "reference.exr".to_string(), Some(made.info), made.variance)
         }
     };
@@ -256,10 +276,11 @@ struct CachedReference {
 /// The reference path-traced image, from the cache in `out` when it matches the settings.
 fn cached_or_new_reference(
     p: &Prepared,
-    out: &Path,
+    args: &CompareArgs,
     seconds: f64,
     progress: &Progress,
 ) -> Result<CachedReference, String> {
+    let out = args.out.as_path();
     let seed = p.settings.view().seed ^ 0x5245_4645_5245_4e43; // independent of the path method's samples
     let (exr, json) = (out.join("reference.exr"), out.join("reference.json"));
     let variance_exr = out.join("reference-variance.exr");
@@ -274,6 +295,9 @@ fn cached_or_new_reference(
                 return Ok(CachedReference { pixels, info, variance });
             }
         }
+    }
+    if let Some(ranks) = args.reference_ranks {
+        return reference_on_ranks(p, args, ranks, seed, seconds, progress);
     }
     let settings = PathSettings {
         width: p.settings.view().width,
@@ -295,6 +319,7 @@ fn cached_or_new_reference(
         seed,
         spp: image.spp,
         seconds: stats.seconds,
+        ranks: 1,
     };
     write_exr(&exr, settings.width, settings.height, &image.mean.pixels)
         .map_err(|e| format!("{}: {e}", exr.display()))?;
@@ -303,6 +328,76 @@ fn cached_or_new_reference(
     write_json(&json, &info).map_err(|e| format!("{}: {e}", json.display()))?;
     progress.stage(&format!("reference: path traced at {} spp in {:.1}s", image.spp, stats.seconds));
     Ok(CachedReference { pixels: image.mean.pixels, info, variance: Some(image.variance.pixels) })
+}
+
+/// The reference path traced by `ranks` ranks of `mpirun -np N espelho render --mode
+/// path` (the launcher `ESPELHO_MPIRUN` names, `mpirun` by default) into `out`'s
+/// `reference-ranks/`, then cached like compare's own.
+fn reference_on_ranks(
+    p: &Prepared,
+    args: &CompareArgs,
+    ranks: usize,
+    seed: u64,
+    seconds: f64,
+    progress: &Progress,
+) -> Result<CachedReference, String> {
+    let out = args.out.join("reference-ranks");
+    let program = std::env::current_exe().map_err(|e| format!("--reference-ranks: cannot find this program: {e}"))?;
+    let launcher = std::env::var("ESPELHO_MPIRUN").unwrap_or_else(|_| "mpirun".into());
+    let mut words = launcher.split_whitespace();
+    let Some(first) = words.next() else {
+        return Err("ESPELHO_MPIRUN: expected a launcher command, found nothing".into());
+    };
+    let (view, mesh) = (p.settings.view(), &p.settings.mesh);
+    let mut command = std::process::Command::new(first);
+    command.args(words).args(["-np", &ranks.to_string()]).arg(&program).arg("render");
+    if let Some(scene) = &args.scene.scene {
+        command.arg(scene);
+    }
+    command.args(["--backend", &args.scene.backend, "--mode", "path"]);
+    command.args(["--width", &view.width.to_string(), "--height", &view.height.to_string()]);
+    command.args(["--spp", &(1u32 << 20).to_string(), "--seed", &seed.to_string()]);
+    command.args(["--max-seconds", &seconds.to_string(), "--max-edge", &mesh.max_edge.to_string()]);
+    command.args(["--mirror-max-edge", &mesh.mirror_max_edge.to_string()]);
+    if let Some(threads) = args.scene.threads {
+        command.args(["--threads", &threads.to_string()]);
+    }
+    command.arg("--out").arg(&out);
+    progress.stage(&format!("reference: path tracing on {ranks} ranks ({launcher} -np {ranks} … render --mode path)"));
+    let run = command.output().map_err(|e| format!("--reference-ranks: cannot run `{launcher}`: {e}"))?;
+    if !run.status.success() {
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        let tail: Vec<&str> = stderr.lines().rev().take(12).collect();
+        return Err(format!(
+            "--reference-ranks {ranks}: `{launcher} -np {ranks} {} render …` failed ({}):\n{}",
+            program.display(),
+            run.status,
+            tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+        ));
+    }
+    let report: serde_json::Value = std::fs::read_to_string(out.join("report.json"))
+        .ok()
+        .and_then(|text| serde_json::from_str(&text).ok())
+        .ok_or_else(|| format!("{}: the ranks' render left no report", out.join("report.json").display()))?;
+    let (w, h, pixels) = read_exr(&out.join("image.exr"))?;
+    let variance = read_variance(&out.join("variance.exr"), w, h);
+    let info = ReferenceInfo {
+        scene: p.scene.source.clone(),
+        width: w,
+        height: h,
+        seed,
+        spp: report["spp"].as_u64().unwrap_or(0) as u32,
+        seconds: report["seconds"].as_f64().unwrap_or(0.0),
+        ranks,
+    };
+    let (exr, json) = (args.out.join("reference.exr"), args.out.join("reference.json"));
+    for (from, to) in [("image.exr", exr.clone()), ("variance.exr", args.out.join("reference-variance.exr"))] {
+        std::fs::rename(out.join(from), &to).map_err(|e| format!("{}: {e}", to.display()))?;
+    }
+    write_json(&json, &info).map_err(|e| format!("{}: {e}", json.display()))?;
+    std::fs::remove_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+    progress.stage(&format!("reference: path traced on {ranks} ranks at {} spp in {:.1}s", info.spp, info.seconds));
+    Ok(CachedReference { pixels, info, variance })
 }
 
 /// The variance image at `path` when there is one of `width` × `height` (else none:
