@@ -117,6 +117,10 @@ pub struct ThreadRanks {
 impl ThreadRanks {
     /// Runs `job` on `size` ranks, one thread each, and returns each rank's result in
     /// rank order. Precondition: `size ≥ 1`. A panic on any rank is raised here.
+    ///
+    /// Each rank runs in a rayon pool of its own of one thread, as each process of
+    /// an MPI job has its own pool: ranks sharing one pool could wait on each
+    /// other, one blocked in a collective while holding workers the other needs.
     pub fn run<T: Send>(size: usize, job: impl Fn(&ThreadRanks) -> T + Sync) -> Vec<T> {
         let exchange = Arc::new(Exchange { slots: Mutex::new(vec![Vec::new(); size]), barrier: Barrier::new(size) });
         std::thread::scope(|scope| {
@@ -124,7 +128,10 @@ impl ThreadRanks {
                 .map(|rank| {
                     let ranks = ThreadRanks { rank, size, exchange: exchange.clone(), sent: AtomicU64::new(0) };
                     let job = &job;
-                    scope.spawn(move || job(&ranks))
+                    scope.spawn(move || {
+                        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a rayon pool");
+                        pool.install(|| job(&ranks))
+                    })
                 })
                 .collect();
             handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()

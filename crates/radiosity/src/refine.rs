@@ -340,6 +340,7 @@ impl RefiningRun<'_> {
                 &receivers,
                 new_caster.as_ref(),
                 &mut entry,
+                self.ranks,
             );
             entry.power_after = diffuse_power(&receivers, &next.radiosity);
             entry.seconds = t.elapsed().as_secs_f64();
@@ -435,6 +436,7 @@ fn carry_over(
     receivers: &Receivers,
     caster: &dyn RayCaster,
     entry: &mut RefinementRound,
+    ranks: &dyn espelho_cluster::Ranks,
 ) -> SolveState {
     let mesh = &refined.mesh;
     let mut log = state.log.expect("a refining round logs its shots");
@@ -476,22 +478,31 @@ fn carry_over(
     }
     entry.new_vertices = refined.vertex_parents.iter().filter(|p| p.is_some()).count();
     entry.regathered_shots = needed.iter().filter(|l| !l.is_empty()).count();
-    // Each shot made again to the receivers that need it: (receiver, gain, penumbra), sorted.
-    let made: Vec<Vec<(u32, [f64; 3], f64)>> = needed
+    // Each shot made again to the receivers that need it: (receiver, gain, penumbra),
+    // sorted. Shared among ranks shot by shot (each shot's result is the same
+    // whoever makes it), then exchanged.
+    let (rank, size) = (ranks.rank(), ranks.size());
+    let mut rays = 0;
+    let mut made: Vec<Vec<(u32, [f64; 3], f64)>> = needed
         .into_iter()
         .enumerate()
         .map(|(s, mut list)| {
             list.sort_unstable();
             list.dedup();
-            if list.is_empty() {
+            if list.is_empty() || s % size != rank {
                 return Vec::new();
             }
             let chosen: Vec<Receiver> = list.iter().map(|&i| receivers.list[i as usize]).collect();
-            let (gains, rays, shades) = remake(settings, &log.shots[s], &chosen, caster);
-            entry.regather_rays += rays;
+            let (gains, cast, shades) = remake(settings, &log.shots[s], &chosen, caster);
+            rays += cast;
             list.iter().zip(gains).zip(shades).map(|((&i, g), p)| (i, g, p)).collect()
         })
         .collect();
+    if size > 1 {
+        exchange_made(ranks, &mut made);
+        rays = ranks.all_sum_u64(&[rays])[0];
+    }
+    entry.regather_rays += rays;
     let at = |s: u32, i: usize| {
         let list = &made[s as usize];
         let k = list.binary_search_by_key(&(i as u32), |m| m.0).expect("made for every receiver that needs it");
@@ -543,6 +554,27 @@ fn carry_over(
     };
     log.penumbra = penumbra;
     SolveState { radiosity, direct, unshot, unshot_emission, log: Some(log), ..state }
+}
+
+/// Every rank's shots made again (rank k made shots k, k + size, …; the others
+/// are empty here) into `made`, on every rank: per shot its number, its count, and
+/// five numbers per receiver (index, gain, penumbra), all exact in f64.
+fn exchange_made(ranks: &dyn espelho_cluster::Ranks, made: &mut [Vec<(u32, [f64; 3], f64)>]) {
+    let mut flat = Vec::new();
+    for (s, list) in made.iter().enumerate().filter(|(s, l)| s % ranks.size() == ranks.rank() && !l.is_empty()) {
+        flat.extend([s as f64, list.len() as f64]);
+        for &(i, g, p) in list {
+            flat.extend([i as f64, g[0], g[1], g[2], p]);
+        }
+    }
+    let all = ranks.all_gather_f64(&flat);
+    let mut at = 0;
+    while at < all.len() {
+        let (s, n) = (all[at] as usize, all[at + 1] as usize);
+        let entries = &all[at + 2..at + 2 + 5 * n];
+        made[s] = entries.chunks_exact(5).map(|e| (e[0] as u32, [e[1], e[2], e[3]], e[4])).collect();
+        at += 2 + 5 * n;
+    }
 }
 
 /// Makes `shot` again to `receivers` alone: their gains, the rays cast, and their penumbras.

@@ -220,6 +220,7 @@ impl<'a> Solver<'a> {
             receivers,
             accumulation: self.settings.accumulation,
             max_depth: self.settings.mirror_depth,
+            ranks: self.ranks,
         };
         let mut mirror_state = self.mirrors.as_ref().map(|m| m.begin(&mirror_context));
         let gather =

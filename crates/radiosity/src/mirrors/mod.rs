@@ -138,6 +138,8 @@ pub(crate) struct MirrorContext<'a> {
     pub(crate) accumulation: Accumulation,
     /// Most mirror reflections along one path.
     pub(crate) max_depth: u32,
+    /// The ranks that share the visibility of a shooter's mirror patches ([`paths`]).
+    pub(crate) ranks: &'a dyn espelho_cluster::Ranks,
 }
 
 /// One shot as mirror transport sees it.

@@ -253,7 +253,11 @@ impl CentreRays {
             })
             .collect();
         // (How the patches spent their rays is not counted: the counts are the direct transfer's.)
-        let mut cast: u64 = pairs
+        // Shared among ranks in runs of whole chunks, then exchanged: the visible
+        // factors, and the rays every rank cast.
+        let (ranks, size) = (ctx.ranks, ctx.ranks.size());
+        let mine = espelho_cluster::share(pairs.len(), PATCH_CHUNK, ranks.rank(), size);
+        let mut cast: u64 = pairs[mine.clone()]
             .par_chunks_mut(PATCH_CHUNK)
             .with_max_len(1)
             .map_init(Batch::default, |batch, chunk| {
@@ -275,11 +279,16 @@ impl CentreRays {
                 )
             })
             .sum();
+        let visible: Vec<f64> = if size == 1 {
+            pairs.iter().map(Pair::visible_form_factor).collect()
+        } else {
+            cast = ranks.all_sum_u64(&[cast])[0];
+            ranks.all_gather_f64(&pairs[mine].iter().map(Pair::visible_form_factor).collect::<Vec<_>>())
+        };
 
         let mut paths = Vec::new();
         let mut alive = Vec::new();
-        for pair in &pairs {
-            let form_factor = pair.visible_form_factor();
+        for (pair, &form_factor) in pairs.iter().zip(&visible) {
             if form_factor <= 0.0 {
                 continue;
             }
