@@ -68,6 +68,63 @@ pub fn share(count: usize, block: usize, rank: usize, size: usize) -> Range<usiz
     (first * block).min(count)..(last * block).min(count)
 }
 
+/// `count` items in blocks of `block` dealt to the ranks in turn (block `b` to rank
+/// `b mod size`): a share in which every rank gets some of every part of a list,
+/// so that work that grows along it (furniture after walls) is spread evenly.
+#[derive(Debug, Clone, Copy)]
+pub struct Dealt {
+    pub count: usize,
+    pub block: usize,
+    pub rank: usize,
+    pub size: usize,
+}
+
+impl Dealt {
+    /// `count` items in blocks of `block` (at least one), as `ranks` deal them.
+    pub fn new(count: usize, block: usize, ranks: &dyn Ranks) -> Dealt {
+        Dealt { count, block: block.max(1), rank: ranks.rank(), size: ranks.size() }
+    }
+
+    /// Whether block `b` is this rank's.
+    pub fn owns(&self, b: usize) -> bool {
+        b % self.size == self.rank
+    }
+
+    /// The items of block `b`.
+    pub fn block_range(&self, b: usize) -> Range<usize> {
+        (b * self.block).min(self.count)..((b + 1) * self.block).min(self.count)
+    }
+
+    /// This rank's items of `values` (`width` values an item), block after block.
+    pub fn own<T: Copy>(&self, values: &[T], width: usize) -> Vec<T> {
+        let blocks = self.count.div_ceil(self.block);
+        (0..blocks)
+            .filter(|&b| self.owns(b))
+            .flat_map(|b| {
+                let r = self.block_range(b);
+                values[r.start * width..r.end * width].iter().copied()
+            })
+            .collect()
+    }
+
+    /// Every rank's [`Dealt::own`], concatenated in rank order (an all-gather of
+    /// them), put back in item order.
+    pub fn reassemble<T: Copy + Default>(&self, all: &[T], width: usize) -> Vec<T> {
+        let blocks = self.count.div_ceil(self.block);
+        let mut out = vec![T::default(); self.count * width];
+        let mut at = 0;
+        for rank in 0..self.size {
+            for b in (rank..blocks).step_by(self.size) {
+                let r = self.block_range(b);
+                let n = r.len() * width;
+                out[r.start * width..r.end * width].copy_from_slice(&all[at..at + n]);
+                at += n;
+            }
+        }
+        out
+    }
+}
+
 /// One process, one rank: every collective is a copy.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Single;
@@ -199,6 +256,19 @@ mod tests {
                 let (lo, hi) = (lens.iter().min().unwrap(), lens.iter().max().unwrap());
                 assert!(hi - lo <= 1, "blocks per rank {lens:?}");
             }
+        }
+    }
+
+    #[test]
+    fn dealt_blocks_reassemble_in_item_order() {
+        for (count, size) in [(0, 2), (5, 3), (1000, 2), (1000, 3), (1023, 4)] {
+            let values: Vec<u64> = (0..2 * count as u64).collect();
+            let results = ThreadRanks::run(size, |ranks| {
+                let dealt = Dealt::new(count, 16, ranks);
+                let all = ranks.all_gather_u64(&dealt.own(&values, 2));
+                dealt.reassemble(&all, 2)
+            });
+            assert!(results.iter().all(|r| *r == values), "{count} items on {size} ranks");
         }
     }
 

@@ -12,13 +12,15 @@
 //! One concept per file: the equations ([`form_factor`]), the settings, the
 //! receivers, one shot ([`shoot`]), the gather between shots ([`gather`]), the
 //! ambient term, overshooting ([`overshoot`]), the loop ([`Solver`]) and what it
-//! returns, refinement between rounds ([`refine`]); mirror transport ([`mirrors`]) and
+//! returns, refinement between rounds ([`refine`]), a shot shared among the ranks of a job
+//! (`dealt`); mirror transport ([`mirrors`]) and
 //! mirror subdivision ([`adapt`]).
 
 pub mod adapt;
 mod ambient;
 pub mod analytic;
 mod awake;
+mod dealt;
 pub mod form_factor;
 pub mod gather;
 pub mod mirrors;

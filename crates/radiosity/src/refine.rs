@@ -122,10 +122,10 @@ impl ShotLog {
         });
     }
 
-    /// Replaces every penumbra outside `mine` with its owner's, from every rank: each
+    /// Replaces every penumbra outside this rank's blocks with its owner's, from every rank: each
     /// rank of a shared solve ([`crate::Solver::with_ranks`]) notes only its own receivers'.
-    pub(crate) fn share_penumbra(&mut self, ranks: &dyn espelho_cluster::Ranks, mine: std::ops::Range<usize>) {
-        self.penumbra = ranks.all_gather_f64(&self.penumbra[mine]);
+    pub(crate) fn share_penumbra(&mut self, ranks: &dyn espelho_cluster::Ranks, dealt: &espelho_cluster::Dealt) {
+        self.penumbra = dealt.reassemble(&ranks.all_gather_f64(&dealt.own(&self.penumbra, 1)), 1);
     }
 
     /// Keeps the shot just made, of `power` (Σ |ΔB| A over channels).
@@ -332,16 +332,8 @@ impl RefiningRun<'_> {
                 power_before: diffuse_power(&solver.receivers, &st.radiosity),
                 ..RefinementRound::default()
             };
-            let mut next = carry_over(
-                &self.settings,
-                &solver.receivers,
-                st,
-                &refined,
-                &receivers,
-                new_caster.as_ref(),
-                &mut entry,
-                self.ranks,
-            );
+            let mut next =
+                carry_over(self, &solver.receivers, st, &refined, &receivers, new_caster.as_ref(), &mut entry);
             entry.power_after = diffuse_power(&receivers, &next.radiosity);
             entry.seconds = t.elapsed().as_secs_f64();
             // Refinement is first-pass work: its time counts against the budget, its rays with the shots'.
@@ -427,17 +419,18 @@ fn candidates(receivers: &Receivers, state: &SolveState, tolerance: f64) -> (Vec
 }
 
 /// The state of `state`'s solve carried to the refined mesh (see the module's
-/// documentation), with the new vertices re-gathered from the shots that need it.
+/// documentation), with the new vertices re-gathered from the shots that need it
+/// (shared among `run`'s ranks shot by shot).
 fn carry_over(
-    settings: &SolverSettings,
+    run: &RefiningRun,
     old: &Receivers,
     state: SolveState,
     refined: &espelho_scene::Refined,
     receivers: &Receivers,
     caster: &dyn RayCaster,
     entry: &mut RefinementRound,
-    ranks: &dyn espelho_cluster::Ranks,
 ) -> SolveState {
+    let (settings, ranks) = (&run.settings, run.ranks);
     let mesh = &refined.mesh;
     let mut log = state.log.expect("a refining round logs its shots");
     let mut old_of_vertex = vec![u32::MAX; mesh.positions.len()];

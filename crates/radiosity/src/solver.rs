@@ -4,12 +4,13 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use espelho_cluster::{share, Ranks, Single};
+use espelho_cluster::{Ranks, Single};
 use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
 
 use crate::ambient::{with_ambient, Ambient};
 use crate::awake;
+use crate::dealt::{shoot_dealt, unoccluded_dealt};
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
 use crate::gather::{patch_unshot, Gather};
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
@@ -17,9 +18,8 @@ use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
-use crate::shoot::{shoot, shoot_into, unoccluded, unoccluded_parts, ShotSamples, ShotTask, UNOCCLUDED_CHUNK};
+use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
-use crate::visibility::VisibilityCounts;
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
 /// constants and the mirror transport, prepared once and used by every solve.
@@ -62,8 +62,8 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// Shares every shot's receivers among `ranks` (each rank makes the shot to a
-    /// contiguous share of them, [`espelho_cluster::share`]), which then exchange
+    /// Shares every shot's receivers among `ranks` (each rank makes the shot to the
+    /// blocks of them dealt to it, [`crate::dealt`]), which then exchange
     /// their gains: every rank holds the whole solution after every shot, and it is
     /// bit for bit the one process's whatever the rank count (the shares start on
     /// the boundaries of the blocks the one process works in, and everything summed
@@ -227,7 +227,7 @@ impl<'a> Solver<'a> {
             Gather { mesh, receivers, accumulation: self.settings.accumulation, overshoot: self.settings.overshoot };
         // This rank's receivers: all of them in one process.
         let ranks = self.ranks;
-        let mine = share(receivers.list.len(), UNOCCLUDED_CHUNK, ranks.rank(), ranks.size());
+        let dealt = crate::dealt::dealt(receivers.list.len(), ranks);
         // Shots are short parallel regions: keep the other workers from parking between them.
         let _awake = awake::KeepAwake::start();
         let (residual, stop) = loop {
@@ -292,15 +292,7 @@ impl<'a> Solver<'a> {
             let share_scale = if ranks.size() == 1 {
                 unoccluded(&receivers.list, &samples, &mut form_factors, &mut sent)
             } else {
-                let parts = unoccluded_parts(
-                    &receivers.list[mine.clone()],
-                    &samples,
-                    &mut form_factors[mine.clone()],
-                    &mut sent[mine.clone()],
-                );
-                let power: Vec<f64> = parts.iter().map(|p| p.0).collect();
-                let seen: Vec<u64> = parts.iter().map(|p| p.1).collect();
-                crate::shoot::share_scale(ranks.all_gather_f64(&power).into_iter().zip(ranks.all_gather_u64(&seen)))
+                unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut form_factors, &mut sent)
             };
             let task = ShotTask {
                 caster,
@@ -314,15 +306,7 @@ impl<'a> Solver<'a> {
             let (rays, counts) = if ranks.size() == 1 {
                 shoot(&receivers.list, &form_factors, &sent, &task, &mut receipts)
             } else {
-                let local = shoot_into(
-                    &receivers.list[mine.clone()],
-                    &form_factors[mine.clone()],
-                    &sent[mine.clone()],
-                    &task,
-                    &mut receipts.gains[mine.clone()],
-                    &mut receipts.radiosity[mine.clone()],
-                );
-                exchange_gains(ranks, mine.clone(), &mut receipts, self.settings.accumulation, local)
+                shoot_dealt(&dealt, ranks, &receivers.list, &form_factors, &sent, &task, &mut receipts)
             };
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
@@ -387,7 +371,7 @@ impl<'a> Solver<'a> {
         stats.seconds = earlier + (start.elapsed() - paused).as_secs_f64();
         if let Some(log) = log.as_mut().filter(|_| ranks.size() > 1) {
             // Each rank noted its own receivers' penumbras: refinement needs them all.
-            log.share_penumbra(ranks, mine.clone());
+            log.share_penumbra(ranks, &dealt);
         }
         let vertex_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.radiosity);
         let vertex_direct_radiosity = receivers.to_vertices(mesh.positions.len(), &receipts.direct);
@@ -445,33 +429,6 @@ pub(crate) struct SolveState {
     pub(crate) mirrors: Option<MirrorReport>,
     /// The shots, for refinement, when recorded.
     pub(crate) log: Option<ShotLog>,
-}
-
-/// After a shot made by every rank to its share `mine` of the receivers: the gains
-/// of the others' shares into `receipts` (added to their radiosity exactly as their
-/// own rank added them), and the rays and counts of every rank, `local` this one's.
-fn exchange_gains(
-    ranks: &dyn Ranks,
-    mine: std::ops::Range<usize>,
-    receipts: &mut Receipts,
-    accumulation: crate::settings::Accumulation,
-    local: (u64, VisibilityCounts),
-) -> (u64, VisibilityCounts) {
-    let own: Vec<f64> = receipts.gains[mine.clone()].iter().flatten().copied().collect();
-    let all = ranks.all_gather_f64(&own);
-    for (i, g) in all.chunks_exact(3).enumerate() {
-        if mine.contains(&i) {
-            continue;
-        }
-        receipts.gains[i] = [g[0], g[1], g[2]];
-        let b = &mut receipts.radiosity[i];
-        for c in 0..3 {
-            b[c] = accumulation.store(b[c] + g[c]);
-        }
-    }
-    let (rays, c) = local;
-    let sum = ranks.all_sum_u64(&[rays, c.single, c.pilot_agreed, c.pilot_refined, c.full]);
-    (sum[0], VisibilityCounts { single: sum[1], pilot_agreed: sum[2], pilot_refined: sum[3], full: sum[4] })
 }
 
 /// The share of a shot of radiosity `shot` that is its shooter's own `emission`, per

@@ -1,0 +1,96 @@
+//! One shot shared among the ranks of a job ([`crate::Solver::with_ranks`]): the
+//! receivers dealt to the ranks in blocks ([`Dealt`]), each rank's form factors and
+//! gains for its own blocks, and the exchange that leaves every rank holding the
+//! whole shot, bit for bit as one process would have made it.
+
+use espelho_cluster::{Dealt, Ranks};
+use rayon::prelude::*;
+
+use crate::receivers::{Receipts, Receiver};
+use crate::shoot::{share_scale, shoot_into, unoccluded_parts, ShotSamples, ShotTask, UNOCCLUDED_CHUNK};
+use crate::visibility::VisibilityCounts;
+
+/// Receivers per block dealt to a rank: a whole number of the chunks the one
+/// process works in ([`UNOCCLUDED_CHUNK`], and the shot's own), so that each
+/// chunk is the same work whoever does it.
+pub(crate) const RANK_BLOCK: usize = 4 * UNOCCLUDED_CHUNK;
+
+/// The receivers of a shared solve as `ranks` deal them.
+pub(crate) fn dealt(receivers: usize, ranks: &dyn Ranks) -> Dealt {
+    Dealt::new(receivers, RANK_BLOCK, ranks)
+}
+
+/// [`crate::shoot::unoccluded`] for this rank's blocks (the others' form factors
+/// are left alone), with the share scale of every rank's, summed chunk by chunk
+/// in receiver order.
+pub(crate) fn unoccluded_dealt(
+    dealt: &Dealt,
+    ranks: &dyn Ranks,
+    receivers: &[Receiver],
+    samples: &ShotSamples,
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+) -> f64 {
+    let own: Vec<(f64, u64)> = receivers
+        .par_chunks(RANK_BLOCK)
+        .zip(form_factors.par_chunks_mut(RANK_BLOCK))
+        .zip(sent.par_chunks_mut(RANK_BLOCK))
+        .enumerate()
+        .filter(|(b, _)| dealt.owns(*b))
+        .flat_map_iter(|(_, ((r, f), s))| unoccluded_parts(r, samples, f, s))
+        .collect();
+    let power: Vec<f64> = own.iter().map(|p| p.0).collect();
+    let seen: Vec<u64> = own.iter().map(|p| p.1).collect();
+    // The parts are per chunk: blocks of RANK_BLOCK / UNOCCLUDED_CHUNK of them.
+    let chunks =
+        Dealt { count: receivers.len().div_ceil(UNOCCLUDED_CHUNK), block: RANK_BLOCK / UNOCCLUDED_CHUNK, ..*dealt };
+    let power = chunks.reassemble(&ranks.all_gather_f64(&power), 1);
+    let seen = chunks.reassemble(&ranks.all_gather_u64(&seen), 1);
+    share_scale(power.into_iter().zip(seen))
+}
+
+/// [`crate::shoot::shoot`] by every rank to its own blocks, then exchanged: every
+/// rank gets the others' gains and adds them to their radiosity as their own rank
+/// did. Returns every rank's rays and counts.
+pub(crate) fn shoot_dealt(
+    dealt: &Dealt,
+    ranks: &dyn Ranks,
+    receivers: &[Receiver],
+    form_factors: &[f64],
+    sent: &[[f64; 3]],
+    task: &ShotTask,
+    receipts: &mut Receipts,
+) -> (u64, VisibilityCounts) {
+    let accumulation = task.accumulation;
+    let (rays, c) = receivers
+        .par_chunks(RANK_BLOCK)
+        .zip(form_factors.par_chunks(RANK_BLOCK))
+        .zip(sent.par_chunks(RANK_BLOCK))
+        .zip(receipts.gains.par_chunks_mut(RANK_BLOCK))
+        .zip(receipts.radiosity.par_chunks_mut(RANK_BLOCK))
+        .enumerate()
+        .filter(|(b, _)| dealt.owns(*b))
+        .map(|(_, ((((r, f), s), g), b))| shoot_into(r, f, s, task, g, b))
+        .reduce(
+            || (0, VisibilityCounts::default()),
+            |(a, mut ca), (b, cb)| {
+                ca.add(&cb);
+                (a + b, ca)
+            },
+        );
+    let flat: Vec<f64> = receipts.gains.iter().flatten().copied().collect();
+    let all = dealt.reassemble(&ranks.all_gather_f64(&dealt.own(&flat, 3)), 3);
+    let blocks = receivers.len().div_ceil(RANK_BLOCK);
+    for b in (0..blocks).filter(|&b| !dealt.owns(b)) {
+        for i in dealt.block_range(b) {
+            let g = [all[3 * i], all[3 * i + 1], all[3 * i + 2]];
+            receipts.gains[i] = g;
+            let radiosity = &mut receipts.radiosity[i];
+            for ch in 0..3 {
+                radiosity[ch] = accumulation.store(radiosity[ch] + g[ch]);
+            }
+        }
+    }
+    let sum = ranks.all_sum_u64(&[rays, c.single, c.pilot_agreed, c.pilot_refined, c.full]);
+    (sum[0], VisibilityCounts { single: sum[1], pilot_agreed: sum[2], pilot_refined: sum[3], full: sum[4] })
+}
