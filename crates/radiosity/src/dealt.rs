@@ -7,7 +7,7 @@ use espelho_cluster::{Dealt, Ranks};
 use rayon::prelude::*;
 
 use crate::receivers::{Receipts, Receiver};
-use crate::shoot::{share_scale, shoot_into, unoccluded_parts, ShotSamples, ShotTask, UNOCCLUDED_CHUNK};
+use crate::shoot::{add_casts, share_scale, shoot_into, unoccluded_parts, ShotSamples, ShotTask, UNOCCLUDED_CHUNK};
 use crate::visibility::VisibilityCounts;
 
 /// Receivers per block dealt to a rank: a whole number of the chunks the one
@@ -71,13 +71,7 @@ pub(crate) fn shoot_dealt(
         .enumerate()
         .filter(|(b, _)| dealt.owns(*b))
         .map(|(_, ((((r, f), s), g), b))| shoot_into(r, f, s, task, g, b))
-        .reduce(
-            || (0, VisibilityCounts::default()),
-            |(a, mut ca), (b, cb)| {
-                ca.add(&cb);
-                (a + b, ca)
-            },
-        );
+        .reduce(|| (0, VisibilityCounts::default()), add_casts);
     let flat: Vec<f64> = receipts.gains.iter().flatten().copied().collect();
     let all = dealt.reassemble(&ranks.all_gather_f64(&dealt.own(&flat, 3)), 3);
     let blocks = receivers.len().div_ceil(RANK_BLOCK);

@@ -328,13 +328,16 @@ pub(crate) fn shoot_into(
                 Err(_) => shoot_chunk(task, run, &mut ShotBuffers::default(), chunk_gains, chunk_radiosity),
             })
         })
-        .reduce(
-            || (0, VisibilityCounts::default()),
-            |(a, mut ca), (b, cb)| {
-                ca.add(&cb);
-                (a + b, ca)
-            },
-        )
+        .reduce(|| (0, VisibilityCounts::default()), add_casts)
+}
+
+/// Two tasks' rays and counts, added: the reduction of every shot's tasks.
+pub(crate) fn add_casts(
+    (a, mut ca): (u64, VisibilityCounts),
+    (b, cb): (u64, VisibilityCounts),
+) -> (u64, VisibilityCounts) {
+    ca.add(&cb);
+    (a + b, ca)
 }
 
 /// A run of receivers with their unoccluded form factors.
