@@ -105,6 +105,10 @@ fn main() -> ExitCode {
     if ranks.size() > 1 {
         #[cfg(feature = "mpi")]
         mpi::abort_on_panic(ranks.rank());
+        #[cfg(feature = "mpi")]
+        if ranks.is_root() {
+            mpi::explain_termination();
+        }
         if !ranks.is_root() {
             espelho_pipeline::QUIET.store(true, Ordering::Relaxed);
         }

@@ -111,6 +111,23 @@ impl Ranks for MpiRanks {
     }
 }
 
+/// On rank 0: when mpirun stops the job (it sends SIGTERM to the ranks still
+/// running once one has died or failed), says so and exits, rather than vanishing
+/// without a word. Nothing is half-written: outputs are renamed into place whole.
+pub fn explain_termination() {
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([signal_hook::consts::SIGTERM]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if signals.forever().next().is_some() {
+            eprintln!(
+                "espelho: error: the job was stopped (SIGTERM, which mpirun sends when another rank has ended; its account is mpirun's message); no output file is left half-written"
+            );
+            std::process::exit(143);
+        }
+    });
+}
+
 /// Ends the whole job when any rank panics: the panic is printed with the rank's
 /// number and `MPI_Abort` stops every rank (mpirun then exits non-zero), rather
 /// than leaving the others waiting in a collective for ever.

@@ -160,6 +160,7 @@ fn a_rank_that_dies_ends_the_job_and_nothing_is_written() {
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("rank 1"), "the job names the rank that died: {stderr}");
+    assert!(stderr.contains("espelho: error: the job was stopped"), "rank 0 says why it ends: {stderr}");
     assert!(!out.join("image.exr").exists() && !out.join("report.json").exists(), "nothing written");
 }
 
