@@ -72,8 +72,9 @@ pub(crate) fn shoot_dealt(
         .filter(|(b, _)| dealt.owns(*b))
         .map(|(_, ((((r, f), s), g), b))| shoot_into(r, f, s, task, g, b))
         .reduce(|| (0, VisibilityCounts::default()), add_casts);
-    let flat: Vec<f64> = receipts.gains.iter().flatten().copied().collect();
-    let all = dealt.reassemble(&ranks.all_gather_f64(&dealt.own(&flat, 3)), 3);
+    // Only this rank's blocks are copied out, not the whole gains.
+    let own: Vec<f64> = dealt.own(&receipts.gains, 1).into_iter().flatten().collect();
+    let all = dealt.reassemble(&ranks.all_gather_f64(&own), 3);
     let blocks = receivers.len().div_ceil(RANK_BLOCK);
     for b in (0..blocks).filter(|&b| !dealt.owns(b)) {
         for i in dealt.block_range(b) {
