@@ -6,8 +6,11 @@
 use espelho_cluster::{Dealt, Ranks};
 use rayon::prelude::*;
 
+use crate::groups::{GroupShot, GROUP_RECEIVERS};
 use crate::receivers::{Receipts, Receiver};
-use crate::shoot::{add_casts, share_scale, shoot_into, unoccluded_parts, ShotSamples, ShotTask, UNOCCLUDED_CHUNK};
+use crate::shoot::{
+    add_casts, share_scale, shoot_into, unoccluded_parts, Grouping, ShotSamples, ShotTask, UNOCCLUDED_CHUNK,
+};
 use crate::visibility::VisibilityCounts;
 
 /// Receivers per block dealt to a rank: a whole number of the chunks the one
@@ -30,14 +33,19 @@ pub(crate) fn unoccluded_dealt(
     samples: &ShotSamples,
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
+    grouping: Option<&Grouping>,
+    grouped: &mut [GroupShot],
 ) -> f64 {
     let own: Vec<(f64, u64)> = receivers
         .par_chunks(RANK_BLOCK)
         .zip(form_factors.par_chunks_mut(RANK_BLOCK))
         .zip(sent.par_chunks_mut(RANK_BLOCK))
+        .zip(grouped.par_chunks_mut(RANK_BLOCK / GROUP_RECEIVERS))
         .enumerate()
         .filter(|(b, _)| dealt.owns(*b))
-        .flat_map_iter(|(_, ((r, f), s))| unoccluded_parts(r, samples, f, s))
+        .flat_map_iter(|(b, (((r, f), s), g))| {
+            unoccluded_parts(r, samples, f, s, grouping.map(|grouping| (grouping, b * RANK_BLOCK)), g)
+        })
         .collect();
     let power: Vec<f64> = own.iter().map(|p| p.0).collect();
     let seen: Vec<u64> = own.iter().map(|p| p.1).collect();
@@ -56,21 +64,23 @@ pub(crate) fn shoot_dealt(
     dealt: &Dealt,
     ranks: &dyn Ranks,
     receivers: &[Receiver],
-    form_factors: &[f64],
-    sent: &[[f64; 3]],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+    grouped: &[GroupShot],
     task: &ShotTask,
     receipts: &mut Receipts,
 ) -> (u64, VisibilityCounts) {
     let accumulation = task.accumulation;
     let (rays, c) = receivers
         .par_chunks(RANK_BLOCK)
-        .zip(form_factors.par_chunks(RANK_BLOCK))
-        .zip(sent.par_chunks(RANK_BLOCK))
+        .zip(form_factors.par_chunks_mut(RANK_BLOCK))
+        .zip(sent.par_chunks_mut(RANK_BLOCK))
+        .zip(grouped.par_chunks(RANK_BLOCK / GROUP_RECEIVERS))
         .zip(receipts.gains.par_chunks_mut(RANK_BLOCK))
         .zip(receipts.radiosity.par_chunks_mut(RANK_BLOCK))
         .enumerate()
         .filter(|(b, _)| dealt.owns(*b))
-        .map(|(_, ((((r, f), s), g), b))| shoot_into(r, f, s, task, g, b))
+        .map(|(_, (((((r, f), s), grouped), g), b))| shoot_into(r, f, s, grouped, task, g, b))
         .reduce(|| (0, VisibilityCounts::default()), add_casts);
     // Only this rank's blocks are copied out, not the whole gains.
     let own: Vec<f64> = dealt.own(&receipts.gains, 1).into_iter().flatten().collect();
@@ -86,6 +96,15 @@ pub(crate) fn shoot_dealt(
             }
         }
     }
-    let sum = ranks.all_sum_u64(&[rays, c.single, c.pilot_agreed, c.pilot_refined, c.full]);
-    (sum[0], VisibilityCounts { single: sum[1], pilot_agreed: sum[2], pilot_refined: sum[3], full: sum[4] })
+    let sum =
+        ranks.all_sum_u64(&[rays, c.single, c.pilot_agreed, c.pilot_refined, c.full, c.groups_whole, c.groups_split]);
+    let counts = VisibilityCounts {
+        single: sum[1],
+        pilot_agreed: sum[2],
+        pilot_refined: sum[3],
+        full: sum[4],
+        groups_whole: sum[5],
+        groups_split: sum[6],
+    };
+    (sum[0], counts)
 }

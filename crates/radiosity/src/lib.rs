@@ -23,6 +23,7 @@ mod awake;
 mod dealt;
 pub mod form_factor;
 pub mod gather;
+pub mod groups;
 pub mod mirrors;
 pub mod overshoot;
 mod receivers;

@@ -34,6 +34,9 @@ pub struct SolverSettings {
     /// Overshoot each shot by the shooter's share of the ambient term (Feda and Purgathofer): faster on stiff scenes
     #[arg(long)]
     pub overshoot: bool,
+    /// Let a group of receivers far from a shooter take its shot as one when the shot adds at most this fraction to what each holds (0: never)
+    #[arg(long, default_value_t = SolverSettings::default().group_tolerance)]
+    pub group_tolerance: f64,
     /// Show the first pass with the ambient term of what is left unshot added (CCWG88)
     #[arg(long)]
     pub ambient: bool,
@@ -64,6 +67,7 @@ impl Default for SolverSettings {
             mirrors: MirrorMode::Flux,
             mirror_depth: 8,
             overshoot: false,
+            group_tolerance: 0.05,
             ambient: false,
             seed: 0,
             accumulation: Accumulation::F64,
@@ -81,6 +85,12 @@ impl Settings for SolverSettings {
             return Err(Invalid::new("residual", format!("expected a fraction in [0, 1), found {}", self.residual)));
         }
         positive("max_seconds", self.max_seconds)?;
+        if !(self.group_tolerance.is_finite() && self.group_tolerance >= 0.0) {
+            return Err(Invalid::new(
+                "group_tolerance",
+                format!("expected a fraction of at least 0, found {}", self.group_tolerance),
+            ));
+        }
         at_least_one("mirror_depth", self.mirror_depth)
     }
 }

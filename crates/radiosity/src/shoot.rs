@@ -5,16 +5,17 @@
 
 use espelho_raycast::offset::{segment_between_endpoints, Endpoint, SurfacePoint};
 use espelho_raycast::sampling::Sampler;
-use espelho_raycast::RayCaster;
+use espelho_raycast::{Ray, RayCaster};
 use espelho_scene::Mesh;
 use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::form_factor::{vertex_gain, Shooter, Triangle};
+use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS};
 use crate::receivers::{Receipts, Receiver};
 use crate::sampling;
 use crate::settings::{Accumulation, SolverSettings};
-use crate::visibility::{self, Batch, Pair, SampleLegs, VisibilityCounts, VisibilityMode};
+use crate::visibility::{self, Batch, Pair, Plan, SampleLegs, VisibilityCounts, VisibilityMode, PILOT};
 
 /// Stream of the shot's sample points.
 const SHOT_STREAM: u64 = 0x5348_4f54;
@@ -30,6 +31,8 @@ pub const MAX_PATCH_SAMPLES: u32 = 256;
 pub(crate) struct ShotSamples {
     /// The shooter, triangles and emitting normals, ready for its form factors.
     pub(crate) shooter: Shooter,
+    /// The shooter in far-field form, for groups of receivers far from it ([`crate::groups`]).
+    pub(crate) far: FarShooter,
     /// The sample points, stratified, in random order except that the first
     /// [`visibility::PILOT`] lie in different quarters of the shooter (the pilot).
     pub(crate) points: Vec<DVec3>,
@@ -90,10 +93,11 @@ impl ShotSamples {
         // Planar when every element faces the same way (a planar surface gives them its normal).
         let planar = element_normals.iter().all(|&n| n == element_normals[0]);
         let mut shooter = Shooter::new(&vertices, &corners, &element_normals, planar);
+        let far = FarShooter::new(&corners, &element_normals, &areas, radiosities.as_ref().map(|(b, _)| b.as_slice()));
         if let Some((b, mean)) = radiosities {
             shooter = shooter.with_radiosities(b, mean);
         }
-        ShotSamples { shooter, points, normals, weights: sample_weights, ends, shot_index }
+        ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index }
     }
 
     /// The samples of element `shooter` alone, for element `index` of patch shot
@@ -129,6 +133,7 @@ impl ShotSamples {
         let shooter = Shooter::new(&[element.vertices], &[corners], &[normal], true);
         ShotSamples {
             shooter,
+            far: FarShooter::new(&[corners], &[normal], &[element.area], None),
             normals: vec![normal; points.len()],
             weights: vec![1.0; points.len()],
             points,
@@ -217,6 +222,11 @@ pub(crate) struct ShotTask<'s> {
 struct ShotBuffers {
     pairs: Vec<Pair>,
     batch: Batch,
+    /// A group's probe rays ([`shoot_group`]), what they found, and which of its
+    /// receivers see the shooter.
+    probes: Vec<Ray>,
+    probe_blocked: Vec<bool>,
+    seeing: Vec<usize>,
 }
 
 thread_local! {
@@ -230,14 +240,42 @@ thread_local! {
 /// the radiosity they send unoccluded, Σ ΔBᵢ F(v → i), into `sent` (untouched
 /// otherwise); returns the share scale, the number of receivers that see the
 /// shooter over their total unoccluded power Σ F · A_v (zero when none sees it).
-/// Fixed chunks, summed in order: the same whatever the thread count.
+/// Fixed chunks, summed in order: the same whatever the thread count. Every
+/// receiver one by one (no groups: [`unoccluded_grouped`]).
 pub(crate) fn unoccluded(
     receivers: &[Receiver],
     samples: &ShotSamples,
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
 ) -> f64 {
-    share_scale(unoccluded_parts(receivers, samples, form_factors, sent))
+    let mut grouped = vec![GroupShot::One; receivers.len().div_ceil(GROUP_RECEIVERS)];
+    unoccluded_grouped(receivers, samples, form_factors, sent, None, &mut grouped)
+}
+
+/// [`unoccluded`] with the groups of `grouping` that may receive the shot as one
+/// ([`crate::groups`]) marked in `grouped` (one flag per [`GROUP_RECEIVERS`]
+/// receivers) and given the far-field factor; the others exact, as [`unoccluded`].
+pub(crate) fn unoccluded_grouped(
+    receivers: &[Receiver],
+    samples: &ShotSamples,
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+    grouping: Option<&Grouping>,
+    grouped: &mut [GroupShot],
+) -> f64 {
+    share_scale(unoccluded_parts(receivers, samples, form_factors, sent, grouping.map(|g| (g, 0)), grouped))
+}
+
+/// What a shot's receivers need to take it in groups ([`crate::groups`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Grouping<'a> {
+    pub(crate) groups: &'a Groups,
+    /// Every receiver's radiosity before the shot, per channel.
+    pub(crate) radiosity: &'a [[f64; 3]],
+    /// The radiosity shot, per channel.
+    pub(crate) shot: [f64; 3],
+    /// The most a grouped shot may add to a receiver, relative to what it holds.
+    pub(crate) tolerance: f64,
 }
 
 /// The share scale of [`unoccluded`] from its chunks' parts, (Σ F · A_v, receivers
@@ -251,32 +289,48 @@ pub(crate) fn share_scale(parts: impl IntoIterator<Item = (f64, u64)>) -> f64 {
     }
 }
 
-/// [`unoccluded`]'s form factors and radiosities sent, returning the parts of its
-/// share scale ([`share_scale`]): a rank's share of the receivers, starting on a
-/// chunk boundary, gives the parts the one process would.
+/// [`unoccluded_grouped`]'s form factors, radiosities sent and group flags, returning
+/// the parts of its share scale ([`share_scale`]): a rank's share of the receivers,
+/// starting on a chunk boundary, gives the parts the one process would. `grouping`
+/// comes with the index of the first of `receivers` among all of them, a multiple of
+/// [`GROUP_RECEIVERS`]; `grouped` has a flag per group of `receivers`.
 pub(crate) fn unoccluded_parts(
     receivers: &[Receiver],
     samples: &ShotSamples,
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
+    grouping: Option<(&Grouping, usize)>,
+    grouped: &mut [GroupShot],
 ) -> Vec<(f64, u64)> {
+    debug_assert!(grouping.is_none_or(|(_, first)| first % GROUP_RECEIVERS == 0));
+    debug_assert_eq!(grouped.len(), receivers.len().div_ceil(GROUP_RECEIVERS));
     let weighted = samples.shooter.weighted();
     receivers
         .par_chunks(UNOCCLUDED_CHUNK)
         .zip(form_factors.par_chunks_mut(UNOCCLUDED_CHUNK))
         .zip(sent.par_chunks_mut(UNOCCLUDED_CHUNK))
+        .zip(grouped.par_chunks_mut(UNOCCLUDED_CHUNK / GROUP_RECEIVERS))
+        .enumerate()
         .with_max_len(1)
-        .map(|((chunk, out), out_sent)| {
+        .map(|(chunk_index, (((chunk, out), out_sent), flags))| {
             let (mut power, mut seen) = (0.0, 0);
-            for ((r, f), b) in chunk.iter().zip(out.iter_mut()).zip(out_sent.iter_mut()) {
-                if weighted {
-                    (*f, *b) = samples.shooter.shot_from(r.point.position, r.point.normal);
-                } else {
-                    *f = samples.shooter.form_factor_from(r.point.position, r.point.normal);
-                }
-                if *f > 0.0 {
-                    power += *f * r.area;
-                    seen += 1;
+            let groups = chunk.chunks(GROUP_RECEIVERS).zip(out.chunks_mut(GROUP_RECEIVERS));
+            for (k, ((group, f), b)) in groups.zip(out_sent.chunks_mut(GROUP_RECEIVERS)).enumerate() {
+                flags[k] = match grouping {
+                    Some((grouping, first)) => {
+                        let first = first + chunk_index * UNOCCLUDED_CHUNK + k * GROUP_RECEIVERS;
+                        group_unoccluded(grouping, first, samples, group, f, b)
+                    }
+                    None => {
+                        exact_unoccluded(samples, weighted, group, f, b);
+                        GroupShot::One
+                    }
+                };
+                for (r, &f) in group.iter().zip(f.iter()) {
+                    if f > 0.0 {
+                        power += f * r.area;
+                        seen += 1;
+                    }
                 }
             }
             (power, seen)
@@ -284,51 +338,206 @@ pub(crate) fn unoccluded_parts(
         .collect()
 }
 
+/// The exact unoccluded factors (and radiosities sent, for a weighted shooter) of `receivers`.
+fn exact_unoccluded(
+    samples: &ShotSamples,
+    weighted: bool,
+    receivers: &[Receiver],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+) {
+    for ((r, f), b) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()) {
+        if weighted {
+            (*f, *b) = samples.shooter.shot_from(r.point.position, r.point.normal);
+        } else {
+            *f = samples.shooter.form_factor_from(r.point.position, r.point.normal);
+        }
+    }
+}
+
+/// The unoccluded factors of the group of `receivers` (the first of them receiver
+/// `first` of all) into `form_factors` and `sent`, and how the group takes the shot:
+/// as one when the shot, unoccluded, adds to none of its receivers more than the
+/// tolerance of what it holds ([`crate::groups`]), with the far-field form's factors
+/// where the group is far from the shooter, exact ones otherwise; one by one, with
+/// exact factors, when it adds more.
+fn group_unoccluded(
+    grouping: &Grouping,
+    first: usize,
+    samples: &ShotSamples,
+    receivers: &[Receiver],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+) -> GroupShot {
+    let weighted = samples.shooter.weighted();
+    let far = grouping.groups.far(first / GROUP_RECEIVERS, &samples.far);
+    if !far {
+        exact_unoccluded(samples, weighted, receivers, form_factors, sent);
+    }
+    for (i, ((r, f), b)) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).enumerate() {
+        if far {
+            if weighted {
+                (*f, *b) = samples.far.shot_from(r.point.position, r.point.normal);
+            } else {
+                *f = samples.far.form_factor_from(r.point.position, r.point.normal);
+            }
+        }
+        if *f > 0.0 {
+            let gain: f64 =
+                (0..3).map(|c| (r.reflectance[c] * if weighted { b[c] } else { grouping.shot[c] * *f }).abs()).sum();
+            let held: f64 = grouping.radiosity[first + i].iter().map(|x| x.abs()).sum();
+            if gain > grouping.tolerance * held {
+                if far {
+                    exact_unoccluded(samples, weighted, receivers, form_factors, sent);
+                }
+                return GroupShot::One;
+            }
+        }
+    }
+    if far {
+        GroupShot::Far
+    } else {
+        GroupShot::Exact
+    }
+}
+
 /// Receivers per task of [`unoccluded`]: a contour integral each, about 0.1 µs.
 pub(crate) const UNOCCLUDED_CHUNK: usize = 64;
 
 /// Shoots the task's radiosity to every receiver, given their unoccluded form
-/// factors: writes each receiver's gain into `receipts.gains`, adds it to
-/// `receipts.radiosity`, returns the rays cast and how they were spent.
+/// factors and which groups may take it as one (`grouped`, [`unoccluded_grouped`]):
+/// writes each receiver's gain into `receipts.gains`, adds it to
+/// `receipts.radiosity`, returns the rays cast and how they were spent. A group
+/// whose probes disagree takes the shot receiver by receiver, its far-field factors
+/// in `form_factors` and `sent` replaced by the exact ones.
 pub(crate) fn shoot(
     receivers: &[Receiver],
-    form_factors: &[f64],
-    sent: &[[f64; 3]],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+    grouped: &[GroupShot],
     task: &ShotTask,
     receipts: &mut Receipts,
 ) -> (u64, VisibilityCounts) {
-    shoot_into(receivers, form_factors, sent, task, &mut receipts.gains, &mut receipts.radiosity)
+    shoot_into(receivers, form_factors, sent, grouped, task, &mut receipts.gains, &mut receipts.radiosity)
 }
 
-/// [`shoot`] into the gains and radiosities of `receivers` alone (slices as long as it).
+/// [`shoot`] into the gains and radiosities of `receivers` alone (slices as long as
+/// it, and a flag per group of it).
 pub(crate) fn shoot_into(
     receivers: &[Receiver],
-    form_factors: &[f64],
-    sent: &[[f64; 3]],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+    grouped: &[GroupShot],
     task: &ShotTask,
     gains: &mut [[f64; 3]],
     radiosity: &mut [[f64; 3]],
 ) -> (u64, VisibilityCounts) {
+    debug_assert_eq!(grouped.len(), receivers.len().div_ceil(GROUP_RECEIVERS));
     // Fixed runs of receivers, one task each, whatever the thread count, and all the
     // casting inside this one parallel region, so that no worker idles long enough
-    // between shots to fall asleep.
+    // between shots to fall asleep. A run is a group.
     receivers
         .par_chunks(CHUNK_RECEIVERS)
-        .zip(form_factors.par_chunks(CHUNK_RECEIVERS))
-        .zip(sent.par_chunks(CHUNK_RECEIVERS))
+        .zip(form_factors.par_chunks_mut(CHUNK_RECEIVERS))
+        .zip(sent.par_chunks_mut(CHUNK_RECEIVERS))
+        .zip(grouped.par_iter())
         .zip(gains.par_chunks_mut(CHUNK_RECEIVERS))
         .zip(radiosity.par_chunks_mut(CHUNK_RECEIVERS))
         .with_max_len(1)
-        .map(|((((chunk, chunk_factors), chunk_sent), chunk_gains), chunk_radiosity)| {
-            let run = Run { receivers: chunk, form_factors: chunk_factors, sent: chunk_sent };
+        .map(|(((((chunk, chunk_factors), chunk_sent), &how), chunk_gains), chunk_radiosity)| {
             // A caster that enters rayon may start another task of the shot while this
             // one holds the buffers: that task gets fresh ones.
-            SHOT_BUFFERS.with(|cell| match cell.try_borrow_mut() {
-                Ok(mut buffers) => shoot_chunk(task, run, &mut buffers, chunk_gains, chunk_radiosity),
-                Err(_) => shoot_chunk(task, run, &mut ShotBuffers::default(), chunk_gains, chunk_radiosity),
+            SHOT_BUFFERS.with(|cell| {
+                let mut fresh = ShotBuffers::default();
+                let mut held = cell.try_borrow_mut();
+                let buffers = match held.as_mut() {
+                    Ok(buffers) => &mut **buffers,
+                    Err(_) => &mut fresh,
+                };
+                let mut probed = 0;
+                if how != GroupShot::One {
+                    match shoot_group(task, chunk, chunk_factors, chunk_sent, buffers, chunk_gains, chunk_radiosity) {
+                        Ok(whole) => return whole,
+                        Err(rays) => probed = rays,
+                    }
+                    if how == GroupShot::Far {
+                        let weighted = task.samples.shooter.weighted();
+                        exact_unoccluded(task.samples, weighted, chunk, chunk_factors, chunk_sent);
+                    }
+                }
+                let run = Run { receivers: chunk, form_factors: chunk_factors, sent: chunk_sent };
+                let faint = how != GroupShot::One;
+                let (cast, mut counts) = shoot_chunk(task, run, faint, buffers, chunk_gains, chunk_radiosity);
+                counts.groups_split += u64::from(how != GroupShot::One);
+                (cast + probed, counts)
             })
         })
         .reduce(|| (0, VisibilityCounts::default()), add_casts)
+}
+
+/// A group's shot as one ([`crate::groups`]): [`GROUP_PROBES`] rays from receivers
+/// spread over the group (among those that see the shooter) to samples in different
+/// quarters of the shooter. When they agree, every receiver takes its far-field
+/// factor times that visibility (writing its gain and adding it to its radiosity)
+/// and the rays cast are returned; when they disagree, or fewer than two could be
+/// cast, nothing is written and `Err` holds the rays the probes cast.
+fn shoot_group(
+    task: &ShotTask,
+    receivers: &[Receiver],
+    form_factors: &[f64],
+    sent: &[[f64; 3]],
+    buffers: &mut ShotBuffers,
+    gains: &mut [[f64; 3]],
+    radiosity: &mut [[f64; 3]],
+) -> Result<(u64, VisibilityCounts), u64> {
+    let samples = task.samples;
+    let ShotBuffers { probes, probe_blocked, seeing, .. } = buffers;
+    seeing.clear();
+    seeing.extend((0..receivers.len()).filter(|&i| form_factors[i] > 0.0));
+    probes.clear();
+    let pilot = visibility::PILOT.min(samples.points.len());
+    let wanted = GROUP_PROBES.min(seeing.len());
+    for k in 0..wanted {
+        let r = &receivers[seeing[k * seeing.len() / wanted]];
+        let i = (k + samples.shot_index as usize) % pilot;
+        if kernel(r.point.position, r.point.normal, samples.points[i], samples.normals[i]) > 0.0 {
+            probes.push(segment_between_endpoints(&r.origin, &samples.ends[i]));
+        }
+    }
+    let mut counts = VisibilityCounts::default();
+    if seeing.is_empty() {
+        // Nobody in the group sees the shooter: nothing to cast, nothing gained.
+        gains.iter_mut().for_each(|g| *g = [0.0; 3]);
+        counts.groups_whole += 1;
+        return Ok((0, counts));
+    }
+    if probes.len() < 2 {
+        return Err(0);
+    }
+    probe_blocked.clear();
+    probe_blocked.resize(probes.len(), false);
+    task.caster.occluded(probes, probe_blocked);
+    let blocked = probe_blocked[0];
+    if probe_blocked.iter().any(|&b| b != blocked) {
+        return Err(probes.len() as u64);
+    }
+    let visible = if blocked { 0.0 } else { 1.0 };
+    let weighted = samples.shooter.weighted();
+    for (slot, ((r, gain), b)) in receivers.iter().zip(gains.iter_mut()).zip(radiosity.iter_mut()).enumerate() {
+        let f = form_factors[slot];
+        *gain = if f <= 0.0 {
+            [0.0; 3]
+        } else if weighted {
+            [0, 1, 2].map(|c| r.reflectance[c] * sent[slot][c] * visible)
+        } else {
+            vertex_gain(r.reflectance, task.shot, f * visible)
+        };
+        for c in 0..3 {
+            b[c] = task.accumulation.store(b[c] + gain[c]);
+        }
+    }
+    counts.groups_whole += 1;
+    Ok((probes.len() as u64, counts))
 }
 
 /// Two tasks' rays and counts, added: the reduction of every shot's tasks.
@@ -354,18 +563,24 @@ struct Run<'a> {
 fn shoot_chunk(
     task: &ShotTask,
     run: Run,
+    faint: bool,
     buffers: &mut ShotBuffers,
     gains: &mut [[f64; 3]],
     radiosity: &mut [[f64; 3]],
 ) -> (u64, VisibilityCounts) {
     let samples = task.samples;
-    let ShotBuffers { pairs, batch } = buffers;
+    let ShotBuffers { pairs, batch, .. } = buffers;
     let patch = samples.shooter.triangles.len() > 1;
     pairs.clear();
     for (slot, (r, &f)) in run.receivers.iter().zip(run.form_factors).enumerate() {
         if f > 0.0 {
             let share = f * r.area * task.share_scale;
-            let pair = if patch {
+            let pair = if faint {
+                // A faint shot over a group in partial view: the pilot's visible
+                // fraction, not refined ([`crate::groups`]).
+                Pair::new(slot as u32, 0, f, Plan::Pilot(PILOT), samples.single_sample(r.vertex, 0))
+                    .refining_to(PILOT as u32)
+            } else if patch {
                 let plan = visibility::patch_plan(task.visibility, share);
                 let refine = match task.visibility {
                     VisibilityMode::Full => u32::MAX,

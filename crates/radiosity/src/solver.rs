@@ -13,13 +13,15 @@ use crate::awake;
 use crate::dealt::{shoot_dealt, unoccluded_dealt};
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
 use crate::gather::{patch_unshot, Gather};
+use crate::groups::{GroupShot, Groups, GROUP_RECEIVERS};
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
-use crate::shoot::{shoot, unoccluded, ShotSamples, ShotTask};
+use crate::shoot::{shoot, unoccluded_grouped, Grouping, ShotSamples, ShotTask};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
+use crate::visibility::VisibilityMode;
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
 /// constants and the mirror transport, prepared once and used by every solve.
@@ -28,6 +30,8 @@ pub struct Solver<'a> {
     mesh: &'a Mesh,
     settings: SolverSettings,
     pub(crate) receivers: Receivers,
+    /// The receivers in groups, for faint, far shots ([`crate::groups`]).
+    groups: Groups,
     ambient: Ambient,
     /// Present when the scene has mirrors and the mode is not `off`: a scene
     /// without mirrors runs no mirror code at all.
@@ -54,6 +58,7 @@ impl<'a> Solver<'a> {
         Solver {
             mesh,
             settings,
+            groups: Groups::new(&receivers.list),
             receivers,
             ambient: Ambient::new(mesh),
             mirrors: mirrors::transport(settings.mirrors, scene, mesh),
@@ -215,6 +220,8 @@ impl<'a> Solver<'a> {
         let mut form_factors = vec![0.0f64; receivers.list.len()];
         // What a patch whose elements differ sends each receiver unoccluded.
         let mut sent = vec![[0.0f64; 3]; receivers.list.len()];
+        // Which groups of receivers take each shot as one ([`crate::groups`]).
+        let mut grouped = vec![GroupShot::One; receivers.list.len().div_ceil(GROUP_RECEIVERS)];
         let mirror_context = MirrorContext {
             mesh,
             receivers,
@@ -289,10 +296,28 @@ impl<'a> Solver<'a> {
                 *total += b * patch_area;
             }
             let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, unshot_emission, best) };
+            // Groups of receivers may take a faint, far shot as one, unless every
+            // receiver is to take every sample.
+            let grouping = (self.settings.group_tolerance > 0.0
+                && self.settings.visibility == VisibilityMode::Adaptive)
+                .then(|| Grouping {
+                    groups: &self.groups,
+                    radiosity: &receipts.radiosity,
+                    shot: shot_radiosity,
+                    tolerance: self.settings.group_tolerance,
+                });
             let share_scale = if ranks.size() == 1 {
-                unoccluded(&receivers.list, &samples, &mut form_factors, &mut sent)
+                unoccluded_grouped(
+                    &receivers.list,
+                    &samples,
+                    &mut form_factors,
+                    &mut sent,
+                    grouping.as_ref(),
+                    &mut grouped,
+                )
             } else {
-                unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut form_factors, &mut sent)
+                let (f, s, g) = (&mut form_factors, &mut sent, &mut grouped);
+                unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, f, s, grouping.as_ref(), g)
             };
             let task = ShotTask {
                 caster,
@@ -304,9 +329,10 @@ impl<'a> Solver<'a> {
                 per_element: self.settings.samples,
             };
             let (rays, counts) = if ranks.size() == 1 {
-                shoot(&receivers.list, &form_factors, &sent, &task, &mut receipts)
+                shoot(&receivers.list, &mut form_factors, &mut sent, &grouped, &task, &mut receipts)
             } else {
-                shoot_dealt(&dealt, ranks, &receivers.list, &form_factors, &sent, &task, &mut receipts)
+                let (f, s) = (&mut form_factors, &mut sent);
+                shoot_dealt(&dealt, ranks, &receivers.list, f, s, &grouped, &task, &mut receipts)
             };
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);

@@ -77,6 +77,11 @@ pub struct VisibilityCounts {
     pub pilot_agreed: u64,
     pub pilot_refined: u64,
     pub full: u64,
+    /// Groups of receivers that took a shot as one ([`crate::groups`]), and groups that
+    /// could have but whose probes disagreed, so that their receivers took it one by one
+    /// (and are counted above).
+    pub groups_whole: u64,
+    pub groups_split: u64,
 }
 
 impl VisibilityCounts {
@@ -85,6 +90,8 @@ impl VisibilityCounts {
         self.pilot_agreed += other.pilot_agreed;
         self.pilot_refined += other.pilot_refined;
         self.full += other.full;
+        self.groups_whole += other.groups_whole;
+        self.groups_split += other.groups_split;
     }
 }
 
@@ -335,7 +342,10 @@ mod tests {
         assert_eq!(f[2], 0.5);
         assert!((f[3] - 0.5 * (136.0 - 1.0 - 4.0 - 6.0) / 136.0).abs() < 1e-15, "{}", f[3]);
         assert_eq!(f[4], 0.0);
-        assert_eq!(counts, VisibilityCounts { single: 1, pilot_agreed: 2, pilot_refined: 1, full: 1 });
+        assert_eq!(
+            counts,
+            VisibilityCounts { single: 1, pilot_agreed: 2, pilot_refined: 1, full: 1, ..Default::default() }
+        );
         // Samples blocked without a ray count against, and weightless ones not at all.
         let mut pairs = vec![Pair::new(0, 0, 1.0, Plan::Full, 0)];
         let cast = estimate(&SignCaster, &mut batch, &mut pairs, 4, &mut counts, |_, i, rays| match i {
