@@ -8,7 +8,8 @@
 //! carry is small \[HSA91\]. A group is [`GROUP_RECEIVERS`] consecutive receivers, one
 //! task's run of the shot, and it takes a shot as one when the shot, unoccluded, adds
 //! to none of its receivers more than `[solver] group_tolerance` (default 5%) of the
-//! radiosity it holds already. Then
+//! radiosity it is expected to end with: what it holds already plus its reflectance
+//! times the ambient term, the light still to come \[CCWG88, §4\]. Then
 //!
 //! - the unoccluded factor at each receiver is the far-field form's ([`FarShooter`]:
 //!   four nodes, no arc tangents) when the group and the shooter are far apart (the
@@ -20,9 +21,16 @@
 //!   of a pilot of four rays, not refined further.
 //!
 //! A shot that adds more than the tolerance to some receiver of the group is taken one
-//! receiver at a time, exactly as without groups. So is every shot at tolerance zero
-//! and under `--visibility full`. Light arriving at receivers that hold none yet (the
-//! first direct light) is never grouped.
+//! receiver at a time, exactly as without groups. So is the first shot of a patch that
+//! emits, which carries its emission (direct light keeps its exact factors and
+//! shadows, and the known answers of direct light hold as before), every shot at
+//! tolerance zero, and every shot under `--visibility full`.
+//!
+//! Against the radiosity held alone, early shots look large everywhere (nothing has
+//! arrived yet), and on the Conference Room the rule grouped a third of the groups.
+//! Against the expected radiosity, twice as many shots fit in a minute, and the vertex
+//! radiosities stay closer to one-by-one shooting's than two seeds of it are to each
+//! other (docs/first-pass.md, "Grouped receivers").
 //!
 //! Everything depends on the geometry, the shot and the radiosities before it, never
 //! on threads or ranks: the blocks dealt to ranks are whole groups.
@@ -41,7 +49,7 @@ pub(crate) const GROUP_RECEIVERS: usize = 16;
 /// is within 5% of the exact contour integral, relative to the factor straight on
 /// (the unit test `the_far_field_form_is_close_beyond_the_far_ratio`: 4.9% at most,
 /// at grazing emission; 2.9% at a ratio of 2.5, 10.7% at 1.5), and the group takes
-/// that error only on a shot that adds at most `group_tolerance` to what it holds.
+/// that error only on a faint shot.
 pub const GROUP_FAR_RATIO: f64 = 2.0;
 
 /// Rays that decide a group's visibility of a shooter: from receivers spread over the

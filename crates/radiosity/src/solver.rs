@@ -237,6 +237,13 @@ impl<'a> Solver<'a> {
         let dealt = crate::dealt::dealt(receivers.list.len(), ranks);
         // Shots are short parallel regions: keep the other workers from parking between them.
         let _awake = awake::KeepAwake::start();
+        // Which patches have yet to shoot their emission: their first shot is direct light.
+        let mut emission_left: Vec<bool> = (0..mesh.patches.len())
+            .map(|p| {
+                let emits = |&e: &u32| mesh.attributes.emitted_radiance[e as usize].iter().any(|&l| l > 0.0);
+                mesh.patches.elements_of(p).iter().any(emits)
+            })
+            .collect();
         let (residual, stop) = loop {
             let gathered = gather.gather_unshot(unshot, &receipts.gains, *ambient);
             let best = gathered.best;
@@ -296,16 +303,20 @@ impl<'a> Solver<'a> {
                 *total += b * patch_area;
             }
             let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, unshot_emission, best) };
-            // Groups of receivers may take a faint, far shot as one, unless every
-            // receiver is to take every sample.
-            let grouping = (self.settings.group_tolerance > 0.0
-                && self.settings.visibility == VisibilityMode::Adaptive)
-                .then(|| Grouping {
-                    groups: &self.groups,
-                    radiosity: &receipts.radiosity,
-                    shot: shot_radiosity,
-                    tolerance: self.settings.group_tolerance,
-                });
+            // Groups of receivers may take a faint shot as one, unless every receiver
+            // is to take every sample, or the shooter still holds its emission (its
+            // first shot: direct light keeps its exact factors and shadows). The
+            // expected radiosity that faint is judged against includes the ambient term.
+            let emits = std::mem::take(&mut emission_left[best]);
+            let grouping =
+                (self.settings.group_tolerance > 0.0 && self.settings.visibility == VisibilityMode::Adaptive && !emits)
+                    .then(|| Grouping {
+                        groups: &self.groups,
+                        radiosity: &receipts.radiosity,
+                        to_come: self.ambient.radiosity(mesh, unshot),
+                        shot: shot_radiosity,
+                        tolerance: self.settings.group_tolerance,
+                    });
             let share_scale = if ranks.size() == 1 {
                 unoccluded_grouped(
                     &receivers.list,

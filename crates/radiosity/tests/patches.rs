@@ -20,26 +20,6 @@ fn solve_builtin(backend: Backend, patch_edge_factor: f64, seed: u64) -> (Mesh, 
     (mesh, solution)
 }
 
-/// Σ |a − b| A / Σ b A over receiving vertices, A the area a vertex stands for (a
-/// third of its elements'), on the sum of channels: the difference in the light the
-/// surfaces send, which vertices in deep shadow (radiosity a millionth of the
-/// light's, all noise) cannot dominate.
-fn relative_difference(a: &Solution, b: &Solution, mesh: &Mesh) -> f64 {
-    let mut area = vec![0.0; mesh.positions.len()];
-    for e in &mesh.elements {
-        for v in e.vertices {
-            area[v as usize] += e.area / 3.0;
-        }
-    }
-    let (mut difference, mut total) = (0.0, 0.0);
-    for v in (0..mesh.positions.len()).filter(|&v| mesh.vertex_diffuse[v]) {
-        let (x, y) = (a.vertex_radiosity[v].iter().sum::<f64>(), b.vertex_radiosity[v].iter().sum::<f64>());
-        difference += (x - y).abs() * area[v];
-        total += y * area[v];
-    }
-    difference / total
-}
-
 /// The target, as a count (not a time): patches of three element edges reach
 /// residual 1e-3 in at most a fifth of the element shooters' shots (measured: a
 /// 24th). Their vertex radiosities differ from element shooting's by no more than

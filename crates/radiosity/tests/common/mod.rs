@@ -67,3 +67,23 @@ pub fn cube_scene(top: &str, mtl: &str) -> Scene {
 pub fn furnace_tolerance(rho: f64, delta: f64, s_max: f64, max_unshot: f64, emitted_radiosity: f64) -> f64 {
     (rho * delta + rho * max_unshot * (1.0 - rho) / emitted_radiosity) / (1.0 - rho * s_max) + 1e-9
 }
+
+/// Σ |a − b| A / Σ b A over receiving vertices, A the area a vertex stands for (a
+/// third of its elements'), on the sum of channels: the difference in the light the
+/// surfaces send, which vertices in deep shadow (radiosity a millionth of the
+/// light's, all noise) cannot dominate.
+pub fn relative_difference(a: &Solution, b: &Solution, mesh: &Mesh) -> f64 {
+    let mut area = vec![0.0; mesh.positions.len()];
+    for e in &mesh.elements {
+        for v in e.vertices {
+            area[v as usize] += e.area / 3.0;
+        }
+    }
+    let (mut difference, mut total) = (0.0, 0.0);
+    for v in (0..mesh.positions.len()).filter(|&v| mesh.vertex_diffuse[v]) {
+        let (x, y) = (a.vertex_radiosity[v].iter().sum::<f64>(), b.vertex_radiosity[v].iter().sum::<f64>());
+        difference += (x - y).abs() * area[v];
+        total += y * area[v];
+    }
+    difference / total
+}
