@@ -48,6 +48,7 @@ const BAD: &[(&str, &str, &str)] = &[
     ("unknown_mirror_mode", "scene.toml: solver.mirrors", "expected one of `off`, `paper`, `flux`, `images`"),
     ("unknown_direct", "scene.toml: render.direct", "unknown variant `pxl`, expected `mesh` or `pixel`"),
     ("zero_mirror_depth", "scene.toml: solver.mirror_depth", "expected at least 1"),
+    ("negative_group_tolerance", "scene.toml: solver.group_tolerance", "expected a fraction of at least 0"),
     ("unknown_edge_name", "scene.toml: meshing.edges.marble", "no object or material of the mesh is called `marble`"),
     ("truncated_obj", "scene.obj:13", "needs at least 3 vertices, found 2"),
     ("truncated_mtl", "scene.mtl:5", "Ke: missing number"),
@@ -112,6 +113,7 @@ fn bad_command_line_values_and_missing_files_are_errors() {
         (vec!["render", scene, "--spp", "0", "--out", o], "--spp: expected at least 1"),
         (vec!["render", scene, "--max-edge=-1", "--out", o], "--max-edge: expected a positive finite number"),
         (vec!["render", scene, "--residual", "2", "--out", o], "--residual: expected a fraction in [0, 1)"),
+        (vec!["render", scene, "--group-tolerance=-1", "--out", o], "--group-tolerance: expected a fraction of at least 0"),
         (vec!["render", scene, "--backend", "optix", "--out", o], "--backend: unknown backend `optix`"),
         (vec!["render", "does-not-exist.toml", "--out", o], "does-not-exist.toml: cannot read"),
         (
@@ -665,32 +667,46 @@ fn mirror_adapt_refines_until_the_landing_criterion_holds() {
     }
 }
 
+/// `mirrors-study` over every traversal: its table and plot, and the same errors on
+/// each (the study's figures are the transport's, not the traversal's).
 #[test]
 fn mirrors_study_writes_its_table_and_plot() {
-    let dir = tempfile::tempdir().unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/one-mirror/one-mirror.toml");
-    let o = espelho(&[
-        "mirrors-study",
-        scene.to_str().unwrap(),
-        "--out",
-        dir.path().to_str().unwrap(),
-        "--edges",
-        "0.5,0.25",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let csv = std::fs::read_to_string(dir.path().join("mirrors-study.csv")).unwrap();
-    let rows: Vec<&str> = csv.lines().collect();
-    // Header, off, images, two edges by two modes, two adaptive.
-    assert_eq!(rows.len(), 1 + 2 + 4 + 2, "{csv}");
-    assert!(rows[0].starts_with("mode,mirror_edge,adaptive,mirror_patches,seconds"));
-    let images: Vec<&str> = rows[2].split(',').collect();
-    assert_eq!(images[0], "images");
-    assert_eq!(images[8].parse::<f64>().unwrap(), 0.0, "the reference has no error against itself");
-    let off: Vec<&str> = rows[1].split(',').collect();
-    assert_eq!(off[8].parse::<f64>().unwrap(), 1.0, "off misses all the mirror light");
-    assert!(image::open(dir.path().join("mirrors-study.png")).unwrap().width() > 0);
-    let svg = std::fs::read_to_string(dir.path().join("mirrors-study.svg")).unwrap();
-    assert!(svg.starts_with("<svg") && svg.contains("flux") && svg.contains("paper"));
+    let mut errors: Option<Vec<String>> = None;
+    for backend in traversals() {
+        let dir = tempfile::tempdir().unwrap();
+        let o = espelho(&[
+            "mirrors-study",
+            scene.to_str().unwrap(),
+            "--out",
+            dir.path().to_str().unwrap(),
+            "--edges",
+            "0.5,0.25",
+            "--backend",
+            &backend,
+        ]);
+        assert!(o.status.success(), "{backend}: {}", stderr(&o));
+        let csv = std::fs::read_to_string(dir.path().join("mirrors-study.csv")).unwrap();
+        let rows: Vec<&str> = csv.lines().collect();
+        // Header, off, images, two edges by two modes, two adaptive.
+        assert_eq!(rows.len(), 1 + 2 + 4 + 2, "{backend}: {csv}");
+        assert!(rows[0].starts_with("mode,mirror_edge,adaptive,mirror_patches,seconds"));
+        let images: Vec<&str> = rows[2].split(',').collect();
+        assert_eq!(images[0], "images");
+        assert_eq!(images[8].parse::<f64>().unwrap(), 0.0, "{backend}: the reference has no error against itself");
+        let off: Vec<&str> = rows[1].split(',').collect();
+        assert_eq!(off[8].parse::<f64>().unwrap(), 1.0, "{backend}: off misses all the mirror light");
+        // Each row's error against the mirror light, to four digits: the same on every traversal.
+        let these: Vec<String> =
+            rows[1..].iter().map(|r| format!("{:.4}", r.split(',').nth(8).unwrap().parse::<f64>().unwrap())).collect();
+        match &errors {
+            None => errors = Some(these),
+            Some(first) => assert_eq!(&these, first, "{backend}: errors differ from the first traversal's"),
+        }
+        assert!(image::open(dir.path().join("mirrors-study.png")).unwrap().width() > 0);
+        let svg = std::fs::read_to_string(dir.path().join("mirrors-study.svg")).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("flux") && svg.contains("paper"));
+    }
 }
 
 #[test]

@@ -50,6 +50,8 @@ fn grouped_receivers_give_the_same_answer_for_fewer_rays() {
         assert_eq!((w.groups_whole, w.groups_split), (0, 0), "tolerance zero groups nothing");
         assert!(v.groups_whole > v.groups_split, "most groups that may take a shot as one do");
         assert!(grouped.stats.visibility_rays * 2 <= one.stats.visibility_rays);
+        // Measured: 0.0035 from one by one, where seeds are 0.0038 apart one by one and
+        // 0.0049 grouped (the probes' visibility is the noisier).
         assert!(
             difference <= 2.0 * (noise + grouped_noise),
             "grouped differs by {difference}, seeds by {noise} and {grouped_noise}"
