@@ -113,7 +113,10 @@ fn bad_command_line_values_and_missing_files_are_errors() {
         (vec!["render", scene, "--spp", "0", "--out", o], "--spp: expected at least 1"),
         (vec!["render", scene, "--max-edge=-1", "--out", o], "--max-edge: expected a positive finite number"),
         (vec!["render", scene, "--residual", "2", "--out", o], "--residual: expected a fraction in [0, 1)"),
-        (vec!["render", scene, "--group-tolerance=-1", "--out", o], "--group-tolerance: expected a fraction of at least 0"),
+        (
+            vec!["render", scene, "--group-tolerance=-1", "--out", o],
+            "--group-tolerance: expected a fraction of at least 0",
+        ),
         (vec!["render", scene, "--backend", "optix", "--out", o], "--backend: unknown backend `optix`"),
         (vec!["render", "does-not-exist.toml", "--out", o], "does-not-exist.toml: cannot read"),
         (

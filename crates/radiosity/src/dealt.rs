@@ -6,10 +6,11 @@
 use espelho_cluster::{Dealt, Ranks};
 use rayon::prelude::*;
 
-use crate::groups::{GroupShot, GROUP_RECEIVERS};
+use crate::groups::GROUP_RECEIVERS;
 use crate::receivers::{Receipts, Receiver};
 use crate::shoot::{
-    add_casts, share_scale, shoot_into, unoccluded_parts, Grouping, ShotSamples, ShotTask, UNOCCLUDED_CHUNK,
+    add_casts, share_scale, shoot_into, unoccluded_parts, Grouping, ShotFactors, ShotSamples, ShotTask,
+    UNOCCLUDED_CHUNK,
 };
 use crate::visibility::VisibilityCounts;
 
@@ -31,11 +32,10 @@ pub(crate) fn unoccluded_dealt(
     ranks: &dyn Ranks,
     receivers: &[Receiver],
     samples: &ShotSamples,
-    form_factors: &mut [f64],
-    sent: &mut [[f64; 3]],
+    factors: &mut ShotFactors,
     grouping: Option<&Grouping>,
-    grouped: &mut [GroupShot],
 ) -> f64 {
+    let ShotFactors { form_factors, sent, grouped } = factors;
     let own: Vec<(f64, u64)> = receivers
         .par_chunks(RANK_BLOCK)
         .zip(form_factors.par_chunks_mut(RANK_BLOCK))
@@ -64,12 +64,11 @@ pub(crate) fn shoot_dealt(
     dealt: &Dealt,
     ranks: &dyn Ranks,
     receivers: &[Receiver],
-    form_factors: &mut [f64],
-    sent: &mut [[f64; 3]],
-    grouped: &[GroupShot],
+    factors: &mut ShotFactors,
     task: &ShotTask,
     receipts: &mut Receipts,
 ) -> (u64, VisibilityCounts) {
+    let ShotFactors { form_factors, sent, grouped } = factors;
     let accumulation = task.accumulation;
     let (rays, c) = receivers
         .par_chunks(RANK_BLOCK)

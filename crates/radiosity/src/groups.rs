@@ -206,8 +206,8 @@ impl FarShooter {
         for n in &self.nodes {
             let g = node_form_factor(point, normal, n.centroid, n.vector_area);
             f += g;
-            for c in 0..3 {
-                sent[c] += n.radiosity[c] * g;
+            for (s, b) in sent.iter_mut().zip(n.radiosity) {
+                *s += b * g;
             }
         }
         (f, sent)

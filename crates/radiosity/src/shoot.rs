@@ -266,6 +266,27 @@ pub(crate) fn unoccluded_grouped(
     share_scale(unoccluded_parts(receivers, samples, form_factors, sent, grouping.map(|g| (g, 0)), grouped))
 }
 
+/// One shot's unoccluded factors per receiver, the radiosity a weighted shooter sends
+/// each unoccluded, and how each group of [`GROUP_RECEIVERS`] takes the shot: the
+/// solver's buffers, reused from shot to shot.
+#[derive(Debug)]
+pub(crate) struct ShotFactors {
+    pub(crate) form_factors: Vec<f64>,
+    pub(crate) sent: Vec<[f64; 3]>,
+    pub(crate) grouped: Vec<GroupShot>,
+}
+
+impl ShotFactors {
+    /// Buffers for `receivers` receivers.
+    pub(crate) fn new(receivers: usize) -> ShotFactors {
+        ShotFactors {
+            form_factors: vec![0.0; receivers],
+            sent: vec![[0.0; 3]; receivers],
+            grouped: vec![GroupShot::One; receivers.div_ceil(GROUP_RECEIVERS)],
+        }
+    }
+}
+
 /// What a shot's receivers need to take it in groups ([`crate::groups`]).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Grouping<'a> {

@@ -13,13 +13,13 @@ use crate::awake;
 use crate::dealt::{shoot_dealt, unoccluded_dealt};
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
 use crate::gather::{patch_unshot, Gather};
-use crate::groups::{GroupShot, Groups, GROUP_RECEIVERS};
+use crate::groups::Groups;
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
-use crate::shoot::{shoot, unoccluded_grouped, Grouping, ShotSamples, ShotTask};
+use crate::shoot::{shoot, unoccluded_grouped, Grouping, ShotFactors, ShotSamples, ShotTask};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 use crate::visibility::VisibilityMode;
 
@@ -216,12 +216,8 @@ impl<'a> Solver<'a> {
             unshot, unshot_emission, emitted, stats, capture, ambient, mirrors: mirrors_before, log, ..
         } = state;
         let emitted = *emitted;
-        // Each shot's unoccluded form factors, receiver by receiver.
-        let mut form_factors = vec![0.0f64; receivers.list.len()];
-        // What a patch whose elements differ sends each receiver unoccluded.
-        let mut sent = vec![[0.0f64; 3]; receivers.list.len()];
-        // Which groups of receivers take each shot as one ([`crate::groups`]).
-        let mut grouped = vec![GroupShot::One; receivers.list.len().div_ceil(GROUP_RECEIVERS)];
+        // Each shot's unoccluded factors, receiver by receiver, and how each group takes it.
+        let mut factors = ShotFactors::new(receivers.list.len());
         let mirror_context = MirrorContext {
             mesh,
             receivers,
@@ -318,17 +314,10 @@ impl<'a> Solver<'a> {
                         tolerance: self.settings.group_tolerance,
                     });
             let share_scale = if ranks.size() == 1 {
-                unoccluded_grouped(
-                    &receivers.list,
-                    &samples,
-                    &mut form_factors,
-                    &mut sent,
-                    grouping.as_ref(),
-                    &mut grouped,
-                )
+                let ShotFactors { form_factors, sent, grouped } = &mut factors;
+                unoccluded_grouped(&receivers.list, &samples, form_factors, sent, grouping.as_ref(), grouped)
             } else {
-                let (f, s, g) = (&mut form_factors, &mut sent, &mut grouped);
-                unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, f, s, grouping.as_ref(), g)
+                unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut factors, grouping.as_ref())
             };
             let task = ShotTask {
                 caster,
@@ -340,10 +329,10 @@ impl<'a> Solver<'a> {
                 per_element: self.settings.samples,
             };
             let (rays, counts) = if ranks.size() == 1 {
-                shoot(&receivers.list, &mut form_factors, &mut sent, &grouped, &task, &mut receipts)
+                let ShotFactors { form_factors, sent, grouped } = &mut factors;
+                shoot(&receivers.list, form_factors, sent, grouped, &task, &mut receipts)
             } else {
-                let (f, s) = (&mut form_factors, &mut sent);
-                shoot_dealt(&dealt, ranks, &receivers.list, f, s, &grouped, &task, &mut receipts)
+                shoot_dealt(&dealt, ranks, &receivers.list, &mut factors, &task, &mut receipts)
             };
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
@@ -355,7 +344,7 @@ impl<'a> Solver<'a> {
                 } else {
                     1.0
                 };
-                log.note(receivers, &task, &form_factors, &sent, &receipts.gains, indirect);
+                log.note(receivers, &task, &factors.form_factors, &factors.sent, &receipts.gains, indirect);
             }
             if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
                 // Mirror transport follows light element by element: each element of the
