@@ -8,8 +8,7 @@
 //! carry is small \[HSA91\]. A group is [`GROUP_RECEIVERS`] consecutive receivers, one
 //! task's run of the shot, and it takes a shot as one when the shot, unoccluded, adds
 //! to none of its receivers more than `[solver] group_tolerance` (default 5%) of the
-//! radiosity it is expected to end with: what it holds already plus its reflectance
-//! times the ambient term, the light still to come \[CCWG88, §4\]. Then
+//! radiosity that receiver holds already. Then
 //!
 //! - the unoccluded factor at each receiver is the far-field form's ([`FarShooter`]:
 //!   four nodes, no arc tangents) when the group and the shooter are far apart (the
@@ -26,11 +25,13 @@
 //! shadows, and the known answers of direct light hold as before), every shot at
 //! tolerance zero, and every shot under `--visibility full`.
 //!
-//! Against the radiosity held alone, early shots look large everywhere (nothing has
-//! arrived yet), and on the Conference Room the rule grouped a third of the groups.
-//! Against the expected radiosity, twice as many shots fit in a minute, and the vertex
-//! radiosities stay closer to one-by-one shooting's than two seeds of it are to each
-//! other (docs/first-pass.md, "Grouped receivers").
+//! A receiver that holds nothing yet, in a shadow or covered by what stands on it,
+//! never passes, so a group straddling a shadow's edge takes the shot one by one.
+//! Judging against the radiosity a receiver is expected to end with (held plus its
+//! reflectance times the ambient term) grouped twice as many shots on the Conference
+//! Room, but it grouped exactly those receivers: it let the stability battery's ceiling
+//! vertices covered by a light take that light's neighbours' visibility, 7e4 times
+//! their right radiosity (docs/first-pass.md, "Grouped receivers").
 //!
 //! Everything depends on the geometry, the shot and the radiosities before it, never
 //! on threads or ranks: the blocks dealt to ranks are whole groups.

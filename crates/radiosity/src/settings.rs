@@ -34,7 +34,7 @@ pub struct SolverSettings {
     /// Overshoot each shot by the shooter's share of the ambient term (Feda and Purgathofer): faster on stiff scenes
     #[arg(long)]
     pub overshoot: bool,
-    /// Let a group of receivers take a shot as one when it adds at most this fraction of each one's expected radiosity (0: never)
+    /// Let a group of receivers take a shot as one when it adds at most this fraction of what each holds (0: never)
     #[arg(long, default_value_t = SolverSettings::default().group_tolerance)]
     pub group_tolerance: f64,
     /// Show the first pass with the ambient term of what is left unshot added (CCWG88)

@@ -293,12 +293,9 @@ pub(crate) struct Grouping<'a> {
     pub(crate) groups: &'a Groups,
     /// Every receiver's radiosity before the shot, per channel.
     pub(crate) radiosity: &'a [[f64; 3]],
-    /// The ambient term before the shot, per channel: a receiver is expected to end
-    /// with its radiosity plus its reflectance times this \[CCWG88, §4\].
-    pub(crate) to_come: [f64; 3],
     /// The radiosity shot, per channel.
     pub(crate) shot: [f64; 3],
-    /// The most a grouped shot may add to a receiver, relative to its expected radiosity.
+    /// The most a grouped shot may add to a receiver, relative to the radiosity it holds.
     pub(crate) tolerance: f64,
 }
 
@@ -382,7 +379,7 @@ fn exact_unoccluded(
 /// The unoccluded factors of the group of `receivers` (the first of them receiver
 /// `first` of all) into `form_factors` and `sent`, and how the group takes the shot:
 /// as one when the shot, unoccluded, adds to none of its receivers more than the
-/// tolerance of its expected radiosity ([`crate::groups`]), with the far-field form's factors
+/// tolerance of the radiosity it holds ([`crate::groups`]), with the far-field form's factors
 /// where the group is far from the shooter, exact ones otherwise; one by one, with
 /// exact factors, when it adds more.
 fn group_unoccluded(
@@ -409,8 +406,8 @@ fn group_unoccluded(
         if *f > 0.0 {
             let gain: f64 =
                 (0..3).map(|c| (r.reflectance[c] * if weighted { b[c] } else { grouping.shot[c] * *f }).abs()).sum();
-            let held: f64 =
-                (0..3).map(|c| (grouping.radiosity[first + i][c] + r.reflectance[c] * grouping.to_come[c]).abs()).sum();
+            // A receiver that holds nothing yet (in shadow, or covered) never passes.
+            let held: f64 = grouping.radiosity[first + i].iter().map(|x| x.abs()).sum();
             if gain > grouping.tolerance * held {
                 if far {
                     exact_unoccluded(samples, weighted, receivers, form_factors, sent);

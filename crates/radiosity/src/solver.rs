@@ -301,16 +301,14 @@ impl<'a> Solver<'a> {
             let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, unshot_emission, best) };
             // Groups of receivers may take a faint shot as one, unless every receiver
             // is to take every sample, or the shooter still holds its emission (its
-            // first shot: direct light keeps its exact factors and shadows). The
-            // expected radiosity that faint is judged against includes the ambient term.
+            // first shot: direct light keeps its exact factors and shadows).
             let emits = std::mem::take(&mut emission_left[best]);
             let grouping =
                 (self.settings.group_tolerance > 0.0 && self.settings.visibility == VisibilityMode::Adaptive && !emits)
                     .then(|| Grouping {
                         groups: &self.groups,
                         radiosity: &receipts.radiosity,
-                        to_come: self.ambient.radiosity(mesh, unshot),
-                        shot: shot_radiosity,
+                            shot: shot_radiosity,
                         tolerance: self.settings.group_tolerance,
                     });
             let share_scale = if ranks.size() == 1 {

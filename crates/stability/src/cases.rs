@@ -329,9 +329,9 @@ pub fn scale(backend: Backend) -> Result<Vec<CaseReport>, String> {
             "the unscaled scene's radiance",
             ErrorStats::relative(pairs(&run, &unit)),
             (
-                1e-4,
+                1e-3,
                 Bounded::P95,
-                "1e-4 at the 95th percentile (measured with shooting patches 6e-5 at ×1e4, 2e-10 at ×1e-4; with every element shooting 2e-10 at both): the mesh, the patches, the shot order and the sample points are the same at every scale, so only rounding differs, and Embree's f32 traversal decides a few grazing samples differently, which a patch's pilot can turn into a refined estimate over its 256 samples; a broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 4e-2 at this residual (seed_to_seed_p95)",
+                "1e-3 at the 95th percentile (measured with grouped receivers 6.5e-5 at ×1e4 on every traversal, 2e-10 at ×1e-4 on Embree and bvh4, 1.5e-4 at ×1e-4 on obvhs; before grouping, with shooting patches, 6e-5 and 2e-10, under a bound of 1e-4): the mesh, the patches, the shot order and the sample points are the same at every scale, so only rounding differs. An f32 traversal decides a few grazing samples differently; a patch's pilot can turn that into a refined estimate over its 256 samples, and a group's probe into sixteen receivers taking the shot one by one instead of as one. A broken offset would put whole surfaces in shadow, and another seed alone moves the 95th percentile by 4e-2 at this residual (seed_to_seed_p95)",
             ),
         );
         r.extra.insert("seed_to_seed_p95".into(), noise.p95);
