@@ -308,7 +308,7 @@ impl<'a> Solver<'a> {
                     .then(|| Grouping {
                         groups: &self.groups,
                         radiosity: &receipts.radiosity,
-                            shot: shot_radiosity,
+                        shot: shot_radiosity,
                         tolerance: self.settings.group_tolerance,
                     });
             let share_scale = if ranks.size() == 1 {
