@@ -226,14 +226,8 @@ impl FarShooter {
 /// against 4.9% of the factor straight on, in the unit test's sweep).
 #[inline]
 pub fn node_form_factor(point: DVec3, normal: DVec3, centroid: DVec3, vector_area: DVec3) -> f64 {
-    let d = centroid - point;
-    let r2 = d.length_squared();
-    let (a, b) = (d.dot(normal), -d.dot(vector_area));
-    if a <= 0.0 || b <= 0.0 {
-        0.0
-    } else {
-        a * b / (std::f64::consts::PI * r2 * r2)
-    }
+    // The point kernel is linear in the emitting normal: the vector area gives A cos θ_E.
+    crate::shoot::kernel(point, normal, centroid, vector_area) / std::f64::consts::PI
 }
 
 #[cfg(test)]
