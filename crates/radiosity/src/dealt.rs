@@ -19,6 +19,9 @@ use crate::visibility::VisibilityCounts;
 /// chunk is the same work whoever does it.
 pub(crate) const RANK_BLOCK: usize = 4 * UNOCCLUDED_CHUNK;
 
+// A rank's blocks hold whole groups of receivers, so each group's choice is its owner's alone.
+const _: () = assert!(RANK_BLOCK % GROUP_RECEIVERS == 0);
+
 /// The receivers of a shared solve as `ranks` deal them.
 pub(crate) fn dealt(receivers: usize, ranks: &dyn Ranks) -> Dealt {
     Dealt::new(receivers, RANK_BLOCK, ranks)

@@ -43,8 +43,8 @@ use crate::receivers::Receiver;
 /// Consecutive receivers per group: one task's run of a shot ([`crate::shoot`]).
 pub(crate) const GROUP_RECEIVERS: usize = 16;
 
-/// How far apart a group and a shooter must be for the group to receive the shot as
-/// one: the distance between their centres over the sum of their radii.
+/// How far apart a group and a shooter must be for a faint shot's factors to take the
+/// far-field form: the distance between their centres over the sum of their radii.
 ///
 /// At this distance the four-node far-field factor ([`FarShooter::form_factor_from`])
 /// is within 5% of the exact contour integral, relative to the factor straight on

@@ -200,6 +200,9 @@ pub(crate) fn kernel(from: DVec3, normal: DVec3, y: DVec3, shooter_normal: DVec3
 /// default 16 samples. ARCHITECTURE.md ("Threads") has the measurements.
 const CHUNK_RECEIVERS: usize = 16;
 
+// A shot's task is one group of receivers, and the unoccluded pass's chunks hold whole groups.
+const _: () = assert!(CHUNK_RECEIVERS == GROUP_RECEIVERS && UNOCCLUDED_CHUNK % GROUP_RECEIVERS == 0);
+
 /// What every task of one shot shares.
 #[derive(Clone, Copy)]
 pub(crate) struct ShotTask<'s> {
