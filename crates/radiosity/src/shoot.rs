@@ -398,6 +398,7 @@ fn group_unoccluded(
     if !far {
         exact_unoccluded(samples, weighted, receivers, form_factors, sent);
     }
+    let mut seen = false;
     for (i, ((r, f), b)) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).enumerate() {
         if far {
             if weighted {
@@ -407,6 +408,7 @@ fn group_unoccluded(
             }
         }
         if *f > 0.0 {
+            seen = true;
             let gain: f64 =
                 (0..3).map(|c| (r.reflectance[c] * if weighted { b[c] } else { grouping.shot[c] * *f }).abs()).sum();
             // A receiver that holds nothing yet (in shadow, or covered) never passes.
@@ -418,6 +420,15 @@ fn group_unoccluded(
                 return GroupShot::One;
             }
         }
+    }
+    if !seen {
+        // Nobody in the group sees the shooter (by these factors): one by one, with
+        // exact ones, costs little more, and the group is not counted as taking the
+        // shot as one.
+        if far {
+            exact_unoccluded(samples, weighted, receivers, form_factors, sent);
+        }
+        return GroupShot::One;
     }
     if far {
         GroupShot::Far
@@ -502,8 +513,9 @@ pub(crate) fn shoot_into(
 
 /// A group's shot as one ([`crate::groups`]): [`GROUP_PROBES`] rays from receivers
 /// spread over the group (among those that see the shooter) to samples in different
-/// quarters of the shooter. When they agree, every receiver takes its far-field
-/// factor times that visibility (writing its gain and adding it to its radiosity)
+/// quarters of the shooter. When they agree, every receiver takes its factor (the
+/// far-field form's or the exact one, as [`unoccluded_grouped`] chose) times that
+/// visibility (writing its gain and adding it to its radiosity)
 /// and the rays cast are returned; when they disagree, or fewer than two could be
 /// cast, nothing is written and `Err` holds the rays the probes cast.
 fn shoot_group(
@@ -530,12 +542,6 @@ fn shoot_group(
         }
     }
     let mut counts = VisibilityCounts::default();
-    if seeing.is_empty() {
-        // Nobody in the group sees the shooter: nothing to cast, nothing gained.
-        gains.iter_mut().for_each(|g| *g = [0.0; 3]);
-        counts.groups_whole += 1;
-        return Ok((0, counts));
-    }
     if probes.len() < 2 {
         return Err(0);
     }

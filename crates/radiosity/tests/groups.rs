@@ -22,7 +22,7 @@ fn solve_builtin(backend: Backend, group_tolerance: f64, seed: u64) -> (Mesh, So
 }
 
 /// At the default tolerance most groups take the late shots as one, the shots cast
-/// at most half the rays (measured: a sixth), and the vertex radiosities differ
+/// at most half the rays (measured: 0.23 of them), and the vertex radiosities differ
 /// from one-by-one shooting's by no more than twice what two seeds of each differ by.
 #[test]
 fn grouped_receivers_give_the_same_answer_for_fewer_rays() {
@@ -50,8 +50,8 @@ fn grouped_receivers_give_the_same_answer_for_fewer_rays() {
         assert_eq!((w.groups_whole, w.groups_split), (0, 0), "tolerance zero groups nothing");
         assert!(v.groups_whole > v.groups_split, "most groups that may take a shot as one do");
         assert!(grouped.stats.visibility_rays * 2 <= one.stats.visibility_rays);
-        // Measured: 0.0035 from one by one, where seeds are 0.0038 apart one by one and
-        // 0.0049 grouped (the probes' visibility is the noisier).
+        // Measured: 0.0018 from one by one, where seeds are 0.0038 apart one by one and
+        // 0.0043 grouped (the probes' visibility is the noisier).
         assert!(
             difference <= 2.0 * (noise + grouped_noise),
             "grouped differs by {difference}, seeds by {noise} and {grouped_noise}"
