@@ -30,7 +30,7 @@ pub struct Solver<'a> {
     mesh: &'a Mesh,
     settings: SolverSettings,
     pub(crate) receivers: Receivers,
-    /// The receivers in groups, for faint, far shots ([`crate::groups`]).
+    /// The receivers in groups of consecutive ones, for faint shots ([`crate::groups`]).
     groups: Groups,
     ambient: Ambient,
     /// Present when the scene has mirrors and the mode is not `off`: a scene
