@@ -302,6 +302,11 @@ impl Shooter {
         self
     }
 
+    /// The area-weighted centroid of the patch's triangles.
+    pub fn centroid(&self) -> DVec3 {
+        self.centroid
+    }
+
     /// Whether the triangles hold radiosities of their own ([`Shooter::with_radiosities`]).
     pub fn weighted(&self) -> bool {
         self.radiosities.is_some()

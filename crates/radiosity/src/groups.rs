@@ -137,9 +137,11 @@ impl FarShooter {
     /// The far-field form of the triangles `corners` with their emitting `normals`,
     /// areas `areas` and radiosities (per triangle, `None` when uniform), in the
     /// patch's element order (Morton order of their centroids, so that consecutive
-    /// runs are compact). One triangle is split at its edge midpoints into four.
-    /// Precondition: at least one triangle.
+    /// runs are compact), centred on `centre` (their area-weighted centroid,
+    /// [`crate::form_factor::Shooter::centroid`]). One triangle is split at its edge
+    /// midpoints into four. Precondition: at least one triangle.
     pub(crate) fn new(
+        centre: DVec3,
         corners: &[[DVec3; 3]],
         normals: &[DVec3],
         areas: &[f64],
@@ -183,12 +185,6 @@ impl FarShooter {
                 }
             }
         }
-        let total: f64 = areas.iter().sum();
-        let centre = if total > 0.0 {
-            corners.iter().zip(areas).map(|(c, &a)| a * (c[0] + c[1] + c[2]) / 3.0).sum::<DVec3>() / total
-        } else {
-            corners[0][0]
-        };
         let radius = corners.iter().flatten().map(|c| c.distance(centre)).fold(0.0, f64::max);
         FarShooter { nodes, centre, radius }
     }
@@ -273,7 +269,7 @@ mod tests {
         let normals = vec![DVec3::Z; corners.len()];
         let areas = vec![0.5; corners.len()];
         let exact = Shooter::new(&vertices, &corners, &normals, true);
-        let far = FarShooter::new(&corners, &normals, &areas, None);
+        let far = FarShooter::new(exact.centroid(), &corners, &normals, &areas, None);
         assert!((far.radius - 2f64.sqrt()).abs() < 1e-12);
         let mut worst: f64 = 0.0;
         for group_radius in [0.0, 0.5, 2.0] {
@@ -301,7 +297,8 @@ mod tests {
     #[test]
     fn a_lone_triangle_is_split_in_four() {
         let corners = [[DVec3::ZERO, DVec3::X, DVec3::Y]];
-        let far = FarShooter::new(&corners, &[DVec3::Z], &[0.5], Some(&[[1.0, 2.0, 3.0]]));
+        let centre = (DVec3::X + DVec3::Y) / 3.0;
+        let far = FarShooter::new(centre, &corners, &[DVec3::Z], &[0.5], Some(&[[1.0, 2.0, 3.0]]));
         assert_eq!(far.nodes.len(), 4);
         let point = DVec3::new(0.2, 0.3, 5.0);
         let (f, sent) = far.shot_from(point, -DVec3::Z);

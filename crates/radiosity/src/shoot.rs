@@ -93,7 +93,8 @@ impl ShotSamples {
         // Planar when every element faces the same way (a planar surface gives them its normal).
         let planar = element_normals.iter().all(|&n| n == element_normals[0]);
         let mut shooter = Shooter::new(&vertices, &corners, &element_normals, planar);
-        let far = FarShooter::new(&corners, &element_normals, &areas, radiosities.as_ref().map(|(b, _)| b.as_slice()));
+        let element_radiosities = radiosities.as_ref().map(|(b, _)| b.as_slice());
+        let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, element_radiosities);
         if let Some((b, mean)) = radiosities {
             shooter = shooter.with_radiosities(b, mean);
         }
@@ -132,8 +133,8 @@ impl ShotSamples {
         let ends = points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect();
         let shooter = Shooter::new(&[element.vertices], &[corners], &[normal], true);
         ShotSamples {
+            far: FarShooter::new(shooter.centroid(), &[corners], &[normal], &[element.area], None),
             shooter,
-            far: FarShooter::new(&[corners], &[normal], &[element.area], None),
             normals: vec![normal; points.len()],
             weights: vec![1.0; points.len()],
             points,
@@ -328,7 +329,6 @@ pub(crate) fn unoccluded_parts(
 ) -> Vec<(f64, u64)> {
     debug_assert!(grouping.is_none_or(|(_, first)| first % GROUP_RECEIVERS == 0));
     debug_assert_eq!(grouped.len(), receivers.len().div_ceil(GROUP_RECEIVERS));
-    let weighted = samples.shooter.weighted();
     receivers
         .par_chunks(UNOCCLUDED_CHUNK)
         .zip(form_factors.par_chunks_mut(UNOCCLUDED_CHUNK))
@@ -346,7 +346,7 @@ pub(crate) fn unoccluded_parts(
                         group_unoccluded(grouping, first, samples, group, f, b)
                     }
                     None => {
-                        exact_unoccluded(samples, weighted, group, f, b);
+                        exact_unoccluded(samples, group, f, b);
                         GroupShot::One
                     }
                 };
@@ -363,13 +363,8 @@ pub(crate) fn unoccluded_parts(
 }
 
 /// The exact unoccluded factors (and radiosities sent, for a weighted shooter) of `receivers`.
-fn exact_unoccluded(
-    samples: &ShotSamples,
-    weighted: bool,
-    receivers: &[Receiver],
-    form_factors: &mut [f64],
-    sent: &mut [[f64; 3]],
-) {
+fn exact_unoccluded(samples: &ShotSamples, receivers: &[Receiver], form_factors: &mut [f64], sent: &mut [[f64; 3]]) {
+    let weighted = samples.shooter.weighted();
     for ((r, f), b) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()) {
         if weighted {
             (*f, *b) = samples.shooter.shot_from(r.point.position, r.point.normal);
@@ -396,7 +391,7 @@ fn group_unoccluded(
     let weighted = samples.shooter.weighted();
     let far = grouping.groups.far(first / GROUP_RECEIVERS, &samples.far);
     if !far {
-        exact_unoccluded(samples, weighted, receivers, form_factors, sent);
+        exact_unoccluded(samples, receivers, form_factors, sent);
     }
     let mut seen = false;
     for (i, ((r, f), b)) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).enumerate() {
@@ -415,7 +410,7 @@ fn group_unoccluded(
             let held: f64 = grouping.radiosity[first + i].iter().map(|x| x.abs()).sum();
             if gain > grouping.tolerance * held {
                 if far {
-                    exact_unoccluded(samples, weighted, receivers, form_factors, sent);
+                    exact_unoccluded(samples, receivers, form_factors, sent);
                 }
                 return GroupShot::One;
             }
@@ -426,7 +421,7 @@ fn group_unoccluded(
         // exact ones, costs little more, and the group is not counted as taking the
         // shot as one.
         if far {
-            exact_unoccluded(samples, weighted, receivers, form_factors, sent);
+            exact_unoccluded(samples, receivers, form_factors, sent);
         }
         return GroupShot::One;
     }
@@ -490,21 +485,20 @@ pub(crate) fn shoot_into(
                     Ok(buffers) => &mut **buffers,
                     Err(_) => &mut fresh,
                 };
+                let faint = how != GroupShot::One;
                 let mut probed = 0;
-                if how != GroupShot::One {
+                if faint {
                     match shoot_group(task, chunk, chunk_factors, chunk_sent, buffers, chunk_gains, chunk_radiosity) {
                         Ok(whole) => return whole,
                         Err(rays) => probed = rays,
                     }
                     if how == GroupShot::Far {
-                        let weighted = task.samples.shooter.weighted();
-                        exact_unoccluded(task.samples, weighted, chunk, chunk_factors, chunk_sent);
+                        exact_unoccluded(task.samples, chunk, chunk_factors, chunk_sent);
                     }
                 }
                 let run = Run { receivers: chunk, form_factors: chunk_factors, sent: chunk_sent };
-                let faint = how != GroupShot::One;
                 let (cast, mut counts) = shoot_chunk(task, run, faint, buffers, chunk_gains, chunk_radiosity);
-                counts.groups_split += u64::from(how != GroupShot::One);
+                counts.groups_split += u64::from(faint);
                 (cast + probed, counts)
             })
         })
@@ -541,7 +535,6 @@ fn shoot_group(
             probes.push(segment_between_endpoints(&r.origin, &samples.ends[i]));
         }
     }
-    let mut counts = VisibilityCounts::default();
     if probes.len() < 2 {
         return Err(0);
     }
@@ -553,22 +546,38 @@ fn shoot_group(
         return Err(probes.len() as u64);
     }
     let visible = if blocked { 0.0 } else { 1.0 };
-    let weighted = samples.shooter.weighted();
     for (slot, ((r, gain), b)) in receivers.iter().zip(gains.iter_mut()).zip(radiosity.iter_mut()).enumerate() {
         let f = form_factors[slot];
-        *gain = if f <= 0.0 {
-            [0.0; 3]
-        } else if weighted {
-            [0, 1, 2].map(|c| r.reflectance[c] * sent[slot][c] * visible)
-        } else {
-            vertex_gain(r.reflectance, task.shot, f * visible)
-        };
-        for c in 0..3 {
-            b[c] = task.accumulation.store(b[c] + gain[c]);
-        }
+        receive(task, r, f, sent[slot], f * visible, gain, b);
     }
-    counts.groups_whole += 1;
+    let counts = VisibilityCounts { groups_whole: 1, ..VisibilityCounts::default() };
     Ok((probes.len() as u64, counts))
+}
+
+/// What receiver `r` gains from the task's shot, written into `gain` and added to its
+/// radiosity `b`, given its unoccluded factor, what a weighted shooter sends it
+/// unoccluded (`sent`), and its visible factor F · V: Eq. 3 with the receiver's
+/// reflectance, ρ_v F V ΔB, or for a weighted shooter ρ_v V Σ ΔBᵢ F(v → i), the
+/// visible fraction of what its elements send.
+#[inline]
+fn receive(
+    task: &ShotTask,
+    r: &Receiver,
+    unoccluded: f64,
+    sent: [f64; 3],
+    visible: f64,
+    gain: &mut [f64; 3],
+    b: &mut [f64; 3],
+) {
+    *gain = if task.samples.shooter.weighted() {
+        let fraction = if unoccluded > 0.0 { visible / unoccluded } else { 0.0 };
+        [0, 1, 2].map(|c| r.reflectance[c] * sent[c] * fraction)
+    } else {
+        vertex_gain(r.reflectance, task.shot, visible)
+    };
+    for c in 0..3 {
+        b[c] = task.accumulation.store(b[c] + gain[c]);
+    }
 }
 
 /// Two tasks' rays and counts, added: the reduction of every shot's tasks.
@@ -643,23 +652,13 @@ fn shoot_chunk(
         rays.push(segment_between_endpoints(&r.origin, &samples.ends[i]));
         SampleLegs::Cast(weight)
     });
-    let weighted = samples.shooter.weighted();
     let mut pending = pairs.iter().peekable();
     for (slot, ((r, gain), b)) in run.receivers.iter().zip(gains.iter_mut()).zip(radiosity.iter_mut()).enumerate() {
         let mut f = 0.0;
         while let Some(pair) = pending.next_if(|p| p.slot as usize == slot) {
             f += pair.visible_form_factor();
         }
-        *gain = if weighted {
-            // ρ_v · V · Σ ΔBᵢ F(v → i): the visible fraction of what the elements send.
-            let visible = if run.form_factors[slot] > 0.0 { f / run.form_factors[slot] } else { 0.0 };
-            [0, 1, 2].map(|c| r.reflectance[c] * run.sent[slot][c] * visible)
-        } else {
-            vertex_gain(r.reflectance, task.shot, f)
-        };
-        for c in 0..3 {
-            b[c] = task.accumulation.store(b[c] + gain[c]);
-        }
+        receive(task, r, run.form_factors[slot], run.sent[slot], f, gain, b);
     }
     (cast, counts)
 }
