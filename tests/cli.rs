@@ -832,22 +832,53 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     assert_eq!(image::open(&map).unwrap().width(), 12);
     // The band along the built-in scene's contact lines, the rest and the pixels that
     // see an emitter partition the pixels: their errors, weighted by their pixels,
-    // make the whole image's.
+    // make the whole image's. Over every traversal, which find the same first points
+    // (a pixel's zone may change only where a corner ray grazes an edge).
     let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell/cornell.toml");
-    let o =
-        espelho(&["metrics", ia.to_str().unwrap(), ib.to_str().unwrap(), "--contact-band", cornell.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let band = &r["contact_band"];
-    let n = band["pixels"].as_f64().unwrap();
-    let lit = band["emitter_pixels"].as_f64().unwrap();
-    assert!(n > 0.0 && n + lit < 120.0, "band pixels: {n}, emitter pixels {lit}");
-    let whole = r["metrics"]["overall"]["rel_mse"].as_f64().unwrap() * 120.0;
-    let emitters = if lit > 0.0 { band["emitters"]["overall"]["rel_mse"].as_f64().unwrap() * lit } else { 0.0 };
-    let parts = band["band"]["overall"]["rel_mse"].as_f64().unwrap() * n
-        + band["rest"]["overall"]["rel_mse"].as_f64().unwrap() * (120.0 - n - lit)
-        + emitters;
-    assert!((whole - parts).abs() <= 1e-9 * whole, "{whole} against {parts}");
+    let mut zones = Vec::new();
+    for backend in traversals() {
+        let o = espelho(&[
+            "metrics",
+            ia.to_str().unwrap(),
+            ib.to_str().unwrap(),
+            "--contact-band",
+            cornell.to_str().unwrap(),
+            "--backend",
+            &backend,
+        ]);
+        assert!(o.status.success(), "{backend}: {}", stderr(&o));
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let band = &r["contact_band"];
+        assert_eq!(band["backend"], backend.as_str());
+        let n = band["pixels"].as_f64().unwrap();
+        let lit = band["emitter_pixels"].as_f64().unwrap();
+        assert!(n > 0.0 && n + lit < 120.0, "{backend}: band pixels: {n}, emitter pixels {lit}");
+        let whole = r["metrics"]["overall"]["rel_mse"].as_f64().unwrap() * 120.0;
+        let emitters = if lit > 0.0 { band["emitters"]["overall"]["rel_mse"].as_f64().unwrap() * lit } else { 0.0 };
+        let parts = band["band"]["overall"]["rel_mse"].as_f64().unwrap() * n
+            + band["rest"]["overall"]["rel_mse"].as_f64().unwrap() * (120.0 - n - lit)
+            + emitters;
+        assert!((whole - parts).abs() <= 1e-9 * whole, "{backend}: {whole} against {parts}");
+        zones.push((backend, n, lit));
+    }
+    for (backend, n, lit) in &zones[1..] {
+        let (first, n0, lit0) = &zones[0];
+        assert!(
+            (n - n0).abs() <= 2.0 && (lit - lit0).abs() <= 2.0,
+            "{backend} puts {n} pixels in the band and {lit} on emitters, {first} {n0} and {lit0}"
+        );
+    }
+    let o = espelho(&[
+        "metrics",
+        ia.to_str().unwrap(),
+        ib.to_str().unwrap(),
+        "--contact-band",
+        cornell.to_str().unwrap(),
+        "--backend",
+        "nope",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--backend: unknown backend `nope`"), "{}", stderr(&o));
     // A scene without contact lines has no band, and says so.
     let one_mirror = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/one-mirror/one-mirror.toml");
     let o = espelho(&[
@@ -891,32 +922,14 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
 
 /// `compare` on a tiny scene: every file, curves that behave, and a report that
 /// loads in headless Chromium with every image it references.
-/// `compare` over each traversal but Embree's (which the test below runs in full):
-/// every method measured, every point with its rays.
 #[test]
-fn compare_runs_over_every_traversal() {
-    for backend in traversals().into_iter().filter(|b| b != "embree") {
-        let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("cmp");
-        let scene = data("good/scene.toml");
-        let (scene, out_arg) = (scene.to_str().unwrap(), out.to_str().unwrap());
-        let args = ["compare", scene, "--out", out_arg, "--budget", "2", "--width", "8", "--height", "8"];
-        let o = espelho(&[&args[..], &["--backend", &backend]].concat());
-        assert!(o.status.success(), "{backend}: {}", stderr(&o));
-        let report: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("compare.json")).unwrap()).unwrap();
-        let methods = report["methods"].as_array().unwrap();
-        assert_eq!(methods.len(), 4, "{backend}: {methods:?}");
-        let points = report["points"].as_array().unwrap();
-        for m in methods {
-            assert!(points.iter().any(|p| &p["method"] == m), "{backend}: no point of {m}");
-        }
-        assert!(points.iter().all(|p| p["rays"].as_u64().unwrap() > 0), "{backend}");
+fn compare_produces_every_file_and_a_report_that_renders() {
+    for backend in traversals() {
+        compare_produces_every_file_and_a_report_that_renders_over(&backend);
     }
 }
 
-#[test]
-fn compare_produces_every_file_and_a_report_that_renders() {
+fn compare_produces_every_file_and_a_report_that_renders_over(backend: &str) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("cmp");
     let scene = data("good/scene.toml");
@@ -931,9 +944,11 @@ fn compare_produces_every_file_and_a_report_that_renders() {
         "16",
         "--height",
         "16",
+        "--backend",
+        backend,
     ];
     let o = espelho(&args);
-    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(o.status.success(), "{backend}: {}", stderr(&o));
     for f in [
         "errors.csv",
         "errors.svg",
@@ -957,6 +972,11 @@ fn compare_produces_every_file_and_a_report_that_renders() {
         "no mirrors: the mirror variants are skipped"
     );
     assert!(report["skipped"][0].as_str().unwrap().contains("no mirrors"));
+    assert_eq!(report["backend"], backend);
+    let points = report["points"].as_array().unwrap();
+    for m in &methods {
+        assert!(points.iter().any(|p| p["method"] == *m), "{backend}: no point of {m}");
+    }
     // Every method has its times to both targets in the summary (null when not reached).
     for s in report["summary"].as_array().unwrap() {
         assert!(s.get("seconds_to_rel_mse_0_01").is_some() && s.get("seconds_to_rel_mse_0_002").is_some(), "{s}");

@@ -27,6 +27,9 @@ pub struct MetricsArgs {
     /// pixels that see an emitter apart; the images must be of this scene's camera.
     #[arg(long, value_name = "SCENE.toml")]
     pub contact_band: Option<std::path::PathBuf>,
+    /// Ray-casting backend that casts `--contact-band`'s camera rays (as `render --backend`).
+    #[arg(long, default_value = "embree")]
+    pub backend: String,
 }
 
 #[derive(Serialize)]
@@ -49,6 +52,8 @@ struct Report<'a> {
 /// The error along a scene's contact lines and away from them.
 #[derive(Serialize)]
 struct Band {
+    /// The backend that cast the camera rays that find each pixel's first point.
+    backend: String,
     /// The band's half-width, in scene units (the scene's diffuse element edge).
     width: f64,
     pixels: usize,
@@ -74,8 +79,13 @@ enum Zone {
 
 /// The zone of each pixel of a `width` × `height` image of `path`'s camera ([`Zone`]),
 /// and the band's half-width.
-fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<(Vec<Zone>, f64), String> {
-    use espelho_raycast::{Backend, Coherence, Ray};
+fn contact_band_mask(
+    path: &std::path::Path,
+    backend: espelho_raycast::Backend,
+    width: u32,
+    height: u32,
+) -> Result<(Vec<Zone>, f64), String> {
+    use espelho_raycast::{Coherence, Ray};
     use espelho_scene::{Mesh, Scene};
     let scene = Scene::load(path).map_err(|e| e.to_string())?;
     let settings = scene.meshing().mesh_settings(&scene);
@@ -89,7 +99,7 @@ fn contact_band_mask(path: &std::path::Path, width: u32, height: u32) -> Result<
         return Err(format!("{}: --contact-band: the scene has no contact lines", path.display()));
     }
     let mesh = Mesh::build(&scene, &settings);
-    let caster = Backend::EMBREE.build(&mesh).map_err(|e| e.to_string())?;
+    let caster = backend.build(&mesh).map_err(|e| e.to_string())?;
     let camera = espelho_view::camera::PinholeCamera::new(&scene.camera, width, height);
     let eye = camera.eye();
     // The centre of each pixel, then its four corners.
@@ -177,6 +187,7 @@ fn run_vertices(args: &MetricsArgs) -> Result<(), String> {
 }
 
 pub fn run(args: &MetricsArgs) -> Result<(), String> {
+    let backend = espelho_raycast::Backend::parse(&args.backend).map_err(|e| format!("--backend: {e}"))?;
     match (is_ply(&args.test), is_ply(&args.reference)) {
         (true, true) => return run_vertices(args),
         (false, false) => {}
@@ -199,7 +210,7 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
         flip_mean(&test, &reference, tw, th, args.exposure).map_err(|e| format!("{}: {e}", args.test.display()))?;
     let contact_band = match &args.contact_band {
         Some(scene) => {
-            let (mask, width) = contact_band_mask(scene, tw, th)?;
+            let (mask, width) = contact_band_mask(scene, backend, tw, th)?;
             let pick = |image: &[[f32; 3]], zone: Zone| -> Vec<[f32; 3]> {
                 image.iter().zip(&mask).filter(|(_, &m)| m == zone).map(|(p, _)| *p).collect()
             };
@@ -209,6 +220,7 @@ pub fn run(args: &MetricsArgs) -> Result<(), String> {
             };
             let count = |zone: Zone| mask.iter().filter(|&&m| m == zone).count();
             Some(Band {
+                backend: args.backend.clone(),
                 width,
                 pixels: count(Zone::Band),
                 emitter_pixels: count(Zone::Emitter),

@@ -231,6 +231,8 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
         width: w,
         height: h,
         budget_seconds: args.budget,
+        backend: p.backend.name(),
+        threads: p.threads,
         ambient: p.settings.solver.ambient,
         reference: &reference_name,
         reference_info,

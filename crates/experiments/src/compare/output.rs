@@ -31,6 +31,10 @@ pub(super) struct CompareReport<'a> {
     pub(super) width: u32,
     pub(super) height: u32,
     pub(super) budget_seconds: f64,
+    /// The ray-casting backend every method ran over (`--backend`).
+    pub(super) backend: &'a str,
+    /// Worker threads every method ran on.
+    pub(super) threads: usize,
     /// Whether the first-pass methods' images show the ambient term of what is left unshot (`--ambient`).
     pub(super) ambient: bool,
     pub(super) reference: &'a str,
@@ -122,10 +126,12 @@ pub(super) fn write_html(path: &Path, report: &CompareReport) -> std::io::Result
         writeln!(w, "<h1>One pass against two: {}</h1>", escape(report.scene))?;
         writeln!(
             w,
-            "<p>{}×{} pixels, budget {:.0} s, reference <code>{}</code>{}.</p>",
+            "<p>{}×{} pixels, budget {:.0} s, backend <code>{}</code> on {} threads, reference <code>{}</code>{}.</p>",
             report.width,
             report.height,
             report.budget_seconds,
+            escape(report.backend),
+            report.threads,
             escape(report.reference),
             report
                 .reference_noise_rel_mse
