@@ -118,18 +118,6 @@ fn cosine_direction(n: DVec3, rng: &mut Sampler) -> DVec3 {
     (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
 }
 
-fn closest(caster: &dyn RayCaster, ray: Ray, coherence: Coherence) -> Option<espelho_raycast::Hit> {
-    let mut hit = [None];
-    caster.closest_hits(&[ray], coherence, &mut hit);
-    hit[0]
-}
-
-fn occluded(caster: &dyn RayCaster, ray: Ray) -> bool {
-    let mut blocked = [false];
-    caster.occluded(&[ray], &mut blocked);
-    blocked[0]
-}
-
 #[derive(Default)]
 struct Counters {
     camera: u64,
@@ -138,130 +126,216 @@ struct Counters {
     capped: u64,
 }
 
-/// The radiance of one camera sample.
-fn radiance(
+/// Paths traced together, a wave: each step casts every live path's next ray in one
+/// call, then every shadow ray of that step in another, so that a call carries up to
+/// this many rays (the one-ray calls this replaced spent a measured quarter of their
+/// time in the call itself). Each path draws from its own stream in the same order as
+/// alone, so the wave changes no result, bit for bit.
+pub const WAVE: usize = 256;
+
+/// One camera sample's path in flight.
+struct PathState {
+    ray: Ray,
+    rng: Sampler,
+    /// Radiance gathered so far.
+    l: [f64; 3],
+    throughput: [f64; 3],
+    /// Density of the cosine bounce that produced `ray`, if it left a diffuse vertex
+    /// and has met no mirror since: emitters it meets then are weighted by MIS.
+    bounce_pdf: Option<f64>,
+    origin: DVec3,
+    travelled: f64,
+    /// Vertices found so far.
+    vertex: u32,
+}
+
+impl PathState {
+    fn new(ray: Ray, rng: Sampler) -> PathState {
+        PathState {
+            ray,
+            rng,
+            l: [0.0; 3],
+            throughput: [1.0; 3],
+            bounce_pdf: None,
+            origin: ray.origin.as_dvec3(),
+            travelled: 0.0,
+            vertex: 0,
+        }
+    }
+}
+
+/// What one path's vertex leaves to do: a next-event contribution waiting on its
+/// shadow ray, and whether the path goes on (with its next ray set).
+struct Step {
+    shadow: Option<(Ray, [f64; 3])>,
+    goes_on: bool,
+}
+
+/// The vertex where `path.ray` meets `hit` (or nothing): emission found, next-event
+/// estimation set up and the next ray chosen, drawing from the path's stream.
+fn step(scene: &PathScene, path: &mut PathState, hit: Option<espelho_raycast::Hit>, counters: &mut Counters) -> Step {
+    const END: Step = Step { shadow: None, goes_on: false };
+    let Some(hit) = hit else { return END };
+    let e = hit.element as usize;
+    let attributes = &scene.mesh.attributes;
+    let n = attributes.normal[e];
+    let d = path.ray.direction.as_dvec3().normalize();
+    let cos_in = -d.dot(n);
+    if cos_in <= 0.0 {
+        return END; // the back of a face is black
+    }
+    let p = scene.mesh.point_at(e, hit.u, hit.v);
+    path.travelled += path.origin.distance(p);
+    // Offsets and sidedness on the true face `n`; reflection and cosines about the
+    // shading normal `shading` (the same vector where the surface is flat). A
+    // direction the shading normal sends below the true face is lost.
+    let here = SurfacePoint { position: p, normal: n, scale: attributes.scale[e] };
+    let shading = scene.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
+    // A textured surface's reflectance here: its mean times texel over mean.
+    let modulation = scene.mesh.texture_modulation(e, hit.u as f64, hit.v as f64);
+    let reflectance = [0, 1, 2].map(|c| attributes.reflectance[e][c] * modulation[c]);
+    let throughput = &mut path.throughput;
+    match attributes.kind[e] {
+        MaterialKind::Mirror => {
+            for (t, r) in throughput.iter_mut().zip(reflectance) {
+                *t *= r;
+            }
+            let reflected = d.reflect(shading);
+            if reflected.dot(n) <= 0.0 {
+                return END;
+            }
+            path.ray = ray_from(&here, reflected);
+            counters.bounce += 1;
+            // A bounce that met a mirror is no longer one NEE could have produced.
+            path.bounce_pdf = None;
+            path.origin = p;
+            Step { shadow: None, goes_on: true }
+        }
+        MaterialKind::Diffuse => {
+            let emitted = attributes.emitted_radiance[e];
+            if emitted.iter().any(|&x| x > 0.0) {
+                let weight = match path.bounce_pdf {
+                    // Reached straight from a diffuse vertex: MIS against NEE.
+                    Some(pdf) => {
+                        let light_pdf = scene.area_pdf(e) * path.travelled * path.travelled / cos_in;
+                        power_heuristic(pdf, light_pdf)
+                    }
+                    // From the camera, or by way of mirrors: only this technique finds it.
+                    None => 1.0,
+                };
+                for ch in 0..3 {
+                    path.l[ch] += throughput[ch] * emitted[ch] * weight;
+                }
+            }
+            // Next-event estimation: the contribution if the shadow ray is clear.
+            let rng = &mut path.rng;
+            let (k, y, area_pdf) = scene.sample_emitter(rng);
+            let to = y - p;
+            let r2 = to.length_squared();
+            let w = to / r2.sqrt();
+            let (cos_x, cos_y) = (w.dot(shading), -w.dot(attributes.normal[k]));
+            let mut shadow = None;
+            if cos_x > 0.0 && cos_y > 0.0 && w.dot(n) > 0.0 {
+                let there = SurfacePoint { position: y, normal: attributes.normal[k], scale: attributes.scale[k] };
+                counters.shadow += 1;
+                let light_pdf = area_pdf * r2 / cos_y;
+                let weight = power_heuristic(light_pdf, cos_x / PI);
+                // Emitters are diffuse (a mirror cannot emit).
+                let le = attributes.emitted_radiance[k];
+                let contribution =
+                    [0, 1, 2].map(|ch| throughput[ch] * reflectance[ch] / PI * le[ch] * cos_x / light_pdf * weight);
+                shadow = Some((segment_between(&here, &there), contribution));
+            }
+            let end = Step { shadow, goes_on: false };
+            // The cosine bounce: f cos / pdf = ρ.
+            for (t, r) in throughput.iter_mut().zip(reflectance) {
+                *t *= r;
+            }
+            if path.vertex >= 3 {
+                let survive = throughput.iter().copied().fold(0.0, f64::max).min(0.95);
+                if rng.uniform() >= survive {
+                    return end;
+                }
+                for t in throughput.iter_mut() {
+                    *t /= survive;
+                }
+            }
+            if throughput.iter().all(|&t| t == 0.0) {
+                return end;
+            }
+            let w = cosine_direction(shading, rng);
+            if w.dot(n) <= 0.0 {
+                return end;
+            }
+            path.bounce_pdf = Some(w.dot(shading) / PI);
+            path.ray = ray_from(&here, w);
+            counters.bounce += 1;
+            path.origin = p;
+            path.travelled = 0.0;
+            Step { goes_on: true, ..end }
+        }
+    }
+}
+
+/// Traces `paths` (at most [`WAVE`], each set at its camera ray) to their ends,
+/// leaving in each its radiance: a wave, each step one call for the live paths'
+/// rays (coherent at the first step) and one for their shadow rays.
+fn trace_wave(
     scene: &PathScene,
     caster: &dyn RayCaster,
-    first: Ray,
-    rng: &mut Sampler,
+    paths: &mut [PathState],
     max_bounces: u32,
     counters: &mut Counters,
-) -> [f64; 3] {
-    let mut l = [0.0; 3];
-    let mut throughput = [1.0f64; 3];
-    let mut ray = first;
+) {
+    counters.camera += paths.len() as u64;
+    let mut live: Vec<usize> = (0..paths.len()).collect();
     let mut coherence = Coherence::Coherent;
-    // Density of the cosine bounce that produced `ray`, if it left a diffuse vertex
-    // and has met no mirror since: emitters it meets then are weighted by MIS.
-    let mut bounce_pdf: Option<f64> = None;
-    let mut origin = ray.origin.as_dvec3();
-    let mut travelled = 0.0;
-    counters.camera += 1;
-    for vertex in 0.. {
-        if vertex >= max_bounces {
-            counters.capped += 1;
-            break;
+    let (mut rays, mut hits, mut shadows, mut waiting, mut blocked) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    while !live.is_empty() {
+        live.retain(|&i| {
+            let capped = paths[i].vertex >= max_bounces;
+            counters.capped += capped as u64;
+            !capped
+        });
+        rays.clear();
+        rays.extend(live.iter().map(|&i| paths[i].ray));
+        hits.clear();
+        hits.resize(rays.len(), None);
+        if !rays.is_empty() {
+            caster.closest_hits(&rays, coherence, &mut hits);
         }
-        let Some(hit) = closest(caster, ray, coherence) else { break };
         coherence = Coherence::Incoherent;
-        let e = hit.element as usize;
-        let attributes = &scene.mesh.attributes;
-        let n = attributes.normal[e];
-        let d = ray.direction.as_dvec3().normalize();
-        let cos_in = -d.dot(n);
-        if cos_in <= 0.0 {
-            break; // the back of a face is black
-        }
-        let p = scene.mesh.point_at(e, hit.u, hit.v);
-        travelled += origin.distance(p);
-        // Offsets and sidedness on the true face `n`; reflection and cosines about the
-        // shading normal `shading` (the same vector where the surface is flat). A
-        // direction the shading normal sends below the true face is lost.
-        let here = SurfacePoint { position: p, normal: n, scale: attributes.scale[e] };
-        let shading = scene.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
-        // A textured surface's reflectance here: its mean times texel over mean.
-        let modulation = scene.mesh.texture_modulation(e, hit.u as f64, hit.v as f64);
-        let reflectance = [0, 1, 2].map(|c| attributes.reflectance[e][c] * modulation[c]);
-        match attributes.kind[e] {
-            MaterialKind::Mirror => {
-                for (t, r) in throughput.iter_mut().zip(reflectance) {
-                    *t *= r;
-                }
-                let reflected = d.reflect(shading);
-                if reflected.dot(n) <= 0.0 {
-                    break;
-                }
-                ray = ray_from(&here, reflected);
-                counters.bounce += 1;
-                // A bounce that met a mirror is no longer one NEE could have produced.
-                bounce_pdf = None;
-                origin = p;
-                continue;
+        shadows.clear();
+        waiting.clear();
+        let mut going_on = 0;
+        for k in 0..live.len() {
+            let i = live[k];
+            let Step { shadow, goes_on } = step(scene, &mut paths[i], hits[k], counters);
+            if let Some((ray, contribution)) = shadow {
+                shadows.push(ray);
+                waiting.push((i, contribution));
             }
-            MaterialKind::Diffuse => {
-                let emitted = attributes.emitted_radiance[e];
-                if emitted.iter().any(|&x| x > 0.0) {
-                    let weight = match bounce_pdf {
-                        // Reached straight from a diffuse vertex: MIS against NEE.
-                        Some(pdf) => {
-                            let light_pdf = scene.area_pdf(e) * travelled * travelled / cos_in;
-                            power_heuristic(pdf, light_pdf)
-                        }
-                        // From the camera, or by way of mirrors: only this technique finds it.
-                        None => 1.0,
-                    };
+            if goes_on {
+                paths[i].vertex += 1;
+                live[going_on] = i;
+                going_on += 1;
+            }
+        }
+        live.truncate(going_on);
+        if !shadows.is_empty() {
+            blocked.clear();
+            blocked.resize(shadows.len(), false);
+            caster.occluded(&shadows, &mut blocked);
+            for (&(i, contribution), &b) in waiting.iter().zip(&blocked) {
+                if !b {
                     for ch in 0..3 {
-                        l[ch] += throughput[ch] * emitted[ch] * weight;
+                        paths[i].l[ch] += contribution[ch];
                     }
                 }
-                // Next-event estimation.
-                let (k, y, area_pdf) = scene.sample_emitter(rng);
-                let to = y - p;
-                let r2 = to.length_squared();
-                let w = to / r2.sqrt();
-                let (cos_x, cos_y) = (w.dot(shading), -w.dot(attributes.normal[k]));
-                if cos_x > 0.0 && cos_y > 0.0 && w.dot(n) > 0.0 {
-                    let there = SurfacePoint { position: y, normal: attributes.normal[k], scale: attributes.scale[k] };
-                    counters.shadow += 1;
-                    if !occluded(caster, segment_between(&here, &there)) {
-                        let light_pdf = area_pdf * r2 / cos_y;
-                        let weight = power_heuristic(light_pdf, cos_x / PI);
-                        // Emitters are diffuse (a mirror cannot emit).
-                        let le = attributes.emitted_radiance[k];
-                        for ch in 0..3 {
-                            l[ch] += throughput[ch] * reflectance[ch] / PI * le[ch] * cos_x / light_pdf * weight;
-                        }
-                    }
-                }
-                // The cosine bounce: f cos / pdf = ρ.
-                for (t, r) in throughput.iter_mut().zip(reflectance) {
-                    *t *= r;
-                }
-                if vertex >= 3 {
-                    let survive = throughput.iter().copied().fold(0.0, f64::max).min(0.95);
-                    if rng.uniform() >= survive {
-                        break;
-                    }
-                    for t in throughput.iter_mut() {
-                        *t /= survive;
-                    }
-                }
-                if throughput.iter().all(|&t| t == 0.0) {
-                    break;
-                }
-                let w = cosine_direction(shading, rng);
-                if w.dot(n) <= 0.0 {
-                    break;
-                }
-                bounce_pdf = Some(w.dot(shading) / PI);
-                ray = ray_from(&here, w);
-                counters.bounce += 1;
-                origin = p;
-                travelled = 0.0;
             }
         }
     }
-    l
 }
 
 /// Stream of [`radiance_along`]'s paths.
@@ -281,12 +355,19 @@ pub fn radiance_along(
 ) -> ([f64; 3], [f64; 3]) {
     let mut counters = Counters::default();
     let (mut sum, mut squares) = ([0.0f64; 3], [0.0f64; 3]);
-    for i in 0..samples {
-        let mut rng = Sampler::new(seed, POINT_STREAM ^ index << 32, i as u64);
-        let l = radiance(scene, caster, ray, &mut rng, max_bounces, &mut counters);
-        for c in 0..3 {
-            sum[c] += l[c];
-            squares[c] += l[c] * l[c];
+    let mut paths = Vec::with_capacity(WAVE);
+    for first in (0..samples).step_by(WAVE) {
+        paths.clear();
+        paths.extend(
+            (first..samples.min(first + WAVE as u32))
+                .map(|i| PathState::new(ray, Sampler::new(seed, POINT_STREAM ^ index << 32, i as u64))),
+        );
+        trace_wave(scene, caster, &mut paths, max_bounces, &mut counters);
+        for l in paths.iter().map(|p| p.l) {
+            for c in 0..3 {
+                sum[c] += l[c];
+                squares[c] += l[c] * l[c];
+            }
         }
     }
     let n = samples.max(1) as f64;
@@ -360,12 +441,21 @@ pub fn render_path_on(
             .map(|&tile| {
                 let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
                 let mut local = Counters::default();
-                let mut out = Vec::new();
-                for y in y0..(y0 + TILE).min(h) {
-                    for x in x0..(x0 + TILE).min(w) {
-                        let pixel = (y * w + x) as u64;
-                        let mut s = [[0.0; 3]; 2];
-                        for sample in first..last {
+                // The tile's camera samples, pixel by pixel and each pixel's in order,
+                // traced a wave at a time; each pixel's sums add its samples in order.
+                let pixels: Vec<(u32, u32)> =
+                    (y0..(y0 + TILE).min(h)).flat_map(|y| (x0..(x0 + TILE).min(w)).map(move |x| (x, y))).collect();
+                let mut out = vec![[[0.0; 3]; 2]; pixels.len()];
+                let samples = (0..pixels.len()).flat_map(|i| (first..last).map(move |sample| (i, sample)));
+                let mut paths: Vec<PathState> = Vec::with_capacity(WAVE);
+                let mut samples = samples.peekable();
+                while samples.peek().is_some() {
+                    let owners: Vec<usize> = samples
+                        .by_ref()
+                        .take(WAVE)
+                        .map(|(i, sample)| {
+                            let (x, y) = pixels[i];
+                            let pixel = (y * w + x) as u64;
                             let mut rng = Sampler::new(settings.seed, 0x5041_5448 ^ (sample as u64) << 32, pixel);
                             let d = camera.ray_direction(x as f64 + rng.uniform(), y as f64 + rng.uniform());
                             let ray = Ray {
@@ -374,13 +464,16 @@ pub fn render_path_on(
                                 t_min: 0.0,
                                 t_max: f32::INFINITY,
                             };
-                            let l = radiance(scene, caster, ray, &mut rng, settings.max_bounces, &mut local);
-                            for c in 0..3 {
-                                s[0][c] += l[c];
-                                s[1][c] += l[c] * l[c];
-                            }
+                            paths.push(PathState::new(ray, rng));
+                            i
+                        })
+                        .collect();
+                    trace_wave(scene, caster, &mut paths, settings.max_bounces, &mut local);
+                    for (i, path) in owners.into_iter().zip(paths.drain(..)) {
+                        for c in 0..3 {
+                            out[i][0][c] += path.l[c];
+                            out[i][1][c] += path.l[c] * path.l[c];
                         }
-                        out.push(s);
                     }
                 }
                 for (counter, value) in counters.iter().zip([local.camera, local.bounce, local.shadow, local.capped]) {
