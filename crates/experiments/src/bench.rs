@@ -219,8 +219,9 @@ struct Pass<'a> {
 
 impl Pass<'_> {
     /// The pass's rays staged in `caster`'s layout for the bare loop, a batch per
-    /// call, except that runs of one-ray calls (the path tracer's) are staged in
-    /// batches of up to 256: millions of one-ray batches would time the allocator
+    /// call, except that runs of one-ray calls (a path tracer's wave down to its last
+    /// path, or a caller's single rays) are staged in batches of up to 256: millions of
+    /// one-ray batches would time the allocator
     /// (and their freeing slowed whatever ran next by a measured 0.4 s).
     fn staged<'c>(&self, caster: &'c dyn espelho_raycast::RayCaster) -> Vec<Box<dyn StagedBatch + 'c>> {
         let mut staged = Vec::new();
