@@ -34,7 +34,11 @@ const END: &str = "<!-- end generated -->";
 const PASSES: [(&str, &str, &str); 3] = [
     ("first pass (visibility)", "traversal-visibility.svg", "first-pass visibility rays (occlusion)"),
     ("view pass (closest hit)", "traversal-closest.svg", "view-pass camera rays (closest hit)"),
-    ("path tracer (bounces)", "traversal-bounces.svg", "path-tracer rays (closest hit and shadow, a wave of paths per call)"),
+    (
+        "path tracer (bounces)",
+        "traversal-bounces.svg",
+        "path-tracer rays (closest hit and shadow, a wave of paths per call)",
+    ),
 ];
 
 /// One bench run: its scene and what it measured.

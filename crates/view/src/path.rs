@@ -555,3 +555,60 @@ fn finish(sums: &Sums, width: u32, height: u32, n: u32) -> PathImage {
         rays: 0,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use espelho_scene::{MeshSettings, Scene};
+
+    /// A wave gives each path what it gets traced alone, bit for bit, and the same
+    /// counts: paths do not see each other's state or streams, and each next-event
+    /// contribution lands on its own path. On the built-in scene (mirrors, an area
+    /// light, blocks), paths of the view's camera from spread pixels.
+    #[test]
+    fn a_wave_traces_each_path_as_alone() {
+        let scene = Scene::builtin();
+        let mesh = Mesh::build(&scene, &MeshSettings::elements(60.0, 30.0));
+        let path_scene = PathScene::new(&mesh);
+        let camera = PinholeCamera::new(&scene.camera, 32, 32);
+        let starts = || {
+            (0..2 * WAVE as u64 + 37)
+                .map(|i| {
+                    let mut rng = Sampler::new(11, 0x7465_7374, i);
+                    let d = camera.ray_direction(32.0 * rng.uniform(), 32.0 * rng.uniform());
+                    let ray = Ray {
+                        origin: camera.eye().as_vec3(),
+                        direction: d.as_vec3(),
+                        t_min: 0.0,
+                        t_max: f32::INFINITY,
+                    };
+                    PathState::new(ray, rng)
+                })
+                .collect::<Vec<_>>()
+        };
+        espelho_raycast::each_backend(|backend| {
+            let caster = backend.build(&mesh).unwrap();
+            let (mut together, mut alone) = (starts(), starts());
+            let (mut counted_together, mut counted_alone) = (Counters::default(), Counters::default());
+            for wave in together.chunks_mut(WAVE) {
+                trace_wave(&path_scene, caster.as_ref(), wave, 1024, &mut counted_together);
+            }
+            for path in alone.chunks_mut(1) {
+                trace_wave(&path_scene, caster.as_ref(), path, 1024, &mut counted_alone);
+            }
+            for (i, (a, b)) in together.iter().zip(&alone).enumerate() {
+                assert_eq!(
+                    a.l.map(f64::to_bits),
+                    b.l.map(f64::to_bits),
+                    "{backend:?}: path {i}: {:?} against {:?}",
+                    a.l,
+                    b.l
+                );
+            }
+            let counts = |c: &Counters| [c.camera, c.bounce, c.shadow, c.capped];
+            assert_eq!(counts(&counted_together), counts(&counted_alone), "{backend:?}");
+            assert!(together.iter().filter(|p| p.l.iter().any(|&x| x > 0.0)).count() > WAVE, "most paths find light");
+            assert!(counted_together.shadow > WAVE as u64 && counted_together.bounce > WAVE as u64);
+        });
+    }
+}
