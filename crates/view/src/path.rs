@@ -329,8 +329,8 @@ fn trace_wave(
             caster.occluded(&shadows, &mut blocked);
             for (&(i, contribution), &b) in waiting.iter().zip(&blocked) {
                 if !b {
-                    for ch in 0..3 {
-                        paths[i].l[ch] += contribution[ch];
+                    for (l, c) in paths[i].l.iter_mut().zip(contribution) {
+                        *l += c;
                     }
                 }
             }
@@ -470,9 +470,10 @@ pub fn render_path_on(
                         .collect();
                     trace_wave(scene, caster, &mut paths, settings.max_bounces, &mut local);
                     for (i, path) in owners.into_iter().zip(paths.drain(..)) {
-                        for c in 0..3 {
-                            out[i][0][c] += path.l[c];
-                            out[i][1][c] += path.l[c] * path.l[c];
+                        let [sum, squares] = &mut out[i];
+                        for (c, l) in path.l.into_iter().enumerate() {
+                            sum[c] += l;
+                            squares[c] += l * l;
                         }
                     }
                 }
