@@ -835,17 +835,20 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     // make the whole image's. Over every traversal, which find the same first points
     // (a pixel's zone may change only where a corner ray grazes an edge).
     let cornell = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell/cornell.toml");
-    let mut zones = Vec::new();
-    for backend in traversals() {
-        let o = espelho(&[
+    let band_over = |backend: &str| {
+        espelho(&[
             "metrics",
             ia.to_str().unwrap(),
             ib.to_str().unwrap(),
             "--contact-band",
             cornell.to_str().unwrap(),
             "--backend",
-            &backend,
-        ]);
+            backend,
+        ])
+    };
+    let mut zones = Vec::new();
+    for backend in traversals() {
+        let o = band_over(&backend);
         assert!(o.status.success(), "{backend}: {}", stderr(&o));
         let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         let band = &r["contact_band"];
@@ -868,15 +871,7 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
             "{backend} puts {n} pixels in the band and {lit} on emitters, {first} {n0} and {lit0}"
         );
     }
-    let o = espelho(&[
-        "metrics",
-        ia.to_str().unwrap(),
-        ib.to_str().unwrap(),
-        "--contact-band",
-        cornell.to_str().unwrap(),
-        "--backend",
-        "nope",
-    ]);
+    let o = band_over("nope");
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--backend: unknown backend `nope`"), "{}", stderr(&o));
     // A scene without contact lines has no band, and says so.
