@@ -347,23 +347,37 @@ impl<'a> Solver<'a> {
             if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
                 // Mirror transport follows light element by element: each element of the
                 // patch shoots what it holds from samples of its own.
-                for (index, &e) in patch.iter().enumerate() {
-                    let e = e as usize;
-                    let own;
-                    let element_task = if patch.len() == 1 {
-                        task
-                    } else {
-                        own = ShotSamples::of_patch_element(mesh, &self.settings, e, stats.shots, index);
-                        // The element's share of the patch's unoccluded power, for planning rays.
-                        ShotTask {
-                            samples: &own,
-                            shot: held[index],
-                            share_scale: share_scale * patch_area / mesh.elements[e].area,
-                            ..task
-                        }
-                    };
-                    let shot = MirrorShot { shooter: e, task: element_task };
-                    stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, &shot, &mut receipts);
+                let own: Vec<ShotSamples> = if patch.len() == 1 {
+                    Vec::new()
+                } else {
+                    (patch.iter().enumerate())
+                        .map(|(index, &e)| {
+                            ShotSamples::of_patch_element(mesh, &self.settings, e as usize, stats.shots, index)
+                        })
+                        .collect()
+                };
+                let shots: Vec<MirrorShot> = (patch.iter().enumerate())
+                    .map(|(index, &e)| {
+                        let e = e as usize;
+                        let task = if patch.len() == 1 {
+                            task
+                        } else {
+                            // The element's share of the patch's unoccluded power, for planning rays.
+                            ShotTask {
+                                samples: &own[index],
+                                shot: held[index],
+                                share_scale: share_scale * patch_area / mesh.elements[e].area,
+                                ..task
+                            }
+                        };
+                        MirrorShot { shooter: e, task }
+                    })
+                    .collect();
+                // The elements' first shots trace their paths, all at once; then each
+                // element's shot is deposited, in order.
+                stats.mirror_rays += transport.trace_first_shots(&mirror_context, mirror_state, &shots);
+                for shot in &shots {
+                    stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, shot, &mut receipts);
                 }
             }
             if emission.iter().any(|&e| e > 0.0) {

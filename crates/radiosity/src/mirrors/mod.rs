@@ -166,6 +166,19 @@ pub(crate) trait MirrorTransport: std::fmt::Debug + Send + Sync {
     /// `receipts`. Returns the rays cast.
     fn shoot(&self, ctx: &MirrorContext, state: &mut MirrorState, shot: &MirrorShot, receipts: &mut Receipts) -> u64;
 
+    /// The seed's vertex valences, where this transport's deposits need the paper's
+    /// factors of each path's landing ([`paths::CentreRays::shoot`]).
+    fn valence(&self) -> Option<&[u32]> {
+        None
+    }
+
+    /// Traces, in parallel, the paths of every shooter among `shots` that has not shot
+    /// before (what [`MirrorTransport::shoot`] would trace one after another), and
+    /// returns the rays cast. The same paths whatever the order or the thread count.
+    fn trace_first_shots(&self, ctx: &MirrorContext, state: &mut MirrorState, shots: &[MirrorShot]) -> u64 {
+        self.centre_rays().trace_first_shots(ctx, state, shots, self.valence())
+    }
+
     /// The state of a new solve: no paths traced, an empty balance.
     fn begin(&self, ctx: &MirrorContext) -> MirrorState {
         self.centre_rays().begin(ctx.mesh)

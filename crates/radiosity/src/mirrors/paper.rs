@@ -52,6 +52,10 @@ impl MirrorTransport for Paper {
 
     fn shoot(&self, ctx: &MirrorContext, state: &mut MirrorState, shot: &MirrorShot, receipts: &mut Receipts) -> u64 {
         let deposit = Some((paper_deposit as DepositRule, receipts));
-        self.rays.shoot(ctx, state, shot, Some(&self.vertex_valence), deposit)
+        self.rays.shoot(ctx, state, shot, self.valence(), deposit)
+    }
+
+    fn valence(&self) -> Option<&[u32]> {
+        Some(&self.vertex_valence)
     }
 }

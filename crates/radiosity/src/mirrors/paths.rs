@@ -190,6 +190,38 @@ impl CentreRays {
         rays
     }
 
+    /// [`CentreRays::shoot`]'s tracing for every shooter among `shots` that has none
+    /// yet, the shooters in parallel, and their rays counted in the balance; returns
+    /// the rays cast. Under MPI a trace shares its work among the ranks with
+    /// collectives, which must come one at a time: there `shoot` traces, shooter by shooter.
+    pub(crate) fn trace_first_shots(
+        &self,
+        ctx: &MirrorContext,
+        state: &mut MirrorState,
+        shots: &[MirrorShot],
+        valence: Option<&[u32]>,
+    ) -> u64 {
+        if ctx.ranks.size() > 1 {
+            return 0;
+        }
+        let traced: Vec<(usize, ShooterPaths, u64)> = shots
+            .par_iter()
+            .with_max_len(1)
+            .filter(|shot| state.paths[shot.shooter].is_none())
+            .map(|shot| {
+                let (paths, cast) = self.trace(ctx, &shot.task, shot.shooter, valence);
+                (shot.shooter, ShooterPaths::from_paths(&paths), cast)
+            })
+            .collect();
+        let mut rays = 0;
+        for (shooter, paths, cast) in traced {
+            state.paths[shooter] = Some(paths);
+            rays += cast;
+        }
+        state.balance.rays += rays;
+        rays
+    }
+
     /// Finds the mirror patches the shooter sees and F(E → S) to each, then follows
     /// one centre ray from each seen patch's centre through reflections to the first
     /// diffuse element, the depth cap, or nothing. Returns the paths and the rays cast.
