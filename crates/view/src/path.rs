@@ -17,7 +17,10 @@
 //!
 //! Each (pixel, sample) has its own random stream, so images are the same for a
 //! given seed whatever the thread count, and a render of 2k samples extends one of
-//! k (progressive snapshots at powers of two).
+//! k (progressive snapshots at powers of two). Paths are traced in waves of
+//! [`WAVE`], a tile's samples in order, each step one ray-casting call for the
+//! wave's rays and one for its shadow rays; a path's result does not depend on the
+//! others in its wave.
 
 use std::f64::consts::PI;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
