@@ -915,8 +915,8 @@ fn metrics_compares_two_renders_and_writes_an_error_map() {
     assert!(stderr(&o).contains("nope.exr: cannot read as OpenEXR"), "{}", stderr(&o));
 }
 
-/// `compare` on a tiny scene: every file, curves that behave, and a report that
-/// loads in headless Chromium with every image it references.
+/// `compare` on a tiny scene over every traversal: every file, curves that behave,
+/// and a report that loads in headless Chromium with every image it references.
 #[test]
 fn compare_produces_every_file_and_a_report_that_renders() {
     for backend in traversals() {
