@@ -1,5 +1,5 @@
-//! Criterion benchmarks of both passes on the built-in scene, beside bare
-//! Embree loops over the same rays. `cargo bench --bench passes`.
+//! Criterion benchmarks of both passes and the path tracer on the built-in scene,
+//! beside bare Embree loops over the same rays. `cargo bench --bench passes`.
 //! Both sides run on rayon's global pool, batch by batch as the renderer
 //! casts them. (`espelho bench` prints the renderer/bare table with thread scaling.)
 
@@ -11,6 +11,7 @@ use espelho_raycast::record::RecordingCaster;
 use espelho_raycast::{Backend, Query, Ray, RayCaster, StagedBatch};
 use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
+use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view, ViewMode, ViewScene, ViewSettings};
 use rayon::prelude::*;
 
@@ -74,5 +75,34 @@ fn view_pass(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, first_pass, view_pass);
+fn path_tracer(c: &mut Criterion) {
+    let (scene, mesh) = setup();
+    let caster = Backend::EMBREE.build(&mesh).unwrap();
+    let caster = caster.as_ref();
+    let path_scene = PathScene::new(&mesh);
+    let settings = PathSettings {
+        width: 64,
+        height: 64,
+        spp: 4,
+        seed: 0,
+        max_bounces: 1024,
+        max_seconds: f64::INFINITY,
+        interrupt: None,
+    };
+    let camera = PinholeCamera::new(&scene.camera, settings.width, settings.height);
+    let trace = |caster: &dyn RayCaster| render_path(&path_scene, &camera, caster, &settings, &mut |_| {}, &|_, _| {});
+    let recorder = RecordingCaster::new(caster);
+    let (_, stats) = trace(&recorder);
+    let batches = recorder.into_batches();
+    let mut group = c.benchmark_group("path_tracer");
+    group.throughput(Throughput::Elements(stats.camera_rays + stats.bounce_rays + stats.shadow_rays));
+    group.sample_size(20);
+    group.bench_function("64x64 at 4 spp", |b| b.iter(|| black_box(trace(caster).1)));
+    group.bench_function("bare embree intersect and occluded, same rays", |b| {
+        b.iter_batched_ref(|| stage(caster, &batches), |r| black_box(bare_loop(r)), criterion::BatchSize::LargeInput)
+    });
+    group.finish();
+}
+
+criterion_group!(benches, first_pass, view_pass, path_tracer);
 criterion_main!(benches);
