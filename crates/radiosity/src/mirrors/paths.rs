@@ -175,17 +175,16 @@ impl CentreRays {
         valence: Option<&[u32]>,
         deposit: Option<(DepositRule, &mut Receipts)>,
     ) -> u64 {
-        let MirrorShot { shooter, task } = *shot;
-        let shot = task.shot;
+        let shooter = shot.shooter;
         let mut rays = 0;
         if state.paths[shooter].is_none() {
-            let (paths, cast) = self.trace(ctx, &task, shooter, valence);
-            state.paths[shooter] = Some(ShooterPaths::from_paths(&paths));
+            let (paths, cast) = self.shooter_paths(ctx, shot, valence);
+            state.paths[shooter] = Some(paths);
             rays = cast;
         }
         state.balance.rays += rays;
         if let Some(paths) = &state.paths[shooter] {
-            self.deposit(ctx, shooter, shot, paths, &mut state.balance, deposit);
+            self.deposit(ctx, shooter, shot.task.shot, paths, &mut state.balance, deposit);
         }
         rays
     }
@@ -209,8 +208,8 @@ impl CentreRays {
             .with_max_len(1)
             .filter(|shot| state.paths[shot.shooter].is_none())
             .map(|shot| {
-                let (paths, cast) = self.trace(ctx, &shot.task, shot.shooter, valence);
-                (shot.shooter, ShooterPaths::from_paths(&paths), cast)
+                let (paths, cast) = self.shooter_paths(ctx, shot, valence);
+                (shot.shooter, paths, cast)
             })
             .collect();
         let mut rays = 0;
@@ -220,6 +219,13 @@ impl CentreRays {
         }
         state.balance.rays += rays;
         rays
+    }
+
+    /// The shot's shooter's paths traced ([`CentreRays::trace`]) and summed per
+    /// receiving element, and the rays cast.
+    fn shooter_paths(&self, ctx: &MirrorContext, shot: &MirrorShot, valence: Option<&[u32]>) -> (ShooterPaths, u64) {
+        let (paths, cast) = self.trace(ctx, &shot.task, shot.shooter, valence);
+        (ShooterPaths::from_paths(&paths), cast)
     }
 
     /// Finds the mirror patches the shooter sees and F(E → S) to each, then follows
