@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::groups::GROUP_RECEIVERS;
 use crate::receivers::{Receipts, Receiver};
 use crate::shoot::{
-    add_casts, share_scale, shoot_into, unoccluded_parts, Grouping, ShotFactors, ShotSamples, ShotTask,
+    add_casts, share_scale, shoot_into, unoccluded_parts, Grouping, Held, ShotFactors, ShotSamples, ShotTask,
     UNOCCLUDED_CHUNK,
 };
 use crate::visibility::VisibilityCounts;
@@ -17,7 +17,7 @@ use crate::visibility::VisibilityCounts;
 /// Receivers per block dealt to a rank: a whole number of the chunks the one
 /// process works in ([`UNOCCLUDED_CHUNK`], and the shot's own), so that each
 /// chunk is the same work whoever does it.
-pub(crate) const RANK_BLOCK: usize = 4 * UNOCCLUDED_CHUNK;
+pub(crate) const RANK_BLOCK: usize = 16 * UNOCCLUDED_CHUNK;
 
 // A rank's blocks hold whole groups of receivers, so each group's choice is its owner's alone.
 const _: () = assert!(RANK_BLOCK % GROUP_RECEIVERS == 0);
@@ -36,7 +36,7 @@ pub(crate) fn unoccluded_dealt(
     receivers: &[Receiver],
     samples: &ShotSamples,
     factors: &mut ShotFactors,
-    grouping: Option<&Grouping>,
+    grouping: Option<(&Grouping, &[[f64; 3]])>,
 ) -> f64 {
     let ShotFactors { form_factors, sent, grouped } = factors;
     let own: Vec<(f64, u64)> = receivers
@@ -47,7 +47,10 @@ pub(crate) fn unoccluded_dealt(
         .enumerate()
         .filter(|(b, _)| dealt.owns(*b))
         .flat_map_iter(|(b, (((r, f), s), g))| {
-            unoccluded_parts(r, samples, f, s, grouping.map(|grouping| (grouping, b * RANK_BLOCK)), g)
+            let first = b * RANK_BLOCK;
+            let grouping =
+                grouping.map(|(grouping, held)| Held { grouping, first, radiosity: &held[first..first + r.len()] });
+            unoccluded_parts(r, samples, f, s, grouping, g)
         })
         .collect();
     let power: Vec<f64> = own.iter().map(|p| p.0).collect();

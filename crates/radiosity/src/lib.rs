@@ -12,8 +12,8 @@
 //! One concept per file: the equations ([`form_factor`]), the settings, the
 //! receivers, one shot ([`shoot`]), the gather between shots ([`gather`]), the
 //! ambient term, overshooting ([`overshoot`]), the loop ([`Solver`]) and what it
-//! returns, refinement between rounds ([`refine`]), a shot shared among the ranks of a job
-//! (`dealt`); mirror transport ([`mirrors`]) and
+//! returns, refinement between rounds ([`refine`]), a shot's two phases in one parallel
+//! region (`region`), a shot shared among the ranks of a job (`dealt`); mirror transport ([`mirrors`]) and
 //! mirror subdivision ([`adapt`]).
 
 pub mod adapt;
@@ -28,6 +28,7 @@ pub mod mirrors;
 pub mod overshoot;
 mod receivers;
 pub mod refine;
+mod region;
 pub mod sampling;
 mod settings;
 pub mod shoot;

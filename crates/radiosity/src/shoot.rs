@@ -9,10 +9,12 @@ use espelho_raycast::{Ray, RayCaster};
 use espelho_scene::Mesh;
 use glam::DVec3;
 use rayon::prelude::*;
+use std::sync::{Mutex, PoisonError};
 
 use crate::form_factor::{vertex_gain, Shooter, Triangle};
 use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS};
 use crate::receivers::{Receipts, Receiver};
+use crate::region::two_phases;
 use crate::sampling;
 use crate::settings::{Accumulation, SolverSettings};
 use crate::visibility::{self, Batch, Pair, Plan, SampleLegs, VisibilityCounts, VisibilityMode, PILOT};
@@ -259,15 +261,34 @@ pub(crate) fn unoccluded(
 /// [`unoccluded`] with the groups of `grouping` that may receive the shot as one
 /// ([`crate::groups`]) marked in `grouped` (one flag per [`GROUP_RECEIVERS`]
 /// receivers) and given the far-field factor; the others exact, as [`unoccluded`].
+/// `grouping` comes with every receiver's radiosity before the shot.
 pub(crate) fn unoccluded_grouped(
     receivers: &[Receiver],
     samples: &ShotSamples,
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
-    grouping: Option<&Grouping>,
+    grouping: Option<(&Grouping, &[[f64; 3]])>,
     grouped: &mut [GroupShot],
 ) -> f64 {
-    share_scale(unoccluded_parts(receivers, samples, form_factors, sent, grouping.map(|g| (g, 0)), grouped))
+    let grouping = grouping.map(|(g, held)| Held { grouping: g, first: 0, radiosity: held });
+    share_scale(unoccluded_parts(receivers, samples, form_factors, sent, grouping, grouped))
+}
+
+/// A [`Grouping`] over a run of receivers: the index of the first of them among
+/// all, a multiple of [`GROUP_RECEIVERS`], and the radiosity each of the run holds
+/// before the shot.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Held<'a> {
+    pub(crate) grouping: &'a Grouping<'a>,
+    pub(crate) first: usize,
+    pub(crate) radiosity: &'a [[f64; 3]],
+}
+
+impl<'a> Held<'a> {
+    /// The part of this run that starts `offset` receivers in, `len` long.
+    fn part(&self, offset: usize, len: usize) -> Held<'a> {
+        Held { first: self.first + offset, radiosity: &self.radiosity[offset..offset + len], ..*self }
+    }
 }
 
 /// One shot's unoccluded factors per receiver, the radiosity a weighted shooter sends
@@ -291,12 +312,11 @@ impl ShotFactors {
     }
 }
 
-/// What a shot's receivers need to take it in groups ([`crate::groups`]).
+/// What a shot's receivers need to take it in groups ([`crate::groups`]), but for
+/// the radiosity each holds before the shot, which comes beside it.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Grouping<'a> {
     pub(crate) groups: &'a Groups,
-    /// Every receiver's radiosity before the shot, per channel.
-    pub(crate) radiosity: &'a [[f64; 3]],
     /// The radiosity shot, per channel.
     pub(crate) shot: [f64; 3],
     /// The most a grouped shot may add to a receiver, relative to the radiosity it holds.
@@ -317,17 +337,16 @@ pub(crate) fn share_scale(parts: impl IntoIterator<Item = (f64, u64)>) -> f64 {
 /// [`unoccluded_grouped`]'s form factors, radiosities sent and group flags, returning
 /// the parts of its share scale ([`share_scale`]): a rank's share of the receivers,
 /// starting on a chunk boundary, gives the parts the one process would. `grouping`
-/// comes with the index of the first of `receivers` among all of them, a multiple of
-/// [`GROUP_RECEIVERS`]; `grouped` has a flag per group of `receivers`.
+/// covers `receivers`; `grouped` has a flag per group of them.
 pub(crate) fn unoccluded_parts(
     receivers: &[Receiver],
     samples: &ShotSamples,
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
-    grouping: Option<(&Grouping, usize)>,
+    grouping: Option<Held>,
     grouped: &mut [GroupShot],
 ) -> Vec<(f64, u64)> {
-    debug_assert!(grouping.is_none_or(|(_, first)| first % GROUP_RECEIVERS == 0));
+    debug_assert!(grouping.is_none_or(|held| held.first % GROUP_RECEIVERS == 0));
     debug_assert_eq!(grouped.len(), receivers.len().div_ceil(GROUP_RECEIVERS));
     receivers
         .par_chunks(UNOCCLUDED_CHUNK)
@@ -337,29 +356,40 @@ pub(crate) fn unoccluded_parts(
         .enumerate()
         .with_max_len(1)
         .map(|(chunk_index, (((chunk, out), out_sent), flags))| {
-            let (mut power, mut seen) = (0.0, 0);
-            let groups = chunk.chunks(GROUP_RECEIVERS).zip(out.chunks_mut(GROUP_RECEIVERS));
-            for (k, ((group, f), b)) in groups.zip(out_sent.chunks_mut(GROUP_RECEIVERS)).enumerate() {
-                flags[k] = match grouping {
-                    Some((grouping, first)) => {
-                        let first = first + chunk_index * UNOCCLUDED_CHUNK + k * GROUP_RECEIVERS;
-                        group_unoccluded(grouping, first, samples, group, f, b)
-                    }
-                    None => {
-                        exact_unoccluded(samples, group, f, b);
-                        GroupShot::One
-                    }
-                };
-                for (r, &f) in group.iter().zip(f.iter()) {
-                    if f > 0.0 {
-                        power += f * r.area;
-                        seen += 1;
-                    }
-                }
-            }
-            (power, seen)
+            let grouping = grouping.map(|held| held.part(chunk_index * UNOCCLUDED_CHUNK, chunk.len()));
+            unoccluded_chunk(samples, chunk, out, out_sent, flags, grouping)
         })
         .collect()
+}
+
+/// One chunk of [`unoccluded_parts`]: its receivers' factors and group flags, and
+/// its part of the share scale, (Σ F · A_v, receivers that see the shooter).
+fn unoccluded_chunk(
+    samples: &ShotSamples,
+    receivers: &[Receiver],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+    flags: &mut [GroupShot],
+    grouping: Option<Held>,
+) -> (f64, u64) {
+    let (mut power, mut seen) = (0.0, 0);
+    let groups = receivers.chunks(GROUP_RECEIVERS).zip(form_factors.chunks_mut(GROUP_RECEIVERS));
+    for (k, ((group, f), b)) in groups.zip(sent.chunks_mut(GROUP_RECEIVERS)).enumerate() {
+        flags[k] = match grouping {
+            Some(held) => group_unoccluded(held.part(k * GROUP_RECEIVERS, group.len()), samples, group, f, b),
+            None => {
+                exact_unoccluded(samples, group, f, b);
+                GroupShot::One
+            }
+        };
+        for (r, &f) in group.iter().zip(f.iter()) {
+            if f > 0.0 {
+                power += f * r.area;
+                seen += 1;
+            }
+        }
+    }
+    (power, seen)
 }
 
 /// The exact unoccluded factors (and radiosities sent, for a weighted shooter) of `receivers`.
@@ -374,22 +404,22 @@ fn exact_unoccluded(samples: &ShotSamples, receivers: &[Receiver], form_factors:
     }
 }
 
-/// The unoccluded factors of the group of `receivers` (the first of them receiver
-/// `first` of all) into `form_factors` and `sent`, and how the group takes the shot:
+/// The unoccluded factors of the group of `receivers` (what `held` covers) into
+/// `form_factors` and `sent`, and how the group takes the shot:
 /// as one when the shot, unoccluded, adds to none of its receivers more than the
 /// tolerance of the radiosity it holds ([`crate::groups`]), with the far-field form's factors
 /// where the group is far from the shooter, exact ones otherwise; one by one, with
 /// exact factors, when it adds more.
 fn group_unoccluded(
-    grouping: &Grouping,
-    first: usize,
+    held: Held,
     samples: &ShotSamples,
     receivers: &[Receiver],
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
 ) -> GroupShot {
     let weighted = samples.shooter.weighted();
-    let far = grouping.groups.far(first / GROUP_RECEIVERS, &samples.far);
+    let grouping = held.grouping;
+    let far = grouping.groups.far(held.first / GROUP_RECEIVERS, &samples.far);
     if !far {
         exact_unoccluded(samples, receivers, form_factors, sent);
     }
@@ -407,7 +437,7 @@ fn group_unoccluded(
             let gain: f64 =
                 (0..3).map(|c| (r.reflectance[c] * if weighted { b[c] } else { grouping.shot[c] * *f }).abs()).sum();
             // A receiver that holds nothing yet (in shadow, or covered) never passes.
-            let held: f64 = grouping.radiosity[first + i].iter().map(|x| x.abs()).sum();
+            let held: f64 = held.radiosity[i].iter().map(|x| x.abs()).sum();
             if gain > grouping.tolerance * held {
                 if far {
                     exact_unoccluded(samples, receivers, form_factors, sent);
@@ -433,7 +463,7 @@ fn group_unoccluded(
 }
 
 /// Receivers per task of [`unoccluded`]: a contour integral each, about 0.1 µs.
-pub(crate) const UNOCCLUDED_CHUNK: usize = 64;
+pub(crate) const UNOCCLUDED_CHUNK: usize = 16;
 
 /// Shoots the task's radiosity to every receiver, given their unoccluded form
 /// factors and which groups may take it as one (`grouped`, [`unoccluded_grouped`]):
@@ -476,33 +506,123 @@ pub(crate) fn shoot_into(
         .zip(radiosity.par_chunks_mut(CHUNK_RECEIVERS))
         .with_max_len(1)
         .map(|(((((chunk, chunk_factors), chunk_sent), &how), chunk_gains), chunk_radiosity)| {
-            // A caster that enters rayon may start another task of the shot while this
-            // one holds the buffers: that task gets fresh ones.
-            SHOT_BUFFERS.with(|cell| {
-                let mut fresh = ShotBuffers::default();
-                let mut held = cell.try_borrow_mut();
-                let buffers = match held.as_mut() {
-                    Ok(buffers) => &mut **buffers,
-                    Err(_) => &mut fresh,
-                };
-                let faint = how != GroupShot::One;
-                let mut probed = 0;
-                if faint {
-                    match shoot_group(task, chunk, chunk_factors, chunk_sent, buffers, chunk_gains, chunk_radiosity) {
-                        Ok(whole) => return whole,
-                        Err(rays) => probed = rays,
-                    }
-                    if how == GroupShot::Far {
-                        exact_unoccluded(task.samples, chunk, chunk_factors, chunk_sent);
-                    }
-                }
-                let run = Run { receivers: chunk, form_factors: chunk_factors, sent: chunk_sent };
-                let (cast, mut counts) = shoot_chunk(task, run, faint, buffers, chunk_gains, chunk_radiosity);
-                counts.groups_split += u64::from(faint);
-                (cast + probed, counts)
-            })
+            shoot_task(task, chunk, chunk_factors, chunk_sent, how, chunk_gains, chunk_radiosity)
         })
         .reduce(|| (0, VisibilityCounts::default()), add_casts)
+}
+
+// The fused region's chunks are the shot's tasks: one group each.
+const _: () = assert!(UNOCCLUDED_CHUNK == CHUNK_RECEIVERS);
+
+/// One chunk of [`unoccluded_and_shoot`]: a group of receivers, what the shot
+/// finds for them, and its part of the share scale.
+struct FusedChunk<'c> {
+    receivers: &'c [Receiver],
+    form_factors: &'c mut [f64],
+    sent: &'c mut [[f64; 3]],
+    how: &'c mut GroupShot,
+    gains: &'c mut [[f64; 3]],
+    radiosity: &'c mut [[f64; 3]],
+    part: (f64, u64),
+}
+
+/// Most receivers for which [`unoccluded_and_shoot`] runs its two phases in one
+/// region. Above it a shot is long enough that its two regions cost nothing
+/// measurable, and they are a few percent faster than the one (the Conference Room,
+/// 244 441 receivers: docs/performance.md).
+const FUSED_MAX_RECEIVERS: usize = 8192;
+
+/// [`unoccluded_grouped`] then [`shoot`]: returns the share scale found (which
+/// replaces `task`'s), the rays cast and their counts. `grouping` comes with
+/// `receipts`' radiosities. Up to [`FUSED_MAX_RECEIVERS`] the two run in one
+/// parallel region instead of two ([`crate::region`]).
+///
+/// The result is the same bit for bit either way, whatever the thread count: each
+/// chunk's outcome is its own, the share scale is summed over chunks in order, and
+/// rays and counts are integers.
+pub(crate) fn unoccluded_and_shoot(
+    receivers: &[Receiver],
+    factors: &mut ShotFactors,
+    grouping: Option<&Grouping>,
+    task: &ShotTask,
+    receipts: &mut Receipts,
+) -> (f64, u64, VisibilityCounts) {
+    if receivers.len() > FUSED_MAX_RECEIVERS {
+        let ShotFactors { form_factors, sent, grouped } = factors;
+        let held = grouping.map(|g| (g, receipts.radiosity.as_slice()));
+        let share_scale = unoccluded_grouped(receivers, task.samples, form_factors, sent, held, grouped);
+        let task = ShotTask { share_scale, ..*task };
+        let (rays, counts) = shoot(receivers, form_factors, sent, grouped, &task, receipts);
+        return (share_scale, rays, counts);
+    }
+    let ShotFactors { form_factors, sent, grouped } = factors;
+    let chunks: Vec<Mutex<FusedChunk>> = receivers
+        .chunks(CHUNK_RECEIVERS)
+        .zip(form_factors.chunks_mut(CHUNK_RECEIVERS))
+        .zip(sent.chunks_mut(CHUNK_RECEIVERS))
+        .zip(grouped.iter_mut())
+        .zip(receipts.gains.chunks_mut(CHUNK_RECEIVERS))
+        .zip(receipts.radiosity.chunks_mut(CHUNK_RECEIVERS))
+        .map(|(((((receivers, form_factors), sent), how), gains), radiosity)| {
+            Mutex::new(FusedChunk { receivers, form_factors, sent, how, gains, radiosity, part: (0.0, 0) })
+        })
+        .collect();
+    // Each chunk is taken by one worker at a time: its lock is never contended.
+    let lock = |i: usize| chunks[i].lock().unwrap_or_else(PoisonError::into_inner);
+    let factors = |i: usize| {
+        let mut chunk = lock(i);
+        let c = &mut *chunk;
+        let held = grouping.map(|grouping| Held { grouping, first: i * CHUNK_RECEIVERS, radiosity: c.radiosity });
+        c.part = unoccluded_chunk(task.samples, c.receivers, c.form_factors, c.sent, std::slice::from_mut(c.how), held);
+    };
+    let scale = || share_scale((0..chunks.len()).map(|i| lock(i).part));
+    let shot = |i: usize, &share_scale: &f64| {
+        let mut chunk = lock(i);
+        let c = &mut *chunk;
+        let task = ShotTask { share_scale, ..*task };
+        shoot_task(&task, c.receivers, c.form_factors, c.sent, *c.how, c.gains, c.radiosity)
+    };
+    let identity = || (0, VisibilityCounts::default());
+    let (share_scale, (rays, counts)) = two_phases(chunks.len(), factors, scale, shot, identity, add_casts);
+    (share_scale, rays, counts)
+}
+
+/// One task of [`shoot_into`]: the shot to one group of receivers, as one when `how`
+/// lets it and its probes agree, else one by one.
+fn shoot_task(
+    task: &ShotTask,
+    receivers: &[Receiver],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+    how: GroupShot,
+    gains: &mut [[f64; 3]],
+    radiosity: &mut [[f64; 3]],
+) -> (u64, VisibilityCounts) {
+    // A caster that enters rayon may start another task of the shot while this
+    // one holds the buffers: that task gets fresh ones.
+    SHOT_BUFFERS.with(|cell| {
+        let mut fresh = ShotBuffers::default();
+        let mut held = cell.try_borrow_mut();
+        let buffers = match held.as_mut() {
+            Ok(buffers) => &mut **buffers,
+            Err(_) => &mut fresh,
+        };
+        let faint = how != GroupShot::One;
+        let mut probed = 0;
+        if faint {
+            match shoot_group(task, receivers, form_factors, sent, buffers, gains, radiosity) {
+                Ok(whole) => return whole,
+                Err(rays) => probed = rays,
+            }
+            if how == GroupShot::Far {
+                exact_unoccluded(task.samples, receivers, form_factors, sent);
+            }
+        }
+        let run = Run { receivers, form_factors, sent };
+        let (cast, mut counts) = shoot_chunk(task, run, faint, buffers, gains, radiosity);
+        counts.groups_split += u64::from(faint);
+        (cast + probed, counts)
+    })
 }
 
 /// A group's shot as one ([`crate::groups`]): [`GROUP_PROBES`] rays from receivers

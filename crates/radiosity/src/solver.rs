@@ -19,7 +19,7 @@ use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
-use crate::shoot::{shoot, unoccluded_grouped, Grouping, ShotFactors, ShotSamples, ShotTask};
+use crate::shoot::{unoccluded_and_shoot, Grouping, ShotFactors, ShotSamples, ShotTask};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 use crate::visibility::VisibilityMode;
 
@@ -305,33 +305,30 @@ impl<'a> Solver<'a> {
             let emits = std::mem::take(&mut emission_left[best]);
             let grouping =
                 (self.settings.group_tolerance > 0.0 && self.settings.visibility == VisibilityMode::Adaptive && !emits)
-                    .then(|| Grouping {
+                    .then_some(Grouping {
                         groups: &self.groups,
-                        radiosity: &receipts.radiosity,
                         shot: shot_radiosity,
                         tolerance: self.settings.group_tolerance,
                     });
-            let share_scale = if ranks.size() == 1 {
-                let ShotFactors { form_factors, sent, grouped } = &mut factors;
-                unoccluded_grouped(&receivers.list, &samples, form_factors, sent, grouping.as_ref(), grouped)
-            } else {
-                unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut factors, grouping.as_ref())
-            };
             let task = ShotTask {
                 caster,
                 samples: &samples,
                 shot: shot_radiosity,
                 accumulation: self.settings.accumulation,
                 visibility: self.settings.visibility,
-                share_scale,
+                share_scale: 0.0,
                 per_element: self.settings.samples,
             };
-            let (rays, counts) = if ranks.size() == 1 {
-                let ShotFactors { form_factors, sent, grouped } = &mut factors;
-                shoot(&receivers.list, form_factors, sent, grouped, &task, &mut receipts)
+            let (share_scale, rays, counts) = if ranks.size() == 1 {
+                unoccluded_and_shoot(&receivers.list, &mut factors, grouping.as_ref(), &task, &mut receipts)
             } else {
-                shoot_dealt(&dealt, ranks, &receivers.list, &mut factors, &task, &mut receipts)
+                let held = grouping.as_ref().map(|g| (g, receipts.radiosity.as_slice()));
+                let share_scale = unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut factors, held);
+                let task = ShotTask { share_scale, ..task };
+                let (rays, counts) = shoot_dealt(&dealt, ranks, &receivers.list, &mut factors, &task, &mut receipts);
+                (share_scale, rays, counts)
             };
+            let task = ShotTask { share_scale, ..task };
             stats.visibility_rays += rays;
             stats.visibility.add(&counts);
             let fraction = direct_fraction(emission, shot_radiosity);

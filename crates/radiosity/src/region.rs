@@ -1,0 +1,200 @@
+//! Two phases of a shot in one parallel region, each worker keeping its own end of
+//! the work.
+//!
+//! A shot on a small mesh is about a millisecond: its receivers' unoccluded factors,
+//! a sum over all of them (the share scale), then the shot itself. Run as two rayon
+//! regions, every shot pays two forks and joins, and which worker takes which
+//! receivers changes from region to region and shot to shot, so that their data
+//! moves between the cores' caches every time. [`two_phases`] runs both phases in
+//! one region with a barrier between them, and each worker takes work from its own
+//! end of the range: the leading thread from the front, the others from the back.
+//! The same receivers then stay on the same core in both phases and from shot to
+//! shot, but for those near where the two ends meet. docs/performance.md has the
+//! measurements.
+
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock, PoisonError};
+
+thread_local! {
+    /// The region this thread is working in (the address of its state), zero when
+    /// none: a task that enters rayon may make its thread pick up another worker's
+    /// share of the same region while it waits, which must then do nothing.
+    static CURRENT: Cell<usize> = const { Cell::new(0) };
+}
+
+/// Runs `first` on every index of `0..count`, then, once every `first` has returned,
+/// `between` once and `second` on every index with what `between` returned, on
+/// every worker of the current rayon pool in one parallel region. Returns what
+/// `between` returned and the results of `second` folded by `fold` from
+/// `identity()`.
+///
+/// Which worker runs which index is not fixed, and the workers' folds are folded
+/// together in no fixed order: `fold` must be commutative and associative exactly
+/// (counts, not floating-point sums), and `first` and `second` must compute the same
+/// for an index whichever thread runs it. Neither may wait on another index's work:
+/// the workers wait for each other only at the barrier. A panic in `first` or
+/// `second` reaches the caller once the region ends.
+pub(crate) fn two_phases<S: Send + Sync, R: Send>(
+    count: usize,
+    first: impl Fn(usize) + Sync,
+    between: impl Fn() -> S + Sync,
+    second: impl Fn(usize, &S) -> R + Sync,
+    identity: impl Fn() -> R + Sync,
+    fold: impl Fn(R, R) -> R + Sync,
+) -> (S, R) {
+    let firsts = Ends::new(count);
+    let seconds = Ends::new(count);
+    let finished = AtomicUsize::new(0);
+    let shared = OnceLock::new();
+    let total: Mutex<Option<R>> = Mutex::new(None);
+    let work = |front: bool| {
+        let id = &firsts as *const Ends as usize;
+        if CURRENT.get() == id {
+            return;
+        }
+        let _inside = Inside(CURRENT.replace(id));
+        while let Some(i) = firsts.take(front) {
+            let _finished = Finished(&finished);
+            first(i);
+        }
+        // The barrier. Its waits are short (the other worker's last index), so spin
+        // a while before yielding the CPU.
+        let mut spins = 0u32;
+        while finished.load(Ordering::Acquire) < count {
+            if spins < 1 << 10 {
+                spins += 1;
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
+        }
+        let shared = shared.get_or_init(&between);
+        let mut mine = identity();
+        while let Some(i) = seconds.take(front) {
+            mine = fold(mine, second(i, shared));
+        }
+        let mut total = total.lock().unwrap_or_else(PoisonError::into_inner);
+        *total = Some(match total.take() {
+            Some(theirs) => fold(theirs, mine),
+            None => mine,
+        });
+    };
+    let work = &work;
+    rayon::scope(|s| {
+        for _ in 1..rayon::current_num_threads() {
+            s.spawn(move |_| work(false));
+        }
+        work(true);
+    });
+    // The leading thread always passes the barrier and folds its results.
+    let shared = shared.into_inner().expect("the leading thread ran `between`");
+    let total = total.into_inner().unwrap_or_else(PoisonError::into_inner).expect("the leading thread folded");
+    (shared, total)
+}
+
+/// Restores the thread's [`CURRENT`] region when dropped.
+struct Inside(usize);
+
+impl Drop for Inside {
+    fn drop(&mut self) {
+        CURRENT.set(self.0);
+    }
+}
+
+/// Counts an index finished when dropped, even by a panic, so that no worker waits
+/// at the barrier for an index that will never finish.
+struct Finished<'a>(&'a AtomicUsize);
+
+impl Drop for Finished<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_add(1, Ordering::Release);
+    }
+}
+
+/// The indices of `0..count` not yet taken, taken from the front or from the back:
+/// the front in the low 32 bits of one word, the back in the high.
+struct Ends(AtomicU64);
+
+impl Ends {
+    /// Every index of `0..count`. Precondition: `count` < 2³².
+    fn new(count: usize) -> Ends {
+        let count = u32::try_from(count).expect("fewer than 2^32 chunks");
+        Ends(AtomicU64::new(u64::from(count) << 32))
+    }
+
+    /// The first index not yet taken (or the last, when not `front`), if any is left.
+    fn take(&self, front: bool) -> Option<usize> {
+        let mut state = self.0.load(Ordering::Relaxed);
+        loop {
+            let (f, b) = (state & 0xffff_ffff, state >> 32);
+            if f >= b {
+                return None;
+            }
+            let (next, taken) = if front { (b << 32 | (f + 1), f) } else { ((b - 1) << 32 | f, b - 1) };
+            match self.0.compare_exchange_weak(state, next, Ordering::Relaxed, Ordering::Relaxed) {
+                Ok(_) => return Some(taken as usize),
+                Err(now) => state = now,
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every index runs once in each phase, every first before any second, over
+    /// pools of one to four threads.
+    #[test]
+    fn every_index_runs_once_in_each_phase_and_the_phases_do_not_overlap() {
+        for threads in 1..=4 {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            for count in [0, 1, 2, 7, 300] {
+                let firsts: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
+                let seconds: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
+                let (shared, total) = pool.install(|| {
+                    two_phases(
+                        count,
+                        |i| {
+                            assert!(seconds.iter().all(|s| s.load(Ordering::SeqCst) == 0), "a second ran early");
+                            firsts[i].fetch_add(1, Ordering::SeqCst);
+                        },
+                        || firsts.iter().map(|f| f.load(Ordering::SeqCst)).sum::<usize>(),
+                        |i, _| {
+                            seconds[i].fetch_add(1, Ordering::SeqCst);
+                            i as u64 + 1
+                        },
+                        || 0u64,
+                        |a, b| a + b,
+                    )
+                });
+                assert_eq!(shared, count, "`between` saw every first done ({threads} threads)");
+                assert_eq!(total, (count as u64) * (count as u64 + 1) / 2);
+                assert!(firsts.iter().chain(&seconds).all(|n| n.load(Ordering::SeqCst) == 1));
+            }
+        }
+    }
+
+    /// The two ends never hand out the same index.
+    #[test]
+    fn the_ends_meet_without_sharing_an_index() {
+        let ends = Ends::new(5);
+        let taken = [true, false, false, true, true, false].map(|front| ends.take(front));
+        assert_eq!(taken, [Some(0), Some(4), Some(3), Some(1), Some(2), None]);
+    }
+
+    /// A panic in a first phase reaches the caller instead of leaving the other
+    /// workers at the barrier.
+    #[test]
+    fn a_panic_in_the_first_phase_ends_the_region() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            pool.install(|| two_phases(64, |i| assert!(i != 40, "index 40"), || (), |_, _| (), || (), |_, _| ()))
+        }));
+        assert!(result.is_err());
+        // The pool still works, and so does a region after the panic on its threads.
+        let (_, n) = pool.install(|| two_phases(8, |_| (), || (), |_, _| 1u32, || 0, |a, b| a + b));
+        assert_eq!(n, 8);
+    }
+}
