@@ -145,7 +145,8 @@ mod tests {
     use super::*;
 
     /// Every index runs once in each phase, every first before any second, over
-    /// pools of one to four threads.
+    /// pools of one to four threads. Each first takes a while, so that both workers
+    /// are in the first phase at once and a missing barrier would let one run ahead.
     #[test]
     fn every_index_runs_once_in_each_phase_and_the_phases_do_not_overlap() {
         for threads in 1..=4 {
@@ -157,6 +158,7 @@ mod tests {
                     two_phases(
                         count,
                         |i| {
+                            std::thread::sleep(std::time::Duration::from_micros(50));
                             assert!(seconds.iter().all(|s| s.load(Ordering::SeqCst) == 0), "a second ran early");
                             firsts[i].fetch_add(1, Ordering::SeqCst);
                         },
@@ -185,16 +187,21 @@ mod tests {
     }
 
     /// A panic in a first phase reaches the caller instead of leaving the other
-    /// workers at the barrier.
+    /// workers at the barrier. The region runs on a thread of its own, so that a
+    /// region stuck at its barrier fails the test instead of hanging it.
     #[test]
     fn a_panic_in_the_first_phase_ends_the_region() {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
-        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            pool.install(|| two_phases(64, |i| assert!(i != 40, "index 40"), || (), |_, _| (), || (), |_, _| ()))
-        }));
-        assert!(result.is_err());
-        // The pool still works, and so does a region after the panic on its threads.
-        let (_, n) = pool.install(|| two_phases(8, |_| (), || (), |_, _| 1u32, || 0, |a, b| a + b));
-        assert_eq!(n, 8);
+        let (send, receive) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                pool.install(|| two_phases(64, |i| assert!(i != 40, "index 40"), || (), |_, _| (), || (), |_, _| ()))
+            }));
+            // The pool still works, and so does a region after the panic on its threads.
+            let (_, n) = pool.install(|| two_phases(8, |_| (), || (), |_, _| 1u32, || 0, |a, b| a + b));
+            send.send((result.is_err(), n)).unwrap();
+        });
+        let outcome = receive.recv_timeout(std::time::Duration::from_secs(60)).expect("the region ended");
+        assert_eq!(outcome, (true, 8));
     }
 }
