@@ -316,6 +316,7 @@ impl<'a> Solver<'a> {
                 shot: shot_radiosity,
                 accumulation: self.settings.accumulation,
                 visibility: self.settings.visibility,
+                // Found with the unoccluded factors, below.
                 share_scale: 0.0,
                 per_element: self.settings.samples,
             };
