@@ -324,8 +324,9 @@ impl CentreRays {
             ranks.all_gather_f64(&pairs[mine].iter().map(Pair::visible_form_factor).collect::<Vec<_>>())
         };
 
-        let mut paths = Vec::new();
-        let mut alive = Vec::new();
+        let seen = visible.iter().filter(|&&f| f > 0.0).count();
+        let mut paths = Vec::with_capacity(seen);
+        let mut alive = Vec::with_capacity(seen);
         for (pair, &form_factor) in pairs.iter().zip(&visible) {
             if form_factor <= 0.0 {
                 continue;
@@ -347,8 +348,8 @@ impl CentreRays {
         let mut depth = 0;
         while !alive.is_empty() {
             // Every live path stands on a mirror patch: stop at the cap, or reflect.
-            let mut reflected_rays = Vec::new();
-            let mut reflected = Vec::new();
+            let mut reflected_rays = Vec::with_capacity(alive.len());
+            let mut reflected = Vec::with_capacity(alive.len());
             for mut chain in alive {
                 let e = chain.hit.element as usize;
                 let path = &mut paths[chain.path];
@@ -365,7 +366,10 @@ impl CentreRays {
                 }
                 chain.length += chain.last.distance(point);
                 chain.last = point;
-                chain.mirrors.push((point, mesh.elements[e].area, -chain.direction.dot(n)));
+                if valence.is_some() {
+                    // Only the paper's factor reads the mirrors a path met.
+                    chain.mirrors.push((point, mesh.elements[e].area, -chain.direction.dot(n)));
+                }
                 chain.direction = chain.direction.reflect(n);
                 let spawn = SurfacePoint { position: point, normal: n, scale: attributes.scale[e] };
                 reflected_rays.push(ray_from(&spawn, chain.direction));
@@ -375,7 +379,7 @@ impl CentreRays {
             cast += reflected_rays.len() as u64;
             let mut hits = vec![None; reflected_rays.len()];
             task.caster.closest_hits(&reflected_rays, Coherence::Incoherent, &mut hits);
-            alive = Vec::new();
+            alive = Vec::with_capacity(reflected.len());
             for (mut chain, hit) in reflected.into_iter().zip(hits) {
                 // Nothing hit, or the back of a face: the light leaves (counted as escaped).
                 let Some(hit) = hit else { continue };
@@ -460,7 +464,8 @@ struct Chain {
     hit: Hit,
     /// Unit direction of the ray that arrived there (after `mirrors` are applied, the next one).
     direction: DVec3,
-    /// (hit point, patch area, cos θ_S) of every mirror met so far.
+    /// (hit point, patch area, cos θ_S) of every mirror met so far, kept only for
+    /// the paper's factor (`paper_factor`; the other rules never read it).
     mirrors: Vec<(DVec3, f64, f64)>,
     /// Length of the polyline from the shooter's centre to the last mirror point.
     length: f64,
