@@ -255,16 +255,19 @@ impl CentreRays {
 
         // Candidates: mirror patches in front of the shooter and facing it (a large
         // mirror has thousands: in parallel, in fixed chunks).
-        let candidates: Vec<(u32, f64)> = self
-            .patches
+        // Collected in place, one slot per patch, then filtered: an unindexed parallel
+        // collect would gather its pieces in a list and copy them together.
+        let mut seen: Vec<Option<(u32, f64)>> = Vec::with_capacity(self.patches.len());
+        self.patches
             .par_iter()
             .zip(&self.patch_triangles)
             .with_min_len(PATCH_CHUNK)
-            .filter_map(|(&s, triangle)| {
+            .map(|(&s, triangle)| {
                 let f = triangle.form_factor_from(c_e, n_e);
                 (f > 0.0 && (mesh.centroid(s as usize) - c_e).dot(n_e) > 0.0).then_some((s, f))
             })
-            .collect();
+            .collect_into_vec(&mut seen);
+        let candidates: Vec<(u32, f64)> = seen.into_iter().flatten().collect();
         // A patch's share is against the patches' mean: a large mirror in front of a
         // shooter takes most of its power, and against the receivers' mean every patch
         // would take every sample.
