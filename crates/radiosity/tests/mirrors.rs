@@ -133,7 +133,8 @@ fn mean_error(backend: Backend, scene: &Scene, image: &[DVec3], mirror_edge: f64
     positions.iter().zip(&f).map(|(p, f)| (f / exact_one_mirror(*p, image) - 1.0).abs()).sum::<f64>() / f.len() as f64
 }
 
-/// `flux` converges to the exact answer as mirror patches shrink; `paper` does not.
+/// `flux` converges to the exact answer as mirror patches shrink; `paper` is measured,
+/// and where its mirror apertures bind it is held to them.
 /// The receiver's elements are 0.25 across; the mirror edges go from 0.5 to 0.0625.
 #[test]
 fn flux_converges_as_mirror_patches_shrink_and_paper_is_measured() {
@@ -153,6 +154,10 @@ fn flux_converges_as_mirror_patches_shrink_and_paper_is_measured() {
         }
         assert!(flux[3] < 0.5 * flux[0], "flux does not converge: {flux:?}");
         assert!(paper.iter().all(|p| p.is_finite()));
+        // At the finest mirror edge each patch's solid angle is below the shooter's, and
+        // the paper's factor is capped by it (Eq. 10): measured 0.028 on every backend.
+        // A trace that forgot the mirrors a path met would leave it uncapped: 2.49.
+        assert!(paper[3] < 0.1, "paper at the finest mirror edge: mean error {}", paper[3]);
     });
 }
 
