@@ -587,8 +587,9 @@ pub(crate) fn unoccluded_and_shoot(
     (share_scale, rays, counts)
 }
 
-/// One task of [`shoot_into`]: the shot to one group of receivers, as one when `how`
-/// lets it and its probes agree, else one by one.
+/// One task of a shot ([`shoot_into`]'s, or the second phase of
+/// [`unoccluded_and_shoot`]'s region): the shot to one group of receivers, as one
+/// when `how` lets it and its probes agree, else one by one.
 fn shoot_task(
     task: &ShotTask,
     receivers: &[Receiver],

@@ -257,7 +257,7 @@ impl CentreRays {
         // mirror has thousands: in parallel, in fixed chunks).
         // Collected in place, one slot per patch, then filtered: an unindexed parallel
         // collect would gather its pieces in a list and copy them together.
-        let mut seen: Vec<Option<(u32, f64)>> = Vec::with_capacity(self.patches.len());
+        let mut slots: Vec<Option<(u32, f64)>> = Vec::with_capacity(self.patches.len());
         self.patches
             .par_iter()
             .zip(&self.patch_triangles)
@@ -266,8 +266,8 @@ impl CentreRays {
                 let f = triangle.form_factor_from(c_e, n_e);
                 (f > 0.0 && (mesh.centroid(s as usize) - c_e).dot(n_e) > 0.0).then_some((s, f))
             })
-            .collect_into_vec(&mut seen);
-        let candidates: Vec<(u32, f64)> = seen.into_iter().flatten().collect();
+            .collect_into_vec(&mut slots);
+        let candidates: Vec<(u32, f64)> = slots.into_iter().flatten().collect();
         // A patch's share is against the patches' mean: a large mirror in front of a
         // shooter takes most of its power, and against the receivers' mean every patch
         // would take every sample.
@@ -327,9 +327,9 @@ impl CentreRays {
             ranks.all_gather_f64(&pairs[mine].iter().map(Pair::visible_form_factor).collect::<Vec<_>>())
         };
 
-        let seen = visible.iter().filter(|&&f| f > 0.0).count();
-        let mut paths = Vec::with_capacity(seen);
-        let mut alive = Vec::with_capacity(seen);
+        let visible_patches = visible.iter().filter(|&&f| f > 0.0).count();
+        let mut paths = Vec::with_capacity(visible_patches);
+        let mut alive = Vec::with_capacity(visible_patches);
         for (pair, &form_factor) in pairs.iter().zip(&visible) {
             if form_factor <= 0.0 {
                 continue;
