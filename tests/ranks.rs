@@ -128,6 +128,7 @@ fn adaptive_subdivision_on_two_ranks_gives_the_one_process_mesh_and_bits() {
                 settings: SolverSettings { residual: 1e-2, ..Default::default() },
                 refine,
                 patch_edge: settings.patch_edge,
+                patch_elements: settings.patch_elements,
                 build: &backend,
                 interrupt: None,
                 ranks,

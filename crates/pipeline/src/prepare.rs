@@ -160,7 +160,11 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         mesh.patches.len(),
         significant(mesh_settings.max_edge),
         significant(mesh_settings.mirror_max_edge),
-        if mesh_settings.patch_edge > 0.0 { significant(mesh_settings.patch_edge) } else { "one element".to_string() }
+        if mesh_settings.patch_edge > 0.0 {
+            format!("{} of at most {} elements", significant(mesh_settings.patch_edge), mesh_settings.patch_elements)
+        } else {
+            "one element".to_string()
+        }
     ));
 
     let t = Instant::now();

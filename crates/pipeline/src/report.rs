@@ -61,10 +61,11 @@ pub struct ReportMesh<'a> {
     pub vertices: usize,
     pub diffuse_elements: usize,
     pub mirror_elements: usize,
-    /// Shooting patches (groups of diffuse elements that shoot as one) and the patch
-    /// edge they were made with (0: one element each).
+    /// Shooting patches (groups of diffuse elements that shoot as one), the patch
+    /// edge they were made with (0: one element each) and the most elements one holds.
     pub patches: usize,
     pub patch_edge: f64,
+    pub patch_elements: usize,
     pub receiver_vertices: usize,
     /// The OBJ's positions and faces, and how they were welded and joined into `surfaces`.
     pub joined: espelho_scene::join::JoinCounts,

@@ -241,6 +241,8 @@ pub struct RefiningRun<'a> {
     pub refine: RefineSettings,
     /// The patch edge the refined meshes' patches are built with.
     pub patch_edge: f64,
+    /// The most elements in one of those patches.
+    pub patch_elements: usize,
     /// Builds the caster of each refined mesh.
     pub build: &'a dyn BuildCaster,
     pub interrupt: Option<&'a AtomicBool>,
@@ -280,7 +282,12 @@ impl RefiningRun<'_> {
         stage: &mut dyn FnMut(&str),
     ) -> Result<Refining, String> {
         let max_elements = self.refine.element_budget(mesh.elements.len()) as usize;
-        let limits = RefineLimits { min_edge: self.refine.min_edge, max_elements, patch_edge: self.patch_edge };
+        let limits = RefineLimits {
+            min_edge: self.refine.min_edge,
+            max_elements,
+            patch_edge: self.patch_edge,
+            patch_elements: self.patch_elements,
+        };
         let mut mesh = mesh;
         let mut owned: Option<Box<dyn RayCaster>> = None;
         let mut state: Option<(SolveState, Receivers)> = None;

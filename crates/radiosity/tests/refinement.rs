@@ -31,6 +31,7 @@ fn refining_solve(
         settings,
         refine: RefineSettings { rounds, tolerance, min_edge: mesh_settings.max_edge / 16.0, max_elements: None },
         patch_edge: mesh_settings.patch_edge,
+        patch_elements: mesh_settings.patch_elements,
         build: &backend,
         interrupt: None,
         ranks: &espelho_cluster::Single,

@@ -27,6 +27,9 @@ pub struct MeshSettings {
     /// Longest side of a shooting patch's grid cell ([`crate::patch`]); zero: every
     /// diffuse element shoots for itself.
     pub patch_edge: f64,
+    /// Most elements in one shooting patch: a cell that holds more is cut into runs
+    /// ([`crate::patch`]). At least 1.
+    pub patch_elements: usize,
     /// Whether planar surfaces are split along contact lines ([`crate::contact`]).
     pub contact_lines: bool,
 }
@@ -34,7 +37,13 @@ pub struct MeshSettings {
 impl MeshSettings {
     /// Elements no longer than `max_edge` (`mirror_max_edge` on mirrors), each its own shooter.
     pub fn elements(max_edge: f64, mirror_max_edge: f64) -> MeshSettings {
-        MeshSettings { max_edge, mirror_max_edge, patch_edge: 0.0, contact_lines: false }
+        MeshSettings {
+            max_edge,
+            mirror_max_edge,
+            patch_edge: 0.0,
+            patch_elements: crate::patch::PATCH_ELEMENTS,
+            contact_lines: false,
+        }
     }
 }
 
@@ -183,13 +192,13 @@ impl Mesh {
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
-        mesh.finish(scene, settings.patch_edge);
+        mesh.finish(scene, settings.patch_edge, settings.patch_elements);
         mesh
     }
 
     /// Fills in what follows from the vertices and elements: textures, element
     /// attributes, which vertices receive, and the shooting patches.
-    pub(crate) fn finish(&mut self, scene: &Scene, patch_edge: f64) {
+    pub(crate) fn finish(&mut self, scene: &Scene, patch_edge: f64, patch_elements: usize) {
         let textured: Vec<u32> =
             (0..scene.materials.len() as u32).filter(|&m| scene.materials[m as usize].texture.is_some()).collect();
         self.textures = textured.iter().filter_map(|&m| scene.materials[m as usize].texture.clone()).collect();
@@ -199,7 +208,7 @@ impl Mesh {
             .iter()
             .map(|&s| scene.material_of(&scene.surfaces[s as usize]).kind == MaterialKind::Diffuse)
             .collect();
-        self.patches = crate::patch::Patches::build(self, &scene.surfaces, patch_edge);
+        self.patches = crate::patch::Patches::build(self, &scene.surfaces, patch_edge, patch_elements);
     }
 
     /// How many elements [`Mesh::build_with_edges`] would make, from the same segment

@@ -9,17 +9,20 @@
 //! patch the elements are in Morton order of their centroids, so that the quarters
 //! of the patch's area in that order are its quadrants, more or less: where the
 //! shot's pilot rays go (see `espelho_radiosity`'s sampling). A cell of more than
-//! [`MAX_PATCH_ELEMENTS`] is cut into runs of that order. Mirrors have no patches
+//! `[meshing] patch_elements` (default [`PATCH_ELEMENTS`]) is cut into runs of that
+//! order. Mirrors have no patches
 //! (they never shoot).
 
 use glam::DVec3;
 
 use crate::{Mesh, Surface};
 
-/// Most elements in one patch: a cell that holds more (a finely tessellated object)
-/// is cut into runs of its Morton order. A shot evaluates every element's form
-/// factor at every receiver that sees the patch, so this bounds the cost of one shot.
-pub const MAX_PATCH_ELEMENTS: usize = 64;
+/// Most elements in one patch when `[meshing] patch_elements` is not given: a cell
+/// that holds more (a finely tessellated object, or a large planar cell of small
+/// elements) is cut into runs of its Morton order. A shot from a curved patch, or
+/// one whose elements hold different radiosities, evaluates every element's form
+/// factor at every receiver that sees it, so this bounds the cost of one shot.
+pub const PATCH_ELEMENTS: usize = 64;
 
 /// How close to a whole number a cell coordinate (in cells, or in 1024ths of a cell
 /// within one) must be to count as it.
@@ -67,10 +70,11 @@ impl Patches {
     }
 
     /// The diffuse elements of `mesh` grouped by `surfaces` (the scene's) into patches
-    /// no longer than `patch_edge` along each axis of their grid. A patch edge of
-    /// zero makes every element its own patch ([`Patches::one_per_element`]).
-    /// Precondition: `mesh` was built from `surfaces`.
-    pub fn build(mesh: &Mesh, surfaces: &[Surface], patch_edge: f64) -> Patches {
+    /// no longer than `patch_edge` along each axis of their grid, of at most
+    /// `max_elements` elements. A patch edge of zero makes every element its own patch
+    /// ([`Patches::one_per_element`]).
+    /// Precondition: `mesh` was built from `surfaces`; `max_elements` ≥ 1.
+    pub fn build(mesh: &Mesh, surfaces: &[Surface], patch_edge: f64, max_elements: usize) -> Patches {
         if patch_edge <= 0.0 {
             return Patches::one_per_element(mesh);
         }
@@ -108,8 +112,8 @@ impl Patches {
             let mut start = 0;
             while start < keyed.len() {
                 let end = start + keyed[start..].iter().take_while(|k| k.0 == keyed[start].0).count();
-                // A cell of more than MAX_PATCH_ELEMENTS: consecutive runs in Morton order.
-                let runs = (end - start).div_ceil(MAX_PATCH_ELEMENTS);
+                // A cell of more than max_elements: consecutive runs in Morton order.
+                let runs = (end - start).div_ceil(max_elements.max(1));
                 for run in 0..runs {
                     let (a, b) = (start + (end - start) * run / runs, start + (end - start) * (run + 1) / runs);
                     scratch.clear();

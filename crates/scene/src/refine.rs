@@ -38,6 +38,8 @@ pub struct RefineLimits {
     pub max_elements: usize,
     /// The patch edge of the new mesh's shooting patches ([`crate::Patches::build`]).
     pub patch_edge: f64,
+    /// The most elements in one of them.
+    pub patch_elements: usize,
 }
 
 /// Elements one refinement may add at most before the budget is checked again: a
@@ -145,7 +147,7 @@ impl Mesh {
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
-        mesh.finish(scene, limits.patch_edge);
+        mesh.finish(scene, limits.patch_edge, limits.patch_elements);
         Refined { mesh, vertex_of_old, vertex_parents, element_origin, refined, at_min_edge, over_budget }
     }
 

@@ -24,6 +24,11 @@ pub struct MeshingSettings {
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub patch_edge: Option<f64>,
+    /// Most elements in one shooting patch: a patch's cell that holds more is cut
+    /// into runs of this many [default: 64]
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub patch_elements: Option<u64>,
     /// Split planar surfaces along the footprints of what touches them or stands within
     /// a tenth of an element of them (contact lines) [default: true]
     #[arg(long)]
@@ -78,6 +83,9 @@ impl Settings for MeshingSettings {
             if !(e.is_finite() && e >= 0.0) {
                 return Err(Invalid::new("patch_edge", format!("expected a length of 0 or more, found {e}")));
             }
+        }
+        if self.patch_elements == Some(0) {
+            return Err(Invalid::new("patch_elements", "expected at least 1, found 0".to_string()));
         }
         if let Some(t) = self.refine_tolerance {
             positive("refine_tolerance", t)?;
@@ -149,6 +157,9 @@ impl MeshingSettings {
             max_edge,
             mirror_max_edge: self.mirror_max_edge.unwrap_or(max_edge / 2.0),
             patch_edge: self.patch_edge.unwrap_or(PATCH_EDGE_FACTOR * max_edge),
+            patch_elements: self
+                .patch_elements
+                .map_or(crate::patch::PATCH_ELEMENTS, |n| usize::try_from(n).unwrap_or(usize::MAX)),
             contact_lines: self.contact_lines.unwrap_or(true),
         }
     }

@@ -442,15 +442,15 @@ fn the_shipped_smooth_scene_has_its_smooth_surfaces() {
 }
 
 /// Checks that `mesh.patches` partitions the diffuse elements into patches of one
-/// surface each, no more than [`espelho_scene::patch::MAX_PATCH_ELEMENTS`], whose
+/// surface each, of no more than `patch_elements` elements, whose
 /// elements' centroids span no more than `patch_edge` along any axis of the surface's
 /// plane (or of space, on a curved surface), with the patch's area their sum.
-fn check_patches(scene: &Scene, mesh: &Mesh, patch_edge: f64) {
+fn check_patches(scene: &Scene, mesh: &Mesh, patch_edge: f64, patch_elements: usize) {
     let patches = &mesh.patches;
     let mut seen = vec![0u32; mesh.elements.len()];
     for p in 0..patches.len() {
         let elements = patches.elements_of(p);
-        assert!(!elements.is_empty() && elements.len() <= espelho_scene::patch::MAX_PATCH_ELEMENTS);
+        assert!(!elements.is_empty() && elements.len() <= patch_elements);
         let surface = mesh.elements[elements[0] as usize].surface;
         let mut area = 0.0;
         for &e in elements {
@@ -494,7 +494,7 @@ fn patches_partition_the_diffuse_elements_by_surface_and_size() {
     for factor in [0.0, 1.0, 3.0, 8.0] {
         let patch_edge = factor * settings.max_edge;
         let mesh = Mesh::build(&scene, &MeshSettings { patch_edge, ..settings });
-        check_patches(&scene, &mesh, patch_edge);
+        check_patches(&scene, &mesh, patch_edge, settings.patch_elements);
         let diffuse = (0..mesh.elements.len()).filter(|&e| !mesh.attributes.is_mirror(e)).count();
         if factor == 0.0 {
             assert_eq!(mesh.patches.len(), diffuse);
@@ -503,6 +503,13 @@ fn patches_partition_the_diffuse_elements_by_surface_and_size() {
             // About nine quads (eighteen elements) to a patch where walls are large.
             assert!(mesh.patches.len() * 5 < diffuse, "{} patches for {diffuse} elements", mesh.patches.len());
         }
+        if factor == 8.0 {
+            // Large cells cut into runs: at most four elements each, so at least a
+            // quarter as many patches as elements, and more than without the cut.
+            let cut = Mesh::build(&scene, &MeshSettings { patch_edge, patch_elements: 4, ..settings });
+            check_patches(&scene, &cut, patch_edge, 4);
+            assert!(cut.patches.len() * 4 >= diffuse && cut.patches.len() > mesh.patches.len());
+        }
     }
     // Curved and tessellated surfaces: the shipped smooth scene.
     let smooth =
@@ -510,7 +517,7 @@ fn patches_partition_the_diffuse_elements_by_surface_and_size() {
             .expect("the shipped smooth scene loads");
     let settings = smooth.meshing().mesh_settings(&smooth);
     let mesh = Mesh::build(&smooth, &settings);
-    check_patches(&smooth, &mesh, settings.patch_edge);
+    check_patches(&smooth, &mesh, settings.patch_edge, settings.patch_elements);
 }
 
 /// Patches, like the mesh, do not depend on the scene's units: the same elements in
@@ -650,8 +657,12 @@ fn refined_meshes_conform_and_descend_from_the_mesh_they_refine() {
         .filter(|&e| !mesh.attributes.is_mirror(e as usize))
         .filter(|&e| e % 3 == 0 || mesh.elements[e as usize].surface as usize == floor)
         .collect();
-    let limits =
-        RefineLimits { min_edge: settings.max_edge / 8.0, max_elements: 1 << 20, patch_edge: settings.patch_edge };
+    let limits = RefineLimits {
+        min_edge: settings.max_edge / 8.0,
+        max_elements: 1 << 20,
+        patch_edge: settings.patch_edge,
+        patch_elements: settings.patch_elements,
+    };
     let refined = mesh.refine(&scene, &candidates, &limits);
     let new = &refined.mesh;
     assert!(new.elements.len() > mesh.elements.len() + 3 * candidates.len(), "{} elements", new.elements.len());
