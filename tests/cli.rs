@@ -62,6 +62,7 @@ const BAD: &[(&str, &str, &str)] = &[
     ("bad_crease_angle", "scene.toml", "crease_angle: expected degrees in [0, 180], found 270"),
     ("negative_patch_edge", "scene.toml", "patch_edge: expected a length of 0 or more, found -2"),
     ("zero_max_elements", "scene.toml", "max_elements: expected at least 1, found 0"),
+    ("zero_patch_elements", "scene.toml", "patch_elements: expected at least 1, found 0"),
     ("negative_min_edge", "scene.toml", "min_edge: expected a positive finite number, found -0.5"),
 ];
 
