@@ -40,7 +40,13 @@ pub(crate) struct Receiver {
     pub(crate) reflectance: [f64; 3],
     /// Emitted radiosity E = π L_e of the vertex's surface.
     pub(crate) emission: [f64; 3],
+    /// The vertex's surface when it is planar ([`NOT_PLANAR`] when it is curved): no
+    /// patch of its own surface can light it ([`crate::shoot::ShotSamples::lights`]).
+    pub(crate) planar_surface: u32,
 }
+
+/// [`Receiver::planar_surface`] of a vertex of a curved surface.
+pub(crate) const NOT_PLANAR: u32 = u32::MAX;
 
 /// The diffuse vertices in vertex order, and the maps between them, vertices and elements.
 #[derive(Debug)]
@@ -112,6 +118,7 @@ impl Receivers {
                     area: area[v as usize],
                     reflectance: m.reflectance,
                     emission: emitted_radiosity(m.emitted_radiance),
+                    planar_surface: if s.planar { mesh.vertex_surface[v as usize] } else { NOT_PLANAR },
                 })
             })
             .collect::<Vec<Receiver>>();

@@ -46,6 +46,8 @@ pub(crate) struct ShotSamples {
     pub(crate) ends: Vec<Endpoint>,
     /// This shot's number.
     pub(crate) shot_index: u64,
+    /// The surface the shooter's elements belong to (a patch lies within one).
+    pub(crate) surface: u32,
 }
 
 impl ShotSamples {
@@ -100,7 +102,8 @@ impl ShotSamples {
         if let Some((b, mean)) = radiosities {
             shooter = shooter.with_radiosities(b, mean);
         }
-        ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index }
+        let surface = mesh.elements[elements[0] as usize].surface;
+        ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface }
     }
 
     /// The samples of element `shooter` alone, for element `index` of patch shot
@@ -142,7 +145,21 @@ impl ShotSamples {
             points,
             ends,
             shot_index,
+            surface: element.surface,
         }
+    }
+
+    /// Whether the shooter can light receiver `r` directly at all: not when `r` lies
+    /// on the shooter's own planar surface, which is flat. The in-plane test of the
+    /// form factors ([`crate::form_factor::IN_PLANE_TOLERANCE`]) cannot be trusted to
+    /// tell that: a surface joined from faces coplanar to the rounding of a model's
+    /// printed coordinates has vertices off its triangles' planes by far more than the
+    /// rounding of f64 (on the Conference Room, 3e-6 units at 560: a chair's flat cap
+    /// whose own corner vertex took a factor of 1 from it, and whose red, reflecting
+    /// 98%, then grew to 9 times the light's radiance by bouncing between neighbours).
+    #[inline]
+    pub(crate) fn lights(&self, r: &Receiver) -> bool {
+        r.planar_surface != self.surface
     }
 
     /// The shooter's one triangle. Precondition: the samples are of one element.
@@ -396,7 +413,9 @@ fn unoccluded_chunk(
 fn exact_unoccluded(samples: &ShotSamples, receivers: &[Receiver], form_factors: &mut [f64], sent: &mut [[f64; 3]]) {
     let weighted = samples.shooter.weighted();
     for ((r, f), b) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()) {
-        if weighted {
+        if !samples.lights(r) {
+            (*f, *b) = (0.0, [0.0; 3]);
+        } else if weighted {
             (*f, *b) = samples.shooter.shot_from(r.point.position, r.point.normal);
         } else {
             *f = samples.shooter.form_factor_from(r.point.position, r.point.normal);
@@ -426,7 +445,9 @@ fn group_unoccluded(
     let mut seen = false;
     for (i, ((r, f), b)) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).enumerate() {
         if far {
-            if weighted {
+            if !samples.lights(r) {
+                (*f, *b) = (0.0, [0.0; 3]);
+            } else if weighted {
                 (*f, *b) = samples.far.shot_from(r.point.position, r.point.normal);
             } else {
                 *f = samples.far.form_factor_from(r.point.position, r.point.normal);

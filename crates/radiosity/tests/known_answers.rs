@@ -128,6 +128,51 @@ fn form_factor_under_a_parallel_rectangle_inside_and_outside_its_shadow() {
     });
 }
 
+/// A receiver joined from faces that are coplanar only to the rounding of printed
+/// coordinates (a fan of 24 triangles whose rim is off the plane by up to 3e-6 of its
+/// radius, as a modelled chair's flat cap is) is one planar surface with one normal,
+/// and its triangles tilt against that normal by up to 3e-6 rad. A vertex of such a
+/// triangle then stands a few millionths *in front of* the triangle's plane as the
+/// surface's normal measures it, far beyond the in-plane test's f64 rounding, and
+/// sitting on the triangle it took a form factor of one from it: on the Conference
+/// Room a chair's red (98% reflectance) grew to 9 times the light's radiance. A flat
+/// surface cannot light itself, so after the light has shot, B_v = ρ π L_e F(v →
+/// light) at every vertex (nothing else moves light), however often the receiver's
+/// elements shoot, element by element or in patches.
+#[test]
+fn a_surface_flat_to_rounding_does_not_light_itself() {
+    each_backend(|backend| {
+        let light = horizontal_rect(-0.5, 0.5, -0.5, 0.5, 1.0, true);
+        let rim: Vec<DVec3> = horizontal_ngon(DVec3::ZERO, 1.0, 24, false)
+            .into_iter()
+            .enumerate()
+            .map(|(i, p)| p + DVec3::Y * 3e-6 * (7.0 * i as f64).sin())
+            .collect();
+        let mut obj = ObjBuilder::default();
+        obj.polygon("light", &light);
+        for i in 0..rim.len() {
+            obj.polygon("cap", &[DVec3::ZERO, rim[i], rim[(i + 1) % rim.len()]]);
+        }
+        let rho = 0.98;
+        let scene =
+            obj.scene(&format!("newmtl light\nKd 0 0 0\nKe {L_E} {L_E} {L_E}\nnewmtl cap\nKd {rho} {rho} {rho}\n"));
+        for patch_edge in [0.0, 4.0] {
+            let settings = SolverSettings { residual: 1e-12, max_shots: 2000, ..Default::default() };
+            let (mesh, solution) = solve_with_patches(backend, &scene, 5.0, patch_edge, settings);
+            assert_eq!(mesh.surface_vertices.len(), 2, "the fan is one planar surface");
+            let mut worst: f64 = 0.0;
+            for v in mesh.surface_vertices[1].clone() {
+                let p = mesh.positions[v as usize];
+                let exact = rho * PI * L_E * point_to_polygon(p, DVec3::Y, &light);
+                let b = solution.vertex_radiosity[v as usize][1];
+                worst = worst.max((b - exact).abs() / exact);
+            }
+            // The rim's heights move the exact factor by a few millionths.
+            assert!(worst < 1e-4, "patch edge {patch_edge}: a vertex off its exact radiosity by {worst:.3e} of it");
+        }
+    });
+}
+
 /// The inward faces of the unit cube, all of material `w`.
 fn furnace(rho: f64, l_e: f64) -> espelho_scene::Scene {
     cube_scene("w", &format!("newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"))
