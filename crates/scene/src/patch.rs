@@ -10,8 +10,7 @@
 //! of the patch's area in that order are its quadrants, more or less: where the
 //! shot's pilot rays go (see `espelho_radiosity`'s sampling). A cell of more than
 //! `[meshing] patch_elements` (default [`PATCH_ELEMENTS`]) is cut into runs of that
-//! order. Mirrors have no patches
-//! (they never shoot).
+//! order. Mirrors have no patches (they never shoot).
 
 use glam::DVec3;
 
