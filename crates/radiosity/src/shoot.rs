@@ -154,7 +154,7 @@ impl ShotSamples {
     /// form factors ([`crate::form_factor::IN_PLANE_TOLERANCE`]) cannot be trusted to
     /// tell that: a surface joined from faces coplanar to the rounding of a model's
     /// printed coordinates has vertices off its triangles' planes by far more than the
-    /// rounding of f64 (on the Conference Room, 3e-6 units at 560: a chair's flat cap
+    /// rounding of f64 (on the Conference Room, 5.9e-5 units at 560: a chair's flat cap
     /// whose own corner vertex took a factor of 1 from it, and whose red, reflecting
     /// 98%, then grew to 9 times the light's radiance by bouncing between neighbours).
     #[inline]
