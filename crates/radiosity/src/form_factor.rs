@@ -13,6 +13,34 @@ use glam::DVec3;
 /// at d/r = 1e-3. Switching there keeps both sides below 1e-6.
 pub const FAR_FIELD_RATIO: f64 = 1e-3;
 
+/// How much nearer than its ratio of diameter to distance a triangle of a patch may be
+/// and still be taken in the differential form, split at its edge midpoints into four,
+/// when it lies wholly above the receiver's horizon: the quarters' diameters are half
+/// the triangle's and their centroids within 0.29 of its diameter of its own, so that
+/// at 1.8 times the ratio each quarter is within the ratio of its own distance (the
+/// unit test `near_triangles_of_a_patch_are_within_half_a_percent_in_quarters`). Four
+/// point kernels cost less than a contour integral's arc tangents; sixteen, measured on
+/// the Conference Room, no less.
+pub const QUARTERS_REACH: f64 = 1.8;
+
+/// The differential form of the triangle `corners` (of unit `emitting_normal` and
+/// `area`) split at its edge midpoints into four: Σ over the quarters of
+/// (A/4) cos θ_R cos θ_E / (π r²) at each quarter's centroid.
+fn quartered(corners: &[DVec3; 3], emitting_normal: DVec3, area: f64, point: DVec3, normal: DVec3) -> f64 {
+    let [a, b, c] = *corners;
+    let (ab, bc, ca) = ((a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5);
+    let mut sum = 0.0;
+    for [p, q, r] in [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]] {
+        let to = (p + q + r) / 3.0 - point;
+        let (cr, ce) = (to.dot(normal), -to.dot(emitting_normal));
+        if cr > 0.0 && ce > 0.0 {
+            let r2 = to.length_squared();
+            sum += cr * ce / (r2 * r2);
+        }
+    }
+    sum * area / (4.0 * PI)
+}
+
 /// Within a patch of several triangles, beyond this ratio of a triangle's diameter to
 /// its distance each triangle is taken in the differential form (see
 /// [`Shooter::form_factor_from`]): its relative error is of order (d/r)², at most
@@ -81,19 +109,30 @@ impl Triangle {
     }
 
     /// [`Triangle::form_factor_from`], or the differential form where the triangle's
-    /// diameter is less than `ratio` of its distance.
+    /// diameter is less than `ratio` of its distance; a little nearer, within
+    /// [`QUARTERS_REACH`] of that and wholly above the horizon, the differential forms
+    /// of its quarters, each of which is again within `ratio`.
     #[inline]
     fn form_factor_within(&self, point: DVec3, normal: DVec3, ratio: f64) -> f64 {
         let to = self.centroid - point;
         let r2 = to.length_squared();
         // far_field_squared is d²/FAR_FIELD_RATIO²: d² < ratio² r² here.
-        if r2 * ratio * ratio > self.far_field_squared * FAR_FIELD_RATIO * FAR_FIELD_RATIO {
+        let d2 = self.far_field_squared * FAR_FIELD_RATIO * FAR_FIELD_RATIO;
+        let reach = ratio * ratio * r2;
+        if reach > d2 {
             let (a, b) = (to.dot(normal), -to.dot(self.normal));
             if a <= 0.0 || b <= 0.0 {
                 0.0
             } else {
                 self.area * a * b / (PI * r2 * r2)
             }
+        } else if reach * QUARTERS_REACH.powi(2) > d2
+            && to.dot(self.normal) < 0.0
+            && self.corners.iter().all(|&c| (c - point).dot(normal) > 0.0)
+        {
+            // In front of the triangle and wholly above the horizon (the pieces'
+            // forms do not clip).
+            quartered(&self.corners, self.normal, self.area, point, normal)
         } else {
             self.form_factor_from(point, normal)
         }
@@ -179,6 +218,8 @@ pub struct Shooter {
     centroid: DVec3,
     /// The far field of the whole patch starts at this squared distance (see [`FAR_FIELD_RATIO`]).
     far_field_squared: f64,
+    /// The largest distance from the centroid to a corner: a sphere holding the patch.
+    radius: f64,
     magnitude: f64,
     /// Each triangle's radiosity and their mean, per channel, when they differ
     /// ([`Shooter::with_radiosities`]).
@@ -288,6 +329,7 @@ impl Shooter {
             area,
             centroid,
             far_field_squared: diameter_squared / (FAR_FIELD_RATIO * FAR_FIELD_RATIO),
+            radius: diameter_squared.sqrt() / 2.0,
             magnitude,
             radiosities: None,
         }
@@ -319,6 +361,9 @@ impl Shooter {
     /// [`PATCH_FAR_FIELD_RATIO`] of their diameter are taken in the differential form.
     /// Precondition: `point` is not on the patch.
     pub fn form_factor_from(&self, point: DVec3, normal: DVec3) -> f64 {
+        if self.below_horizon(point, normal) {
+            return 0.0;
+        }
         if let [triangle] = self.triangles.as_slice() {
             // An element alone: exact, as it always was.
             return triangle.form_factor_from(point, normal);
@@ -339,6 +384,9 @@ impl Shooter {
         let Some((radiosities, mean)) = &self.radiosities else {
             return (self.form_factor_from(point, normal), [0.0; 3]);
         };
+        if self.below_horizon(point, normal) {
+            return (0.0, [0.0; 3]);
+        }
         let Some(outline) = &self.outline else {
             let (mut uniform, mut sent) = (0.0, [0.0; 3]);
             for (t, b) in self.triangles.iter().zip(radiosities) {
@@ -363,6 +411,15 @@ impl Shooter {
             }
         }
         (uniform, sent)
+    }
+
+    /// Whether the sphere holding the patch lies wholly below the tangent plane of a
+    /// receiver at `point` with unit `normal` (by a relative 1e-9, against rounding):
+    /// then every triangle is below its horizon and every factor is zero, as the
+    /// contour integrals would find at greater cost.
+    #[inline]
+    fn below_horizon(&self, point: DVec3, normal: DVec3) -> bool {
+        (self.centroid - point).dot(normal) < -(1.0 + 1e-9) * self.radius
     }
 
     /// The uniform factor of a planar patch of several triangles by its outline.
@@ -685,6 +742,35 @@ mod tests {
             }
         }
         eprintln!("far triangles: worst relative error {worst:.2e}");
+        assert!(worst < 0.005, "worst relative error {worst}");
+    }
+
+    #[test]
+    fn near_triangles_of_a_patch_are_within_half_a_percent_in_quarters() {
+        // As above, but nearer: just inside QUARTERS_REACH of the ratio, where the
+        // quarters' differential forms stand in for the contour integral.
+        let mut worst: f64 = 0.0;
+        for shape in 0..6 {
+            let s = shape as f64;
+            let corners = [DVec3::ZERO, DVec3::new(1.0, 0.0, 0.1 * s), DVec3::new(0.2 * s, 0.0, 1.0 + 0.3 * s)];
+            let normal = (corners[1] - corners[0]).cross(corners[2] - corners[0]).normalize();
+            let t = Triangle::new(corners, normal);
+            let d = t.far_field_squared.sqrt() * FAR_FIELD_RATIO;
+            for k in 0..40 {
+                let (a, b) = (0.4 + 2.4 * k as f64 / 40.0, 0.7 * k as f64);
+                let dir = DVec3::new(a.sin() * b.cos(), a.cos(), a.sin() * b.sin());
+                let dir = if dir.dot(normal) < 0.0 { -dir } else { dir };
+                let point = t.centroid + dir * (d / (PATCH_FAR_FIELD_RATIO * QUARTERS_REACH)) * 1.0001;
+                let n = (-dir + DVec3::new(0.3 * (k % 3) as f64 - 0.3, 0.0, 0.2)).normalize();
+                let exact = t.form_factor_from(point, n);
+                if exact > 0.0 && (t.corners.iter().all(|c| (*c - point).dot(n) > 0.0)) {
+                    let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
+                    assert_eq!(approximate, quartered(&t.corners, t.normal, t.area, point, n), "the quarters are used");
+                    worst = worst.max((approximate - exact).abs() / exact);
+                }
+            }
+        }
+        eprintln!("near triangles in quarters: worst relative error {worst:.2e}");
         assert!(worst < 0.005, "worst relative error {worst}");
     }
 }

@@ -238,6 +238,10 @@ pub(crate) struct ShotTask<'s> {
     /// The samples an element shooter takes (`[solver] samples`): what a patch's
     /// disagreeing pilot goes on to at a share of one.
     pub(crate) per_element: u32,
+    /// The most a shot may add to a receiver, relative to the radiosity it holds, for
+    /// the receiver to take it from an unrefined pilot ([`crate::groups`], "faint
+    /// receivers"): the grouping tolerance when the shot may be grouped, else zero.
+    pub(crate) faint_tolerance: f64,
 }
 
 /// Scratch space a worker thread reuses from chunk to chunk and shot to shot.
@@ -424,11 +428,14 @@ fn exact_unoccluded(samples: &ShotSamples, receivers: &[Receiver], form_factors:
 }
 
 /// The unoccluded factors of the group of `receivers` (what `held` covers) into
-/// `form_factors` and `sent`, and how the group takes the shot:
-/// as one when the shot, unoccluded, adds to none of its receivers more than the
-/// tolerance of the radiosity it holds ([`crate::groups`]), with the far-field form's factors
-/// where the group is far from the shooter, exact ones otherwise; one by one, with
-/// exact factors, when it adds more.
+/// `form_factors` and `sent`, and how the group takes the shot ([`crate::groups`]).
+///
+/// Each receiver's factor is first estimated, by the shooter's four-node far-field
+/// form where the group is far from it ([`Groups::far`]) and by the shooter's tree
+/// otherwise ([`FarShooter::tree_shot_from`]). A receiver to which the shot, so
+/// estimated, adds more than the tolerance of the radiosity it holds, or which the
+/// estimate finds below the shooter's horizon, takes the exact factor instead. The
+/// group takes the shot as one when every receiver that sees the shooter is faint.
 fn group_unoccluded(
     held: Held,
     samples: &ShotSamples,
@@ -439,47 +446,39 @@ fn group_unoccluded(
     let weighted = samples.shooter.weighted();
     let grouping = held.grouping;
     let far = grouping.groups.far(held.first / GROUP_RECEIVERS, &samples.far);
-    if !far {
-        exact_unoccluded(samples, receivers, form_factors, sent);
-    }
-    let mut seen = false;
+    let (mut seen, mut all_faint) = (false, true);
     for (i, ((r, f), b)) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).enumerate() {
-        if far {
-            if !samples.lights(r) {
-                (*f, *b) = (0.0, [0.0; 3]);
-            } else if weighted {
-                (*f, *b) = samples.far.shot_from(r.point.position, r.point.normal);
-            } else {
-                *f = samples.far.form_factor_from(r.point.position, r.point.normal);
-            }
+        if !samples.lights(r) {
+            (*f, *b) = (0.0, [0.0; 3]);
+            continue;
         }
-        if *f > 0.0 {
-            seen = true;
+        let (p, n) = (r.point.position, r.point.normal);
+        let (estimate, estimate_sent) =
+            if far { samples.far.shot_from(p, n) } else { samples.far.tree_shot_from(p, n) };
+        (*f, *b) = (estimate, if weighted { estimate_sent } else { [0.0; 3] });
+        let faint = estimate > 0.0 && {
             let gain: f64 =
                 (0..3).map(|c| (r.reflectance[c] * if weighted { b[c] } else { grouping.shot[c] * *f }).abs()).sum();
             // A receiver that holds nothing yet (in shadow, or covered) never passes.
             let held: f64 = held.radiosity[i].iter().map(|x| x.abs()).sum();
-            if gain > grouping.tolerance * held {
-                if far {
-                    exact_unoccluded(samples, receivers, form_factors, sent);
-                }
-                return GroupShot::One;
+            gain <= grouping.tolerance * held
+        };
+        if !faint {
+            if weighted {
+                (*f, *b) = samples.shooter.shot_from(p, n);
+            } else {
+                *f = samples.shooter.form_factor_from(p, n);
             }
         }
-    }
-    if !seen {
-        // Nobody in the group sees the shooter (by these factors): one by one, with
-        // exact ones, costs little more, and the group is not counted as taking the
-        // shot as one.
-        if far {
-            exact_unoccluded(samples, receivers, form_factors, sent);
+        if *f > 0.0 {
+            seen = true;
+            all_faint &= faint;
         }
-        return GroupShot::One;
     }
-    if far {
-        GroupShot::Far
+    if seen && all_faint {
+        GroupShot::Whole
     } else {
-        GroupShot::Exact
+        GroupShot::One
     }
 }
 
@@ -629,20 +628,18 @@ fn shoot_task(
             Ok(buffers) => &mut **buffers,
             Err(_) => &mut fresh,
         };
-        let faint = how != GroupShot::One;
+        let whole = how == GroupShot::Whole;
         let mut probed = 0;
-        if faint {
+        if whole {
             match shoot_group(task, receivers, form_factors, sent, buffers, gains, radiosity) {
                 Ok(whole) => return whole,
                 Err(rays) => probed = rays,
             }
-            if how == GroupShot::Far {
-                exact_unoccluded(task.samples, receivers, form_factors, sent);
-            }
         }
+        // One by one; in a group whose probes disagreed every receiver is faint.
         let run = Run { receivers, form_factors, sent };
-        let (cast, mut counts) = shoot_chunk(task, run, faint, buffers, gains, radiosity);
-        counts.groups_split += u64::from(faint);
+        let (cast, mut counts) = shoot_chunk(task, run, buffers, gains, radiosity);
+        counts.groups_split += u64::from(whole);
         (cast + probed, counts)
     })
 }
@@ -722,6 +719,20 @@ fn receive(
     }
 }
 
+/// Whether the task's shot, unoccluded (factor `f`, or `sent` from a weighted
+/// shooter), adds to receiver `r` at most the task's faint tolerance of the radiosity
+/// `held` it holds before the shot. A receiver that holds nothing never passes.
+#[inline]
+fn faint_receiver(task: &ShotTask, r: &Receiver, f: f64, sent: [f64; 3], held: [f64; 3]) -> bool {
+    if task.faint_tolerance <= 0.0 {
+        return false;
+    }
+    let weighted = task.samples.shooter.weighted();
+    let gain: f64 = (0..3).map(|c| (r.reflectance[c] * if weighted { sent[c] } else { task.shot[c] * f }).abs()).sum();
+    let held: f64 = held.iter().map(|x| x.abs()).sum();
+    gain <= task.faint_tolerance * held && held > 0.0
+}
+
 /// Two tasks' rays and counts, added: the reduction of every shot's tasks.
 pub(crate) fn add_casts(
     (a, mut ca): (u64, VisibilityCounts),
@@ -745,7 +756,6 @@ struct Run<'a> {
 fn shoot_chunk(
     task: &ShotTask,
     run: Run,
-    faint: bool,
     buffers: &mut ShotBuffers,
     gains: &mut [[f64; 3]],
     radiosity: &mut [[f64; 3]],
@@ -757,11 +767,16 @@ fn shoot_chunk(
     for (slot, (r, &f)) in run.receivers.iter().zip(run.form_factors).enumerate() {
         if f > 0.0 {
             let share = f * r.area * task.share_scale;
-            let pair = if faint {
-                // A faint shot over a group in partial view: the pilot's visible
-                // fraction, not refined ([`crate::groups`]).
-                Pair::new(slot as u32, 0, f, Plan::Pilot(PILOT), samples.single_sample(r.vertex, 0))
-                    .refining_to(PILOT as u32)
+            let pair = if faint_receiver(task, r, f, run.sent[slot], radiosity[slot]) {
+                // A faint shot to this receiver: the visible fraction of its plan's
+                // first round (a pilot at most), not refined ([`crate::groups`]).
+                let plan = if patch {
+                    visibility::patch_plan(task.visibility, share)
+                } else {
+                    visibility::plan(task.visibility, share)
+                };
+                let plan = if plan == Plan::Full { Plan::Pilot(PILOT) } else { plan };
+                Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)).refining_to(PILOT as u32)
             } else if patch {
                 let plan = visibility::patch_plan(task.visibility, share);
                 let refine = match task.visibility {

@@ -319,6 +319,7 @@ impl<'a> Solver<'a> {
                 // Found with the unoccluded factors, below.
                 share_scale: 0.0,
                 per_element: self.settings.samples,
+                faint_tolerance: grouping.as_ref().map_or(0.0, |g| g.tolerance),
             };
             let (share_scale, rays, counts) = if ranks.size() == 1 {
                 unoccluded_and_shoot(&receivers.list, &mut factors, grouping.as_ref(), &task, &mut receipts)
