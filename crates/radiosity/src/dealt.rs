@@ -101,8 +101,16 @@ pub(crate) fn shoot_dealt(
             }
         }
     }
-    let sum =
-        ranks.all_sum_u64(&[rays, c.single, c.pilot_agreed, c.pilot_refined, c.full, c.groups_whole, c.groups_split]);
+    let sum = ranks.all_sum_u64(&[
+        rays,
+        c.single,
+        c.pilot_agreed,
+        c.pilot_refined,
+        c.full,
+        c.groups_whole,
+        c.groups_split,
+        c.faint,
+    ]);
     let counts = VisibilityCounts {
         single: sum[1],
         pilot_agreed: sum[2],
@@ -110,6 +118,7 @@ pub(crate) fn shoot_dealt(
         full: sum[4],
         groups_whole: sum[5],
         groups_split: sum[6],
+        faint: sum[7],
     };
     (sum[0], counts)
 }

@@ -1,32 +1,40 @@
-//! Receivers grouped for faint shots (docs/method.md, "Grouped receivers").
+//! Receivers grouped for faint shots, and faint receivers taken cheaply one by one
+//! (docs/method.md, "Grouped receivers").
 //!
 //! A shot costs a contour integral and a few rays at every receiver that sees the
 //! shooter, whatever light it carries. Late in a solve most shots carry little: a
 //! chair's patch lighting a wall across the room adds a fraction of a percent to what
-//! the wall holds. Such a shot is received by a *group* of receivers at once, as the
-//! links of hierarchical radiosity are made high in the hierarchy where the light they
-//! carry is small \[HSA91\]. A group is [`GROUP_RECEIVERS`] consecutive receivers, one
-//! task's run of the shot, and it takes a shot as one when the shot, unoccluded, adds
-//! to none of its receivers more than `[solver] group_tolerance` (default 5%) of the
-//! radiosity that receiver holds already. Then
+//! the wall holds. A shot is *faint* for a receiver when, unoccluded, it adds at most
+//! `[solver] group_tolerance` (default 5%) of the radiosity the receiver holds
+//! already; the links of hierarchical radiosity are made high in the hierarchy, and
+//! cheaply, where the light they carry is small \[HSA91\]. Then
 //!
-//! - the unoccluded factor at each receiver is the far-field form's ([`FarShooter`]:
-//!   four nodes, no arc tangents) when the group and the shooter are far apart (the
-//!   distance between their centres at least [`GROUP_FAR_RATIO`] times the sum of
-//!   their radii, [`Groups::far`]), and the exact contour integral otherwise;
-//! - one visibility serves the whole group, from [`GROUP_PROBES`] rays, when they
-//!   agree (all clear or all blocked). Where they disagree, the group's view of the
-//!   shooter is partial: each receiver takes the exact factor and the visible fraction
-//!   of a pilot of four rays, not refined further.
+//! - the receiver's unoccluded factor is an estimate, without arc tangents: the
+//!   far-field form's ([`FarShooter`]: four nodes) when its group and the shooter are
+//!   far apart (the distance between their centres at least [`GROUP_FAR_RATIO`] times
+//!   the sum of their radii, [`Groups::far`]); nearer, the shooter's tree
+//!   ([`FarShooter::tree_shot_from`]: the fewest runs of its elements each
+//!   [`TREE_RATIO`] of its radius away, and the exact factors of the few triangles
+//!   nearer than that). Each is within 5% of the exact factor straight on. The
+//!   estimate decides whether the shot is faint; a receiver it is not faint for, or
+//!   that the estimate puts below the shooter's horizon, takes the exact factor;
+//! - its visibility is its plan's first round of rays (a pilot of two or four, or one
+//!   ray for an element shooter), not refined where they disagree.
 //!
-//! A shot that adds more than the tolerance to some receiver of the group is taken one
-//! receiver at a time, exactly as without groups. So is the first shot of a patch that
-//! emits, which carries its emission (direct light keeps its exact factors and
-//! shadows, and the known answers of direct light hold as before), every shot at
-//! tolerance zero, and every shot under `--visibility full`.
+//! A *group* is [`GROUP_RECEIVERS`] consecutive receivers, one task's run of the shot.
+//! When the shot is faint for every receiver of a group that sees the shooter, one
+//! visibility serves the whole group, from [`GROUP_PROBES`] rays, when they agree (all
+//! clear or all blocked). Where they disagree, or the shot is not faint for some
+//! receiver, the group takes it receiver by receiver, each faint receiver as above.
+//!
+//! A shot that is not faint for a receiver is taken exactly as without groups. So is
+//! every receiver's share of the first shot of a patch that emits, which carries its
+//! emission (direct light keeps its exact factors and shadows, and the known answers
+//! of direct light hold as before), every shot at tolerance zero, and every shot under
+//! `--visibility full`.
 //!
 //! A receiver that holds nothing yet, in a shadow or covered by what stands on it,
-//! never passes, so a group straddling a shadow's edge takes the shot one by one.
+//! never passes, so it takes every shot exactly until light reaches it.
 //! Judging against the radiosity a receiver is expected to end with (held plus its
 //! reflectance times the ambient term) grouped twice as many shots on the Conference
 //! Room, but it grouped exactly those receivers: it let the stability battery's ceiling

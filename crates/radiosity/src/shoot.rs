@@ -281,8 +281,9 @@ pub(crate) fn unoccluded(
 
 /// [`unoccluded`] with the groups of `grouping` that may receive the shot as one
 /// ([`crate::groups`]) marked in `grouped` (one flag per [`GROUP_RECEIVERS`]
-/// receivers) and given the far-field factor; the others exact, as [`unoccluded`].
-/// `grouping` comes with every receiver's radiosity before the shot.
+/// receivers), and every receiver the shot is faint for given an estimated factor;
+/// the others exact, as [`unoccluded`]. `grouping` comes with every receiver's
+/// radiosity before the shot.
 pub(crate) fn unoccluded_grouped(
     receivers: &[Receiver],
     samples: &ShotSamples,
@@ -489,8 +490,7 @@ pub(crate) const UNOCCLUDED_CHUNK: usize = 16;
 /// factors and which groups may take it as one (`grouped`, [`unoccluded_grouped`]):
 /// writes each receiver's gain into `receipts.gains`, adds it to
 /// `receipts.radiosity`, returns the rays cast and how they were spent. A group
-/// whose probes disagree takes the shot receiver by receiver, its far-field factors
-/// in `form_factors` and `sent` replaced by the exact ones.
+/// whose probes disagree takes the shot receiver by receiver, with the factors it has.
 pub(crate) fn shoot(
     receivers: &[Receiver],
     form_factors: &mut [f64],
@@ -764,6 +764,7 @@ fn shoot_chunk(
     let ShotBuffers { pairs, batch, .. } = buffers;
     let patch = samples.shooter.triangles.len() > 1;
     pairs.clear();
+    let mut faint = 0;
     for (slot, (r, &f)) in run.receivers.iter().zip(run.form_factors).enumerate() {
         if f > 0.0 {
             let share = f * r.area * task.share_scale;
@@ -776,6 +777,7 @@ fn shoot_chunk(
                     visibility::plan(task.visibility, share)
                 };
                 let plan = if plan == Plan::Full { Plan::Pilot(PILOT) } else { plan };
+                faint += 1;
                 Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)).refining_to(PILOT as u32)
             } else if patch {
                 let plan = visibility::patch_plan(task.visibility, share);
@@ -798,7 +800,7 @@ fn shoot_chunk(
             pairs.push(pair);
         }
     }
-    let mut counts = VisibilityCounts::default();
+    let mut counts = VisibilityCounts { faint, ..VisibilityCounts::default() };
     let cast = visibility::estimate(task.caster, batch, pairs, samples.points.len(), &mut counts, |pair, i, rays| {
         let r = &run.receivers[pair.slot as usize];
         let weight =

@@ -82,6 +82,10 @@ pub struct VisibilityCounts {
     /// (and are counted above).
     pub groups_whole: u64,
     pub groups_split: u64,
+    /// Receivers that took a faint shot one by one from an estimated factor and their
+    /// plan's first round of rays, not refined ([`crate::groups`]); each is counted by
+    /// its plan above as well (a pilot that disagreed, as refined).
+    pub faint: u64,
 }
 
 impl VisibilityCounts {
@@ -92,6 +96,7 @@ impl VisibilityCounts {
         self.full += other.full;
         self.groups_whole += other.groups_whole;
         self.groups_split += other.groups_split;
+        self.faint += other.faint;
     }
 }
 

@@ -39,15 +39,17 @@ fn grouped_receivers_give_the_same_answer_for_fewer_rays() {
         let (v, w) = (&grouped.stats.visibility, &one.stats.visibility);
         eprintln!(
             "shots: one by one {}, grouped {}; rays {} against {}; groups whole {}, split {}; \
-             difference between seeds: one by one {noise:.4}, grouped {grouped_noise:.4}; grouped from one by one {difference:.4}",
+             faint one by one {}; difference between seeds: one by one {noise:.4}, grouped {grouped_noise:.4}; grouped from one by one {difference:.4}",
             one.stats.shots,
             grouped.stats.shots,
             grouped.stats.visibility_rays,
             one.stats.visibility_rays,
             v.groups_whole,
             v.groups_split,
+            v.faint,
         );
-        assert_eq!((w.groups_whole, w.groups_split), (0, 0), "tolerance zero groups nothing");
+        assert_eq!((w.groups_whole, w.groups_split, w.faint), (0, 0, 0), "tolerance zero groups nothing");
+        assert!(v.faint > 0, "faint receivers in groups taking a shot one by one take it from a pilot");
         assert!(v.groups_whole > v.groups_split, "most groups that may take a shot as one do");
         assert!(grouped.stats.visibility_rays * 2 <= one.stats.visibility_rays);
         // Measured: 0.0018 from one by one, where seeds are 0.0038 apart one by one and
