@@ -78,8 +78,8 @@ pub(crate) fn shoot_dealt(
     let accumulation = task.accumulation;
     let (rays, c) = receivers
         .par_chunks(RANK_BLOCK)
-        .zip(form_factors.par_chunks_mut(RANK_BLOCK))
-        .zip(sent.par_chunks_mut(RANK_BLOCK))
+        .zip(form_factors.par_chunks(RANK_BLOCK))
+        .zip(sent.par_chunks(RANK_BLOCK))
         .zip(grouped.par_chunks(RANK_BLOCK / GROUP_RECEIVERS))
         .zip(receipts.gains.par_chunks_mut(RANK_BLOCK))
         .zip(receipts.radiosity.par_chunks_mut(RANK_BLOCK))

@@ -9,15 +9,16 @@
 //! already; the links of hierarchical radiosity are made high in the hierarchy, and
 //! cheaply, where the light they carry is small \[HSA91\]. Then
 //!
-//! - the receiver's unoccluded factor is an estimate, without arc tangents: the
-//!   far-field form's ([`FarShooter`]: four nodes) when its group and the shooter are
-//!   far apart (the distance between their centres at least [`GROUP_FAR_RATIO`] times
-//!   the sum of their radii, [`Groups::far`]); nearer, the shooter's tree
-//!   ([`FarShooter::tree_shot_from`]: the fewest runs of its elements each
-//!   [`TREE_RATIO`] of its radius away, and the exact factors of the few triangles
-//!   nearer than that). Each is within 5% of the exact factor straight on. The
-//!   estimate decides whether the shot is faint; a receiver it is not faint for, or
-//!   that the estimate puts below the shooter's horizon, takes the exact factor;
+//! - where its group and the shooter are far apart (the distance between their
+//!   centres at least [`GROUP_FAR_RATIO`] times the sum of their radii,
+//!   [`Groups::far`]), the receiver's unoccluded factor is the far-field form's
+//!   ([`FarShooter`]: four nodes, no arc tangents), within 5% of the exact factor
+//!   straight on. That estimate decides whether the shot is faint; a receiver it is
+//!   not faint for, or that the estimate puts below the shooter's horizon, takes the
+//!   exact factor. Nearer, the factor is exact: an estimate's bias, however small, is
+//!   multiplied by 1/(1 − ρ) in a closed room of reflectance ρ, and the furnaces of
+//!   `known_answers.rs` are held to 1e-4 (a tree of the shooter's elements, within
+//!   4.2% down to its surface, put the ρ = 0.99 furnace 12% off);
 //! - its visibility is its plan's first round of rays (a pilot of two or four, or one
 //!   ray for an element shooter), not refined where they disagree.
 //!
@@ -46,7 +47,6 @@
 
 use glam::DVec3;
 
-use crate::form_factor::point_to_triangle;
 use crate::receivers::Receiver;
 
 /// Consecutive receivers per group: one task's run of a shot ([`crate::shoot`]).
@@ -132,53 +132,12 @@ struct FarNode {
 }
 
 /// A shooter as a receiver far from it sees it: up to four nodes, each a quarter of
-/// its area, and its bounding sphere; and a tree of runs of its elements
-/// [`TREE_LEVELS`] levels deep, for receivers nearer than that
-/// ([`FarShooter::tree_shot_from`]).
+/// its area, and its bounding sphere.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct FarShooter {
     nodes: Vec<FarNode>,
     pub(crate) centre: DVec3,
     pub(crate) radius: f64,
-    /// The tree's nodes, level by level; the first `roots` lead it.
-    tree: Vec<TreeNode>,
-    roots: u32,
-    /// The triangles a leaf too near a receiver is evaluated by, in element order.
-    triangles: Vec<LeafTriangle>,
-}
-
-/// How many levels a [`FarShooter`]'s tree has: up to 4, 16 and 64 runs of elements.
-pub const TREE_LEVELS: u32 = 3;
-
-/// How far a tree node must be from a receiver to stand for its run of elements: the
-/// distance to its centroid over its radius.
-///
-/// The four quarters of a patch seen from [`GROUP_FAR_RATIO`] times its radius are
-/// about three of their radii away, where the far-field form was measured within 5%
-/// of the exact factor straight on (`the_far_field_form_is_close_beyond_the_far_ratio`);
-/// the unit test `the_tree_is_close_at_every_distance` holds the tree to that.
-pub const TREE_RATIO: f64 = 3.0;
-
-/// One node of a [`FarShooter`]'s tree: a run of its elements.
-#[derive(Debug, Clone, Copy)]
-struct TreeNode {
-    lumped: FarNode,
-    /// The largest distance from the centroid to a corner of the run's triangles.
-    radius: f64,
-    /// The run, in [`FarShooter::triangles`].
-    first: u32,
-    end: u32,
-    /// The first of its children in the tree (consecutive), and how many (zero: a leaf).
-    first_child: u32,
-    children: u32,
-}
-
-/// A shooter's triangle as a leaf of its tree evaluates it.
-#[derive(Debug, Clone, Copy)]
-struct LeafTriangle {
-    corners: [DVec3; 3],
-    normal: DVec3,
-    radiosity: [f64; 3],
 }
 
 impl FarShooter {
@@ -234,67 +193,7 @@ impl FarShooter {
             }
         }
         let radius = corners.iter().flatten().map(|c| c.distance(centre)).fold(0.0, f64::max);
-        let triangles: Vec<LeafTriangle> = if let [[a, b, c]] = corners {
-            // A lone triangle: its four quarters are the tree's leaves.
-            let (ab, bc, ca) = ((*a + *b) / 2.0, (*b + *c) / 2.0, (*c + *a) / 2.0);
-            let radiosity = radiosities.map_or([0.0; 3], |r| r[0]);
-            [[*a, ab, ca], [ab, *b, bc], [ca, bc, *c], [ab, bc, ca]]
-                .map(|corners| LeafTriangle { corners, normal: normals[0], radiosity })
-                .to_vec()
-        } else {
-            (0..corners.len())
-                .map(|i| LeafTriangle {
-                    corners: corners[i],
-                    normal: normals[i],
-                    radiosity: radiosities.map_or([0.0; 3], |r| r[i]),
-                })
-                .collect()
-        };
-        let areas: Vec<f64> = if corners.len() == 1 { vec![areas[0] / 4.0; 4] } else { areas.to_vec() };
-        let (tree, roots) = build_tree(&triangles, &areas);
-        FarShooter { nodes, centre, radius, tree, roots, triangles }
-    }
-
-    /// The unoccluded factor from a differential area at `point` with unit `normal`
-    /// to the shooter, and what it sends per channel (as [`FarShooter::shot_from`]),
-    /// from the fewest tree nodes each at least [`TREE_RATIO`] of its radius from
-    /// `point`, and the exact factors ([`point_to_triangle`]) of the triangles of the
-    /// leaves nearer than that.
-    pub(crate) fn tree_shot_from(&self, point: DVec3, normal: DVec3) -> (f64, [f64; 3]) {
-        let (mut f, mut sent) = (0.0, [0.0; 3]);
-        let mut add = |g: f64, radiosity: [f64; 3]| {
-            f += g;
-            for (s, b) in sent.iter_mut().zip(radiosity) {
-                *s += b * g;
-            }
-        };
-        let mut stack = [0u32; 4 * TREE_LEVELS as usize];
-        let mut depth = 0;
-        for root in (0..self.roots).rev() {
-            stack[depth] = root;
-            depth += 1;
-        }
-        while depth > 0 {
-            depth -= 1;
-            let node = &self.tree[stack[depth] as usize];
-            let reach = TREE_RATIO * node.radius;
-            if point.distance_squared(node.lumped.centroid) >= reach * reach {
-                add(
-                    node_form_factor(point, normal, node.lumped.centroid, node.lumped.vector_area),
-                    node.lumped.radiosity,
-                );
-            } else if node.children == 0 {
-                for t in &self.triangles[node.first as usize..node.end as usize] {
-                    add(point_to_triangle(point, normal, &t.corners, t.normal), t.radiosity);
-                }
-            } else {
-                for child in (node.first_child..node.first_child + node.children).rev() {
-                    stack[depth] = child;
-                    depth += 1;
-                }
-            }
-        }
-        (f, sent)
+        FarShooter { nodes, centre, radius }
     }
 
     /// The unoccluded form factor from a differential area at `point` with unit
@@ -312,57 +211,6 @@ impl FarShooter {
         }
         (f, sent)
     }
-}
-
-/// The tree of a [`FarShooter`] over its `triangles` (of `areas`): the runs
-/// `k n / m .. (k + 1) n / m` of its `n` triangles for `m` up to four, each split
-/// again the same way, [`TREE_LEVELS`] levels deep. Returns the nodes and how many
-/// roots lead them. Precondition: at least one triangle.
-fn build_tree(triangles: &[LeafTriangle], areas: &[f64]) -> (Vec<TreeNode>, u32) {
-    let lump = |range: std::ops::Range<usize>| -> Option<TreeNode> {
-        let (mut centroid, mut vector_area, mut area, mut radiosity) = (DVec3::ZERO, DVec3::ZERO, 0.0, [0.0; 3]);
-        for (t, &a) in triangles[range.clone()].iter().zip(&areas[range.clone()]) {
-            let [p, q, r] = t.corners;
-            centroid += a * (p + q + r) / 3.0;
-            vector_area += a * t.normal;
-            area += a;
-            for ch in 0..3 {
-                radiosity[ch] += a * t.radiosity[ch];
-            }
-        }
-        if area <= 0.0 {
-            return None;
-        }
-        let centroid = centroid / area;
-        let radius =
-            triangles[range.clone()].iter().flat_map(|t| t.corners).map(|p| p.distance(centroid)).fold(0.0, f64::max);
-        let lumped = FarNode { centroid, vector_area, radiosity: radiosity.map(|x| x / area) };
-        let (first, end) = (range.start as u32, range.end as u32);
-        Some(TreeNode { lumped, radius, first, end, first_child: 0, children: 0 })
-    };
-    let split = |range: std::ops::Range<usize>| {
-        let n = range.len();
-        let runs = n.min(4);
-        (0..runs).map(move |k| range.start + k * n / runs..range.start + (k + 1) * n / runs)
-    };
-    let mut tree: Vec<TreeNode> = split(0..triangles.len()).filter_map(&lump).collect();
-    let roots = tree.len() as u32;
-    let mut level = 0..tree.len();
-    for _ in 1..TREE_LEVELS {
-        let next = tree.len();
-        for parent in level {
-            let range = tree[parent].first as usize..tree[parent].end as usize;
-            if range.len() < 2 {
-                continue;
-            }
-            let first_child = tree.len() as u32;
-            tree.extend(split(range).filter_map(&lump));
-            tree[parent].first_child = first_child;
-            tree[parent].children = tree.len() as u32 - first_child;
-        }
-        level = next..tree.len();
-    }
-    (tree, roots)
 }
 
 /// The form factor from a differential area at `point` (unit `normal`) to an area
@@ -446,71 +294,6 @@ mod tests {
         }
         // Measured: 4.9% at grazing emission (θ = 78°).
         assert!(worst < 0.06, "far form off by {worst} of the straight-on factor");
-    }
-
-    /// A square patch of side 2 in the plane z = 0 facing +z, as 8 × 8 cells of two
-    /// triangles each in the Morton order of the cells, as a patch's elements are.
-    fn fine_patch() -> Vec<[DVec3; 3]> {
-        let mut cells: Vec<(u32, u32)> = (0..64).map(|i| (i % 8, i / 8)).collect();
-        let morton =
-            |(x, y): (u32, u32)| (0..3).map(|b| ((x >> b) & 1) << (2 * b) | ((y >> b) & 1) << (2 * b + 1)).sum::<u32>();
-        cells.sort_by_key(|&c| morton(c));
-        let p = |x: u32, y: u32| DVec3::new(x as f64 / 4.0 - 1.0, y as f64 / 4.0 - 1.0, 0.0);
-        cells
-            .iter()
-            .flat_map(|&(x, y)| [[p(x, y), p(x + 1, y), p(x + 1, y + 1)], [p(x, y), p(x + 1, y + 1), p(x, y + 1)]])
-            .collect()
-    }
-
-    #[test]
-    fn the_tree_is_close_at_every_distance() {
-        // Receivers from just above the patch to far off, facing it and tilted, with
-        // radiosities that vary across it: the tree's factor and what it sends against
-        // the exact sums over the triangles, relative to the factor straight on (and
-        // the brightest radiosity, 3).
-        let corners = fine_patch();
-        let n = corners.len();
-        let normals = vec![DVec3::Z; n];
-        let areas = vec![1.0 / 32.0; n];
-        let radiosities: Vec<[f64; 3]> = corners
-            .iter()
-            .map(|t| {
-                let c = (t[0] + t[1] + t[2]) / 3.0;
-                [1.0 + c.x, 2.0 - c.y, 1.5 + 0.5 * (3.0 * c.x).sin()]
-            })
-            .collect();
-        let far = FarShooter::new(DVec3::ZERO, &corners, &normals, &areas, Some(&radiosities));
-        let exact = |point: DVec3, normal: DVec3| {
-            let (mut f, mut sent) = (0.0, [0.0; 3]);
-            for (t, b) in corners.iter().zip(&radiosities) {
-                let g = point_to_triangle(point, normal, t, DVec3::Z);
-                f += g;
-                for c in 0..3 {
-                    sent[c] += b[c] * g;
-                }
-            }
-            (f, sent)
-        };
-        let mut worst: f64 = 0.0;
-        for height in [0.02, 0.1, 0.3, 0.7, 1.5, 3.0, 8.0] {
-            for offset in [0.0, 0.5, 1.0, 1.5, 3.0] {
-                for azimuth in 0..6 {
-                    let phi = azimuth as f64 * PI / 6.0;
-                    let point = DVec3::new(offset * phi.cos(), offset * phi.sin(), height);
-                    let straight = exact(point, -point.normalize()).0;
-                    for tilt in [0.0, 0.6, 1.2] {
-                        let normal = (-DVec3::Z + DVec3::new(tilt, -0.4 * tilt, 0.0)).normalize();
-                        let (f, sent) = far.tree_shot_from(point, normal);
-                        let (e, e_sent) = exact(point, normal);
-                        worst = worst.max((f - e).abs() / straight);
-                        for c in 0..3 {
-                            worst = worst.max((sent[c] - e_sent[c]).abs() / (3.0 * straight));
-                        }
-                    }
-                }
-            }
-        }
-        assert!(worst < 0.06, "the tree is off by {worst} of the factor straight on");
     }
 
     #[test]

@@ -602,7 +602,7 @@ fn remake(
     let mut receipts = Receipts { gains: vec![[0.0; 3]; n], radiosity: vec![[0.0; 3]; n], direct: Vec::new() };
     // Every receiver one by one, as `unoccluded` made them.
     let grouped = vec![crate::groups::GroupShot::One; n.div_ceil(crate::groups::GROUP_RECEIVERS)];
-    let (rays, _) = shoot(receivers, &mut form_factors, &mut sent, &grouped, &task, &mut receipts);
+    let (rays, _) = shoot(receivers, &form_factors, &sent, &grouped, &task, &mut receipts);
     let weighted = shot.samples.shooter.weighted();
     let shades = (0..n)
         .map(|i| {

@@ -431,12 +431,12 @@ fn exact_unoccluded(samples: &ShotSamples, receivers: &[Receiver], form_factors:
 /// The unoccluded factors of the group of `receivers` (what `held` covers) into
 /// `form_factors` and `sent`, and how the group takes the shot ([`crate::groups`]).
 ///
-/// Each receiver's factor is first estimated, by the shooter's four-node far-field
-/// form where the group is far from it ([`Groups::far`]) and by the shooter's tree
-/// otherwise ([`FarShooter::tree_shot_from`]). A receiver to which the shot, so
-/// estimated, adds more than the tolerance of the radiosity it holds, or which the
-/// estimate finds below the shooter's horizon, takes the exact factor instead. The
-/// group takes the shot as one when every receiver that sees the shooter is faint.
+/// Where the group is far from the shooter ([`Groups::far`]) each receiver's factor
+/// is first estimated by the shooter's four-node far-field form; a receiver to which
+/// the shot, so estimated, adds more than the tolerance of the radiosity it holds, or
+/// which the estimate finds below the shooter's horizon, takes the exact factor
+/// instead. Nearer, every factor is exact. The group takes the shot as one when the
+/// shot is faint for every receiver that sees the shooter.
 fn group_unoccluded(
     held: Held,
     samples: &ShotSamples,
@@ -454,22 +454,28 @@ fn group_unoccluded(
             continue;
         }
         let (p, n) = (r.point.position, r.point.normal);
-        let (estimate, estimate_sent) =
-            if far { samples.far.shot_from(p, n) } else { samples.far.tree_shot_from(p, n) };
-        (*f, *b) = (estimate, if weighted { estimate_sent } else { [0.0; 3] });
-        let faint = estimate > 0.0 && {
+        let exact = |f: &mut f64, b: &mut [f64; 3]| {
+            if weighted {
+                (*f, *b) = samples.shooter.shot_from(p, n);
+            } else {
+                *f = samples.shooter.form_factor_from(p, n);
+            }
+        };
+        if far {
+            let (estimate, estimate_sent) = samples.far.shot_from(p, n);
+            (*f, *b) = (estimate, if weighted { estimate_sent } else { [0.0; 3] });
+        } else {
+            exact(f, b);
+        }
+        let faint = *f > 0.0 && {
             let gain: f64 =
                 (0..3).map(|c| (r.reflectance[c] * if weighted { b[c] } else { grouping.shot[c] * *f }).abs()).sum();
             // A receiver that holds nothing yet (in shadow, or covered) never passes.
             let held: f64 = held.radiosity[i].iter().map(|x| x.abs()).sum();
             gain <= grouping.tolerance * held
         };
-        if !faint {
-            if weighted {
-                (*f, *b) = samples.shooter.shot_from(p, n);
-            } else {
-                *f = samples.shooter.form_factor_from(p, n);
-            }
+        if far && !faint {
+            exact(f, b);
         }
         if *f > 0.0 {
             seen = true;
@@ -493,8 +499,8 @@ pub(crate) const UNOCCLUDED_CHUNK: usize = 16;
 /// whose probes disagree takes the shot receiver by receiver, with the factors it has.
 pub(crate) fn shoot(
     receivers: &[Receiver],
-    form_factors: &mut [f64],
-    sent: &mut [[f64; 3]],
+    form_factors: &[f64],
+    sent: &[[f64; 3]],
     grouped: &[GroupShot],
     task: &ShotTask,
     receipts: &mut Receipts,
@@ -506,8 +512,8 @@ pub(crate) fn shoot(
 /// it, and a flag per group of it).
 pub(crate) fn shoot_into(
     receivers: &[Receiver],
-    form_factors: &mut [f64],
-    sent: &mut [[f64; 3]],
+    form_factors: &[f64],
+    sent: &[[f64; 3]],
     grouped: &[GroupShot],
     task: &ShotTask,
     gains: &mut [[f64; 3]],
@@ -519,8 +525,8 @@ pub(crate) fn shoot_into(
     // between shots to fall asleep. A run is a group.
     receivers
         .par_chunks(CHUNK_RECEIVERS)
-        .zip(form_factors.par_chunks_mut(CHUNK_RECEIVERS))
-        .zip(sent.par_chunks_mut(CHUNK_RECEIVERS))
+        .zip(form_factors.par_chunks(CHUNK_RECEIVERS))
+        .zip(sent.par_chunks(CHUNK_RECEIVERS))
         .zip(grouped.par_iter())
         .zip(gains.par_chunks_mut(CHUNK_RECEIVERS))
         .zip(radiosity.par_chunks_mut(CHUNK_RECEIVERS))
@@ -613,8 +619,8 @@ pub(crate) fn unoccluded_and_shoot(
 fn shoot_task(
     task: &ShotTask,
     receivers: &[Receiver],
-    form_factors: &mut [f64],
-    sent: &mut [[f64; 3]],
+    form_factors: &[f64],
+    sent: &[[f64; 3]],
     how: GroupShot,
     gains: &mut [[f64; 3]],
     radiosity: &mut [[f64; 3]],
