@@ -716,10 +716,11 @@ mod tests {
         assert!(worst < 0.01, "worst relative error {worst}");
     }
 
-    #[test]
-    fn far_triangles_of_a_patch_are_within_half_a_percent() {
-        // Triangles of every shape and tilt, at exactly PATCH_FAR_FIELD_RATIO of their
-        // diameter, seen from every side: the differential form against the contour.
+    /// Triangles of every shape and tilt, each seen from every side at `reach` times
+    /// its distance at [`PATCH_FAR_FIELD_RATIO`] of its diameter (just inside), by
+    /// receivers wholly above whose horizon it lies: the worst relative error of
+    /// `approximate(triangle, point, normal)` against the contour integral.
+    fn worst_against_the_contour(reach: f64, approximate: impl Fn(&Triangle, DVec3, DVec3) -> f64) -> f64 {
         let mut worst: f64 = 0.0;
         for shape in 0..6 {
             let s = shape as f64;
@@ -731,45 +732,38 @@ mod tests {
                 let (a, b) = (0.4 + 2.4 * k as f64 / 40.0, 0.7 * k as f64);
                 let dir = DVec3::new(a.sin() * b.cos(), a.cos(), a.sin() * b.sin());
                 let dir = if dir.dot(normal) < 0.0 { -dir } else { dir };
-                let point = t.centroid + dir * (d / PATCH_FAR_FIELD_RATIO) * 1.0001;
+                let point = t.centroid + dir * (d / (PATCH_FAR_FIELD_RATIO * reach)) * 1.0001;
                 let n = (-dir + DVec3::new(0.3 * (k % 3) as f64 - 0.3, 0.0, 0.2)).normalize();
                 let exact = t.form_factor_from(point, n);
                 if exact > 0.0 && (t.corners.iter().all(|c| (*c - point).dot(n) > 0.0)) {
-                    let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
-                    assert!(approximate != exact, "the differential form is used");
-                    worst = worst.max((approximate - exact).abs() / exact);
+                    worst = worst.max((approximate(&t, point, n) - exact).abs() / exact);
                 }
             }
         }
+        worst
+    }
+
+    #[test]
+    fn far_triangles_of_a_patch_are_within_half_a_percent() {
+        // At exactly PATCH_FAR_FIELD_RATIO of their diameter: the differential form.
+        let worst = worst_against_the_contour(1.0, |t, point, n| {
+            let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
+            assert!(approximate != t.form_factor_from(point, n), "the differential form is used");
+            approximate
+        });
         eprintln!("far triangles: worst relative error {worst:.2e}");
         assert!(worst < 0.005, "worst relative error {worst}");
     }
 
     #[test]
     fn near_triangles_of_a_patch_are_within_half_a_percent_in_quarters() {
-        // As above, but nearer: just inside QUARTERS_REACH of the ratio, where the
-        // quarters' differential forms stand in for the contour integral.
-        let mut worst: f64 = 0.0;
-        for shape in 0..6 {
-            let s = shape as f64;
-            let corners = [DVec3::ZERO, DVec3::new(1.0, 0.0, 0.1 * s), DVec3::new(0.2 * s, 0.0, 1.0 + 0.3 * s)];
-            let normal = (corners[1] - corners[0]).cross(corners[2] - corners[0]).normalize();
-            let t = Triangle::new(corners, normal);
-            let d = t.far_field_squared.sqrt() * FAR_FIELD_RATIO;
-            for k in 0..40 {
-                let (a, b) = (0.4 + 2.4 * k as f64 / 40.0, 0.7 * k as f64);
-                let dir = DVec3::new(a.sin() * b.cos(), a.cos(), a.sin() * b.sin());
-                let dir = if dir.dot(normal) < 0.0 { -dir } else { dir };
-                let point = t.centroid + dir * (d / (PATCH_FAR_FIELD_RATIO * QUARTERS_REACH)) * 1.0001;
-                let n = (-dir + DVec3::new(0.3 * (k % 3) as f64 - 0.3, 0.0, 0.2)).normalize();
-                let exact = t.form_factor_from(point, n);
-                if exact > 0.0 && (t.corners.iter().all(|c| (*c - point).dot(n) > 0.0)) {
-                    let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
-                    assert_eq!(approximate, quartered(&t.corners, t.normal, t.area, point, n), "the quarters are used");
-                    worst = worst.max((approximate - exact).abs() / exact);
-                }
-            }
-        }
+        // Nearer, just inside QUARTERS_REACH of the ratio: the quarters' differential
+        // forms stand in for the contour integral.
+        let worst = worst_against_the_contour(QUARTERS_REACH, |t, point, n| {
+            let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
+            assert_eq!(approximate, quartered(&t.corners, t.normal, t.area, point, n), "the quarters are used");
+            approximate
+        });
         eprintln!("near triangles in quarters: worst relative error {worst:.2e}");
         assert!(worst < 0.005, "worst relative error {worst}");
     }
