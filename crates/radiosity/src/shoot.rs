@@ -467,13 +467,7 @@ fn group_unoccluded(
         } else {
             exact(f, b);
         }
-        let faint = *f > 0.0 && {
-            let gain: f64 =
-                (0..3).map(|c| (r.reflectance[c] * if weighted { b[c] } else { grouping.shot[c] * *f }).abs()).sum();
-            // A receiver that holds nothing yet (in shadow, or covered) never passes.
-            let held: f64 = held.radiosity[i].iter().map(|x| x.abs()).sum();
-            gain <= grouping.tolerance * held
-        };
+        let faint = *f > 0.0 && is_faint(r, weighted, grouping.shot, grouping.tolerance, *f, *b, held.radiosity[i]);
         if far && !faint {
             exact(f, b);
         }
@@ -725,18 +719,32 @@ fn receive(
     }
 }
 
-/// Whether the task's shot, unoccluded (factor `f`, or `sent` from a weighted
-/// shooter), adds to receiver `r` at most the task's faint tolerance of the radiosity
-/// `held` it holds before the shot. A receiver that holds nothing never passes.
+/// Whether the task's shot is faint for receiver `r` ([`is_faint`] at the task's
+/// faint tolerance; never at zero).
 #[inline]
 fn faint_receiver(task: &ShotTask, r: &Receiver, f: f64, sent: [f64; 3], held: [f64; 3]) -> bool {
-    if task.faint_tolerance <= 0.0 {
-        return false;
-    }
     let weighted = task.samples.shooter.weighted();
-    let gain: f64 = (0..3).map(|c| (r.reflectance[c] * if weighted { sent[c] } else { task.shot[c] * f }).abs()).sum();
+    task.faint_tolerance > 0.0 && is_faint(r, weighted, task.shot, task.faint_tolerance, f, sent, held)
+}
+
+/// Whether a shot of radiosity `shot` is faint for receiver `r` ([`crate::groups`]):
+/// unoccluded (factor `f`, or what a `weighted` shooter sends, `sent`) it adds at most
+/// `tolerance` of the radiosity `held` the receiver holds before it, each summed over
+/// the channels in magnitude. A receiver that holds nothing yet (in shadow, or
+/// covered) passes only if it reflects nothing, when its gain is zero whatever it sees.
+#[inline]
+fn is_faint(
+    r: &Receiver,
+    weighted: bool,
+    shot: [f64; 3],
+    tolerance: f64,
+    f: f64,
+    sent: [f64; 3],
+    held: [f64; 3],
+) -> bool {
+    let gain: f64 = (0..3).map(|c| (r.reflectance[c] * if weighted { sent[c] } else { shot[c] * f }).abs()).sum();
     let held: f64 = held.iter().map(|x| x.abs()).sum();
-    gain <= task.faint_tolerance * held && held > 0.0
+    gain <= tolerance * held
 }
 
 /// Two tasks' rays and counts, added: the reduction of every shot's tasks.
