@@ -19,8 +19,9 @@
 //!   multiplied by 1/(1 − ρ) in a closed room of reflectance ρ, and the furnaces of
 //!   `known_answers.rs` are held to 1e-4 (a tree of the shooter's elements, within
 //!   4.2% down to its surface, put the ρ = 0.99 furnace 12% off);
-//! - its visibility is its plan's first round of rays (a pilot of two or four, or one
-//!   ray for an element shooter), not refined where they disagree.
+//! - its visibility comes from its plan's rays stopped at a pilot of four: one ray
+//!   (an element shooter's faint receivers) or a pilot of two or four, as its share
+//!   gives it; a pilot of two that disagrees goes on to four, and no further.
 //!
 //! A *group* is [`GROUP_RECEIVERS`] consecutive receivers, one task's run of the shot.
 //! When the shot is faint for every receiver of a group that sees the shooter, one

@@ -239,8 +239,9 @@ pub(crate) struct ShotTask<'s> {
     /// disagreeing pilot goes on to at a share of one.
     pub(crate) per_element: u32,
     /// The most a shot may add to a receiver, relative to the radiosity it holds, for
-    /// the receiver to take it from an unrefined pilot ([`crate::groups`], "faint
-    /// receivers"): the grouping tolerance when the shot may be grouped, else zero.
+    /// the receiver to take it with its rays stopped at a pilot of four
+    /// ([`crate::groups`]): the grouping tolerance when the shot may be grouped, else
+    /// zero.
     pub(crate) faint_tolerance: f64,
 }
 
@@ -783,8 +784,8 @@ fn shoot_chunk(
         if f > 0.0 {
             let share = f * r.area * task.share_scale;
             let pair = if faint_receiver(task, r, f, run.sent[slot], radiosity[slot]) {
-                // A faint shot to this receiver: the visible fraction of its plan's
-                // first round (a pilot at most), not refined ([`crate::groups`]).
+                // A faint shot to this receiver: its plan, stopped at a pilot of four
+                // ([`crate::groups`]).
                 let plan = if patch {
                     visibility::patch_plan(task.visibility, share)
                 } else {

@@ -82,9 +82,9 @@ pub struct VisibilityCounts {
     /// (and are counted above).
     pub groups_whole: u64,
     pub groups_split: u64,
-    /// Receivers that took a faint shot one by one from an estimated factor and their
-    /// plan's first round of rays, not refined ([`crate::groups`]); each is counted by
-    /// its plan above as well (a pilot that disagreed, as refined).
+    /// Receivers that took a faint shot one by one, their rays stopped at a pilot of
+    /// four ([`crate::groups`]); each is counted by its plan above as well (a pilot
+    /// that disagreed, as refined).
     pub faint: u64,
 }
 
