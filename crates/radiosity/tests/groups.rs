@@ -22,7 +22,8 @@ fn solve_builtin(backend: Backend, group_tolerance: f64, seed: u64) -> (Mesh, So
 }
 
 /// At the default tolerance most groups take the late shots as one, the shots cast
-/// at most half the rays (measured: 0.23 of them), and the vertex radiosities differ
+/// at most half the rays (measured: 0.17 of them, with faint receivers taken one by
+/// one; 0.23 when only whole groups were), and the vertex radiosities differ
 /// from one-by-one shooting's by no more than twice what two seeds of each differ by.
 #[test]
 fn grouped_receivers_give_the_same_answer_for_fewer_rays() {
@@ -52,8 +53,8 @@ fn grouped_receivers_give_the_same_answer_for_fewer_rays() {
         assert!(v.faint > 0, "faint receivers in groups taking a shot one by one take it from a pilot");
         assert!(v.groups_whole > v.groups_split, "most groups that may take a shot as one do");
         assert!(grouped.stats.visibility_rays * 2 <= one.stats.visibility_rays);
-        // Measured: 0.0018 from one by one, where seeds are 0.0038 apart one by one and
-        // 0.0043 grouped (the probes' visibility is the noisier).
+        // Measured: 0.0017 from one by one, where seeds are 0.0038 apart one by one and
+        // 0.0044 grouped (the probes' and faint pilots' visibility is the noisier).
         assert!(
             difference <= 2.0 * (noise + grouped_noise),
             "grouped differs by {difference}, seeds by {noise} and {grouped_noise}"
