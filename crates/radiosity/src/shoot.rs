@@ -417,15 +417,12 @@ fn unoccluded_chunk(
 
 /// The exact unoccluded factors (and radiosities sent, for a weighted shooter) of `receivers`.
 fn exact_unoccluded(samples: &ShotSamples, receivers: &[Receiver], form_factors: &mut [f64], sent: &mut [[f64; 3]]) {
-    let weighted = samples.shooter.weighted();
     for ((r, f), b) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()) {
-        if !samples.lights(r) {
-            (*f, *b) = (0.0, [0.0; 3]);
-        } else if weighted {
-            (*f, *b) = samples.shooter.shot_from(r.point.position, r.point.normal);
+        (*f, *b) = if samples.lights(r) {
+            samples.shooter.shot_from(r.point.position, r.point.normal)
         } else {
-            *f = samples.shooter.form_factor_from(r.point.position, r.point.normal);
-        }
+            (0.0, [0.0; 3])
+        };
     }
 }
 
@@ -454,23 +451,12 @@ fn group_unoccluded(
             (*f, *b) = (0.0, [0.0; 3]);
             continue;
         }
+        // From a shooter of uniform radiosity either form sends zero beside its factor.
         let (p, n) = (r.point.position, r.point.normal);
-        let exact = |f: &mut f64, b: &mut [f64; 3]| {
-            if weighted {
-                (*f, *b) = samples.shooter.shot_from(p, n);
-            } else {
-                *f = samples.shooter.form_factor_from(p, n);
-            }
-        };
-        if far {
-            let (estimate, estimate_sent) = samples.far.shot_from(p, n);
-            (*f, *b) = (estimate, if weighted { estimate_sent } else { [0.0; 3] });
-        } else {
-            exact(f, b);
-        }
+        (*f, *b) = if far { samples.far.shot_from(p, n) } else { samples.shooter.shot_from(p, n) };
         let faint = *f > 0.0 && is_faint(r, weighted, grouping.shot, grouping.tolerance, *f, *b, held.radiosity[i]);
         if far && !faint {
-            exact(f, b);
+            (*f, *b) = samples.shooter.shot_from(p, n);
         }
         if *f > 0.0 {
             seen = true;
