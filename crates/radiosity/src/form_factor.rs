@@ -4,6 +4,8 @@ use std::f64::consts::PI;
 
 use glam::DVec3;
 
+use crate::moments::{MomentTree, WEIGHTS};
+
 /// Below this ratio of a triangle's diameter to its distance the contour integral
 /// gives way to the differential form (see [`point_to_triangle`]).
 ///
@@ -56,6 +58,13 @@ pub const PATCH_FAR_FIELD_RATIO: f64 = 0.1;
 /// fraction.
 pub const CORRECTION_RATIO: f64 = 1.0 / 3.0;
 
+/// In that part, beyond this ratio of a node's diameter to its distance a node of
+/// triangles ([`crate::moments`]) is taken as one by its moments: the remainder is of
+/// order (1/6)², a fraction of a correction (the unit test
+/// `a_planar_patch_s_corrections_by_the_tree_are_its_triangles_sum`). A curved patch's
+/// nodes are taken at [`PATCH_FAR_FIELD_RATIO`], as its triangles are.
+pub const CORRECTION_NODE_RATIO: f64 = 1.0 / 6.0;
+
 /// Heights above a plane smaller than this fraction of the coordinates' magnitude
 /// are rounding (f64 carries 2.2e-16 of it; the difference of two points, a few ulps).
 pub const IN_PLANE_TOLERANCE: f64 = 1e-13;
@@ -84,8 +93,8 @@ pub struct Triangle {
     pub corners: [DVec3; 3],
     /// Unit normal of the emitting side.
     pub normal: DVec3,
-    centroid: DVec3,
-    area: f64,
+    pub(crate) centroid: DVec3,
+    pub(crate) area: f64,
     /// Squared diameter over [`FAR_FIELD_RATIO`]²: the far field starts at this squared distance.
     far_field_squared: f64,
     /// Largest coordinate magnitude of the corners.
@@ -113,7 +122,7 @@ impl Triangle {
     /// [`QUARTERS_REACH`] of that and wholly above the horizon, the differential forms
     /// of its quarters, each of which is again within `ratio`.
     #[inline]
-    fn form_factor_within(&self, point: DVec3, normal: DVec3, ratio: f64) -> f64 {
+    pub(crate) fn form_factor_within(&self, point: DVec3, normal: DVec3, ratio: f64) -> f64 {
         let to = self.centroid - point;
         let r2 = to.length_squared();
         // far_field_squared is d²/FAR_FIELD_RATIO²: d² < ratio² r² here.
@@ -224,6 +233,9 @@ pub struct Shooter {
     /// Each triangle's radiosity and their mean, per channel, when they differ
     /// ([`Shooter::with_radiosities`]).
     radiosities: Option<(Vec<[f64; 3]>, [f64; 3])>,
+    /// A weighted patch's triangles in a tree ([`crate::moments`]): on a planar patch
+    /// for the part their differing radiosities add, on a curved one for the whole.
+    tree: Option<MomentTree>,
 }
 
 /// The boundary of a planar patch: the edges only one of its triangles uses, each
@@ -238,7 +250,44 @@ struct Outline {
     normal: DVec3,
 }
 
+/// How far from straight a corner of an outline may turn and still be dropped as a
+/// point along a straight side ([`Outline::without_straight_corners`]): the sine of
+/// the turn. Subdivided sides are straight to within f64 rounding, some 1e-16.
+pub const STRAIGHT_SINE: f64 = 1e-10;
+
 impl Outline {
+    /// The outline without the corners that lie on a straight side between their
+    /// neighbours (turning by less than [`STRAIGHT_SINE`], without going back): a side
+    /// of a patch cut into elements holds a corner at every element edge, and the
+    /// contour sum over a straight side is the sum over its pieces (the angles along
+    /// one line add, in one plane through the point), so the factor is the same to
+    /// within rounding at a fraction of the arc tangents. A loop left with fewer than
+    /// three corners is kept whole.
+    fn without_straight_corners(self) -> Outline {
+        let mut points = Vec::with_capacity(self.points.len());
+        let mut loops = Vec::with_capacity(self.loops.len());
+        for range in &self.loops {
+            let corners = &self.points[range.clone()];
+            let n = corners.len();
+            let first = points.len();
+            for i in 0..n {
+                let (a, b, c) = (corners[(i + n - 1) % n], corners[i], corners[(i + 1) % n]);
+                let (ab, bc) = (b - a, c - b);
+                let straight = ab.dot(bc) > 0.0
+                    && ab.cross(bc).length_squared() <= (STRAIGHT_SINE * STRAIGHT_SINE) * ab.length_squared() * bc.length_squared();
+                if !straight {
+                    points.push(b);
+                }
+            }
+            if points.len() - first < 3 {
+                points.truncate(first);
+                points.extend_from_slice(corners);
+            }
+            loops.push(first..points.len());
+        }
+        Outline { points, loops, normal: self.normal }
+    }
+
     /// Lambert's contour sum over the loops, each clipped to the receiver's side of
     /// its tangent plane (Sutherland–Hodgman: on a loop that is not convex it leaves
     /// segments along the plane that go back and forth, whose terms cancel, so the
@@ -321,7 +370,7 @@ impl Shooter {
                 }
                 loops.push(first..points.len());
             }
-            Outline { points, loops, normal: normals[0] }
+            Outline { points, loops, normal: normals[0] }.without_straight_corners()
         });
         Shooter {
             triangles,
@@ -332,6 +381,7 @@ impl Shooter {
             radius: diameter_squared.sqrt() / 2.0,
             magnitude,
             radiosities: None,
+            tree: None,
         }
     }
 
@@ -340,6 +390,15 @@ impl Shooter {
     /// then sends each triangle's own (which may be negative: overshooting leaves
     /// negative unshot radiosity). Precondition: one radiosity per triangle.
     pub fn with_radiosities(mut self, radiosities: Vec<[f64; 3]>, mean: [f64; 3]) -> Shooter {
+        if self.triangles.len() > 1 {
+            self.tree = Some(if self.outline.is_some() {
+                let weights = radiosities.iter().map(|b| [0.0, b[0] - mean[0], b[1] - mean[1], b[2] - mean[2]]).collect();
+                MomentTree::new(&self.triangles, weights, CORRECTION_NODE_RATIO, CORRECTION_RATIO)
+            } else {
+                let weights = radiosities.iter().map(|b| [1.0, b[0], b[1], b[2]]).collect();
+                MomentTree::new(&self.triangles, weights, PATCH_FAR_FIELD_RATIO, PATCH_FAR_FIELD_RATIO)
+            });
+        }
         self.radiosities = Some((radiosities, mean));
         self
     }
@@ -387,15 +446,19 @@ impl Shooter {
         if self.below_horizon(point, normal) {
             return (0.0, [0.0; 3]);
         }
+        let sum = |tree: &MomentTree| -> [f64; WEIGHTS] { tree.sum(&self.triangles, point, normal) };
         let Some(outline) = &self.outline else {
-            let (mut uniform, mut sent) = (0.0, [0.0; 3]);
-            for (t, b) in self.triangles.iter().zip(radiosities) {
-                let f = t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO);
-                uniform += f;
-                for c in 0..3 {
-                    sent[c] += b[c] * f;
+            let (uniform, sent) = match &self.tree {
+                Some(tree) => {
+                    let [uniform, r, g, b] = sum(tree);
+                    (uniform, [r, g, b])
                 }
-            }
+                None => {
+                    // One triangle.
+                    let f = self.triangles[0].form_factor_from(point, normal);
+                    (f, radiosities[0].map(|b| b * f))
+                }
+            };
             return (uniform, sent);
         };
         let uniform = self.uniform_by_outline(outline, point, normal);
@@ -404,10 +467,10 @@ impl Shooter {
             return (0.0, [0.0; 3]);
         }
         let mut sent = mean.map(|m| m * uniform);
-        for (t, b) in self.triangles.iter().zip(radiosities) {
-            let g = t.form_factor_within(point, normal, CORRECTION_RATIO);
-            for c in 0..3 {
-                sent[c] += (b[c] - mean[c]) * g;
+        if let Some(tree) = &self.tree {
+            let [_, r, g, b] = sum(tree);
+            for (s, correction) in sent.iter_mut().zip([r, g, b]) {
+                *s += correction;
             }
         }
         (uniform, sent)

@@ -20,6 +20,7 @@ pub mod adapt;
 mod ambient;
 pub mod analytic;
 mod awake;
+mod moments;
 mod dealt;
 pub mod form_factor;
 pub mod gather;

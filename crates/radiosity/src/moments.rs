@@ -1,0 +1,372 @@
+//! A weighted patch's triangles in a tree, summed by their moments where they lie far
+//! from the receiver ([`crate::form_factor::Shooter::shot_from`]; docs/method.md,
+//! "Patch factors").
+//!
+//! A weighted patch sends Σ wᵢ F(dA → Tᵢ) over its triangles: on a planar patch the
+//! corrections wᵢ = ΔBᵢ − mean of its exact uniform factor, on a curved one the whole
+//! sum, wᵢ = 1 for the uniform factor and wᵢ = ΔBᵢ per channel. Summed triangle by
+//! triangle it costs a form per triangle, up to 256 of them, at every receiver and
+//! shot. Here a node of a binary tree over the triangles is taken as one where it lies
+//! far from the receiver against its extent, by its moments about its centre c, the
+//! first two terms of the Taylor series of the differential kernel
+//! K(y, n) = (u·n_R)(−u·n) / (π |u|⁴), u = y − x, about c:
+//!
+//!     Σ wᵢ Aᵢ K(cᵢ, nᵢ) ≈ K(c, N) + Σ wᵢ Aᵢ (cᵢ − c)·∇K(c, nᵢ),
+//!     N = Σ wᵢ Aᵢ nᵢ,   P = Σ wᵢ Aᵢ nᵢ (cᵢ − c)ᵀ,
+//!     Σ wᵢ Aᵢ (cᵢ − c)·∇K = [−uᵀ P n_R − tr(P) (u·n_R)] / (π|u|⁴)
+//!                          + 4 (u·n_R) (uᵀ P u) / (π|u|⁶),
+//!
+//! the expansion of Barnes and Hut's tree codes with the dipole kept (weights need not
+//! be of one sign; a planar patch's corrections sum to zero). What it leaves is of
+//! second order in the node's diameter over its distance, as a single triangle's
+//! differential form is in its own: a node is taken as one only within its ratio,
+//! wholly above the receiver's horizon and with every triangle facing the receiver.
+//! A node wholly below the horizon, or with every triangle facing away, sends
+//! nothing, as each of its triangles would; other nodes open down to leaves, whose
+//! triangles take [`Triangle::form_factor_within`] as they did without the tree.
+
+use std::f64::consts::PI;
+
+use glam::{DMat3, DVec3};
+
+use crate::form_factor::Triangle;
+
+/// The weights a tree sums at once: the uniform factor and three channels.
+pub(crate) const WEIGHTS: usize = 4;
+
+/// Most triangles in a leaf of the tree; a leaf's are taken one by one.
+const LEAF_TRIANGLES: usize = 4;
+
+/// A binary tree over a patch's triangles, each node with the moments of their
+/// weights about its centre.
+#[derive(Debug, Clone)]
+pub(crate) struct MomentTree {
+    nodes: Vec<Node>,
+    /// Triangle indices, leaf after leaf.
+    order: Vec<u32>,
+    /// Each triangle's weights, by triangle index.
+    weights: Vec<[f64; WEIGHTS]>,
+    /// A node is taken by its moments when its diameter is less than this fraction of
+    /// its distance.
+    node_ratio: f64,
+    /// The ratio a leaf's triangles are taken at ([`Triangle::form_factor_within`]).
+    leaf_ratio: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Node {
+    /// The area-weighted centroid of the node's triangles.
+    centre: DVec3,
+    /// The radius of a sphere about `centre` holding every corner of them.
+    radius: f64,
+    /// A cone holding their normals: its unit axis and the cosine and sine of its
+    /// half-angle (cosine −1 when the normals span more than a half-space).
+    axis: DVec3,
+    cone_cos: f64,
+    cone_sin: f64,
+    /// N = Σ wᵢ Aᵢ nᵢ and P = Σ wᵢ Aᵢ nᵢ (cᵢ − centre)ᵀ, per weight.
+    first: [DVec3; WEIGHTS],
+    second: [DMat3; WEIGHTS],
+    /// A leaf: its triangles' range in `order`. Otherwise: its two children.
+    children: Children,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Children {
+    Leaf(u32, u32),
+    Inner(u32, u32),
+}
+
+impl MomentTree {
+    /// The tree of `triangles` with triangle i weighted `weights[i]`, taking nodes by
+    /// their moments within `node_ratio` and leaves' triangles at `leaf_ratio`.
+    /// Precondition: one set of weights per triangle, at least one triangle.
+    pub(crate) fn new(triangles: &[Triangle], weights: Vec<[f64; WEIGHTS]>, node_ratio: f64, leaf_ratio: f64) -> MomentTree {
+        let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
+        let mut tree = MomentTree {
+            nodes: Vec::with_capacity(2 * triangles.len().div_ceil(LEAF_TRIANGLES)),
+            order: Vec::new(),
+            weights,
+            node_ratio,
+            leaf_ratio,
+        };
+        let count = order.len();
+        tree.build(triangles, &mut order, 0, count);
+        tree.order = order;
+        tree
+    }
+
+    /// Builds the node over `order[start..end]` (split at the median centroid along the
+    /// longest side of their box, ties by index) and returns its index.
+    fn build(&mut self, triangles: &[Triangle], order: &mut [u32], start: usize, end: usize) -> u32 {
+        let index = self.nodes.len() as u32;
+        let slice = &order[start..end];
+        let area: f64 = slice.iter().map(|&i| triangles[i as usize].area).sum();
+        let centre = if area > 0.0 {
+            slice.iter().map(|&i| triangles[i as usize].centroid * triangles[i as usize].area).sum::<DVec3>() / area
+        } else {
+            slice.iter().map(|&i| triangles[i as usize].centroid).sum::<DVec3>() / slice.len() as f64
+        };
+        let radius = slice.iter().flat_map(|&i| triangles[i as usize].corners).map(|c| c.distance(centre)).fold(0.0, f64::max);
+        let summed: DVec3 = slice.iter().map(|&i| triangles[i as usize].normal * triangles[i as usize].area).sum();
+        let axis = summed.normalize_or_zero();
+        let cone_cos = if axis == DVec3::ZERO {
+            -1.0
+        } else {
+            slice.iter().map(|&i| triangles[i as usize].normal.dot(axis)).fold(1.0, f64::min)
+        };
+        let cone_sin = (1.0 - cone_cos * cone_cos).max(0.0).sqrt();
+        let (mut first, mut second) = ([DVec3::ZERO; WEIGHTS], [DMat3::ZERO; WEIGHTS]);
+        for &i in slice {
+            let t = &triangles[i as usize];
+            let offset = t.centroid - centre;
+            let outer = DMat3::from_cols(t.normal * offset.x, t.normal * offset.y, t.normal * offset.z);
+            for w in 0..WEIGHTS {
+                let m = self.weights[i as usize][w] * t.area;
+                first[w] += m * t.normal;
+                second[w] += outer * m;
+            }
+        }
+        self.nodes.push(Node {
+            centre,
+            radius,
+            axis,
+            cone_cos,
+            cone_sin,
+            first,
+            second,
+            children: Children::Leaf(start as u32, end as u32),
+        });
+        if end - start > LEAF_TRIANGLES {
+            let (lo, hi) = slice.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+                let c = triangles[i as usize].centroid;
+                (lo.min(c), hi.max(c))
+            });
+            let extent = hi - lo;
+            let axis = if extent.x >= extent.y && extent.x >= extent.z {
+                0
+            } else if extent.y >= extent.z {
+                1
+            } else {
+                2
+            };
+            let middle = (end - start) / 2;
+            order[start..end].select_nth_unstable_by(middle, |&a, &b| {
+                let (ka, kb) = (triangles[a as usize].centroid[axis], triangles[b as usize].centroid[axis]);
+                ka.total_cmp(&kb).then(a.cmp(&b))
+            });
+            let left = self.build(triangles, order, start, start + middle);
+            let right = self.build(triangles, order, start + middle, end);
+            self.nodes[index as usize].children = Children::Inner(left, right);
+        }
+        index
+    }
+
+    /// Σ wᵢ F(dA → Tᵢ) per weight from a differential area at `point` with unit
+    /// `normal`. Precondition: `triangles` are the tree's.
+    pub(crate) fn sum(&self, triangles: &[Triangle], point: DVec3, normal: DVec3) -> [f64; WEIGHTS] {
+        let mut sum = [0.0; WEIGHTS];
+        // Depth is at most 32 below the root (u32 indices): 64 slots never fill.
+        let mut stack = [0u32; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
+            let to = node.centre - point;
+            let height = to.dot(normal);
+            if height < -(1.0 + 1e-9) * node.radius {
+                // Wholly below the horizon: every triangle's factor is zero.
+                continue;
+            }
+            let r2 = to.length_squared();
+            let facing = node.facing(-to, r2);
+            if facing == Facing::Away {
+                continue;
+            }
+            let far = 4.0 * node.radius * node.radius < self.node_ratio * self.node_ratio * r2;
+            if far && facing == Facing::Towards && height > node.radius {
+                node.add_moments(to, height, r2, normal, &mut sum);
+                continue;
+            }
+            match node.children {
+                Children::Leaf(start, end) => {
+                    for &i in &self.order[start as usize..end as usize] {
+                        let g = triangles[i as usize].form_factor_within(point, normal, self.leaf_ratio);
+                        let w = &self.weights[i as usize];
+                        for k in 0..WEIGHTS {
+                            sum[k] += w[k] * g;
+                        }
+                    }
+                }
+                Children::Inner(left, right) => {
+                    stack[top] = right;
+                    stack[top + 1] = left;
+                    top += 2;
+                }
+            }
+        }
+        sum
+    }
+}
+
+/// How a node's triangles face a receiver: all towards it, all away, or either.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Facing {
+    Towards,
+    Away,
+    Either,
+}
+
+impl Node {
+    /// Whether every triangle faces the receiver at `from` (the receiver less the
+    /// centre, squared length `r2`), every one faces away, or neither is sure: by the
+    /// cone of normals and the sphere, (x − y)·n ≥ |x − c| cos(θ + α) − radius for
+    /// every y in the sphere and n in the cone, θ the angle of x − c from the axis and
+    /// α the cone's half-angle.
+    fn facing(&self, from: DVec3, r2: f64) -> Facing {
+        if self.cone_cos < 0.0 {
+            return Facing::Either;
+        }
+        let length = r2.sqrt();
+        let along = from.dot(self.axis);
+        let across = (r2 - along * along).max(0.0).sqrt();
+        // |x − c| cos(θ + α), towards the axis and away from it.
+        let towards = along * self.cone_cos - across * self.cone_sin;
+        let away = -along * self.cone_cos - across * self.cone_sin;
+        if along > 0.0 && towards > self.radius * (1.0 + 1e-9) && length > 0.0 {
+            Facing::Towards
+        } else if along < 0.0 && away > self.radius * (1.0 + 1e-9) {
+            Facing::Away
+        } else {
+            Facing::Either
+        }
+    }
+
+    /// Adds the node's moments' terms at the offset `to` of its centre from the
+    /// receiver (`height` = to·n_R, `r2` = |to|²), per weight.
+    #[inline]
+    fn add_moments(&self, to: DVec3, height: f64, r2: f64, normal: DVec3, sum: &mut [f64; WEIGHTS]) {
+        let inv = 1.0 / (PI * r2 * r2);
+        for (w, s) in sum.iter_mut().enumerate() {
+            let p = &self.second[w];
+            let monopole = -height * to.dot(self.first[w]);
+            let trace = p.x_axis.x + p.y_axis.y + p.z_axis.z;
+            let dipole = -to.dot(*p * normal) - trace * height + 4.0 * height * to.dot(*p * to) / r2;
+            *s += (monopole + dipole) * inv;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::form_factor::{CORRECTION_RATIO, PATCH_FAR_FIELD_RATIO};
+
+    /// A patch of `n`×`n` cells of two triangles each over the unit square in x and z,
+    /// lifted by `bulge` times x(1 − x) + z(1 − z) along −y (0: planar), facing −y.
+    fn grid(n: usize, bulge: f64) -> Vec<Triangle> {
+        let at = |i: usize, j: usize| {
+            let (x, z) = (i as f64 / n as f64, j as f64 / n as f64);
+            DVec3::new(x, -bulge * (x * (1.0 - x) + z * (1.0 - z)), z)
+        };
+        let mut out = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                for corners in [[at(i, j), at(i, j + 1), at(i + 1, j)], [at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]] {
+                    let mut normal = (corners[1] - corners[0]).cross(corners[2] - corners[0]).normalize();
+                    if normal.y > 0.0 {
+                        normal = -normal;
+                    }
+                    out.push(Triangle::new(corners, normal));
+                }
+            }
+        }
+        out
+    }
+
+    /// Receivers at every distance from the patch, facing it more or less.
+    fn receivers() -> Vec<(DVec3, DVec3)> {
+        let mut out = Vec::new();
+        for (k, distance) in [0.3, 1.0, 2.5, 6.0, 15.0, 60.0].iter().enumerate() {
+            for m in 0..12 {
+                let a = 0.25 * m as f64;
+                let point = DVec3::new(0.5 + distance * a.sin(), -distance * a.cos() - 0.6, 0.5 + 0.3 * k as f64);
+                let normal = (DVec3::new(0.5, 0.0, 0.5) - point + DVec3::new(0.2 * (m % 3) as f64, 0.0, 0.1)).normalize();
+                out.push((point, normal));
+            }
+        }
+        out
+    }
+
+    /// The worst difference between the tree and the sum triangle by triangle, over
+    /// `receivers()`, relative to the sum of |wᵢ| Fᵢ, and how often the root was taken
+    /// by its moments.
+    fn worst(triangles: &[Triangle], weights: &[[f64; WEIGHTS]], node_ratio: f64, leaf_ratio: f64) -> (f64, usize) {
+        let tree = MomentTree::new(triangles, weights.to_vec(), node_ratio, leaf_ratio);
+        let (mut worst, mut by_moments) = (0.0f64, 0);
+        for (point, normal) in receivers() {
+            let by_tree = tree.sum(triangles, point, normal);
+            let (mut direct, mut scale) = ([0.0; WEIGHTS], [0.0; WEIGHTS]);
+            for (t, w) in triangles.iter().zip(weights) {
+                let g = t.form_factor_within(point, normal, leaf_ratio);
+                for k in 0..WEIGHTS {
+                    direct[k] += w[k] * g;
+                    scale[k] += w[k].abs() * g.abs();
+                }
+            }
+            for k in 0..WEIGHTS {
+                if scale[k] > 0.0 {
+                    worst = worst.max((by_tree[k] - direct[k]).abs() / scale[k]);
+                }
+            }
+            let root = &tree.nodes[0];
+            by_moments += (4.0 * root.radius * root.radius < node_ratio * node_ratio * (root.centre - point).length_squared()) as usize;
+        }
+        (worst, by_moments)
+    }
+
+    /// Weights of both signs varying across the patch: a planar patch's corrections
+    /// (zero mean over its area; no uniform part) or a curved one's radiosities.
+    fn weights(triangles: &[Triangle], corrections: bool) -> Vec<[f64; WEIGHTS]> {
+        let raw: Vec<[f64; WEIGHTS]> = triangles
+            .iter()
+            .map(|t| {
+                let c = t.centroid;
+                [1.0, 1.0 + 3.0 * c.x, 2.0 - c.z * c.x, (7.0 * c.x).sin()]
+            })
+            .collect();
+        if !corrections {
+            return raw;
+        }
+        let area: f64 = triangles.iter().map(|t| t.area).sum();
+        let mean: Vec<f64> = (0..WEIGHTS).map(|k| triangles.iter().zip(&raw).map(|(t, w)| w[k] * t.area).sum::<f64>() / area).collect();
+        raw.iter().map(|w| [0.0, w[1] - mean[1], w[2] - mean[2], w[3] - mean[3]]).collect()
+    }
+
+    #[test]
+    fn a_planar_patch_s_corrections_by_the_tree_are_its_triangles_sum() {
+        let triangles = grid(11, 0.0);
+        let (worst, by_moments) = worst(&triangles, &weights(&triangles, true), 1.0 / 6.0, CORRECTION_RATIO);
+        eprintln!("planar corrections: worst error {worst:.2e}, root by moments {by_moments} times");
+        assert!(by_moments > 12, "the root is taken by its moments from afar ({by_moments})");
+        assert!(worst < 2e-3, "worst error {worst}");
+    }
+
+    #[test]
+    fn a_curved_patch_s_sum_by_the_tree_is_its_triangles_sum() {
+        let triangles = grid(11, 0.6);
+        let (worst, by_moments) = worst(&triangles, &weights(&triangles, false), PATCH_FAR_FIELD_RATIO, PATCH_FAR_FIELD_RATIO);
+        eprintln!("curved patch: worst error {worst:.2e}, root by moments {by_moments} times");
+        assert!(by_moments > 6, "the root is taken by its moments from afar ({by_moments})");
+        assert!(worst < 2e-3, "worst error {worst}");
+    }
+
+    #[test]
+    fn without_the_dipole_the_tree_would_be_off() {
+        // The same curved patch with a tree whose nodes are taken much nearer (and so
+        // the dipole's neglected remainder large) fails the bound: the test can fail.
+        let triangles = grid(11, 0.6);
+        let (worst, _) = worst(&triangles, &weights(&triangles, false), 1.5, PATCH_FAR_FIELD_RATIO);
+        assert!(worst > 2e-3, "taken by moments from near, the tree is off ({worst})");
+    }
+}
