@@ -274,7 +274,8 @@ impl Outline {
                 let (a, b, c) = (corners[(i + n - 1) % n], corners[i], corners[(i + 1) % n]);
                 let (ab, bc) = (b - a, c - b);
                 let straight = ab.dot(bc) > 0.0
-                    && ab.cross(bc).length_squared() <= (STRAIGHT_SINE * STRAIGHT_SINE) * ab.length_squared() * bc.length_squared();
+                    && ab.cross(bc).length_squared()
+                        <= (STRAIGHT_SINE * STRAIGHT_SINE) * ab.length_squared() * bc.length_squared();
                 if !straight {
                     points.push(b);
                 }
@@ -392,7 +393,8 @@ impl Shooter {
     pub fn with_radiosities(mut self, radiosities: Vec<[f64; 3]>, mean: [f64; 3]) -> Shooter {
         if self.triangles.len() > 1 {
             self.tree = Some(if self.outline.is_some() {
-                let weights = radiosities.iter().map(|b| [0.0, b[0] - mean[0], b[1] - mean[1], b[2] - mean[2]]).collect();
+                let weights =
+                    radiosities.iter().map(|b| [0.0, b[0] - mean[0], b[1] - mean[1], b[2] - mean[2]]).collect();
                 MomentTree::new(&self.triangles, weights, CORRECTION_NODE_RATIO, CORRECTION_RATIO)
             } else {
                 let weights = radiosities.iter().map(|b| [1.0, b[0], b[1], b[2]]).collect();

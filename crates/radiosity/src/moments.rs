@@ -81,7 +81,12 @@ impl MomentTree {
     /// The tree of `triangles` with triangle i weighted `weights[i]`, taking nodes by
     /// their moments within `node_ratio` and leaves' triangles at `leaf_ratio`.
     /// Precondition: one set of weights per triangle, at least one triangle.
-    pub(crate) fn new(triangles: &[Triangle], weights: Vec<[f64; WEIGHTS]>, node_ratio: f64, leaf_ratio: f64) -> MomentTree {
+    pub(crate) fn new(
+        triangles: &[Triangle],
+        weights: Vec<[f64; WEIGHTS]>,
+        node_ratio: f64,
+        leaf_ratio: f64,
+    ) -> MomentTree {
         let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
         let mut tree = MomentTree {
             nodes: Vec::with_capacity(2 * triangles.len().div_ceil(LEAF_TRIANGLES)),
@@ -107,7 +112,8 @@ impl MomentTree {
         } else {
             slice.iter().map(|&i| triangles[i as usize].centroid).sum::<DVec3>() / slice.len() as f64
         };
-        let radius = slice.iter().flat_map(|&i| triangles[i as usize].corners).map(|c| c.distance(centre)).fold(0.0, f64::max);
+        let radius =
+            slice.iter().flat_map(|&i| triangles[i as usize].corners).map(|c| c.distance(centre)).fold(0.0, f64::max);
         let summed: DVec3 = slice.iter().map(|&i| triangles[i as usize].normal * triangles[i as usize].area).sum();
         let axis = summed.normalize_or_zero();
         let cone_cos = if axis == DVec3::ZERO {
@@ -272,7 +278,8 @@ mod tests {
         let mut out = Vec::new();
         for i in 0..n {
             for j in 0..n {
-                for corners in [[at(i, j), at(i, j + 1), at(i + 1, j)], [at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]] {
+                for corners in [[at(i, j), at(i, j + 1), at(i + 1, j)], [at(i + 1, j), at(i, j + 1), at(i + 1, j + 1)]]
+                {
                     let mut normal = (corners[1] - corners[0]).cross(corners[2] - corners[0]).normalize();
                     if normal.y > 0.0 {
                         normal = -normal;
@@ -291,7 +298,8 @@ mod tests {
             for m in 0..12 {
                 let a = 0.25 * m as f64;
                 let point = DVec3::new(0.5 + distance * a.sin(), -distance * a.cos() - 0.6, 0.5 + 0.3 * k as f64);
-                let normal = (DVec3::new(0.5, 0.0, 0.5) - point + DVec3::new(0.2 * (m % 3) as f64, 0.0, 0.1)).normalize();
+                let normal =
+                    (DVec3::new(0.5, 0.0, 0.5) - point + DVec3::new(0.2 * (m % 3) as f64, 0.0, 0.1)).normalize();
                 out.push((point, normal));
             }
         }
@@ -320,7 +328,8 @@ mod tests {
                 }
             }
             let root = &tree.nodes[0];
-            by_moments += (4.0 * root.radius * root.radius < node_ratio * node_ratio * (root.centre - point).length_squared()) as usize;
+            by_moments += (4.0 * root.radius * root.radius
+                < node_ratio * node_ratio * (root.centre - point).length_squared()) as usize;
         }
         (worst, by_moments)
     }
@@ -339,7 +348,8 @@ mod tests {
             return raw;
         }
         let area: f64 = triangles.iter().map(|t| t.area).sum();
-        let mean: Vec<f64> = (0..WEIGHTS).map(|k| triangles.iter().zip(&raw).map(|(t, w)| w[k] * t.area).sum::<f64>() / area).collect();
+        let mean: Vec<f64> =
+            (0..WEIGHTS).map(|k| triangles.iter().zip(&raw).map(|(t, w)| w[k] * t.area).sum::<f64>() / area).collect();
         raw.iter().map(|w| [0.0, w[1] - mean[1], w[2] - mean[2], w[3] - mean[3]]).collect()
     }
 
@@ -355,7 +365,8 @@ mod tests {
     #[test]
     fn a_curved_patch_s_sum_by_the_tree_is_its_triangles_sum() {
         let triangles = grid(11, 0.6);
-        let (worst, by_moments) = worst(&triangles, &weights(&triangles, false), PATCH_FAR_FIELD_RATIO, PATCH_FAR_FIELD_RATIO);
+        let (worst, by_moments) =
+            worst(&triangles, &weights(&triangles, false), PATCH_FAR_FIELD_RATIO, PATCH_FAR_FIELD_RATIO);
         eprintln!("curved patch: worst error {worst:.2e}, root by moments {by_moments} times");
         assert!(by_moments > 6, "the root is taken by its moments from afar ({by_moments})");
         assert!(worst < 2e-3, "worst error {worst}");
