@@ -11,10 +11,12 @@
 //! first two terms of the Taylor series of the differential kernel
 //! K(y, n) = (u·n_R)(−u·n) / (π |u|⁴), u = y − x, about c:
 //!
-//!     Σ wᵢ Aᵢ K(cᵢ, nᵢ) ≈ K(c, N) + Σ wᵢ Aᵢ (cᵢ − c)·∇K(c, nᵢ),
-//!     N = Σ wᵢ Aᵢ nᵢ,   P = Σ wᵢ Aᵢ nᵢ (cᵢ − c)ᵀ,
-//!     Σ wᵢ Aᵢ (cᵢ − c)·∇K = [−uᵀ P n_R − tr(P) (u·n_R)] / (π|u|⁴)
-//!                          + 4 (u·n_R) (uᵀ P u) / (π|u|⁶),
+//! ```text
+//! Σ wᵢ Aᵢ K(cᵢ, nᵢ) ≈ K(c, N) + Σ wᵢ Aᵢ (cᵢ − c)·∇K(c, nᵢ),
+//! N = Σ wᵢ Aᵢ nᵢ,   P = Σ wᵢ Aᵢ nᵢ (cᵢ − c)ᵀ,
+//! Σ wᵢ Aᵢ (cᵢ − c)·∇K = [−uᵀ P n_R − tr(P) (u·n_R)] / (π|u|⁴)
+//!                      + 4 (u·n_R) (uᵀ P u) / (π|u|⁶),
+//! ```
 //!
 //! the expansion of Barnes and Hut's tree codes with the dipole kept (weights need not
 //! be of one sign; a planar patch's corrections sum to zero). What it leaves is of
@@ -373,7 +375,7 @@ mod tests {
     }
 
     #[test]
-    fn without_the_dipole_the_tree_would_be_off() {
+    fn taken_by_its_moments_too_near_the_tree_would_be_off() {
         // The same curved patch with a tree whose nodes are taken much nearer (and so
         // the dipole's neglected remainder large) fails the bound: the test can fail.
         let triangles = grid(11, 0.6);
