@@ -423,6 +423,60 @@ fn a_smooth_sphere_under_a_distant_light_follows_the_cosine() {
     }
 }
 
+/// Furnace in a curved enclosure: the inside of a tessellated sphere, its faces joined
+/// into one smooth surface, every face emitting L_e with reflectance ρ, shot by
+/// patches of about fifty elements. Any closed enclosure gives L = L_e/(1 − ρ), but
+/// here no patch has an outline: a patch's factor is the sum over its triangles, the
+/// far ones in the differential form and in quarters, and once its elements hold
+/// different radiosities the tree of moments (`moments.rs`) takes far nodes of them
+/// by their monopole and dipole (the probe's patches are weighted too, after their
+/// first shots). Those are approximations, so the row sums are measured as in the
+/// box, and must be within 1e-3 of one: measured 3.7e-4, most of it the smooth vertex
+/// normals, whose hemispheres reach a little past their own element's plane. The
+/// solution at ρ = 0.9 must be within the tolerance they give (measured: worst 8.0e-4
+/// against 3.8e-3). With the tree's nodes taken from 1.5 diameters instead of ten the
+/// row sums fail. (Coarser, elements of 0.15 and patches of 0.6, the worst vertex
+/// comes to 3.49e-3 against 3.58e-3: the row sums' deficit, ρδ/(1 − ρ), is the bound.)
+#[test]
+fn a_curved_furnace_gives_le_over_one_minus_rho() {
+    let (l_e, max_edge, patch_edge) = (1.5, 0.1, 0.5);
+    let scene = |rho: f64| {
+        let mut obj = ObjBuilder::default();
+        for face in uv_sphere_faces(16, 32) {
+            // Wound inwards: the sphere lights its inside.
+            obj.polygon("w", &face.iter().rev().copied().collect::<Vec<_>>());
+        }
+        obj.scene(&format!("newmtl w\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"))
+    };
+    assert_eq!(scene(0.5).surfaces.len(), 1, "one smooth surface");
+    each_backend(|backend| {
+        let probe = 1e-6;
+        let settings = SolverSettings { residual: 1e-9, ..Default::default() };
+        let (_, row) = solve_with_patches(backend, &scene(probe), max_edge, patch_edge, settings);
+        let sums: Vec<f64> = row.vertex_radiosity.iter().map(|b| (b[0] / (PI * l_e) - 1.0) / probe).collect();
+        let delta = sums.iter().map(|s| (s - 1.0).abs()).fold(0.0, f64::max);
+        let s_max = sums.iter().copied().fold(0.0, f64::max);
+        assert!(delta < 1e-3, "row sums deviate from 1 by up to {delta}");
+        let rho = 0.9;
+        let settings = SolverSettings { residual: 1e-4, ..Default::default() };
+        let (mesh, solution) = solve_with_patches(backend, &scene(rho), max_edge, patch_edge, settings);
+        assert!(mesh.patches.len() * 16 <= mesh.elements.len(), "patches of many elements");
+        let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
+        let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * l_e);
+        let exact = l_e / (1.0 - rho);
+        let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
+        eprintln!(
+            "{}: curved furnace: {} elements, {} patches, {} shots, worst {worst:.2e}, tolerance {tolerance:.2e}, row sums within {delta:.2e}",
+            backend.name(),
+            mesh.elements.len(),
+            mesh.patches.len(),
+            solution.stats.shots
+        );
+        assert!(worst <= tolerance, "worst relative error {worst:.3e} > tolerance {tolerance:.3e}");
+        assert!(tolerance < 0.01, "the tolerance is meaningful: {tolerance}");
+    });
+}
+
 /// Overshooting with patches converges to the furnace's exact answer, as with
 /// elements: at residual 1e-6 the mean is off by no more than the residual's share
 /// r·ρ/(1 − ρ) twice over (docs/stability.md's bound), with patches of a whole face,
