@@ -43,6 +43,39 @@ fn quartered(corners: &[DVec3; 3], emitting_normal: DVec3, area: f64, point: DVe
     sum * area / (4.0 * PI)
 }
 
+/// The fewest of its own diameters a triangle of a patch may be from a receiver and
+/// still be taken by [`six_point`] in place of the contour integral, when it lies
+/// wholly above the receiver's horizon and faces it: there the rule is within 0.1% of
+/// the integral (the unit test `near_triangles_of_a_patch_are_within_a_thousandth_by_six_points`),
+/// where the quarters are off by several percent.
+pub const SIX_POINT_REACH: f64 = 2.0;
+
+/// Dunavant's symmetric rule of degree 4 on a triangle (D. A. Dunavant, "High degree
+/// efficient symmetrical Gaussian quadrature rules for the triangle", Int. J. Numer.
+/// Meth. Eng. 21, 1985, table I, p = 4): two orbits of three points, each point
+/// a·(A + B + C) + (1 − 3a)·corner, with its weight (the weights sum to one).
+const DUNAVANT_4: [(f64, f64); 2] = [(0.445948490915965, 0.223381589678011), (0.091576213509771, 0.109951743655322)];
+
+/// The differential form cos θ_R cos θ_E / (π r²) integrated over the triangle
+/// `corners` (of unit `emitting_normal` and `area`) by Dunavant's six-point rule
+/// ([`DUNAVANT_4`]). Precondition: the triangle lies wholly above the receiver's
+/// horizon and faces it, so that no point's kernel clips (cos θ_E is then the same
+/// sign at every point, and cos θ_R positive).
+fn six_point(corners: &[DVec3; 3], emitting_normal: DVec3, area: f64, point: DVec3, normal: DVec3) -> f64 {
+    let sum_of_corners = corners[0] + corners[1] + corners[2];
+    // cos θ_E r is the receiver's height over the triangle's plane, the same at every point.
+    let height = (point - corners[0]).dot(emitting_normal);
+    let mut sum = 0.0;
+    for (a, weight) in DUNAVANT_4 {
+        for corner in corners {
+            let to = a * sum_of_corners + (1.0 - 3.0 * a) * *corner - point;
+            let r2 = to.length_squared();
+            sum += weight * to.dot(normal) / (r2 * r2);
+        }
+    }
+    sum * height * area / PI
+}
+
 /// Within a patch of several triangles, beyond this ratio of a triangle's diameter to
 /// its distance each triangle is taken in the differential form (see
 /// [`Shooter::form_factor_from`]): its relative error is of order (d/r)², at most
@@ -120,7 +153,8 @@ impl Triangle {
     /// [`Triangle::form_factor_from`], or the differential form where the triangle's
     /// diameter is less than `ratio` of its distance; a little nearer, within
     /// [`QUARTERS_REACH`] of that and wholly above the horizon, the differential forms
-    /// of its quarters, each of which is again within `ratio`.
+    /// of its quarters, each of which is again within `ratio`; nearer still, down to
+    /// [`SIX_POINT_REACH`] diameters and wholly above the horizon, [`six_point`].
     #[inline]
     pub(crate) fn form_factor_within(&self, point: DVec3, normal: DVec3, ratio: f64) -> f64 {
         let to = self.centroid - point;
@@ -135,13 +169,16 @@ impl Triangle {
             } else {
                 self.area * a * b / (PI * r2 * r2)
             }
-        } else if reach * QUARTERS_REACH.powi(2) > d2
-            && to.dot(self.normal) < 0.0
-            && self.corners.iter().all(|&c| (c - point).dot(normal) > 0.0)
-        {
-            // In front of the triangle and wholly above the horizon (the pieces'
-            // forms do not clip).
-            quartered(&self.corners, self.normal, self.area, point, normal)
+        } else if r2 < SIX_POINT_REACH * SIX_POINT_REACH * d2 {
+            self.form_factor_from(point, normal)
+        } else if to.dot(self.normal) < 0.0 && self.corners.iter().all(|&c| (c - point).dot(normal) > 0.0) {
+            // In front of the triangle and wholly above the horizon: the pieces' and
+            // the points' forms do not clip.
+            if reach * QUARTERS_REACH.powi(2) > d2 {
+                quartered(&self.corners, self.normal, self.area, point, normal)
+            } else {
+                six_point(&self.corners, self.normal, self.area, point, normal)
+            }
         } else {
             self.form_factor_from(point, normal)
         }
@@ -818,6 +855,23 @@ mod tests {
         });
         eprintln!("far triangles: worst relative error {worst:.2e}");
         assert!(worst < 0.005, "worst relative error {worst}");
+    }
+
+    #[test]
+    fn near_triangles_of_a_patch_are_within_a_thousandth_by_six_points() {
+        // At SIX_POINT_REACH diameters (just outside): Dunavant's six points stand in
+        // for the contour integral; the quarters there would be off by percents.
+        let reach = 1.0 / (PATCH_FAR_FIELD_RATIO * SIX_POINT_REACH);
+        let worst = worst_against_the_contour(reach, |t, point, n| {
+            let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
+            assert_eq!(approximate, six_point(&t.corners, t.normal, t.area, point, n), "the six points are used");
+            approximate
+        });
+        let quarters =
+            worst_against_the_contour(reach, |t, point, n| quartered(&t.corners, t.normal, t.area, point, n));
+        eprintln!("near triangles by six points: worst relative error {worst:.2e} (quarters there {quarters:.2e})");
+        assert!(worst < 1e-3, "worst relative error {worst}");
+        assert!(quarters > 1e-2, "the quarters would be off there: {quarters}");
     }
 
     #[test]
