@@ -427,7 +427,7 @@ fn a_smooth_sphere_under_a_distant_light_follows_the_cosine() {
 /// into one smooth surface, every face emitting L_e with reflectance ρ, shot by
 /// patches of about fifty elements. Any closed enclosure gives L = L_e/(1 − ρ), but
 /// here no patch has an outline: a patch's factor is the sum over its triangles, the
-/// far ones in the differential form and in quarters, and once its elements hold
+/// far ones in the differential form, in quarters and by six points, and once its elements hold
 /// different radiosities the tree of moments (`moments.rs`) takes far nodes of them
 /// by their monopole and dipole (the probe's patches are weighted too, after their
 /// first shots). Those are approximations, so the row sums are measured as in the
