@@ -424,19 +424,20 @@ fn a_smooth_sphere_under_a_distant_light_follows_the_cosine() {
 }
 
 /// Furnace in a curved enclosure: the inside of a tessellated sphere, its faces joined
-/// into one smooth surface, every face emitting L_e with reflectance ρ, shot by
-/// patches of about fifty elements. Any closed enclosure gives L = L_e/(1 − ρ), but
-/// here no patch has an outline: a patch's factor is the sum over its triangles, the
-/// far ones in the differential form, in quarters and by six points, and once its elements hold
-/// different radiosities the tree of moments (`moments.rs`) takes far nodes of them
-/// by their monopole and dipole (the probe's patches are weighted too, after their
-/// first shots). Those are approximations, so the row sums are measured as in the
-/// box, and must be within 1e-3 of one: measured 3.7e-4, most of it the smooth vertex
-/// normals, whose hemispheres reach a little past their own element's plane. The
+/// into one smooth surface, every face emitting L_e with reflectance ρ, shot by patches
+/// of about fifty elements. Any closed enclosure gives L = L_e/(1 − ρ), but here no
+/// patch has an outline: a patch's factor is the sum over its triangles, the far ones
+/// in the differential form or in quarters, the nearer by six points, and once its
+/// elements hold different radiosities the tree of moments (`moments.rs`) takes far
+/// nodes of them by their monopole and dipole (the probe's patches are weighted too,
+/// after their first shots). Those are approximations, so the row sums are measured as
+/// in the box, and must be within 1e-3 of one: measured 3.7e-4, most of it the smooth
+/// vertex normals, whose hemispheres reach a little past their own element's plane. The
 /// solution at ρ = 0.9 must be within the tolerance they give (measured: worst 8.0e-4
-/// against 3.8e-3). With the tree's nodes taken from 1.5 diameters instead of ten the
-/// row sums fail. (Coarser, elements of 0.15 and patches of 0.6, the worst vertex
-/// comes to 3.49e-3 against 3.58e-3: the row sums' deficit, ρδ/(1 − ρ), is the bound.)
+/// against 3.8e-3). With the tree's nodes taken from two thirds of their diameter (a
+/// node ratio of 1.5) instead of ten diameters the row sums fail. (Coarser, elements of
+/// 0.15 and patches of 0.6, the worst vertex comes to 3.49e-3 against 3.58e-3: the row
+/// sums' deficit, ρδ/(1 − ρ), is the bound.)
 #[test]
 fn a_curved_furnace_gives_le_over_one_minus_rho() {
     let (l_e, max_edge, patch_edge) = (1.5, 0.1, 0.5);
