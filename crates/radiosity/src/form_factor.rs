@@ -91,12 +91,14 @@ pub const PATCH_FAR_FIELD_RATIO: f64 = 0.1;
 /// fraction.
 pub const CORRECTION_RATIO: f64 = 1.0 / 3.0;
 
-/// In that part, beyond this ratio of a node's diameter to its distance a node of
-/// triangles ([`crate::moments`]) is taken as one by its moments: the remainder is of
-/// order (1/6)², a fraction of a correction (the unit test
-/// `a_planar_patch_s_corrections_by_the_tree_are_its_triangles_sum`). A curved patch's
-/// nodes are taken at [`PATCH_FAR_FIELD_RATIO`], as its triangles are.
-pub const CORRECTION_NODE_RATIO: f64 = 1.0 / 6.0;
+/// Beyond this ratio of a node's diameter to its distance, a node of a patch's
+/// triangles ([`crate::moments`]) is taken as one by its moments, to the quadrupole:
+/// the remainder is of order (1/3)³ of the node's part (the unit tests
+/// `a_planar_patch_s_corrections_by_the_tree_are_its_triangles_sum` and
+/// `a_curved_patch_s_sum_by_the_tree_is_its_triangles_sum`: within 9.6e-4 and 5.9e-4
+/// of the sum triangle by triangle, where the dipole alone at 1/6 and 1/10 was within
+/// 1.1e-3 and 1.2e-3).
+pub const MOMENT_NODE_RATIO: f64 = 1.0 / 3.0;
 
 /// Heights above a plane smaller than this fraction of the coordinates' magnitude
 /// are rounding (f64 carries 2.2e-16 of it; the difference of two points, a few ulps).
@@ -410,6 +412,12 @@ impl Shooter {
             }
             Outline { points, loops, normal: normals[0] }.without_straight_corners()
         });
+        // A curved patch's uniform factor is a sum over its triangles: in a tree, with
+        // the uniform weight alone, until [`Shooter::with_radiosities`] weights it.
+        let tree = (outline.is_none() && triangles.len() > 1).then(|| {
+            let weights = vec![[1.0, 0.0, 0.0, 0.0]; triangles.len()];
+            MomentTree::new(&triangles, weights, MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO)
+        });
         Shooter {
             triangles,
             outline,
@@ -419,7 +427,7 @@ impl Shooter {
             radius: diameter_squared.sqrt() / 2.0,
             magnitude,
             radiosities: None,
-            tree: None,
+            tree,
         }
     }
 
@@ -432,10 +440,10 @@ impl Shooter {
             self.tree = Some(if self.outline.is_some() {
                 let weights =
                     radiosities.iter().map(|b| [0.0, b[0] - mean[0], b[1] - mean[1], b[2] - mean[2]]).collect();
-                MomentTree::new(&self.triangles, weights, CORRECTION_NODE_RATIO, CORRECTION_RATIO)
+                MomentTree::new(&self.triangles, weights, MOMENT_NODE_RATIO, CORRECTION_RATIO)
             } else {
                 let weights = radiosities.iter().map(|b| [1.0, b[0], b[1], b[2]]).collect();
-                MomentTree::new(&self.triangles, weights, PATCH_FAR_FIELD_RATIO, PATCH_FAR_FIELD_RATIO)
+                MomentTree::new(&self.triangles, weights, MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO)
             });
         }
         self.radiosities = Some((radiosities, mean));
@@ -456,7 +464,8 @@ impl Shooter {
     /// `normal` to the whole patch, uniform: Σ [`point_to_triangle`] over its
     /// triangles (the weights ignored). Exact (as [`point_to_triangle`] is) for one
     /// triangle and for a planar patch; on a curved one triangles farther than
-    /// [`PATCH_FAR_FIELD_RATIO`] of their diameter are taken in the differential form.
+    /// [`PATCH_FAR_FIELD_RATIO`] of their diameter are taken in the differential form,
+    /// and runs of them by their moments ([`crate::moments`]).
     /// Precondition: `point` is not on the patch.
     pub fn form_factor_from(&self, point: DVec3, normal: DVec3) -> f64 {
         if self.below_horizon(point, normal) {
@@ -466,9 +475,12 @@ impl Shooter {
             // An element alone: exact, as it always was.
             return triangle.form_factor_from(point, normal);
         }
-        match &self.outline {
-            None => self.triangles.iter().map(|t| t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO)).sum(),
-            Some(outline) => self.uniform_by_outline(outline, point, normal),
+        match (&self.outline, &self.tree) {
+            (Some(outline), _) => self.uniform_by_outline(outline, point, normal),
+            (None, Some(tree)) => tree.sum(&self.triangles, point, normal)[0],
+            (None, None) => {
+                self.triangles.iter().map(|t| t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO)).sum()
+            }
         }
     }
 

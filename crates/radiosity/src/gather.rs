@@ -81,9 +81,10 @@ impl Gather<'_> {
         Gathered { power: total, best, captured }
     }
 
-    /// The patch with the most unshot power |ΔB_p| A_p (with overshooting, |ΔB_p +
-    /// ρ·ambient| A_p), ΔB_p the area-weighted mean of its elements' ([`patch_unshot`]);
-    /// the lowest index on ties within [`GATHER_TIE`]. Fixed blocks, compared in order.
+    /// The patch with the most unshot power Σₑ |ΔBₑ| Aₑ over its elements (with
+    /// overshooting, Σₑ |ΔBₑ + ρ·ambient| Aₑ), what the residual counts
+    /// ([`patch_power`]); the lowest index on ties within [`GATHER_TIE`]. Fixed blocks,
+    /// compared in order.
     fn best_patch(&self, unshot: &[[f64; 3]], ambient: [f64; 3]) -> usize {
         let mesh = self.mesh;
         let patches = &mesh.patches;
@@ -94,13 +95,12 @@ impl Gather<'_> {
                 let first = block * GATHER_BLOCK;
                 let mut best = (-1.0f64, first);
                 for p in first..(first + GATHER_BLOCK).min(patches.len()) {
-                    let b = patch_unshot(mesh, unshot, p);
                     let rho = if overshoot {
                         mesh.attributes.diffuse_reflectance(patches.elements_of(p)[0] as usize).unwrap_or([0.0; 3])
                     } else {
                         [0.0; 3]
                     };
-                    let key = (0..3).map(|c| (b[c] + rho[c] * ambient[c]).abs()).sum::<f64>() * patches.area[p];
+                    let key = patch_power(mesh, unshot, p, [0, 1, 2].map(|c| rho[c] * ambient[c]));
                     if key > best.0 * (1.0 + GATHER_TIE) {
                         best = (key, p);
                     }
@@ -149,6 +149,25 @@ impl Gather<'_> {
         }
         part
     }
+}
+
+/// Patch `p`'s unshot power with `extra` added to every element's unshot radiosity
+/// (overshooting's ρ·ambient; zero otherwise): Σₑ Σ_c |ΔBₑ,c + extra_c| Aₑ over its
+/// elements and channels.
+///
+/// By elements, not as |mean| times the area: where the elements' unshot radiosities
+/// differ in sign the two differ. Refinement leaves that (an element's pieces take
+/// what the finer interpolant gives them less what the element held, more on one side
+/// and less on the other), and by its mean such a patch holds nothing and would wait
+/// while the residual, which counts every element, stays up.
+pub(crate) fn patch_power(mesh: &Mesh, unshot: &[[f64; 3]], p: usize, extra: [f64; 3]) -> f64 {
+    let mut power = 0.0;
+    for &e in mesh.patches.elements_of(p) {
+        let b = unshot[e as usize];
+        power += ((b[0] + extra[0]).abs() + (b[1] + extra[1]).abs() + (b[2] + extra[2]).abs())
+            * mesh.elements[e as usize].area;
+    }
+    power
 }
 
 /// Patch `p`'s unshot radiosity: the area-weighted mean of its elements' (an element

@@ -1,31 +1,37 @@
-//! A weighted patch's triangles in a tree, summed by their moments where they lie far
-//! from the receiver ([`crate::form_factor::Shooter::shot_from`]; docs/method.md,
-//! "Patch factors").
+//! A patch's triangles in a tree, summed by their moments where they lie far from the
+//! receiver ([`crate::form_factor::Shooter::shot_from`]; docs/method.md, "Patch
+//! factors").
 //!
 //! A weighted patch sends Σ wᵢ F(dA → Tᵢ) over its triangles: on a planar patch the
 //! corrections wᵢ = ΔBᵢ − mean of its exact uniform factor, on a curved one the whole
-//! sum, wᵢ = 1 for the uniform factor and wᵢ = ΔBᵢ per channel. Summed triangle by
-//! triangle it costs a form per triangle, up to 256 of them, at every receiver and
-//! shot. Here a node of a binary tree over the triangles is taken as one where it lies
-//! far from the receiver against its extent, by its moments about its centre c, the
-//! first two terms of the Taylor series of the differential kernel
-//! K(y, n) = (u·n_R)(−u·n) / (π |u|⁴), u = y − x, about c:
+//! sum, wᵢ = 1 for the uniform factor and wᵢ = ΔBᵢ per channel (a uniform curved
+//! patch: wᵢ = 1 alone). Summed triangle by triangle it costs a form per triangle, up
+//! to 256 of them, at every receiver and shot. Here a node of a binary tree over the
+//! triangles is taken as one where it lies far from the receiver against its extent,
+//! by its moments about its centre c: the first three terms of the Taylor series of
+//! the differential kernel K(u, n) = (u·n_R)(−u·n) / (π |u|⁴), u = y − x, in y about
+//! c, integrated over each triangle (δ = y − c, t = c − x):
 //!
 //! ```text
-//! Σ wᵢ Aᵢ K(cᵢ, nᵢ) ≈ K(c, N) + Σ wᵢ Aᵢ (cᵢ − c)·∇K(c, nᵢ),
-//! N = Σ wᵢ Aᵢ nᵢ,   P = Σ wᵢ Aᵢ nᵢ (cᵢ − c)ᵀ,
-//! Σ wᵢ Aᵢ (cᵢ − c)·∇K = [−uᵀ P n_R − tr(P) (u·n_R)] / (π|u|⁴)
-//!                      + 4 (u·n_R) (uᵀ P u) / (π|u|⁶),
+//! Σ wᵢ ∫_{Tᵢ} K dA ≈ K(t, N) + Σ wᵢ ∫ δ·∇K(t, nᵢ) dA + ½ Σ wᵢ ∫ δᵀ ∇∇K(t, nᵢ) δ dA,
+//! N = Σ wᵢ Aᵢ nᵢ,   P = Σ wᵢ Aᵢ nᵢ (cᵢ − c)ᵀ,   Mⱼ = Σ wᵢ nᵢⱼ ∫_{Tᵢ} δ δᵀ dA,
+//! dipole     = [−tᵀ P n_R − tr(P) (t·n_R)] / (π|t|⁴) + 4 (t·n_R) (tᵀ P t) / (π|t|⁶),
+//! quadrupole = [−R·n_R + 4 (n_R·T t + (t·n_R) R·t) / |t|²
+//!               + (t·n_R) (2 tr T − 12 tᵀ T t / |t|²) / |t|²] / (π|t|⁴),
+//! T = Σⱼ tⱼ Mⱼ,   R = Σⱼ (row j of Mⱼ),
 //! ```
 //!
-//! the expansion of Barnes and Hut's tree codes with the dipole kept (weights need not
-//! be of one sign; a planar patch's corrections sum to zero). What it leaves is of
-//! second order in the node's diameter over its distance, as a single triangle's
-//! differential form is in its own: a node is taken as one only within its ratio,
-//! wholly above the receiver's horizon and with every triangle facing the receiver.
-//! A node wholly below the horizon, or with every triangle facing away, sends
-//! nothing, as each of its triangles would; other nodes open down to leaves, whose
-//! triangles take [`Triangle::form_factor_within`] as they did without the tree.
+//! K being linear in the emitter's normal n, each term is linear in moments of the
+//! weights that the tree sums once per shot; ∫_{Tᵢ} δ δᵀ dA = Aᵢ [(cᵢ − c)(cᵢ − c)ᵀ +
+//! (1/12) Σ_k (pₖ − cᵢ)(pₖ − cᵢ)ᵀ] over its corners pₖ. This is the expansion of
+//! Barnes and Hut's tree codes to the quadrupole (weights need not be of one sign; a
+//! planar patch's corrections sum to zero). What it leaves is of third order in the
+//! node's diameter over its distance: a node is taken as one only within
+//! [`crate::form_factor::MOMENT_NODE_RATIO`], wholly above the receiver's horizon and
+//! with every triangle facing the receiver. A node wholly below the horizon, or with
+//! every triangle facing away, sends nothing, as each of its triangles would; other
+//! nodes open down to leaves, whose triangles take [`Triangle::form_factor_within`] as
+//! they did without the tree.
 
 use std::f64::consts::PI;
 
@@ -69,6 +75,10 @@ struct Node {
     /// N = Σ wᵢ Aᵢ nᵢ and P = Σ wᵢ Aᵢ nᵢ (cᵢ − centre)ᵀ, per weight.
     first: [DVec3; WEIGHTS],
     second: [DMat3; WEIGHTS],
+    /// The quadrupole, per weight: Mⱼ = Σ wᵢ nᵢⱼ ∫_{Tᵢ} (y − centre)(y − centre)ᵀ dA
+    /// for each axis j (symmetric), and R = Σⱼ (row j of Mⱼ).
+    third: [[DMat3; 3]; WEIGHTS],
+    third_rows: [DVec3; WEIGHTS],
     /// A leaf: its triangles' range in `order`. Otherwise: its two children.
     children: Children,
 }
@@ -117,24 +127,47 @@ impl MomentTree {
         let radius =
             slice.iter().flat_map(|&i| triangles[i as usize].corners).map(|c| c.distance(centre)).fold(0.0, f64::max);
         let summed: DVec3 = slice.iter().map(|&i| triangles[i as usize].normal * triangles[i as usize].area).sum();
-        let axis = summed.normalize_or_zero();
-        let cone_cos = if axis == DVec3::ZERO {
-            -1.0
+        let one_normal = triangles[slice[0] as usize].normal;
+        let (axis, cone_cos) = if slice.iter().all(|&i| triangles[i as usize].normal == one_normal) {
+            // One normal, as on a planar patch: exactly, not to the rounding of a sum.
+            (one_normal, 1.0)
         } else {
-            slice.iter().map(|&i| triangles[i as usize].normal.dot(axis)).fold(1.0, f64::min)
+            let axis = summed.normalize_or_zero();
+            let cone_cos = if axis == DVec3::ZERO {
+                -1.0
+            } else {
+                slice.iter().map(|&i| triangles[i as usize].normal.dot(axis)).fold(1.0, f64::min)
+            };
+            (axis, cone_cos)
         };
         let cone_sin = (1.0 - cone_cos * cone_cos).max(0.0).sqrt();
         let (mut first, mut second) = ([DVec3::ZERO; WEIGHTS], [DMat3::ZERO; WEIGHTS]);
+        let mut third = [[DMat3::ZERO; 3]; WEIGHTS];
         for &i in slice {
             let t = &triangles[i as usize];
             let offset = t.centroid - centre;
             let outer = DMat3::from_cols(t.normal * offset.x, t.normal * offset.y, t.normal * offset.z);
+            // ∫_T (y − centre)(y − centre)ᵀ dA / A: the centroid's offset squared and the
+            // triangle's own spread, (1/12) Σ (corner − centroid)(corner − centroid)ᵀ.
+            let mut spread = DMat3::from_cols(offset * offset.x, offset * offset.y, offset * offset.z);
+            for corner in t.corners {
+                let d = corner - t.centroid;
+                spread += DMat3::from_cols(d * d.x, d * d.y, d * d.z) * (1.0 / 12.0);
+            }
             for w in 0..WEIGHTS {
                 let m = self.weights[i as usize][w] * t.area;
                 first[w] += m * t.normal;
                 second[w] += outer * m;
+                for (axis, n) in third[w].iter_mut().zip(t.normal.to_array()) {
+                    *axis += spread * (m * n);
+                }
             }
         }
+        let third_rows = third.map(|m| {
+            DVec3::new(m[0].x_axis.x, m[0].y_axis.x, m[0].z_axis.x)
+                + DVec3::new(m[1].x_axis.y, m[1].y_axis.y, m[1].z_axis.y)
+                + DVec3::new(m[2].x_axis.z, m[2].y_axis.z, m[2].z_axis.z)
+        });
         self.nodes.push(Node {
             centre,
             radius,
@@ -143,6 +176,8 @@ impl MomentTree {
             cone_sin,
             first,
             second,
+            third,
+            third_rows,
             children: Children::Leaf(start as u32, end as u32),
         });
         if end - start > LEAF_TRIANGLES {
@@ -235,6 +270,17 @@ impl Node {
         if self.cone_cos < 0.0 {
             return Facing::Either;
         }
+        if self.cone_sin == 0.0 {
+            // One normal (a planar patch's nodes): the height over the node's plane.
+            let along = from.dot(self.axis);
+            return if along > self.radius * (1.0 + 1e-9) {
+                Facing::Towards
+            } else if -along > self.radius * (1.0 + 1e-9) {
+                Facing::Away
+            } else {
+                Facing::Either
+            };
+        }
         let length = r2.sqrt();
         let along = from.dot(self.axis);
         let across = (r2 - along * along).max(0.0).sqrt();
@@ -255,12 +301,21 @@ impl Node {
     #[inline]
     fn add_moments(&self, to: DVec3, height: f64, r2: f64, normal: DVec3, sum: &mut [f64; WEIGHTS]) {
         let inv = 1.0 / (PI * r2 * r2);
+        let inv_r2 = 1.0 / r2;
         for (w, s) in sum.iter_mut().enumerate() {
             let p = &self.second[w];
             let monopole = -height * to.dot(self.first[w]);
             let trace = p.x_axis.x + p.y_axis.y + p.z_axis.z;
-            let dipole = -to.dot(*p * normal) - trace * height + 4.0 * height * to.dot(*p * to) / r2;
-            *s += (monopole + dipole) * inv;
+            let dipole = -to.dot(*p * normal) - trace * height + 4.0 * height * to.dot(*p * to) * inv_r2;
+            // T = Σⱼ tⱼ Mⱼ, t the offset `to`.
+            let m = &self.third[w];
+            let t = m[0] * to.x + m[1] * to.y + m[2] * to.z;
+            let tt = t * to;
+            let rows = self.third_rows[w];
+            let quadrupole = -rows.dot(normal)
+                + 4.0 * inv_r2 * (normal.dot(tt) + height * rows.dot(to))
+                + height * inv_r2 * (2.0 * (t.x_axis.x + t.y_axis.y + t.z_axis.z) - 12.0 * inv_r2 * to.dot(tt));
+            *s += (monopole + dipole + quadrupole) * inv;
         }
     }
 }
@@ -268,7 +323,7 @@ impl Node {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::form_factor::{CORRECTION_RATIO, PATCH_FAR_FIELD_RATIO};
+    use crate::form_factor::{CORRECTION_RATIO, MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO};
 
     /// A patch of `n`×`n` cells of two triangles each over the unit square in x and z,
     /// lifted by `bulge` times x(1 − x) + z(1 − z) along −y (0: planar), facing −y.
@@ -358,7 +413,7 @@ mod tests {
     #[test]
     fn a_planar_patch_s_corrections_by_the_tree_are_its_triangles_sum() {
         let triangles = grid(11, 0.0);
-        let (worst, by_moments) = worst(&triangles, &weights(&triangles, true), 1.0 / 6.0, CORRECTION_RATIO);
+        let (worst, by_moments) = worst(&triangles, &weights(&triangles, true), MOMENT_NODE_RATIO, CORRECTION_RATIO);
         eprintln!("planar corrections: worst error {worst:.2e}, root by moments {by_moments} times");
         assert!(by_moments > 12, "the root is taken by its moments from afar ({by_moments})");
         assert!(worst < 2e-3, "worst error {worst}");
@@ -368,7 +423,7 @@ mod tests {
     fn a_curved_patch_s_sum_by_the_tree_is_its_triangles_sum() {
         let triangles = grid(11, 0.6);
         let (worst, by_moments) =
-            worst(&triangles, &weights(&triangles, false), PATCH_FAR_FIELD_RATIO, PATCH_FAR_FIELD_RATIO);
+            worst(&triangles, &weights(&triangles, false), MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO);
         eprintln!("curved patch: worst error {worst:.2e}, root by moments {by_moments} times");
         assert!(by_moments > 6, "the root is taken by its moments from afar ({by_moments})");
         assert!(worst < 2e-3, "worst error {worst}");
@@ -381,5 +436,38 @@ mod tests {
         let triangles = grid(11, 0.6);
         let (worst, _) = worst(&triangles, &weights(&triangles, false), 1.5, PATCH_FAR_FIELD_RATIO);
         assert!(worst > 2e-3, "taken by moments from near, the tree is off ({worst})");
+    }
+
+    #[test]
+    fn the_moments_leave_a_third_order_remainder() {
+        // The whole patch as one node, against its exact contour integrals, from 8 and
+        // 16 of its diameters off: the remainder of an expansion to the quadrupole is
+        // of third order, so doubling the distance divides it by about eight (four if
+        // the quadrupole were wrong or missing, as for the dipole alone).
+        let triangles = grid(6, 0.6);
+        let w = weights(&triangles, false);
+        let tree = MomentTree::new(&triangles, w.clone(), 1.0, 0.0);
+        let root = &tree.nodes[0];
+        let diameter = 2.0 * root.radius;
+        let direction = DVec3::new(0.3, -1.0, 0.2).normalize();
+        let remainder = |distance: f64| -> f64 {
+            let point = root.centre + direction * distance * diameter;
+            let normal = (root.centre - point + DVec3::new(0.1, 0.0, -0.05)).normalize();
+            let by_tree = tree.sum(&triangles, point, normal);
+            let mut worst = 0.0f64;
+            for k in 0..WEIGHTS {
+                let (mut exact, mut scale) = (0.0, 0.0);
+                for (t, w) in triangles.iter().zip(&w) {
+                    let f = t.form_factor_from(point, normal);
+                    exact += w[k] * f;
+                    scale += w[k].abs() * f;
+                }
+                worst = worst.max((by_tree[k] - exact).abs() / scale);
+            }
+            worst
+        };
+        let (near, far) = (remainder(8.0), remainder(16.0));
+        eprintln!("remainder at 8 diameters {near:.2e}, at 16 {far:.2e}: ratio {:.1}", near / far);
+        assert!(near / far > 6.0, "the remainder falls as the cube of the distance ({near:.2e} -> {far:.2e})");
     }
 }
