@@ -192,13 +192,15 @@ impl Mesh {
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
-        mesh.finish(scene, settings.patch_edge, settings.patch_elements);
+        mesh.finish(scene, settings.patch_edge, settings.patch_elements, None);
         mesh
     }
 
     /// Fills in what follows from the vertices and elements: textures, element
     /// attributes, which vertices receive, and the shooting patches.
-    pub(crate) fn finish(&mut self, scene: &Scene, patch_edge: f64, patch_elements: usize) {
+    /// Precondition for `weights`: one per element, what it counts for against
+    /// `patch_elements` ([`crate::patch::Patches::build`]); `None`: one each.
+    pub(crate) fn finish(&mut self, scene: &Scene, patch_edge: f64, patch_elements: usize, weights: Option<&[f64]>) {
         let textured: Vec<u32> =
             (0..scene.materials.len() as u32).filter(|&m| scene.materials[m as usize].texture.is_some()).collect();
         self.textures = textured.iter().filter_map(|&m| scene.materials[m as usize].texture.clone()).collect();
@@ -208,7 +210,7 @@ impl Mesh {
             .iter()
             .map(|&s| scene.material_of(&scene.surfaces[s as usize]).kind == MaterialKind::Diffuse)
             .collect();
-        self.patches = crate::patch::Patches::build(self, &scene.surfaces, patch_edge, patch_elements);
+        self.patches = crate::patch::Patches::build(self, &scene.surfaces, patch_edge, patch_elements, weights);
     }
 
     /// How many elements [`Mesh::build_with_edges`] would make, from the same segment

@@ -10,7 +10,9 @@
 //! of the patch's area in that order are its quadrants, more or less: where the
 //! shot's pilot rays go (see `espelho_radiosity`'s sampling). A cell of more than
 //! `[meshing] patch_elements` (default [`PATCH_ELEMENTS`]) is cut into runs of that
-//! order. Mirrors have no patches (they never shoot).
+//! order; on a refined mesh a piece counts for its share of the element it was cut
+//! from, so refinement leaves the cells' patches as they were. Mirrors have no patches
+//! (they never shoot).
 
 use glam::DVec3;
 
@@ -70,10 +72,18 @@ impl Patches {
 
     /// The diffuse elements of `mesh` grouped by `surfaces` (the scene's) into patches
     /// no longer than `patch_edge` along each axis of their grid, of at most
-    /// `max_elements` elements. A patch edge of zero makes every element its own patch
-    /// ([`Patches::one_per_element`]).
+    /// `max_elements` elements, or, given `weights` (one per element), of elements
+    /// whose weights sum to at most that (a refined mesh's pieces count for their share
+    /// of the element they were cut from). A patch edge of zero makes every element its
+    /// own patch ([`Patches::one_per_element`]).
     /// Precondition: `mesh` was built from `surfaces`; `max_elements` ≥ 1.
-    pub fn build(mesh: &Mesh, surfaces: &[Surface], patch_edge: f64, max_elements: usize) -> Patches {
+    pub fn build(
+        mesh: &Mesh,
+        surfaces: &[Surface],
+        patch_edge: f64,
+        max_elements: usize,
+        weights: Option<&[f64]>,
+    ) -> Patches {
         if patch_edge <= 0.0 {
             return Patches::one_per_element(mesh);
         }
@@ -112,9 +122,15 @@ impl Patches {
             while start < keyed.len() {
                 let end = start + keyed[start..].iter().take_while(|k| k.0 == keyed[start].0).count();
                 // A cell of more than max_elements: consecutive runs in Morton order.
-                let runs = (end - start).div_ceil(max_elements.max(1));
-                for run in 0..runs {
-                    let (a, b) = (start + (end - start) * run / runs, start + (end - start) * (run + 1) / runs);
+                let bounds: Vec<usize> = match weights {
+                    None => {
+                        let runs = (end - start).div_ceil(max_elements.max(1));
+                        (0..=runs).map(|run| start + (end - start) * run / runs).collect()
+                    }
+                    Some(w) => weighted_runs(&keyed[start..end], w, max_elements).map(|k| start + k).collect(),
+                };
+                for pair in bounds.windows(2) {
+                    let (a, b) = (pair[0], pair[1]);
                     scratch.clear();
                     scratch.extend(keyed[a..b].iter().map(|k| k.2));
                     let area = scratch.iter().map(|&e| mesh.elements[e as usize].area).sum();
@@ -141,6 +157,27 @@ impl Patches {
         }
         self
     }
+}
+
+/// The bounds (offsets into `cell`, from 0 to its length) of the runs a cell of
+/// weighted elements is cut into: as many as its total weight over `max_elements`
+/// (rounded up, within a millionth so that pieces summing to a whole element count as
+/// one), each run ending where the running weight first reaches its share.
+fn weighted_runs(cell: &[(u64, u64, u32)], weights: &[f64], max_elements: usize) -> impl Iterator<Item = usize> {
+    let total: f64 = cell.iter().map(|k| weights[k.2 as usize]).sum();
+    let runs = ((total / max_elements.max(1) as f64 - 1e-6).ceil() as usize).max(1);
+    let mut bounds = vec![0];
+    let mut running = 0.0;
+    for (i, k) in cell.iter().enumerate() {
+        running += weights[k.2 as usize];
+        let next = bounds.len();
+        if next < runs && running >= total * next as f64 / runs as f64 {
+            bounds.push(i + 1);
+        }
+    }
+    bounds.push(cell.len());
+    bounds.dedup();
+    bounds.into_iter()
 }
 
 /// A surface's grid frame: an origin, three axes (the first two in its plane when it

@@ -147,7 +147,20 @@ impl Mesh {
             mesh.surface_vertices.push(first_vertex..mesh.positions.len() as u32);
             mesh.surface_elements.push(first_element..mesh.elements.len() as u32);
         }
-        mesh.finish(scene, limits.patch_edge, limits.patch_elements);
+        // Refinement cuts receivers, not shooters: an element counts against the patch
+        // size for its share of the element it was cut from, so a cell is split into as
+        // many patches as before however finely its elements were cut.
+        let weights: Vec<f64> = (mesh.elements.iter().zip(&element_origin))
+            .map(|(e, &o)| {
+                let before = self.elements[o as usize].area;
+                if before > 0.0 {
+                    e.area / before
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        mesh.finish(scene, limits.patch_edge, limits.patch_elements, Some(&weights));
         Refined { mesh, vertex_of_old, vertex_parents, element_origin, refined, at_min_edge, over_budget }
     }
 

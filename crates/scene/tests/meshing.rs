@@ -721,3 +721,32 @@ fn refined_meshes_conform_and_descend_from_the_mesh_they_refine() {
     assert!(limited.over_budget > 0 && limited.refined.iter().any(|&r| r));
     check_built(&scene, &settings, &limited.mesh);
 }
+
+/// Refinement cuts receivers, not shooters: with every diffuse element of the
+/// built-in scene refined and patches of at most eight elements, the refined mesh has
+/// about as many patches as the mesh it refines (pieces count for their share of the
+/// element they were cut from), not four times as many, and every diffuse element is
+/// in one.
+#[test]
+fn refinement_keeps_the_shooting_patches() {
+    use espelho_scene::RefineLimits;
+    let scene = Scene::builtin();
+    let settings = MeshSettings { patch_elements: 8, ..scene.meshing().mesh_settings(&scene) };
+    let mesh = Mesh::build(&scene, &settings);
+    let candidates: Vec<u32> =
+        (0..mesh.elements.len() as u32).filter(|&e| !mesh.attributes.is_mirror(e as usize)).collect();
+    let limits = RefineLimits {
+        min_edge: settings.max_edge / 8.0,
+        max_elements: 1 << 22,
+        patch_edge: settings.patch_edge,
+        patch_elements: settings.patch_elements,
+    };
+    let refined = mesh.refine(&scene, &candidates, &limits).mesh;
+    assert!(refined.elements.len() >= 4 * mesh.elements.len(), "{} elements", refined.elements.len());
+    let (before, after) = (mesh.patches.len() as f64, refined.patches.len() as f64);
+    assert!(after <= 1.1 * before && after >= 0.9 * before, "{before} patches became {after}");
+    let diffuse = (0..refined.elements.len()).filter(|&e| !refined.attributes.is_mirror(e)).count();
+    assert_eq!(refined.patches.elements.len(), diffuse);
+    assert!((0..refined.elements.len())
+        .all(|e| refined.attributes.is_mirror(e) || refined.patches.of_element[e] != u32::MAX));
+}
