@@ -427,15 +427,17 @@ fn a_smooth_sphere_under_a_distant_light_follows_the_cosine() {
 /// into one smooth surface, every face emitting L_e with reflectance ρ, shot by patches
 /// of about fifty elements. Any closed enclosure gives L = L_e/(1 − ρ), but here no
 /// patch has an outline: a patch's factor is the sum over its triangles, the far ones
-/// in the differential form or in quarters, the nearer by six points, and once its
-/// elements hold different radiosities the tree of moments (`moments.rs`) takes far
-/// nodes of them by their monopole and dipole (the probe's patches are weighted too,
-/// after their first shots). Those are approximations, so the row sums are measured as
-/// in the box, and must be within 1e-3 of one: measured 3.7e-4, most of it the smooth
+/// in the differential form or in quarters, the nearer by six points, and the
+/// tree of moments (`moments.rs`) takes far nodes of them by their monopole, dipole
+/// and quadrupole (the probe's patches are weighted too, after their first shots).
+/// Those are approximations, so the row sums are measured as in the box, and must be
+/// within 1e-3 of one: measured 5.2e-4 (3.7e-4 when nodes were taken by the dipole
+/// from ten diameters and a uniform patch triangle by triangle), most of it the smooth
 /// vertex normals, whose hemispheres reach a little past their own element's plane. The
-/// solution at ρ = 0.9 must be within the tolerance they give (measured: worst 8.0e-4
-/// against 3.8e-3). With the tree's nodes taken from two thirds of their diameter (a
-/// node ratio of 1.5) instead of ten diameters the row sums fail. (Coarser, elements of
+/// solution at ρ = 0.9 must be within the tolerance they give (measured: worst 1.5e-3
+/// against 5.1e-3). With the dipole alone, nodes taken from two thirds of their
+/// diameter (a node ratio of 1.5) failed the row sums; with the quadrupole they pass
+/// even there (5.7e-4), and the tree's unit tests are what bound it. (Coarser, elements of
 /// 0.15 and patches of 0.6, the worst vertex comes to 3.49e-3 against 3.58e-3: the row
 /// sums' deficit, ρδ/(1 − ρ), is the bound.)
 #[test]
