@@ -438,8 +438,8 @@ fn a_smooth_sphere_under_a_distant_light_follows_the_cosine() {
 /// against 5.1e-3). With the dipole alone, nodes taken from two thirds of their
 /// diameter (a node ratio of 1.5) failed the row sums; with the quadrupole they pass
 /// even there (5.7e-4), and the tree's unit tests are what bound it. (Coarser, elements of
-/// 0.15 and patches of 0.6, the worst vertex comes to 3.49e-3 against 3.58e-3: the row
-/// sums' deficit, ρδ/(1 − ρ), is the bound.)
+/// 0.15 and patches of 0.6, the worst vertex came to 3.49e-3 against 3.58e-3 with the
+/// dipole alone, not measured since: the row sums' deficit, ρδ/(1 − ρ), is the bound.)
 #[test]
 fn a_curved_furnace_gives_le_over_one_minus_rho() {
     let (l_e, max_edge, patch_edge) = (1.5, 0.1, 0.5);
