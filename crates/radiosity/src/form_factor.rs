@@ -477,7 +477,7 @@ impl Shooter {
         }
         match (&self.outline, &self.tree) {
             (Some(outline), _) => self.uniform_by_outline(outline, point, normal),
-            (None, Some(tree)) => tree.sum(&self.triangles, point, normal)[0],
+            (None, Some(tree)) => tree.sum(point, normal)[0],
             (None, None) => {
                 self.triangles.iter().map(|t| t.form_factor_within(point, normal, PATCH_FAR_FIELD_RATIO)).sum()
             }
@@ -497,7 +497,7 @@ impl Shooter {
         if self.below_horizon(point, normal) {
             return (0.0, [0.0; 3]);
         }
-        let sum = |tree: &MomentTree| -> [f64; WEIGHTS] { tree.sum(&self.triangles, point, normal) };
+        let sum = |tree: &MomentTree| -> [f64; WEIGHTS] { tree.sum(point, normal) };
         let Some(outline) = &self.outline else {
             let (uniform, sent) = match &self.tree {
                 Some(tree) => {

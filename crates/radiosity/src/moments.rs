@@ -47,12 +47,19 @@ const LEAF_TRIANGLES: usize = 4;
 
 /// A binary tree over a patch's triangles, each node with the moments of their
 /// weights about its centre.
+///
+/// The walk at every receiver reads only the nodes' bounds, so those are kept apart
+/// from the moments (about 1.3 kB a node, read only where a node is taken as one),
+/// and the triangles and weights are copied in leaf order: a tree of 256 triangles
+/// walks 10 kB of bounds instead of 180 kB of nodes.
 #[derive(Debug, Clone)]
 pub(crate) struct MomentTree {
     nodes: Vec<Node>,
-    /// Triangle indices, leaf after leaf.
-    order: Vec<u32>,
-    /// Each triangle's weights, by triangle index.
+    /// Each node's moments, by node index.
+    moments: Vec<Moments>,
+    /// The triangles, leaf after leaf.
+    triangles: Vec<Triangle>,
+    /// Each triangle's weights, in the order of `triangles`.
     weights: Vec<[f64; WEIGHTS]>,
     /// A node is taken by its moments when its diameter is less than this fraction of
     /// its distance.
@@ -61,6 +68,7 @@ pub(crate) struct MomentTree {
     leaf_ratio: f64,
 }
 
+/// A node's bounds: what the walk tests at every receiver.
 #[derive(Debug, Clone)]
 struct Node {
     /// The area-weighted centroid of the node's triangles.
@@ -72,15 +80,20 @@ struct Node {
     axis: DVec3,
     cone_cos: f64,
     cone_sin: f64,
-    /// N = Σ wᵢ Aᵢ nᵢ and P = Σ wᵢ Aᵢ nᵢ (cᵢ − centre)ᵀ, per weight.
+    /// A leaf: its triangles' range in the tree's `triangles`. Otherwise: its two children.
+    children: Children,
+}
+
+/// A node's moments about its centre, per weight.
+#[derive(Debug, Clone)]
+struct Moments {
+    /// N = Σ wᵢ Aᵢ nᵢ and P = Σ wᵢ Aᵢ nᵢ (cᵢ − centre)ᵀ.
     first: [DVec3; WEIGHTS],
     second: [DMat3; WEIGHTS],
-    /// The quadrupole, per weight: Mⱼ = Σ wᵢ nᵢⱼ ∫_{Tᵢ} (y − centre)(y − centre)ᵀ dA
-    /// for each axis j (symmetric), and R = Σⱼ (row j of Mⱼ).
+    /// The quadrupole: Mⱼ = Σ wᵢ nᵢⱼ ∫_{Tᵢ} (y − centre)(y − centre)ᵀ dA for each
+    /// axis j (symmetric), and R = Σⱼ (row j of Mⱼ).
     third: [[DMat3; 3]; WEIGHTS],
     third_rows: [DVec3; WEIGHTS],
-    /// A leaf: its triangles' range in `order`. Otherwise: its two children.
-    children: Children,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -100,16 +113,19 @@ impl MomentTree {
         leaf_ratio: f64,
     ) -> MomentTree {
         let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
+        let capacity = 2 * triangles.len().div_ceil(LEAF_TRIANGLES);
         let mut tree = MomentTree {
-            nodes: Vec::with_capacity(2 * triangles.len().div_ceil(LEAF_TRIANGLES)),
-            order: Vec::new(),
+            nodes: Vec::with_capacity(capacity),
+            moments: Vec::with_capacity(capacity),
+            triangles: Vec::new(),
             weights,
             node_ratio,
             leaf_ratio,
         };
         let count = order.len();
         tree.build(triangles, &mut order, 0, count);
-        tree.order = order;
+        tree.triangles = order.iter().map(|&i| triangles[i as usize]).collect();
+        tree.weights = order.iter().map(|&i| tree.weights[i as usize]).collect();
         tree
     }
 
@@ -174,12 +190,9 @@ impl MomentTree {
             axis,
             cone_cos,
             cone_sin,
-            first,
-            second,
-            third,
-            third_rows,
             children: Children::Leaf(start as u32, end as u32),
         });
+        self.moments.push(Moments { first, second, third, third_rows });
         if end - start > LEAF_TRIANGLES {
             let (lo, hi) = slice.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
                 let c = triangles[i as usize].centroid;
@@ -205,16 +218,16 @@ impl MomentTree {
         index
     }
 
-    /// Σ wᵢ F(dA → Tᵢ) per weight from a differential area at `point` with unit
-    /// `normal`. Precondition: `triangles` are the tree's.
-    pub(crate) fn sum(&self, triangles: &[Triangle], point: DVec3, normal: DVec3) -> [f64; WEIGHTS] {
+    /// Σ wᵢ F(dA → Tᵢ) per weight from a differential area at `point` with unit `normal`.
+    pub(crate) fn sum(&self, point: DVec3, normal: DVec3) -> [f64; WEIGHTS] {
         let mut sum = [0.0; WEIGHTS];
         // Depth is at most 32 below the root (u32 indices): 64 slots never fill.
         let mut stack = [0u32; 64];
         let mut top = 1;
         while top > 0 {
             top -= 1;
-            let node = &self.nodes[stack[top] as usize];
+            let index = stack[top] as usize;
+            let node = &self.nodes[index];
             let to = node.centre - point;
             let height = to.dot(normal);
             if height < -(1.0 + 1e-9) * node.radius {
@@ -228,14 +241,14 @@ impl MomentTree {
             }
             let far = 4.0 * node.radius * node.radius < self.node_ratio * self.node_ratio * r2;
             if far && facing == Facing::Towards && height > node.radius {
-                node.add_moments(to, height, r2, normal, &mut sum);
+                self.moments[index].add(to, height, r2, normal, &mut sum);
                 continue;
             }
             match node.children {
                 Children::Leaf(start, end) => {
-                    for &i in &self.order[start as usize..end as usize] {
-                        let g = triangles[i as usize].form_factor_within(point, normal, self.leaf_ratio);
-                        let w = &self.weights[i as usize];
+                    let range = start as usize..end as usize;
+                    for (t, w) in self.triangles[range.clone()].iter().zip(&self.weights[range]) {
+                        let g = t.form_factor_within(point, normal, self.leaf_ratio);
                         for k in 0..WEIGHTS {
                             sum[k] += w[k] * g;
                         }
@@ -295,11 +308,13 @@ impl Node {
             Facing::Either
         }
     }
+}
 
-    /// Adds the node's moments' terms at the offset `to` of its centre from the
+impl Moments {
+    /// Adds the moments' terms at the offset `to` of their node's centre from the
     /// receiver (`height` = to·n_R, `r2` = |to|²), per weight.
     #[inline]
-    fn add_moments(&self, to: DVec3, height: f64, r2: f64, normal: DVec3, sum: &mut [f64; WEIGHTS]) {
+    fn add(&self, to: DVec3, height: f64, r2: f64, normal: DVec3, sum: &mut [f64; WEIGHTS]) {
         let inv = 1.0 / (PI * r2 * r2);
         let inv_r2 = 1.0 / r2;
         for (w, s) in sum.iter_mut().enumerate() {
@@ -370,7 +385,7 @@ mod tests {
         let tree = MomentTree::new(triangles, weights.to_vec(), node_ratio, leaf_ratio);
         let (mut worst, mut by_moments) = (0.0f64, 0);
         for (point, normal) in receivers() {
-            let by_tree = tree.sum(triangles, point, normal);
+            let by_tree = tree.sum(point, normal);
             let (mut direct, mut scale) = ([0.0; WEIGHTS], [0.0; WEIGHTS]);
             for (t, w) in triangles.iter().zip(weights) {
                 let g = t.form_factor_within(point, normal, leaf_ratio);
@@ -453,7 +468,7 @@ mod tests {
         let remainder = |distance: f64| -> f64 {
             let point = root.centre + direction * distance * diameter;
             let normal = (root.centre - point + DVec3::new(0.1, 0.0, -0.05)).normalize();
-            let by_tree = tree.sum(&triangles, point, normal);
+            let by_tree = tree.sum(point, normal);
             let mut worst = 0.0f64;
             for k in 0..WEIGHTS {
                 let (mut exact, mut scale) = (0.0, 0.0);
