@@ -294,15 +294,18 @@ impl Node {
                 Facing::Either
             };
         }
-        let length = r2.sqrt();
         let along = from.dot(self.axis);
-        let across = (r2 - along * along).max(0.0).sqrt();
-        // |x − c| cos(θ + α), towards the axis and away from it.
-        let towards = along * self.cone_cos - across * self.cone_sin;
-        let away = -along * self.cone_cos - across * self.cone_sin;
-        if along > 0.0 && towards > self.radius * (1.0 + 1e-9) && length > 0.0 {
+        let across_squared = (r2 - along * along).max(0.0);
+        let margin = self.radius * (1.0 + 1e-9);
+        // |x − c| cos(θ + α) = along cos α − across sin α beyond the margin, towards the
+        // axis and away from it, compared squared (both sides non-negative).
+        let beyond = |along: f64| {
+            let gap = along * self.cone_cos - margin;
+            gap > 0.0 && gap * gap > across_squared * self.cone_sin * self.cone_sin
+        };
+        if along > 0.0 && beyond(along) {
             Facing::Towards
-        } else if along < 0.0 && away > self.radius * (1.0 + 1e-9) {
+        } else if along < 0.0 && beyond(-along) {
             Facing::Away
         } else {
             Facing::Either
