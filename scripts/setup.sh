@@ -6,7 +6,32 @@
 # OpenMPI and libclang for the `mpi` feature. Does nothing for what
 # is already there. Fails loudly when something cannot be installed: the Embree
 # backend is not optional, and the tests never skip.
+#
+# It also writes .cargo/config.toml (untracked) to build espelho's own code for
+# x86-64-v3 (AVX2, FMA, BMI) when this machine's CPU has all of it: the same
+# results to the bit, about a tenth faster (docs/performance.md, 2026-12-24).
+# Embree chooses its own instructions at run time either way.
 set -eu
+root="$(cd "$(dirname "$0")/.." && pwd)"
+config="$root/.cargo/config.toml"
+marker="# written by scripts/setup.sh"
+v3=yes
+if [ "$(uname -m)" = x86_64 ] && [ -r /proc/cpuinfo ]; then
+    flags="$(grep -m1 '^flags' /proc/cpuinfo)"
+    for f in avx avx2 bmi1 bmi2 f16c fma abm movbe xsave; do
+        case " $flags " in *" $f "*) ;; *) v3=no ;; esac
+    done
+else
+    v3=no
+fi
+if [ ! -e "$config" ] || grep -q "^$marker" "$config"; then
+    if [ "$v3" = yes ]; then
+        mkdir -p "$root/.cargo"
+        printf '%s: this CPU has x86-64-v3 (AVX2, FMA, BMI)\n[target.x86_64-unknown-linux-gnu]\nrustflags = ["-C", "target-cpu=x86-64-v3"]\n' "$marker" > "$config"
+    else
+        rm -f "$config"
+    fi
+fi
 packages="libembree-dev g++"
 for option in "$@"; do
     case "$option" in
