@@ -17,7 +17,7 @@ config="$root/.cargo/config.toml"
 marker="# written by scripts/setup.sh"
 v3=yes
 if [ "$(uname -m)" = x86_64 ] && [ -r /proc/cpuinfo ]; then
-    flags="$(grep -m1 '^flags' /proc/cpuinfo)"
+    flags="$(grep -m1 '^flags' /proc/cpuinfo || true)"
     for f in avx avx2 bmi1 bmi2 f16c fma abm movbe xsave; do
         case " $flags " in *" $f "*) ;; *) v3=no ;; esac
     done
