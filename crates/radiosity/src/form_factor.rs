@@ -365,12 +365,64 @@ impl Outline {
     }
 }
 
+/// A patch's tree of moments ([`crate::moments`]), if it needs one: a planar patch
+/// of several triangles (`planar`: it has an outline) for the corrections its
+/// triangles' differing `radiosities` add to the mean, a curved one for its whole
+/// sum, with the uniform weight alone when the triangles hold one radiosity.
+fn weighted_tree(
+    triangles: &[Triangle],
+    planar: bool,
+    radiosities: Option<&(Vec<[f64; 3]>, [f64; 3])>,
+) -> Option<MomentTree> {
+    if triangles.len() < 2 {
+        return None;
+    }
+    match (planar, radiosities) {
+        (true, None) => None,
+        (true, Some((b, mean))) => {
+            let weights = b.iter().map(|b| [0.0, b[0] - mean[0], b[1] - mean[1], b[2] - mean[2]]).collect();
+            Some(MomentTree::new(triangles, weights, MOMENT_NODE_RATIO, CORRECTION_RATIO))
+        }
+        (false, None) => {
+            let weights = vec![[1.0, 0.0, 0.0, 0.0]; triangles.len()];
+            Some(MomentTree::new(triangles, weights, MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO))
+        }
+        (false, Some((b, _))) => {
+            let weights = b.iter().map(|b| [1.0, b[0], b[1], b[2]]).collect();
+            Some(MomentTree::new(triangles, weights, MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO))
+        }
+    }
+}
+
 impl Shooter {
     /// A patch of the triangles `corners`, each with the unit normal of its emitting
     /// side, given by the indices of its corners in `vertices` (shared corners share
     /// an index). `planar`: all lie in one plane, facing one way.
     /// Precondition: at least one triangle.
     pub fn new(vertices: &[[u32; 3]], corners: &[[DVec3; 3]], normals: &[DVec3], planar: bool) -> Shooter {
+        Shooter::build(vertices, corners, normals, planar, None)
+    }
+
+    /// [`Shooter::new`] followed by [`Shooter::with_radiosities`], with the tree of
+    /// moments built once, for the weights. Precondition: one radiosity per triangle.
+    pub fn new_weighted(
+        vertices: &[[u32; 3]],
+        corners: &[[DVec3; 3]],
+        normals: &[DVec3],
+        planar: bool,
+        radiosities: Vec<[f64; 3]>,
+        mean: [f64; 3],
+    ) -> Shooter {
+        Shooter::build(vertices, corners, normals, planar, Some((radiosities, mean)))
+    }
+
+    fn build(
+        vertices: &[[u32; 3]],
+        corners: &[[DVec3; 3]],
+        normals: &[DVec3],
+        planar: bool,
+        radiosities: Option<(Vec<[f64; 3]>, [f64; 3])>,
+    ) -> Shooter {
         let triangles: Vec<Triangle> = corners.iter().zip(normals).map(|(&c, &n)| Triangle::new(c, n)).collect();
         let area: f64 = triangles.iter().map(|t| t.area).sum();
         let centroid = triangles.iter().map(|t| t.centroid * t.area).sum::<DVec3>() / area;
@@ -412,12 +464,7 @@ impl Shooter {
             }
             Outline { points, loops, normal: normals[0] }.without_straight_corners()
         });
-        // A curved patch's uniform factor is a sum over its triangles: in a tree, with
-        // the uniform weight alone, until [`Shooter::with_radiosities`] weights it.
-        let tree = (outline.is_none() && triangles.len() > 1).then(|| {
-            let weights = vec![[1.0, 0.0, 0.0, 0.0]; triangles.len()];
-            MomentTree::new(&triangles, weights, MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO)
-        });
+        let tree = weighted_tree(&triangles, outline.is_some(), radiosities.as_ref());
         Shooter {
             triangles,
             outline,
@@ -426,7 +473,7 @@ impl Shooter {
             far_field_squared: diameter_squared / (FAR_FIELD_RATIO * FAR_FIELD_RATIO),
             radius: diameter_squared.sqrt() / 2.0,
             magnitude,
-            radiosities: None,
+            radiosities,
             tree,
         }
     }
@@ -436,17 +483,9 @@ impl Shooter {
     /// then sends each triangle's own (which may be negative: overshooting leaves
     /// negative unshot radiosity). Precondition: one radiosity per triangle.
     pub fn with_radiosities(mut self, radiosities: Vec<[f64; 3]>, mean: [f64; 3]) -> Shooter {
-        if self.triangles.len() > 1 {
-            self.tree = Some(if self.outline.is_some() {
-                let weights =
-                    radiosities.iter().map(|b| [0.0, b[0] - mean[0], b[1] - mean[1], b[2] - mean[2]]).collect();
-                MomentTree::new(&self.triangles, weights, MOMENT_NODE_RATIO, CORRECTION_RATIO)
-            } else {
-                let weights = radiosities.iter().map(|b| [1.0, b[0], b[1], b[2]]).collect();
-                MomentTree::new(&self.triangles, weights, MOMENT_NODE_RATIO, PATCH_FAR_FIELD_RATIO)
-            });
-        }
-        self.radiosities = Some((radiosities, mean));
+        let radiosities = Some((radiosities, mean));
+        self.tree = weighted_tree(&self.triangles, self.outline.is_some(), radiosities.as_ref());
+        self.radiosities = radiosities;
         self
     }
 
