@@ -16,13 +16,17 @@ use crate::moments::{MomentTree, WEIGHTS};
 pub const FAR_FIELD_RATIO: f64 = 1e-3;
 
 /// How much nearer than its ratio of diameter to distance a triangle of a patch may be
-/// and still be taken in the differential form, split at its edge midpoints into four,
-/// when it lies wholly above the receiver's horizon: the quarters' diameters are half
-/// the triangle's and their centroids within 0.29 of its diameter of its own, so that
-/// at 1.8 times the ratio each quarter is within the ratio of its own distance (the
-/// unit test `near_triangles_of_a_patch_are_within_half_a_percent_in_quarters`). Four
-/// point kernels cost less than a contour integral's arc tangents; sixteen, measured on
-/// the Conference Room, no less.
+/// and still be taken without its contour integral, when it lies wholly above the
+/// receiver's horizon: to the quadrupole about its centroid where that is at least
+/// three diameters off ([`MOMENT_NODE_RATIO`]; a curved patch, whose ratio is
+/// [`PATCH_FAR_FIELD_RATIO`]: within 4.5e-4 of the integral at this reach, the unit test
+/// `near_triangles_of_a_patch_are_within_a_thousandth_by_their_moments`), otherwise in
+/// the differential form split at its edge midpoints into four (a planar patch's
+/// corrections, two to three diameters off: within 1.1%). The quarters' diameters are
+/// half the triangle's and their centroids within 0.29 of its diameter of its own, so
+/// that at 1.8 times the ratio each quarter is within the ratio of its own distance.
+/// Four point kernels cost less than a contour integral's arc tangents; sixteen,
+/// measured on the Conference Room, no less.
 pub const QUARTERS_REACH: f64 = 1.8;
 
 /// The differential form of the triangle `corners` (of unit `emitting_normal` and
@@ -134,6 +138,9 @@ pub struct Triangle {
     far_field_squared: f64,
     /// Largest coordinate magnitude of the corners.
     magnitude: f64,
+    /// S = ∫_T (y − c)(y − c)ᵀ dA / A about the centroid c, (1/12) Σ (pₖ − c)(pₖ − c)ᵀ
+    /// over the corners: its entries (0,0), (0,1), (0,2), (1,1), (1,2), (2,2).
+    spread: [f64; 6],
 }
 
 impl Triangle {
@@ -142,10 +149,14 @@ impl Triangle {
             .distance_squared(corners[1])
             .max(corners[1].distance_squared(corners[2]))
             .max(corners[2].distance_squared(corners[0]));
+        let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+        let spread = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+            .map(|(a, b)| corners.iter().map(|&p| (p - centroid)[a] * (p - centroid)[b]).sum::<f64>() / 12.0);
         Triangle {
             corners,
             normal,
-            centroid: (corners[0] + corners[1] + corners[2]) / 3.0,
+            centroid,
+            spread,
             area: 0.5 * (corners[1] - corners[0]).cross(corners[2] - corners[0]).length(),
             far_field_squared: diameter_squared / (FAR_FIELD_RATIO * FAR_FIELD_RATIO),
             magnitude: corners.iter().map(|c| c.abs().max_element()).fold(0.0, f64::max),
@@ -154,9 +165,11 @@ impl Triangle {
 
     /// [`Triangle::form_factor_from`], or the differential form where the triangle's
     /// diameter is less than `ratio` of its distance; a little nearer, within
-    /// [`QUARTERS_REACH`] of that and wholly above the horizon, the differential forms
-    /// of its quarters, each of which is again within `ratio`; nearer still, down to
-    /// [`SIX_POINT_REACH`] diameters and wholly above the horizon, [`six_point`].
+    /// [`QUARTERS_REACH`] of that, facing the receiver and wholly above its horizon,
+    /// the triangle to its quadrupole (at least three diameters off) or the
+    /// differential forms of its quarters (nearer), each of which is again within
+    /// `ratio`; nearer still, down to [`SIX_POINT_REACH`] diameters and wholly above
+    /// the horizon, [`six_point`].
     #[inline]
     pub(crate) fn form_factor_within(&self, point: DVec3, normal: DVec3, ratio: f64) -> f64 {
         let to = self.centroid - point;
@@ -177,13 +190,40 @@ impl Triangle {
             // In front of the triangle and wholly above the horizon: the pieces' and
             // the points' forms do not clip.
             if reach * QUARTERS_REACH.powi(2) > d2 {
-                quartered(&self.corners, self.normal, self.area, point, normal)
+                if MOMENT_NODE_RATIO * MOMENT_NODE_RATIO * r2 >= d2 {
+                    self.by_moments(to, r2, normal)
+                } else {
+                    quartered(&self.corners, self.normal, self.area, point, normal)
+                }
             } else {
                 six_point(&self.corners, self.normal, self.area, point, normal)
             }
         } else {
             self.form_factor_from(point, normal)
         }
+    }
+
+    /// The differential form integrated over the triangle to the quadrupole about its
+    /// centroid, from a receiver at `to` = centroid − point (`r2` = |to|²) with unit
+    /// `normal`: the module [`crate::moments`]' expansion for one triangle of weight
+    /// one, whose dipole is zero about its own centroid and whose Mⱼ = A nⱼ S, so that
+    /// T = A (t·n) S and R = A S n. Its remainder is of third order in the diameter over
+    /// the distance. Precondition: the triangle faces the receiver and lies wholly above
+    /// its horizon.
+    #[inline]
+    fn by_moments(&self, to: DVec3, r2: f64, normal: DVec3) -> f64 {
+        let [xx, xy, xz, yy, yz, zz] = self.spread;
+        let times = |v: DVec3| {
+            DVec3::new(xx * v.x + xy * v.y + xz * v.z, xy * v.x + yy * v.y + yz * v.z, xz * v.x + yz * v.y + zz * v.z)
+        };
+        let (height, along) = (to.dot(normal), to.dot(self.normal));
+        let (s_to, s_n) = (times(to), times(self.normal));
+        let inv_r2 = 1.0 / r2;
+        let monopole = -height * along;
+        let quadrupole = -s_n.dot(normal)
+            + 4.0 * inv_r2 * (along * normal.dot(s_to) + height * s_n.dot(to))
+            + height * inv_r2 * along * (2.0 * (xx + yy + zz) - 12.0 * inv_r2 * to.dot(s_to));
+        self.area * (monopole + quadrupole) / (PI * r2 * r2)
     }
 
     /// [`point_to_triangle`] from `point` with unit `normal`.
@@ -926,15 +966,40 @@ mod tests {
     }
 
     #[test]
-    fn near_triangles_of_a_patch_are_within_half_a_percent_in_quarters() {
-        // Nearer, just inside QUARTERS_REACH of the ratio: the quarters' differential
-        // forms stand in for the contour integral.
+    fn near_triangles_of_a_patch_are_within_a_thousandth_by_their_moments() {
+        // Just inside QUARTERS_REACH of the ratio a curved patch's triangle is taken to
+        // the quadrupole about its centroid, where the quarters were: its remainder is
+        // of third order, so it falls about eightfold from three diameters to six.
+        let moments = |t: &Triangle, point: DVec3, n: DVec3| {
+            t.by_moments(t.centroid - point, (t.centroid - point).length_squared(), n)
+        };
         let worst = worst_against_the_contour(QUARTERS_REACH, |t, point, n| {
             let approximate = t.form_factor_within(point, n, PATCH_FAR_FIELD_RATIO);
+            assert_eq!(approximate, moments(t, point, n), "the moments are used");
+            approximate
+        });
+        let quarters =
+            worst_against_the_contour(QUARTERS_REACH, |t, point, n| quartered(&t.corners, t.normal, t.area, point, n));
+        let at = |diameters: f64| 1.0 / (PATCH_FAR_FIELD_RATIO * diameters);
+        let (three, six) = (worst_against_the_contour(at(3.0), moments), worst_against_the_contour(at(6.0), moments));
+        eprintln!(
+            "near triangles by their moments: worst relative error {worst:.2e} (quarters there {quarters:.2e}); {three:.2e} at three diameters, {six:.2e} at six"
+        );
+        assert!(worst < 1e-3, "worst relative error {worst}");
+        assert!(quarters > 2.0 * worst, "the quarters are coarser there ({quarters:.2e})");
+        assert!(three / six > 6.0, "the remainder falls as the cube of the distance ({three:.2e} -> {six:.2e})");
+    }
+
+    #[test]
+    fn a_correction_s_triangles_between_two_and_three_diameters_are_within_two_percent_in_quarters() {
+        // A planar patch's corrections take a triangle nearer than three diameters
+        // (CORRECTION_RATIO) in quarters down to SIX_POINT_REACH: 2.5 diameters here.
+        let worst = worst_against_the_contour(1.0 / (PATCH_FAR_FIELD_RATIO * 2.5), |t, point, n| {
+            let approximate = t.form_factor_within(point, n, CORRECTION_RATIO);
             assert_eq!(approximate, quartered(&t.corners, t.normal, t.area, point, n), "the quarters are used");
             approximate
         });
-        eprintln!("near triangles in quarters: worst relative error {worst:.2e}");
-        assert!(worst < 0.005, "worst relative error {worst}");
+        eprintln!("a correction's triangles in quarters: worst relative error {worst:.2e}");
+        assert!(worst < 0.02, "worst relative error {worst}");
     }
 }
