@@ -534,6 +534,12 @@ impl Shooter {
         self.centroid
     }
 
+    /// Each triangle's radiosity, per channel, when they hold their own
+    /// ([`Shooter::with_radiosities`]).
+    pub fn radiosities(&self) -> Option<&[[f64; 3]]> {
+        self.radiosities.as_ref().map(|(b, _)| b.as_slice())
+    }
+
     /// Whether the triangles hold radiosities of their own ([`Shooter::with_radiosities`]).
     pub fn weighted(&self) -> bool {
         self.radiosities.is_some()

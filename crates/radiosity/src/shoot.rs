@@ -96,13 +96,11 @@ impl ShotSamples {
         let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
         // Planar when every element faces the same way (a planar surface gives them its normal).
         let planar = element_normals.iter().all(|&n| n == element_normals[0]);
-        let element_radiosities = radiosities.as_ref().map(|(b, _)| b.clone());
         let shooter = match radiosities {
             Some((b, mean)) => Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b, mean),
             None => Shooter::new(&vertices, &corners, &element_normals, planar),
         };
-        let far =
-            FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, element_radiosities.as_deref());
+        let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, shooter.radiosities());
         let surface = mesh.elements[elements[0] as usize].surface;
         ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface }
     }

@@ -127,7 +127,9 @@ impl Patches {
                         let runs = (end - start).div_ceil(max_elements.max(1));
                         (0..=runs).map(|run| start + (end - start) * run / runs).collect()
                     }
-                    Some(w) => weighted_runs(&keyed[start..end], w, max_elements).map(|k| start + k).collect(),
+                    Some(w) => {
+                        weighted_runs(&keyed[start..end], w, max_elements).into_iter().map(|k| start + k).collect()
+                    }
                 };
                 for pair in bounds.windows(2) {
                     let (a, b) = (pair[0], pair[1]);
@@ -163,7 +165,7 @@ impl Patches {
 /// weighted elements is cut into: as many as its total weight over `max_elements`
 /// (rounded up, within a millionth so that pieces summing to a whole element count as
 /// one), each run ending where the running weight first reaches its share.
-fn weighted_runs(cell: &[(u64, u64, u32)], weights: &[f64], max_elements: usize) -> impl Iterator<Item = usize> {
+fn weighted_runs(cell: &[(u64, u64, u32)], weights: &[f64], max_elements: usize) -> Vec<usize> {
     let total: f64 = cell.iter().map(|k| weights[k.2 as usize]).sum();
     let runs = ((total / max_elements.max(1) as f64 - 1e-6).ceil() as usize).max(1);
     let mut bounds = vec![0];
@@ -177,7 +179,7 @@ fn weighted_runs(cell: &[(u64, u64, u32)], weights: &[f64], max_elements: usize)
     }
     bounds.push(cell.len());
     bounds.dedup();
-    bounds.into_iter()
+    bounds
 }
 
 /// A surface's grid frame: an origin, three axes (the first two in its plane when it
