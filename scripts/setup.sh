@@ -12,6 +12,17 @@
 # results to the bit, about a tenth faster (docs/performance.md, 2026-12-24).
 # Embree chooses its own instructions at run time either way.
 set -eu
+# Options first: a bad one changes nothing.
+packages="libembree-dev g++"
+for option in "$@"; do
+    case "$option" in
+        --tests) packages="$packages chromium" ;;
+        # OpenMPI (mpirun, and its headers for rsmpi) and libclang, with which rsmpi
+        # reads those headers: what `cargo build --features mpi` needs.
+        --mpi) packages="$packages libopenmpi-dev openmpi-bin libclang-dev" ;;
+        *) echo "espelho setup: unknown option $option (expected --tests or --mpi)" >&2; exit 2 ;;
+    esac
+done
 root="$(cd "$(dirname "$0")/.." && pwd)"
 config="$root/.cargo/config.toml"
 marker="# written by scripts/setup.sh"
@@ -32,16 +43,6 @@ if [ ! -e "$config" ] || grep -q "^$marker" "$config"; then
         rm -f "$config"
     fi
 fi
-packages="libembree-dev g++"
-for option in "$@"; do
-    case "$option" in
-        --tests) packages="$packages chromium" ;;
-        # OpenMPI (mpirun, and its headers for rsmpi) and libclang, with which rsmpi
-        # reads those headers: what `cargo build --features mpi` needs.
-        --mpi) packages="$packages libopenmpi-dev openmpi-bin libclang-dev" ;;
-        *) echo "espelho setup: unknown option $option (expected --tests or --mpi)" >&2; exit 2 ;;
-    esac
-done
 missing=""
 for p in $packages; do
     if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
