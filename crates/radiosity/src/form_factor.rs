@@ -310,7 +310,7 @@ pub struct Shooter {
     radius: f64,
     magnitude: f64,
     /// Each triangle's radiosity and their mean, per channel, when they differ
-    /// ([`Shooter::with_radiosities`]).
+    /// ([`Shooter::new_weighted`]).
     radiosities: Option<(Vec<[f64; 3]>, [f64; 3])>,
     /// A weighted patch's triangles in a tree ([`crate::moments`]): on a planar patch
     /// for the part their differing radiosities add, on a curved one for the whole.
@@ -443,8 +443,11 @@ impl Shooter {
         Shooter::build(vertices, corners, normals, planar, None)
     }
 
-    /// [`Shooter::new`] followed by [`Shooter::with_radiosities`], with the tree of
-    /// moments built once, for the weights. Precondition: one radiosity per triangle.
+    /// [`Shooter::new`] with triangle i holding the radiosity `radiosities[i]` (per
+    /// channel) where the patch shoots `mean`, their area-weighted mean:
+    /// [`Shooter::shot_from`] then sends each triangle's own (which may be negative:
+    /// overshooting leaves negative unshot radiosity). Precondition: one radiosity per
+    /// triangle.
     pub fn new_weighted(
         vertices: &[[u32; 3]],
         corners: &[[DVec3; 3]],
@@ -518,29 +521,18 @@ impl Shooter {
         }
     }
 
-    /// The patch with triangle i holding the radiosity `radiosities[i]` (per channel)
-    /// where the patch shoots `mean`, their area-weighted mean: [`Shooter::shot_from`]
-    /// then sends each triangle's own (which may be negative: overshooting leaves
-    /// negative unshot radiosity). Precondition: one radiosity per triangle.
-    pub fn with_radiosities(mut self, radiosities: Vec<[f64; 3]>, mean: [f64; 3]) -> Shooter {
-        let radiosities = Some((radiosities, mean));
-        self.tree = weighted_tree(&self.triangles, self.outline.is_some(), radiosities.as_ref());
-        self.radiosities = radiosities;
-        self
-    }
-
     /// The area-weighted centroid of the patch's triangles.
     pub fn centroid(&self) -> DVec3 {
         self.centroid
     }
 
     /// Each triangle's radiosity, per channel, when they hold their own
-    /// ([`Shooter::with_radiosities`]).
+    /// ([`Shooter::new_weighted`]).
     pub fn radiosities(&self) -> Option<&[[f64; 3]]> {
         self.radiosities.as_ref().map(|(b, _)| b.as_slice())
     }
 
-    /// Whether the triangles hold radiosities of their own ([`Shooter::with_radiosities`]).
+    /// Whether the triangles hold radiosities of their own ([`Shooter::new_weighted`]).
     pub fn weighted(&self) -> bool {
         self.radiosities.is_some()
     }
@@ -571,7 +563,7 @@ impl Shooter {
 
     /// The uniform factor [`Shooter::form_factor_from`] and, per channel, the
     /// radiosity the triangles send, Σ ΔBᵢ F(dA → Tᵢ) (zero unless
-    /// [`Shooter::with_radiosities`]). On a planar patch it is the mean times the
+    /// [`Shooter::new_weighted`]). On a planar patch it is the mean times the
     /// uniform factor by the outline, exact, plus Σ (ΔBᵢ − mean) F(dA → Tᵢ) with each
     /// triangle beyond [`CORRECTION_RATIO`] in the differential form; on a curved one
     /// the sum over its triangles, each beyond [`PATCH_FAR_FIELD_RATIO`] in that form.
@@ -902,8 +894,14 @@ mod tests {
         let power: f64 =
             raw.iter().zip(&corners).map(|(w, c)| w * 0.5 * (c[1] - c[0]).cross(c[2] - c[0]).length()).sum();
         let mean = power / area;
-        let patch = Shooter::new(&vertices, &corners, &normals, true)
-            .with_radiosities(raw.iter().map(|&b| [b; 3]).collect(), [mean; 3]);
+        let patch = Shooter::new_weighted(
+            &vertices,
+            &corners,
+            &normals,
+            true,
+            raw.iter().map(|&b| [b; 3]).collect(),
+            [mean; 3],
+        );
         let mut worst: f64 = 0.0;
         for (p, n) in probes() {
             let exact: f64 = corners.iter().zip(&raw).map(|(c, b)| b * point_to_triangle(p, n, c, normals[0])).sum();
