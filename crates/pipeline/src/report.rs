@@ -85,6 +85,8 @@ pub struct ReportFirstPass {
     pub rays_per_shot: f64,
     /// How the direct transfer's (receiver, shooter) pairs spent their rays, by the rule of `[solver] visibility`.
     pub visibility: VisibilityCounts,
+    /// Shots made into links and reused through them (`[solver] link_memory_mib`).
+    pub links: espelho_radiosity::LinkCounts,
     pub seconds: f64,
     /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
     pub mirrors: Option<MirrorReport>,

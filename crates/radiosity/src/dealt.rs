@@ -38,7 +38,7 @@ pub(crate) fn unoccluded_dealt(
     factors: &mut ShotFactors,
     grouping: Option<(&Grouping, &[[f64; 3]])>,
 ) -> f64 {
-    let ShotFactors { form_factors, sent, grouped } = factors;
+    let ShotFactors { form_factors, sent, grouped, .. } = factors;
     let own: Vec<(f64, u64)> = receivers
         .par_chunks(RANK_BLOCK)
         .zip(form_factors.par_chunks_mut(RANK_BLOCK))
@@ -50,7 +50,7 @@ pub(crate) fn unoccluded_dealt(
             let first = b * RANK_BLOCK;
             let grouping =
                 grouping.map(|(grouping, held)| Held { grouping, first, radiosity: &held[first..first + r.len()] });
-            unoccluded_parts(r, samples, f, s, grouping, g)
+            unoccluded_parts(r, samples, f, s, &mut [], grouping, g)
         })
         .collect();
     let power: Vec<f64> = own.iter().map(|p| p.0).collect();
@@ -74,7 +74,7 @@ pub(crate) fn shoot_dealt(
     task: &ShotTask,
     receipts: &mut Receipts,
 ) -> (u64, VisibilityCounts) {
-    let ShotFactors { form_factors, sent, grouped } = factors;
+    let ShotFactors { form_factors, sent, grouped, .. } = factors;
     let accumulation = task.accumulation;
     let (rays, c) = receivers
         .par_chunks(RANK_BLOCK)

@@ -4,7 +4,7 @@ use std::f64::consts::PI;
 
 use glam::DVec3;
 
-use crate::moments::{MomentTree, WEIGHTS};
+use crate::moments::{BucketTree, MomentTree, MAX_NODES, WEIGHTS};
 
 /// Below this ratio of a triangle's diameter to its distance the contour integral
 /// gives way to the differential form (see [`point_to_triangle`]).
@@ -315,6 +315,19 @@ pub struct Shooter {
     /// A weighted patch's triangles in a tree ([`crate::moments`]): on a planar patch
     /// for the part their differing radiosities add, on a curved one for the whole.
     tree: Option<MomentTree>,
+    /// A patch shot by its nodes ([`Shooter::new_nodes`]).
+    nodes: Option<Nodes>,
+}
+
+/// A patch shot by its nodes: each node of its [`BucketTree`] sends its triangles'
+/// mean radiosity (docs/method.md, "Links").
+#[derive(Debug, Clone)]
+struct Nodes {
+    tree: BucketTree,
+    /// Each node's radiosity, the area-weighted mean of its triangles', per channel.
+    radiosity: Vec<[f64; 3]>,
+    /// The patch's area-weighted mean radiosity, per channel.
+    mean: [f64; 3],
 }
 
 /// The boundary of a planar patch: the edges only one of its triangles uses, each
@@ -459,6 +472,107 @@ impl Shooter {
         Shooter::build(vertices, corners, normals, planar, Some((radiosities, mean)))
     }
 
+    /// [`Shooter::new`] for a patch of several triangles shot by its nodes (a
+    /// [`BucketTree`]): each node sends the area-weighted mean of `radiosities`
+    /// (per triangle, per channel) over its triangles, and
+    /// [`Shooter::shot_with_nodes`] gives each node's factor apart, for links
+    /// ([`crate::links`]). Precondition: at least two triangles, one radiosity each.
+    pub(crate) fn new_nodes(
+        vertices: &[[u32; 3]],
+        corners: &[[DVec3; 3]],
+        normals: &[DVec3],
+        planar: bool,
+        radiosities: &[[f64; 3]],
+    ) -> Shooter {
+        let mut shooter = Shooter::build(vertices, corners, normals, planar, None);
+        // The bucket tree sums a curved patch's uniform factor too.
+        shooter.tree = None;
+        let leaf_ratio = if shooter.outline.is_some() { CORRECTION_RATIO } else { PATCH_FAR_FIELD_RATIO };
+        let tree = BucketTree::new(&shooter.triangles, MOMENT_NODE_RATIO, leaf_ratio);
+        let mut sums = vec![([0.0f64; 3], 0.0f64); tree.count];
+        let mut total = [0.0f64; 3];
+        for ((t, &b), r) in shooter.triangles.iter().zip(&tree.bucket_of).zip(radiosities) {
+            let (sum, area) = &mut sums[b as usize];
+            for c in 0..3 {
+                sum[c] += r[c] * t.area;
+                total[c] += r[c] * t.area;
+            }
+            *area += t.area;
+        }
+        let radiosity = sums.iter().map(|(sum, area)| sum.map(|x| if *area > 0.0 { x / area } else { 0.0 })).collect();
+        let mean = total.map(|x| x / shooter.area);
+        shooter.nodes = Some(Nodes { tree, radiosity, mean });
+        shooter
+    }
+
+    /// A node shooter's nodes ([`Shooter::new_nodes`]): each one's centroid, vector
+    /// area Σ Aᵢ nᵢ, area and radiosity.
+    pub(crate) fn node_parts(&self) -> Option<Vec<(DVec3, DVec3, f64, [f64; 3])>> {
+        let nodes = self.nodes.as_ref()?;
+        let geometry = nodes.tree.node_geometry(&self.triangles);
+        Some(geometry.into_iter().zip(&nodes.radiosity).map(|((c, v, a), &r)| (c, v, a, r)).collect())
+    }
+
+    /// Which node each triangle is in, in the order they were given, and how many
+    /// nodes (one triangle: one node).
+    pub(crate) fn node_of_triangles(&self) -> (Vec<u8>, usize) {
+        match &self.nodes {
+            Some(nodes) => (nodes.tree.bucket_of.clone(), nodes.tree.count),
+            None => (vec![0; self.triangles.len()], 1),
+        }
+    }
+
+    /// [`Shooter::shot_from`] for a patch shot by its nodes, with each node's
+    /// unoccluded factor into `node_factors` (the rest zero): on a planar patch the
+    /// uniform factor by its outline, exact, and the mean plus Σₖ (ΔBₖ − mean) Fₖ; on
+    /// a curved one Σₖ Fₖ and Σₖ ΔBₖ Fₖ. A shooter not shot by nodes is one node.
+    pub(crate) fn shot_with_nodes(
+        &self,
+        point: DVec3,
+        normal: DVec3,
+        node_factors: &mut [f64; MAX_NODES],
+    ) -> (f64, [f64; 3]) {
+        let Some(nodes) = &self.nodes else {
+            let (f, sent) = self.shot_from(point, normal);
+            *node_factors = [0.0; MAX_NODES];
+            node_factors[0] = f;
+            return (f, sent);
+        };
+        if self.below_horizon(point, normal) {
+            *node_factors = [0.0; MAX_NODES];
+            return (0.0, [0.0; 3]);
+        }
+        match &self.outline {
+            Some(outline) => {
+                let uniform = self.uniform_by_outline(outline, point, normal);
+                if uniform == 0.0 {
+                    *node_factors = [0.0; MAX_NODES];
+                    return (0.0, [0.0; 3]);
+                }
+                nodes.tree.sum(point, normal, node_factors);
+                let mut sent = nodes.mean.map(|m| m * uniform);
+                for (f, r) in node_factors.iter().zip(&nodes.radiosity) {
+                    for c in 0..3 {
+                        sent[c] += (r[c] - nodes.mean[c]) * f;
+                    }
+                }
+                (uniform, sent)
+            }
+            None => {
+                nodes.tree.sum(point, normal, node_factors);
+                let mut sent = [0.0; 3];
+                let mut uniform = 0.0;
+                for (f, r) in node_factors.iter().zip(&nodes.radiosity) {
+                    uniform += f;
+                    for c in 0..3 {
+                        sent[c] += r[c] * f;
+                    }
+                }
+                (uniform, sent)
+            }
+        }
+    }
+
     fn build(
         vertices: &[[u32; 3]],
         corners: &[[DVec3; 3]],
@@ -518,6 +632,7 @@ impl Shooter {
             magnitude,
             radiosities,
             tree,
+            nodes: None,
         }
     }
 
@@ -534,7 +649,7 @@ impl Shooter {
 
     /// Whether the triangles hold radiosities of their own ([`Shooter::new_weighted`]).
     pub fn weighted(&self) -> bool {
-        self.radiosities.is_some()
+        self.radiosities.is_some() || self.nodes.is_some()
     }
 
     /// The unoccluded form factor from a differential area at `point` with unit
@@ -552,6 +667,9 @@ impl Shooter {
             // An element alone: exact, as it always was.
             return triangle.form_factor_from(point, normal);
         }
+        if let (None, Some(_)) = (&self.outline, &self.nodes) {
+            return self.shot_with_nodes(point, normal, &mut [0.0; MAX_NODES]).0;
+        }
         match (&self.outline, &self.tree) {
             (Some(outline), _) => self.uniform_by_outline(outline, point, normal),
             (None, Some(tree)) => tree.sum(point, normal)[0],
@@ -568,6 +686,9 @@ impl Shooter {
     /// triangle beyond [`CORRECTION_RATIO`] in the differential form; on a curved one
     /// the sum over its triangles, each beyond [`PATCH_FAR_FIELD_RATIO`] in that form.
     pub fn shot_from(&self, point: DVec3, normal: DVec3) -> (f64, [f64; 3]) {
+        if self.nodes.is_some() {
+            return self.shot_with_nodes(point, normal, &mut [0.0; MAX_NODES]);
+        }
         let Some((radiosities, mean)) = &self.radiosities else {
             return (self.form_factor_from(point, normal), [0.0; 3]);
         };

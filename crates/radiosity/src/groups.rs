@@ -48,6 +48,7 @@
 
 use glam::DVec3;
 
+use crate::moments::MAX_NODES;
 use crate::receivers::Receiver;
 
 /// Consecutive receivers per group: one task's run of a shot ([`crate::shoot`]).
@@ -130,6 +131,8 @@ struct FarNode {
     vector_area: DVec3,
     /// The run's area-weighted mean radiosity, per channel (for a weighted shooter).
     radiosity: [f64; 3],
+    /// The shooter's node it is part of, for links ([`crate::links`]).
+    node: u8,
 }
 
 /// A shooter as a receiver far from it sees it: up to four nodes, each a quarter of
@@ -165,6 +168,7 @@ impl FarShooter {
                     centroid: (t[0] + t[1] + t[2]) / 3.0,
                     vector_area: normals[0] * quarter,
                     radiosity,
+                    node: 0,
                 });
             }
         } else {
@@ -189,12 +193,55 @@ impl FarShooter {
                         centroid: centroid / area,
                         vector_area,
                         radiosity: radiosity.map(|x| x / area),
+                        node: k as u8,
                     });
                 }
             }
         }
         let radius = corners.iter().flatten().map(|c| c.distance(centre)).fold(0.0, f64::max);
         FarShooter { nodes, centre, radius }
+    }
+
+    /// The far-field form of a patch shot by its nodes ([`crate::form_factor::Shooter::node_parts`]): one
+    /// node each (centroid, vector area, area, radiosity), centred on `centre`, with
+    /// the sphere about it holding `corners`.
+    pub(crate) fn of_nodes(
+        centre: DVec3,
+        corners: &[[DVec3; 3]],
+        parts: &[(DVec3, DVec3, f64, [f64; 3])],
+    ) -> FarShooter {
+        let nodes = (parts.iter().enumerate())
+            .filter(|(_, part)| part.2 > 0.0)
+            .map(|(k, &(centroid, vector_area, _, radiosity))| FarNode {
+                centroid,
+                vector_area,
+                radiosity,
+                node: k as u8,
+            })
+            .collect();
+        let radius = corners.iter().flatten().map(|c| c.distance(centre)).fold(0.0, f64::max);
+        FarShooter { nodes, centre, radius }
+    }
+
+    /// [`FarShooter::shot_from`] with each of the shooter's nodes' factors apart, into
+    /// `node_factors` (for links, [`crate::links`]).
+    pub(crate) fn shot_with_nodes(
+        &self,
+        point: DVec3,
+        normal: DVec3,
+        node_factors: &mut [f64; MAX_NODES],
+    ) -> (f64, [f64; 3]) {
+        *node_factors = [0.0; MAX_NODES];
+        let (mut f, mut sent) = (0.0, [0.0; 3]);
+        for n in &self.nodes {
+            let g = node_form_factor(point, normal, n.centroid, n.vector_area);
+            f += g;
+            node_factors[n.node as usize] += g;
+            for (s, b) in sent.iter_mut().zip(n.radiosity) {
+                *s += b * g;
+            }
+        }
+        (f, sent)
     }
 
     /// The unoccluded form factor from a differential area at `point` with unit

@@ -321,20 +321,182 @@ impl Moments {
         let inv = 1.0 / (PI * r2 * r2);
         let inv_r2 = 1.0 / r2;
         for (w, s) in sum.iter_mut().enumerate() {
-            let p = &self.second[w];
-            let monopole = -height * to.dot(self.first[w]);
-            let trace = p.x_axis.x + p.y_axis.y + p.z_axis.z;
-            let dipole = -to.dot(*p * normal) - trace * height + 4.0 * height * to.dot(*p * to) * inv_r2;
-            // T = Σⱼ tⱼ Mⱼ, t the offset `to`.
-            let m = &self.third[w];
-            let t = m[0] * to.x + m[1] * to.y + m[2] * to.z;
-            let tt = t * to;
-            let rows = self.third_rows[w];
-            let quadrupole = -rows.dot(normal)
-                + 4.0 * inv_r2 * (normal.dot(tt) + height * rows.dot(to))
-                + height * inv_r2 * (2.0 * (t.x_axis.x + t.y_axis.y + t.z_axis.z) - 12.0 * inv_r2 * to.dot(tt));
-            *s += (monopole + dipole + quadrupole) * inv;
+            *s += self.term(w, to, height, inv_r2, normal) * inv;
         }
+    }
+
+    /// Weight `w`'s monopole, dipole and quadrupole at `to` (see [`Moments::add`]),
+    /// before the factor 1/(π r⁴).
+    #[inline]
+    fn term(&self, w: usize, to: DVec3, height: f64, inv_r2: f64, normal: DVec3) -> f64 {
+        let p = &self.second[w];
+        let monopole = -height * to.dot(self.first[w]);
+        let trace = p.x_axis.x + p.y_axis.y + p.z_axis.z;
+        let dipole = -to.dot(*p * normal) - trace * height + 4.0 * height * to.dot(*p * to) * inv_r2;
+        // T = Σⱼ tⱼ Mⱼ, t the offset `to`.
+        let m = &self.third[w];
+        let t = m[0] * to.x + m[1] * to.y + m[2] * to.z;
+        let tt = t * to;
+        let rows = self.third_rows[w];
+        let quadrupole = -rows.dot(normal)
+            + 4.0 * inv_r2 * (normal.dot(tt) + height * rows.dot(to))
+            + height * inv_r2 * (2.0 * (t.x_axis.x + t.y_axis.y + t.z_axis.z) - 12.0 * inv_r2 * to.dot(tt));
+        monopole + dipole + quadrupole
+    }
+}
+
+/// Most nodes of a linked patch ([`BucketTree`]).
+pub const MAX_NODES: usize = 16;
+
+/// A bucket that is not one: a tree node whose triangles lie in several.
+const MIXED: u8 = u8::MAX;
+
+/// A patch's triangles in a [`MomentTree`] of uniform weight, cut into at most
+/// [`MAX_NODES`] *nodes* (buckets) whose factors it sums apart: each triangle its own
+/// node when there are at most [`MAX_NODES`] of them, else the subtrees four levels
+/// below the root (or the leaves above that level). A link of a patch to a receiver
+/// keeps one factor per node ([`crate::links`]).
+#[derive(Debug, Clone)]
+pub(crate) struct BucketTree {
+    tree: MomentTree,
+    /// Each tree node's bucket, or [`MIXED`].
+    node_bucket: Vec<u8>,
+    /// Each triangle's bucket, in the tree's leaf order.
+    leaf_bucket: Vec<u8>,
+    /// Each triangle's bucket, in the order the triangles were given.
+    pub(crate) bucket_of: Vec<u8>,
+    /// How many buckets.
+    pub(crate) count: usize,
+}
+
+/// Depth below the root of a [`BucketTree`]'s nodes, for patches of more than
+/// [`MAX_NODES`] triangles: 2⁴ subtrees.
+const BUCKET_DEPTH: u32 = 4;
+const _: () = assert!(1 << BUCKET_DEPTH == MAX_NODES);
+
+impl BucketTree {
+    /// The tree of `triangles`, of weight one each, taking nodes by their moments within
+    /// `node_ratio` and leaves' triangles at `leaf_ratio`, as [`MomentTree::new`].
+    /// Precondition: at least one triangle.
+    pub(crate) fn new(triangles: &[Triangle], node_ratio: f64, leaf_ratio: f64) -> BucketTree {
+        let weights = vec![[1.0, 0.0, 0.0, 0.0]; triangles.len()];
+        let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
+        let capacity = 2 * triangles.len().div_ceil(LEAF_TRIANGLES);
+        let mut tree = MomentTree {
+            nodes: Vec::with_capacity(capacity),
+            moments: Vec::with_capacity(capacity),
+            triangles: Vec::new(),
+            weights,
+            node_ratio,
+            leaf_ratio,
+        };
+        let count = order.len();
+        tree.build(triangles, &mut order, 0, count);
+        tree.triangles = order.iter().map(|&i| triangles[i as usize]).collect();
+        tree.weights = vec![[1.0, 0.0, 0.0, 0.0]; count];
+        let mut node_bucket = vec![MIXED; tree.nodes.len()];
+        let mut leaf_bucket = vec![MIXED; count];
+        let mut buckets = 0usize;
+        if count <= MAX_NODES {
+            for (slot, &i) in order.iter().enumerate() {
+                leaf_bucket[slot] = i as u8;
+            }
+            buckets = count;
+        } else {
+            // Depth first from the root: the first node at the bucket depth, or a leaf
+            // above it, starts a bucket that holds its whole subtree.
+            let mut stack = vec![(0u32, 0u32, MIXED)];
+            while let Some((index, depth, bucket)) = stack.pop() {
+                let bucket = if bucket == MIXED
+                    && (depth == BUCKET_DEPTH || matches!(tree.nodes[index as usize].children, Children::Leaf(..)))
+                {
+                    buckets += 1;
+                    (buckets - 1) as u8
+                } else {
+                    bucket
+                };
+                node_bucket[index as usize] = bucket;
+                match tree.nodes[index as usize].children {
+                    Children::Leaf(start, end) => {
+                        for b in &mut leaf_bucket[start as usize..end as usize] {
+                            *b = bucket;
+                        }
+                    }
+                    Children::Inner(left, right) => {
+                        stack.push((right, depth + 1, bucket));
+                        stack.push((left, depth + 1, bucket));
+                    }
+                }
+            }
+        }
+        let mut bucket_of = vec![0u8; count];
+        for (slot, &i) in order.iter().enumerate() {
+            bucket_of[i as usize] = leaf_bucket[slot];
+        }
+        BucketTree { tree, node_bucket, leaf_bucket, bucket_of, count: buckets }
+    }
+
+    /// F(dA → node k) for every node k from a differential area at `point` with unit
+    /// `normal`, into `out[k]` (the rest of `out` zero): as [`MomentTree::sum`] with a
+    /// weight of one, but a tree node is taken by its moments only within one node.
+    pub(crate) fn sum(&self, point: DVec3, normal: DVec3, out: &mut [f64; MAX_NODES]) {
+        *out = [0.0; MAX_NODES];
+        let tree = &self.tree;
+        let mut stack = [0u32; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let index = stack[top] as usize;
+            let node = &tree.nodes[index];
+            let to = node.centre - point;
+            let height = to.dot(normal);
+            if height < -(1.0 + 1e-9) * node.radius {
+                continue;
+            }
+            let r2 = to.length_squared();
+            let facing = node.facing(-to, r2);
+            if facing == Facing::Away {
+                continue;
+            }
+            let bucket = self.node_bucket[index];
+            let far = 4.0 * node.radius * node.radius < tree.node_ratio * tree.node_ratio * r2;
+            if bucket != MIXED && far && facing == Facing::Towards && height > node.radius {
+                let inv_r2 = 1.0 / r2;
+                out[bucket as usize] += tree.moments[index].term(0, to, height, inv_r2, normal) / (PI * r2 * r2);
+                continue;
+            }
+            match node.children {
+                Children::Leaf(start, end) => {
+                    let range = start as usize..end as usize;
+                    for (t, &b) in tree.triangles[range.clone()].iter().zip(&self.leaf_bucket[range]) {
+                        out[b as usize] += t.form_factor_within(point, normal, tree.leaf_ratio);
+                    }
+                }
+                Children::Inner(left, right) => {
+                    stack[top] = right;
+                    stack[top + 1] = left;
+                    top += 2;
+                }
+            }
+        }
+    }
+
+    /// Each node's area-weighted centroid, vector area Σ Aᵢ nᵢ and area, from the
+    /// patch's `triangles` in their given order.
+    pub(crate) fn node_geometry(&self, triangles: &[Triangle]) -> Vec<(DVec3, DVec3, f64)> {
+        let mut out = vec![(DVec3::ZERO, DVec3::ZERO, 0.0); self.count];
+        for (t, &b) in triangles.iter().zip(&self.bucket_of) {
+            let node = &mut out[b as usize];
+            node.0 += t.centroid * t.area;
+            node.1 += t.normal * t.area;
+            node.2 += t.area;
+        }
+        for node in &mut out {
+            if node.2 > 0.0 {
+                node.0 /= node.2;
+            }
+        }
+        out
     }
 }
 

@@ -598,6 +598,7 @@ fn remake(
         per_element: settings.samples,
         // Re-gathered receivers hold nothing yet: none is faint.
         faint_tolerance: 0.0,
+        whole_groups: true,
     };
     let mut receipts = Receipts { gains: vec![[0.0; 3]; n], radiosity: vec![[0.0; 3]; n], direct: Vec::new() };
     // Every receiver one by one, as `unoccluded` made them.

@@ -37,6 +37,9 @@ pub struct SolverSettings {
     /// Let a group of receivers take a shot as one when it adds at most this fraction of what each holds (0: never)
     #[arg(long, default_value_t = SolverSettings::default().group_tolerance)]
     pub group_tolerance: f64,
+    /// Keep each patch's shot to every receiver in up to this many MiB of links, for its later shots to reuse (0: none; patches then shoot by their triangles)
+    #[arg(long, default_value_t = SolverSettings::default().link_memory_mib)]
+    pub link_memory_mib: u32,
     /// Show the first pass with the ambient term of what is left unshot added (CCWG88)
     #[arg(long)]
     pub ambient: bool,
@@ -68,6 +71,7 @@ impl Default for SolverSettings {
             mirror_depth: 8,
             overshoot: false,
             group_tolerance: 0.05,
+            link_memory_mib: 2048,
             ambient: false,
             seed: 0,
             accumulation: Accumulation::F64,

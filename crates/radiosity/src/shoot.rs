@@ -13,6 +13,7 @@ use std::sync::{Mutex, PoisonError};
 
 use crate::form_factor::{vertex_gain, Shooter, Triangle};
 use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS};
+use crate::moments::MAX_NODES;
 use crate::receivers::{Receipts, Receiver};
 use crate::region::two_phases;
 use crate::sampling;
@@ -96,6 +97,19 @@ impl ShotSamples {
         let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
         // Planar when every element faces the same way (a planar surface gives them its normal).
         let planar = element_normals.iter().all(|&n| n == element_normals[0]);
+        if settings.link_memory_mib > 0 {
+            // Shot by its nodes, each sending its elements' mean, so that every shot of
+            // the patch, made or reused from its links, takes one kernel (crate::links).
+            let held = match radiosities {
+                Some((b, _)) => b,
+                None => vec![[0, 1, 2].map(|c| unshot[elements[0] as usize][c] + extra[c]); elements.len()],
+            };
+            let shooter = Shooter::new_nodes(&vertices, &corners, &element_normals, planar, &held);
+            let parts = shooter.node_parts().expect("a node shooter has nodes");
+            let far = FarShooter::of_nodes(shooter.centroid(), &corners, &parts);
+            let surface = mesh.elements[elements[0] as usize].surface;
+            return ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface };
+        }
         let shooter = match radiosities {
             Some((b, mean)) => Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b, mean),
             None => Shooter::new(&vertices, &corners, &element_normals, planar),
@@ -242,6 +256,10 @@ pub(crate) struct ShotTask<'s> {
     /// ([`crate::groups`]): the grouping tolerance when the shot may be grouped, else
     /// zero.
     pub(crate) faint_tolerance: f64,
+    /// Whether a group the shot is faint for may take it as one from its probes: not
+    /// when the shot makes links, which would keep the probes' one visibility for the
+    /// group through every later shot of the patch ([`crate::links`]).
+    pub(crate) whole_groups: bool,
 }
 
 /// Scratch space a worker thread reuses from chunk to chunk and shot to shot.
@@ -276,7 +294,7 @@ pub(crate) fn unoccluded(
     sent: &mut [[f64; 3]],
 ) -> f64 {
     let mut grouped = vec![GroupShot::One; receivers.len().div_ceil(GROUP_RECEIVERS)];
-    unoccluded_grouped(receivers, samples, form_factors, sent, None, &mut grouped)
+    unoccluded_grouped(receivers, samples, form_factors, sent, &mut [], None, &mut grouped)
 }
 
 /// [`unoccluded`] with the groups of `grouping` that may receive the shot as one
@@ -289,11 +307,12 @@ pub(crate) fn unoccluded_grouped(
     samples: &ShotSamples,
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
+    nodes: &mut [NodeFactors],
     grouping: Option<(&Grouping, &[[f64; 3]])>,
     grouped: &mut [GroupShot],
 ) -> f64 {
     let grouping = grouping.map(|(g, held)| Held { grouping: g, first: 0, radiosity: held });
-    share_scale(unoccluded_parts(receivers, samples, form_factors, sent, grouping, grouped))
+    share_scale(unoccluded_parts(receivers, samples, form_factors, sent, nodes, grouping, grouped))
 }
 
 /// A [`Grouping`] over a run of receivers: the index of the first of them among
@@ -320,17 +339,34 @@ impl<'a> Held<'a> {
 pub(crate) struct ShotFactors {
     pub(crate) form_factors: Vec<f64>,
     pub(crate) sent: Vec<[f64; 3]>,
+    /// Each receiver's unoccluded factor to each node of the shooter, for links
+    /// ([`crate::links`]); empty when the shots keep none.
+    pub(crate) nodes: Vec<NodeFactors>,
     pub(crate) grouped: Vec<GroupShot>,
 }
 
+/// A receiver's unoccluded factor to each node of a shooter ([`crate::links`]).
+pub(crate) type NodeFactors = [f32; MAX_NODES];
+
 impl ShotFactors {
-    /// Buffers for `receivers` receivers.
-    pub(crate) fn new(receivers: usize) -> ShotFactors {
+    /// Buffers for `receivers` receivers, with their factors by node when `links`.
+    pub(crate) fn new(receivers: usize, links: bool) -> ShotFactors {
         ShotFactors {
             form_factors: vec![0.0; receivers],
             sent: vec![[0.0; 3]; receivers],
+            nodes: if links { vec![[0.0; MAX_NODES]; receivers] } else { Vec::new() },
             grouped: vec![GroupShot::One; receivers.div_ceil(GROUP_RECEIVERS)],
         }
+    }
+}
+
+/// `nodes` in runs of `size` receivers, `count` of them, or `count` empty runs when
+/// `nodes` is empty (the shot keeps no factors by node).
+fn node_runs(nodes: &mut [NodeFactors], size: usize, count: usize) -> Vec<&mut [NodeFactors]> {
+    if nodes.is_empty() {
+        (0..count).map(|_| <&mut [NodeFactors]>::default()).collect()
+    } else {
+        nodes.chunks_mut(size).collect()
     }
 }
 
@@ -365,21 +401,24 @@ pub(crate) fn unoccluded_parts(
     samples: &ShotSamples,
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
+    nodes: &mut [NodeFactors],
     grouping: Option<Held>,
     grouped: &mut [GroupShot],
 ) -> Vec<(f64, u64)> {
     debug_assert!(grouping.is_none_or(|held| held.first % GROUP_RECEIVERS == 0));
     debug_assert_eq!(grouped.len(), receivers.len().div_ceil(GROUP_RECEIVERS));
+    let node_chunks = node_runs(nodes, UNOCCLUDED_CHUNK, receivers.len().div_ceil(UNOCCLUDED_CHUNK));
     receivers
         .par_chunks(UNOCCLUDED_CHUNK)
         .zip(form_factors.par_chunks_mut(UNOCCLUDED_CHUNK))
         .zip(sent.par_chunks_mut(UNOCCLUDED_CHUNK))
+        .zip(node_chunks)
         .zip(grouped.par_chunks_mut(UNOCCLUDED_CHUNK / GROUP_RECEIVERS))
         .enumerate()
         .with_max_len(1)
-        .map(|(chunk_index, (((chunk, out), out_sent), flags))| {
+        .map(|(chunk_index, ((((chunk, out), out_sent), out_nodes), flags))| {
             let grouping = grouping.map(|held| held.part(chunk_index * UNOCCLUDED_CHUNK, chunk.len()));
-            unoccluded_chunk(samples, chunk, out, out_sent, flags, grouping)
+            unoccluded_chunk(samples, chunk, out, out_sent, out_nodes, flags, grouping)
         })
         .collect()
 }
@@ -391,16 +430,18 @@ fn unoccluded_chunk(
     receivers: &[Receiver],
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
+    nodes: &mut [NodeFactors],
     flags: &mut [GroupShot],
     grouping: Option<Held>,
 ) -> (f64, u64) {
     let (mut power, mut seen) = (0.0, 0);
     let groups = receivers.chunks(GROUP_RECEIVERS).zip(form_factors.chunks_mut(GROUP_RECEIVERS));
-    for (k, ((group, f), b)) in groups.zip(sent.chunks_mut(GROUP_RECEIVERS)).enumerate() {
+    let node_groups = node_runs(nodes, GROUP_RECEIVERS, receivers.len().div_ceil(GROUP_RECEIVERS));
+    for (k, (((group, f), b), n)) in groups.zip(sent.chunks_mut(GROUP_RECEIVERS)).zip(node_groups).enumerate() {
         flags[k] = match grouping {
-            Some(held) => group_unoccluded(held.part(k * GROUP_RECEIVERS, group.len()), samples, group, f, b),
+            Some(held) => group_unoccluded(held.part(k * GROUP_RECEIVERS, group.len()), samples, group, f, b, n),
             None => {
-                exact_unoccluded(samples, group, f, b);
+                exact_unoccluded(samples, group, f, b, n);
                 GroupShot::One
             }
         };
@@ -415,7 +456,25 @@ fn unoccluded_chunk(
 }
 
 /// The exact unoccluded factors (and radiosities sent, for a weighted shooter) of `receivers`.
-fn exact_unoccluded(samples: &ShotSamples, receivers: &[Receiver], form_factors: &mut [f64], sent: &mut [[f64; 3]]) {
+fn exact_unoccluded(
+    samples: &ShotSamples,
+    receivers: &[Receiver],
+    form_factors: &mut [f64],
+    sent: &mut [[f64; 3]],
+    nodes: &mut [NodeFactors],
+) {
+    if !nodes.is_empty() {
+        for (((r, f), b), n) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).zip(nodes) {
+            let mut by_node = [0.0; MAX_NODES];
+            (*f, *b) = if samples.lights(r) {
+                samples.shooter.shot_with_nodes(r.point.position, r.point.normal, &mut by_node)
+            } else {
+                (0.0, [0.0; 3])
+            };
+            *n = by_node.map(|x| x as f32);
+        }
+        return;
+    }
     for ((r, f), b) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()) {
         (*f, *b) = if samples.lights(r) {
             samples.shooter.shot_from(r.point.position, r.point.normal)
@@ -440,22 +499,40 @@ fn group_unoccluded(
     receivers: &[Receiver],
     form_factors: &mut [f64],
     sent: &mut [[f64; 3]],
+    nodes: &mut [NodeFactors],
 ) -> GroupShot {
     let weighted = samples.shooter.weighted();
     let grouping = held.grouping;
     let far = grouping.groups.far(held.first / GROUP_RECEIVERS, &samples.far);
     let (mut seen, mut all_faint) = (false, true);
+    let by_nodes = !nodes.is_empty();
     for (i, ((r, f), b)) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).enumerate() {
+        let mut by_node = [0.0; MAX_NODES];
         if !samples.lights(r) {
             (*f, *b) = (0.0, [0.0; 3]);
+            if by_nodes {
+                nodes[i] = [0.0; MAX_NODES];
+            }
             continue;
         }
         // From a shooter of uniform radiosity either form sends zero beside its factor.
         let (p, n) = (r.point.position, r.point.normal);
-        (*f, *b) = if far { samples.far.shot_from(p, n) } else { samples.shooter.shot_from(p, n) };
+        (*f, *b) = match (far, by_nodes) {
+            (true, false) => samples.far.shot_from(p, n),
+            (false, false) => samples.shooter.shot_from(p, n),
+            (true, true) => samples.far.shot_with_nodes(p, n, &mut by_node),
+            (false, true) => samples.shooter.shot_with_nodes(p, n, &mut by_node),
+        };
         let faint = *f > 0.0 && is_faint(r, weighted, grouping.shot, grouping.tolerance, *f, *b, held.radiosity[i]);
         if far && !faint {
-            (*f, *b) = samples.shooter.shot_from(p, n);
+            (*f, *b) = if by_nodes {
+                samples.shooter.shot_with_nodes(p, n, &mut by_node)
+            } else {
+                samples.shooter.shot_from(p, n)
+            };
+        }
+        if by_nodes {
+            nodes[i] = by_node.map(|x| x as f32);
         }
         if *f > 0.0 {
             seen = true;
@@ -526,6 +603,7 @@ struct FusedChunk<'c> {
     receivers: &'c [Receiver],
     form_factors: &'c mut [f64],
     sent: &'c mut [[f64; 3]],
+    nodes: &'c mut [NodeFactors],
     how: &'c mut GroupShot,
     gains: &'c mut [[f64; 3]],
     radiosity: &'c mut [[f64; 3]],
@@ -554,23 +632,25 @@ pub(crate) fn unoccluded_and_shoot(
     receipts: &mut Receipts,
 ) -> (f64, u64, VisibilityCounts) {
     if receivers.len() > FUSED_MAX_RECEIVERS {
-        let ShotFactors { form_factors, sent, grouped } = factors;
+        let ShotFactors { form_factors, sent, nodes, grouped } = factors;
         let held = grouping.map(|g| (g, receipts.radiosity.as_slice()));
-        let share_scale = unoccluded_grouped(receivers, task.samples, form_factors, sent, held, grouped);
+        let share_scale = unoccluded_grouped(receivers, task.samples, form_factors, sent, nodes, held, grouped);
         let task = ShotTask { share_scale, ..*task };
         let (rays, counts) = shoot(receivers, form_factors, sent, grouped, &task, receipts);
         return (share_scale, rays, counts);
     }
-    let ShotFactors { form_factors, sent, grouped } = factors;
+    let ShotFactors { form_factors, sent, nodes, grouped } = factors;
+    let node_chunks = node_runs(nodes, CHUNK_RECEIVERS, receivers.len().div_ceil(CHUNK_RECEIVERS));
     let chunks: Vec<Mutex<FusedChunk>> = receivers
         .chunks(CHUNK_RECEIVERS)
         .zip(form_factors.chunks_mut(CHUNK_RECEIVERS))
         .zip(sent.chunks_mut(CHUNK_RECEIVERS))
+        .zip(node_chunks)
         .zip(grouped.iter_mut())
         .zip(receipts.gains.chunks_mut(CHUNK_RECEIVERS))
         .zip(receipts.radiosity.chunks_mut(CHUNK_RECEIVERS))
-        .map(|(((((receivers, form_factors), sent), how), gains), radiosity)| {
-            Mutex::new(FusedChunk { receivers, form_factors, sent, how, gains, radiosity, part: (0.0, 0) })
+        .map(|((((((receivers, form_factors), sent), nodes), how), gains), radiosity)| {
+            Mutex::new(FusedChunk { receivers, form_factors, sent, nodes, how, gains, radiosity, part: (0.0, 0) })
         })
         .collect();
     // Each chunk is taken by one worker at a time: its lock is never contended.
@@ -579,7 +659,15 @@ pub(crate) fn unoccluded_and_shoot(
         let mut chunk = lock(i);
         let c = &mut *chunk;
         let held = grouping.map(|grouping| Held { grouping, first: i * CHUNK_RECEIVERS, radiosity: c.radiosity });
-        c.part = unoccluded_chunk(task.samples, c.receivers, c.form_factors, c.sent, std::slice::from_mut(c.how), held);
+        c.part = unoccluded_chunk(
+            task.samples,
+            c.receivers,
+            c.form_factors,
+            c.sent,
+            c.nodes,
+            std::slice::from_mut(c.how),
+            held,
+        );
     };
     let scale = || share_scale((0..chunks.len()).map(|i| lock(i).part));
     let shot = |i: usize, &share_scale: &f64| {
@@ -614,7 +702,7 @@ fn shoot_task(
             Ok(buffers) => &mut **buffers,
             Err(_) => &mut fresh,
         };
-        let whole = how == GroupShot::Whole;
+        let whole = how == GroupShot::Whole && task.whole_groups;
         let mut probed = 0;
         if whole {
             match shoot_group(task, receivers, form_factors, sent, buffers, gains, radiosity) {

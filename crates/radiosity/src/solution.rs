@@ -41,7 +41,33 @@ pub struct SolverStats {
     pub mirror_rays: u64,
     /// How the direct shots' visibility rays were spent.
     pub visibility: VisibilityCounts,
+    /// Shots made into links and shots reused through them ([`LinkCounts`]).
+    pub links: LinkCounts,
     pub seconds: f64,
+}
+
+/// What the first pass's links did (docs/method.md, "Links").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct LinkCounts {
+    /// Shots whose links were kept, and shots reused through kept links (no factors, no rays).
+    pub made: u64,
+    pub reused: u64,
+    /// Links dropped to stay within `[solver] link_memory_mib`, and the most bytes held at once.
+    pub dropped: u64,
+    pub peak_bytes: u64,
+    /// Seconds spent in the shots reused through links.
+    pub reused_seconds: f64,
+}
+
+impl LinkCounts {
+    /// Adds `other`'s counts (the peak: the larger).
+    pub fn add(&mut self, other: &LinkCounts) {
+        self.made += other.made;
+        self.reused += other.reused;
+        self.dropped += other.dropped;
+        self.peak_bytes = self.peak_bytes.max(other.peak_bytes);
+        self.reused_seconds += other.reused_seconds;
+    }
 }
 
 /// The solved radiosity.

@@ -12,8 +12,9 @@ use crate::ambient::{with_ambient, Ambient};
 use crate::awake;
 use crate::dealt::{shoot_dealt, unoccluded_dealt};
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
-use crate::gather::{patch_unshot, Gather};
+use crate::gather::{patch_power, patch_unshot, Gather};
 use crate::groups::Groups;
+use crate::links::{Link, Links};
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
@@ -217,7 +218,17 @@ impl<'a> Solver<'a> {
         } = state;
         let emitted = *emitted;
         // Each shot's unoccluded factors, receiver by receiver, and how each group takes it.
-        let mut factors = ShotFactors::new(receivers.list.len());
+        // Links are kept where every shot is made here, in one process, and its
+        // factors are not recorded for refinement (crate::links).
+        let linking = self.settings.link_memory_mib > 0
+            && log.is_none()
+            && self.mirrors.is_none()
+            && self.ranks.size() == 1
+            && !self.settings.overshoot;
+        let mut links = linking
+            .then(|| Links::new(self.settings.link_memory_mib))
+            .filter(|_| std::env::var("ESPELHO_NOREUSE").is_err());
+        let mut factors = ShotFactors::new(receivers.list.len(), linking);
         let mirror_context = MirrorContext {
             mesh,
             receivers,
@@ -270,121 +281,169 @@ impl<'a> Solver<'a> {
             }
             let patch = mesh.patches.elements_of(best);
             let patch_area = mesh.patches.area[best];
-            if self.settings.overshoot {
-                // The fraction of the power shot so far that diffuse elements received.
-                let fraction =
-                    [0, 1, 2].map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
-                *ambient = self.ambient.with_capture(mesh, unshot, fraction, OVERSHOOT_MAX_FACTOR);
-            }
-            // What overshooting adds to every element of the patch (zero otherwise).
-            let extra =
-                if self.settings.overshoot { overshoot_radiosity(mesh, patch[0] as usize, *ambient) } else { [0.0; 3] };
-            let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots);
-            // What each element of the patch holds to shoot, for mirror transport.
-            let held: Vec<[f64; 3]> = if self.mirrors.is_some() && patch.len() > 1 {
-                patch.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect()
-            } else {
-                Vec::new()
+            let reused = match links.as_mut().filter(|_| !emission_left[best]) {
+                Some(links) => match links.take(best, stats.shots, patch_power(mesh, unshot, best, [0.0; 3])) {
+                    Some(link) => {
+                        let timer = Instant::now();
+                        link.shoot(mesh, patch, unshot, &receivers.list, &mut receipts, self.settings.accumulation);
+                        let shot_radiosity = take_patch(mesh, unshot, best);
+                        for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
+                            *total += b * patch_area;
+                        }
+                        if !unshot_emission.is_empty() {
+                            take_patch(mesh, unshot_emission, best);
+                        }
+                        links.counts.reused_seconds += timer.elapsed().as_secs_f64();
+                        true
+                    }
+                    None => false,
+                },
+                None => false,
             };
-            let mut shot_radiosity = take_patch(mesh, unshot, best);
-            if self.settings.overshoot {
-                for c in 0..3 {
-                    shot_radiosity[c] += extra[c];
+            if !reused {
+                if self.settings.overshoot {
+                    // The fraction of the power shot so far that diffuse elements received.
+                    let fraction =
+                        [0, 1, 2]
+                            .map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
+                    *ambient = self.ambient.with_capture(mesh, unshot, fraction, OVERSHOOT_MAX_FACTOR);
                 }
-                for &e in patch {
-                    unshot[e as usize] = extra.map(|x| -x);
+                // What overshooting adds to every element of the patch (zero otherwise).
+                let extra = if self.settings.overshoot {
+                    overshoot_radiosity(mesh, patch[0] as usize, *ambient)
+                } else {
+                    [0.0; 3]
+                };
+                let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots);
+                // What each element of the patch holds to shoot, for mirror transport.
+                let held: Vec<[f64; 3]> = if self.mirrors.is_some() && patch.len() > 1 {
+                    patch.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect()
+                } else {
+                    Vec::new()
+                };
+                let mut shot_radiosity = take_patch(mesh, unshot, best);
+                if self.settings.overshoot {
+                    for c in 0..3 {
+                        shot_radiosity[c] += extra[c];
+                    }
+                    for &e in patch {
+                        unshot[e as usize] = extra.map(|x| -x);
+                    }
                 }
-            }
-            for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
-                *total += b * patch_area;
-            }
-            let emission = if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, unshot_emission, best) };
-            // Groups of receivers may take a faint shot as one, unless every receiver
-            // is to take every sample, or the shooter still holds its emission (its
-            // first shot: direct light keeps its exact factors and shadows).
-            let emits = std::mem::take(&mut emission_left[best]);
-            let grouping =
-                (self.settings.group_tolerance > 0.0 && self.settings.visibility == VisibilityMode::Adaptive && !emits)
+                for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
+                    *total += b * patch_area;
+                }
+                let emission =
+                    if unshot_emission.is_empty() { [0.0; 3] } else { take_patch(mesh, unshot_emission, best) };
+                // Groups of receivers may take a faint shot as one, unless every receiver
+                // is to take every sample, or the shooter still holds its emission (its
+                // first shot: direct light keeps its exact factors and shadows).
+                let emits = std::mem::take(&mut emission_left[best]);
+                let grouping = (self.settings.group_tolerance > 0.0
+                    && self.settings.visibility == VisibilityMode::Adaptive
+                    && !emits)
                     .then_some(Grouping {
                         groups: &self.groups,
                         shot: shot_radiosity,
+                        // A shot that makes links carries up to 1 + REUSE_POWER times its
+                        // power through them: faint for what the links will carry.
                         tolerance: self.settings.group_tolerance,
                     });
-            let task = ShotTask {
-                caster,
-                samples: &samples,
-                shot: shot_radiosity,
-                accumulation: self.settings.accumulation,
-                visibility: self.settings.visibility,
-                // Found with the unoccluded factors, below.
-                share_scale: 0.0,
-                per_element: self.settings.samples,
-                faint_tolerance: grouping.as_ref().map_or(0.0, |g| g.tolerance),
-            };
-            let (share_scale, rays, counts) = if ranks.size() == 1 {
-                unoccluded_and_shoot(&receivers.list, &mut factors, grouping.as_ref(), &task, &mut receipts)
-            } else {
-                let held = grouping.as_ref().map(|g| (g, receipts.radiosity.as_slice()));
-                let share_scale = unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut factors, held);
+                let task = ShotTask {
+                    caster,
+                    samples: &samples,
+                    shot: shot_radiosity,
+                    accumulation: self.settings.accumulation,
+                    visibility: self.settings.visibility,
+                    // Found with the unoccluded factors, below.
+                    share_scale: 0.0,
+                    per_element: self.settings.samples,
+                    faint_tolerance: grouping.as_ref().map_or(0.0, |g| g.tolerance),
+                    whole_groups: !linking,
+                };
+                let (share_scale, rays, counts) = if ranks.size() == 1 {
+                    unoccluded_and_shoot(&receivers.list, &mut factors, grouping.as_ref(), &task, &mut receipts)
+                } else {
+                    let held = grouping.as_ref().map(|g| (g, receipts.radiosity.as_slice()));
+                    let share_scale = unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut factors, held);
+                    let task = ShotTask { share_scale, ..task };
+                    let (rays, counts) =
+                        shoot_dealt(&dealt, ranks, &receivers.list, &mut factors, &task, &mut receipts);
+                    (share_scale, rays, counts)
+                };
                 let task = ShotTask { share_scale, ..task };
-                let (rays, counts) = shoot_dealt(&dealt, ranks, &receivers.list, &mut factors, &task, &mut receipts);
-                (share_scale, rays, counts)
-            };
-            let task = ShotTask { share_scale, ..task };
-            stats.visibility_rays += rays;
-            stats.visibility.add(&counts);
-            let fraction = direct_fraction(emission, shot_radiosity);
-            if let Some(log) = log.as_mut() {
-                // Under `--direct pixel` the direct light's shadows are the view pass's.
-                let indirect = if self.settings.keep_direct {
-                    1.0 - fraction.iter().fold(0.0, |m: f64, &f| m.max(f))
-                } else {
-                    1.0
-                };
-                log.note(receivers, &task, &factors.form_factors, &factors.sent, &receipts.gains, indirect);
-            }
-            if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
-                // Mirror transport follows light element by element: each element of the
-                // patch shoots what it holds from samples of its own.
-                let own: Vec<ShotSamples> = if patch.len() == 1 {
-                    Vec::new()
-                } else {
-                    (patch.iter().enumerate())
-                        .map(|(index, &e)| {
-                            ShotSamples::of_patch_element(mesh, &self.settings, e as usize, stats.shots, index)
-                        })
-                        .collect()
-                };
-                let shots: Vec<MirrorShot> = (patch.iter().enumerate())
-                    .map(|(index, &e)| {
-                        let e = e as usize;
-                        let task = if patch.len() == 1 {
-                            task
-                        } else {
-                            // The element's share of the patch's unoccluded power, for planning rays.
-                            ShotTask {
-                                samples: &own[index],
-                                shot: held[index],
-                                share_scale: share_scale * patch_area / mesh.elements[e].area,
-                                ..task
-                            }
-                        };
-                        MirrorShot { shooter: e, task }
-                    })
-                    .collect();
-                // The elements' first shots trace their paths, all at once; then each
-                // element's shot is deposited, in order.
-                stats.mirror_rays += transport.trace_first_shots(&mirror_context, mirror_state, &shots);
-                for shot in &shots {
-                    stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, shot, &mut receipts);
+                stats.visibility_rays += rays;
+                stats.visibility.add(&counts);
+                let fraction = direct_fraction(emission, shot_radiosity);
+                if let Some(log) = log.as_mut() {
+                    // Under `--direct pixel` the direct light's shadows are the view pass's.
+                    let indirect = if self.settings.keep_direct {
+                        1.0 - fraction.iter().fold(0.0, |m: f64, &f| m.max(f))
+                    } else {
+                        1.0
+                    };
+                    log.note(receivers, &task, &factors.form_factors, &factors.sent, &receipts.gains, indirect);
                 }
-            }
-            if emission.iter().any(|&e| e > 0.0) {
-                receipts.add_direct(fraction, self.settings.accumulation);
-            }
-            if let Some(log) = log.as_mut() {
-                let power = shot_radiosity.iter().map(|b| b.abs()).sum::<f64>() * patch_area;
-                log.keep(samples, shot_radiosity, share_scale, fraction, power);
+                if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
+                    // Mirror transport follows light element by element: each element of the
+                    // patch shoots what it holds from samples of its own.
+                    let own: Vec<ShotSamples> = if patch.len() == 1 {
+                        Vec::new()
+                    } else {
+                        (patch.iter().enumerate())
+                            .map(|(index, &e)| {
+                                ShotSamples::of_patch_element(mesh, &self.settings, e as usize, stats.shots, index)
+                            })
+                            .collect()
+                    };
+                    let shots: Vec<MirrorShot> = (patch.iter().enumerate())
+                        .map(|(index, &e)| {
+                            let e = e as usize;
+                            let task = if patch.len() == 1 {
+                                task
+                            } else {
+                                // The element's share of the patch's unoccluded power, for planning rays.
+                                ShotTask {
+                                    samples: &own[index],
+                                    shot: held[index],
+                                    share_scale: share_scale * patch_area / mesh.elements[e].area,
+                                    ..task
+                                }
+                            };
+                            MirrorShot { shooter: e, task }
+                        })
+                        .collect();
+                    // The elements' first shots trace their paths, all at once; then each
+                    // element's shot is deposited, in order.
+                    stats.mirror_rays += transport.trace_first_shots(&mirror_context, mirror_state, &shots);
+                    for shot in &shots {
+                        stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, shot, &mut receipts);
+                    }
+                }
+                if emission.iter().any(|&e| e > 0.0) {
+                    receipts.add_direct(fraction, self.settings.accumulation);
+                }
+                if let Some(links) = links.as_mut() {
+                    let weighted = samples.shooter.weighted();
+                    let nodes = samples.shooter.node_of_triangles();
+                    let power = shot_radiosity.iter().map(|b| b.abs()).sum::<f64>() * patch_area;
+                    let made = Link::from_shot(
+                        &receivers.list,
+                        &factors,
+                        &receipts.gains,
+                        weighted,
+                        shot_radiosity,
+                        nodes,
+                        power,
+                    );
+                    if let Some(link) = made {
+                        links.keep(best, link, stats.shots);
+                    }
+                }
+                if let Some(log) = log.as_mut() {
+                    let power = shot_radiosity.iter().map(|b| b.abs()).sum::<f64>() * patch_area;
+                    log.keep(samples, shot_radiosity, share_scale, fraction, power);
+                }
             }
             stats.shots += 1;
             progress(stats.shots, residual);
@@ -406,6 +465,9 @@ impl<'a> Solver<'a> {
             }
         };
         stats.seconds = earlier + (start.elapsed() - paused).as_secs_f64();
+        if let Some(links) = &links {
+            stats.links.add(&links.counts);
+        }
         if let Some(log) = log.as_mut().filter(|_| ranks.size() > 1) {
             // Each rank noted its own receivers' penumbras: refinement needs them all.
             log.share_penumbra(ranks, &dealt);

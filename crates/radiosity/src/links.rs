@@ -1,0 +1,243 @@
+//! Links: a patch's shot to every receiver, kept for the patch's later shots
+//! (docs/method.md, "Links").
+//!
+//! A patch shoots again and again as light comes back to it: on the Conference Room
+//! half of the shots are a patch shooting again, and they take three quarters of the
+//! first pass. Its factors to the receivers and their visibility do not change from
+//! one shot to the next; only what its elements hold does. So the first time a patch
+//! shoots, what each receiver took is kept per node of the patch (up to
+//! [`MAX_NODES`], [`crate::moments::BucketTree`]): the visible factor V·F of the whole
+//! patch and V·Fₖ of each node. A later shot of the patch is then, at each receiver,
+//!
+//! ```text
+//! ΔB_v = ρ_v [ΔB̄ V·F + Σₖ (ΔB̄ₖ − ΔB̄) V·Fₖ],
+//! ```
+//!
+//! ΔB̄ₖ each node's mean unshot radiosity and ΔB̄ the patch's: no form factors and no
+//! rays. Every shot of a patch, made or reused, takes this one kernel (made shots
+//! send each node's mean, [`crate::form_factor::Shooter::new_nodes`]), so the solve
+//! converges to the solution of one linear system: in a closed furnace, where the
+//! answer is uniform, the node terms vanish and the factors' row sums give it
+//! exactly. The visibility a link keeps is its first shot's estimate, reused rather
+//! than drawn again.
+//!
+//! Links live within one run of the loop (one mesh, one set of receivers), in at
+//! most `[solver] link_memory_mib`; past that the least recently shot patch's links
+//! are dropped, and it makes its next shot again. The same scene, settings and seed
+//! give the same links whatever the thread count.
+
+use std::collections::HashMap;
+
+use espelho_scene::Mesh;
+use rayon::prelude::*;
+
+use crate::moments::MAX_NODES;
+use crate::receivers::{Receipts, Receiver};
+use crate::settings::Accumulation;
+use crate::shoot::ShotFactors;
+use crate::solution::LinkCounts;
+
+/// One patch's links to the receivers its shot reached.
+#[derive(Debug)]
+pub(crate) struct Link {
+    /// The receivers, ascending.
+    receivers: Vec<u32>,
+    /// Per receiver, V·F of the whole patch and V·Fₖ of each of its `nodes` nodes.
+    factors: Vec<f32>,
+    nodes: usize,
+    /// Each element of the patch's node, in the patch's element order.
+    node_of_element: Vec<u8>,
+    /// The shot that last used it.
+    last_used: u64,
+    /// The power Σ |ΔBᵢ| Aᵢ of the shot that made it, and what the shots through it
+    /// have carried since.
+    power: f64,
+    carried: f64,
+}
+
+/// How much power the shots through a patch's links may carry, over the power of the
+/// shot that made them, before the patch makes a shot again (and new links): the
+/// visibility a link keeps was estimated once, for a shot of its power.
+pub(crate) const REUSE_POWER: f64 = 1.0;
+
+/// Receivers per task of a reused shot.
+const REUSE_CHUNK: usize = 4096;
+
+impl Link {
+    /// The links of a shot just made: `factors` as the shot left them (its unoccluded
+    /// factors, by node too), the `gains` it gave each receiver, with `weighted` (the
+    /// shooter sent `factors.sent`, else the uniform `shot`), and each element's node.
+    /// `None` where a receiver's visible fraction cannot be read back from its gain
+    /// (it reflects light the shot did not carry), when the patch makes its next shot.
+    pub(crate) fn from_shot(
+        receivers: &[Receiver],
+        factors: &ShotFactors,
+        gains: &[[f64; 3]],
+        weighted: bool,
+        shot: [f64; 3],
+        (node_of_element, nodes): (Vec<u8>, usize),
+        power: f64,
+    ) -> Option<Link> {
+        let mut link = Link {
+            receivers: Vec::new(),
+            factors: Vec::new(),
+            nodes,
+            node_of_element,
+            last_used: 0,
+            power,
+            carried: 0.0,
+        };
+        for (i, r) in receivers.iter().enumerate() {
+            let f = factors.form_factors[i];
+            if f <= 0.0 {
+                continue;
+            }
+            // gain = ρ · sent · V (weighted) or ρ · shot · F · V: V from the channel that carries most.
+            let carried = |c: usize| r.reflectance[c] * if weighted { factors.sent[i][c] } else { shot[c] * f };
+            let c = (0..3).max_by(|&a, &b| carried(a).abs().total_cmp(&carried(b).abs())).unwrap_or(0);
+            let visible = if carried(c) != 0.0 {
+                gains[i][c] / carried(c)
+            } else if r.reflectance.iter().all(|&x| x == 0.0) {
+                // It reflects nothing: whatever it sees, it gains nothing.
+                continue;
+            } else {
+                return None;
+            };
+            if visible == 0.0 {
+                continue;
+            }
+            link.receivers.push(i as u32);
+            link.factors.push((visible * f) as f32);
+            link.factors.extend(factors.nodes[i][..nodes].iter().map(|&x| (visible * x as f64) as f32));
+        }
+        Some(link)
+    }
+
+    /// Bytes the link holds.
+    fn bytes(&self) -> usize {
+        self.receivers.len() * 4 + self.factors.len() * 4 + self.node_of_element.len()
+    }
+
+    /// The patch's shot of what its elements hold, `unshot` (per element of the mesh),
+    /// through its links: each receiver's gain written into `receipts.gains` (zero
+    /// where it has no link) and added to its radiosity. The patch's elements are
+    /// `elements`, its area `area`.
+    pub(crate) fn shoot(
+        &self,
+        mesh: &Mesh,
+        elements: &[u32],
+        unshot: &[[f64; 3]],
+        receivers: &[Receiver],
+        receipts: &mut Receipts,
+        accumulation: Accumulation,
+    ) {
+        let mut node_sums = vec![([0.0f64; 3], 0.0f64); self.nodes];
+        let mut total = [0.0f64; 3];
+        let mut area = 0.0;
+        for (&e, &k) in elements.iter().zip(&self.node_of_element) {
+            let a = mesh.elements[e as usize].area;
+            let (sum, node_area) = &mut node_sums[k as usize];
+            for c in 0..3 {
+                sum[c] += unshot[e as usize][c] * a;
+                total[c] += unshot[e as usize][c] * a;
+            }
+            *node_area += a;
+            area += a;
+        }
+        let mean = total.map(|x| x / area);
+        // What each node adds to the mean: ΔB̄ₖ − ΔB̄.
+        let mut excess = [[0.0f64; 3]; MAX_NODES];
+        for (x, (sum, a)) in excess.iter_mut().zip(&node_sums) {
+            if *a > 0.0 {
+                *x = [0, 1, 2].map(|c| sum[c] / a - mean[c]);
+            }
+        }
+        let stride = 1 + self.nodes;
+        let received: Vec<[f64; 3]> = self
+            .receivers
+            .par_chunks(REUSE_CHUNK)
+            .zip(self.factors.par_chunks(REUSE_CHUNK * stride))
+            .flat_map_iter(|(ids, factors)| {
+                ids.iter().zip(factors.chunks(stride)).map(|(&i, f)| {
+                    let mut sent = mean.map(|m| m * f[0] as f64);
+                    for (x, &g) in excess.iter().zip(&f[1..]) {
+                        for c in 0..3 {
+                            sent[c] += x[c] * g as f64;
+                        }
+                    }
+                    let rho = receivers[i as usize].reflectance;
+                    [0, 1, 2].map(|c| rho[c] * sent[c])
+                })
+            })
+            .collect();
+        receipts.gains.par_iter_mut().for_each(|g| *g = [0.0; 3]);
+        for (&i, gain) in self.receivers.iter().zip(received) {
+            let i = i as usize;
+            receipts.gains[i] = gain;
+            let b = &mut receipts.radiosity[i];
+            for c in 0..3 {
+                b[c] = accumulation.store(b[c] + gain[c]);
+            }
+        }
+    }
+}
+
+/// The links of one run of the loop, within a memory budget.
+#[derive(Debug)]
+pub(crate) struct Links {
+    by_patch: HashMap<usize, Link>,
+    bytes: usize,
+    budget: usize,
+    pub(crate) counts: LinkCounts,
+}
+
+impl Links {
+    /// No links yet, to hold at most `budget_mib` MiB.
+    pub(crate) fn new(budget_mib: u32) -> Links {
+        Links {
+            by_patch: HashMap::new(),
+            bytes: 0,
+            budget: budget_mib as usize * (1 << 20),
+            counts: LinkCounts::default(),
+        }
+    }
+
+    /// Patch `patch`'s links for shot `shot`, of power `power`, if kept and if the
+    /// shots through them, this one included, carry no more than
+    /// [`REUSE_POWER`] times the power of the shot that made them.
+    pub(crate) fn take(&mut self, patch: usize, shot: u64, power: f64) -> Option<&Link> {
+        let link = self.by_patch.get_mut(&patch)?;
+        if link.carried + power > REUSE_POWER * link.power {
+            return None;
+        }
+        link.carried += power;
+        link.last_used = shot;
+        self.counts.reused += 1;
+        Some(link)
+    }
+
+    /// Keeps `link` for patch `patch`, made by shot `shot`, dropping the least
+    /// recently used links until it fits (none, if it alone does not).
+    pub(crate) fn keep(&mut self, patch: usize, mut link: Link, shot: u64) {
+        if let Some(old) = self.by_patch.remove(&patch) {
+            self.bytes -= old.bytes();
+        }
+        let bytes = link.bytes();
+        if bytes > self.budget {
+            return;
+        }
+        while self.bytes + bytes > self.budget {
+            // Every link was last used by a shot of its own: the oldest is one patch's.
+            let Some((&oldest, _)) = self.by_patch.iter().min_by_key(|(_, l)| l.last_used) else { break };
+            if let Some(old) = self.by_patch.remove(&oldest) {
+                self.bytes -= old.bytes();
+                self.counts.dropped += 1;
+            }
+        }
+        link.last_used = shot;
+        self.bytes += bytes;
+        self.by_patch.insert(patch, link);
+        self.counts.made += 1;
+        self.counts.peak_bytes = self.counts.peak_bytes.max(self.bytes as u64);
+    }
+}
