@@ -8,9 +8,10 @@ use rayon::prelude::*;
 
 use crate::groups::GROUP_RECEIVERS;
 use crate::receivers::{Receipts, Receiver};
+use crate::settings::Accumulation;
 use crate::shoot::{
-    add_casts, share_scale, shoot_into, unoccluded_parts, Grouping, Held, ShotFactors, ShotSamples, ShotTask,
-    UNOCCLUDED_CHUNK,
+    add_casts, node_runs, share_scale, shoot_into, unoccluded_parts, Grouping, Held, ShotFactors, ShotSamples,
+    ShotTask, UNOCCLUDED_CHUNK,
 };
 use crate::visibility::VisibilityCounts;
 
@@ -38,19 +39,21 @@ pub(crate) fn unoccluded_dealt(
     factors: &mut ShotFactors,
     grouping: Option<(&Grouping, &[[f64; 3]])>,
 ) -> f64 {
-    let ShotFactors { form_factors, sent, grouped, .. } = factors;
+    let ShotFactors { form_factors, sent, nodes, grouped } = factors;
+    let node_blocks = node_runs(nodes, RANK_BLOCK, receivers.len().div_ceil(RANK_BLOCK));
     let own: Vec<(f64, u64)> = receivers
         .par_chunks(RANK_BLOCK)
         .zip(form_factors.par_chunks_mut(RANK_BLOCK))
         .zip(sent.par_chunks_mut(RANK_BLOCK))
+        .zip(node_blocks)
         .zip(grouped.par_chunks_mut(RANK_BLOCK / GROUP_RECEIVERS))
         .enumerate()
         .filter(|(b, _)| dealt.owns(*b))
-        .flat_map_iter(|(b, (((r, f), s), g))| {
+        .flat_map_iter(|(b, ((((r, f), s), n), g))| {
             let first = b * RANK_BLOCK;
             let grouping =
                 grouping.map(|(grouping, held)| Held { grouping, first, radiosity: &held[first..first + r.len()] });
-            unoccluded_parts(r, samples, f, s, &mut [], grouping, g)
+            unoccluded_parts(r, samples, f, s, n, grouping, g)
         })
         .collect();
     let power: Vec<f64> = own.iter().map(|p| p.0).collect();
@@ -87,20 +90,7 @@ pub(crate) fn shoot_dealt(
         .filter(|(b, _)| dealt.owns(*b))
         .map(|(_, (((((r, f), s), grouped), g), b))| shoot_into(r, f, s, grouped, task, g, b))
         .reduce(|| (0, VisibilityCounts::default()), add_casts);
-    // Only this rank's blocks are copied out, not the whole gains.
-    let own: Vec<f64> = dealt.own(&receipts.gains, 1).into_iter().flatten().collect();
-    let all = dealt.reassemble(&ranks.all_gather_f64(&own), 3);
-    let blocks = receivers.len().div_ceil(RANK_BLOCK);
-    for b in (0..blocks).filter(|&b| !dealt.owns(b)) {
-        for i in dealt.block_range(b) {
-            let g = [all[3 * i], all[3 * i + 1], all[3 * i + 2]];
-            receipts.gains[i] = g;
-            let radiosity = &mut receipts.radiosity[i];
-            for ch in 0..3 {
-                radiosity[ch] = accumulation.store(radiosity[ch] + g[ch]);
-            }
-        }
-    }
+    exchange_gains(dealt, ranks, receipts, accumulation);
     let sum = ranks.all_sum_u64(&[
         rays,
         c.single,
@@ -121,4 +111,23 @@ pub(crate) fn shoot_dealt(
         faint: sum[7],
     };
     (sum[0], counts)
+}
+
+/// Every rank's gains of its own blocks to every rank: each takes the others' and
+/// adds them to their radiosity as their own rank did.
+pub(crate) fn exchange_gains(dealt: &Dealt, ranks: &dyn Ranks, receipts: &mut Receipts, accumulation: Accumulation) {
+    // Only this rank's blocks are copied out, not the whole gains.
+    let own: Vec<f64> = dealt.own(&receipts.gains, 1).into_iter().flatten().collect();
+    let all = dealt.reassemble(&ranks.all_gather_f64(&own), 3);
+    let blocks = dealt.count.div_ceil(dealt.block);
+    for b in (0..blocks).filter(|&b| !dealt.owns(b)) {
+        for i in dealt.block_range(b) {
+            let g = [all[3 * i], all[3 * i + 1], all[3 * i + 2]];
+            receipts.gains[i] = g;
+            let radiosity = &mut receipts.radiosity[i];
+            for ch in 0..3 {
+                radiosity[ch] = accumulation.store(radiosity[ch] + g[ch]);
+            }
+        }
+    }
 }

@@ -24,10 +24,13 @@
 //! Links live within one run of the loop (one mesh, one set of receivers), in at
 //! most `[solver] link_memory_mib`; past that the least recently shot patch's links
 //! are dropped, and it makes its next shot again. The same scene, settings and seed
-//! give the same links whatever the thread count.
+//! give the same links whatever the thread count; on several ranks each keeps the
+//! links of its own receivers, and the budget counts every rank's, so that every
+//! rank reuses and remakes the same shots.
 
 use std::collections::HashMap;
 
+use espelho_cluster::{Dealt, Ranks};
 use espelho_scene::Mesh;
 use rayon::prelude::*;
 
@@ -53,24 +56,25 @@ pub(crate) struct Link {
     /// have carried since.
     power: f64,
     carried: f64,
+    /// The bytes every rank's links of the patch hold: what the budget counts.
+    bytes: usize,
 }
-
-/// How much power the shots through a patch's links may carry, over the power of the
-/// shot that made them, before the patch makes a shot again (and new links): the
-/// visibility a link keeps was estimated once, for a shot of its power.
-pub(crate) const REUSE_POWER: f64 = 1.0;
 
 /// Receivers per task of a reused shot.
 const REUSE_CHUNK: usize = 4096;
 
 impl Link {
-    /// The links of a shot just made: `factors` as the shot left them (its unoccluded
-    /// factors, by node too), the `gains` it gave each receiver, with `weighted` (the
-    /// shooter sent `factors.sent`, else the uniform `shot`), and each element's node.
-    /// `None` where a receiver's visible fraction cannot be read back from its gain
-    /// (it reflects light the shot did not carry), when the patch makes its next shot.
+    /// The links of a shot just made to this rank's receivers (`dealt`): `factors` as
+    /// the shot left them (its unoccluded factors, by node too), the `gains` it gave
+    /// each receiver, with `weighted` (the shooter sent `factors.sent`, else the
+    /// uniform `shot`), each element's node, and the shot's `power`. `None`, on every
+    /// rank, where some receiver's visible fraction cannot be read back from its gain
+    /// (it reflects light the shot did not carry): the patch makes its next shot.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn from_shot(
         receivers: &[Receiver],
+        dealt: &Dealt,
+        ranks: &dyn Ranks,
         factors: &ShotFactors,
         gains: &[[f64; 3]],
         weighted: bool,
@@ -86,48 +90,61 @@ impl Link {
             last_used: 0,
             power,
             carried: 0.0,
+            bytes: 0,
         };
-        for (i, r) in receivers.iter().enumerate() {
-            let f = factors.form_factors[i];
-            if f <= 0.0 {
-                continue;
+        let mut unreadable = false;
+        let blocks = receivers.len().div_ceil(dealt.block);
+        'blocks: for b in (0..blocks).filter(|&b| dealt.owns(b)) {
+            for i in dealt.block_range(b) {
+                let (r, f) = (&receivers[i], factors.form_factors[i]);
+                if f <= 0.0 {
+                    continue;
+                }
+                // gain = ρ · sent · V (weighted) or ρ · shot · F · V: V from the channel that carries most.
+                let carried = |c: usize| r.reflectance[c] * if weighted { factors.sent[i][c] } else { shot[c] * f };
+                let c = (0..3).max_by(|&a, &b| carried(a).abs().total_cmp(&carried(b).abs())).unwrap_or(0);
+                let visible = if carried(c) != 0.0 {
+                    gains[i][c] / carried(c)
+                } else if r.reflectance.iter().all(|&x| x == 0.0) {
+                    // It reflects nothing: whatever it sees, it gains nothing.
+                    continue;
+                } else {
+                    unreadable = true;
+                    break 'blocks;
+                };
+                if visible == 0.0 {
+                    continue;
+                }
+                link.receivers.push(i as u32);
+                link.factors.push((visible * f) as f32);
+                link.factors.extend(factors.nodes[i][..nodes].iter().map(|&x| (visible * x as f64) as f32));
             }
-            // gain = ρ · sent · V (weighted) or ρ · shot · F · V: V from the channel that carries most.
-            let carried = |c: usize| r.reflectance[c] * if weighted { factors.sent[i][c] } else { shot[c] * f };
-            let c = (0..3).max_by(|&a, &b| carried(a).abs().total_cmp(&carried(b).abs())).unwrap_or(0);
-            let visible = if carried(c) != 0.0 {
-                gains[i][c] / carried(c)
-            } else if r.reflectance.iter().all(|&x| x == 0.0) {
-                // It reflects nothing: whatever it sees, it gains nothing.
-                continue;
-            } else {
-                return None;
-            };
-            if visible == 0.0 {
-                continue;
-            }
-            link.receivers.push(i as u32);
-            link.factors.push((visible * f) as f32);
-            link.factors.extend(factors.nodes[i][..nodes].iter().map(|&x| (visible * x as f64) as f32));
         }
+        // Every rank decides alike, and counts every rank's links against the budget.
+        let [unreadable, entries] = ranks.all_sum_u64(&[u64::from(unreadable), link.receivers.len() as u64])[..] else {
+            unreachable!("two sums")
+        };
+        if unreadable > 0 {
+            return None;
+        }
+        link.bytes = entries as usize * (4 + 4 * (1 + nodes)) + link.node_of_element.len();
         Some(link)
-    }
-
-    /// Bytes the link holds.
-    fn bytes(&self) -> usize {
-        self.receivers.len() * 4 + self.factors.len() * 4 + self.node_of_element.len()
     }
 
     /// The patch's shot of what its elements hold, `unshot` (per element of the mesh),
     /// through its links: each receiver's gain written into `receipts.gains` (zero
     /// where it has no link) and added to its radiosity. The patch's elements are
-    /// `elements`, its area `area`.
+    /// `elements`. Each rank takes its own receivers (`dealt`) and then every rank
+    /// the others', as [`crate::dealt::shoot_dealt`] does.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn shoot(
         &self,
         mesh: &Mesh,
         elements: &[u32],
         unshot: &[[f64; 3]],
         receivers: &[Receiver],
+        dealt: &Dealt,
+        ranks: &dyn Ranks,
         receipts: &mut Receipts,
         accumulation: Accumulation,
     ) {
@@ -179,6 +196,9 @@ impl Link {
                 b[c] = accumulation.store(b[c] + gain[c]);
             }
         }
+        if ranks.size() > 1 {
+            crate::dealt::exchange_gains(dealt, ranks, receipts, accumulation);
+        }
     }
 }
 
@@ -188,26 +208,26 @@ pub(crate) struct Links {
     by_patch: HashMap<usize, Link>,
     bytes: usize,
     budget: usize,
+    /// `[solver] link_reuse`.
+    reuse: f64,
     pub(crate) counts: LinkCounts,
 }
 
 impl Links {
-    /// No links yet, to hold at most `budget_mib` MiB.
-    pub(crate) fn new(budget_mib: u32) -> Links {
-        Links {
-            by_patch: HashMap::new(),
-            bytes: 0,
-            budget: budget_mib as usize * (1 << 20),
-            counts: LinkCounts::default(),
-        }
+    /// No links yet, to hold at most `budget_mib` MiB and be reused up to `reuse`
+    /// times their making shot's power (`[solver] link_reuse`).
+    pub(crate) fn new(budget_mib: u32, reuse: f64) -> Links {
+        let budget = budget_mib as usize * (1 << 20);
+        Links { by_patch: HashMap::new(), bytes: 0, budget, reuse, counts: LinkCounts::default() }
     }
 
     /// Patch `patch`'s links for shot `shot`, of power `power`, if kept and if the
-    /// shots through them, this one included, carry no more than
-    /// [`REUSE_POWER`] times the power of the shot that made them.
+    /// shots through them, this one included, carry no more than `[solver]
+    /// link_reuse` times the power of the shot that made them (the visibility a link
+    /// keeps was estimated once, for a shot of that power).
     pub(crate) fn take(&mut self, patch: usize, shot: u64, power: f64) -> Option<&Link> {
         let link = self.by_patch.get_mut(&patch)?;
-        if link.carried + power > REUSE_POWER * link.power {
+        if link.carried + power > self.reuse * link.power {
             return None;
         }
         link.carried += power;
@@ -220,9 +240,9 @@ impl Links {
     /// recently used links until it fits (none, if it alone does not).
     pub(crate) fn keep(&mut self, patch: usize, mut link: Link, shot: u64) {
         if let Some(old) = self.by_patch.remove(&patch) {
-            self.bytes -= old.bytes();
+            self.bytes -= old.bytes;
         }
-        let bytes = link.bytes();
+        let bytes = link.bytes;
         if bytes > self.budget {
             return;
         }
@@ -230,7 +250,7 @@ impl Links {
             // Every link was last used by a shot of its own: the oldest is one patch's.
             let Some((&oldest, _)) = self.by_patch.iter().min_by_key(|(_, l)| l.last_used) else { break };
             if let Some(old) = self.by_patch.remove(&oldest) {
-                self.bytes -= old.bytes();
+                self.bytes -= old.bytes;
                 self.counts.dropped += 1;
             }
         }

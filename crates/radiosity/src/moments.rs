@@ -650,4 +650,99 @@ mod tests {
         eprintln!("remainder at 8 diameters {near:.2e}, at 16 {far:.2e}: ratio {:.1}", near / far);
         assert!(near / far > 6.0, "the remainder falls as the cube of the distance ({near:.2e} -> {far:.2e})");
     }
+
+    /// The bucket tree's node factors against each node's triangles summed one by one
+    /// (exact contour integrals), over `receivers()`: the worst difference relative
+    /// to the patch's whole factor, and how many node factors the moments gave.
+    fn worst_by_node(triangles: &[Triangle], leaf_ratio: f64) -> (f64, usize) {
+        let tree = BucketTree::new(triangles, MOMENT_NODE_RATIO, leaf_ratio);
+        let (mut worst, mut by_moments) = (0.0f64, 0);
+        for (point, normal) in receivers() {
+            let mut by_node = [0.0; MAX_NODES];
+            tree.sum(point, normal, &mut by_node);
+            let mut exact = [0.0; MAX_NODES];
+            for (t, &b) in triangles.iter().zip(&tree.bucket_of) {
+                exact[b as usize] += t.form_factor_from(point, normal);
+            }
+            let whole: f64 = exact.iter().sum();
+            if whole <= 0.0 {
+                continue;
+            }
+            for k in 0..MAX_NODES {
+                worst = worst.max((by_node[k] - exact[k]).abs() / whole);
+                let moments = tree.node_bucket.iter().zip(&tree.tree.nodes).any(|(&b, n)| {
+                    b == k as u8
+                        && 4.0 * n.radius * n.radius < MOMENT_NODE_RATIO.powi(2) * (n.centre - point).length_squared()
+                });
+                by_moments += moments as usize;
+            }
+        }
+        (worst, by_moments)
+    }
+
+    #[test]
+    fn a_bucket_tree_cuts_a_patch_into_sixteen_compact_nodes() {
+        for triangles in [grid(11, 0.0), grid(8, 0.6)] {
+            let tree = BucketTree::new(&triangles, MOMENT_NODE_RATIO, CORRECTION_RATIO);
+            assert_eq!(tree.count, MAX_NODES);
+            let mut sizes = [0usize; MAX_NODES];
+            for &b in &tree.bucket_of {
+                sizes[b as usize] += 1;
+            }
+            // Median splits: every node holds a sixteenth of the triangles, to one.
+            let (least, most) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+            assert!(most - least <= 1, "node sizes {sizes:?}");
+            // Compact: no node reaches across more than half the patch (unit square).
+            for (k, (centre, _, area)) in tree.node_geometry(&triangles).iter().enumerate() {
+                assert!(*area > 0.0);
+                let reach = (triangles.iter().zip(&tree.bucket_of))
+                    .filter(|(_, &b)| b as usize == k)
+                    .flat_map(|(t, _)| t.corners)
+                    .map(|c| c.distance(*centre))
+                    .fold(0.0, f64::max);
+                assert!(reach < 0.45, "node {k} reaches {reach}");
+            }
+        }
+        // Sixteen triangles or fewer: each its own node.
+        let small = grid(2, 0.0);
+        let tree = BucketTree::new(&small, MOMENT_NODE_RATIO, CORRECTION_RATIO);
+        assert_eq!(tree.count, small.len());
+        let mut seen: Vec<u8> = tree.bucket_of.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..small.len() as u8).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_bucket_tree_s_node_factors_are_their_triangles_sums() {
+        // Planar (a planar patch's corrections take the leaves at CORRECTION_RATIO) and
+        // curved (the whole factor, at PATCH_FAR_FIELD_RATIO): each node's factor
+        // within 2e-3 of the patch's factor of the sum of its triangles' contour integrals.
+        for (triangles, leaf_ratio, name) in
+            [(grid(11, 0.0), CORRECTION_RATIO, "planar"), (grid(11, 0.6), PATCH_FAR_FIELD_RATIO, "curved")]
+        {
+            let (worst, by_moments) = worst_by_node(&triangles, leaf_ratio);
+            eprintln!("{name}: node factors within {worst:.2e} of the whole, {by_moments} by moments");
+            assert!(by_moments > 100, "{name}: nodes are taken by their moments from afar ({by_moments})");
+            assert!(worst < 2e-3, "{name}: worst node factor off by {worst:.2e} of the whole");
+        }
+        // Taken by their moments much nearer, the node factors are off: the test can fail.
+        let triangles = grid(11, 0.6);
+        let tree = BucketTree::new(&triangles, 1.5, PATCH_FAR_FIELD_RATIO);
+        let mut worst = 0.0f64;
+        for (point, normal) in receivers() {
+            let mut by_node = [0.0; MAX_NODES];
+            tree.sum(point, normal, &mut by_node);
+            let mut exact = [0.0; MAX_NODES];
+            for (t, &b) in triangles.iter().zip(&tree.bucket_of) {
+                exact[b as usize] += t.form_factor_from(point, normal);
+            }
+            let whole: f64 = exact.iter().sum();
+            for k in 0..MAX_NODES {
+                if whole > 0.0 {
+                    worst = worst.max((by_node[k] - exact[k]).abs() / whole);
+                }
+            }
+        }
+        assert!(worst > 2e-3, "taken by moments from near, the node factors are off ({worst:.2e})");
+    }
 }

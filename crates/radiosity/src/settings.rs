@@ -40,6 +40,9 @@ pub struct SolverSettings {
     /// Keep each patch's shot to every receiver in up to this many MiB of links, for its later shots to reuse (0: none; patches then shoot by their triangles)
     #[arg(long, default_value_t = SolverSettings::default().link_memory_mib)]
     pub link_memory_mib: u32,
+    /// How much power a patch's later shots may carry through its links, over the power of the shot that made them, before it makes a shot again (0: never reuse; inf: never remake)
+    #[arg(long, default_value_t = SolverSettings::default().link_reuse)]
+    pub link_reuse: f64,
     /// Show the first pass with the ambient term of what is left unshot added (CCWG88)
     #[arg(long)]
     pub ambient: bool,
@@ -72,6 +75,7 @@ impl Default for SolverSettings {
             overshoot: false,
             group_tolerance: 0.05,
             link_memory_mib: 2048,
+            link_reuse: 1.0,
             ambient: false,
             seed: 0,
             accumulation: Accumulation::F64,
@@ -93,6 +97,12 @@ impl Settings for SolverSettings {
             return Err(Invalid::new(
                 "group_tolerance",
                 format!("expected a fraction of at least 0, found {}", self.group_tolerance),
+            ));
+        }
+        if self.link_reuse.is_nan() || self.link_reuse < 0.0 {
+            return Err(Invalid::new(
+                "link_reuse",
+                format!("expected a ratio of at least 0 (inf: never remake), found {}", self.link_reuse),
             ));
         }
         at_least_one("mirror_depth", self.mirror_depth)

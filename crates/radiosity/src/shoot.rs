@@ -362,7 +362,7 @@ impl ShotFactors {
 
 /// `nodes` in runs of `size` receivers, `count` of them, or `count` empty runs when
 /// `nodes` is empty (the shot keeps no factors by node).
-fn node_runs(nodes: &mut [NodeFactors], size: usize, count: usize) -> Vec<&mut [NodeFactors]> {
+pub(crate) fn node_runs(nodes: &mut [NodeFactors], size: usize, count: usize) -> Vec<&mut [NodeFactors]> {
     if nodes.is_empty() {
         (0..count).map(|_| <&mut [NodeFactors]>::default()).collect()
     } else {

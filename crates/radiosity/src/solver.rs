@@ -218,15 +218,15 @@ impl<'a> Solver<'a> {
         } = state;
         let emitted = *emitted;
         // Each shot's unoccluded factors, receiver by receiver, and how each group takes it.
-        // Links are kept where every shot is made here, in one process, and its
-        // factors are not recorded for refinement (crate::links).
-        let linking = self.settings.link_memory_mib > 0
-            && log.is_none()
-            && self.mirrors.is_none()
-            && self.ranks.size() == 1
-            && !self.settings.overshoot;
+        // Links (crate::links) serve where a shot is the direct transfer alone (no
+        // mirror transport, no overshooting), and are kept where the shots' factors are
+        // not recorded for refinement. Where they serve, faint groups take every shot
+        // receiver by receiver, recorded or not, so that a run's shots do not depend on
+        // whether it records them.
+        let links_serve = self.settings.link_memory_mib > 0 && self.mirrors.is_none() && !self.settings.overshoot;
+        let linking = links_serve && log.is_none();
         let mut links = linking
-            .then(|| Links::new(self.settings.link_memory_mib))
+            .then(|| Links::new(self.settings.link_memory_mib, self.settings.link_reuse))
             .filter(|_| std::env::var("ESPELHO_NOREUSE").is_err());
         let mut factors = ShotFactors::new(receivers.list.len(), linking);
         let mirror_context = MirrorContext {
@@ -285,7 +285,16 @@ impl<'a> Solver<'a> {
                 Some(links) => match links.take(best, stats.shots, patch_power(mesh, unshot, best, [0.0; 3])) {
                     Some(link) => {
                         let timer = Instant::now();
-                        link.shoot(mesh, patch, unshot, &receivers.list, &mut receipts, self.settings.accumulation);
+                        link.shoot(
+                            mesh,
+                            patch,
+                            unshot,
+                            &receivers.list,
+                            &dealt,
+                            ranks,
+                            &mut receipts,
+                            self.settings.accumulation,
+                        );
                         let shot_radiosity = take_patch(mesh, unshot, best);
                         for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
                             *total += b * patch_area;
@@ -345,8 +354,6 @@ impl<'a> Solver<'a> {
                     .then_some(Grouping {
                         groups: &self.groups,
                         shot: shot_radiosity,
-                        // A shot that makes links carries up to 1 + REUSE_POWER times its
-                        // power through them: faint for what the links will carry.
                         tolerance: self.settings.group_tolerance,
                     });
                 let task = ShotTask {
@@ -359,7 +366,7 @@ impl<'a> Solver<'a> {
                     share_scale: 0.0,
                     per_element: self.settings.samples,
                     faint_tolerance: grouping.as_ref().map_or(0.0, |g| g.tolerance),
-                    whole_groups: !linking,
+                    whole_groups: !links_serve,
                 };
                 let (share_scale, rays, counts) = if ranks.size() == 1 {
                     unoccluded_and_shoot(&receivers.list, &mut factors, grouping.as_ref(), &task, &mut receipts)
@@ -429,6 +436,8 @@ impl<'a> Solver<'a> {
                     let power = shot_radiosity.iter().map(|b| b.abs()).sum::<f64>() * patch_area;
                     let made = Link::from_shot(
                         &receivers.list,
+                        &dealt,
+                        ranks,
                         &factors,
                         &receipts.gains,
                         weighted,

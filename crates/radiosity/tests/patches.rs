@@ -67,6 +67,9 @@ fn patches_give_the_same_result_whatever_the_thread_count() {
         };
         let (one, two) = (run(1), run(2));
         assert_eq!(one.stats.shots, two.stats.shots);
+        // Links made and reused (the default) are as deterministic as shots.
+        assert!(one.stats.links.reused > 0, "shots reused through links: {:?}", one.stats.links);
+        assert_eq!((one.stats.links.made, one.stats.links.reused), (two.stats.links.made, two.stats.links.reused));
         assert_eq!(one.vertex_radiosity, two.vertex_radiosity);
         assert_eq!(one.element_unshot, two.element_unshot);
         assert_eq!(run(3).vertex_radiosity, two.vertex_radiosity);
