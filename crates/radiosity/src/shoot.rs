@@ -54,7 +54,9 @@ pub(crate) struct ShotSamples {
 impl ShotSamples {
     /// The sample points of shot number `shot_index`, from patch `patch`: `samples` per
     /// element (up to [`MAX_PATCH_SAMPLES`] in all) stratified over its elements. A
-    /// patch of one element samples exactly as an element shooter always has.
+    /// patch of one element samples exactly as an element shooter always has. With
+    /// `by_nodes` a patch of several shoots by its nodes ([`Shooter::new_nodes`]), as
+    /// every shot must where links serve ([`crate::links`]).
     pub(crate) fn new(
         mesh: &Mesh,
         settings: &SolverSettings,
@@ -62,6 +64,7 @@ impl ShotSamples {
         unshot: &[[f64; 3]],
         extra: [f64; 3],
         shot_index: u64,
+        by_nodes: bool,
     ) -> ShotSamples {
         let elements = mesh.patches.elements_of(patch);
         if let [e] = elements {
@@ -97,7 +100,7 @@ impl ShotSamples {
         let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
         // Planar when every element faces the same way (a planar surface gives them its normal).
         let planar = element_normals.iter().all(|&n| n == element_normals[0]);
-        if settings.link_memory_mib > 0 {
+        if by_nodes {
             // Shot by its nodes, each sending its elements' mean, so that every shot of
             // the patch, made or reused from its links, takes one kernel (crate::links).
             let held = match radiosities {

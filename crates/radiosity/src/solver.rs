@@ -323,7 +323,7 @@ impl<'a> Solver<'a> {
                 } else {
                     [0.0; 3]
                 };
-                let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots);
+                let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots, links_serve);
                 // What each element of the patch holds to shoot, for mirror transport.
                 let held: Vec<[f64; 3]> = if self.mirrors.is_some() && patch.len() > 1 {
                     patch.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect()

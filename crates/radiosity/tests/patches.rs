@@ -6,16 +6,21 @@
 mod common;
 
 use common::*;
-use espelho_radiosity::{Solution, Solver, SolverSettings};
+use espelho_radiosity::{MirrorMode, Solution, Solver, SolverSettings};
 use espelho_scene::{Mesh, MeshSettings, Scene};
 
 fn solve_builtin(backend: Backend, patch_edge_factor: f64, seed: u64) -> (Mesh, Solution) {
+    solve_builtin_with(backend, patch_edge_factor, seed, MirrorMode::Flux)
+}
+
+/// [`solve_builtin`] with the mirrors taken as `mirrors` says (`off`: links serve).
+fn solve_builtin_with(backend: Backend, patch_edge_factor: f64, seed: u64, mirrors: MirrorMode) -> (Mesh, Solution) {
     let scene = Scene::builtin();
     let defaults = scene.meshing().mesh_settings(&scene);
     let mesh_settings = MeshSettings { patch_edge: patch_edge_factor * defaults.max_edge, ..defaults };
     let mesh = Mesh::build(&scene, &mesh_settings);
     let caster = backend.build(&mesh).unwrap();
-    let settings = SolverSettings { seed, residual: 1e-3, max_seconds: f64::INFINITY, ..Default::default() };
+    let settings = SolverSettings { seed, residual: 1e-3, max_seconds: f64::INFINITY, mirrors, ..Default::default() };
     let solution = Solver::new(&scene, &mesh, settings).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
 }
@@ -58,20 +63,23 @@ fn patches_take_a_fifth_of_the_shots_for_the_same_answer() {
 #[test]
 fn patches_give_the_same_result_whatever_the_thread_count() {
     each_backend(|backend| {
-        let run = |threads| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap()
-                .install(|| solve_builtin(backend, 3.0, 7).1)
-        };
-        let (one, two) = (run(1), run(2));
-        assert_eq!(one.stats.shots, two.stats.shots);
-        // Links made and reused (the default) are as deterministic as shots.
-        assert!(one.stats.links.reused > 0, "shots reused through links: {:?}", one.stats.links);
-        assert_eq!((one.stats.links.made, one.stats.links.reused), (two.stats.links.made, two.stats.links.reused));
-        assert_eq!(one.vertex_radiosity, two.vertex_radiosity);
-        assert_eq!(one.element_unshot, two.element_unshot);
-        assert_eq!(run(3).vertex_radiosity, two.vertex_radiosity);
+        // With mirror transport, and without (where links serve: made and reused shots).
+        for mirrors in [MirrorMode::Flux, MirrorMode::Off] {
+            let run = |threads| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| solve_builtin_with(backend, 3.0, 7, mirrors).1)
+            };
+            let (one, two) = (run(1), run(2));
+            assert_eq!(one.stats.shots, two.stats.shots);
+            let links = |s: &Solution| (s.stats.links.made, s.stats.links.reused, s.stats.links.dropped);
+            assert_eq!(links(&one), links(&two));
+            assert_eq!(one.stats.links.reused > 0, mirrors == MirrorMode::Off, "{mirrors:?}: {:?}", one.stats.links);
+            assert_eq!(one.vertex_radiosity, two.vertex_radiosity);
+            assert_eq!(one.element_unshot, two.element_unshot);
+            assert_eq!(run(3).vertex_radiosity, two.vertex_radiosity);
+        }
     });
 }
