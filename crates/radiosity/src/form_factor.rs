@@ -319,6 +319,17 @@ pub struct Shooter {
     nodes: Option<Nodes>,
 }
 
+/// One node of a patch shot by its nodes ([`Shooter::node_parts`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NodePart {
+    /// The area-weighted centroid of its triangles, their vector area Σ Aᵢ nᵢ and area.
+    pub(crate) centroid: DVec3,
+    pub(crate) vector_area: DVec3,
+    pub(crate) area: f64,
+    /// The node's radiosity, per channel.
+    pub(crate) radiosity: [f64; 3],
+}
+
 /// A patch shot by its nodes: each node of its [`BucketTree`] sends its triangles'
 /// mean radiosity (docs/method.md, "Links").
 #[derive(Debug, Clone)]
@@ -505,12 +516,16 @@ impl Shooter {
         shooter
     }
 
-    /// A node shooter's nodes ([`Shooter::new_nodes`]): each one's centroid, vector
-    /// area Σ Aᵢ nᵢ, area and radiosity.
-    pub(crate) fn node_parts(&self) -> Option<Vec<(DVec3, DVec3, f64, [f64; 3])>> {
+    /// A node shooter's nodes ([`Shooter::new_nodes`]), in node order.
+    pub(crate) fn node_parts(&self) -> Option<Vec<NodePart>> {
         let nodes = self.nodes.as_ref()?;
         let geometry = nodes.tree.node_geometry(&self.triangles);
-        Some(geometry.into_iter().zip(&nodes.radiosity).map(|((c, v, a), &r)| (c, v, a, r)).collect())
+        let parts = geometry.into_iter().zip(&nodes.radiosity);
+        Some(
+            parts
+                .map(|((centroid, vector_area, area), &radiosity)| NodePart { centroid, vector_area, area, radiosity })
+                .collect(),
+        )
     }
 
     /// Which node each triangle is in, in the order they were given, and how many

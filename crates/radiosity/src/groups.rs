@@ -48,6 +48,7 @@
 
 use glam::DVec3;
 
+use crate::form_factor::NodePart;
 use crate::moments::MAX_NODES;
 use crate::receivers::Receiver;
 
@@ -202,20 +203,16 @@ impl FarShooter {
         FarShooter { nodes, centre, radius }
     }
 
-    /// The far-field form of a patch shot by its nodes ([`crate::form_factor::Shooter::node_parts`]): one
-    /// node each (centroid, vector area, area, radiosity), centred on `centre`, with
-    /// the sphere about it holding `corners`.
-    pub(crate) fn of_nodes(
-        centre: DVec3,
-        corners: &[[DVec3; 3]],
-        parts: &[(DVec3, DVec3, f64, [f64; 3])],
-    ) -> FarShooter {
+    /// The far-field form of a patch shot by its nodes
+    /// ([`crate::form_factor::Shooter::node_parts`]): one node each, centred on
+    /// `centre`, with the sphere about it holding `corners`.
+    pub(crate) fn of_nodes(centre: DVec3, corners: &[[DVec3; 3]], parts: &[NodePart]) -> FarShooter {
         let nodes = (parts.iter().enumerate())
-            .filter(|(_, part)| part.2 > 0.0)
-            .map(|(k, &(centroid, vector_area, _, radiosity))| FarNode {
-                centroid,
-                vector_area,
-                radiosity,
+            .filter(|(_, part)| part.area > 0.0)
+            .map(|(k, p)| FarNode {
+                centroid: p.centroid,
+                vector_area: p.vector_area,
+                radiosity: p.radiosity,
                 node: k as u8,
             })
             .collect();

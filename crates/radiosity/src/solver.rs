@@ -225,9 +225,7 @@ impl<'a> Solver<'a> {
         // whether it records them.
         let links_serve = self.settings.link_memory_mib > 0 && self.mirrors.is_none() && !self.settings.overshoot;
         let linking = links_serve && log.is_none();
-        let mut links = linking
-            .then(|| Links::new(self.settings.link_memory_mib, self.settings.link_reuse))
-            .filter(|_| std::env::var("ESPELHO_NOREUSE").is_err());
+        let mut links = linking.then(|| Links::new(self.settings.link_memory_mib, self.settings.link_reuse));
         let mut factors = ShotFactors::new(receivers.list.len(), linking);
         let mirror_context = MirrorContext {
             mesh,
@@ -281,8 +279,10 @@ impl<'a> Solver<'a> {
             }
             let patch = mesh.patches.elements_of(best);
             let patch_area = mesh.patches.area[best];
+            // What the patch holds, element by element (Σ |ΔBᵢ| Aᵢ): what its links count.
+            let held_power = if links.is_some() { patch_power(mesh, unshot, best, [0.0; 3]) } else { 0.0 };
             let reused = match links.as_mut().filter(|_| !emission_left[best]) {
-                Some(links) => match links.take(best, stats.shots, patch_power(mesh, unshot, best, [0.0; 3])) {
+                Some(links) => match links.take(best, stats.shots, held_power) {
                     Some(link) => {
                         let timer = Instant::now();
                         link.shoot(
@@ -433,7 +433,6 @@ impl<'a> Solver<'a> {
                 if let Some(links) = links.as_mut() {
                     let weighted = samples.shooter.weighted();
                     let nodes = samples.shooter.node_of_triangles();
-                    let power = shot_radiosity.iter().map(|b| b.abs()).sum::<f64>() * patch_area;
                     let made = Link::from_shot(
                         &receivers.list,
                         &dealt,
@@ -443,7 +442,7 @@ impl<'a> Solver<'a> {
                         weighted,
                         shot_radiosity,
                         nodes,
-                        power,
+                        held_power,
                     );
                     if let Some(link) = made {
                         links.keep(best, link, stats.shots);

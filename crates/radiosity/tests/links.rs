@@ -38,7 +38,7 @@ fn a_furnace_shot_through_links_gives_le_over_one_minus_rho() {
             let (mesh, solution) = solve_with_patches(backend, &furnace(rho, l_e), MAX_EDGE, PATCH_EDGE, settings);
             assert!(mesh.patches.len() * 32 <= mesh.elements.len(), "patches of many elements");
             let links = solution.stats.links;
-            // Measured: about half (680 made, 660 reused at ρ = 0.5).
+            // Measured: 196 of 226 shots reused at ρ = 0.5, 660 of 1 340 at ρ = 0.9.
             assert!(links.reused * 3 >= solution.stats.shots, "shots reused through links: {links:?}");
             let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
             let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * l_e);
@@ -76,7 +76,8 @@ fn a_shot_reused_through_links_is_the_shot_made_again() {
             .map(|(a, b)| (a[0] / b[0] - 1.0).abs())
             .fold(0.0, f64::max);
         eprintln!("{}: reused against made: mean {difference:.2e}, worst vertex {worst:.2e}", backend.name());
-        assert!(worst < 1e-5, "a vertex differs by {worst:.2e}");
+        // Measured: 9.6e-9 (the links' f32 factors).
+        assert!(worst < 1e-6, "a vertex differs by {worst:.2e}");
         // Not vacuous: the solve is not at its exact answer to this precision.
         let off = made.vertex_radiance().iter().map(|l| (l[0] / 5.0 - 1.0).abs()).fold(0.0, f64::max);
         assert!(off > 10.0 * worst, "the furnace is {off:.2e} from exact");
