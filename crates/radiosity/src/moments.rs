@@ -112,6 +112,17 @@ impl MomentTree {
         node_ratio: f64,
         leaf_ratio: f64,
     ) -> MomentTree {
+        MomentTree::with_order(triangles, weights, node_ratio, leaf_ratio).0
+    }
+
+    /// [`MomentTree::new`], and the leaf order: the index in `triangles` of each of
+    /// the tree's triangles.
+    fn with_order(
+        triangles: &[Triangle],
+        weights: Vec<[f64; WEIGHTS]>,
+        node_ratio: f64,
+        leaf_ratio: f64,
+    ) -> (MomentTree, Vec<u32>) {
         let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
         let capacity = 2 * triangles.len().div_ceil(LEAF_TRIANGLES);
         let mut tree = MomentTree {
@@ -126,7 +137,7 @@ impl MomentTree {
         tree.build(triangles, &mut order, 0, count);
         tree.triangles = order.iter().map(|&i| triangles[i as usize]).collect();
         tree.weights = order.iter().map(|&i| tree.weights[i as usize]).collect();
-        tree
+        (tree, order)
     }
 
     /// Builds the node over `order[start..end]` (split at the median centroid along the
@@ -221,6 +232,40 @@ impl MomentTree {
     /// Σ wᵢ F(dA → Tᵢ) per weight from a differential area at `point` with unit `normal`.
     pub(crate) fn sum(&self, point: DVec3, normal: DVec3) -> [f64; WEIGHTS] {
         let mut sum = [0.0; WEIGHTS];
+        self.walk(
+            point,
+            normal,
+            |_| true,
+            |index, to, height, r2, sum: &mut [f64; WEIGHTS]| self.moments[index].add(to, height, r2, normal, sum),
+            |range, sum: &mut [f64; WEIGHTS]| {
+                for (t, w) in self.triangles[range.clone()].iter().zip(&self.weights[range]) {
+                    let g = t.form_factor_within(point, normal, self.leaf_ratio);
+                    for k in 0..WEIGHTS {
+                        sum[k] += w[k] * g;
+                    }
+                }
+            },
+            &mut sum,
+        );
+        sum
+    }
+
+    /// The walk of [`MomentTree::sum`] from `point` with unit `normal`: a node wholly
+    /// below the horizon or facing away is skipped; one far enough, wholly above the
+    /// horizon, facing the receiver and that `may_take` lets be taken as one is given
+    /// to `take` (its index, its centre less the point, that offset's height over the
+    /// tangent plane and its squared length); the rest open to leaves, whose ranges of
+    /// the tree's triangles go to `leaf`. Both add into `out`.
+    #[inline]
+    fn walk<T>(
+        &self,
+        point: DVec3,
+        normal: DVec3,
+        may_take: impl Fn(usize) -> bool,
+        take: impl Fn(usize, DVec3, f64, f64, &mut T),
+        leaf: impl Fn(std::ops::Range<usize>, &mut T),
+        out: &mut T,
+    ) {
         // Depth is at most 32 below the root (u32 indices): 64 slots never fill.
         let mut stack = [0u32; 64];
         let mut top = 1;
@@ -240,20 +285,12 @@ impl MomentTree {
                 continue;
             }
             let far = 4.0 * node.radius * node.radius < self.node_ratio * self.node_ratio * r2;
-            if far && facing == Facing::Towards && height > node.radius {
-                self.moments[index].add(to, height, r2, normal, &mut sum);
+            if far && facing == Facing::Towards && height > node.radius && may_take(index) {
+                take(index, to, height, r2, out);
                 continue;
             }
             match node.children {
-                Children::Leaf(start, end) => {
-                    let range = start as usize..end as usize;
-                    for (t, w) in self.triangles[range.clone()].iter().zip(&self.weights[range]) {
-                        let g = t.form_factor_within(point, normal, self.leaf_ratio);
-                        for k in 0..WEIGHTS {
-                            sum[k] += w[k] * g;
-                        }
-                    }
-                }
+                Children::Leaf(start, end) => leaf(start as usize..end as usize, out),
                 Children::Inner(left, right) => {
                     stack[top] = right;
                     stack[top + 1] = left;
@@ -261,7 +298,6 @@ impl MomentTree {
                 }
             }
         }
-        sum
     }
 }
 
@@ -380,20 +416,8 @@ impl BucketTree {
     /// Precondition: at least one triangle.
     pub(crate) fn new(triangles: &[Triangle], node_ratio: f64, leaf_ratio: f64) -> BucketTree {
         let weights = vec![[1.0, 0.0, 0.0, 0.0]; triangles.len()];
-        let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
-        let capacity = 2 * triangles.len().div_ceil(LEAF_TRIANGLES);
-        let mut tree = MomentTree {
-            nodes: Vec::with_capacity(capacity),
-            moments: Vec::with_capacity(capacity),
-            triangles: Vec::new(),
-            weights,
-            node_ratio,
-            leaf_ratio,
-        };
+        let (tree, order) = MomentTree::with_order(triangles, weights, node_ratio, leaf_ratio);
         let count = order.len();
-        tree.build(triangles, &mut order, 0, count);
-        tree.triangles = order.iter().map(|&i| triangles[i as usize]).collect();
-        tree.weights = vec![[1.0, 0.0, 0.0, 0.0]; count];
         let mut node_bucket = vec![MIXED; tree.nodes.len()];
         let mut leaf_bucket = vec![MIXED; count];
         let mut buckets = 0usize;
@@ -442,43 +466,21 @@ impl BucketTree {
     pub(crate) fn sum(&self, point: DVec3, normal: DVec3, out: &mut [f64; MAX_NODES]) {
         *out = [0.0; MAX_NODES];
         let tree = &self.tree;
-        let mut stack = [0u32; 64];
-        let mut top = 1;
-        while top > 0 {
-            top -= 1;
-            let index = stack[top] as usize;
-            let node = &tree.nodes[index];
-            let to = node.centre - point;
-            let height = to.dot(normal);
-            if height < -(1.0 + 1e-9) * node.radius {
-                continue;
-            }
-            let r2 = to.length_squared();
-            let facing = node.facing(-to, r2);
-            if facing == Facing::Away {
-                continue;
-            }
-            let bucket = self.node_bucket[index];
-            let far = 4.0 * node.radius * node.radius < tree.node_ratio * tree.node_ratio * r2;
-            if bucket != MIXED && far && facing == Facing::Towards && height > node.radius {
-                let inv_r2 = 1.0 / r2;
-                out[bucket as usize] += tree.moments[index].term(0, to, height, inv_r2, normal) / (PI * r2 * r2);
-                continue;
-            }
-            match node.children {
-                Children::Leaf(start, end) => {
-                    let range = start as usize..end as usize;
-                    for (t, &b) in tree.triangles[range.clone()].iter().zip(&self.leaf_bucket[range]) {
-                        out[b as usize] += t.form_factor_within(point, normal, tree.leaf_ratio);
-                    }
+        tree.walk(
+            point,
+            normal,
+            |index| self.node_bucket[index] != MIXED,
+            |index, to, height, r2, out: &mut [f64; MAX_NODES]| {
+                let term = tree.moments[index].term(0, to, height, 1.0 / r2, normal);
+                out[self.node_bucket[index] as usize] += term / (PI * r2 * r2);
+            },
+            |range, out: &mut [f64; MAX_NODES]| {
+                for (t, &b) in tree.triangles[range.clone()].iter().zip(&self.leaf_bucket[range]) {
+                    out[b as usize] += t.form_factor_within(point, normal, tree.leaf_ratio);
                 }
-                Children::Inner(left, right) => {
-                    stack[top] = right;
-                    stack[top + 1] = left;
-                    top += 2;
-                }
-            }
-        }
+            },
+            out,
+        );
     }
 
     /// Each node's area-weighted centroid, vector area Σ Aᵢ nᵢ and area, from the
