@@ -656,8 +656,8 @@ mod tests {
     /// The bucket tree's node factors against each node's triangles summed one by one
     /// (exact contour integrals), over `receivers()`: the worst difference relative
     /// to the patch's whole factor, and how many node factors the moments gave.
-    fn worst_by_node(triangles: &[Triangle], leaf_ratio: f64) -> (f64, usize) {
-        let tree = BucketTree::new(triangles, MOMENT_NODE_RATIO, leaf_ratio);
+    fn worst_by_node(triangles: &[Triangle], node_ratio: f64, leaf_ratio: f64) -> (f64, usize) {
+        let tree = BucketTree::new(triangles, node_ratio, leaf_ratio);
         let (mut worst, mut by_moments) = (0.0f64, 0);
         for (point, normal) in receivers() {
             let mut by_node = [0.0; MAX_NODES];
@@ -722,29 +722,13 @@ mod tests {
         for (triangles, leaf_ratio, name) in
             [(grid(11, 0.0), CORRECTION_RATIO, "planar"), (grid(11, 0.6), PATCH_FAR_FIELD_RATIO, "curved")]
         {
-            let (worst, by_moments) = worst_by_node(&triangles, leaf_ratio);
+            let (worst, by_moments) = worst_by_node(&triangles, MOMENT_NODE_RATIO, leaf_ratio);
             eprintln!("{name}: node factors within {worst:.2e} of the whole, {by_moments} by moments");
             assert!(by_moments > 100, "{name}: nodes are taken by their moments from afar ({by_moments})");
             assert!(worst < 2e-3, "{name}: worst node factor off by {worst:.2e} of the whole");
         }
         // Taken by their moments much nearer, the node factors are off: the test can fail.
-        let triangles = grid(11, 0.6);
-        let tree = BucketTree::new(&triangles, 1.5, PATCH_FAR_FIELD_RATIO);
-        let mut worst = 0.0f64;
-        for (point, normal) in receivers() {
-            let mut by_node = [0.0; MAX_NODES];
-            tree.sum(point, normal, &mut by_node);
-            let mut exact = [0.0; MAX_NODES];
-            for (t, &b) in triangles.iter().zip(&tree.bucket_of) {
-                exact[b as usize] += t.form_factor_from(point, normal);
-            }
-            let whole: f64 = exact.iter().sum();
-            for k in 0..MAX_NODES {
-                if whole > 0.0 {
-                    worst = worst.max((by_node[k] - exact[k]).abs() / whole);
-                }
-            }
-        }
+        let (worst, _) = worst_by_node(&grid(11, 0.6), 1.5, PATCH_FAR_FIELD_RATIO);
         assert!(worst > 2e-3, "taken by moments from near, the node factors are off ({worst:.2e})");
     }
 }
