@@ -1,6 +1,6 @@
 //! The passes shared among the ranks of a job give the one process's bits, with
 //! ranks simulated by threads (`ThreadRanks`, the same collectives as MPI): the
-//! path tracer's image, the first pass's solution with mirrors, patches and
+//! path tracer's image, the first pass's solution with mirrors, patches, links and
 //! adaptive subdivision, and rank 0's word on when to stop. `tests/mpi.rs` runs
 //! the program itself under `mpirun` (feature `mpi`).
 
@@ -97,6 +97,49 @@ fn the_first_pass_on_two_and_three_ranks_gives_the_one_process_bits() {
                 // Every rank's rays, counted once.
                 assert_eq!(s.stats.visibility_rays, one.stats.visibility_rays, "{at}");
                 assert_eq!(s.stats.visibility, one.stats.visibility, "{at}");
+            }
+        }
+    });
+}
+
+/// Without mirrors a patch's later shots go through its links (docs/method.md,
+/// "Links"): each rank keeps its own receivers' and the budget counts every rank's,
+/// so that the ranks reuse and remake the same shots and give the one process's bits,
+/// with a budget that drops links too.
+#[test]
+fn links_on_two_and_three_ranks_give_the_one_process_bits() {
+    each_backend(|backend| {
+        let scene = Scene::builtin();
+        let mesh = Mesh::build(&scene, &mesh_settings());
+        let caster = backend.build(&mesh).unwrap();
+        for link_memory_mib in [2048, 2] {
+            let settings = SolverSettings {
+                residual: 1e-3,
+                mirrors: espelho_radiosity::MirrorMode::Off,
+                link_memory_mib,
+                ..Default::default()
+            };
+            let solve = |ranks: &dyn Ranks| {
+                Solver::new(&scene, &mesh, settings).with_ranks(ranks).solve(caster.as_ref(), &mut |_, _| {})
+            };
+            let one = solve(&espelho_cluster::Single);
+            let links = one.stats.links;
+            assert!(links.reused > 0 && links.made > 0, "{links:?}");
+            eprintln!("{link_memory_mib} MiB: {links:?}");
+            assert_eq!(links.dropped > 0, link_memory_mib == 2, "{link_memory_mib} MiB: {links:?}");
+            for size in [2, 3] {
+                for (rank, s) in ThreadRanks::run(size, |ranks| solve(ranks)).iter().enumerate() {
+                    let at = format!("{backend:?}, {link_memory_mib} MiB, rank {rank} of {size}");
+                    assert_eq!(s.vertex_radiosity, one.vertex_radiosity, "{at}");
+                    assert_eq!(s.element_unshot, one.element_unshot, "{at}");
+                    assert_eq!(
+                        (s.stats.shots, s.stats.visibility_rays),
+                        (one.stats.shots, one.stats.visibility_rays),
+                        "{at}"
+                    );
+                    let counts = |l: espelho_radiosity::LinkCounts| (l.made, l.reused, l.dropped, l.peak_bytes);
+                    assert_eq!(counts(s.stats.links), counts(links), "{at}");
+                }
             }
         }
     });
