@@ -27,14 +27,14 @@ fn a_furnace_shot_through_links_gives_le_over_one_minus_rho() {
     each_backend(|backend| {
         let l_e = 1.5;
         let probe = 1e-6;
-        let settings = SolverSettings { residual: 1e-9, ..Default::default() };
+        let settings = SolverSettings { residual: 1e-9, link_memory_mib: 2048, ..Default::default() };
         let (_, row) = solve_with_patches(backend, &furnace(probe, l_e), MAX_EDGE, PATCH_EDGE, settings);
         let sums: Vec<f64> = row.vertex_radiosity.iter().map(|b| (b[0] / (PI * l_e) - 1.0) / probe).collect();
         let delta = sums.iter().map(|s| (s - 1.0).abs()).fold(0.0, f64::max);
         let s_max = sums.iter().copied().fold(0.0, f64::max);
         assert!(delta < 1e-5, "row sums deviate from 1 by up to {delta}");
         for rho in [0.5, 0.9] {
-            let settings = SolverSettings { residual: 1e-4, ..Default::default() };
+            let settings = SolverSettings { residual: 1e-4, link_memory_mib: 2048, ..Default::default() };
             let (mesh, solution) = solve_with_patches(backend, &furnace(rho, l_e), MAX_EDGE, PATCH_EDGE, settings);
             assert!(mesh.patches.len() * 32 <= mesh.elements.len(), "patches of many elements");
             let links = solution.stats.links;
@@ -64,7 +64,8 @@ fn a_furnace_shot_through_links_gives_le_over_one_minus_rho() {
 fn a_shot_reused_through_links_is_the_shot_made_again() {
     each_backend(|backend| {
         let scene = furnace(0.8, 1.0);
-        let settings = SolverSettings { residual: 1e-5, group_tolerance: 0.0, ..Default::default() };
+        let settings =
+            SolverSettings { residual: 1e-5, group_tolerance: 0.0, link_memory_mib: 2048, ..Default::default() };
         let (mesh, reused) = solve_with_patches(backend, &scene, MAX_EDGE, PATCH_EDGE, settings);
         let made_settings = SolverSettings { link_reuse: 0.0, ..settings };
         let (_, made) = solve_with_patches(backend, &scene, MAX_EDGE, PATCH_EDGE, made_settings);

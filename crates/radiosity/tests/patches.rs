@@ -20,7 +20,15 @@ fn solve_builtin_with(backend: Backend, patch_edge_factor: f64, seed: u64, mirro
     let mesh_settings = MeshSettings { patch_edge: patch_edge_factor * defaults.max_edge, ..defaults };
     let mesh = Mesh::build(&scene, &mesh_settings);
     let caster = backend.build(&mesh).unwrap();
-    let settings = SolverSettings { seed, residual: 1e-3, max_seconds: f64::INFINITY, mirrors, ..Default::default() };
+    // Links on (they serve only without mirror transport).
+    let settings = SolverSettings {
+        seed,
+        residual: 1e-3,
+        max_seconds: f64::INFINITY,
+        mirrors,
+        link_memory_mib: 2048,
+        ..Default::default()
+    };
     let solution = Solver::new(&scene, &mesh, settings).solve(caster.as_ref(), &mut |_, _| {});
     (mesh, solution)
 }
