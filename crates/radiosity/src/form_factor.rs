@@ -1021,6 +1021,65 @@ mod tests {
         }
     }
 
+    /// The area-weighted mean of `raw` over `corners`, per channel.
+    fn mean_of(corners: &[[DVec3; 3]], raw: &[[f64; 3]]) -> [f64; 3] {
+        let area_of = |t: &[DVec3; 3]| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+        let area: f64 = corners.iter().map(area_of).sum();
+        [0, 1, 2].map(|c| corners.iter().zip(raw).map(|(t, b)| b[c] * area_of(t)).sum::<f64>() / area)
+    }
+
+    /// The worst difference between what `a` and `b` send over `probes()`, per channel,
+    /// relative to Σ |ΔBᵢ| F(dA → Tᵢ).
+    fn worst_between(a: &Shooter, b: &Shooter, corners: &[[DVec3; 3]], raw: &[[f64; 3]], normal: DVec3) -> f64 {
+        let mut worst: f64 = 0.0;
+        for (p, n) in probes() {
+            let (x, y) = (a.shot_from(p, n).1, b.shot_from(p, n).1);
+            for c in 0..3 {
+                let scale: f64 =
+                    corners.iter().zip(raw).map(|(t, r)| (r[c] * point_to_triangle(p, n, t, normal)).abs()).sum();
+                if scale > 1e-9 {
+                    worst = worst.max((x[c] - y[c]).abs() / scale);
+                }
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn a_patch_shot_by_its_nodes_sends_what_its_triangles_send_where_each_node_is_uniform() {
+        // Sixteen triangles or fewer: each its own node, so any radiosities.
+        let (vertices, corners, normals) =
+            grid_patch(&[(0, 0), (1, 0), (2, 0), (3, 0), (2, 2), (1, 3), (3, 3), (0, 2)]);
+        assert!(corners.len() <= MAX_NODES && corners.len() > 4);
+        let raw: Vec<[f64; 3]> =
+            corners.iter().map(|c| [1.0 + c[0].x, 2.0 + 3.0 * c[1].z, 0.5 + (c[2].x * c[2].z).sin()]).collect();
+        let by_nodes = Shooter::new_nodes(&vertices, &corners, &normals, true, &raw);
+        let by_triangles =
+            Shooter::new_weighted(&vertices, &corners, &normals, true, raw.clone(), mean_of(&corners, &raw));
+        let small = worst_between(&by_nodes, &by_triangles, &corners, &raw, normals[0]);
+        // Thirty-two triangles: nodes of several, each uniform.
+        let (vertices, corners, normals) = grid_patch(&[]);
+        let probe = Shooter::new_nodes(&vertices, &corners, &normals, true, &vec![[1.0; 3]; corners.len()]);
+        let (node_of, count) = probe.node_of_triangles();
+        assert!(count > 1 && count < corners.len(), "{count} nodes");
+        let raw: Vec<[f64; 3]> = node_of.iter().map(|&k| [1.0 + k as f64, 2.0 + (k as f64).sin(), 3.0]).collect();
+        let by_nodes = Shooter::new_nodes(&vertices, &corners, &normals, true, &raw);
+        let by_triangles =
+            Shooter::new_weighted(&vertices, &corners, &normals, true, raw.clone(), mean_of(&corners, &raw));
+        let large = worst_between(&by_nodes, &by_triangles, &corners, &raw, normals[0]);
+        eprintln!("by nodes against by triangles: {small:.2e} (a node each), {large:.2e} ({count} uniform nodes)");
+        // Measured: 3.1e-4 and 2.1e-4 (the trees take different nodes by their moments:
+        // the triangle tree takes runs of triangles far off as one, the bucket tree only
+        // within a node).
+        assert!(small < 1e-3 && large < 1e-3, "{small:.2e}, {large:.2e}");
+        // Not uniform within its nodes, the patch by nodes is not the patch by triangles.
+        let raw: Vec<[f64; 3]> = corners.iter().map(|c| [1.0 + 3.0 * c[0].x, 1.0, 1.0]).collect();
+        let by_nodes = Shooter::new_nodes(&vertices, &corners, &normals, true, &raw);
+        let by_triangles =
+            Shooter::new_weighted(&vertices, &corners, &normals, true, raw.clone(), mean_of(&corners, &raw));
+        assert!(worst_between(&by_nodes, &by_triangles, &corners, &raw, normals[0]) > 1e-2);
+    }
+
     #[test]
     fn a_weighted_patch_is_within_a_percent_of_its_weighted_triangles() {
         let (vertices, corners, normals) = grid_patch(&[(2, 2)]);
