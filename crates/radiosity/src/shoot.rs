@@ -439,8 +439,10 @@ fn unoccluded_chunk(
 ) -> (f64, u64) {
     let (mut power, mut seen) = (0.0, 0);
     let groups = receivers.chunks(GROUP_RECEIVERS).zip(form_factors.chunks_mut(GROUP_RECEIVERS));
-    let node_groups = node_runs(nodes, GROUP_RECEIVERS, receivers.len().div_ceil(GROUP_RECEIVERS));
-    for (k, (((group, f), b), n)) in groups.zip(sent.chunks_mut(GROUP_RECEIVERS)).zip(node_groups).enumerate() {
+    for (k, ((group, f), b)) in groups.zip(sent.chunks_mut(GROUP_RECEIVERS)).enumerate() {
+        // The group's factors by node, or none: sliced in place, no allocation per chunk.
+        let first = k * GROUP_RECEIVERS;
+        let n: &mut [NodeFactors] = if nodes.is_empty() { &mut [] } else { &mut nodes[first..first + group.len()] };
         flags[k] = match grouping {
             Some(held) => group_unoccluded(held.part(k * GROUP_RECEIVERS, group.len()), samples, group, f, b, n),
             None => {
@@ -466,23 +468,22 @@ fn exact_unoccluded(
     sent: &mut [[f64; 3]],
     nodes: &mut [NodeFactors],
 ) {
-    if !nodes.is_empty() {
-        for (((r, f), b), n) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).zip(nodes) {
-            let mut by_node = [0.0; MAX_NODES];
-            (*f, *b) = if samples.lights(r) {
-                samples.shooter.shot_with_nodes(r.point.position, r.point.normal, &mut by_node)
-            } else {
+    let by_nodes = !nodes.is_empty();
+    for (i, ((r, f), b)) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()).enumerate() {
+        let (p, n) = (r.point.position, r.point.normal);
+        (*f, *b) = match (samples.lights(r), by_nodes) {
+            (false, false) => (0.0, [0.0; 3]),
+            (false, true) => {
+                nodes[i] = [0.0; MAX_NODES];
                 (0.0, [0.0; 3])
-            };
-            *n = by_node.map(|x| x as f32);
-        }
-        return;
-    }
-    for ((r, f), b) in receivers.iter().zip(form_factors.iter_mut()).zip(sent.iter_mut()) {
-        (*f, *b) = if samples.lights(r) {
-            samples.shooter.shot_from(r.point.position, r.point.normal)
-        } else {
-            (0.0, [0.0; 3])
+            }
+            (true, false) => samples.shooter.shot_from(p, n),
+            (true, true) => {
+                let mut by_node = [0.0; MAX_NODES];
+                let shot = samples.shooter.shot_with_nodes(p, n, &mut by_node);
+                nodes[i] = by_node.map(|x| x as f32);
+                shot
+            }
         };
     }
 }
