@@ -229,6 +229,81 @@ impl MomentTree {
         index
     }
 
+    /// Cuts the tree into at most [`MAX_NODES`] buckets ([`BucketTree`]): each tree node
+    /// wholly in one gets its number in `node_bucket` (else [`MIXED`]), each triangle
+    /// in leaf order its number in `leaf_bucket`. Returns how many.
+    fn cut_into_buckets(&self, node_bucket: &mut [u8], leaf_bucket: &mut [u8]) -> usize {
+        /// A bucket while cutting: a whole subtree, or one triangle of a split leaf.
+        #[derive(Clone, Copy)]
+        enum Part {
+            Node(u32),
+            Triangle(u32),
+        }
+        let mut area = vec![0.0; self.nodes.len()];
+        self.node_areas(0, &mut area);
+        let part_area = |part: Part| match part {
+            Part::Node(i) => area[i as usize],
+            Part::Triangle(slot) => self.triangles[slot as usize].area,
+        };
+        // What splitting a part adds to the count, and its parts.
+        let split = |part: Part| -> Option<Vec<Part>> {
+            match part {
+                Part::Triangle(_) => None,
+                Part::Node(i) => match self.nodes[i as usize].children {
+                    Children::Inner(left, right) => Some(vec![Part::Node(left), Part::Node(right)]),
+                    Children::Leaf(start, end) if end - start > 1 => Some((start..end).map(Part::Triangle).collect()),
+                    Children::Leaf(..) => None,
+                },
+            }
+        };
+        let mut parts = vec![Part::Node(0)];
+        loop {
+            // The part of most area that can split within the bound (the first such on ties).
+            let mut best: Option<(usize, Vec<Part>)> = None;
+            for (k, &part) in parts.iter().enumerate() {
+                let Some(children) = split(part) else { continue };
+                if parts.len() - 1 + children.len() > MAX_NODES {
+                    continue;
+                }
+                if best.as_ref().is_none_or(|(b, _)| part_area(part) > part_area(parts[*b])) {
+                    best = Some((k, children));
+                }
+            }
+            let Some((k, children)) = best else { break };
+            parts.splice(k..=k, children);
+        }
+        for (bucket, &part) in parts.iter().enumerate() {
+            match part {
+                Part::Triangle(slot) => leaf_bucket[slot as usize] = bucket as u8,
+                Part::Node(i) => self.mark_bucket(i, bucket as u8, node_bucket, leaf_bucket),
+            }
+        }
+        parts.len()
+    }
+
+    /// Each node's area into `area` (indexed by node) for the subtree at `index`;
+    /// returns the subtree's.
+    fn node_areas(&self, index: u32, area: &mut [f64]) -> f64 {
+        let total = match self.nodes[index as usize].children {
+            Children::Leaf(start, end) => self.triangles[start as usize..end as usize].iter().map(|t| t.area).sum(),
+            Children::Inner(left, right) => self.node_areas(left, area) + self.node_areas(right, area),
+        };
+        area[index as usize] = total;
+        total
+    }
+
+    /// Puts the whole subtree at `index` in `bucket`.
+    fn mark_bucket(&self, index: u32, bucket: u8, node_bucket: &mut [u8], leaf_bucket: &mut [u8]) {
+        node_bucket[index as usize] = bucket;
+        match self.nodes[index as usize].children {
+            Children::Leaf(start, end) => leaf_bucket[start as usize..end as usize].fill(bucket),
+            Children::Inner(left, right) => {
+                self.mark_bucket(left, bucket, node_bucket, leaf_bucket);
+                self.mark_bucket(right, bucket, node_bucket, leaf_bucket);
+            }
+        }
+    }
+
     /// Σ wᵢ F(dA → Tᵢ) per weight from a differential area at `point` with unit `normal`.
     pub(crate) fn sum(&self, point: DVec3, normal: DVec3) -> [f64; WEIGHTS] {
         let mut sum = [0.0; WEIGHTS];
@@ -388,10 +463,12 @@ pub const MAX_NODES: usize = 16;
 const MIXED: u8 = u8::MAX;
 
 /// A patch's triangles in a [`MomentTree`] of uniform weight, cut into at most
-/// [`MAX_NODES`] *nodes* (buckets) whose factors it sums apart: each triangle its own
-/// node when there are at most [`MAX_NODES`] of them, else the subtrees four levels
-/// below the root (or the leaves above that level). A link of a patch to a receiver
-/// keeps one factor per node ([`crate::links`]).
+/// [`MAX_NODES`] *nodes* (buckets) whose factors it sums apart: from the root down,
+/// the node of most area is split (a tree node into its two children, a leaf into its
+/// triangles) while the nodes stay within [`MAX_NODES`], so each triangle is its own
+/// node when there are at most [`MAX_NODES`] of them and the nodes are of about equal
+/// area otherwise. A link of a patch to a receiver keeps one factor per node
+/// ([`crate::links`]).
 #[derive(Debug, Clone)]
 pub(crate) struct BucketTree {
     tree: MomentTree,
@@ -405,10 +482,6 @@ pub(crate) struct BucketTree {
     pub(crate) count: usize,
 }
 
-/// Depth below the root of a [`BucketTree`]'s nodes, for patches of more than
-/// [`MAX_NODES`] triangles: 2⁴ subtrees.
-const BUCKET_DEPTH: u32 = 4;
-const _: () = assert!(1 << BUCKET_DEPTH == MAX_NODES);
 
 impl BucketTree {
     /// The tree of `triangles`, of weight one each, taking nodes by their moments within
@@ -420,39 +493,7 @@ impl BucketTree {
         let count = order.len();
         let mut node_bucket = vec![MIXED; tree.nodes.len()];
         let mut leaf_bucket = vec![MIXED; count];
-        let mut buckets = 0usize;
-        if count <= MAX_NODES {
-            for (slot, &i) in order.iter().enumerate() {
-                leaf_bucket[slot] = i as u8;
-            }
-            buckets = count;
-        } else {
-            // Depth first from the root: the first node at the bucket depth, or a leaf
-            // above it, starts a bucket that holds its whole subtree.
-            let mut stack = vec![(0u32, 0u32, MIXED)];
-            while let Some((index, depth, bucket)) = stack.pop() {
-                let bucket = if bucket == MIXED
-                    && (depth == BUCKET_DEPTH || matches!(tree.nodes[index as usize].children, Children::Leaf(..)))
-                {
-                    buckets += 1;
-                    (buckets - 1) as u8
-                } else {
-                    bucket
-                };
-                node_bucket[index as usize] = bucket;
-                match tree.nodes[index as usize].children {
-                    Children::Leaf(start, end) => {
-                        for b in &mut leaf_bucket[start as usize..end as usize] {
-                            *b = bucket;
-                        }
-                    }
-                    Children::Inner(left, right) => {
-                        stack.push((right, depth + 1, bucket));
-                        stack.push((left, depth + 1, bucket));
-                    }
-                }
-            }
-        }
+        let buckets = tree.cut_into_buckets(&mut node_bucket, &mut leaf_bucket);
         let mut bucket_of = vec![0u8; count];
         for (slot, &i) in order.iter().enumerate() {
             bucket_of[i as usize] = leaf_bucket[slot];

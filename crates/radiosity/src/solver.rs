@@ -218,12 +218,16 @@ impl<'a> Solver<'a> {
         } = state;
         let emitted = *emitted;
         // Each shot's unoccluded factors, receiver by receiver, and how each group takes it.
-        // Links (crate::links) serve where a shot is the direct transfer alone (no
-        // mirror transport, no overshooting), and are kept where the shots' factors are
-        // not recorded for refinement. Where they serve, faint groups take every shot
-        // receiver by receiver, recorded or not, so that a run's shots do not depend on
-        // whether it records them.
-        let links_serve = self.settings.link_memory_mib > 0 && self.mirrors.is_none() && !self.settings.overshoot;
+        // With links on and no mirror transport, every patch shoots by its nodes, the
+        // kernel links reuse (crate::links), overshooting or not, so that a run with
+        // links converges to the solution of the same system as one overshooting to
+        // check it. Links serve where a shot is also the direct transfer alone (no
+        // overshooting, whose extra changes every shot), and are kept where the shots'
+        // factors are not recorded for refinement. Where they serve, faint groups take
+        // every shot receiver by receiver, recorded or not, so that a run's shots do
+        // not depend on whether it records them.
+        let by_nodes = self.settings.link_memory_mib > 0 && self.mirrors.is_none();
+        let links_serve = by_nodes && !self.settings.overshoot;
         let linking = links_serve && log.is_none();
         let mut links = linking.then(|| Links::new(self.settings.link_memory_mib, self.settings.link_reuse));
         let mut factors = ShotFactors::new(receivers.list.len(), linking);
@@ -323,7 +327,7 @@ impl<'a> Solver<'a> {
                 } else {
                     [0.0; 3]
                 };
-                let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots, links_serve);
+                let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots, by_nodes);
                 // What each element of the patch holds to shoot, for mirror transport.
                 let held: Vec<[f64; 3]> = if self.mirrors.is_some() && patch.len() > 1 {
                     patch.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect()
