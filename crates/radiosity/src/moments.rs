@@ -233,48 +233,49 @@ impl MomentTree {
     /// wholly in one gets its number in `node_bucket` (else [`MIXED`]), each triangle
     /// in leaf order its number in `leaf_bucket`. Returns how many.
     fn cut_into_buckets(&self, node_bucket: &mut [u8], leaf_bucket: &mut [u8]) -> usize {
-        /// A bucket while cutting: a whole subtree, or one triangle of a split leaf.
+        /// A bucket while cutting: a whole subtree, or a run of a split leaf's triangles.
         #[derive(Clone, Copy)]
         enum Part {
             Node(u32),
-            Triangle(u32),
+            Run(u32, u32),
         }
         let mut area = vec![0.0; self.nodes.len()];
         self.node_areas(0, &mut area);
+        let run_area = |start: u32, end: u32| self.triangles[start as usize..end as usize].iter().map(|t| t.area).sum();
         let part_area = |part: Part| match part {
             Part::Node(i) => area[i as usize],
-            Part::Triangle(slot) => self.triangles[slot as usize].area,
+            Part::Run(start, end) => run_area(start, end),
         };
-        // What splitting a part adds to the count, and its parts.
-        let split = |part: Part| -> Option<Vec<Part>> {
+        // A part's two halves: a tree node's children, a leaf's or a run's triangles
+        // halved in leaf order.
+        let split = |part: Part| -> Option<[Part; 2]> {
+            let halves = |start: u32, end: u32| {
+                let middle = start + (end - start) / 2;
+                [Part::Run(start, middle), Part::Run(middle, end)]
+            };
             match part {
-                Part::Triangle(_) => None,
                 Part::Node(i) => match self.nodes[i as usize].children {
-                    Children::Inner(left, right) => Some(vec![Part::Node(left), Part::Node(right)]),
-                    Children::Leaf(start, end) if end - start > 1 => Some((start..end).map(Part::Triangle).collect()),
-                    Children::Leaf(..) => None,
+                    Children::Inner(left, right) => Some([Part::Node(left), Part::Node(right)]),
+                    Children::Leaf(start, end) => (end - start > 1).then(|| halves(start, end)),
                 },
+                Part::Run(start, end) => (end - start > 1).then(|| halves(start, end)),
             }
         };
         let mut parts = vec![Part::Node(0)];
-        loop {
-            // The part of most area that can split within the bound (the first such on ties).
-            let mut best: Option<(usize, Vec<Part>)> = None;
-            for (k, &part) in parts.iter().enumerate() {
-                let Some(children) = split(part) else { continue };
-                if parts.len() - 1 + children.len() > MAX_NODES {
-                    continue;
-                }
-                if best.as_ref().is_none_or(|(b, _)| part_area(part) > part_area(parts[*b])) {
-                    best = Some((k, children));
-                }
-            }
-            let Some((k, children)) = best else { break };
-            parts.splice(k..=k, children);
+        while parts.len() < MAX_NODES {
+            // The part of most area that splits (the first such on ties).
+            let best = (parts.iter().enumerate())
+                .filter_map(|(k, &part)| split(part).map(|halves| (k, part_area(part), halves)))
+                .fold(None, |best: Option<(usize, f64, [Part; 2])>, c| match best {
+                    Some(b) if b.1 >= c.1 => Some(b),
+                    _ => Some(c),
+                });
+            let Some((k, _, halves)) = best else { break };
+            parts.splice(k..=k, halves);
         }
         for (bucket, &part) in parts.iter().enumerate() {
             match part {
-                Part::Triangle(slot) => leaf_bucket[slot as usize] = bucket as u8,
+                Part::Run(start, end) => leaf_bucket[start as usize..end as usize].fill(bucket as u8),
                 Part::Node(i) => self.mark_bucket(i, bucket as u8, node_bucket, leaf_bucket),
             }
         }
@@ -464,8 +465,8 @@ const MIXED: u8 = u8::MAX;
 
 /// A patch's triangles in a [`MomentTree`] of uniform weight, cut into at most
 /// [`MAX_NODES`] *nodes* (buckets) whose factors it sums apart: from the root down,
-/// the node of most area is split (a tree node into its two children, a leaf into its
-/// triangles) while the nodes stay within [`MAX_NODES`], so each triangle is its own
+/// the node of most area is split in two (a tree node into its children, a leaf's
+/// triangles into halves) until there are [`MAX_NODES`], so each triangle is its own
 /// node when there are at most [`MAX_NODES`] of them and the nodes are of about equal
 /// area otherwise. A link of a patch to a receiver keeps one factor per node
 /// ([`crate::links`]).
@@ -745,6 +746,18 @@ mod tests {
                     .fold(0.0, f64::max);
                 assert!(reach < 0.45, "node {k} reaches {reach}");
             }
+        }
+        // A little over sixteen: still sixteen nodes, none of more than two triangles,
+        // not the tree's leaves of up to four (a small patch's nodes as fine as a
+        // large one's, which a stiff room needs: docs/method.md, "Links").
+        for triangles in [grid(3, 0.0), grid(4, 0.3)] {
+            let tree = BucketTree::new(&triangles, MOMENT_NODE_RATIO, CORRECTION_RATIO);
+            assert_eq!(tree.count, MAX_NODES, "{} triangles", triangles.len());
+            let mut sizes = [0usize; MAX_NODES];
+            for &b in &tree.bucket_of {
+                sizes[b as usize] += 1;
+            }
+            assert!(sizes.iter().all(|&n| (1..=2).contains(&n)), "node sizes {sizes:?}");
         }
         // Sixteen triangles or fewer: each its own node.
         let small = grid(2, 0.0);

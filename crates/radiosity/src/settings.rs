@@ -74,7 +74,7 @@ impl Default for SolverSettings {
             mirror_depth: 8,
             overshoot: false,
             group_tolerance: 0.05,
-            link_memory_mib: 0,
+            link_memory_mib: 2048,
             link_reuse: 1.0,
             ambient: false,
             seed: 0,
