@@ -483,7 +483,6 @@ pub(crate) struct BucketTree {
     pub(crate) count: usize,
 }
 
-
 impl BucketTree {
     /// The tree of `triangles`, of weight one each, taking nodes by their moments within
     /// `node_ratio` and leaves' triangles at `leaf_ratio`, as [`MomentTree::new`].

@@ -37,7 +37,7 @@ pub struct SolverSettings {
     /// Let a group of receivers take a shot as one when it adds at most this fraction of what each holds (0: never)
     #[arg(long, default_value_t = SolverSettings::default().group_tolerance)]
     pub group_tolerance: f64,
-    /// Keep each patch's shot to every receiver in up to this many MiB of links, for its later shots to reuse (0, the default: none, and patches shoot by their triangles)
+    /// Keep each patch's shot to every receiver in up to this many MiB of links, for its later shots to reuse, where there is no mirror transport (0: none, and patches shoot by their triangles)
     #[arg(long, default_value_t = SolverSettings::default().link_memory_mib)]
     pub link_memory_mib: u32,
     /// How much power a patch's later shots may carry through its links, over the power of the shot that made them, before it makes a shot again (0: never reuse; inf: never remake)

@@ -203,9 +203,19 @@ fn furnace_enclosures_give_le_over_one_minus_rho() {
         // probe itself leaves (B = E (1 + ρS) + O(ρ²) reads S to O(ρ) = 1e-6).
         assert!(delta < 1e-5, "form-factor row sums deviate from 1 by up to {delta}");
 
-        // Elements shooting, and patches of 3 × 3 quads (the default size).
-        for (rho, patch_edge) in [(0.5, 0.0), (0.9, 0.0), (0.5, 3.0 * max_edge), (0.9, 3.0 * max_edge)] {
-            let settings = SolverSettings { residual: 1e-4, ..Default::default() };
+        // Elements shooting, and patches of 3 × 3 quads (the default size), shot by
+        // their nodes (links on, the default) and by their triangles (links off).
+        let links = SolverSettings::default().link_memory_mib;
+        assert!(links > 0, "links are on by default");
+        for (rho, patch_edge, link_memory_mib) in [
+            (0.5, 0.0, links),
+            (0.9, 0.0, links),
+            (0.5, 3.0 * max_edge, links),
+            (0.9, 3.0 * max_edge, links),
+            (0.5, 3.0 * max_edge, 0),
+            (0.9, 3.0 * max_edge, 0),
+        ] {
+            let settings = SolverSettings { residual: 1e-4, link_memory_mib, ..Default::default() };
             let (mesh, solution) = solve_with_patches(backend, &furnace(rho, l_e), max_edge, patch_edge, settings);
             assert!(patch_edge == 0.0 || mesh.patches.len() * 8 <= mesh.elements.len(), "patches of several elements");
             let e = PI * l_e;
@@ -213,7 +223,7 @@ fn furnace_enclosures_give_le_over_one_minus_rho() {
             let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, e);
             let exact = l_e / (1.0 - rho);
             let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
-            eprintln!("furnace rho {rho}, patch edge {patch_edge}: worst relative error {worst:.5}, tolerance {tolerance:.5}, row-sum deviation {delta:.5}");
+            eprintln!("furnace rho {rho}, patch edge {patch_edge}, links {link_memory_mib} MiB: worst relative error {worst:.5}, tolerance {tolerance:.5}, row-sum deviation {delta:.5}");
             assert!(
                 worst <= tolerance,
                 "rho {rho}: worst relative error {worst:.4} > tolerance {tolerance:.4} (row-sum deviation {delta:.4})"
@@ -461,22 +471,25 @@ fn a_curved_furnace_gives_le_over_one_minus_rho() {
         let s_max = sums.iter().copied().fold(0.0, f64::max);
         assert!(delta < 1e-3, "row sums deviate from 1 by up to {delta}");
         let rho = 0.9;
-        let settings = SolverSettings { residual: 1e-4, ..Default::default() };
-        let (mesh, solution) = solve_with_patches(backend, &scene(rho), max_edge, patch_edge, settings);
-        assert!(mesh.patches.len() * 16 <= mesh.elements.len(), "patches of many elements");
-        let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
-        let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * l_e);
-        let exact = l_e / (1.0 - rho);
-        let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
-        eprintln!(
-            "{}: curved furnace: {} elements, {} patches, {} shots, worst {worst:.2e}, tolerance {tolerance:.2e}, row sums within {delta:.2e}",
+        // By nodes (links on, the default) and by triangles (links off).
+        for link_memory_mib in [SolverSettings::default().link_memory_mib, 0] {
+            let settings = SolverSettings { residual: 1e-4, link_memory_mib, ..Default::default() };
+            let (mesh, solution) = solve_with_patches(backend, &scene(rho), max_edge, patch_edge, settings);
+            assert!(mesh.patches.len() * 16 <= mesh.elements.len(), "patches of many elements");
+            let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
+            let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * l_e);
+            let exact = l_e / (1.0 - rho);
+            let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
+            eprintln!(
+            "{}: curved furnace, links {link_memory_mib} MiB: {} elements, {} patches, {} shots, worst {worst:.2e}, tolerance {tolerance:.2e}, row sums within {delta:.2e}",
             backend.name(),
             mesh.elements.len(),
             mesh.patches.len(),
             solution.stats.shots
         );
-        assert!(worst <= tolerance, "worst relative error {worst:.3e} > tolerance {tolerance:.3e}");
-        assert!(tolerance < 0.01, "the tolerance is meaningful: {tolerance}");
+            assert!(worst <= tolerance, "worst relative error {worst:.3e} > tolerance {tolerance:.3e}");
+            assert!(tolerance < 0.01, "the tolerance is meaningful: {tolerance}");
+        }
     });
 }
 
