@@ -56,7 +56,7 @@ impl ShotSamples {
     /// element (up to [`MAX_PATCH_SAMPLES`] in all) stratified over its elements. A
     /// patch of one element samples exactly as an element shooter always has. With
     /// `by_nodes` a patch of several shoots by its nodes ([`Shooter::new_nodes`]), as
-    /// every shot must where links serve ([`crate::links`]).
+    /// every shot does with links on ([`crate::links`]).
     pub(crate) fn new(
         mesh: &Mesh,
         settings: &SolverSettings,

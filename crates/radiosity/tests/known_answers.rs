@@ -463,16 +463,17 @@ fn a_curved_furnace_gives_le_over_one_minus_rho() {
     };
     assert_eq!(scene(0.5).surfaces.len(), 1, "one smooth surface");
     each_backend(|backend| {
-        let probe = 1e-6;
-        let settings = SolverSettings { residual: 1e-9, ..Default::default() };
-        let (_, row) = solve_with_patches(backend, &scene(probe), max_edge, patch_edge, settings);
-        let sums: Vec<f64> = row.vertex_radiosity.iter().map(|b| (b[0] / (PI * l_e) - 1.0) / probe).collect();
-        let delta = sums.iter().map(|s| (s - 1.0).abs()).fold(0.0, f64::max);
-        let s_max = sums.iter().copied().fold(0.0, f64::max);
-        assert!(delta < 1e-3, "row sums deviate from 1 by up to {delta}");
-        let rho = 0.9;
-        // By nodes (links on, the default) and by triangles (links off).
+        // By nodes (links on, the default) and by triangles (links off), each with the
+        // row sums its own kernel gives.
         for link_memory_mib in [SolverSettings::default().link_memory_mib, 0] {
+            let probe = 1e-6;
+            let settings = SolverSettings { residual: 1e-9, link_memory_mib, ..Default::default() };
+            let (_, row) = solve_with_patches(backend, &scene(probe), max_edge, patch_edge, settings);
+            let sums: Vec<f64> = row.vertex_radiosity.iter().map(|b| (b[0] / (PI * l_e) - 1.0) / probe).collect();
+            let delta = sums.iter().map(|s| (s - 1.0).abs()).fold(0.0, f64::max);
+            let s_max = sums.iter().copied().fold(0.0, f64::max);
+            assert!(delta < 1e-3, "row sums deviate from 1 by up to {delta}");
+            let rho = 0.9;
             let settings = SolverSettings { residual: 1e-4, link_memory_mib, ..Default::default() };
             let (mesh, solution) = solve_with_patches(backend, &scene(rho), max_edge, patch_edge, settings);
             assert!(mesh.patches.len() * 16 <= mesh.elements.len(), "patches of many elements");
@@ -481,12 +482,12 @@ fn a_curved_furnace_gives_le_over_one_minus_rho() {
             let exact = l_e / (1.0 - rho);
             let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
             eprintln!(
-            "{}: curved furnace, links {link_memory_mib} MiB: {} elements, {} patches, {} shots, worst {worst:.2e}, tolerance {tolerance:.2e}, row sums within {delta:.2e}",
-            backend.name(),
-            mesh.elements.len(),
-            mesh.patches.len(),
-            solution.stats.shots
-        );
+                "{}: curved furnace, links {link_memory_mib} MiB: {} elements, {} patches, {} shots, worst {worst:.2e}, tolerance {tolerance:.2e}, row sums within {delta:.2e}",
+                backend.name(),
+                mesh.elements.len(),
+                mesh.patches.len(),
+                solution.stats.shots
+            );
             assert!(worst <= tolerance, "worst relative error {worst:.3e} > tolerance {tolerance:.3e}");
             assert!(tolerance < 0.01, "the tolerance is meaningful: {tolerance}");
         }
