@@ -4,6 +4,7 @@ use std::f64::consts::PI;
 
 use glam::DVec3;
 
+use crate::links::node_means;
 use crate::moments::{BucketTree, MomentTree, MAX_NODES, WEIGHTS};
 
 /// Below this ratio of a triangle's diameter to its distance the contour integral
@@ -500,18 +501,9 @@ impl Shooter {
         shooter.tree = None;
         let leaf_ratio = if shooter.outline.is_some() { CORRECTION_RATIO } else { PATCH_FAR_FIELD_RATIO };
         let tree = BucketTree::new(&shooter.triangles, MOMENT_NODE_RATIO, leaf_ratio);
-        let mut sums = vec![([0.0f64; 3], 0.0f64); tree.count];
-        let mut total = [0.0f64; 3];
-        for ((t, &b), r) in shooter.triangles.iter().zip(&tree.bucket_of).zip(radiosities) {
-            let (sum, area) = &mut sums[b as usize];
-            for c in 0..3 {
-                sum[c] += r[c] * t.area;
-                total[c] += r[c] * t.area;
-            }
-            *area += t.area;
-        }
-        let radiosity = sums.iter().map(|(sum, area)| sum.map(|x| if *area > 0.0 { x / area } else { 0.0 })).collect();
-        let mean = total.map(|x| x / shooter.area);
+        let triangles = shooter.triangles.iter().zip(&tree.bucket_of).zip(radiosities);
+        let (by_node, mean) = node_means(tree.count, triangles.map(|((t, &b), r)| (b, t.area, *r)));
+        let radiosity = by_node.iter().map(|&(radiosity, _)| radiosity).collect();
         shooter.nodes = Some(Nodes { tree, radiosity, mean });
         shooter
     }

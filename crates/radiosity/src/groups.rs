@@ -229,16 +229,7 @@ impl FarShooter {
         node_factors: &mut [f64; MAX_NODES],
     ) -> (f64, [f64; 3]) {
         *node_factors = [0.0; MAX_NODES];
-        let (mut f, mut sent) = (0.0, [0.0; 3]);
-        for n in &self.nodes {
-            let g = node_form_factor(point, normal, n.centroid, n.vector_area);
-            f += g;
-            node_factors[n.node as usize] += g;
-            for (s, b) in sent.iter_mut().zip(n.radiosity) {
-                *s += b * g;
-            }
-        }
-        (f, sent)
+        self.sum_nodes(point, normal, |node, g| node_factors[node as usize] += g)
     }
 
     /// The unoccluded form factor from a differential area at `point` with unit
@@ -246,10 +237,18 @@ impl FarShooter {
     /// [`node_form_factor`], and, per channel, the radiosity the nodes send,
     /// Σ ΔB_q F(dA → q), ΔB_q each node's mean.
     pub(crate) fn shot_from(&self, point: DVec3, normal: DVec3) -> (f64, [f64; 3]) {
+        self.sum_nodes(point, normal, |_, _| {})
+    }
+
+    /// The sums of [`FarShooter::shot_from`], each node's factor also handed to
+    /// `each` with the shooter's node it is part of.
+    #[inline]
+    fn sum_nodes(&self, point: DVec3, normal: DVec3, mut each: impl FnMut(u8, f64)) -> (f64, [f64; 3]) {
         let (mut f, mut sent) = (0.0, [0.0; 3]);
         for n in &self.nodes {
             let g = node_form_factor(point, normal, n.centroid, n.vector_area);
             f += g;
+            each(n.node, g);
             for (s, b) in sent.iter_mut().zip(n.radiosity) {
                 *s += b * g;
             }

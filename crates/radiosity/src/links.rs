@@ -40,6 +40,31 @@ use crate::settings::Accumulation;
 use crate::shoot::ShotFactors;
 use crate::solution::LinkCounts;
 
+/// The means of the links' kernel (docs/method.md, "Links"), from each element's
+/// node, area and radiosity (per channel): each of the `count` nodes' area-weighted
+/// mean ΔB̄ₖ (zero for a node of no area) with its area, and the patch's mean ΔB̄.
+/// Made shots ([`crate::form_factor::Shooter::new_nodes`]) and reused ones
+/// ([`Link::shoot`]) both take them from here.
+pub(crate) fn node_means(
+    count: usize,
+    elements: impl IntoIterator<Item = (u8, f64, [f64; 3])>,
+) -> (Vec<([f64; 3], f64)>, [f64; 3]) {
+    let mut sums = vec![([0.0f64; 3], 0.0f64); count];
+    let mut total = [0.0f64; 3];
+    let mut area = 0.0;
+    for (k, a, radiosity) in elements {
+        let (sum, node_area) = &mut sums[k as usize];
+        for c in 0..3 {
+            sum[c] += radiosity[c] * a;
+            total[c] += radiosity[c] * a;
+        }
+        *node_area += a;
+        area += a;
+    }
+    let means = sums.iter().map(|&(sum, a)| (sum.map(|x| if a > 0.0 { x / a } else { 0.0 }), a)).collect();
+    (means, total.map(|x| x / area))
+}
+
 /// One patch's links to the receivers its shot reached.
 #[derive(Debug)]
 pub(crate) struct Link {
@@ -148,25 +173,14 @@ impl Link {
         receipts: &mut Receipts,
         accumulation: Accumulation,
     ) {
-        let mut node_sums = vec![([0.0f64; 3], 0.0f64); self.nodes];
-        let mut total = [0.0f64; 3];
-        let mut area = 0.0;
-        for (&e, &k) in elements.iter().zip(&self.node_of_element) {
-            let a = mesh.elements[e as usize].area;
-            let (sum, node_area) = &mut node_sums[k as usize];
-            for c in 0..3 {
-                sum[c] += unshot[e as usize][c] * a;
-                total[c] += unshot[e as usize][c] * a;
-            }
-            *node_area += a;
-            area += a;
-        }
-        let mean = total.map(|x| x / area);
+        let held = elements.iter().zip(&self.node_of_element);
+        let (by_node, mean) =
+            node_means(self.nodes, held.map(|(&e, &k)| (k, mesh.elements[e as usize].area, unshot[e as usize])));
         // What each node adds to the mean: ΔB̄ₖ − ΔB̄.
         let mut excess = [[0.0f64; 3]; MAX_NODES];
-        for (x, (sum, a)) in excess.iter_mut().zip(&node_sums) {
+        for (x, (node_mean, a)) in excess.iter_mut().zip(&by_node) {
             if *a > 0.0 {
-                *x = [0, 1, 2].map(|c| sum[c] / a - mean[c]);
+                *x = [0, 1, 2].map(|c| node_mean[c] - mean[c]);
             }
         }
         let stride = 1 + self.nodes;

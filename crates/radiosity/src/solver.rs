@@ -223,9 +223,9 @@ impl<'a> Solver<'a> {
         // links converges to the solution of the same system as one overshooting to
         // check it. Links serve where a shot is also the direct transfer alone (no
         // overshooting, whose shots carry the ambient term), and are kept where the
-        // shots' factors are not recorded for refinement. Where they serve, faint groups take
-        // every shot receiver by receiver, recorded or not, so that a run's shots do
-        // not depend on whether it records them.
+        // shots' factors are not recorded for refinement. Where they serve, faint
+        // groups take every shot receiver by receiver, recorded or not, so that a run's
+        // shots do not depend on whether it records them.
         let by_nodes = self.settings.link_memory_mib > 0 && self.mirrors.is_none();
         let links_serve = by_nodes && !self.settings.overshoot;
         let linking = links_serve && log.is_none();
