@@ -218,11 +218,7 @@ fn furnace_enclosures_give_le_over_one_minus_rho() {
             let settings = SolverSettings { residual: 1e-4, link_memory_mib, ..Default::default() };
             let (mesh, solution) = solve_with_patches(backend, &furnace(rho, l_e), max_edge, patch_edge, settings);
             assert!(patch_edge == 0.0 || mesh.patches.len() * 8 <= mesh.elements.len(), "patches of several elements");
-            let e = PI * l_e;
-            let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
-            let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, e);
-            let exact = l_e / (1.0 - rho);
-            let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
+            let (worst, tolerance) = furnace_error(&solution, rho, l_e, delta, s_max);
             eprintln!("furnace rho {rho}, patch edge {patch_edge}, links {link_memory_mib} MiB: worst relative error {worst:.5}, tolerance {tolerance:.5}, row-sum deviation {delta:.5}");
             assert!(
                 worst <= tolerance,
@@ -477,10 +473,7 @@ fn a_curved_furnace_gives_le_over_one_minus_rho() {
             let settings = SolverSettings { residual: 1e-4, link_memory_mib, ..Default::default() };
             let (mesh, solution) = solve_with_patches(backend, &scene(rho), max_edge, patch_edge, settings);
             assert!(mesh.patches.len() * 16 <= mesh.elements.len(), "patches of many elements");
-            let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
-            let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * l_e);
-            let exact = l_e / (1.0 - rho);
-            let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
+            let (worst, tolerance) = furnace_error(&solution, rho, l_e, delta, s_max);
             eprintln!(
                 "{}: curved furnace, links {link_memory_mib} MiB: {} elements, {} patches, {} shots, worst {worst:.2e}, tolerance {tolerance:.2e}, row sums within {delta:.2e}",
                 backend.name(),

@@ -40,10 +40,7 @@ fn a_furnace_shot_through_links_gives_le_over_one_minus_rho() {
             let links = solution.stats.links;
             // Measured: 196 of 226 shots reused at ρ = 0.5, 660 of 1 340 at ρ = 0.9.
             assert!(links.reused * 3 >= solution.stats.shots, "shots reused through links: {links:?}");
-            let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
-            let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, PI * l_e);
-            let exact = l_e / (1.0 - rho);
-            let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
+            let (worst, tolerance) = furnace_error(&solution, rho, l_e, delta, s_max);
             eprintln!(
                 "{}: rho {rho}: {} shots, {} reused, worst {worst:.2e}, tolerance {tolerance:.2e}",
                 backend.name(),

@@ -68,6 +68,17 @@ pub fn furnace_tolerance(rho: f64, delta: f64, s_max: f64, max_unshot: f64, emit
     (rho * delta + rho * max_unshot * (1.0 - rho) / emitted_radiosity) / (1.0 - rho * s_max) + 1e-9
 }
 
+/// A furnace's worst vertex error |L/L* − 1| against L* = L_e/(1 − ρ), and its
+/// [`furnace_tolerance`] for row sums within `delta` of one (largest `s_max`) and the
+/// unshot radiosity `solution` leaves (the first channel; `l_e` the emitted radiance).
+pub fn furnace_error(solution: &Solution, rho: f64, l_e: f64, delta: f64, s_max: f64) -> (f64, f64) {
+    let max_unshot = solution.element_unshot.iter().map(|b| b[0]).fold(0.0, f64::max);
+    let tolerance = furnace_tolerance(rho, delta, s_max, max_unshot, std::f64::consts::PI * l_e);
+    let exact = l_e / (1.0 - rho);
+    let worst = solution.vertex_radiance().iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
+    (worst, tolerance)
+}
+
 /// Σ |a − b| A / Σ b A over receiving vertices, A the area a vertex stands for (a
 /// third of its elements'), on the sum of channels: the difference in the light the
 /// surfaces send, which vertices in deep shadow (radiosity a millionth of the
