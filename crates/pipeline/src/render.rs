@@ -372,6 +372,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
             rays_per_shot: solution.stats.visibility_rays as f64 / solution.stats.shots.max(1) as f64,
             visibility: solution.stats.visibility,
             links: solution.stats.links,
+            stochastic: solution.stats.stochastic,
             seconds: solution.stats.seconds,
             mirrors: solution.mirrors,
             refinement,

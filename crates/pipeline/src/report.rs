@@ -87,6 +87,8 @@ pub struct ReportFirstPass {
     pub visibility: VisibilityCounts,
     /// Shots made into links and reused through them (`[solver] link_memory_mib`).
     pub links: espelho_radiosity::LinkCounts,
+    /// Faint shots by rays left where they land (`[solver] stochastic_below`).
+    pub stochastic: espelho_radiosity::StochasticCounts,
     pub seconds: f64,
     /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
     pub mirrors: Option<MirrorReport>,

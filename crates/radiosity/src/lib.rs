@@ -36,11 +36,12 @@ mod settings;
 pub mod shoot;
 mod solution;
 mod solver;
+mod stochastic;
 pub mod visibility;
 
 pub use mirrors::{MirrorBalance, MirrorMode};
 pub use receivers::LIMIT_OFFSET;
 pub use settings::{Accumulation, SolverSettings};
-pub use solution::{LinkCounts, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
+pub use solution::{LinkCounts, MirrorReport, Snapshot, Solution, SolverStats, StochasticCounts, StopReason};
 pub use solver::Solver;
 pub use visibility::{VisibilityCounts, VisibilityMode};

@@ -43,6 +43,17 @@ pub struct SolverStats {
     pub visibility: VisibilityCounts,
     /// Shots made into links and shots reused through them ([`LinkCounts`]).
     pub links: LinkCounts,
+    /// Faint shots by rays left where they land (`[solver] stochastic_below`).
+    pub stochastic: StochasticCounts,
+    pub seconds: f64,
+}
+
+/// What the first pass's stochastic shots did (docs/method.md, "Stochastic tail").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StochasticCounts {
+    pub shots: u64,
+    /// Rays cast from the shooters (closest hits), and seconds spent in those shots.
+    pub rays: u64,
     pub seconds: f64,
 }
 

@@ -22,6 +22,7 @@ use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
 use crate::shoot::{unoccluded_and_shoot, Grouping, ShotFactors, ShotSamples, ShotTask};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
+use crate::stochastic;
 use crate::visibility::VisibilityMode;
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
@@ -313,7 +314,36 @@ impl<'a> Solver<'a> {
                 },
                 None => false,
             };
-            if !reused {
+            // A faint shot not reused through links: by rays in proportion to its power
+            // (crate::stochastic), where links serve and the shot is not direct light.
+            let tail = self.settings.stochastic_below * emitted;
+            let stochastic = !reused && links.is_some() && !emission_left[best] && held_power < tail;
+            if stochastic {
+                let timer = Instant::now();
+                let rays = ((self.settings.stochastic_rays as f64 * held_power / tail).ceil() as u64).max(1);
+                let cast = stochastic::shoot(
+                    mesh,
+                    receivers,
+                    caster,
+                    best,
+                    unshot,
+                    rays,
+                    (self.settings.seed, stats.shots),
+                    &mut receipts,
+                    self.settings.accumulation,
+                );
+                let shot_radiosity = take_patch(mesh, unshot, best);
+                for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
+                    *total += b * patch_area;
+                }
+                if !unshot_emission.is_empty() {
+                    take_patch(mesh, unshot_emission, best);
+                }
+                stats.stochastic.shots += 1;
+                stats.stochastic.rays += cast;
+                stats.stochastic.seconds += timer.elapsed().as_secs_f64();
+            }
+            if !reused && !stochastic {
                 if self.settings.overshoot {
                     // The fraction of the power shot so far that diffuse elements received.
                     let fraction =

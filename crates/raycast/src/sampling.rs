@@ -29,6 +29,16 @@ impl Sampler {
     }
 }
 
+/// A cosine-distributed direction about the unit normal `n` (Malley's method: a
+/// uniform point of the unit disc lifted to the hemisphere).
+pub fn cosine_direction(n: glam::DVec3, rng: &mut Sampler) -> glam::DVec3 {
+    let (u1, u2) = (rng.uniform(), rng.uniform());
+    let r = u1.sqrt();
+    let phi = 2.0 * std::f64::consts::PI * u2;
+    let (t, b) = n.any_orthonormal_pair();
+    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

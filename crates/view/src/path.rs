@@ -36,7 +36,7 @@ use crate::emitters::Emitters;
 use crate::view::Image;
 use espelho_raycast::caster::{Coherence, Ray, RayCaster};
 use espelho_raycast::offset::{ray_from, segment_between, SurfacePoint};
-use espelho_raycast::sampling::Sampler;
+use espelho_raycast::sampling::{cosine_direction, Sampler};
 
 /// Settings of the path tracer.
 #[derive(Debug, Clone, Copy)]
@@ -110,15 +110,6 @@ fn power_heuristic(chosen: f64, other: f64) -> f64 {
     } else {
         a / (a + b)
     }
-}
-
-/// A cosine-distributed direction about the unit normal `n`.
-fn cosine_direction(n: DVec3, rng: &mut Sampler) -> DVec3 {
-    let (u1, u2) = (rng.uniform(), rng.uniform());
-    let r = u1.sqrt();
-    let phi = 2.0 * PI * u2;
-    let (t, b) = n.any_orthonormal_pair();
-    (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
 }
 
 #[derive(Default)]
