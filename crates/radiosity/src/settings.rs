@@ -83,7 +83,7 @@ impl Default for SolverSettings {
             link_memory_mib: 2048,
             link_reuse: 1.0,
             stochastic_below: 0.0,
-            stochastic_rays: 65_536,
+            stochastic_rays: 100_000,
             ambient: false,
             seed: 0,
             accumulation: Accumulation::F64,
