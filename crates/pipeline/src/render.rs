@@ -131,6 +131,15 @@ pub fn solve(
         .with_interrupt(&crate::INTERRUPTED)
         .with_ranks(ranks);
     working.finish_and_clear();
+    if p.settings.solver.stochastic_below > 0.0 && !solver.links_serve() {
+        let warning = "[solver] stochastic_below is set, but no shot goes by rays: they serve only where links do \
+                       (link_memory_mib > 0, no mirror transport, no overshooting)"
+            .to_string();
+        if crate::speaks() {
+            eprintln!("espelho: warning: {warning}");
+        }
+        p.scene.warnings.push(warning);
+    }
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
     progress.stage(&format!(
         "first pass set up: {} receivers{} in {:.2}s",

@@ -69,6 +69,13 @@ impl<'a> Solver<'a> {
         }
     }
 
+    /// Whether links serve (docs/method.md, "Links"), and with them faint shots by
+    /// rays (`[solver] stochastic_below`): a link budget, no mirror transport and no
+    /// overshooting.
+    pub fn links_serve(&self) -> bool {
+        self.settings.link_memory_mib > 0 && self.mirrors.is_none() && !self.settings.overshoot
+    }
+
     /// Shares every shot's receivers among `ranks` (each rank makes the shot to the
     /// blocks of them dealt to it, [`crate::dealt`]), which then exchange
     /// their gains: every rank holds the whole solution after every shot, and it is
@@ -228,7 +235,7 @@ impl<'a> Solver<'a> {
         // groups take every shot receiver by receiver, recorded or not, so that a run's
         // shots do not depend on whether it records them.
         let by_nodes = self.settings.link_memory_mib > 0 && self.mirrors.is_none();
-        let links_serve = by_nodes && !self.settings.overshoot;
+        let links_serve = self.links_serve();
         let linking = links_serve && log.is_none();
         let mut links = linking.then(|| Links::new(self.settings.link_memory_mib, self.settings.link_reuse));
         let mut factors = ShotFactors::new(receivers.list.len(), linking);
@@ -300,13 +307,7 @@ impl<'a> Solver<'a> {
                             &mut receipts,
                             self.settings.accumulation,
                         );
-                        let shot_radiosity = take_patch(mesh, unshot, best);
-                        for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
-                            *total += b * patch_area;
-                        }
-                        if !unshot_emission.is_empty() {
-                            take_patch(mesh, unshot_emission, best);
-                        }
+                        take_shot(mesh, unshot, unshot_emission, &mut capture.1, best);
                         links.counts.reused_seconds += timer.elapsed().as_secs_f64();
                         true
                     }
@@ -332,13 +333,7 @@ impl<'a> Solver<'a> {
                     &mut receipts,
                     self.settings.accumulation,
                 );
-                let shot_radiosity = take_patch(mesh, unshot, best);
-                for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
-                    *total += b * patch_area;
-                }
-                if !unshot_emission.is_empty() {
-                    take_patch(mesh, unshot_emission, best);
-                }
+                take_shot(mesh, unshot, unshot_emission, &mut capture.1, best);
                 stats.stochastic.shots += 1;
                 stats.stochastic.rays += cast;
                 stats.stochastic.seconds += timer.elapsed().as_secs_f64();
@@ -577,6 +572,25 @@ pub(crate) struct SolveState {
 /// carries its emission plus whatever it has received (and, overshooting, more).
 fn direct_fraction(emission: [f64; 3], shot: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|c| if shot[c] > 0.0 { (emission[c] / shot[c]).min(1.0) } else { 0.0 })
+}
+
+/// Takes patch `p`'s unshot radiosity for a shot that does its own gains (reused
+/// through links or by rays): zero on its elements, the power shot added to
+/// `shot_power` (per channel), and its unshot emission, if kept, zeroed too.
+fn take_shot(
+    mesh: &Mesh,
+    unshot: &mut [[f64; 3]],
+    unshot_emission: &mut [[f64; 3]],
+    shot_power: &mut [f64; 3],
+    p: usize,
+) {
+    let shot_radiosity = take_patch(mesh, unshot, p);
+    for (total, b) in shot_power.iter_mut().zip(shot_radiosity) {
+        *total += b * mesh.patches.area[p];
+    }
+    if !unshot_emission.is_empty() {
+        take_patch(mesh, unshot_emission, p);
+    }
 }
 
 /// Takes patch `p`'s unshot radiosity out of `unshot` (its elements left at zero):

@@ -1,28 +1,28 @@
 //! Faint shots by rays from the shooter: a patch's unshot power carried by a number
 //! of rays in proportion to it, each left where it lands (docs/method.md,
-//! "Stochastic tail").
+//! "Stochastic tail"; [Shi91, NFKP94]).
 //!
 //! A made shot visits every receiver: an exact factor and a few rays each, whatever
 //! the shot carries. Late in a solve most patches shoot once, little: on the
-//! Conference Room, to residual 1e-2, the shots of less than 1e-4 of the emitted
-//! power carry 2% of what is shot and take half of the time. A *stochastic* shot
-//! instead sends N rays from the patch, N in proportion to its power: each starts
-//! at a point of an element drawn by the element's share of the power (stratified
-//! over the patch), leaves in a cosine-distributed direction, and carries an equal
-//! part of the power. Where it first hits a diffuse element from the front, the
-//! element's three receivers take its power by the hit's barycentric weights, each
-//! as radiosity over the area it stands for (a third of its elements'), times its
-//! reflectance:
+//! Conference Room, to residual 1e-2, the made shots of less than 1e-3 of the
+//! emitted power carried 12% of what was shot and took 113 of the 130 seconds spent
+//! in shots. A *stochastic* shot instead sends about N rays from the patch, N in
+//! proportion to its power: each element its share of them (at least one), each ray
+//! from a uniform point of the element in a cosine-distributed direction, carrying
+//! an equal part of the element's ΔB·A. Where it first hits a diffuse element from
+//! the front, the element's three receivers take its power by the hit's barycentric
+//! weights, each as radiosity over the area it stands for (a third of its
+//! elements'), times its reflectance:
 //!
 //! ```text
 //! ΔB_v = ρ_v Σ_rays Φ_ray w_v / A_v.
 //! ```
 //!
-//! It costs what the shot carries, not what the room holds. Each ray's power lands
-//! whole (nothing is lost but what leaves an open scene or meets a mirror or a back
-//! face), so a closed furnace's power balance holds to rounding at every shot and
-//! its radiosity is unbiased, with noise; a receiver's expected gain is its hat
-//! function's mean of the irradiance, not its value at the vertex.
+//! It costs what the shot carries, not what the room holds. The rays carry the
+//! patch's power exactly and each lands whole (nothing is lost but what leaves an
+//! open scene or meets a mirror or a back face), so a closed box's power balance
+//! holds to rounding at every shot; each receiver's gain is unbiased, with noise,
+//! for its hat function's mean of the irradiance, not for its value at the vertex.
 //!
 //! Every ray's stream is keyed by the seed, the shot and the ray's index, and the
 //! gains are added in the rays' order: the same whatever the thread count. Every
