@@ -41,6 +41,10 @@ use crate::settings::Accumulation;
 /// Rays per task of a stochastic shot.
 const CHUNK: usize = 1024;
 
+/// Most rays of a stochastic shot in flight at once (a ray and what it found are
+/// about 60 bytes).
+const BATCH: usize = 1 << 20;
+
 /// The stream purpose of a stochastic shot's rays (beside the shooters' samples').
 const STREAM: u64 = 0x5354_4f43_4841_5354;
 
@@ -70,6 +74,24 @@ pub(crate) fn shoot(
     receipts: &mut Receipts,
     accumulation: Accumulation,
 ) -> u64 {
+    shoot_in_batches(mesh, receivers, caster, p, unshot, rays, (seed, shot), receipts, accumulation, BATCH)
+}
+
+/// [`shoot`] with at most `batch` rays in flight at once: the same gains whatever
+/// `batch` is.
+#[allow(clippy::too_many_arguments)]
+fn shoot_in_batches(
+    mesh: &Mesh,
+    receivers: &Receivers,
+    caster: &dyn RayCaster,
+    p: usize,
+    unshot: &[[f64; 3]],
+    rays: u64,
+    (seed, shot): (u64, u64),
+    receipts: &mut Receipts,
+    accumulation: Accumulation,
+    batch: usize,
+) -> u64 {
     let elements = mesh.patches.elements_of(p);
     let weights: Vec<f64> = elements
         .iter()
@@ -84,48 +106,53 @@ pub(crate) fn shoot(
         n += count;
     }
     receipts.gains.fill([0.0; 3]);
-    let landed: Vec<Option<(Hit, [f64; 3])>> = (0..n as usize)
-        .into_par_iter()
-        .chunks(CHUNK)
-        .flat_map_iter(|indices| {
-            let mut carried = Vec::with_capacity(indices.len());
-            let mut batch = Vec::with_capacity(indices.len());
-            for &i in &indices {
-                let i = i as u64;
-                let k = first.partition_point(|&f| f <= i) - 1;
-                let e = elements[k] as usize;
-                let mut rng = Sampler::new(seed ^ STREAM, shot, i);
-                let [a, b, c] = mesh.corners(&mesh.elements[e]);
-                let (mut u, mut v) = (rng.uniform(), rng.uniform());
-                if u + v > 1.0 {
-                    (u, v) = (1.0 - u, 1.0 - v);
+    // In batches of at most `batch` rays, so that a shot of many holds few at once;
+    // each batch's gains are added in ray order, as one batch's would be.
+    for start in (0..n).step_by(batch) {
+        let end = (start + batch as u64).min(n);
+        let landed: Vec<Option<(Hit, [f64; 3])>> = (start as usize..end as usize)
+            .into_par_iter()
+            .chunks(CHUNK)
+            .flat_map_iter(|indices| {
+                let mut carried = Vec::with_capacity(indices.len());
+                let mut batch = Vec::with_capacity(indices.len());
+                for &i in &indices {
+                    let i = i as u64;
+                    let k = first.partition_point(|&f| f <= i) - 1;
+                    let e = elements[k] as usize;
+                    let mut rng = Sampler::new(seed ^ STREAM, shot, i);
+                    let [a, b, c] = mesh.corners(&mesh.elements[e]);
+                    let (mut u, mut v) = (rng.uniform(), rng.uniform());
+                    if u + v > 1.0 {
+                        (u, v) = (1.0 - u, 1.0 - v);
+                    }
+                    let normal = mesh.attributes.normal[e];
+                    let position = a + (b - a) * u + (c - a) * v;
+                    let point = SurfacePoint { position, normal, scale: mesh.attributes.scale[e] };
+                    batch.push(ray_from(&point, cosine_direction(normal, &mut rng)));
+                    let area = mesh.elements[e].area;
+                    carried.push(unshot[e].map(|b| b * area / counts[k] as f64));
                 }
-                let normal = mesh.attributes.normal[e];
-                let point =
-                    SurfacePoint { position: a + (b - a) * u + (c - a) * v, normal, scale: mesh.attributes.scale[e] };
-                batch.push(ray_from(&point, cosine_direction(normal, &mut rng)));
-                let area = mesh.elements[e].area;
-                carried.push(unshot[e].map(|b| b * area / counts[k] as f64));
-            }
-            let mut hits: Vec<Option<Hit>> = vec![None; batch.len()];
-            caster.closest_hits(&batch, Coherence::Incoherent, &mut hits);
-            hits.into_iter().zip(batch).zip(carried).map(|((hit, ray), power)| {
-                let hit = hit?;
-                // From the front of an element only: a back face takes nothing.
-                let normal = mesh.attributes.normal[hit.element as usize];
-                (ray.direction.as_dvec3().dot(normal) < 0.0).then_some((hit, power))
+                let mut hits: Vec<Option<Hit>> = vec![None; batch.len()];
+                caster.closest_hits(&batch, Coherence::Incoherent, &mut hits);
+                hits.into_iter().zip(batch).zip(carried).map(|((hit, ray), power)| {
+                    let hit = hit?;
+                    // From the front of an element only: a back face takes nothing.
+                    let normal = mesh.attributes.normal[hit.element as usize];
+                    (ray.direction.as_dvec3().dot(normal) < 0.0).then_some((hit, power))
+                })
             })
-        })
-        .collect();
-    for (hit, power) in landed.into_iter().flatten() {
-        // A mirror (or anything not diffuse) takes nothing.
-        let Some(at) = receivers.of_element[hit.element as usize] else { continue };
-        let (u, v) = (hit.u as f64, hit.v as f64);
-        for (r, w) in at.into_iter().zip([1.0 - u - v, u, v]) {
-            let receiver = &receivers.list[r as usize];
-            let gain = &mut receipts.gains[r as usize];
-            for c in 0..3 {
-                gain[c] += receiver.reflectance[c] * power[c] * w / receiver.area;
+            .collect();
+        for (hit, power) in landed.into_iter().flatten() {
+            // A mirror (or anything not diffuse) takes nothing.
+            let Some(at) = receivers.of_element[hit.element as usize] else { continue };
+            let (u, v) = (hit.u as f64, hit.v as f64);
+            for (r, w) in at.into_iter().zip([1.0 - u - v, u, v]) {
+                let receiver = &receivers.list[r as usize];
+                let gain = &mut receipts.gains[r as usize];
+                for c in 0..3 {
+                    gain[c] += receiver.reflectance[c] * power[c] * w / receiver.area;
+                }
             }
         }
     }
@@ -188,6 +215,22 @@ mod tests {
                 );
             }
             assert_eq!(receipts.gains, receipts.radiosity, "the gains are added to the radiosity");
+            // In batches of 777 rays: the same bits.
+            let mut batched = Receipts { gains: vec![[0.0; 3]; n], radiosity: vec![[0.0; 3]; n], direct: Vec::new() };
+            let (batch, accumulation) = (777, Accumulation::F64);
+            shoot_in_batches(
+                &mesh,
+                &receivers,
+                caster.as_ref(),
+                0,
+                &unshot,
+                5_000,
+                (7, 3),
+                &mut batched,
+                accumulation,
+                batch,
+            );
+            assert_eq!(batched.gains, receipts.gains, "batches change no gain");
         });
     }
 }
