@@ -328,7 +328,7 @@ impl<'a> Solver<'a> {
                     caster,
                     best,
                     unshot,
-                    rays,
+                    (rays, stochastic::BATCH),
                     (self.settings.seed, stats.shots),
                     &mut receipts,
                     self.settings.accumulation,

@@ -43,7 +43,7 @@ const CHUNK: usize = 1024;
 
 /// Most rays of a stochastic shot in flight at once (a ray and what it found are
 /// about 60 bytes).
-const BATCH: usize = 1 << 20;
+pub(crate) const BATCH: usize = 1 << 20;
 
 /// The stream purpose of a stochastic shot's rays (beside the shooters' samples').
 const STREAM: u64 = 0x5354_4f43_4841_5354;
@@ -57,11 +57,12 @@ fn rays_per_element(weights: &[f64], rays: u64) -> Vec<u64> {
 }
 
 /// Shoots patch `p`'s unshot radiosity (`unshot`, per element of the mesh) by about
-/// `rays` rays from its elements (docs/method.md, "Stochastic tail"): every
-/// receiver's gain into `receipts.gains` (zero where no ray lands) and added to its
-/// radiosity. Each element sends its share of the rays (at least one), each carrying
-/// an equal part of its ΔB·A, so that the rays carry the patch's power exactly.
-/// Returns the rays cast.
+/// `rays` rays from its elements (docs/method.md, "Stochastic tail"), at most
+/// `batch` in flight at once ([`BATCH`]; the gains are the same whatever it is):
+/// every receiver's gain into `receipts.gains` (zero where no ray lands) and added to
+/// its radiosity. Each element sends its share of the rays (at least one), each
+/// carrying an equal part of its ΔB·A, so that the rays carry the patch's power
+/// exactly. Returns the rays cast.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn shoot(
     mesh: &Mesh,
@@ -69,28 +70,10 @@ pub(crate) fn shoot(
     caster: &dyn RayCaster,
     p: usize,
     unshot: &[[f64; 3]],
-    rays: u64,
+    (rays, batch): (u64, usize),
     (seed, shot): (u64, u64),
     receipts: &mut Receipts,
     accumulation: Accumulation,
-) -> u64 {
-    shoot_in_batches(mesh, receivers, caster, p, unshot, rays, (seed, shot), receipts, accumulation, BATCH)
-}
-
-/// [`shoot`] with at most `batch` rays in flight at once: the same gains whatever
-/// `batch` is.
-#[allow(clippy::too_many_arguments)]
-fn shoot_in_batches(
-    mesh: &Mesh,
-    receivers: &Receivers,
-    caster: &dyn RayCaster,
-    p: usize,
-    unshot: &[[f64; 3]],
-    rays: u64,
-    (seed, shot): (u64, u64),
-    receipts: &mut Receipts,
-    accumulation: Accumulation,
-    batch: usize,
 ) -> u64 {
     let elements = mesh.patches.elements_of(p);
     let weights: Vec<f64> = elements
@@ -200,8 +183,9 @@ mod tests {
                 .map(|c| patch.iter().map(|&e| unshot[e as usize][c] * mesh.elements[e as usize].area).sum::<f64>());
             let n = receivers.list.len();
             let mut receipts = Receipts { gains: vec![[0.0; 3]; n], radiosity: vec![[0.0; 3]; n], direct: Vec::new() };
+            let (caster, accumulation) = (caster.as_ref(), Accumulation::F64);
             let cast =
-                shoot(&mesh, &receivers, caster.as_ref(), 0, &unshot, 5_000, (7, 3), &mut receipts, Accumulation::F64);
+                shoot(&mesh, &receivers, caster, 0, &unshot, (5_000, BATCH), (7, 3), &mut receipts, accumulation);
             // Each element's share is rounded: within one ray of it each.
             assert!(cast.abs_diff(5_000) <= patch.len() as u64, "{cast} rays");
             for c in 0..3 {
@@ -217,19 +201,7 @@ mod tests {
             assert_eq!(receipts.gains, receipts.radiosity, "the gains are added to the radiosity");
             // In batches of 777 rays: the same bits.
             let mut batched = Receipts { gains: vec![[0.0; 3]; n], radiosity: vec![[0.0; 3]; n], direct: Vec::new() };
-            let (batch, accumulation) = (777, Accumulation::F64);
-            shoot_in_batches(
-                &mesh,
-                &receivers,
-                caster.as_ref(),
-                0,
-                &unshot,
-                5_000,
-                (7, 3),
-                &mut batched,
-                accumulation,
-                batch,
-            );
+            shoot(&mesh, &receivers, caster, 0, &unshot, (5_000, 777), (7, 3), &mut batched, accumulation);
             assert_eq!(batched.gains, receipts.gains, "batches change no gain");
         });
     }
