@@ -190,12 +190,18 @@ pub fn solve(
         (outcome.solution, outcome.shown, outcome.shown_indirect, Some(outcome.report))
     };
     spinner.finish_and_clear();
+    let by_rays = &solution.stats.stochastic;
     progress.stage(&format!(
-        "first pass: {} shots, residual {:.3e}, stopped by {}, {} rays in {:.2}s",
+        "first pass: {} shots, residual {:.3e}, stopped by {}, {} rays{} in {:.2}s",
         solution.stats.shots,
         solution.residual,
         solution.stop.describe(),
         solution.stats.visibility_rays,
+        if by_rays.shots > 0 {
+            format!(" ({} shots by {} rays more, {:.2}s)", by_rays.shots, by_rays.rays, by_rays.seconds)
+        } else {
+            String::new()
+        },
         solution.stats.seconds
     ));
     if let Some(m) = &solution.mirrors {

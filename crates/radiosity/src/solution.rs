@@ -132,7 +132,7 @@ pub struct Snapshot {
     pub vertex_radiance: Vec<[f64; 3]>,
     /// The part of `vertex_radiance` that arrived straight from emitters ([`Solution::vertex_direct_radiosity`]).
     pub vertex_direct_radiance: Vec<[f64; 3]>,
-    /// Rays cast so far, mirror transport included.
+    /// Rays cast so far, mirror transport and shots by rays included.
     pub visibility_rays: u64,
     /// The ambient term of what is unshot after the shot, as [`Solution::ambient_radiosity`]
     /// (for [`crate::Solver::display_radiance_of_snapshot`]).

@@ -495,7 +495,7 @@ impl<'a> Solver<'a> {
                     residual,
                     vertex_radiance: vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect(),
                     vertex_direct_radiance: direct.iter().map(|&b| radiance_from_radiosity(b)).collect(),
-                    visibility_rays: stats.visibility_rays + stats.mirror_rays,
+                    visibility_rays: stats.visibility_rays + stats.mirror_rays + stats.stochastic.rays,
                     ambient_radiosity: self.ambient.after_shot(mesh, receivers, unshot, &receipts.gains),
                 });
                 paused += pause.elapsed();
