@@ -1,6 +1,7 @@
 //! Stochastic shots (docs/method.md, "Stochastic tail"): faint shots by rays left
-//! where they land, against a furnace's exact power balance and answer, and their
-//! noise against the number of rays.
+//! where they land, against a closed box's exact power balance and the same box shot
+//! without rays, their noise against the number of rays, and their bits against the
+//! thread count.
 
 mod common;
 
@@ -11,7 +12,7 @@ use std::f64::consts::PI;
 
 /// The inward faces of the unit cube, all of reflectance `rho`, the top one emitting
 /// `l_e`: its patches' first shots are direct light, made, and the rest are by rays.
-fn furnace(rho: f64, l_e: f64) -> espelho_scene::Scene {
+fn lit_box(rho: f64, l_e: f64) -> espelho_scene::Scene {
     cube_scene("t", &format!("newmtl w\nKd {rho} {rho} {rho}\nnewmtl t\nKd {rho} {rho} {rho}\nKe {l_e} {l_e} {l_e}\n"))
 }
 
@@ -67,9 +68,8 @@ fn rms_difference(mesh: &Mesh, solution: &Solution, reference: &Solution) -> f64
 fn a_closed_box_shot_by_rays_keeps_its_power_and_its_noise_falls_with_the_rays() {
     each_backend(|backend| {
         let (rho, l_e) = (0.5, 1.5);
-        let scene = furnace(rho, l_e);
-        let exact_settings = SolverSettings { residual: 1e-7, ..settings(1, 1e-7) };
-        let exact_settings = SolverSettings { stochastic_below: 0.0, ..exact_settings };
+        let scene = lit_box(rho, l_e);
+        let exact_settings = SolverSettings { stochastic_below: 0.0, ..settings(1, 1e-7) };
         let (mesh, reference) = solve_with_patches(backend, &scene, MAX_EDGE, PATCH_EDGE, exact_settings);
         let balance_of = |mesh: &Mesh, solution: &Solution| {
             let (held, unshot) = powers(mesh, solution);
@@ -112,7 +112,7 @@ fn a_closed_box_shot_by_rays_keeps_its_power_and_its_noise_falls_with_the_rays()
 #[test]
 fn stochastic_shots_are_the_same_on_one_thread_and_two() {
     let backend = *Backend::ALL.first().expect("a backend");
-    let scene = furnace(0.7, 1.0);
+    let scene = lit_box(0.7, 1.0);
     let solve = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
