@@ -98,7 +98,7 @@ pub(crate) fn shoot(
             .chunks(CHUNK)
             .flat_map_iter(|indices| {
                 let mut carried = Vec::with_capacity(indices.len());
-                let mut batch = Vec::with_capacity(indices.len());
+                let mut segments = Vec::with_capacity(indices.len());
                 for &i in &indices {
                     let i = i as u64;
                     let k = first.partition_point(|&f| f <= i) - 1;
@@ -112,13 +112,13 @@ pub(crate) fn shoot(
                     let normal = mesh.attributes.normal[e];
                     let position = a + (b - a) * u + (c - a) * v;
                     let point = SurfacePoint { position, normal, scale: mesh.attributes.scale[e] };
-                    batch.push(ray_from(&point, cosine_direction(normal, &mut rng)));
+                    segments.push(ray_from(&point, cosine_direction(normal, &mut rng)));
                     let area = mesh.elements[e].area;
                     carried.push(unshot[e].map(|b| b * area / counts[k] as f64));
                 }
-                let mut hits: Vec<Option<Hit>> = vec![None; batch.len()];
-                caster.closest_hits(&batch, Coherence::Incoherent, &mut hits);
-                hits.into_iter().zip(batch).zip(carried).map(|((hit, ray), power)| {
+                let mut hits: Vec<Option<Hit>> = vec![None; segments.len()];
+                caster.closest_hits(&segments, Coherence::Incoherent, &mut hits);
+                hits.into_iter().zip(segments).zip(carried).map(|((hit, ray), power)| {
                     let hit = hit?;
                     // From the front of an element only: a back face takes nothing.
                     let normal = mesh.attributes.normal[hit.element as usize];
