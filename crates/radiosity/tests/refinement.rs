@@ -157,12 +157,7 @@ fn refinement_in_the_furnace_neither_loses_nor_makes_light() {
         let exact = l_e / (1.0 - rho);
         let radiance = refined.solution.vertex_radiance();
         let worst = radiance.iter().map(|l| (l[0] / exact - 1.0).abs()).fold(0.0, f64::max);
-        let mut area = vec![0.0; refined.mesh.positions.len()];
-        for e in &refined.mesh.elements {
-            for v in e.vertices {
-                area[v as usize] += e.area / 3.0;
-            }
-        }
+        let area = vertex_areas(&refined.mesh);
         let power: f64 = radiance.iter().zip(&area).map(|(l, a)| l[0] * a).sum();
         let total = (power / (exact * 6.0) - 1.0).abs();
         eprintln!(

@@ -30,17 +30,6 @@ fn settings(rays: u64, residual: f64) -> SolverSettings {
     }
 }
 
-/// Each vertex's area, a third of its elements' (what its radiosity stands for).
-fn vertex_areas(mesh: &Mesh) -> Vec<f64> {
-    let mut area = vec![0.0; mesh.positions.len()];
-    for element in &mesh.elements {
-        for v in element.vertices {
-            area[v as usize] += element.area / 3.0;
-        }
-    }
-    area
-}
-
 /// Σ A_v B_v over the vertices, and the unshot power Σ A_e ΔB_e over the elements (first channel).
 fn powers(mesh: &Mesh, solution: &Solution) -> (f64, f64) {
     let held = vertex_areas(mesh).iter().zip(&solution.vertex_radiosity).map(|(a, b)| a * b[0]).sum();

@@ -79,17 +79,23 @@ pub fn furnace_error(solution: &Solution, rho: f64, l_e: f64, delta: f64, s_max:
     (worst, tolerance)
 }
 
-/// Σ |a − b| A / Σ b A over receiving vertices, A the area a vertex stands for (a
-/// third of its elements'), on the sum of channels: the difference in the light the
-/// surfaces send, which vertices in deep shadow (radiosity a millionth of the
-/// light's, all noise) cannot dominate.
-pub fn relative_difference(a: &Solution, b: &Solution, mesh: &Mesh) -> f64 {
+/// Each vertex's area, a third of its elements' (what its radiosity stands for).
+pub fn vertex_areas(mesh: &Mesh) -> Vec<f64> {
     let mut area = vec![0.0; mesh.positions.len()];
     for e in &mesh.elements {
         for v in e.vertices {
             area[v as usize] += e.area / 3.0;
         }
     }
+    area
+}
+
+/// Σ |a − b| A / Σ b A over receiving vertices, A the area a vertex stands for (a
+/// third of its elements'), on the sum of channels: the difference in the light the
+/// surfaces send, which vertices in deep shadow (radiosity a millionth of the
+/// light's, all noise) cannot dominate.
+pub fn relative_difference(a: &Solution, b: &Solution, mesh: &Mesh) -> f64 {
+    let area = vertex_areas(mesh);
     let (mut difference, mut total) = (0.0, 0.0);
     for v in (0..mesh.positions.len()).filter(|&v| mesh.vertex_diffuse[v]) {
         let (x, y) = (a.vertex_radiosity[v].iter().sum::<f64>(), b.vertex_radiosity[v].iter().sum::<f64>());
