@@ -22,6 +22,8 @@ pub(crate) const RANK_BLOCK: usize = 16 * UNOCCLUDED_CHUNK;
 
 // A rank's blocks hold whole groups of receivers, so each group's choice is its owner's alone.
 const _: () = assert!(RANK_BLOCK % GROUP_RECEIVERS == 0);
+// And whole runs of links read after a shot (crate::links::read_links).
+const _: () = assert!(RANK_BLOCK % crate::shoot::LINK_RUN == 0);
 
 /// The receivers of a shared solve as `ranks` deal them.
 pub(crate) fn dealt(receivers: usize, ranks: &dyn Ranks) -> Dealt {
@@ -39,7 +41,7 @@ pub(crate) fn unoccluded_dealt(
     factors: &mut ShotFactors,
     grouping: Option<(&Grouping, &[[f64; 3]])>,
 ) -> f64 {
-    let ShotFactors { form_factors, sent, nodes, grouped } = factors;
+    let ShotFactors { form_factors, sent, nodes, grouped, .. } = factors;
     let node_blocks = node_runs(nodes, RANK_BLOCK, receivers.len().div_ceil(RANK_BLOCK));
     let own: Vec<(f64, u64)> = receivers
         .par_chunks(RANK_BLOCK)

@@ -37,7 +37,7 @@ use rayon::prelude::*;
 use crate::moments::MAX_NODES;
 use crate::receivers::{Receipts, Receiver};
 use crate::settings::Accumulation;
-use crate::shoot::ShotFactors;
+use crate::shoot::NodeFactors;
 use crate::solution::LinkCounts;
 
 /// The means of the links' kernel (docs/method.md, "Links"), from each element's
@@ -68,10 +68,9 @@ pub(crate) fn node_means(
 /// One patch's links to the receivers its shot reached.
 #[derive(Debug)]
 pub(crate) struct Link {
-    /// The receivers, ascending.
-    receivers: Vec<u32>,
-    /// Per receiver, V·F of the whole patch and V·Fₖ of each of its `nodes` nodes.
-    factors: Vec<f32>,
+    /// The receivers and their factors, run by run in receiver order, each run made
+    /// by the worker that shot its receivers ([`LinkEntries::kept`]).
+    runs: Vec<LinkRun>,
     nodes: usize,
     /// Each element of the patch's node, in the patch's element order.
     node_of_element: Vec<u8>,
@@ -85,75 +84,137 @@ pub(crate) struct Link {
     bytes: usize,
 }
 
-/// Receivers per task of a reused shot.
+/// A run of receivers' links: the receivers, ascending, and per receiver V·F of the
+/// whole patch and V·Fₖ of each of the link's nodes.
+#[derive(Debug, Default)]
+struct LinkRun {
+    receivers: Vec<u32>,
+    factors: Vec<f32>,
+}
+
+/// Receivers per task of a reused shot, about (tasks take whole runs).
 const REUSE_CHUNK: usize = 4096;
 
+/// How a shot just made reads back as links: whether its shooter sent each receiver
+/// radiosities of its own (`sent`) or the uniform `shot`, and how many nodes it has.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LinkReading {
+    pub(crate) weighted: bool,
+    pub(crate) shot: [f64; 3],
+    pub(crate) nodes: usize,
+}
+
+/// The links a run of receivers took from one shot: each receiver's index and its
+/// factors ([`LinkRun`]'s layout), or `unreadable` where a receiver's visible
+/// fraction cannot be read back from its gain. The reading is scratch kept from shot
+/// to shot; `kept` is a copy of its own size, made where the run was read, for the
+/// [`Link`] to take.
+#[derive(Debug, Default)]
+pub(crate) struct LinkEntries {
+    receivers: Vec<u32>,
+    factors: Vec<f32>,
+    unreadable: bool,
+    kept: LinkRun,
+}
+
+impl LinkReading {
+    /// The links of receivers `first..first + receivers.len()` into `entries`
+    /// (emptied first), from their unoccluded factors `form_factors`, `sent` and
+    /// `nodes` and the `gains` the shot gave them: V·F and V·Fₖ, V read back from the
+    /// gain. Precondition: the slices are as long as `receivers`.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn read(
+        &self,
+        first: usize,
+        receivers: &[Receiver],
+        form_factors: &[f64],
+        sent: &[[f64; 3]],
+        nodes: &[NodeFactors],
+        gains: &[[f64; 3]],
+        entries: &mut LinkEntries,
+    ) {
+        entries.receivers.clear();
+        entries.factors.clear();
+        entries.unreadable = false;
+        entries.kept = LinkRun::default();
+        for (k, (r, &f)) in receivers.iter().zip(form_factors).enumerate() {
+            if f <= 0.0 {
+                continue;
+            }
+            // gain = ρ · sent · V (weighted) or ρ · shot · F · V: V from the channel that carries most.
+            let carried = |c: usize| r.reflectance[c] * if self.weighted { sent[k][c] } else { self.shot[c] * f };
+            let c = (0..3).max_by(|&a, &b| carried(a).abs().total_cmp(&carried(b).abs())).unwrap_or(0);
+            let visible = if carried(c) != 0.0 {
+                gains[k][c] / carried(c)
+            } else if r.reflectance.iter().all(|&x| x == 0.0) {
+                // It reflects nothing: whatever it sees, it gains nothing.
+                continue;
+            } else {
+                entries.unreadable = true;
+                return;
+            };
+            if visible == 0.0 {
+                continue;
+            }
+            entries.receivers.push((first + k) as u32);
+            entries.factors.push((visible * f) as f32);
+            entries.factors.extend(nodes[k][..self.nodes].iter().map(|&x| (visible * x as f64) as f32));
+        }
+        // Fresh memory, touched on this worker: the link's pages fault in parallel.
+        entries.kept = LinkRun { receivers: entries.receivers.clone(), factors: entries.factors.clone() };
+    }
+}
+
+/// [`LinkReading::read`] in runs of `run` receivers, in parallel, into `entries`:
+/// one per run in receiver order, those of runs not `owned` (by number) left empty.
+/// `factors` are the shot's unoccluded factors, sent radiosities and factors by node
+/// ([`ShotFactors`]'s).
+pub(crate) fn read_links(
+    reading: &LinkReading,
+    receivers: &[Receiver],
+    (form_factors, sent, nodes): (&[f64], &[[f64; 3]], &[NodeFactors]),
+    gains: &[[f64; 3]],
+    (run, owned): (usize, &(dyn Fn(usize) -> bool + Sync)),
+    entries: &mut Vec<LinkEntries>,
+) {
+    entries.resize_with(receivers.len().div_ceil(run), LinkEntries::default);
+    entries.par_iter_mut().enumerate().for_each(|(j, out)| {
+        let range = j * run..((j + 1) * run).min(receivers.len());
+        if !owned(j) {
+            *out = LinkEntries::default();
+            return;
+        }
+        let nodes = if nodes.is_empty() { nodes } else { &nodes[range.clone()] };
+        let (f, s) = (&form_factors[range.clone()], &sent[range.clone()]);
+        reading.read(range.start, &receivers[range.clone()], f, s, nodes, &gains[range], out);
+    });
+}
+
 impl Link {
-    /// The links of a shot just made to this rank's receivers (`dealt`): `factors` as
-    /// the shot left them (its unoccluded factors, by node too), the `gains` it gave
-    /// each receiver, with `weighted` (the shooter sent `factors.sent`, else the
-    /// uniform `shot`), each element's node, and the shot's `power`. `None`, on every
+    /// The links of a shot just made, from its receivers' `entries` in receiver
+    /// order ([`LinkReading::read`], this rank's receivers), each element's node
+    /// (`node_of_element`, of `nodes` nodes) and the shot's `power`. `None`, on every
     /// rank, where some receiver's visible fraction cannot be read back from its gain
     /// (it reflects light the shot did not carry): the patch makes its next shot.
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn from_shot(
-        receivers: &[Receiver],
-        dealt: &Dealt,
+    pub(crate) fn from_entries(
+        entries: &mut [LinkEntries],
         ranks: &dyn Ranks,
-        factors: &ShotFactors,
-        gains: &[[f64; 3]],
-        weighted: bool,
-        shot: [f64; 3],
         (node_of_element, nodes): (Vec<u8>, usize),
         power: f64,
     ) -> Option<Link> {
-        let mut link = Link {
-            receivers: Vec::new(),
-            factors: Vec::new(),
-            nodes,
-            node_of_element,
-            last_used: 0,
-            power,
-            carried: 0.0,
-            bytes: 0,
-        };
-        let mut unreadable = false;
-        let blocks = receivers.len().div_ceil(dealt.block);
-        'blocks: for b in (0..blocks).filter(|&b| dealt.owns(b)) {
-            for i in dealt.block_range(b) {
-                let (r, f) = (&receivers[i], factors.form_factors[i]);
-                if f <= 0.0 {
-                    continue;
-                }
-                // gain = ρ · sent · V (weighted) or ρ · shot · F · V: V from the channel that carries most.
-                let carried = |c: usize| r.reflectance[c] * if weighted { factors.sent[i][c] } else { shot[c] * f };
-                let c = (0..3).max_by(|&a, &b| carried(a).abs().total_cmp(&carried(b).abs())).unwrap_or(0);
-                let visible = if carried(c) != 0.0 {
-                    gains[i][c] / carried(c)
-                } else if r.reflectance.iter().all(|&x| x == 0.0) {
-                    // It reflects nothing: whatever it sees, it gains nothing.
-                    continue;
-                } else {
-                    unreadable = true;
-                    break 'blocks;
-                };
-                if visible == 0.0 {
-                    continue;
-                }
-                link.receivers.push(i as u32);
-                link.factors.push((visible * f) as f32);
-                link.factors.extend(factors.nodes[i][..nodes].iter().map(|&x| (visible * x as f64) as f32));
-            }
-        }
+        let unreadable = entries.iter().any(|e| e.unreadable);
+        let count: usize = if unreadable { 0 } else { entries.iter().map(|e| e.kept.receivers.len()).sum() };
         // Every rank decides alike, and counts every rank's links against the budget.
-        let [unreadable, entries] = ranks.all_sum_u64(&[u64::from(unreadable), link.receivers.len() as u64])[..] else {
+        let [unreadable, all] = ranks.all_sum_u64(&[u64::from(unreadable), count as u64])[..] else {
             unreachable!("two sums")
         };
         if unreadable > 0 {
             return None;
         }
-        link.bytes = entries as usize * (4 + 4 * (1 + nodes)) + link.node_of_element.len();
-        Some(link)
+        let runs =
+            entries.iter_mut().map(|e| std::mem::take(&mut e.kept)).filter(|r| !r.receivers.is_empty()).collect();
+        let bytes = all as usize * (4 + 4 * (1 + nodes)) + node_of_element.len();
+        Some(Link { runs, nodes, node_of_element, last_used: 0, power, carried: 0.0, bytes })
     }
 
     /// The patch's shot of what its elements hold, `unshot` (per element of the mesh),
@@ -184,12 +245,14 @@ impl Link {
             }
         }
         let stride = 1 + self.nodes;
+        let linked: usize = self.runs.iter().map(|run| run.receivers.len()).sum();
+        let runs_per_task = (REUSE_CHUNK * self.runs.len()).div_ceil(linked.max(1));
         let received: Vec<[f64; 3]> = self
-            .receivers
-            .par_chunks(REUSE_CHUNK)
-            .zip(self.factors.par_chunks(REUSE_CHUNK * stride))
-            .flat_map_iter(|(ids, factors)| {
-                ids.iter().zip(factors.chunks(stride)).map(|(&i, f)| {
+            .runs
+            .par_iter()
+            .with_min_len(runs_per_task)
+            .flat_map_iter(|run| {
+                run.receivers.iter().zip(run.factors.chunks(stride)).map(|(&i, f)| {
                     let mut sent = mean.map(|m| m * f[0] as f64);
                     for (x, &g) in excess.iter().zip(&f[1..]) {
                         for c in 0..3 {
@@ -202,7 +265,8 @@ impl Link {
             })
             .collect();
         receipts.gains.par_iter_mut().for_each(|g| *g = [0.0; 3]);
-        for (&i, gain) in self.receivers.iter().zip(received) {
+        let ids = self.runs.iter().flat_map(|run| &run.receivers);
+        for (&i, gain) in ids.zip(received) {
             let i = i as usize;
             receipts.gains[i] = gain;
             let b = &mut receipts.radiosity[i];

@@ -13,6 +13,7 @@ use std::sync::{Mutex, PoisonError};
 
 use crate::form_factor::{vertex_gain, Shooter, Triangle};
 use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS};
+use crate::links::{read_links, LinkEntries, LinkReading};
 use crate::moments::MAX_NODES;
 use crate::receivers::{Receipts, Receiver};
 use crate::region::two_phases;
@@ -76,50 +77,60 @@ impl ShotSamples {
                 shot_index,
             );
         }
-        let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
         let corners: Vec<[DVec3; 3]> = elements.iter().map(|&e| mesh.corners(&mesh.elements[e as usize])).collect();
         let areas: Vec<f64> = elements.iter().map(|&e| mesh.elements[e as usize].area).collect();
-        let per_element = settings.samples;
-        let n = (per_element as u64 * elements.len() as u64).min(MAX_PATCH_SAMPLES.max(per_element) as u64) as u32;
-        let samples = sampling::stratified_patch_points(&corners, &areas, per_element, n, &mut rng);
-        let mut points = Vec::with_capacity(samples.len());
-        let mut normals = Vec::with_capacity(samples.len());
-        let mut ends = Vec::with_capacity(samples.len());
         let radiosities = patch_radiosities(mesh, patch, unshot, extra);
-        let mut sample_weights = Vec::with_capacity(samples.len());
-        for (p, k, _) in samples {
-            let e = elements[k as usize] as usize;
-            let normal = mesh.attributes.normal[e];
-            points.push(p);
-            normals.push(normal);
-            // A sample counts for visibility as much as its element sends.
-            sample_weights.push(radiosities.as_ref().map_or(1.0, |(b, _)| b[k as usize].iter().map(|x| x.abs()).sum()));
-            ends.push(SurfacePoint { position: p, normal, scale: mesh.attributes.scale[e] }.endpoint());
-        }
-        let vertices: Vec<[u32; 3]> = elements.iter().map(|&e| mesh.elements[e as usize].vertices).collect();
-        let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
-        // Planar when every element faces the same way (a planar surface gives them its normal).
-        let planar = element_normals.iter().all(|&n| n == element_normals[0]);
-        if by_nodes {
-            // Shot by its nodes, each sending its elements' mean, so that every shot of
-            // the patch, made or reused from its links, takes one kernel (crate::links).
-            let held = match radiosities {
-                Some((b, _)) => b,
-                None => vec![[0, 1, 2].map(|c| unshot[elements[0] as usize][c] + extra[c]); elements.len()],
-            };
-            let shooter = Shooter::new_nodes(&vertices, &corners, &element_normals, planar, &held);
-            let parts = shooter.node_parts().expect("a node shooter has nodes");
-            let far = FarShooter::of_nodes(shooter.centroid(), &corners, &parts);
-            let surface = mesh.elements[elements[0] as usize].surface;
-            return ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface };
-        }
-        let shooter = match radiosities {
-            Some((b, mean)) => Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b, mean),
-            None => Shooter::new(&vertices, &corners, &element_normals, planar),
+        // The points and the shooter are each about half of the shot's serial work:
+        // built side by side.
+        let points = || {
+            let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
+            let per_element = settings.samples;
+            let n = (per_element as u64 * elements.len() as u64).min(MAX_PATCH_SAMPLES.max(per_element) as u64) as u32;
+            let samples = sampling::stratified_patch_points(&corners, &areas, per_element, n, &mut rng);
+            let mut points = Vec::with_capacity(samples.len());
+            let mut normals = Vec::with_capacity(samples.len());
+            let mut ends = Vec::with_capacity(samples.len());
+            let mut weights = Vec::with_capacity(samples.len());
+            for (p, k, _) in samples {
+                let e = elements[k as usize] as usize;
+                let normal = mesh.attributes.normal[e];
+                points.push(p);
+                normals.push(normal);
+                // A sample counts for visibility as much as its element sends.
+                weights.push(radiosities.as_ref().map_or(1.0, |(b, _)| b[k as usize].iter().map(|x| x.abs()).sum()));
+                ends.push(SurfacePoint { position: p, normal, scale: mesh.attributes.scale[e] }.endpoint());
+            }
+            (points, normals, weights, ends)
         };
-        let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, shooter.radiosities());
+        let shooter = || {
+            let vertices: Vec<[u32; 3]> = elements.iter().map(|&e| mesh.elements[e as usize].vertices).collect();
+            let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
+            // Planar when every element faces the same way (a planar surface gives them its normal).
+            let planar = element_normals.iter().all(|&n| n == element_normals[0]);
+            if by_nodes {
+                // Shot by its nodes, each sending its elements' mean, so that every shot of
+                // the patch, made or reused from its links, takes one kernel (crate::links).
+                let held = match &radiosities {
+                    Some((b, _)) => b.clone(),
+                    None => vec![[0, 1, 2].map(|c| unshot[elements[0] as usize][c] + extra[c]); elements.len()],
+                };
+                let shooter = Shooter::new_nodes(&vertices, &corners, &element_normals, planar, &held);
+                let parts = shooter.node_parts().expect("a node shooter has nodes");
+                let far = FarShooter::of_nodes(shooter.centroid(), &corners, &parts);
+                return (shooter, far);
+            }
+            let shooter = match &radiosities {
+                Some((b, mean)) => {
+                    Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b.clone(), *mean)
+                }
+                None => Shooter::new(&vertices, &corners, &element_normals, planar),
+            };
+            let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, shooter.radiosities());
+            (shooter, far)
+        };
+        let ((points, normals, weights, ends), (shooter, far)) = rayon::join(points, shooter);
         let surface = mesh.elements[elements[0] as usize].surface;
-        ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface }
+        ShotSamples { shooter, far, points, normals, weights, ends, shot_index, surface }
     }
 
     /// The samples of element `shooter` alone, for element `index` of patch shot
@@ -346,6 +357,9 @@ pub(crate) struct ShotFactors {
     /// ([`crate::links`]); empty when the shots keep none.
     pub(crate) nodes: Vec<NodeFactors>,
     pub(crate) grouped: Vec<GroupShot>,
+    /// The links the shot's receivers took, run by run, when it makes links
+    /// ([`crate::links::LinkReading`]).
+    pub(crate) links: Vec<LinkEntries>,
 }
 
 /// A receiver's unoccluded factor to each node of a shooter ([`crate::links`]).
@@ -359,6 +373,7 @@ impl ShotFactors {
             sent: vec![[0.0; 3]; receivers],
             nodes: if links { vec![[0.0; MAX_NODES]; receivers] } else { Vec::new() },
             grouped: vec![GroupShot::One; receivers.div_ceil(GROUP_RECEIVERS)],
+            links: Vec::new(),
         }
     }
 }
@@ -612,6 +627,8 @@ struct FusedChunk<'c> {
     gains: &'c mut [[f64; 3]],
     radiosity: &'c mut [[f64; 3]],
     part: (f64, u64),
+    /// The chunk's links, read as soon as it has taken the shot, when it makes links.
+    links: Option<&'c mut LinkEntries>,
 }
 
 /// Most receivers for which [`unoccluded_and_shoot`] runs its two phases in one
@@ -621,9 +638,11 @@ struct FusedChunk<'c> {
 const FUSED_MAX_RECEIVERS: usize = 8192;
 
 /// [`unoccluded_grouped`] then [`shoot`]: returns the share scale found (which
-/// replaces `task`'s), the rays cast and their counts. `grouping` comes with
-/// `receipts`' radiosities. Up to [`FUSED_MAX_RECEIVERS`] the two run in one
-/// parallel region instead of two ([`crate::region`]).
+/// replaces `task`'s), the rays cast and their counts; with a `reading`, each
+/// receiver's links into `factors.links` ([`read_links`]'s runs). `grouping` comes
+/// with `receipts`' radiosities. Up to [`FUSED_MAX_RECEIVERS`] the two run in one
+/// parallel region instead of two ([`crate::region`]), and each chunk reads its
+/// links as soon as it has taken the shot.
 ///
 /// The result is the same bit for bit either way, whatever the thread count: each
 /// chunk's outcome is its own, the share scale is summed over chunks in order, and
@@ -633,18 +652,30 @@ pub(crate) fn unoccluded_and_shoot(
     factors: &mut ShotFactors,
     grouping: Option<&Grouping>,
     task: &ShotTask,
+    reading: Option<&LinkReading>,
     receipts: &mut Receipts,
 ) -> (f64, u64, VisibilityCounts) {
+    let ShotFactors { form_factors, sent, nodes, grouped, links } = factors;
     if receivers.len() > FUSED_MAX_RECEIVERS {
-        let ShotFactors { form_factors, sent, nodes, grouped } = factors;
         let held = grouping.map(|g| (g, receipts.radiosity.as_slice()));
         let share_scale = unoccluded_grouped(receivers, task.samples, form_factors, sent, nodes, held, grouped);
         let task = ShotTask { share_scale, ..*task };
         let (rays, counts) = shoot(receivers, form_factors, sent, grouped, &task, receipts);
+        if let Some(reading) = reading {
+            let factors = (form_factors.as_slice(), sent.as_slice(), nodes.as_slice());
+            read_links(reading, receivers, factors, &receipts.gains, (LINK_RUN, &|_| true), links);
+        }
         return (share_scale, rays, counts);
     }
-    let ShotFactors { form_factors, sent, nodes, grouped } = factors;
-    let node_chunks = node_runs(nodes, CHUNK_RECEIVERS, receivers.len().div_ceil(CHUNK_RECEIVERS));
+    let count = receivers.len().div_ceil(CHUNK_RECEIVERS);
+    let node_chunks = node_runs(nodes, CHUNK_RECEIVERS, count);
+    let mut link_chunks: Vec<Option<&mut LinkEntries>> = match reading {
+        Some(_) => {
+            links.resize_with(count, LinkEntries::default);
+            links.iter_mut().map(Some).collect()
+        }
+        None => (0..count).map(|_| None).collect(),
+    };
     let chunks: Vec<Mutex<FusedChunk>> = receivers
         .chunks(CHUNK_RECEIVERS)
         .zip(form_factors.chunks_mut(CHUNK_RECEIVERS))
@@ -653,8 +684,19 @@ pub(crate) fn unoccluded_and_shoot(
         .zip(grouped.iter_mut())
         .zip(receipts.gains.chunks_mut(CHUNK_RECEIVERS))
         .zip(receipts.radiosity.chunks_mut(CHUNK_RECEIVERS))
-        .map(|((((((receivers, form_factors), sent), nodes), how), gains), radiosity)| {
-            Mutex::new(FusedChunk { receivers, form_factors, sent, nodes, how, gains, radiosity, part: (0.0, 0) })
+        .zip(link_chunks.iter_mut().map(Option::take))
+        .map(|(((((((receivers, form_factors), sent), nodes), how), gains), radiosity), links)| {
+            Mutex::new(FusedChunk {
+                receivers,
+                form_factors,
+                sent,
+                nodes,
+                how,
+                gains,
+                radiosity,
+                part: (0.0, 0),
+                links,
+            })
         })
         .collect();
     // Each chunk is taken by one worker at a time: its lock is never contended.
@@ -678,12 +720,20 @@ pub(crate) fn unoccluded_and_shoot(
         let mut chunk = lock(i);
         let c = &mut *chunk;
         let task = ShotTask { share_scale, ..*task };
-        shoot_task(&task, c.receivers, c.form_factors, c.sent, *c.how, c.gains, c.radiosity)
+        let cast = shoot_task(&task, c.receivers, c.form_factors, c.sent, *c.how, c.gains, c.radiosity);
+        if let (Some(reading), Some(links)) = (reading, c.links.as_deref_mut()) {
+            reading.read(i * CHUNK_RECEIVERS, c.receivers, c.form_factors, c.sent, c.nodes, c.gains, links);
+        }
+        cast
     };
     let identity = || (0, VisibilityCounts::default());
     let (share_scale, (rays, counts)) = two_phases(chunks.len(), factors, scale, shot, identity, add_casts);
     (share_scale, rays, counts)
 }
+
+/// Receivers per run of a shot's links where they are read after the shot
+/// ([`read_links`]): a divisor of the dealt block, so that every run is one rank's.
+pub(crate) const LINK_RUN: usize = 256;
 
 /// One task of a shot ([`shoot_into`]'s, or the second phase of
 /// [`unoccluded_and_shoot`]'s region): the shot to one group of receivers, as one

@@ -14,13 +14,13 @@ use crate::dealt::{shoot_dealt, unoccluded_dealt};
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
 use crate::gather::{patch_power, patch_unshot, Gather};
 use crate::groups::Groups;
-use crate::links::{Link, Links};
+use crate::links::{read_links, Link, LinkReading, Links};
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
 use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
-use crate::shoot::{unoccluded_and_shoot, Grouping, ShotFactors, ShotSamples, ShotTask};
+use crate::shoot::{unoccluded_and_shoot, Grouping, ShotFactors, ShotSamples, ShotTask, LINK_RUN};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 use crate::stochastic;
 use crate::visibility::VisibilityMode;
@@ -397,14 +397,34 @@ impl<'a> Solver<'a> {
                     faint_tolerance: grouping.as_ref().map_or(0.0, |g| g.tolerance),
                     whole_groups: !links_serve,
                 };
+                // With links, each receiver's are read from the shot it takes (crate::links).
+                let node_of = links.is_some().then(|| samples.shooter.node_of_triangles());
+                let reading = node_of.as_ref().map(|&(_, nodes)| LinkReading {
+                    weighted: samples.shooter.weighted(),
+                    shot: shot_radiosity,
+                    nodes,
+                });
                 let (share_scale, rays, counts) = if ranks.size() == 1 {
-                    unoccluded_and_shoot(&receivers.list, &mut factors, grouping.as_ref(), &task, &mut receipts)
+                    unoccluded_and_shoot(
+                        &receivers.list,
+                        &mut factors,
+                        grouping.as_ref(),
+                        &task,
+                        reading.as_ref(),
+                        &mut receipts,
+                    )
                 } else {
                     let held = grouping.as_ref().map(|g| (g, receipts.radiosity.as_slice()));
                     let share_scale = unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut factors, held);
                     let task = ShotTask { share_scale, ..task };
                     let (rays, counts) =
                         shoot_dealt(&dealt, ranks, &receivers.list, &mut factors, &task, &mut receipts);
+                    if let Some(reading) = &reading {
+                        let ShotFactors { form_factors, sent, nodes, links, .. } = &mut factors;
+                        let owned = |run: usize| dealt.owns(run * LINK_RUN / dealt.block);
+                        let shot = (form_factors.as_slice(), sent.as_slice(), nodes.as_slice());
+                        read_links(reading, &receivers.list, shot, &receipts.gains, (LINK_RUN, &owned), links);
+                    }
                     (share_scale, rays, counts)
                 };
                 let task = ShotTask { share_scale, ..task };
@@ -459,21 +479,8 @@ impl<'a> Solver<'a> {
                 if emission.iter().any(|&e| e > 0.0) {
                     receipts.add_direct(fraction, self.settings.accumulation);
                 }
-                if let Some(links) = links.as_mut() {
-                    let weighted = samples.shooter.weighted();
-                    let nodes = samples.shooter.node_of_triangles();
-                    let made = Link::from_shot(
-                        &receivers.list,
-                        &dealt,
-                        ranks,
-                        &factors,
-                        &receipts.gains,
-                        weighted,
-                        shot_radiosity,
-                        nodes,
-                        held_power,
-                    );
-                    if let Some(link) = made {
+                if let (Some(links), Some(node_of)) = (links.as_mut(), node_of) {
+                    if let Some(link) = Link::from_entries(&mut factors.links, ranks, node_of, held_power) {
                         links.keep(best, link, stats.shots);
                     }
                 }
