@@ -77,60 +77,50 @@ impl ShotSamples {
                 shot_index,
             );
         }
+        let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
         let corners: Vec<[DVec3; 3]> = elements.iter().map(|&e| mesh.corners(&mesh.elements[e as usize])).collect();
         let areas: Vec<f64> = elements.iter().map(|&e| mesh.elements[e as usize].area).collect();
+        let per_element = settings.samples;
+        let n = (per_element as u64 * elements.len() as u64).min(MAX_PATCH_SAMPLES.max(per_element) as u64) as u32;
+        let samples = sampling::stratified_patch_points(&corners, &areas, per_element, n, &mut rng);
+        let mut points = Vec::with_capacity(samples.len());
+        let mut normals = Vec::with_capacity(samples.len());
+        let mut ends = Vec::with_capacity(samples.len());
         let radiosities = patch_radiosities(mesh, patch, unshot, extra);
-        // The points and the shooter are each about half of the shot's serial work:
-        // built side by side.
-        let points = || {
-            let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
-            let per_element = settings.samples;
-            let n = (per_element as u64 * elements.len() as u64).min(MAX_PATCH_SAMPLES.max(per_element) as u64) as u32;
-            let samples = sampling::stratified_patch_points(&corners, &areas, per_element, n, &mut rng);
-            let mut points = Vec::with_capacity(samples.len());
-            let mut normals = Vec::with_capacity(samples.len());
-            let mut ends = Vec::with_capacity(samples.len());
-            let mut weights = Vec::with_capacity(samples.len());
-            for (p, k, _) in samples {
-                let e = elements[k as usize] as usize;
-                let normal = mesh.attributes.normal[e];
-                points.push(p);
-                normals.push(normal);
-                // A sample counts for visibility as much as its element sends.
-                weights.push(radiosities.as_ref().map_or(1.0, |(b, _)| b[k as usize].iter().map(|x| x.abs()).sum()));
-                ends.push(SurfacePoint { position: p, normal, scale: mesh.attributes.scale[e] }.endpoint());
-            }
-            (points, normals, weights, ends)
-        };
-        let shooter = || {
-            let vertices: Vec<[u32; 3]> = elements.iter().map(|&e| mesh.elements[e as usize].vertices).collect();
-            let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
-            // Planar when every element faces the same way (a planar surface gives them its normal).
-            let planar = element_normals.iter().all(|&n| n == element_normals[0]);
-            if by_nodes {
-                // Shot by its nodes, each sending its elements' mean, so that every shot of
-                // the patch, made or reused from its links, takes one kernel (crate::links).
-                let held = match &radiosities {
-                    Some((b, _)) => b.clone(),
-                    None => vec![[0, 1, 2].map(|c| unshot[elements[0] as usize][c] + extra[c]); elements.len()],
-                };
-                let shooter = Shooter::new_nodes(&vertices, &corners, &element_normals, planar, &held);
-                let parts = shooter.node_parts().expect("a node shooter has nodes");
-                let far = FarShooter::of_nodes(shooter.centroid(), &corners, &parts);
-                return (shooter, far);
-            }
-            let shooter = match &radiosities {
-                Some((b, mean)) => {
-                    Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b.clone(), *mean)
-                }
-                None => Shooter::new(&vertices, &corners, &element_normals, planar),
+        let mut sample_weights = Vec::with_capacity(samples.len());
+        for (p, k, _) in samples {
+            let e = elements[k as usize] as usize;
+            let normal = mesh.attributes.normal[e];
+            points.push(p);
+            normals.push(normal);
+            // A sample counts for visibility as much as its element sends.
+            sample_weights.push(radiosities.as_ref().map_or(1.0, |(b, _)| b[k as usize].iter().map(|x| x.abs()).sum()));
+            ends.push(SurfacePoint { position: p, normal, scale: mesh.attributes.scale[e] }.endpoint());
+        }
+        let vertices: Vec<[u32; 3]> = elements.iter().map(|&e| mesh.elements[e as usize].vertices).collect();
+        let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
+        // Planar when every element faces the same way (a planar surface gives them its normal).
+        let planar = element_normals.iter().all(|&n| n == element_normals[0]);
+        if by_nodes {
+            // Shot by its nodes, each sending its elements' mean, so that every shot of
+            // the patch, made or reused from its links, takes one kernel (crate::links).
+            let held = match radiosities {
+                Some((b, _)) => b,
+                None => vec![[0, 1, 2].map(|c| unshot[elements[0] as usize][c] + extra[c]); elements.len()],
             };
-            let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, shooter.radiosities());
-            (shooter, far)
+            let shooter = Shooter::new_nodes(&vertices, &corners, &element_normals, planar, &held);
+            let parts = shooter.node_parts().expect("a node shooter has nodes");
+            let far = FarShooter::of_nodes(shooter.centroid(), &corners, &parts);
+            let surface = mesh.elements[elements[0] as usize].surface;
+            return ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface };
+        }
+        let shooter = match radiosities {
+            Some((b, mean)) => Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b, mean),
+            None => Shooter::new(&vertices, &corners, &element_normals, planar),
         };
-        let ((points, normals, weights, ends), (shooter, far)) = rayon::join(points, shooter);
+        let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, shooter.radiosities());
         let surface = mesh.elements[elements[0] as usize].surface;
-        ShotSamples { shooter, far, points, normals, weights, ends, shot_index, surface }
+        ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface }
     }
 
     /// The samples of element `shooter` alone, for element `index` of patch shot
