@@ -19,8 +19,8 @@ view="--width 256 --height 256 --spp 4 --skip-modes"
 for n in 100 1000 3200; do
     [ -f "$dir/spheres-$n/spheres.toml" ] || python3 scripts/generate-spheres.py "$dir/spheres-$n" --spheres "$n"
 done
-"$bin" bench --backend "$backends" --shots 50 --repeat 3 $view --json "$dir/builtin.json"
-"$bin" bench "$dir/spheres-100/spheres.toml" --backend "$backends" --shots 10 --repeat 3 $view --json "$dir/spheres-32k.json"
+"$bin" bench --backend "$backends" --shots 50 --repeat 9 $view --json "$dir/builtin.json"
+"$bin" bench "$dir/spheres-100/spheres.toml" --backend "$backends" --shots 10 --repeat 5 $view --json "$dir/spheres-32k.json"
 "$bin" bench scenes/conference-room/conference.toml --backend "$backends" --shots 4 --repeat 2 $view --json "$dir/conference.json"
 "$bin" bench "$dir/spheres-1000/spheres.toml" --backend "$backends" --shots 4 --repeat 2 $view --json "$dir/spheres-320k.json"
 "$bin" bench "$dir/spheres-3200/spheres.toml" --backend "$backends" --shots 2 --repeat 2 $view --json "$dir/spheres-1m.json"

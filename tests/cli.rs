@@ -594,6 +594,17 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
         // The time in calls is a share of the pass's.
         let share = row["share_in_calls"].as_f64().unwrap();
         assert!(share > 0.0 && share <= 1.0 + 1e-9, "{row}");
+        // The scaling is the median of the rounds' pairs: of one round here, whose
+        // times are also the rows' best, so that it is the ratio of the rows' rates.
+        let one = rows
+            .iter()
+            .find(|r| r["backend"] == row["backend"] && r["pass"] == row["pass"] && r["threads"] == 1)
+            .unwrap();
+        let rate = |r: &serde_json::Value, key: &str| r[key].as_f64().unwrap();
+        for (scaling, rates) in [("scaling", "renderer_rays_per_second"), ("bare_scaling", "bare_rays_per_second")] {
+            let expected = rate(row, rates) / rate(one, rates);
+            assert!((rate(row, scaling) - expected).abs() < 1e-9 * expected, "{scaling}: {row}");
+        }
     }
     assert_eq!(bench["mode_rounds"], 2);
     // Every mode once for the scene, then `off` and `flux` without its mirrors: the

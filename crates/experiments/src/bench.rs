@@ -114,6 +114,12 @@ struct Row {
     in_calls_ratio: f64,
     /// The share of the pass's thread time spent in ray-casting calls.
     share_in_calls: f64,
+    /// At more than one thread: the median over the rounds of the pass's time at one
+    /// thread over its time at these threads, each round's two runs timed one after
+    /// the other (a slow spell of a shared host falls on both), and the same of the
+    /// bare loop (the host's own scaling, for reading the pass's). One at one thread.
+    scaling: f64,
+    bare_scaling: f64,
 }
 
 /// A pass's timings over one backend at one thread count, in seconds: the pass, the
@@ -159,6 +165,8 @@ impl Row {
             ratio: t.bare / t.pass,
             in_calls_ratio: t.bare / in_calls,
             share_in_calls: in_calls / t.timed_pass,
+            scaling: 1.0,
+            bare_scaling: 1.0,
         }
     }
 }
@@ -190,7 +198,7 @@ struct BenchReport {
     rows: Vec<Row>,
     /// Each backend's build over the mesh.
     builds: Vec<BuildRow>,
-    /// The first backend's renderer rate at the most threads over its rate at one thread, per pass.
+    /// The first backend's scaling to the most threads, per pass ([`Row::scaling`]).
     first_pass_scaling: f64,
     view_pass_scaling: f64,
     path_tracer_scaling: f64,
@@ -262,6 +270,21 @@ impl Pass<'_> {
             bare: time_fresh(|| self.staged(caster), |staged| bare_loop(staged)),
         }
     }
+}
+
+/// The medians over rounds of `one`'s times over `these` times, round by round: of the
+/// whole pass and of the bare loop. Both lists hold one timing per round.
+fn paired_scaling(one: &[PassTimes], these: &[PassTimes]) -> (f64, f64) {
+    let median = |ratio: &dyn Fn(&PassTimes, &PassTimes) -> f64| {
+        let mut ratios: Vec<f64> = one.iter().zip(these).map(|(a, b)| ratio(a, b)).collect();
+        ratios.sort_by(f64::total_cmp);
+        match ratios.len() {
+            0 => 0.0,
+            n if n % 2 == 1 => ratios[n / 2],
+            n => 0.5 * (ratios[n / 2 - 1] + ratios[n / 2]),
+        }
+    };
+    (median(&|a, b| a.pass / b.pass), median(&|a, b| a.bare / b.bare))
 }
 
 /// Seconds taken by one run of `work`.
@@ -521,27 +544,31 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         casters.push(Timed { backend, own: Some(built), build_seconds });
     }
 
-    // The timings of each backend, pass and thread count, best of `repeat` rounds. Every
+    // The timings of each backend, pass and thread count, every round's kept. Every
     // round runs all of them in turn, so that a slow spell of a shared host falls on
-    // one round of every column rather than on all the rounds of one.
-    let mut best = vec![vec![[PassTimes::UNSET; 3]; pools.len()]; casters.len()];
+    // one round of every column rather than on all the rounds of one; the rows take
+    // the best of each column, the scaling the median of the rounds' ratios.
+    let mut timings = vec![vec![[const { Vec::new() }; 3]; pools.len()]; casters.len()];
     for round in 1..=repeat {
-        for (timed, best) in casters.iter().zip(&mut best) {
+        for (timed, timings) in casters.iter().zip(&mut timings) {
             let caster: &dyn espelho_raycast::RayCaster = timed.own.as_deref().unwrap_or(caster);
-            for (pool, best) in pools.iter().zip(best.iter_mut()) {
-                for (pass, best) in passes.iter().zip(best.iter_mut()) {
-                    *best = best.best(pool.install(|| pass.time(caster)));
+            for (pool, timings) in pools.iter().zip(timings.iter_mut()) {
+                for (pass, timings) in passes.iter().zip(timings.iter_mut()) {
+                    timings.push(pool.install(|| pass.time(caster)));
                 }
             }
         }
         progress.stage(&format!("timing round {round} of {repeat}"));
     }
     let mut rows = Vec::new();
-    for (timed, best) in casters.iter().zip(&best) {
+    for (timed, timings) in casters.iter().zip(&timings) {
         let name = timed.backend.name();
-        for (b, &threads) in best.iter().zip(&thread_counts) {
-            for (pass, &t) in passes.iter().zip(b) {
-                rows.push(Row::new(name, pass.name, threads, pass.rays, pass.batches.len(), t));
+        for (b, &threads) in timings.iter().zip(&thread_counts) {
+            for (k, (pass, rounds)) in passes.iter().zip(b).enumerate() {
+                let t = rounds.iter().fold(PassTimes::UNSET, |best, &t| best.best(t));
+                let mut row = Row::new(name, pass.name, threads, pass.rays, pass.batches.len(), t);
+                (row.scaling, row.bare_scaling) = paired_scaling(&timings[0][k], rounds);
+                rows.push(row);
                 progress.stage(&format!(
                     "{name}: {}, {threads} thread(s): pass {:.3}s, in calls {:.3}s of {:.3}s, bare {:.3}s",
                     pass.name, t.pass, t.in_calls, t.timed_pass, t.bare
@@ -559,12 +586,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         .collect();
     // The first backend's scaling (each backend's rows say its own).
     let scaling = |pass: &str| {
-        let rates: Vec<f64> = rows
-            .iter()
-            .filter(|r| r.pass == pass && r.backend == backends[0].name())
-            .map(|r| r.renderer_rays_per_second)
-            .collect();
-        rates.last().copied().unwrap_or(0.0) / rates[0]
+        let mut first = rows.iter().filter(|r| r.pass == pass && r.backend == backends[0].name());
+        first.next_back().map_or(0.0, |r| r.scaling)
     };
     let modes =
         if args.skip_modes { Vec::new() } else { mode_rows(&p, &progress, pools.last().expect("a pool"), mode_rounds) };
@@ -635,14 +658,15 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         );
     }
     println!();
-    println!(
-        "scaling of {}, {} threads over 1: first pass {:.2}x, view pass {:.2}x, path tracer {:.2}x",
-        backends[0].name(),
-        thread_counts.last().unwrap(),
-        report.first_pass_scaling,
-        report.view_pass_scaling,
-        report.path_tracer_scaling
-    );
+    let most = *thread_counts.last().expect("a thread count");
+    if most > 1 {
+        println!(
+            "scaling, {most} threads over 1, median over {repeat} rounds of each round's pair (in brackets: the bare loop's):"
+        );
+        for r in report.rows.iter().filter(|r| r.threads == most) {
+            println!("  {} {}: {:.2}x ({:.2}x)", r.backend, r.pass, r.scaling, r.bare_scaling);
+        }
+    }
     if !report.modes.is_empty() {
         println!();
         println!(

@@ -207,9 +207,10 @@ fn tables(runs: &[Run], backends: &[String]) -> String {
     md.push_str(&format!(
         "\n**The renderer against the bare loop** at {threads} threads: the whole pass's rate over the bare \
          loop's, the rate inside the pass's ray-casting calls over the bare loop's, and the share of the \
-         pass's time spent in those calls; then the pass's rate at {threads} threads over its rate at 1.\n\n\
-         | scene | backend | pass | rays/call | pass / bare | calls / bare | time in calls | scaling |\n\
-         |---|---|---|---:|---:|---:|---:|---:|\n"
+         pass's time spent in those calls; then the pass's scaling from 1 thread to {threads}, the median \
+         over the rounds of each round's pair of runs, and the same of the bare loop, the host's own.\n\n\
+         | scene | backend | pass | rays/call | pass / bare | calls / bare | time in calls | scaling | bare scaling |\n\
+         |---|---|---|---:|---:|---:|---:|---:|---:|\n"
     ));
     for run in runs {
         let t = most_threads(run);
@@ -220,14 +221,24 @@ fn tables(runs: &[Run], backends: &[String]) -> String {
                 else {
                     continue;
                 };
+                // Benches before the paired rounds: the best rates' ratio, and no bare figure.
+                let (scaling, bare) = match (row["scaling"].as_f64(), row["bare_scaling"].as_f64()) {
+                    (Some(s), Some(b)) => (format!("{s:.2}×"), format!("{b:.2}×")),
+                    _ => (
+                        format!(
+                            "{:.2}×",
+                            field(row, "renderer_rays_per_second") / field(one, "renderer_rays_per_second")
+                        ),
+                        "—".to_string(),
+                    ),
+                };
                 md.push_str(&format!(
-                    "| {} | {b} | {pass} | {:.1} | {:.2} | {:.2} | {:.0}% | {:.2}× |\n",
+                    "| {} | {b} | {pass} | {:.1} | {:.2} | {:.2} | {:.0}% | {scaling} | {bare} |\n",
                     run.label,
                     field(row, "rays_per_batch"),
                     field(row, "ratio"),
                     field(row, "in_calls_ratio"),
                     100.0 * field(row, "share_in_calls"),
-                    field(row, "renderer_rays_per_second") / field(one, "renderer_rays_per_second"),
                 ));
             }
         }

@@ -1,0 +1,41 @@
+#!/bin/sh
+# The first pass's scaling from one thread to two, as `espelho bench` times it (the
+# built-in scene, 50 shots, mirror transport off, no refinement: links on), over many
+# short runs. Each round renders with every build at one thread and then at two, one
+# after the other, so that a slow spell of a shared host falls on both runs of a pair;
+# the figure is the median over rounds of each pair's ratio. `bench` takes the best of
+# a few rounds of each column instead, which on a noisy host can read 1.4x or 2.2x for
+# the same build (docs/traversal.md). Prints a line per build: the median first-pass
+# milliseconds at one and at two threads, and the median of the pairs' ratios.
+#
+#   sh scripts/first-pass-scaling.sh ROUNDS BUILD/espelho [BUILD/espelho ...]
+set -eu
+rounds=${1:?usage: first-pass-scaling.sh ROUNDS BUILD [BUILD ...]}
+shift
+[ $# -gt 0 ] || { echo "usage: first-pass-scaling.sh ROUNDS BUILD [BUILD ...]" >&2; exit 2; }
+out=$(mktemp -d)
+trap 'rm -rf "$out"' EXIT
+for i in $(seq 1 "$rounds"); do
+    b=0
+    for bin in "$@"; do
+        b=$((b + 1))
+        for threads in 1 2; do
+            "$bin" render --mirrors off --refine 0 --max-shots 50 --residual 0 --width 8 --height 8 --spp 1 \
+                --threads "$threads" --out "$out/run" >/dev/null 2>&1
+            python3 -c "import json,sys; print(sys.argv[1], sys.argv[2], json.load(open(sys.argv[3]))['first_pass']['seconds'])" \
+                "$b" "$threads" "$out/run/report.json" >> "$out/seconds.txt"
+        done
+    done
+done
+python3 - "$out/seconds.txt" "$@" <<'PY'
+import sys, statistics
+rows = [l.split() for l in open(sys.argv[1]) if l.strip()]
+for b, name in enumerate(sys.argv[2:], start=1):
+    one = [float(s) for k, t, s in rows if k == str(b) and t == '1']
+    two = [float(s) for k, t, s in rows if k == str(b) and t == '2']
+    ratios = [o / w for o, w in zip(one, two)]
+    q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else ratios * 3
+    print(f"{name}: 1 thread {1e3 * statistics.median(one):.1f} ms, 2 threads {1e3 * statistics.median(two):.1f} ms "
+          f"(medians of {len(one)}); scaling, median of the pairs {statistics.median(ratios):.3f} "
+          f"(quartiles {q[0]:.3f}, {q[2]:.3f})")
+PY
