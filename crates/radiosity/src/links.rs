@@ -168,7 +168,7 @@ impl LinkReading {
 /// [`LinkReading::read`] in runs of `run` receivers, in parallel, into `entries`:
 /// one per run in receiver order, those of runs not `owned` (by number) left empty.
 /// `factors` are the shot's unoccluded factors, sent radiosities and factors by node
-/// ([`ShotFactors`]'s).
+/// ([`crate::shoot::ShotFactors`]'s).
 pub(crate) fn read_links(
     reading: &LinkReading,
     receivers: &[Receiver],
@@ -337,5 +337,96 @@ impl Links {
         self.by_patch.insert(patch, link);
         self.counts.made += 1;
         self.counts.peak_bytes = self.counts.peak_bytes.max(self.bytes as u64);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use espelho_cluster::Single;
+    use espelho_raycast::offset::SurfacePoint;
+    use glam::DVec3;
+
+    use super::*;
+
+    /// `n` receivers, every seventh black; factors, sent radiosities, node factors and
+    /// gains made up from each one's index, a fifth of them unlit (factor zero) and a
+    /// ninth in shadow (gain zero).
+    #[allow(clippy::type_complexity)]
+    fn shot(n: usize) -> (Vec<Receiver>, Vec<f64>, Vec<[f64; 3]>, Vec<NodeFactors>, Vec<[f64; 3]>) {
+        let point = SurfacePoint { position: DVec3::ZERO, normal: DVec3::Z, scale: 1.0 };
+        let receivers: Vec<Receiver> = (0..n)
+            .map(|i| Receiver {
+                vertex: i as u32,
+                point,
+                origin: point.endpoint(),
+                area: 1.0,
+                reflectance: if i % 7 == 3 { [0.0; 3] } else { [0.2, 0.5, 0.8] },
+                emission: [0.0; 3],
+                planar_surface: 0,
+            })
+            .collect();
+        let factor = |i: usize| if i % 5 == 1 { 0.0 } else { 1e-3 * (1 + i % 13) as f64 };
+        let form_factors: Vec<f64> = (0..n).map(factor).collect();
+        let sent: Vec<[f64; 3]> = (0..n).map(|i| [1.0, 2.0, 3.0].map(|s| s * factor(i))).collect();
+        let nodes: Vec<NodeFactors> =
+            (0..n).map(|i| std::array::from_fn(|k| (factor(i) * (k + 1) as f64 / 136.0) as f32)).collect();
+        let gains: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let visible = if i % 9 == 4 { 0.0 } else { 0.25 + 0.5 * (i % 4) as f64 / 3.0 };
+                [0, 1, 2].map(|c| receivers[i].reflectance[c] * sent[i][c] * visible)
+            })
+            .collect();
+        (receivers, form_factors, sent, nodes, gains)
+    }
+
+    /// What a link holds, flattened: its receivers and their factors in order.
+    fn flat(link: &Link) -> (Vec<u32>, Vec<f32>) {
+        let ids = link.runs.iter().flat_map(|r| r.receivers.iter().copied()).collect();
+        let factors = link.runs.iter().flat_map(|r| r.factors.iter().copied()).collect();
+        (ids, factors)
+    }
+
+    /// The fused region's reading, chunk by chunk of 16 as each is shot, and the
+    /// reading after the shot in runs of 256 make the same link; it holds each lit,
+    /// unshadowed, reflecting receiver once, in order, with V·F read back from its gain.
+    #[test]
+    fn chunks_and_runs_read_the_same_link() {
+        let n = 1000;
+        let (receivers, form_factors, sent, nodes, gains) = shot(n);
+        let reading = LinkReading { weighted: true, shot: [0.0; 3], nodes: 5 };
+        let mut chunks: Vec<LinkEntries> = (0..n.div_ceil(16)).map(|_| LinkEntries::default()).collect();
+        for (j, entries) in chunks.iter_mut().enumerate() {
+            let r = j * 16..((j + 1) * 16).min(n);
+            let (f, s, k, g) = (&form_factors[r.clone()], &sent[r.clone()], &nodes[r.clone()], &gains[r.clone()]);
+            reading.read(r.start, &receivers[r.clone()], f, s, k, g, entries);
+        }
+        let mut runs = Vec::new();
+        read_links(&reading, &receivers, (&form_factors, &sent, &nodes), &gains, (256, &|_| true), &mut runs);
+        let nodes_of = || (vec![0u8; 4], 5);
+        let by_chunks = Link::from_entries(&mut chunks, &Single, nodes_of(), 1.0).expect("readable");
+        let by_runs = Link::from_entries(&mut runs, &Single, nodes_of(), 1.0).expect("readable");
+        assert_eq!(flat(&by_chunks), flat(&by_runs));
+        assert_eq!(by_chunks.bytes, by_runs.bytes);
+        let kept: Vec<u32> = (0..n as u32).filter(|&i| i % 5 != 1 && i % 9 != 4 && i % 7 != 3).collect();
+        let (ids, factors) = flat(&by_runs);
+        assert_eq!(ids, kept);
+        assert_eq!(by_runs.bytes, kept.len() * (4 + 4 * 6) + 4);
+        for (k, &i) in ids.iter().enumerate() {
+            let i = i as usize;
+            let visible = 0.25 + 0.5 * (i % 4) as f64 / 3.0;
+            assert!((factors[6 * k] as f64 - visible * form_factors[i]).abs() < 1e-6 * form_factors[i], "{i}");
+        }
+    }
+
+    /// A receiver that reflects but took nothing the shot carried cannot be read back:
+    /// no link, whichever way it was read.
+    #[test]
+    fn an_unreadable_receiver_leaves_no_link() {
+        let (receivers, form_factors, mut sent, nodes, gains) = shot(300);
+        sent[200] = [0.0; 3];
+        let reading = LinkReading { weighted: true, shot: [0.0; 3], nodes: 5 };
+        let mut runs = Vec::new();
+        read_links(&reading, &receivers, (&form_factors, &sent, &nodes), &gains, (256, &|_| true), &mut runs);
+        assert!(Link::from_entries(&mut runs, &Single, (vec![0u8; 4], 5), 1.0).is_none());
     }
 }
