@@ -33,7 +33,8 @@ pub struct BenchArgs {
     /// Shots of the first pass to time.
     #[arg(long, default_value_t = 200)]
     pub shots: u64,
-    /// Rounds of timings: each round times every column once; the best of each is reported.
+    /// Rounds of timings: each round times every column once; the best of each is reported, and each
+    /// scaling is the median of the rounds' pairs.
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
     /// Also write the tables as JSON to this file.
