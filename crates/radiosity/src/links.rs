@@ -69,7 +69,7 @@ pub(crate) fn node_means(
 #[derive(Debug)]
 pub(crate) struct Link {
     /// The receivers and their factors, run by run in receiver order, each run made
-    /// by the worker that shot its receivers ([`LinkEntries::kept`]).
+    /// by the worker that shot its receivers ([`LinkReading::read`]).
     runs: Vec<LinkRun>,
     nodes: usize,
     /// Each element of the patch's node, in the patch's element order.
@@ -104,24 +104,20 @@ pub(crate) struct LinkReading {
     pub(crate) nodes: usize,
 }
 
-/// The links a run of receivers took from one shot: each receiver's index and its
-/// factors ([`LinkRun`]'s layout), or `unreadable` where a receiver's visible
-/// fraction cannot be read back from its gain. The reading is scratch kept from shot
-/// to shot; `kept` is a copy of its own size, made where the run was read, for the
+/// The links a run of receivers took from one shot ([`LinkRun`]), or `unreadable`
+/// where a receiver's visible fraction cannot be read back from its gain; for the
 /// [`Link`] to take.
 #[derive(Debug, Default)]
 pub(crate) struct LinkEntries {
-    receivers: Vec<u32>,
-    factors: Vec<f32>,
     unreadable: bool,
     kept: LinkRun,
 }
 
 impl LinkReading {
     /// The links of receivers `first..first + receivers.len()` into `entries`
-    /// (emptied first), from their unoccluded factors `form_factors`, `sent` and
-    /// `nodes` and the `gains` the shot gave them: V·F and V·Fₖ, V read back from the
-    /// gain. Precondition: the slices are as long as `receivers`.
+    /// (replacing what it held), from their unoccluded factors `form_factors`, `sent`
+    /// and `nodes` and the `gains` the shot gave them: V·F and V·Fₖ, V read back from
+    /// the gain. Precondition: the slices are as long as `receivers`.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn read(
         &self,
@@ -133,10 +129,11 @@ impl LinkReading {
         gains: &[[f64; 3]],
         entries: &mut LinkEntries,
     ) {
-        entries.receivers.clear();
-        entries.factors.clear();
-        entries.unreadable = false;
-        entries.kept = LinkRun::default();
+        // Room for every receiver, cut to what was kept once read: fresh memory, its
+        // pages touched by the worker that reads the run, so that they fault in parallel.
+        let (mut ids, mut kept) =
+            (Vec::with_capacity(receivers.len()), Vec::with_capacity(receivers.len() * (1 + self.nodes)));
+        *entries = LinkEntries::default();
         for (k, (r, &f)) in receivers.iter().zip(form_factors).enumerate() {
             if f <= 0.0 {
                 continue;
@@ -156,12 +153,13 @@ impl LinkReading {
             if visible == 0.0 {
                 continue;
             }
-            entries.receivers.push((first + k) as u32);
-            entries.factors.push((visible * f) as f32);
-            entries.factors.extend(nodes[k][..self.nodes].iter().map(|&x| (visible * x as f64) as f32));
+            ids.push((first + k) as u32);
+            kept.push((visible * f) as f32);
+            kept.extend(nodes[k][..self.nodes].iter().map(|&x| (visible * x as f64) as f32));
         }
-        // Fresh memory, touched on this worker: the link's pages fault in parallel.
-        entries.kept = LinkRun { receivers: entries.receivers.clone(), factors: entries.factors.clone() };
+        ids.shrink_to_fit();
+        kept.shrink_to_fit();
+        entries.kept = LinkRun { receivers: ids, factors: kept };
     }
 }
 
@@ -184,9 +182,8 @@ pub(crate) fn read_links(
             *out = LinkEntries::default();
             return;
         }
-        let nodes = if nodes.is_empty() { nodes } else { &nodes[range.clone()] };
-        let (f, s) = (&form_factors[range.clone()], &sent[range.clone()]);
-        reading.read(range.start, &receivers[range.clone()], f, s, nodes, &gains[range], out);
+        let (f, s, k) = (&form_factors[range.clone()], &sent[range.clone()], &nodes[range.clone()]);
+        reading.read(range.start, &receivers[range.clone()], f, s, k, &gains[range], out);
     });
 }
 
