@@ -388,6 +388,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
             visibility: solution.stats.visibility,
             links: solution.stats.links,
             stochastic: solution.stats.stochastic,
+            shot_phases: solution.stats.phases,
             seconds: solution.stats.seconds,
             mirrors: solution.mirrors,
             refinement,

@@ -89,6 +89,8 @@ pub struct ReportFirstPass {
     pub links: espelho_radiosity::LinkCounts,
     /// Faint shots by rays left where they land (`[solver] stochastic_below`).
     pub stochastic: espelho_radiosity::StochasticCounts,
+    /// The shots' seconds by step: what the threads share and what they do not.
+    pub shot_phases: espelho_radiosity::ShotPhases,
     pub seconds: f64,
     /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
     pub mirrors: Option<MirrorReport>,

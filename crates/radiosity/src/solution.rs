@@ -45,7 +45,29 @@ pub struct SolverStats {
     pub links: LinkCounts,
     /// Faint shots by rays left where they land (`[solver] stochastic_below`).
     pub stochastic: StochasticCounts,
+    /// Where the shots' time went, step by step ([`ShotPhases`]).
+    pub phases: ShotPhases,
     pub seconds: f64,
+}
+
+/// Seconds of the first pass's loop by step, summed over its shots: what runs on
+/// every worker (`shot`) and what runs on the leading thread alone or in short
+/// regions of its own (the rest), so that a reader of a scaling figure can see how
+/// much of the pass two threads cannot share.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ShotPhases {
+    /// Adding the last gains to the elements' unshot radiosity and choosing the shooter.
+    pub gather_seconds: f64,
+    /// The shooter's geometry and sample points (`ShotSamples`).
+    pub shooter_seconds: f64,
+    /// Unoccluded factors, visibility and gains, in one region or two (a made shot's
+    /// link read included); shots reused through links and shots by rays are counted
+    /// in [`LinkCounts::reused_seconds`] and [`StochasticCounts::seconds`] instead.
+    pub shot_seconds: f64,
+    /// Keeping a made shot's links, and the direct part's bookkeeping.
+    pub keep_seconds: f64,
+    /// Mirror transport (its paths and deposits).
+    pub mirror_seconds: f64,
 }
 
 /// What the first pass's stochastic shots did (docs/method.md, "Stochastic tail").

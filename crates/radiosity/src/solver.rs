@@ -262,7 +262,9 @@ impl<'a> Solver<'a> {
             })
             .collect();
         let (residual, stop) = loop {
+            let timer = Instant::now();
             let gathered = gather.gather_unshot(unshot, &receipts.gains, *ambient);
+            stats.phases.gather_seconds += timer.elapsed().as_secs_f64();
             let best = gathered.best;
             for (total, part) in capture.0.iter_mut().zip(gathered.captured) {
                 *total += part;
@@ -352,7 +354,9 @@ impl<'a> Solver<'a> {
                 } else {
                     [0.0; 3]
                 };
+                let timer = Instant::now();
                 let samples = ShotSamples::new(mesh, &self.settings, best, unshot, extra, stats.shots, by_nodes);
+                stats.phases.shooter_seconds += timer.elapsed().as_secs_f64();
                 // What each element of the patch holds to shoot, for mirror transport.
                 let held: Vec<[f64; 3]> = if self.mirrors.is_some() && patch.len() > 1 {
                     patch.iter().map(|&e| [0, 1, 2].map(|c| unshot[e as usize][c] + extra[c])).collect()
@@ -404,6 +408,7 @@ impl<'a> Solver<'a> {
                     shot: shot_radiosity,
                     nodes,
                 });
+                let timer = Instant::now();
                 let (share_scale, rays, counts) = if ranks.size() == 1 {
                     unoccluded_and_shoot(
                         &receivers.list,
@@ -427,6 +432,7 @@ impl<'a> Solver<'a> {
                     }
                     (share_scale, rays, counts)
                 };
+                stats.phases.shot_seconds += timer.elapsed().as_secs_f64();
                 let task = ShotTask { share_scale, ..task };
                 stats.visibility_rays += rays;
                 stats.visibility.add(&counts);
@@ -440,6 +446,7 @@ impl<'a> Solver<'a> {
                     };
                     log.note(receivers, &task, &factors.form_factors, &factors.sent, &receipts.gains, indirect);
                 }
+                let timer = Instant::now();
                 if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
                     // Mirror transport follows light element by element: each element of the
                     // patch shoots what it holds from samples of its own.
@@ -476,6 +483,8 @@ impl<'a> Solver<'a> {
                         stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, shot, &mut receipts);
                     }
                 }
+                stats.phases.mirror_seconds += timer.elapsed().as_secs_f64();
+                let timer = Instant::now();
                 if emission.iter().any(|&e| e > 0.0) {
                     receipts.add_direct(fraction, self.settings.accumulation);
                 }
@@ -484,6 +493,7 @@ impl<'a> Solver<'a> {
                         links.keep(best, link, stats.shots);
                     }
                 }
+                stats.phases.keep_seconds += timer.elapsed().as_secs_f64();
                 if let Some(log) = log.as_mut() {
                     let power = shot_radiosity.iter().map(|b| b.abs()).sum::<f64>() * patch_area;
                     log.keep(samples, shot_radiosity, share_scale, fraction, power);
