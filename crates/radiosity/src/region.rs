@@ -24,10 +24,15 @@ thread_local! {
 }
 
 /// Runs `first` on every index of `0..count`, then, once every `first` has returned,
-/// `between` once and `second` on every index with what `between` returned, on
-/// every worker of the current rayon pool in one parallel region. Returns what
-/// `between` returned and the results of `second` folded by `fold` from
-/// `identity()`.
+/// `between` on what they returned (in index order) and `second` on every index
+/// with what `between` returned, on every worker of the current rayon pool in one
+/// parallel region. Returns what `between` returned and the results of `second`
+/// folded by `fold` from `identity()`.
+///
+/// Every worker runs `between` itself, on the same parts, instead of one worker
+/// running it while the others wait: it must be a pure function of the parts. A
+/// wait there would be a sleep on a lock and a wake-up, on every shot (the
+/// measurements are in docs/performance.md, 2026-12-24, late).
 ///
 /// Which worker runs which index is not fixed, and the workers' folds are folded
 /// together in no fixed order: `fold` must be commutative and associative exactly
@@ -35,10 +40,10 @@ thread_local! {
 /// for an index whichever thread runs it. Neither may wait on another index's work:
 /// the workers wait for each other only at the barrier. A panic in `first` or
 /// `second` reaches the caller once the region ends.
-pub(crate) fn two_phases<S: Send + Sync, R: Send>(
+pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
     count: usize,
-    first: impl Fn(usize) + Sync,
-    between: impl Fn() -> S + Sync,
+    first: impl Fn(usize) -> P + Sync,
+    between: impl Fn(&[P]) -> S + Sync,
     second: impl Fn(usize, &S) -> R + Sync,
     identity: impl Fn() -> R + Sync,
     fold: impl Fn(R, R) -> R + Sync,
@@ -46,17 +51,18 @@ pub(crate) fn two_phases<S: Send + Sync, R: Send>(
     let firsts = Ends::new(count);
     let seconds = Ends::new(count);
     let finished = AtomicUsize::new(0);
-    let shared = OnceLock::new();
+    let parts: Vec<OnceLock<P>> = (0..count).map(|_| OnceLock::new()).collect();
     let total: Mutex<Option<R>> = Mutex::new(None);
-    let work = |front: bool| {
+    let work = |front: bool| -> Option<S> {
         let id = &firsts as *const Ends as usize;
         if CURRENT.get() == id {
-            return;
+            return None;
         }
         let _inside = Inside(CURRENT.replace(id));
         while let Some(i) = firsts.take(front) {
             let _finished = Finished(&finished);
-            first(i);
+            // Each index is taken once: its part is set once.
+            let _ = parts[i].set(first(i));
         }
         // The barrier. Its waits are short (the other worker's last index), so spin
         // a while before yielding the CPU.
@@ -69,26 +75,34 @@ pub(crate) fn two_phases<S: Send + Sync, R: Send>(
                 std::thread::yield_now();
             }
         }
-        let shared = shared.get_or_init(&between);
+        // Past the barrier every part is set, unless a `first` panicked: then the
+        // region ends with that panic, and this worker takes no second index.
+        let Some(parts) = parts.iter().map(|p| p.get().copied()).collect::<Option<Vec<P>>>() else {
+            return None;
+        };
+        let shared = between(&parts);
         let mut mine = identity();
         while let Some(i) = seconds.take(front) {
-            mine = fold(mine, second(i, shared));
+            mine = fold(mine, second(i, &shared));
         }
         let mut total = total.lock().unwrap_or_else(PoisonError::into_inner);
         *total = Some(match total.take() {
             Some(theirs) => fold(theirs, mine),
             None => mine,
         });
+        Some(shared)
     };
     let work = &work;
-    rayon::scope(|s| {
+    let shared = rayon::scope(|s| {
         for _ in 1..rayon::current_num_threads() {
-            s.spawn(move |_| work(false));
+            s.spawn(move |_| {
+                work(false);
+            });
         }
-        work(true);
+        work(true)
     });
     // The leading thread always passes the barrier and folds its results.
-    let shared = shared.into_inner().expect("the leading thread ran `between`");
+    let shared = shared.expect("the leading thread ran `between`");
     let total = total.into_inner().unwrap_or_else(PoisonError::into_inner).expect("the leading thread folded");
     (shared, total)
 }
@@ -145,8 +159,9 @@ mod tests {
     use super::*;
 
     /// Every index runs once in each phase, every first before any second, over
-    /// pools of one to four threads. Each first takes a while, so that both workers
-    /// are in the first phase at once and a missing barrier would let one run ahead.
+    /// pools of one to four threads, and every worker's `between` sees every first's
+    /// part in index order. Each first takes a while, so that both workers are in the
+    /// first phase at once and a missing barrier would let one run ahead.
     #[test]
     fn every_index_runs_once_in_each_phase_and_the_phases_do_not_overlap() {
         for threads in 1..=4 {
@@ -154,6 +169,7 @@ mod tests {
             for count in [0, 1, 2, 7, 300] {
                 let firsts: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
                 let seconds: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
+                let betweens = AtomicUsize::new(0);
                 let (shared, total) = pool.install(|| {
                     two_phases(
                         count,
@@ -161,9 +177,15 @@ mod tests {
                             std::thread::sleep(std::time::Duration::from_micros(50));
                             assert!(seconds.iter().all(|s| s.load(Ordering::SeqCst) == 0), "a second ran early");
                             firsts[i].fetch_add(1, Ordering::SeqCst);
+                            3 * i as u64
                         },
-                        || firsts.iter().map(|f| f.load(Ordering::SeqCst)).sum::<usize>(),
-                        |i, _| {
+                        |parts| {
+                            betweens.fetch_add(1, Ordering::SeqCst);
+                            let in_order = parts.iter().enumerate().all(|(i, &p)| p == 3 * i as u64);
+                            (in_order, firsts.iter().map(|f| f.load(Ordering::SeqCst)).sum::<usize>())
+                        },
+                        |i, &(in_order, done)| {
+                            assert!(in_order && done == count, "a worker's `between` saw every part, in order");
                             seconds[i].fetch_add(1, Ordering::SeqCst);
                             i as u64 + 1
                         },
@@ -171,9 +193,12 @@ mod tests {
                         |a, b| a + b,
                     )
                 });
-                assert_eq!(shared, count, "`between` saw every first done ({threads} threads)");
+                assert_eq!(shared, (true, count), "`between` saw every first done ({threads} threads)");
                 assert_eq!(total, (count as u64) * (count as u64 + 1) / 2);
                 assert!(firsts.iter().chain(&seconds).all(|n| n.load(Ordering::SeqCst) == 1));
+                // Each worker that joined the region ran `between` once: at least the leader.
+                let ran = betweens.load(Ordering::SeqCst);
+                assert!((1..=threads).contains(&ran), "{ran} betweens on {threads} threads");
             }
         }
     }
@@ -195,10 +220,10 @@ mod tests {
         std::thread::spawn(move || {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                pool.install(|| two_phases(64, |i| assert!(i != 40, "index 40"), || (), |_, _| (), || (), |_, _| ()))
+                pool.install(|| two_phases(64, |i| assert!(i != 40, "index 40"), |_| (), |_, _| (), || (), |_, _| ()))
             }));
             // The pool still works, and so does a region after the panic on its threads.
-            let (_, n) = pool.install(|| two_phases(8, |_| (), || (), |_, _| 1u32, || 0, |a, b| a + b));
+            let (_, n) = pool.install(|| two_phases(8, |_| (), |_| (), |_, _| 1u32, || 0, |a, b| a + b));
             send.send((result.is_err(), n)).unwrap();
         });
         let outcome = receive.recv_timeout(std::time::Duration::from_secs(60)).expect("the region ended");

@@ -616,7 +616,6 @@ struct FusedChunk<'c> {
     how: &'c mut GroupShot,
     gains: &'c mut [[f64; 3]],
     radiosity: &'c mut [[f64; 3]],
-    part: (f64, u64),
     /// The chunk's links, read as soon as it has taken the shot, when it makes links.
     links: Option<&'c mut LinkEntries>,
 }
@@ -684,7 +683,6 @@ pub(crate) fn unoccluded_and_shoot(
                 how,
                 gains,
                 radiosity,
-                part: (0.0, 0),
                 links,
             })
         })
@@ -695,17 +693,9 @@ pub(crate) fn unoccluded_and_shoot(
         let mut chunk = lock(i);
         let c = &mut *chunk;
         let held = grouping.map(|grouping| Held { grouping, first: i * CHUNK_RECEIVERS, radiosity: c.radiosity });
-        c.part = unoccluded_chunk(
-            task.samples,
-            c.receivers,
-            c.form_factors,
-            c.sent,
-            c.nodes,
-            std::slice::from_mut(c.how),
-            held,
-        );
+        unoccluded_chunk(task.samples, c.receivers, c.form_factors, c.sent, c.nodes, std::slice::from_mut(c.how), held)
     };
-    let scale = || share_scale((0..chunks.len()).map(|i| lock(i).part));
+    let scale = |parts: &[(f64, u64)]| share_scale(parts.iter().copied());
     let shot = |i: usize, &share_scale: &f64| {
         let mut chunk = lock(i);
         let c = &mut *chunk;
