@@ -360,6 +360,74 @@ struct Outline {
 pub const STRAIGHT_SINE: f64 = 1e-10;
 
 impl Outline {
+    /// The boundary of a planar patch's `triangles` (their vertex indices and corner
+    /// positions, in patch order), walked into loops: the edges only one triangle
+    /// uses, each from its start to its end as that triangle goes round. A loop starts
+    /// at the lowest vertex index with an edge left, and from a vertex with several
+    /// edges out (two loops touching at a corner) takes the one its triangles gave
+    /// last; either way round closes both loops, and the contour sum only needs every
+    /// edge once.
+    ///
+    /// Sorted arrays, not maps: a patch has a few hundred edges, and this runs on
+    /// every made shot, on one thread.
+    fn of_triangles(vertices: &[[u32; 3]], corners: &[[DVec3; 3]], normal: DVec3) -> Outline {
+        let undirected = |a: u32, b: u32| u64::from(a.min(b)) << 32 | u64::from(a.max(b));
+        let mut uses: Vec<u64> =
+            vertices.iter().flat_map(|t| (0..3).map(move |k| undirected(t[k], t[(k + 1) % 3]))).collect();
+        uses.sort_unstable();
+        let once = |key: u64| {
+            let at = uses.partition_point(|&u| u < key);
+            uses.get(at + 1) != Some(&key)
+        };
+        // Directed boundary edges (start, end, the start's position), by start and
+        // then in the order the triangles gave them.
+        let mut edges: Vec<(u32, u32, DVec3)> = Vec::new();
+        for (t, c) in vertices.iter().zip(corners) {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if once(undirected(a, b)) {
+                    edges.push((a, b, c[k]));
+                }
+            }
+        }
+        edges.sort_by_key(|e| e.0);
+        // Each start's run of edges and how many of them are left, taken from the end.
+        let mut starts: Vec<(u32, usize, usize)> = Vec::new();
+        for (i, e) in edges.iter().enumerate() {
+            match starts.last_mut() {
+                Some((start, _, left)) if *start == e.0 => *left += 1,
+                _ => starts.push((e.0, i, 1)),
+            }
+        }
+        let mut points = Vec::with_capacity(edges.len());
+        let mut loops = Vec::new();
+        let mut cursor = 0;
+        loop {
+            while cursor < starts.len() && starts[cursor].2 == 0 {
+                cursor += 1;
+            }
+            let Some(&(start, _, _)) = starts.get(cursor) else { break };
+            let first = points.len();
+            let mut at = start;
+            loop {
+                let Ok(run) = starts.binary_search_by_key(&at, |s| s.0) else { break };
+                let (_, begin, left) = &mut starts[run];
+                if *left == 0 {
+                    break;
+                }
+                *left -= 1;
+                let (_, to, p) = edges[*begin + *left];
+                points.push(p);
+                at = to;
+                if at == start {
+                    break;
+                }
+            }
+            loops.push(first..points.len());
+        }
+        Outline { points, loops, normal }
+    }
+
     /// The outline without the corners that lie on a straight side between their
     /// neighbours (turning by less than [`STRAIGHT_SINE`], without going back): a side
     /// of a patch cut into elements holds a corner at every element edge, and the
@@ -465,7 +533,7 @@ impl Shooter {
     /// an index). `planar`: all lie in one plane, facing one way.
     /// Precondition: at least one triangle.
     pub fn new(vertices: &[[u32; 3]], corners: &[[DVec3; 3]], normals: &[DVec3], planar: bool) -> Shooter {
-        Shooter::build(vertices, corners, normals, planar, None)
+        Shooter::build(vertices, corners, normals, planar, None, true)
     }
 
     /// [`Shooter::new`] with triangle i holding the radiosity `radiosities[i]` (per
@@ -481,7 +549,7 @@ impl Shooter {
         radiosities: Vec<[f64; 3]>,
         mean: [f64; 3],
     ) -> Shooter {
-        Shooter::build(vertices, corners, normals, planar, Some((radiosities, mean)))
+        Shooter::build(vertices, corners, normals, planar, Some((radiosities, mean)), true)
     }
 
     /// [`Shooter::new`] for a patch of several triangles shot by its nodes (a
@@ -496,9 +564,8 @@ impl Shooter {
         planar: bool,
         radiosities: &[[f64; 3]],
     ) -> Shooter {
-        let mut shooter = Shooter::build(vertices, corners, normals, planar, None);
-        // The bucket tree sums a curved patch's uniform factor too.
-        shooter.tree = None;
+        // The bucket tree sums a curved patch's uniform factor too: no moment tree.
+        let mut shooter = Shooter::build(vertices, corners, normals, planar, None, false);
         let leaf_ratio = if shooter.outline.is_some() { CORRECTION_RATIO } else { PATCH_FAR_FIELD_RATIO };
         let tree = BucketTree::new(&shooter.triangles, MOMENT_NODE_RATIO, leaf_ratio);
         let triangles = shooter.triangles.iter().zip(&tree.bucket_of).zip(radiosities);
@@ -580,55 +647,25 @@ impl Shooter {
         }
     }
 
+    /// The shooter of [`Shooter::new`] and its kin: with `moment_tree`, the moment
+    /// tree its factors are summed by where it has one (a node shooter sums by its
+    /// bucket tree instead).
     fn build(
         vertices: &[[u32; 3]],
         corners: &[[DVec3; 3]],
         normals: &[DVec3],
         planar: bool,
         radiosities: Option<(Vec<[f64; 3]>, [f64; 3])>,
+        moment_tree: bool,
     ) -> Shooter {
         let triangles: Vec<Triangle> = corners.iter().zip(normals).map(|(&c, &n)| Triangle::new(c, n)).collect();
         let area: f64 = triangles.iter().map(|t| t.area).sum();
         let centroid = triangles.iter().map(|t| t.centroid * t.area).sum::<DVec3>() / area;
         let diameter_squared = corners.iter().flatten().map(|c| c.distance_squared(centroid)).fold(0.0, f64::max) * 4.0;
         let magnitude = triangles.iter().map(|t| t.magnitude).fold(0.0, f64::max);
-        let outline = (planar && triangles.len() > 1).then(|| {
-            let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
-            for t in vertices {
-                for k in 0..3 {
-                    let (a, b) = (t[k], t[(k + 1) % 3]);
-                    *uses.entry((a.min(b), a.max(b))).or_default() += 1;
-                }
-            }
-            // Directed boundary edges by their start; walked into loops (where two
-            // loops touch at a corner, either way round closes both: the contour sum
-            // only needs every edge once).
-            let mut next: std::collections::BTreeMap<u32, Vec<(u32, DVec3)>> = std::collections::BTreeMap::new();
-            for (t, c) in vertices.iter().zip(corners) {
-                for k in 0..3 {
-                    let (a, b) = (t[k], t[(k + 1) % 3]);
-                    if uses[&(a.min(b), a.max(b))] == 1 {
-                        next.entry(a).or_default().push((b, c[k]));
-                    }
-                }
-            }
-            let mut points = Vec::new();
-            let mut loops = Vec::new();
-            while let Some((&start, _)) = next.iter().find(|(_, out)| !out.is_empty()) {
-                let first = points.len();
-                let mut at = start;
-                while let Some((to, p)) = next.get_mut(&at).and_then(|out| out.pop()) {
-                    points.push(p);
-                    at = to;
-                    if at == start {
-                        break;
-                    }
-                }
-                loops.push(first..points.len());
-            }
-            Outline { points, loops, normal: normals[0] }.without_straight_corners()
-        });
-        let tree = weighted_tree(&triangles, outline.is_some(), radiosities.as_ref());
+        let outline = (planar && triangles.len() > 1)
+            .then(|| Outline::of_triangles(vertices, corners, normals[0]).without_straight_corners());
+        let tree = if moment_tree { weighted_tree(&triangles, outline.is_some(), radiosities.as_ref()) } else { None };
         Shooter {
             triangles,
             outline,
