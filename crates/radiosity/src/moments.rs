@@ -61,6 +61,9 @@ pub(crate) struct MomentTree {
     triangles: Vec<Triangle>,
     /// Each triangle's weights, in the order of `triangles`.
     weights: Vec<[f64; WEIGHTS]>,
+    /// Which weights are not zero on every triangle: the moments of the others are
+    /// zero, and are left so without summing (a bucket tree weighs by area alone).
+    live: [bool; WEIGHTS],
     /// A node is taken by its moments when its diameter is less than this fraction of
     /// its distance.
     node_ratio: f64,
@@ -125,11 +128,13 @@ impl MomentTree {
     ) -> (MomentTree, Vec<u32>) {
         let mut order: Vec<u32> = (0..triangles.len() as u32).collect();
         let capacity = 2 * triangles.len().div_ceil(LEAF_TRIANGLES);
+        let live = std::array::from_fn(|w| weights.iter().any(|x| x[w] != 0.0));
         let mut tree = MomentTree {
             nodes: Vec::with_capacity(capacity),
             moments: Vec::with_capacity(capacity),
             triangles: Vec::new(),
             weights,
+            live,
             node_ratio,
             leaf_ratio,
         };
@@ -181,7 +186,8 @@ impl MomentTree {
                 let d = corner - t.centroid;
                 spread += DMat3::from_cols(d * d.x, d * d.y, d * d.z) * (1.0 / 12.0);
             }
-            for w in 0..WEIGHTS {
+            // A weight of zero adds +0 or -0 to a sum that starts at +0: it stays +0.
+            for w in (0..WEIGHTS).filter(|&w| self.live[w]) {
                 let m = self.weights[i as usize][w] * t.area;
                 first[w] += m * t.normal;
                 second[w] += outer * m;
