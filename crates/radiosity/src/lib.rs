@@ -42,6 +42,8 @@ pub mod visibility;
 pub use mirrors::{MirrorBalance, MirrorMode};
 pub use receivers::LIMIT_OFFSET;
 pub use settings::{Accumulation, SolverSettings};
-pub use solution::{LinkCounts, MirrorReport, ShotPhases, Snapshot, Solution, SolverStats, StochasticCounts, StopReason};
+pub use solution::{
+    LinkCounts, MirrorReport, ShotPhases, Snapshot, Solution, SolverStats, StochasticCounts, StopReason,
+};
 pub use solver::Solver;
 pub use visibility::{VisibilityCounts, VisibilityMode};

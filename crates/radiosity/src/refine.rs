@@ -137,8 +137,9 @@ impl ShotLog {
         direct_fraction: [f64; 3],
         power: f64,
     ) {
-        let centre = samples.points.iter().copied().sum::<DVec3>() / samples.points.len().max(1) as f64;
-        let radius = samples.points.iter().map(|p| p.distance(centre)).fold(0.0, f64::max);
+        let points = &samples.rays().points;
+        let centre = points.iter().copied().sum::<DVec3>() / points.len().max(1) as f64;
+        let radius = points.iter().map(|p| p.distance(centre)).fold(0.0, f64::max);
         self.shots.push(LoggedShot { samples, shot, share_scale, direct_fraction, power, centre, radius });
     }
 

@@ -9,7 +9,7 @@ use espelho_raycast::{Ray, RayCaster};
 use espelho_scene::Mesh;
 use glam::DVec3;
 use rayon::prelude::*;
-use std::sync::{Mutex, PoisonError};
+use std::sync::{Mutex, OnceLock, PoisonError};
 
 use crate::form_factor::{vertex_gain, Shooter, Triangle};
 use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS};
@@ -37,6 +37,18 @@ pub(crate) struct ShotSamples {
     pub(crate) shooter: Shooter,
     /// The shooter in far-field form, for groups of receivers far from it ([`crate::groups`]).
     pub(crate) far: FarShooter,
+    /// The points rays go to, made on first use ([`ShotSamples::rays`]) from `plan`.
+    rays: OnceLock<SampleRays>,
+    plan: Option<RayPlan>,
+    /// This shot's number.
+    pub(crate) shot_index: u64,
+    /// The surface the shooter's elements belong to (a patch lies within one).
+    pub(crate) surface: u32,
+}
+
+/// The sample points of a shot, what its visibility rays go to.
+#[derive(Debug)]
+pub(crate) struct SampleRays {
     /// The sample points, stratified, in random order except that the first
     /// [`visibility::PILOT`] lie in different quarters of the shooter (the pilot).
     pub(crate) points: Vec<DVec3>,
@@ -46,10 +58,48 @@ pub(crate) struct ShotSamples {
     /// radiosity, summed over channels (one where the patch is uniform).
     pub(crate) weights: Vec<f64>,
     pub(crate) ends: Vec<Endpoint>,
-    /// This shot's number.
-    pub(crate) shot_index: u64,
-    /// The surface the shooter's elements belong to (a patch lies within one).
-    pub(crate) surface: u32,
+}
+
+/// What a patch's [`SampleRays`] are made from, kept until they are: the shot's
+/// factors need the shooter first and its rays only later, so the points can be
+/// made inside the shot's parallel region ([`unoccluded_and_shoot`]) rather than
+/// before it, on one thread.
+#[derive(Debug)]
+struct RayPlan {
+    corners: Vec<[DVec3; 3]>,
+    areas: Vec<f64>,
+    /// Per element: its normal, its offset scale and what its points weigh.
+    normals: Vec<DVec3>,
+    scales: Vec<f64>,
+    weights: Vec<f64>,
+    per_element: u32,
+    count: u32,
+    rng: Sampler,
+}
+
+impl RayPlan {
+    /// The points: `count` stratified over the elements, `per_element` each when
+    /// that is all of them ([`sampling::stratified_patch_points`]).
+    fn make(&self) -> SampleRays {
+        let mut rng = self.rng.clone();
+        let samples =
+            sampling::stratified_patch_points(&self.corners, &self.areas, self.per_element, self.count, &mut rng);
+        let mut rays = SampleRays {
+            points: Vec::with_capacity(samples.len()),
+            normals: Vec::with_capacity(samples.len()),
+            weights: Vec::with_capacity(samples.len()),
+            ends: Vec::with_capacity(samples.len()),
+        };
+        for (p, k, _) in samples {
+            let (normal, scale) = (self.normals[k as usize], self.scales[k as usize]);
+            rays.points.push(p);
+            rays.normals.push(normal);
+            // A sample counts for visibility as much as its element sends.
+            rays.weights.push(self.weights[k as usize]);
+            rays.ends.push(SurfacePoint { position: p, normal, scale }.endpoint());
+        }
+        rays
+    }
 }
 
 impl ShotSamples {
@@ -77,31 +127,31 @@ impl ShotSamples {
                 shot_index,
             );
         }
-        let mut rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
+        let rng = Sampler::new(settings.seed, SHOT_STREAM, shot_index);
         let corners: Vec<[DVec3; 3]> = elements.iter().map(|&e| mesh.corners(&mesh.elements[e as usize])).collect();
         let areas: Vec<f64> = elements.iter().map(|&e| mesh.elements[e as usize].area).collect();
         let per_element = settings.samples;
-        let n = (per_element as u64 * elements.len() as u64).min(MAX_PATCH_SAMPLES.max(per_element) as u64) as u32;
-        let samples = sampling::stratified_patch_points(&corners, &areas, per_element, n, &mut rng);
-        let mut points = Vec::with_capacity(samples.len());
-        let mut normals = Vec::with_capacity(samples.len());
-        let mut ends = Vec::with_capacity(samples.len());
+        let count = (per_element as u64 * elements.len() as u64).min(MAX_PATCH_SAMPLES.max(per_element) as u64) as u32;
         let radiosities = patch_radiosities(mesh, patch, unshot, extra);
-        let mut sample_weights = Vec::with_capacity(samples.len());
-        for (p, k, _) in samples {
-            let e = elements[k as usize] as usize;
-            let normal = mesh.attributes.normal[e];
-            points.push(p);
-            normals.push(normal);
-            // A sample counts for visibility as much as its element sends.
-            sample_weights.push(radiosities.as_ref().map_or(1.0, |(b, _)| b[k as usize].iter().map(|x| x.abs()).sum()));
-            ends.push(SurfacePoint { position: p, normal, scale: mesh.attributes.scale[e] }.endpoint());
-        }
         let vertices: Vec<[u32; 3]> = elements.iter().map(|&e| mesh.elements[e as usize].vertices).collect();
         let element_normals: Vec<DVec3> = elements.iter().map(|&e| mesh.attributes.normal[e as usize]).collect();
+        let plan = RayPlan {
+            corners: Vec::new(),
+            areas: Vec::new(),
+            normals: element_normals.clone(),
+            scales: elements.iter().map(|&e| mesh.attributes.scale[e as usize]).collect(),
+            weights: match &radiosities {
+                Some((b, _)) => b.iter().map(|b| b.iter().map(|x| x.abs()).sum()).collect(),
+                None => vec![1.0; elements.len()],
+            },
+            per_element,
+            count,
+            rng,
+        };
         // Planar when every element faces the same way (a planar surface gives them its normal).
         let planar = element_normals.iter().all(|&n| n == element_normals[0]);
-        if by_nodes {
+        let surface = mesh.elements[elements[0] as usize].surface;
+        let (shooter, far) = if by_nodes {
             // Shot by its nodes, each sending its elements' mean, so that every shot of
             // the patch, made or reused from its links, takes one kernel (crate::links).
             let held = match radiosities {
@@ -111,16 +161,17 @@ impl ShotSamples {
             let shooter = Shooter::new_nodes(&vertices, &corners, &element_normals, planar, &held);
             let parts = shooter.node_parts().expect("a node shooter has nodes");
             let far = FarShooter::of_nodes(shooter.centroid(), &corners, &parts);
-            let surface = mesh.elements[elements[0] as usize].surface;
-            return ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface };
-        }
-        let shooter = match radiosities {
-            Some((b, mean)) => Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b, mean),
-            None => Shooter::new(&vertices, &corners, &element_normals, planar),
+            (shooter, far)
+        } else {
+            let shooter = match radiosities {
+                Some((b, mean)) => Shooter::new_weighted(&vertices, &corners, &element_normals, planar, b, mean),
+                None => Shooter::new(&vertices, &corners, &element_normals, planar),
+            };
+            let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, shooter.radiosities());
+            (shooter, far)
         };
-        let far = FarShooter::new(shooter.centroid(), &corners, &element_normals, &areas, shooter.radiosities());
-        let surface = mesh.elements[elements[0] as usize].surface;
-        ShotSamples { shooter, far, points, normals, weights: sample_weights, ends, shot_index, surface }
+        let plan = RayPlan { corners, areas, ..plan };
+        ShotSamples { shooter, far, rays: OnceLock::new(), plan: Some(plan), shot_index, surface }
     }
 
     /// The samples of element `shooter` alone, for element `index` of patch shot
@@ -154,16 +205,21 @@ impl ShotSamples {
         );
         let ends = points.iter().map(|&p| SurfacePoint { position: p, normal, scale }.endpoint()).collect();
         let shooter = Shooter::new(&[element.vertices], &[corners], &[normal], true);
+        let rays = SampleRays { normals: vec![normal; points.len()], weights: vec![1.0; points.len()], points, ends };
         ShotSamples {
             far: FarShooter::new(shooter.centroid(), &[corners], &[normal], &[element.area], None),
             shooter,
-            normals: vec![normal; points.len()],
-            weights: vec![1.0; points.len()],
-            points,
-            ends,
+            rays: OnceLock::from(rays),
+            plan: None,
             shot_index,
             surface: element.surface,
         }
+    }
+
+    /// The shot's sample points, made now if they are not yet: a patch's are made
+    /// from its plan on first use, an element's with the shooter.
+    pub(crate) fn rays(&self) -> &SampleRays {
+        self.rays.get_or_init(|| self.plan.as_ref().expect("samples without points keep their plan").make())
     }
 
     /// Whether the shooter can light receiver `r` directly at all: not when `r` lies
@@ -188,7 +244,7 @@ impl ShotSamples {
     /// The sample a receiver's single ray goes to: one of the pilot's, turning with
     /// the shot so that a receiver does not always look at the same quarter.
     pub(crate) fn single_sample(&self, vertex: u32, target: u64) -> u32 {
-        let pilot = visibility::PILOT.min(self.points.len()) as u64;
+        let pilot = visibility::PILOT.min(self.rays().points.len()) as u64;
         ((vertex as u64 + self.shot_index + target) % pilot) as u32
     }
 }
@@ -649,6 +705,8 @@ pub(crate) fn unoccluded_and_shoot(
         let held = grouping.map(|g| (g, receipts.radiosity.as_slice()));
         let share_scale = unoccluded_grouped(receivers, task.samples, form_factors, sent, nodes, held, grouped);
         let task = ShotTask { share_scale, ..*task };
+        // The points before the shot's tasks, which would otherwise wait for the first to make them.
+        task.samples.rays();
         let (rays, counts) = shoot(receivers, form_factors, sent, grouped, &task, receipts);
         if let Some(reading) = reading {
             let factors = (form_factors.as_slice(), sent.as_slice(), nodes.as_slice());
@@ -675,21 +733,18 @@ pub(crate) fn unoccluded_and_shoot(
         .zip(receipts.radiosity.chunks_mut(CHUNK_RECEIVERS))
         .zip(link_chunks.iter_mut().map(Option::take))
         .map(|(((((((receivers, form_factors), sent), nodes), how), gains), radiosity), links)| {
-            Mutex::new(FusedChunk {
-                receivers,
-                form_factors,
-                sent,
-                nodes,
-                how,
-                gains,
-                radiosity,
-                links,
-            })
+            Mutex::new(FusedChunk { receivers, form_factors, sent, nodes, how, gains, radiosity, links })
         })
         .collect();
     // Each chunk is taken by one worker at a time: its lock is never contended.
     let lock = |i: usize| chunks[i].lock().unwrap_or_else(PoisonError::into_inner);
     let factors = |i: usize| {
+        // The leading thread's first index (the front's first) also makes the shot's
+        // points, which only the second phase needs: while it does, the other workers
+        // take more of the first phase.
+        if i == 0 {
+            task.samples.rays();
+        }
         let mut chunk = lock(i);
         let c = &mut *chunk;
         let held = grouping.map(|grouping| Held { grouping, first: i * CHUNK_RECEIVERS, radiosity: c.radiosity });
@@ -769,17 +824,18 @@ fn shoot_group(
     radiosity: &mut [[f64; 3]],
 ) -> Result<(u64, VisibilityCounts), u64> {
     let samples = task.samples;
+    let rays = samples.rays();
     let ShotBuffers { probes, probe_blocked, seeing, .. } = buffers;
     seeing.clear();
     seeing.extend((0..receivers.len()).filter(|&i| form_factors[i] > 0.0));
     probes.clear();
-    let pilot = visibility::PILOT.min(samples.points.len());
+    let pilot = visibility::PILOT.min(rays.points.len());
     let wanted = GROUP_PROBES.min(seeing.len());
     for k in 0..wanted {
         let r = &receivers[seeing[k * seeing.len() / wanted]];
         let i = (k + samples.shot_index as usize) % pilot;
-        if kernel(r.point.position, r.point.normal, samples.points[i], samples.normals[i]) > 0.0 {
-            probes.push(segment_between_endpoints(&r.origin, &samples.ends[i]));
+        if kernel(r.point.position, r.point.normal, rays.points[i], rays.normals[i]) > 0.0 {
+            probes.push(segment_between_endpoints(&r.origin, &rays.ends[i]));
         }
     }
     if probes.len() < 2 {
@@ -883,6 +939,7 @@ fn shoot_chunk(
     radiosity: &mut [[f64; 3]],
 ) -> (u64, VisibilityCounts) {
     let samples = task.samples;
+    let points = samples.rays();
     let ShotBuffers { pairs, batch, .. } = buffers;
     let patch = samples.shooter.triangles.len() > 1;
     pairs.clear();
@@ -906,7 +963,7 @@ fn shoot_chunk(
                 let refine = match task.visibility {
                     VisibilityMode::Full => u32::MAX,
                     VisibilityMode::Adaptive => {
-                        visibility::patch_refinement(share, task.per_element, samples.points.len())
+                        visibility::patch_refinement(share, task.per_element, points.points.len())
                     }
                 };
                 Pair::new(slot as u32, 0, f, plan, samples.single_sample(r.vertex, 0)).refining_to(refine)
@@ -923,14 +980,13 @@ fn shoot_chunk(
         }
     }
     let mut counts = VisibilityCounts { faint, ..VisibilityCounts::default() };
-    let cast = visibility::estimate(task.caster, batch, pairs, samples.points.len(), &mut counts, |pair, i, rays| {
+    let cast = visibility::estimate(task.caster, batch, pairs, points.points.len(), &mut counts, |pair, i, rays| {
         let r = &run.receivers[pair.slot as usize];
-        let weight =
-            kernel(r.point.position, r.point.normal, samples.points[i], samples.normals[i]) * samples.weights[i];
+        let weight = kernel(r.point.position, r.point.normal, points.points[i], points.normals[i]) * points.weights[i];
         if weight <= 0.0 {
             return SampleLegs::Ignore;
         }
-        rays.push(segment_between_endpoints(&r.origin, &samples.ends[i]));
+        rays.push(segment_between_endpoints(&r.origin, &points.ends[i]));
         SampleLegs::Cast(weight)
     });
     let mut pending = pairs.iter().peekable();

@@ -422,6 +422,8 @@ impl<'a> Solver<'a> {
                     let held = grouping.as_ref().map(|g| (g, receipts.radiosity.as_slice()));
                     let share_scale = unoccluded_dealt(&dealt, ranks, &receivers.list, &samples, &mut factors, held);
                     let task = ShotTask { share_scale, ..task };
+                    // The points before the shot's tasks, which would otherwise wait for the first to make them.
+                    samples.rays();
                     let (rays, counts) =
                         shoot_dealt(&dealt, ranks, &receivers.list, &mut factors, &task, &mut receipts);
                     if let Some(reading) = &reading {

@@ -81,7 +81,8 @@ impl Images {
             .chains
             .into_iter()
             .map(|chain| {
-                let points = samples.points.iter().map(|&p| self.apertures.image_of(&chain.apertures, p)).collect();
+                let points =
+                    samples.rays().points.iter().map(|&p| self.apertures.image_of(&chain.apertures, p)).collect();
                 ShooterImage { triangle: Triangle::new(chain.corners, chain.normal), chain, points }
             })
             .collect()
@@ -136,7 +137,7 @@ impl Images {
                     task.caster,
                     batch,
                     pairs,
-                    samples.points.len(),
+                    samples.rays().points.len(),
                     &mut counts,
                     |pair, i, rays| {
                         let r = &chunk[pair.slot as usize];
@@ -158,7 +159,7 @@ impl Images {
                             rays.push(segment_between_endpoints(&leg_start, &end));
                             leg_start = end;
                         }
-                        rays.push(segment_between_endpoints(&leg_start, &samples.ends[i]));
+                        rays.push(segment_between_endpoints(&leg_start, &samples.rays().ends[i]));
                         SampleLegs::Cast(weight)
                     },
                 );

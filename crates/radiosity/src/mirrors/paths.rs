@@ -306,15 +306,15 @@ impl CentreRays {
                     task.caster,
                     batch,
                     chunk,
-                    samples.points.len(),
+                    samples.rays().points.len(),
                     &mut VisibilityCounts::default(),
                     |pair, i, rays| {
                         let (_, centre, end) = &ends[pair.target as usize];
-                        let weight = kernel(centre.position, centre.normal, samples.points[i], n_e);
+                        let weight = kernel(centre.position, centre.normal, samples.rays().points[i], n_e);
                         if weight <= 0.0 {
                             return SampleLegs::Ignore;
                         }
-                        rays.push(segment_between_endpoints(&samples.ends[i], end));
+                        rays.push(segment_between_endpoints(&samples.rays().ends[i], end));
                         SampleLegs::Cast(weight)
                     },
                 )
