@@ -262,6 +262,14 @@ fn render_writes_every_output_with(backend: &str) {
     assert!(report["first_pass"]["residual"].as_f64().unwrap() <= 0.02);
     assert!(report["first_pass"]["visibility_rays"].as_u64().unwrap() > 0);
     assert!(report["view_pass"]["reflected_rays"].as_u64().unwrap() > 0, "the camera sees the mirror");
+    // The shots' steps are timed apart, each within the pass, and each step that ran took time.
+    let steps = &report["first_pass"]["shot_phases"];
+    let step = |name: &str| steps[name].as_f64().unwrap_or_else(|| panic!("shot_phases.{name}"));
+    let names = ["gather_seconds", "shooter_seconds", "shot_seconds", "keep_seconds", "mirror_seconds"];
+    let sum: f64 = names.iter().map(|n| step(n)).sum();
+    assert!(names.iter().all(|n| step(n) > 0.0), "every step ran: {steps}");
+    assert!(sum <= report["first_pass"]["seconds"].as_f64().unwrap(), "the steps within the pass: {steps}");
+    assert!(report["first_pass"]["mirror_rays"].as_u64().unwrap() > 0, "mirror transport ran");
     let phases: Vec<&str> = report["phases"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
     assert_eq!(phases, ["load", "mesh", "build_bvh", "first_pass_setup", "first_pass", "view_pass", "write"]);
 }

@@ -409,8 +409,7 @@ impl Outline {
             let Some(&(start, _, _)) = starts.get(cursor) else { break };
             let first = points.len();
             let mut at = start;
-            loop {
-                let Ok(run) = starts.binary_search_by_key(&at, |s| s.0) else { break };
+            while let Ok(run) = starts.binary_search_by_key(&at, |s| s.0) {
                 let (_, begin, left) = &mut starts[run];
                 if *left == 0 {
                     break;
@@ -1032,6 +1031,46 @@ mod tests {
             }
         }
         out
+    }
+
+    /// The outline walks every edge that one triangle alone uses, once and the way
+    /// that triangle goes round, into closed loops: one loop for a patch without
+    /// holes, one more per hole, and two holes that touch at a corner (so that the
+    /// boundary passes that vertex twice) still give every edge once.
+    #[test]
+    fn a_patch_s_outline_walks_each_boundary_edge_once_in_closed_loops() {
+        let key = |p: DVec3| [p.x, p.z].map(|x| x as i64);
+        for (holes, loops) in [(&[][..], 1), (&[(1, 1)][..], 2), (&[(1, 1), (2, 2)][..], 3), (&[(0, 0), (3, 3)][..], 1)]
+        {
+            let (vertices, corners, normals) = grid_patch(holes);
+            let outline = Outline::of_triangles(&vertices, &corners, normals[0]);
+            // The boundary, by positions: directed edges that no other triangle uses either way.
+            let edges: Vec<([i64; 2], [i64; 2])> =
+                corners.iter().flat_map(|c| (0..3).map(move |k| (key(c[k]), key(c[(k + 1) % 3])))).collect();
+            let mut boundary: Vec<_> = edges
+                .iter()
+                .copied()
+                .filter(|&(a, b)| edges.iter().filter(|&&e| e == (a, b) || e == (b, a)).count() == 1)
+                .collect();
+            let mut walked = Vec::new();
+            for range in &outline.loops {
+                let points = &outline.points[range.clone()];
+                for (k, &p) in points.iter().enumerate() {
+                    walked.push((key(p), key(points[(k + 1) % points.len()])));
+                }
+            }
+            boundary.sort();
+            walked.sort();
+            assert_eq!(walked, boundary, "{holes:?}: every boundary edge once, each loop closed");
+            // Corner-touching holes may be walked as one loop or two; the count of
+            // loops is the holes plus the outer boundary when no two touch.
+            let touching = holes.len() == 2 && holes[0].0.abs_diff(holes[1].0) == 1;
+            assert!(
+                outline.loops.len() == loops || touching && outline.loops.len() == loops - 1,
+                "{holes:?}: {} loops",
+                outline.loops.len()
+            );
+        }
     }
 
     #[test]

@@ -77,9 +77,7 @@ pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
         }
         // Past the barrier every part is set, unless a `first` panicked: then the
         // region ends with that panic, and this worker takes no second index.
-        let Some(parts) = parts.iter().map(|p| p.get().copied()).collect::<Option<Vec<P>>>() else {
-            return None;
-        };
+        let parts = parts.iter().map(|p| p.get().copied()).collect::<Option<Vec<P>>>()?;
         let shared = between(&parts);
         let mut mine = identity();
         while let Some(i) = seconds.take(front) {
