@@ -337,15 +337,6 @@ impl Links {
     }
 }
 
-impl Drop for Links {
-    /// Frees the links on every worker: a link is a few hundred small runs, and freeing
-    /// a solve's links on one thread, at its end, was about 1% of a short solve on
-    /// the built-in scene (50 shots at one thread), all of it serial.
-    fn drop(&mut self) {
-        std::mem::take(&mut self.by_patch).into_par_iter().for_each(drop);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use espelho_cluster::Single;
