@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use espelho_radiosity::{MirrorMode, Solver, VisibilityMode};
+use espelho_radiosity::{MirrorMode, ShotPhases, Solver, VisibilityMode};
 use espelho_raycast::record::{RecordingCaster, TimingCaster};
 use espelho_raycast::{Backend, Query, Ray, StagedBatch};
 use espelho_view::camera::PinholeCamera;
@@ -172,6 +172,45 @@ impl Row {
     }
 }
 
+/// The timed first pass by step of its shots ([`ShotPhases`]) at one thread count:
+/// each step's median over the rounds, and the median of the whole solve (the call,
+/// freeing included), so that the share two threads cannot split can be read beside
+/// the pass's scaling.
+#[derive(Debug, Serialize)]
+struct StepsRow {
+    backend: &'static str,
+    threads: usize,
+    solve_seconds: f64,
+    steps: ShotPhases,
+}
+
+impl StepsRow {
+    /// The row of `runs`: each run's solve seconds and steps.
+    fn new(backend: &'static str, threads: usize, runs: &[(f64, ShotPhases)]) -> StepsRow {
+        let median = |of: &dyn Fn(&(f64, ShotPhases)) -> f64| {
+            let mut v: Vec<f64> = runs.iter().map(of).collect();
+            v.sort_by(f64::total_cmp);
+            match v.len() {
+                0 => 0.0,
+                n if n % 2 == 1 => v[n / 2],
+                n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+            }
+        };
+        StepsRow {
+            backend,
+            threads,
+            solve_seconds: median(&|r| r.0),
+            steps: ShotPhases {
+                gather_seconds: median(&|r| r.1.gather_seconds),
+                shooter_seconds: median(&|r| r.1.shooter_seconds),
+                shot_seconds: median(&|r| r.1.shot_seconds),
+                keep_seconds: median(&|r| r.1.keep_seconds),
+                mirror_seconds: median(&|r| r.1.mirror_seconds),
+            },
+        }
+    }
+}
+
 /// One full first-pass solve, for the comparison of mirror modes.
 #[derive(Debug, Serialize)]
 struct ModeRow {
@@ -199,6 +238,8 @@ struct BenchReport {
     rows: Vec<Row>,
     /// Each backend's build over the mesh.
     builds: Vec<BuildRow>,
+    /// The first pass's shots by step, per backend and thread count ([`StepsRow`]).
+    first_pass_steps: Vec<StepsRow>,
     /// The first backend's scaling to the most threads, per pass ([`Row::scaling`]).
     first_pass_scaling: f64,
     view_pass_scaling: f64,
@@ -519,8 +560,14 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     let path_rays: u64 = path_batches.iter().map(|b| b.1.len() as u64).sum();
     progress.stage(&format!("recorded the path tracer at {} spp: {path_rays} rays", path_settings.spp));
 
+    // Each timed solve's steps, taken by the timing loop after each first pass.
+    let last_steps = std::sync::Mutex::new(None);
     let first_pass = |caster: &dyn espelho_raycast::RayCaster| {
-        solver.solve(caster, &mut |_, _| {});
+        let t = Instant::now();
+        let solution = solver.solve(caster, &mut |_, _| {});
+        let phases = solution.stats.phases;
+        drop(solution);
+        *last_steps.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some((t.elapsed().as_secs_f64(), phases));
     };
     let view_pass = |caster: &dyn espelho_raycast::RayCaster| {
         render_view(&view_scene, &camera, caster, &view, &|_, _| {});
@@ -550,12 +597,17 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     // one round of every column rather than on all the rounds of one; the rows take
     // the best of each column, the scaling the median of the rounds' ratios.
     let mut timings = vec![vec![[const { Vec::new() }; 3]; pools.len()]; casters.len()];
+    let mut steps = vec![vec![Vec::new(); pools.len()]; casters.len()];
     for round in 1..=repeat {
-        for (timed, timings) in casters.iter().zip(&mut timings) {
+        for ((timed, timings), steps) in casters.iter().zip(&mut timings).zip(&mut steps) {
             let caster: &dyn espelho_raycast::RayCaster = timed.own.as_deref().unwrap_or(caster);
-            for (pool, timings) in pools.iter().zip(timings.iter_mut()) {
+            for ((pool, timings), steps) in pools.iter().zip(timings.iter_mut()).zip(steps.iter_mut()) {
                 for (pass, timings) in passes.iter().zip(timings.iter_mut()) {
                     timings.push(pool.install(|| pass.time(caster)));
+                    // The untimed run's (the last), whose calls are not wrapped.
+                    if pass.name == FIRST_PASS {
+                        steps.extend(last_steps.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take());
+                    }
                 }
             }
         }
@@ -577,6 +629,13 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
             }
         }
     }
+    let first_pass_steps: Vec<StepsRow> = casters
+        .iter()
+        .zip(&steps)
+        .flat_map(|(timed, steps)| {
+            thread_counts.iter().zip(steps).map(|(&threads, runs)| StepsRow::new(timed.backend.name(), threads, runs))
+        })
+        .collect();
     let builds: Vec<BuildRow> = casters
         .iter()
         .map(|timed| BuildRow {
@@ -598,6 +657,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         elements: p.mesh.elements.len(),
         shots: solution.stats.shots,
         view: format!("{}x{} at {} spp", view.width, view.height, view.spp),
+        first_pass_steps,
         first_pass_scaling: scaling(FIRST_PASS),
         view_pass_scaling: scaling(VIEW_PASS),
         path_tracer_scaling: scaling(PATH_TRACER),
@@ -667,6 +727,27 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         for r in report.rows.iter().filter(|r| r.threads == most) {
             println!("  {} {}: {:.2}x ({:.2}x)", r.backend, r.pass, r.scaling, r.bare_scaling);
         }
+    }
+    println!();
+    println!("first pass by step, ms, medians over {repeat} rounds (the shot runs on every thread; the rest does not):");
+    println!();
+    println!("| backend | threads | solve | gather | shooter | shot | keep | mirrors | rest |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for r in &report.first_pass_steps {
+        let s = &r.steps;
+        let steps = s.gather_seconds + s.shooter_seconds + s.shot_seconds + s.keep_seconds + s.mirror_seconds;
+        println!(
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            r.backend,
+            r.threads,
+            1e3 * r.solve_seconds,
+            1e3 * s.gather_seconds,
+            1e3 * s.shooter_seconds,
+            1e3 * s.shot_seconds,
+            1e3 * s.keep_seconds,
+            1e3 * s.mirror_seconds,
+            1e3 * (r.solve_seconds - steps).max(0.0)
+        );
     }
     if !report.modes.is_empty() {
         println!();
