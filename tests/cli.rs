@@ -614,6 +614,21 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
             assert!((rate(row, scaling) - expected).abs() < 1e-9 * expected, "{scaling}: {row}");
         }
     }
+    // The first pass by step: a row per backend and thread count, each step within
+    // the solve (with one round, that solve's own steps), the shot the largest.
+    let steps = bench["first_pass_steps"].as_array().unwrap();
+    let mut thread_counts: Vec<u64> = rows.iter().map(|r| r["threads"].as_u64().unwrap()).collect();
+    thread_counts.sort();
+    thread_counts.dedup();
+    assert_eq!(steps.len(), backends().len() * thread_counts.len(), "{steps:?}");
+    for row in steps {
+        let solve = row["solve_seconds"].as_f64().unwrap();
+        let step = |name: &str| row["steps"][name].as_f64().unwrap();
+        let names = ["gather_seconds", "shooter_seconds", "shot_seconds", "keep_seconds", "mirror_seconds"];
+        assert!(names.iter().map(|n| step(n)).sum::<f64>() <= solve, "{row}");
+        assert!(names.iter().all(|n| step(n) <= step("shot_seconds")) && step("shot_seconds") > 0.0, "{row}");
+        assert_eq!(step("mirror_seconds"), 0.0, "bench times the first pass without mirror transport: {row}");
+    }
     assert_eq!(bench["mode_rounds"], 2);
     // Every mode once for the scene, then `off` and `flux` without its mirrors: the
     // latter runs no mirror code, so the very same shots and rays as `off`; last,

@@ -567,7 +567,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         let solution = solver.solve(caster, &mut |_, _| {});
         let phases = solution.stats.phases;
         drop(solution);
-        *last_steps.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some((t.elapsed().as_secs_f64(), phases));
+        *last_steps.lock().unwrap_or_else(std::sync::PoisonError::into_inner) =
+            Some((t.elapsed().as_secs_f64(), phases));
     };
     let view_pass = |caster: &dyn espelho_raycast::RayCaster| {
         render_view(&view_scene, &camera, caster, &view, &|_, _| {});
@@ -729,7 +730,9 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         }
     }
     println!();
-    println!("first pass by step, ms, medians over {repeat} rounds (the shot runs on every thread; the rest does not):");
+    println!(
+        "first pass by step, ms, medians over {repeat} rounds (the shot runs on every thread; the rest does not):"
+    );
     println!();
     println!("| backend | threads | solve | gather | shooter | shot | keep | mirrors | rest |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");

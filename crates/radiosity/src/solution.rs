@@ -66,7 +66,7 @@ pub struct ShotPhases {
     pub shot_seconds: f64,
     /// Keeping a made shot's links, and the direct part's bookkeeping.
     pub keep_seconds: f64,
-    /// Mirror transport (its paths and deposits).
+    /// Mirror transport (its paths and deposits); zero where there is none.
     pub mirror_seconds: f64,
 }
 

@@ -448,8 +448,8 @@ impl<'a> Solver<'a> {
                     };
                     log.note(receivers, &task, &factors.form_factors, &factors.sent, &receipts.gains, indirect);
                 }
-                let timer = Instant::now();
                 if let (Some(transport), Some(mirror_state)) = (&self.mirrors, &mut mirror_state) {
+                    let timer = Instant::now();
                     // Mirror transport follows light element by element: each element of the
                     // patch shoots what it holds from samples of its own.
                     let own: Vec<ShotSamples> = if patch.len() == 1 {
@@ -484,8 +484,8 @@ impl<'a> Solver<'a> {
                     for shot in &shots {
                         stats.mirror_rays += transport.shoot(&mirror_context, mirror_state, shot, &mut receipts);
                     }
+                    stats.phases.mirror_seconds += timer.elapsed().as_secs_f64();
                 }
-                stats.phases.mirror_seconds += timer.elapsed().as_secs_f64();
                 let timer = Instant::now();
                 if emission.iter().any(|&e| e > 0.0) {
                     receipts.add_direct(fraction, self.settings.accumulation);
