@@ -113,6 +113,19 @@ pub(crate) struct LinkEntries {
     kept: LinkRun,
 }
 
+/// A stretch of receivers as a shot left them, for [`LinkReading::read_pieces`]:
+/// receivers `first..first + receivers.len()`, their unoccluded factors, sent
+/// radiosities and factors by node, and the gains the shot gave them, all as long
+/// as `receivers`.
+pub(crate) struct ShotPiece<'a> {
+    pub(crate) first: usize,
+    pub(crate) receivers: &'a [Receiver],
+    pub(crate) form_factors: &'a [f64],
+    pub(crate) sent: &'a [[f64; 3]],
+    pub(crate) nodes: &'a [NodeFactors],
+    pub(crate) gains: &'a [[f64; 3]],
+}
+
 impl LinkReading {
     /// The links of receivers `first..first + receivers.len()` into `entries`
     /// (replacing what it held), from their unoccluded factors `form_factors`, `sent`
@@ -129,33 +142,48 @@ impl LinkReading {
         gains: &[[f64; 3]],
         entries: &mut LinkEntries,
     ) {
+        let piece = ShotPiece { first, receivers, form_factors, sent, nodes, gains };
+        self.read_pieces(receivers.len(), [piece], entries);
+    }
+
+    /// [`LinkReading::read`] over consecutive `pieces` of `count` receivers in all,
+    /// into one run: the fused region's chunks of 16, read as one run of 256 by the
+    /// worker that shoots the run's last chunk.
+    pub(crate) fn read_pieces<'a>(
+        &self,
+        count: usize,
+        pieces: impl IntoIterator<Item = ShotPiece<'a>>,
+        entries: &mut LinkEntries,
+    ) {
         // Room for every receiver, cut to what was kept once read: fresh memory, its
         // pages touched by the worker that reads the run, so that they fault in parallel.
-        let (mut ids, mut kept) =
-            (Vec::with_capacity(receivers.len()), Vec::with_capacity(receivers.len() * (1 + self.nodes)));
+        let (mut ids, mut kept) = (Vec::with_capacity(count), Vec::with_capacity(count * (1 + self.nodes)));
         *entries = LinkEntries::default();
-        for (k, (r, &f)) in receivers.iter().zip(form_factors).enumerate() {
-            if f <= 0.0 {
-                continue;
+        for piece in pieces {
+            let ShotPiece { first, receivers, form_factors, sent, nodes, gains } = piece;
+            for (k, (r, &f)) in receivers.iter().zip(form_factors).enumerate() {
+                if f <= 0.0 {
+                    continue;
+                }
+                // gain = ρ · sent · V (weighted) or ρ · shot · F · V: V from the channel that carries most.
+                let carried = |c: usize| r.reflectance[c] * if self.weighted { sent[k][c] } else { self.shot[c] * f };
+                let c = (0..3).max_by(|&a, &b| carried(a).abs().total_cmp(&carried(b).abs())).unwrap_or(0);
+                let visible = if carried(c) != 0.0 {
+                    gains[k][c] / carried(c)
+                } else if r.reflectance.iter().all(|&x| x == 0.0) {
+                    // It reflects nothing: whatever it sees, it gains nothing.
+                    continue;
+                } else {
+                    entries.unreadable = true;
+                    return;
+                };
+                if visible == 0.0 {
+                    continue;
+                }
+                ids.push((first + k) as u32);
+                kept.push((visible * f) as f32);
+                kept.extend(nodes[k][..self.nodes].iter().map(|&x| (visible * x as f64) as f32));
             }
-            // gain = ρ · sent · V (weighted) or ρ · shot · F · V: V from the channel that carries most.
-            let carried = |c: usize| r.reflectance[c] * if self.weighted { sent[k][c] } else { self.shot[c] * f };
-            let c = (0..3).max_by(|&a, &b| carried(a).abs().total_cmp(&carried(b).abs())).unwrap_or(0);
-            let visible = if carried(c) != 0.0 {
-                gains[k][c] / carried(c)
-            } else if r.reflectance.iter().all(|&x| x == 0.0) {
-                // It reflects nothing: whatever it sees, it gains nothing.
-                continue;
-            } else {
-                entries.unreadable = true;
-                return;
-            };
-            if visible == 0.0 {
-                continue;
-            }
-            ids.push((first + k) as u32);
-            kept.push((visible * f) as f32);
-            kept.extend(nodes[k][..self.nodes].iter().map(|&x| (visible * x as f64) as f32));
         }
         ids.shrink_to_fit();
         kept.shrink_to_fit();

@@ -9,11 +9,12 @@ use espelho_raycast::{Ray, RayCaster};
 use espelho_scene::Mesh;
 use glam::DVec3;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock, PoisonError};
 
 use crate::form_factor::{vertex_gain, Shooter, Triangle};
 use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS};
-use crate::links::{read_links, LinkEntries, LinkReading};
+use crate::links::{read_links, LinkEntries, LinkReading, ShotPiece};
 use crate::moments::MAX_NODES;
 use crate::receivers::{Receipts, Receiver};
 use crate::region::two_phases;
@@ -672,8 +673,6 @@ struct FusedChunk<'c> {
     how: &'c mut GroupShot,
     gains: &'c mut [[f64; 3]],
     radiosity: &'c mut [[f64; 3]],
-    /// The chunk's links, read as soon as it has taken the shot, when it makes links.
-    links: Option<&'c mut LinkEntries>,
 }
 
 /// Most receivers for which [`unoccluded_and_shoot`] runs its two phases in one
@@ -716,13 +715,14 @@ pub(crate) fn unoccluded_and_shoot(
     }
     let count = receivers.len().div_ceil(CHUNK_RECEIVERS);
     let node_chunks = node_runs(nodes, CHUNK_RECEIVERS, count);
-    let mut link_chunks: Vec<Option<&mut LinkEntries>> = match reading {
-        Some(_) => {
-            links.resize_with(count, LinkEntries::default);
-            links.iter_mut().map(Some).collect()
-        }
-        None => (0..count).map(|_| None).collect(),
-    };
+    // With a reading, the links in runs of LINK_RUN receivers, each read by the worker
+    // that shoots the run's last chunk: a run's allocations once, not per chunk.
+    let runs = if reading.is_some() { count.div_ceil(RUN_CHUNKS) } else { 0 };
+    links.clear();
+    links.resize_with(runs, LinkEntries::default);
+    let run_links: Vec<Mutex<&mut LinkEntries>> = links.iter_mut().map(Mutex::new).collect();
+    let unshot_chunks: Vec<AtomicUsize> =
+        (0..runs).map(|run| AtomicUsize::new(RUN_CHUNKS.min(count - run * RUN_CHUNKS))).collect();
     let chunks: Vec<Mutex<FusedChunk>> = receivers
         .chunks(CHUNK_RECEIVERS)
         .zip(form_factors.chunks_mut(CHUNK_RECEIVERS))
@@ -731,9 +731,8 @@ pub(crate) fn unoccluded_and_shoot(
         .zip(grouped.iter_mut())
         .zip(receipts.gains.chunks_mut(CHUNK_RECEIVERS))
         .zip(receipts.radiosity.chunks_mut(CHUNK_RECEIVERS))
-        .zip(link_chunks.iter_mut().map(Option::take))
-        .map(|(((((((receivers, form_factors), sent), nodes), how), gains), radiosity), links)| {
-            Mutex::new(FusedChunk { receivers, form_factors, sent, nodes, how, gains, radiosity, links })
+        .map(|((((((receivers, form_factors), sent), nodes), how), gains), radiosity)| {
+            Mutex::new(FusedChunk { receivers, form_factors, sent, nodes, how, gains, radiosity })
         })
         .collect();
     // Each chunk is taken by one worker at a time: its lock is never contended.
@@ -752,12 +751,29 @@ pub(crate) fn unoccluded_and_shoot(
     };
     let scale = |parts: &[(f64, u64)]| share_scale(parts.iter().copied());
     let shot = |i: usize, &share_scale: &f64| {
-        let mut chunk = lock(i);
-        let c = &mut *chunk;
-        let task = ShotTask { share_scale, ..*task };
-        let cast = shoot_task(&task, c.receivers, c.form_factors, c.sent, *c.how, c.gains, c.radiosity);
-        if let (Some(reading), Some(links)) = (reading, c.links.as_deref_mut()) {
-            reading.read(i * CHUNK_RECEIVERS, c.receivers, c.form_factors, c.sent, c.nodes, c.gains, links);
+        let cast = {
+            let mut chunk = lock(i);
+            let c = &mut *chunk;
+            let task = ShotTask { share_scale, ..*task };
+            shoot_task(&task, c.receivers, c.form_factors, c.sent, *c.how, c.gains, c.radiosity)
+        };
+        // The last of a run's chunks to be shot reads the run's links: the others are
+        // done, so their locks are free.
+        let run = i / RUN_CHUNKS;
+        if let Some(reading) = reading.filter(|_| unshot_chunks[run].fetch_sub(1, Ordering::AcqRel) == 1) {
+            let indices = run * RUN_CHUNKS..((run + 1) * RUN_CHUNKS).min(count);
+            let done: Vec<_> = indices.clone().map(lock).collect();
+            let pieces = done.iter().zip(indices).map(|(c, j)| ShotPiece {
+                first: j * CHUNK_RECEIVERS,
+                receivers: c.receivers,
+                form_factors: c.form_factors,
+                sent: c.sent,
+                nodes: c.nodes,
+                gains: c.gains,
+            });
+            let receivers = done.iter().map(|c| c.receivers.len()).sum();
+            let mut entries = run_links[run].lock().unwrap_or_else(PoisonError::into_inner);
+            reading.read_pieces(receivers, pieces, &mut entries);
         }
         cast
     };
@@ -766,9 +782,14 @@ pub(crate) fn unoccluded_and_shoot(
     (share_scale, rays, counts)
 }
 
-/// Receivers per run of a shot's links where they are read after the shot
-/// ([`read_links`]): a divisor of the dealt block, so that every run is one rank's.
+/// Receivers per run of a shot's links, read after the shot ([`read_links`]) or,
+/// in the fused region, by the worker that shoots a run's last chunk: a divisor of
+/// the dealt block, so that every run is one rank's.
 pub(crate) const LINK_RUN: usize = 256;
+
+/// The fused region's chunks per run of links.
+const RUN_CHUNKS: usize = LINK_RUN / CHUNK_RECEIVERS;
+const _: () = assert!(LINK_RUN % CHUNK_RECEIVERS == 0);
 
 /// One task of a shot ([`shoot_into`]'s, or the second phase of
 /// [`unoccluded_and_shoot`]'s region): the shot to one group of receivers, as one
