@@ -7,6 +7,10 @@
 # a few rounds of each column instead, which on a noisy host can read 1.4x or 2.2x for
 # the same build (docs/traversal.md). Prints a line per build: the median first-pass
 # milliseconds at one and at two threads, and the median of the pairs' ratios.
+# Each render is a fresh process, whose first pass writes fresh memory (page faults,
+# which both threads share); `bench` solves again and again in one process, on memory
+# it has had before, so its times are shorter and its serial steps a larger share
+# (its table "first pass by step" shows them).
 #
 #   sh scripts/first-pass-scaling.sh ROUNDS BUILD/espelho [BUILD/espelho ...]
 set -eu

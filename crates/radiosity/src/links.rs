@@ -411,8 +411,8 @@ mod tests {
         (ids, factors)
     }
 
-    /// The fused region's reading, chunk by chunk of 16 as each is shot, and the
-    /// reading after the shot in runs of 256 make the same link; it holds each lit,
+    /// Reading chunk by chunk of 16, in runs of 256 after the shot, and in runs of
+    /// 256 pieced from chunks of 16 (the fused region's) make the same link; it holds each lit,
     /// unshadowed, reflecting receiver once, in order, with V·F read back from its gain.
     #[test]
     fn chunks_and_runs_read_the_same_link() {
@@ -427,10 +427,29 @@ mod tests {
         }
         let mut runs = Vec::new();
         read_links(&reading, &receivers, (&form_factors, &sent, &nodes), &gains, (256, &|_| true), &mut runs);
+        // The fused region's way: chunks of 16 read as pieces of runs of 256.
+        let mut pieced: Vec<LinkEntries> = (0..n.div_ceil(256)).map(|_| LinkEntries::default()).collect();
+        for (run, entries) in pieced.iter_mut().enumerate() {
+            let pieces = (run * 16..((run + 1) * 16).min(n.div_ceil(16))).map(|j| {
+                let r = j * 16..((j + 1) * 16).min(n);
+                ShotPiece {
+                    first: r.start,
+                    receivers: &receivers[r.clone()],
+                    form_factors: &form_factors[r.clone()],
+                    sent: &sent[r.clone()],
+                    nodes: &nodes[r.clone()],
+                    gains: &gains[r],
+                }
+            });
+            reading.read_pieces(256.min(n - run * 256), pieces, entries);
+        }
         let nodes_of = || (vec![0u8; 4], 5);
         let by_chunks = Link::from_entries(&mut chunks, &Single, nodes_of(), 1.0).expect("readable");
         let by_runs = Link::from_entries(&mut runs, &Single, nodes_of(), 1.0).expect("readable");
+        let by_pieces = Link::from_entries(&mut pieced, &Single, nodes_of(), 1.0).expect("readable");
         assert_eq!(flat(&by_chunks), flat(&by_runs));
+        assert_eq!(flat(&by_pieces), flat(&by_runs));
+        assert_eq!(by_pieces.runs.len(), by_runs.runs.len(), "a run of links per 256 receivers");
         assert_eq!(by_chunks.bytes, by_runs.bytes);
         let kept: Vec<u32> = (0..n as u32).filter(|&i| i % 5 != 1 && i % 9 != 4 && i % 7 != 3).collect();
         let (ids, factors) = flat(&by_runs);
