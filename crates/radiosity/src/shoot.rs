@@ -685,8 +685,8 @@ const FUSED_MAX_RECEIVERS: usize = 8192;
 /// replaces `task`'s), the rays cast and their counts; with a `reading`, each
 /// receiver's links into `factors.links` ([`read_links`]'s runs). `grouping` comes
 /// with `receipts`' radiosities. Up to [`FUSED_MAX_RECEIVERS`] the two run in one
-/// parallel region instead of two ([`crate::region`]), and each chunk reads its
-/// links as soon as it has taken the shot.
+/// parallel region instead of two ([`crate::region`]), and the links of each run
+/// of [`LINK_RUN`] receivers are read as soon as the run's last chunk is shot.
 ///
 /// The result is the same bit for bit either way, whatever the thread count: each
 /// chunk's outcome is its own, the share scale is summed over chunks in order, and
@@ -721,7 +721,7 @@ pub(crate) fn unoccluded_and_shoot(
     links.clear();
     links.resize_with(runs, LinkEntries::default);
     let run_links: Vec<Mutex<&mut LinkEntries>> = links.iter_mut().map(Mutex::new).collect();
-    let unshot_chunks: Vec<AtomicUsize> =
+    let chunks_left: Vec<AtomicUsize> =
         (0..runs).map(|run| AtomicUsize::new(RUN_CHUNKS.min(count - run * RUN_CHUNKS))).collect();
     let chunks: Vec<Mutex<FusedChunk>> = receivers
         .chunks(CHUNK_RECEIVERS)
@@ -760,7 +760,7 @@ pub(crate) fn unoccluded_and_shoot(
         // The last of a run's chunks to be shot reads the run's links: the others are
         // done, so their locks are free.
         let run = i / RUN_CHUNKS;
-        if let Some(reading) = reading.filter(|_| unshot_chunks[run].fetch_sub(1, Ordering::AcqRel) == 1) {
+        if let Some(reading) = reading.filter(|_| chunks_left[run].fetch_sub(1, Ordering::AcqRel) == 1) {
             let indices = run * RUN_CHUNKS..((run + 1) * RUN_CHUNKS).min(count);
             let done: Vec<_> = indices.clone().map(lock).collect();
             let pieces = done.iter().zip(indices).map(|(c, j)| ShotPiece {
