@@ -187,25 +187,17 @@ struct StepsRow {
 impl StepsRow {
     /// The row of `runs`: each run's solve seconds and steps.
     fn new(backend: &'static str, threads: usize, runs: &[(f64, ShotPhases)]) -> StepsRow {
-        let median = |of: &dyn Fn(&(f64, ShotPhases)) -> f64| {
-            let mut v: Vec<f64> = runs.iter().map(of).collect();
-            v.sort_by(f64::total_cmp);
-            match v.len() {
-                0 => 0.0,
-                n if n % 2 == 1 => v[n / 2],
-                n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
-            }
-        };
+        let over_runs = |of: &dyn Fn(&(f64, ShotPhases)) -> f64| median(runs.iter().map(of));
         StepsRow {
             backend,
             threads,
-            solve_seconds: median(&|r| r.0),
+            solve_seconds: over_runs(&|r| r.0),
             steps: ShotPhases {
-                gather_seconds: median(&|r| r.1.gather_seconds),
-                shooter_seconds: median(&|r| r.1.shooter_seconds),
-                shot_seconds: median(&|r| r.1.shot_seconds),
-                keep_seconds: median(&|r| r.1.keep_seconds),
-                mirror_seconds: median(&|r| r.1.mirror_seconds),
+                gather_seconds: over_runs(&|r| r.1.gather_seconds),
+                shooter_seconds: over_runs(&|r| r.1.shooter_seconds),
+                shot_seconds: over_runs(&|r| r.1.shot_seconds),
+                keep_seconds: over_runs(&|r| r.1.keep_seconds),
+                mirror_seconds: over_runs(&|r| r.1.mirror_seconds),
             },
         }
     }
@@ -317,16 +309,21 @@ impl Pass<'_> {
 /// The medians over rounds of `one`'s times over `these` times, round by round: of the
 /// whole pass and of the bare loop. Both lists hold one timing per round.
 fn paired_scaling(one: &[PassTimes], these: &[PassTimes]) -> (f64, f64) {
-    let median = |ratio: &dyn Fn(&PassTimes, &PassTimes) -> f64| {
-        let mut ratios: Vec<f64> = one.iter().zip(these).map(|(a, b)| ratio(a, b)).collect();
-        ratios.sort_by(f64::total_cmp);
-        match ratios.len() {
-            0 => 0.0,
-            n if n % 2 == 1 => ratios[n / 2],
-            n => 0.5 * (ratios[n / 2 - 1] + ratios[n / 2]),
-        }
-    };
-    (median(&|a, b| a.pass / b.pass), median(&|a, b| a.bare / b.bare))
+    let ratios =
+        |ratio: &dyn Fn(&PassTimes, &PassTimes) -> f64| median(one.iter().zip(these).map(|(a, b)| ratio(a, b)));
+    (ratios(&|a, b| a.pass / b.pass), ratios(&|a, b| a.bare / b.bare))
+}
+
+/// The median of `values` (the mean of the middle two when they are even; zero when
+/// there are none).
+fn median(values: impl IntoIterator<Item = f64>) -> f64 {
+    let mut v: Vec<f64> = values.into_iter().collect();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
 }
 
 /// Seconds taken by one run of `work`.

@@ -69,7 +69,7 @@ pub(crate) fn node_means(
 #[derive(Debug)]
 pub(crate) struct Link {
     /// The receivers and their factors, run by run in receiver order, each run made
-    /// by the worker that shot its receivers ([`LinkReading::read`]).
+    /// by the worker that read it ([`LinkReading::read_pieces`]).
     runs: Vec<LinkRun>,
     nodes: usize,
     /// Each element of the patch's node, in the patch's element order.

@@ -132,12 +132,13 @@ impl Images {
                         }
                     }
                 }
+                let sample_rays = samples.rays();
                 let mut counts = VisibilityCounts::default();
                 let cast = visibility::estimate(
                     task.caster,
                     batch,
                     pairs,
-                    samples.rays().points.len(),
+                    sample_rays.points.len(),
                     &mut counts,
                     |pair, i, rays| {
                         let r = &chunk[pair.slot as usize];
@@ -159,7 +160,7 @@ impl Images {
                             rays.push(segment_between_endpoints(&leg_start, &end));
                             leg_start = end;
                         }
-                        rays.push(segment_between_endpoints(&leg_start, &samples.rays().ends[i]));
+                        rays.push(segment_between_endpoints(&leg_start, &sample_rays.ends[i]));
                         SampleLegs::Cast(weight)
                     },
                 );

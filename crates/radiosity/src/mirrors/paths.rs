@@ -298,6 +298,7 @@ impl CentreRays {
         // factors, and the rays every rank cast.
         let (ranks, size) = (ctx.ranks, ctx.ranks.size());
         let mine = espelho_cluster::share(pairs.len(), PATCH_CHUNK, ranks.rank(), size);
+        let sample_rays = samples.rays();
         let mut cast: u64 = pairs[mine.clone()]
             .par_chunks_mut(PATCH_CHUNK)
             .with_max_len(1)
@@ -306,15 +307,15 @@ impl CentreRays {
                     task.caster,
                     batch,
                     chunk,
-                    samples.rays().points.len(),
+                    sample_rays.points.len(),
                     &mut VisibilityCounts::default(),
                     |pair, i, rays| {
                         let (_, centre, end) = &ends[pair.target as usize];
-                        let weight = kernel(centre.position, centre.normal, samples.rays().points[i], n_e);
+                        let weight = kernel(centre.position, centre.normal, sample_rays.points[i], n_e);
                         if weight <= 0.0 {
                             return SampleLegs::Ignore;
                         }
-                        rays.push(segment_between_endpoints(&samples.rays().ends[i], end));
+                        rays.push(segment_between_endpoints(&sample_rays.ends[i], end));
                         SampleLegs::Cast(weight)
                     },
                 )
