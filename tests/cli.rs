@@ -269,6 +269,10 @@ fn render_writes_every_output_with(backend: &str) {
     let sum: f64 = names.iter().map(|n| step(n)).sum();
     assert!(names.iter().all(|n| step(n) > 0.0), "every step ran: {steps}");
     assert!(sum <= report["first_pass"]["seconds"].as_f64().unwrap(), "the steps within the pass: {steps}");
+    // The built-in scene's shots each ran in one region, which its workers worked in.
+    let region = step("region_seconds");
+    assert!(region > 0.0 && region <= step("shot_seconds"), "the regions within the shots: {steps}");
+    assert!(step("region_work_seconds") > 0.0, "{steps}");
     assert!(report["first_pass"]["mirror_rays"].as_u64().unwrap() > 0, "mirror transport ran");
     let phases: Vec<&str> = report["phases"].as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
     assert_eq!(phases, ["load", "mesh", "build_bvh", "first_pass_setup", "first_pass", "view_pass", "write"]);
@@ -628,6 +632,41 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
         assert!(names.iter().map(|n| step(n)).sum::<f64>() <= solve, "{row}");
         assert!(names.iter().all(|n| step(n) <= step("shot_seconds")) && step("shot_seconds") > 0.0, "{row}");
         assert_eq!(step("mirror_seconds"), 0.0, "bench times the first pass without mirror transport: {row}");
+        // Every shot of the built-in scene runs in one region, within the shot's step;
+        // no worker works longer than the region lasts.
+        let threads = row["threads"].as_f64().unwrap();
+        assert!(step("region_seconds") > 0.0 && step("region_seconds") <= step("shot_seconds"), "{row}");
+        assert!(step("region_work_seconds") > 0.0, "{row}");
+        assert!(step("region_work_seconds") <= threads * step("region_seconds"), "{row}");
+    }
+    // The host kernel at every thread count, scaling 1 at one thread by definition.
+    let kernel = bench["host_kernel"].as_array().unwrap();
+    let kernel_threads: Vec<u64> = kernel.iter().map(|k| k["threads"].as_u64().unwrap()).collect();
+    assert_eq!(kernel_threads, thread_counts);
+    assert!(kernel.iter().all(|k| k["seconds"].as_f64().unwrap() > 0.0), "{kernel:?}");
+    assert_eq!(kernel[0]["scaling"], 1.0);
+    // The split of the first pass's scaling, per backend where there are more threads
+    // than one, read from the steps' rows: the scaling is the solves' ratio, and at one
+    // thread's speed the regions take their time over the work's ratio.
+    let split = bench["first_pass_scaling_split"].as_array().unwrap();
+    assert_eq!(split.len(), if thread_counts.len() > 1 { backends().len() } else { 0 }, "{split:?}");
+    for row in split {
+        let of = |threads: u64| {
+            steps.iter().find(|s| s["backend"] == row["backend"] && s["threads"].as_u64() == Some(threads)).unwrap()
+        };
+        let (one, these) = (of(1), of(row["threads"].as_u64().unwrap()));
+        let get = |r: &serde_json::Value, key: &str| r[key].as_f64().unwrap();
+        let (t1, tn) = (get(one, "solve_seconds"), get(these, "solve_seconds"));
+        let region = get(&these["steps"], "region_seconds");
+        let work_ratio = get(&these["steps"], "region_work_seconds") / get(&one["steps"], "region_work_seconds");
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+        assert!(close(get(row, "scaling"), t1 / tn), "{row}");
+        assert!(close(get(row, "work_ratio"), work_ratio), "{row}");
+        assert!(close(get(row, "outside_share"), (tn - region) / tn), "{row}");
+        assert!(close(get(row, "scaling_at_one_thread_speed"), t1 / (tn - region + region / work_ratio)), "{row}");
+        let idle = get(row, "idle_share");
+        assert!((0.0..1.0).contains(&idle), "{row}");
+        assert!(get(row, "host_kernel_ratio") > 0.0, "{row}");
     }
     assert_eq!(bench["mode_rounds"], 2);
     // Every mode once for the scene, then `off` and `flux` without its mirrors: the

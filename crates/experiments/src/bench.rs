@@ -198,8 +198,104 @@ impl StepsRow {
                 shot_seconds: over_runs(&|r| r.1.shot_seconds),
                 keep_seconds: over_runs(&|r| r.1.keep_seconds),
                 mirror_seconds: over_runs(&|r| r.1.mirror_seconds),
+                region_seconds: over_runs(&|r| r.1.region_seconds),
+                region_work_seconds: over_runs(&|r| r.1.region_work_seconds),
             },
         }
+    }
+}
+
+/// Iterations of [`host_kernel`] per thread: about 20 ms on a 3 GHz core, near a
+/// built-in scene's timed solve.
+const HOST_KERNEL_ITERATIONS: u64 = 12_000_000;
+
+/// A register-only floating-point loop: 32 independent multiply-adds per iteration,
+/// enough to keep a core's vector units full, with no memory traffic and no
+/// synchronisation. Run at once on every thread of a pool, it says what the host's
+/// cores give together; its time at one thread against at every core is the host's
+/// own scaling for work that only computes. Returns a sum so that none of it is
+/// optimised away.
+fn host_kernel(seed: f64) -> f64 {
+    let mut x = [0.0f64; 32];
+    for (k, v) in x.iter_mut().enumerate() {
+        *v = seed + k as f64 * 1e-3;
+    }
+    let (m, c) = std::hint::black_box((0.999_999_9, 1e-7));
+    for _ in 0..HOST_KERNEL_ITERATIONS {
+        for v in &mut x {
+            *v = v.mul_add(m, c);
+        }
+    }
+    x.iter().sum()
+}
+
+/// Seconds for every thread of the current pool to run [`host_kernel`] once, at once.
+fn time_host_kernel() -> f64 {
+    let threads = rayon::current_num_threads();
+    time(|| {
+        let sums: Vec<f64> =
+            (0..threads).into_par_iter().with_max_len(1).map(|t| host_kernel(std::hint::black_box(t as f64))).collect();
+        std::hint::black_box(sums);
+    })
+}
+
+/// The host kernel at one thread count: the median of its rounds' seconds, and the
+/// median over the rounds of its scaling from one thread (each round's two runs one
+/// after the other), `threads × one thread's seconds / these`: 2.0 at two threads on
+/// a host whose cores do not slow each other.
+#[derive(Debug, Serialize)]
+struct KernelRow {
+    threads: usize,
+    seconds: f64,
+    scaling: f64,
+}
+
+/// How a first pass's scaling to more threads splits, from its steps' medians at
+/// one thread and at `threads` ([`StepsRow`]); the shots must have run in one region
+/// each (small scenes), else there is no region to read and no row.
+#[derive(Debug, Serialize)]
+struct ScalingRow {
+    backend: &'static str,
+    threads: usize,
+    /// The solve's median at one thread over its median at `threads`.
+    scaling: f64,
+    /// The share of the solve at `threads` spent outside the shots' regions: the
+    /// steps on one thread and the setting up of each region.
+    outside_share: f64,
+    /// The share of the regions' thread time at `threads` that no worker worked.
+    idle_share: f64,
+    /// The regions' work at `threads` over their work at one thread: how much slower
+    /// the same work ran.
+    work_ratio: f64,
+    /// The host kernel's seconds at `threads` over at one thread, in the same rounds.
+    host_kernel_ratio: f64,
+    /// What the solve would scale by were the regions' work as fast at `threads` as
+    /// at one thread, their idle share and the time outside them unchanged.
+    scaling_at_one_thread_speed: f64,
+}
+
+impl ScalingRow {
+    /// The row of `one` (one thread) and `these`, with the host kernel's rows at one
+    /// thread and at `these` threads; `None` where the shots ran in no region.
+    fn new(one: &StepsRow, these: &StepsRow, kernel: (&KernelRow, &KernelRow)) -> Option<ScalingRow> {
+        let (a, b) = (&one.steps, &these.steps);
+        if a.region_work_seconds <= 0.0 || b.region_seconds <= 0.0 {
+            return None;
+        }
+        let n = these.threads as f64;
+        let idle_share = 1.0 - b.region_work_seconds / (n * b.region_seconds);
+        let outside = these.solve_seconds - b.region_seconds;
+        let at_one_speed = outside + a.region_work_seconds / (n * (1.0 - idle_share));
+        Some(ScalingRow {
+            backend: these.backend,
+            threads: these.threads,
+            scaling: one.solve_seconds / these.solve_seconds,
+            outside_share: outside / these.solve_seconds,
+            idle_share,
+            work_ratio: b.region_work_seconds / a.region_work_seconds,
+            host_kernel_ratio: kernel.1.seconds / kernel.0.seconds,
+            scaling_at_one_thread_speed: one.solve_seconds / at_one_speed,
+        })
     }
 }
 
@@ -232,6 +328,10 @@ struct BenchReport {
     builds: Vec<BuildRow>,
     /// The first pass's shots by step, per backend and thread count ([`StepsRow`]).
     first_pass_steps: Vec<StepsRow>,
+    /// The register-only host kernel per thread count, timed in every round ([`KernelRow`]).
+    host_kernel: Vec<KernelRow>,
+    /// How each backend's first-pass scaling splits ([`ScalingRow`]; small scenes).
+    first_pass_scaling_split: Vec<ScalingRow>,
     /// The first backend's scaling to the most threads, per pass ([`Row::scaling`]).
     first_pass_scaling: f64,
     view_pass_scaling: f64,
@@ -596,7 +696,11 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     // the best of each column, the scaling the median of the rounds' ratios.
     let mut timings = vec![vec![[const { Vec::new() }; 3]; pools.len()]; casters.len()];
     let mut steps = vec![vec![Vec::new(); pools.len()]; casters.len()];
+    let mut kernel: Vec<Vec<f64>> = vec![Vec::new(); pools.len()];
     for round in 1..=repeat {
+        for (pool, kernel) in pools.iter().zip(&mut kernel) {
+            kernel.push(pool.install(time_host_kernel));
+        }
         for ((timed, timings), steps) in casters.iter().zip(&mut timings).zip(&mut steps) {
             let caster: &dyn espelho_raycast::RayCaster = timed.own.as_deref().unwrap_or(caster);
             for ((pool, timings), steps) in pools.iter().zip(timings.iter_mut()).zip(steps.iter_mut()) {
@@ -634,6 +738,26 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
             thread_counts.iter().zip(steps).map(|(&threads, runs)| StepsRow::new(timed.backend.name(), threads, runs))
         })
         .collect();
+    let host_kernel: Vec<KernelRow> = kernel
+        .iter()
+        .zip(&thread_counts)
+        .map(|(rounds, &threads)| KernelRow {
+            threads,
+            seconds: median(rounds.iter().copied()),
+            scaling: median(kernel[0].iter().zip(rounds).map(|(one, these)| threads as f64 * one / these)),
+        })
+        .collect();
+    let first_pass_scaling_split: Vec<ScalingRow> = if thread_counts.len() > 1 {
+        first_pass_steps
+            .chunks(thread_counts.len())
+            .filter_map(|rows| {
+                let kernel = (&host_kernel[0], host_kernel.last().expect("a kernel row"));
+                ScalingRow::new(&rows[0], rows.last().expect("a steps row"), kernel)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let builds: Vec<BuildRow> = casters
         .iter()
         .map(|timed| BuildRow {
@@ -656,6 +780,8 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         shots: solution.stats.shots,
         view: format!("{}x{} at {} spp", view.width, view.height, view.spp),
         first_pass_steps,
+        host_kernel,
+        first_pass_scaling_split,
         first_pass_scaling: scaling(FIRST_PASS),
         view_pass_scaling: scaling(VIEW_PASS),
         path_tracer_scaling: scaling(PATH_TRACER),
@@ -731,13 +857,13 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
         "first pass by step, ms, medians over {repeat} rounds (the shot runs on every thread; the rest does not):"
     );
     println!();
-    println!("| backend | threads | solve | gather | shooter | shot | keep | mirrors | rest |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| backend | threads | solve | gather | shooter | shot | keep | mirrors | rest | shot in regions | their work |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in &report.first_pass_steps {
         let s = &r.steps;
         let steps = s.gather_seconds + s.shooter_seconds + s.shot_seconds + s.keep_seconds + s.mirror_seconds;
         println!(
-            "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
             r.backend,
             r.threads,
             1e3 * r.solve_seconds,
@@ -746,8 +872,48 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
             1e3 * s.shot_seconds,
             1e3 * s.keep_seconds,
             1e3 * s.mirror_seconds,
-            1e3 * (r.solve_seconds - steps).max(0.0)
+            1e3 * (r.solve_seconds - steps).max(0.0),
+            1e3 * s.region_seconds,
+            1e3 * s.region_work_seconds
         );
+    }
+    if let (Some(one), Some(most)) = (report.host_kernel.first(), report.host_kernel.last()) {
+        if most.threads > 1 {
+            println!();
+            println!(
+                "host: a register-only kernel (no memory, no synchronisation) took {:.1} ms at 1 thread and {:.1} ms \
+                 on each of {} at once: {:.2}x (median of the rounds' pairs)",
+                1e3 * one.seconds,
+                1e3 * most.seconds,
+                most.threads,
+                most.scaling
+            );
+        }
+    }
+    if !report.first_pass_scaling_split.is_empty() {
+        println!();
+        println!(
+            "first pass scaling by where it goes, from the medians above (the shots' regions: see docs/usage.md):"
+        );
+        println!();
+        println!(
+            "| backend | threads | scaling | outside the regions | regions idle | regions' work over 1 thread's \
+             | host kernel over 1 thread's | at 1 thread's speed |"
+        );
+        println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+        for r in &report.first_pass_scaling_split {
+            println!(
+                "| {} | {} | {:.2}x | {:.1}% | {:.1}% | {:.3} | {:.3} | {:.2}x |",
+                r.backend,
+                r.threads,
+                r.scaling,
+                100.0 * r.outside_share,
+                100.0 * r.idle_share,
+                r.work_ratio,
+                r.host_kernel_ratio,
+                r.scaling_at_one_thread_speed
+            );
+        }
     }
     if !report.modes.is_empty() {
         println!();

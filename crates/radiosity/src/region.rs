@@ -15,6 +15,7 @@
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock, PoisonError};
+use std::time::Instant;
 
 thread_local! {
     /// The region this thread is working in (the address of its state), zero when
@@ -34,6 +35,9 @@ thread_local! {
 /// wait there would be a sleep on a lock and a wake-up, on every shot (the
 /// measurements are in docs/performance.md, 2026-12-24, late).
 ///
+/// Also returns how long the region took and how long its workers worked in it
+/// ([`RegionTime`]), for reading its scaling.
+///
 /// Which worker runs which index is not fixed, and the workers' folds are folded
 /// together in no fixed order: `fold` must be commutative and associative exactly
 /// (counts, not floating-point sums), and `first` and `second` must compute the same
@@ -47,17 +51,20 @@ pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
     second: impl Fn(usize, &S) -> R + Sync,
     identity: impl Fn() -> R + Sync,
     fold: impl Fn(R, R) -> R + Sync,
-) -> (S, R) {
+) -> (S, R, RegionTime) {
+    let started = Instant::now();
     let firsts = Ends::new(count);
     let seconds = Ends::new(count);
     let finished = AtomicUsize::new(0);
     let parts: Vec<OnceLock<P>> = (0..count).map(|_| OnceLock::new()).collect();
-    let total: Mutex<Option<R>> = Mutex::new(None);
+    // The workers' folded results, and the seconds they worked.
+    let total: Mutex<(Option<R>, f64)> = Mutex::new((None, 0.0));
     let work = |front: bool| -> Option<S> {
         let id = &firsts as *const Ends as usize;
         if CURRENT.get() == id {
             return None;
         }
+        let entered = Instant::now();
         let _inside = Inside(CURRENT.replace(id));
         while let Some(i) = firsts.take(front) {
             let _finished = Finished(&finished);
@@ -66,6 +73,7 @@ pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
         }
         // The barrier. Its waits are short (the other worker's last index), so spin
         // a while before yielding the CPU.
+        let barrier = Instant::now();
         let mut spins = 0u32;
         while finished.load(Ordering::Acquire) < count {
             if spins < 1 << 10 {
@@ -77,17 +85,20 @@ pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
         }
         // Past the barrier every part is set, unless a `first` panicked: then the
         // region ends with that panic, and this worker takes no second index.
+        let waited = barrier.elapsed();
         let parts = parts.iter().map(|p| p.get().copied()).collect::<Option<Vec<P>>>()?;
         let shared = between(&parts);
         let mut mine = identity();
         while let Some(i) = seconds.take(front) {
             mine = fold(mine, second(i, &shared));
         }
+        let worked = (entered.elapsed() - waited).as_secs_f64();
         let mut total = total.lock().unwrap_or_else(PoisonError::into_inner);
-        *total = Some(match total.take() {
+        total.0 = Some(match total.0.take() {
             Some(theirs) => fold(theirs, mine),
             None => mine,
         });
+        total.1 += worked;
         Some(shared)
     };
     let work = &work;
@@ -101,8 +112,22 @@ pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
     });
     // The leading thread always passes the barrier and folds its results.
     let shared = shared.expect("the leading thread ran `between`");
-    let total = total.into_inner().unwrap_or_else(PoisonError::into_inner).expect("the leading thread folded");
-    (shared, total)
+    let (total, busy_seconds) = total.into_inner().unwrap_or_else(PoisonError::into_inner);
+    let total = total.expect("the leading thread folded");
+    let time = RegionTime { wall_seconds: started.elapsed().as_secs_f64(), busy_seconds };
+    (shared, total, time)
+}
+
+/// How long one region of [`two_phases`] took, and how long its workers worked in
+/// it: from taking their first index to folding their last result, less their wait
+/// at the barrier. What the workers did not work of the pool's threads times
+/// `wall_seconds` is idle: starting late, waiting at the barrier, and waiting at
+/// the end for the last worker to finish.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct RegionTime {
+    pub(crate) wall_seconds: f64,
+    /// Summed over the workers.
+    pub(crate) busy_seconds: f64,
 }
 
 /// Restores the thread's [`CURRENT`] region when dropped.
@@ -168,7 +193,7 @@ mod tests {
                 let firsts: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
                 let seconds: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
                 let betweens = AtomicUsize::new(0);
-                let (shared, total) = pool.install(|| {
+                let (shared, total, time) = pool.install(|| {
                     two_phases(
                         count,
                         |i| {
@@ -197,8 +222,38 @@ mod tests {
                 // Each worker that joined the region ran `between` once: at least the leader.
                 let ran = betweens.load(Ordering::SeqCst);
                 assert!((1..=threads).contains(&ran), "{ran} betweens on {threads} threads");
+                // Every first slept 50 µs inside some worker's working time, which
+                // fits within the region's time on every worker.
+                assert!(time.busy_seconds >= count as f64 * 50e-6, "{time:?} for {count} sleeps of 50 µs");
+                assert!(time.busy_seconds <= threads as f64 * time.wall_seconds, "{time:?}");
             }
         }
+    }
+
+    /// A worker's wait at the barrier is not work: with one long first and one
+    /// instant one on two workers, the region's work is the long one's, not twice it.
+    #[test]
+    fn a_wait_at_the_barrier_is_not_counted_as_work() {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let long = std::time::Duration::from_millis(50);
+        let (_, _, time) = pool.install(|| {
+            two_phases(
+                2,
+                |i| {
+                    if i == 0 {
+                        std::thread::sleep(long)
+                    }
+                },
+                |_| (),
+                |_, _| (),
+                || (),
+                |_, _| (),
+            )
+        });
+        assert!(time.wall_seconds >= long.as_secs_f64(), "{time:?}");
+        assert!(time.busy_seconds >= long.as_secs_f64(), "{time:?}");
+        // Counting the other worker's wait would make it at least twice the long first.
+        assert!(time.busy_seconds < 1.6 * long.as_secs_f64(), "{time:?}");
     }
 
     /// The two ends never hand out the same index.
@@ -221,7 +276,7 @@ mod tests {
                 pool.install(|| two_phases(64, |i| assert!(i != 40, "index 40"), |_| (), |_, _| (), || (), |_, _| ()))
             }));
             // The pool still works, and so does a region after the panic on its threads.
-            let (_, n) = pool.install(|| two_phases(8, |_| (), |_| (), |_, _| 1u32, || 0, |a, b| a + b));
+            let (_, n, _) = pool.install(|| two_phases(8, |_| (), |_| (), |_, _| 1u32, || 0, |a, b| a + b));
             send.send((result.is_err(), n)).unwrap();
         });
         let outcome = receive.recv_timeout(std::time::Duration::from_secs(60)).expect("the region ended");

@@ -17,7 +17,7 @@ use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS
 use crate::links::{read_links, LinkEntries, LinkReading, ShotPiece};
 use crate::moments::MAX_NODES;
 use crate::receivers::{Receipts, Receiver};
-use crate::region::two_phases;
+use crate::region::{two_phases, RegionTime};
 use crate::sampling;
 use crate::settings::{Accumulation, SolverSettings};
 use crate::visibility::{self, Batch, Pair, Plan, SampleLegs, VisibilityCounts, VisibilityMode, PILOT};
@@ -682,7 +682,8 @@ struct FusedChunk<'c> {
 const FUSED_MAX_RECEIVERS: usize = 8192;
 
 /// [`unoccluded_grouped`] then [`shoot`]: returns the share scale found (which
-/// replaces `task`'s), the rays cast and their counts; with a `reading`, each
+/// replaces `task`'s), the rays cast and their counts, and the region's time when
+/// it ran in one ([`RegionTime`]); with a `reading`, each
 /// receiver's links into `factors.links` ([`read_links`]'s runs). `grouping` comes
 /// with `receipts`' radiosities. Up to [`FUSED_MAX_RECEIVERS`] the two run in one
 /// parallel region instead of two ([`crate::region`]), and the links of each run
@@ -698,7 +699,7 @@ pub(crate) fn unoccluded_and_shoot(
     task: &ShotTask,
     reading: Option<&LinkReading>,
     receipts: &mut Receipts,
-) -> (f64, u64, VisibilityCounts) {
+) -> (f64, u64, VisibilityCounts, Option<RegionTime>) {
     let ShotFactors { form_factors, sent, nodes, grouped, links } = factors;
     if receivers.len() > FUSED_MAX_RECEIVERS {
         let held = grouping.map(|g| (g, receipts.radiosity.as_slice()));
@@ -711,7 +712,7 @@ pub(crate) fn unoccluded_and_shoot(
             let factors = (form_factors.as_slice(), sent.as_slice(), nodes.as_slice());
             read_links(reading, receivers, factors, &receipts.gains, (LINK_RUN, &|_| true), links);
         }
-        return (share_scale, rays, counts);
+        return (share_scale, rays, counts, None);
     }
     let count = receivers.len().div_ceil(CHUNK_RECEIVERS);
     let node_chunks = node_runs(nodes, CHUNK_RECEIVERS, count);
@@ -778,8 +779,8 @@ pub(crate) fn unoccluded_and_shoot(
         cast
     };
     let identity = || (0, VisibilityCounts::default());
-    let (share_scale, (rays, counts)) = two_phases(chunks.len(), factors, scale, shot, identity, add_casts);
-    (share_scale, rays, counts)
+    let (share_scale, (rays, counts), time) = two_phases(chunks.len(), factors, scale, shot, identity, add_casts);
+    (share_scale, rays, counts, Some(time))
 }
 
 /// Receivers per run of a shot's links, read after the shot ([`read_links`]) or,

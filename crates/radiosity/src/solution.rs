@@ -68,6 +68,26 @@ pub struct ShotPhases {
     pub keep_seconds: f64,
     /// Mirror transport (its paths and deposits); zero where there is none.
     pub mirror_seconds: f64,
+    /// Of `shot_seconds`, the shots that ran in one parallel region (every shot to
+    /// at most 8192 receivers, so every shot of a small scene): the regions' time.
+    /// Zero where shots run in two regions, as they do on large meshes and across
+    /// ranks.
+    pub region_seconds: f64,
+    /// The thread-seconds the regions' workers worked in them, summed over workers:
+    /// taking and doing the shot's tasks, not waiting for each other. At one thread
+    /// it is about `region_seconds`; at more, `region_work_seconds / (threads ×
+    /// region_seconds)` is the share of the region's thread time worked, and its
+    /// ratio to the one-thread figure is how much slower the same work ran on more
+    /// threads.
+    pub region_work_seconds: f64,
+}
+
+impl ShotPhases {
+    /// Counts one shot's region.
+    pub(crate) fn add_region(&mut self, region: &crate::region::RegionTime) {
+        self.region_seconds += region.wall_seconds;
+        self.region_work_seconds += region.busy_seconds;
+    }
 }
 
 /// What the first pass's stochastic shots did (docs/method.md, "Stochastic tail").

@@ -409,7 +409,7 @@ impl<'a> Solver<'a> {
                     nodes,
                 });
                 let timer = Instant::now();
-                let (share_scale, rays, counts) = if ranks.size() == 1 {
+                let (share_scale, rays, counts, region) = if ranks.size() == 1 {
                     unoccluded_and_shoot(
                         &receivers.list,
                         &mut factors,
@@ -432,9 +432,12 @@ impl<'a> Solver<'a> {
                         let shot = (form_factors.as_slice(), sent.as_slice(), nodes.as_slice());
                         read_links(reading, &receivers.list, shot, &receipts.gains, (LINK_RUN, &owned), links);
                     }
-                    (share_scale, rays, counts)
+                    (share_scale, rays, counts, None)
                 };
                 stats.phases.shot_seconds += timer.elapsed().as_secs_f64();
+                if let Some(region) = region {
+                    stats.phases.add_region(&region);
+                }
                 let task = ShotTask { share_scale, ..task };
                 stats.visibility_rays += rays;
                 stats.visibility.add(&counts);
