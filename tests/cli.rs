@@ -712,6 +712,20 @@ fn bench_times_the_rays_render_casts_and_reports_them() {
     for backend in backends() {
         assert!(text.contains(&format!(" {backend} |")), "{backend} missing from the tables: {text}");
     }
+    // The host kernel's scaling beside the machine, and the first pass's split, a row
+    // per backend, where the bench ran on more threads than one.
+    if thread_counts.len() > 1 {
+        let host = format!("{:.2}×", kernel.last().unwrap()["scaling"].as_f64().unwrap());
+        assert!(text.contains(&host), "the host kernel's {host} missing: {text}");
+        for row in split {
+            let (backend, threads) = (row["backend"].as_str().unwrap(), row["threads"].as_u64().unwrap());
+            let scaling = row["scaling"].as_f64().unwrap();
+            let at = row["scaling_at_one_thread_speed"].as_f64().unwrap();
+            let line =
+                text.lines().find(|l| l.starts_with(&format!("| bench | {backend} | {threads} | {scaling:.2}× |")));
+            assert!(line.is_some_and(|l| l.ends_with(&format!(" {at:.2}× |"))), "{backend}'s split: {text}");
+        }
+    }
     for svg in ["traversal-visibility.svg", "traversal-closest.svg", "traversal-bounces.svg", "traversal-build.svg"] {
         assert!(std::fs::read_to_string(plots.join(svg)).unwrap().contains("<svg"), "{svg}");
     }

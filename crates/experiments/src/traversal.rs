@@ -50,6 +50,12 @@ struct Run {
     rows: BTreeMap<(String, String, u64), Value>,
     /// backend → (seconds, bytes).
     builds: BTreeMap<String, (f64, f64)>,
+    /// The host kernel's scaling to the most threads (`host_kernel`; none in older
+    /// benches, or at one thread).
+    host_scaling: Option<f64>,
+    /// How each backend's first-pass scaling splits (`first_pass_scaling_split`;
+    /// small scenes, and none in older benches).
+    split: Vec<Value>,
 }
 
 fn read(path: &Path) -> Result<Run, String> {
@@ -69,12 +75,20 @@ fn read(path: &Path) -> Result<Run, String> {
     for b in v["builds"].as_array().ok_or_else(|| at("expected an array at `builds`"))? {
         builds.insert(string(b, "backend")?, (number(b, "seconds")?, number(b, "memory_bytes")?));
     }
+    let host_scaling = v["host_kernel"]
+        .as_array()
+        .and_then(|rows| rows.last())
+        .filter(|row| row["threads"].as_u64().is_some_and(|t| t > 1))
+        .and_then(|row| row["scaling"].as_f64());
+    let split = v["first_pass_scaling_split"].as_array().cloned().unwrap_or_default();
     Ok(Run {
         label: path.file_stem().map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into_owned()),
         elements: number(&v, "elements")?,
         machine: string(&v, "machine")?,
         rows,
         builds,
+        host_scaling,
+        split,
     })
 }
 
@@ -153,10 +167,16 @@ fn plot_against_triangles(
 fn tables(runs: &[Run], backends: &[String]) -> String {
     let mut md = String::new();
     let threads = runs.iter().map(most_threads).max().unwrap_or(1);
-    md.push_str("| scene | triangles | machine |\n|---|---:|---|\n");
+    md.push_str(&format!("| scene | triangles | machine | host kernel at {threads} threads |\n|---|---:|---|---:|\n"));
     for run in runs {
-        md.push_str(&format!("| {} | {:.0} | {} |\n", run.label, run.elements, run.machine));
+        let host = run.host_scaling.map_or_else(|| "—".to_string(), |s| format!("{s:.2}×"));
+        md.push_str(&format!("| {} | {:.0} | {} | {host} |\n", run.label, run.elements, run.machine));
     }
+    md.push_str(
+        "\nThe host kernel is a register-only loop of multiply-adds run on every thread at once, timed in \
+         every round beside the passes: its scaling is what the host's cores give together to work that \
+         only computes, 2.00× on two cores that do not slow each other.\n",
+    );
     for (pass, svg, title) in PASSES {
         md.push_str(&format!(
             "\n**{title}**, bare loop at {threads} threads, Mrays/s (in brackets: against `embree`):\n\n![{title}]({svg})\n\n| scene |"
@@ -241,6 +261,33 @@ fn tables(runs: &[Run], backends: &[String]) -> String {
                     100.0 * field(row, "share_in_calls"),
                 ));
             }
+        }
+    }
+    let split: Vec<(&Run, &Value)> = runs.iter().flat_map(|run| run.split.iter().map(move |row| (run, row))).collect();
+    if !split.is_empty() {
+        md.push_str(
+            "\n**The first pass's scaling by where it goes** (scenes whose shots each run in one parallel \
+             region): the solve's scaling from the medians of its steps; the share of the solve outside the \
+             shots' regions (steps on one thread); the share of the regions' thread time no worker worked; \
+             the regions' work over the same work at one thread, and the host kernel's time likewise; and what \
+             the solve would scale by were that work as fast as at one thread.\n\n\
+             | scene | backend | threads | scaling | outside the regions | regions idle | regions' work over 1 thread's \
+             | host kernel over 1 thread's | at 1 thread's speed |\n\
+             |---|---|---:|---:|---:|---:|---:|---:|---:|\n",
+        );
+        for (run, row) in split {
+            md.push_str(&format!(
+                "| {} | {} | {} | {:.2}× | {:.1}% | {:.1}% | {:.3} | {:.3} | {:.2}× |\n",
+                run.label,
+                row["backend"].as_str().unwrap_or("?"),
+                row["threads"].as_u64().unwrap_or(0),
+                field(row, "scaling"),
+                100.0 * field(row, "outside_share"),
+                100.0 * field(row, "idle_share"),
+                field(row, "work_ratio"),
+                field(row, "host_kernel_ratio"),
+                field(row, "scaling_at_one_thread_speed"),
+            ));
         }
     }
     md
