@@ -7,8 +7,9 @@ use rayon::prelude::*;
 use crate::receivers::{mean_vertex_gain, Receivers};
 use crate::settings::Accumulation;
 
-/// Elements per task of [`gather_unshot`].
-const GATHER_BLOCK: usize = 512;
+/// Elements per task of [`Gather::gather_unshot`] (and of the gather a small shot's
+/// region does: [`crate::shoot::unoccluded_and_shoot`]).
+pub(crate) const GATHER_BLOCK: usize = 512;
 
 /// Powers within this relative difference are ties in the choice of a shooter (the
 /// lowest index wins): identical elements differ in area only by rounding, which
@@ -26,9 +27,9 @@ pub(crate) struct Gathered {
     pub(crate) captured: [f64; 3],
 }
 
-/// What one block of [`gather_unshot`] finds.
+/// What one block of [`Gather::gather_unshot`] finds.
 #[derive(Debug, Clone, Copy)]
-struct GatherPart {
+pub(crate) struct GatherPart {
     /// Σ |ΔB| A over the block, summed over channels.
     power: f64,
     /// Power delivered per channel, when overshooting.
@@ -56,22 +57,37 @@ impl Gather<'_> {
     /// whose partial sums are added in order, so the result is the same whatever
     /// the thread count.
     pub(crate) fn gather_unshot(&self, unshot: &mut [[f64; 3]], gains: &[[f64; 3]], ambient: [f64; 3]) -> Gathered {
-        let overshoot = self.overshoot;
         let partial: Vec<GatherPart> = unshot
             .par_chunks_mut(GATHER_BLOCK)
             .enumerate()
-            .map(|(block, chunk)| {
-                let first = block * GATHER_BLOCK;
-                if overshoot {
-                    self.gather_block::<true>(first, chunk, gains)
-                } else {
-                    self.gather_block::<false>(first, chunk, gains)
-                }
-            })
+            .map(|(block, chunk)| self.gather_block(block, chunk, |receivers| mean_vertex_gain(gains, receivers)))
             .collect();
+        self.finish(&partial, unshot, ambient)
+    }
+
+    /// Block `block` of [`Gather::gather_unshot`] (elements from `block ×`
+    /// [`GATHER_BLOCK`], their unshot radiosity `unshot`), each element gaining
+    /// `gain_of` its receivers (the mean of their gains, [`mean_vertex_gain`]).
+    pub(crate) fn gather_block(
+        &self,
+        block: usize,
+        unshot: &mut [[f64; 3]],
+        gain_of: impl Fn([u32; 3]) -> [f64; 3],
+    ) -> GatherPart {
+        let first = block * GATHER_BLOCK;
+        if self.overshoot {
+            self.gather_block_with::<true>(first, unshot, gain_of)
+        } else {
+            self.gather_block_with::<false>(first, unshot, gain_of)
+        }
+    }
+
+    /// The end of [`Gather::gather_unshot`], once every block's `parts` (in block
+    /// order) is in `unshot`: their sums, added in order, and the next shooter.
+    pub(crate) fn finish(&self, parts: &[GatherPart], unshot: &[[f64; 3]], ambient: [f64; 3]) -> Gathered {
         let mut total = 0.0;
         let mut captured = [0.0f64; 3];
-        for part in partial {
+        for part in parts {
             total += part.power;
             for (sum, delivered) in captured.iter_mut().zip(part.captured) {
                 *sum += delivered;
@@ -120,11 +136,11 @@ impl Gather<'_> {
     /// One block of [`Gather::gather_unshot`]: elements `first..first + unshot.len()`.
     /// `OVERSHOOT` is the setting, a constant so that the plain loop does none of
     /// overshooting's work.
-    fn gather_block<const OVERSHOOT: bool>(
+    fn gather_block_with<const OVERSHOOT: bool>(
         &self,
         first: usize,
         unshot: &mut [[f64; 3]],
-        gains: &[[f64; 3]],
+        gain_of: impl Fn([u32; 3]) -> [f64; 3],
     ) -> GatherPart {
         let elements = &self.mesh.elements[first..first + unshot.len()];
         let receivers = &self.receivers.of_element[first..first + unshot.len()];
@@ -135,7 +151,7 @@ impl Gather<'_> {
             let rho = if OVERSHOOT { attributes.diffuse_reflectance(first + k).unwrap_or([0.0; 3]) } else { [0.0; 3] };
             let area = element.area;
             if let Some(receivers) = *receivers {
-                let gain = mean_vertex_gain(gains, receivers);
+                let gain = gain_of(receivers);
                 for c in 0..3 {
                     b[c] = accumulation.store(b[c] + gain[c]);
                     // What arrived, for overshooting's measured capture (only then: it divides).

@@ -179,6 +179,11 @@ impl Receipts {
 /// mean of the linear interpolant over a triangle.
 #[inline]
 pub(crate) fn mean_vertex_gain(gains: &[[f64; 3]], [x, y, z]: [u32; 3]) -> [f64; 3] {
-    let (gx, gy, gz) = (gains[x as usize], gains[y as usize], gains[z as usize]);
+    mean_gain([gains[x as usize], gains[y as usize], gains[z as usize]])
+}
+
+/// The mean of an element's three vertices' gains ([`mean_vertex_gain`]).
+#[inline]
+pub(crate) fn mean_gain([gx, gy, gz]: [[f64; 3]; 3]) -> [f64; 3] {
     [0, 1, 2].map(|c| (gx[c] + gy[c] + gz[c]) / 3.0)
 }

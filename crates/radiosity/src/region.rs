@@ -1,16 +1,18 @@
-//! Two phases of a shot in one parallel region, each worker keeping its own end of
+//! The phases of a shot in one parallel region, each worker keeping its own end of
 //! the work.
 //!
 //! A shot on a small mesh is about a millisecond: its receivers' unoccluded factors,
 //! a sum over all of them (the share scale), then the shot itself. Run as two rayon
 //! regions, every shot pays two forks and joins, and which worker takes which
 //! receivers changes from region to region and shot to shot, so that their data
-//! moves between the cores' caches every time. [`two_phases`] runs both phases in
+//! moves between the cores' caches every time. [`three_phases`] runs both phases in
 //! one region with a barrier between them, and each worker takes work from its own
 //! end of the range: the leading thread from the front, the others from the back.
 //! The same receivers then stay on the same core in both phases and from shot to
-//! shot, but for those near where the two ends meet. docs/performance.md has the
-//! measurements.
+//! shot, but for those near where the two ends meet. A third phase after a second
+//! barrier takes the gather of the shot's gains into the elements' unshot radiosity
+//! (`shoot::FusedGather`), which alone would be a region of its own.
+//! docs/performance.md has the measurements.
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
@@ -26,9 +28,11 @@ thread_local! {
 
 /// Runs `first` on every index of `0..count`, then, once every `first` has returned,
 /// `between` on what they returned (in index order) and `second` on every index
-/// with what `between` returned, on every worker of the current rayon pool in one
-/// parallel region. Returns what `between` returned and the results of `second`
-/// folded by `fold` from `identity()`.
+/// with what `between` returned, then, once every `second` has returned, `third.1`
+/// on every index of `0..third.0`, on every worker of the current rayon pool in one
+/// parallel region. Returns what `between` returned, the results of `second` folded
+/// by `fold` from `identity()`, and the results of `third.1` in index order. With
+/// no third index there is no second barrier.
 ///
 /// Every worker runs `between` itself, on the same parts, instead of one worker
 /// running it while the others wait: it must be a pure function of the parts. A
@@ -40,23 +44,29 @@ thread_local! {
 ///
 /// Which worker runs which index is not fixed, and the workers' folds are folded
 /// together in no fixed order: `fold` must be commutative and associative exactly
-/// (counts, not floating-point sums), and `first` and `second` must compute the same
-/// for an index whichever thread runs it. Neither may wait on another index's work:
-/// the workers wait for each other only at the barrier. A panic in `first` or
-/// `second` reaches the caller once the region ends.
-pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
+/// (counts, not floating-point sums), and each phase must compute the same for an
+/// index whichever thread runs it. No phase may wait on another index's work of the
+/// same phase (a `second` may read what any `first` left, a third what any `second`
+/// left): the workers wait for each other only at the barriers. A panic in any
+/// phase reaches the caller once the region ends.
+pub(crate) fn three_phases<P: Copy + Send + Sync, S: Send, R: Send, T: Send + Sync>(
     count: usize,
     first: impl Fn(usize) -> P + Sync,
     between: impl Fn(&[P]) -> S + Sync,
     second: impl Fn(usize, &S) -> R + Sync,
     identity: impl Fn() -> R + Sync,
     fold: impl Fn(R, R) -> R + Sync,
-) -> (S, R, RegionTime) {
+    third: (usize, impl Fn(usize) -> T + Sync),
+) -> (S, R, Vec<T>, RegionTime) {
     let started = Instant::now();
+    let (then_count, third) = third;
     let firsts = Ends::new(count);
     let seconds = Ends::new(count);
+    let thirds = Ends::new(then_count);
     let finished = AtomicUsize::new(0);
+    let finished_seconds = AtomicUsize::new(0);
     let parts: Vec<OnceLock<P>> = (0..count).map(|_| OnceLock::new()).collect();
+    let results: Vec<OnceLock<T>> = (0..then_count).map(|_| OnceLock::new()).collect();
     // The workers' folded results, and the seconds they worked.
     let total: Mutex<(Option<R>, f64)> = Mutex::new((None, 0.0));
     let work = |front: bool| -> Option<S> {
@@ -71,26 +81,21 @@ pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
             // Each index is taken once: its part is set once.
             let _ = parts[i].set(first(i));
         }
-        // The barrier. Its waits are short (the other worker's last index), so spin
-        // a while before yielding the CPU.
-        let barrier = Instant::now();
-        let mut spins = 0u32;
-        while finished.load(Ordering::Acquire) < count {
-            if spins < 1 << 10 {
-                spins += 1;
-                std::hint::spin_loop();
-            } else {
-                std::thread::yield_now();
-            }
-        }
+        let mut waited = wait_for(&finished, count);
         // Past the barrier every part is set, unless a `first` panicked: then the
         // region ends with that panic, and this worker takes no second index.
-        let waited = barrier.elapsed();
         let parts = parts.iter().map(|p| p.get().copied()).collect::<Option<Vec<P>>>()?;
         let shared = between(&parts);
         let mut mine = identity();
         while let Some(i) = seconds.take(front) {
+            let _finished = Finished(&finished_seconds);
             mine = fold(mine, second(i, &shared));
+        }
+        if then_count > 0 {
+            waited += wait_for(&finished_seconds, count);
+            while let Some(i) = thirds.take(front) {
+                let _ = results[i].set(third(i));
+            }
         }
         let worked = (entered.elapsed() - waited).as_secs_f64();
         let mut total = total.lock().unwrap_or_else(PoisonError::into_inner);
@@ -110,15 +115,34 @@ pub(crate) fn two_phases<P: Copy + Send + Sync, S: Send, R: Send>(
         }
         work(true)
     });
-    // The leading thread always passes the barrier and folds its results.
+    // The leading thread always passes the barriers and folds its results; a panic
+    // in any phase has ended the scope above with it.
     let shared = shared.expect("the leading thread ran `between`");
     let (total, busy_seconds) = total.into_inner().unwrap_or_else(PoisonError::into_inner);
     let total = total.expect("the leading thread folded");
+    let results = results.into_iter().map(|r| r.into_inner().expect("every third index ran")).collect();
     let time = RegionTime { wall_seconds: started.elapsed().as_secs_f64(), busy_seconds };
-    (shared, total, time)
+    (shared, total, results, time)
 }
 
-/// How long one region of [`two_phases`] took, and how long its workers worked in
+/// A barrier: waits until `finished` reaches `count`, and returns how long that took.
+/// Its waits are short (the other workers' last index), so it spins a while before
+/// yielding the CPU.
+fn wait_for(finished: &AtomicUsize, count: usize) -> std::time::Duration {
+    let barrier = Instant::now();
+    let mut spins = 0u32;
+    while finished.load(Ordering::Acquire) < count {
+        if spins < 1 << 10 {
+            spins += 1;
+            std::hint::spin_loop();
+        } else {
+            std::thread::yield_now();
+        }
+    }
+    barrier.elapsed()
+}
+
+/// How long one region of [`three_phases`] took, and how long its workers worked in
 /// it: from taking their first index to folding their last result, less their wait
 /// at the barrier. What the workers did not work of the pool's threads times
 /// `wall_seconds` is idle: starting late, waiting at the barrier, and waiting at
@@ -193,8 +217,8 @@ mod tests {
                 let firsts: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
                 let seconds: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
                 let betweens = AtomicUsize::new(0);
-                let (shared, total, time) = pool.install(|| {
-                    two_phases(
+                let (shared, total, _, time) = pool.install(|| {
+                    three_phases(
                         count,
                         |i| {
                             std::thread::sleep(std::time::Duration::from_micros(50));
@@ -214,6 +238,7 @@ mod tests {
                         },
                         || 0u64,
                         |a, b| a + b,
+                        (0, |_| ()),
                     )
                 });
                 assert_eq!(shared, (true, count), "`between` saw every first done ({threads} threads)");
@@ -230,30 +255,59 @@ mod tests {
         }
     }
 
-    /// A worker's wait at the barrier is not work: with one long first and one
-    /// instant one on two workers, the region's work is the long one's, not twice it.
+    /// A worker's waits at the barriers are not work: with one long index in each of
+    /// the first two phases on two workers, the region's work is the two long ones,
+    /// not twice them (each worker waits at one barrier while the other sleeps).
     #[test]
-    fn a_wait_at_the_barrier_is_not_counted_as_work() {
+    fn a_wait_at_a_barrier_is_not_counted_as_work() {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
         let long = std::time::Duration::from_millis(50);
-        let (_, _, time) = pool.install(|| {
-            two_phases(
-                2,
-                |i| {
-                    if i == 0 {
-                        std::thread::sleep(long)
-                    }
-                },
-                |_| (),
-                |_, _| (),
-                || (),
-                |_, _| (),
-            )
+        let sleep_at = |i: usize, at: usize| {
+            if i == at {
+                std::thread::sleep(long)
+            }
+        };
+        let (_, _, thirds, time) = pool.install(|| {
+            three_phases(2, |i| sleep_at(i, 0), |_| (), |i, _| sleep_at(i, 1), || (), |_, _| (), (1, |j| j + 7))
         });
-        assert!(time.wall_seconds >= long.as_secs_f64(), "{time:?}");
-        assert!(time.busy_seconds >= long.as_secs_f64(), "{time:?}");
-        // Counting the other worker's wait would make it at least twice the long first.
-        assert!(time.busy_seconds < 1.6 * long.as_secs_f64(), "{time:?}");
+        assert_eq!(thirds, [7]);
+        let twice = 2.0 * long.as_secs_f64();
+        assert!(time.wall_seconds >= twice && time.busy_seconds >= twice, "{time:?}");
+        // Counting the waits would make it about four times the long index.
+        assert!(time.busy_seconds < 1.6 * twice, "{time:?}");
+    }
+
+    /// The third phase runs every index once, after every second, and sees what the
+    /// seconds left; its results come back in index order, over pools of one to four.
+    #[test]
+    fn the_third_phase_runs_once_per_index_after_every_second() {
+        for threads in 1..=4 {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let seconds: Vec<AtomicUsize> = (0..40).map(|_| AtomicUsize::new(0)).collect();
+            let thirds: Vec<AtomicUsize> = (0..25).map(|_| AtomicUsize::new(0)).collect();
+            let (_, total, results, _) = pool.install(|| {
+                three_phases(
+                    seconds.len(),
+                    |_| (),
+                    |_| (),
+                    |i, _| {
+                        std::thread::sleep(std::time::Duration::from_micros(20));
+                        seconds[i].store(i + 1, Ordering::Relaxed);
+                        1u64
+                    },
+                    || 0,
+                    |a, b| a + b,
+                    (thirds.len(), |j: usize| {
+                        thirds[j].fetch_add(1, Ordering::Relaxed);
+                        // Every second's store is visible here.
+                        seconds.iter().enumerate().all(|(i, s)| s.load(Ordering::Relaxed) == i + 1).then_some(j)
+                    }),
+                )
+            });
+            assert_eq!(total, 40);
+            assert_eq!(results, (0..25).map(Some).collect::<Vec<_>>(), "{threads} threads");
+            assert!(thirds.iter().all(|n| n.load(Ordering::Relaxed) == 1));
+        }
     }
 
     /// The two ends never hand out the same index.
@@ -273,10 +327,13 @@ mod tests {
         std::thread::spawn(move || {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
             let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                pool.install(|| two_phases(64, |i| assert!(i != 40, "index 40"), |_| (), |_, _| (), || (), |_, _| ()))
+                pool.install(|| {
+                    three_phases(64, |i| assert!(i != 40, "index 40"), |_| (), |_, _| (), || (), |_, _| (), (0, |_| ()))
+                })
             }));
             // The pool still works, and so does a region after the panic on its threads.
-            let (_, n, _) = pool.install(|| two_phases(8, |_| (), |_| (), |_, _| 1u32, || 0, |a, b| a + b));
+            let (_, n, _, _) =
+                pool.install(|| three_phases(8, |_| (), |_| (), |_, _| 1u32, || 0, |a, b| a + b, (0, |_| ())));
             send.send((result.is_err(), n)).unwrap();
         });
         let outcome = receive.recv_timeout(std::time::Duration::from_secs(60)).expect("the region ended");

@@ -9,15 +9,16 @@ use espelho_raycast::{Ray, RayCaster};
 use espelho_scene::Mesh;
 use glam::DVec3;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Mutex, OnceLock, PoisonError};
 
 use crate::form_factor::{vertex_gain, Shooter, Triangle};
+use crate::gather::{Gather, GatherPart, GATHER_BLOCK};
 use crate::groups::{FarShooter, GroupShot, Groups, GROUP_PROBES, GROUP_RECEIVERS};
 use crate::links::{read_links, LinkEntries, LinkReading, ShotPiece};
 use crate::moments::MAX_NODES;
-use crate::receivers::{Receipts, Receiver};
-use crate::region::{two_phases, RegionTime};
+use crate::receivers::{mean_gain, Receipts, Receiver};
+use crate::region::{three_phases, RegionTime};
 use crate::sampling;
 use crate::settings::{Accumulation, SolverSettings};
 use crate::visibility::{self, Batch, Pair, Plan, SampleLegs, VisibilityCounts, VisibilityMode, PILOT};
@@ -681,13 +682,13 @@ struct FusedChunk<'c> {
 /// 244 441 receivers: docs/performance.md).
 const FUSED_MAX_RECEIVERS: usize = 8192;
 
-/// [`unoccluded_grouped`] then [`shoot`]: returns the share scale found (which
-/// replaces `task`'s), the rays cast and their counts, and the region's time when
-/// it ran in one ([`RegionTime`]); with a `reading`, each
+/// [`unoccluded_grouped`] then [`shoot`] ([`ShotDone`]); with a `reading`, each
 /// receiver's links into `factors.links` ([`read_links`]'s runs). `grouping` comes
 /// with `receipts`' radiosities. Up to [`FUSED_MAX_RECEIVERS`] the two run in one
-/// parallel region instead of two ([`crate::region`]), and the links of each run
-/// of [`LINK_RUN`] receivers are read as soon as the run's last chunk is shot.
+/// parallel region instead of two ([`crate::region`]), the links of each run of
+/// [`LINK_RUN`] receivers are read as soon as the run's last chunk is shot, and
+/// with a `then_gather` the region goes on to add the shot's gains to the elements'
+/// unshot radiosity ([`FusedGather`]).
 ///
 /// The result is the same bit for bit either way, whatever the thread count: each
 /// chunk's outcome is its own, the share scale is summed over chunks in order, and
@@ -699,7 +700,8 @@ pub(crate) fn unoccluded_and_shoot(
     task: &ShotTask,
     reading: Option<&LinkReading>,
     receipts: &mut Receipts,
-) -> (f64, u64, VisibilityCounts, Option<RegionTime>) {
+    then_gather: Option<FusedGather>,
+) -> ShotDone {
     let ShotFactors { form_factors, sent, nodes, grouped, links } = factors;
     if receivers.len() > FUSED_MAX_RECEIVERS {
         let held = grouping.map(|g| (g, receipts.radiosity.as_slice()));
@@ -712,9 +714,18 @@ pub(crate) fn unoccluded_and_shoot(
             let factors = (form_factors.as_slice(), sent.as_slice(), nodes.as_slice());
             read_links(reading, receivers, factors, &receipts.gains, (LINK_RUN, &|_| true), links);
         }
-        return (share_scale, rays, counts, None);
+        return ShotDone { share_scale, rays, counts, region: None, gathered: None };
     }
     let count = receivers.len().div_ceil(CHUNK_RECEIVERS);
+    // With a gather, the elements' unshot radiosity in its blocks, gathered once
+    // every gain is in (a third phase), and where the chunks publish their gains.
+    let (gather, blocks) = match then_gather {
+        Some(FusedGather { gather, unshot, published }) => {
+            let blocks: Vec<Mutex<&mut [[f64; 3]]>> = unshot.chunks_mut(GATHER_BLOCK).map(Mutex::new).collect();
+            (Some((gather, published)), blocks)
+        }
+        None => (None, Vec::new()),
+    };
     let node_chunks = node_runs(nodes, CHUNK_RECEIVERS, count);
     // With a reading, the links in runs of LINK_RUN receivers, each read by the worker
     // that shoots the run's last chunk: a run's allocations once, not per chunk.
@@ -756,7 +767,11 @@ pub(crate) fn unoccluded_and_shoot(
             let mut chunk = lock(i);
             let c = &mut *chunk;
             let task = ShotTask { share_scale, ..*task };
-            shoot_task(&task, c.receivers, c.form_factors, c.sent, *c.how, c.gains, c.radiosity)
+            let cast = shoot_task(&task, c.receivers, c.form_factors, c.sent, *c.how, c.gains, c.radiosity);
+            if let Some((_, published)) = gather {
+                publish(published, i * CHUNK_RECEIVERS, c.gains);
+            }
+            cast
         };
         // The last of a run's chunks to be shot reads the run's links: the others are
         // done, so their locks are free.
@@ -779,8 +794,65 @@ pub(crate) fn unoccluded_and_shoot(
         cast
     };
     let identity = || (0, VisibilityCounts::default());
-    let (share_scale, (rays, counts), time) = two_phases(chunks.len(), factors, scale, shot, identity, add_casts);
-    (share_scale, rays, counts, Some(time))
+    let gather_block = |j: usize| {
+        let (gather, published) = gather.expect("blocks only with a gather");
+        let mut block = blocks[j].lock().unwrap_or_else(PoisonError::into_inner);
+        gather.gather_block(j, &mut block, |[x, y, z]| mean_gain([x, y, z].map(|r| published_gain(published, r))))
+    };
+    let third = (blocks.len(), gather_block);
+    let (share_scale, (rays, counts), parts, time) =
+        three_phases(chunks.len(), factors, scale, shot, identity, add_casts, third);
+    let gathered = gather.is_some().then_some(parts);
+    ShotDone { share_scale, rays, counts, region: Some(time), gathered }
+}
+
+/// What [`unoccluded_and_shoot`] did: the share scale found (which replaces the
+/// task's), the rays cast and their counts, the region's time when the shot ran in
+/// one, and the gather's blocks when the region did the gather.
+#[derive(Debug)]
+pub(crate) struct ShotDone {
+    pub(crate) share_scale: f64,
+    pub(crate) rays: u64,
+    pub(crate) counts: VisibilityCounts,
+    pub(crate) region: Option<RegionTime>,
+    /// The gather's blocks ([`Gather::gather_block`], in order), for
+    /// [`Gather::finish`].
+    pub(crate) gathered: Option<Vec<GatherPart>>,
+}
+
+/// The gather a small shot's region does once its gains are in, where nothing else
+/// changes them before the next gather (no mirror transport): every element's
+/// unshot radiosity gains its vertices' mean gain, block by block as
+/// [`Gather::gather_unshot`] does, and the next gather is only
+/// [`Gather::finish`]. The gains are read from `published`, where each chunk of the
+/// shot copies its own as it is shot: the chunks hold theirs behind their locks.
+#[derive(Debug)]
+pub(crate) struct FusedGather<'a> {
+    pub(crate) gather: &'a Gather<'a>,
+    pub(crate) unshot: &'a mut [[f64; 3]],
+    /// Three words per receiver, the bits of its gain's channels ([`gain_room`]).
+    pub(crate) published: &'a [AtomicU64],
+}
+
+/// Copies the gains of receivers `first..first + gains.len()` into `published`.
+fn publish(published: &[AtomicU64], first: usize, gains: &[[f64; 3]]) {
+    for (r, gain) in gains.iter().enumerate() {
+        for (c, &g) in gain.iter().enumerate() {
+            // The region's barrier orders these before any read of them.
+            published[3 * (first + r) + c].store(g.to_bits(), Ordering::Relaxed);
+        }
+    }
+}
+
+/// Room to publish `receivers` receivers' gains ([`FusedGather::published`]).
+pub(crate) fn gain_room(receivers: usize) -> Vec<AtomicU64> {
+    (0..3 * receivers).map(|_| AtomicU64::new(0)).collect()
+}
+
+/// Receiver `r`'s gain, as published.
+fn published_gain(published: &[AtomicU64], r: u32) -> [f64; 3] {
+    let r = 3 * r as usize;
+    [0, 1, 2].map(|c| f64::from_bits(published[r + c].load(Ordering::Relaxed)))
 }
 
 /// Receivers per run of a shot's links, read after the shot ([`read_links`]) or,

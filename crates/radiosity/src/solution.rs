@@ -57,6 +57,8 @@ pub struct SolverStats {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct ShotPhases {
     /// Adding the last gains to the elements' unshot radiosity and choosing the shooter.
+    /// Where a small shot's region adds the gains itself (no mirror transport, no
+    /// snapshots), that part is in `shot_seconds`, and this is the sums and the choice.
     pub gather_seconds: f64,
     /// The shooter's geometry and sample points (`ShotSamples`).
     pub shooter_seconds: f64,

@@ -12,7 +12,7 @@ use crate::ambient::{with_ambient, Ambient};
 use crate::awake;
 use crate::dealt::{shoot_dealt, unoccluded_dealt};
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
-use crate::gather::{patch_power, patch_unshot, Gather};
+use crate::gather::{patch_power, patch_unshot, Gather, GatherPart};
 use crate::groups::Groups;
 use crate::links::{read_links, Link, LinkReading, Links};
 use crate::mirrors::{self, MirrorContext, MirrorShot, MirrorTransport};
@@ -20,7 +20,9 @@ use crate::overshoot::{overshoot_radiosity, OVERSHOOT_MAX_FACTOR};
 use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
-use crate::shoot::{unoccluded_and_shoot, Grouping, ShotFactors, ShotSamples, ShotTask, LINK_RUN};
+use crate::shoot::{
+    gain_room, unoccluded_and_shoot, FusedGather, Grouping, ShotDone, ShotFactors, ShotSamples, ShotTask, LINK_RUN,
+};
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 use crate::stochastic;
 use crate::visibility::VisibilityMode;
@@ -261,9 +263,19 @@ impl<'a> Solver<'a> {
                 mesh.patches.elements_of(p).iter().any(emits)
             })
             .collect();
+        // A small shot's region adds its gains to the elements' unshot radiosity
+        // itself where nothing changes them after it (no mirror transport) and no
+        // snapshot reads the unshot radiosity before the gather: the gather is then
+        // its blocks' sums and the choice of the next shooter (shoot::FusedGather).
+        let fuse_gather = self.mirrors.is_none() && snapshot_at.is_empty() && ranks.size() == 1;
+        let published = if fuse_gather { gain_room(receivers.list.len()) } else { Vec::new() };
+        let mut gathered_in_shot: Option<Vec<GatherPart>> = None;
         let (residual, stop) = loop {
             let timer = Instant::now();
-            let gathered = gather.gather_unshot(unshot, &receipts.gains, *ambient);
+            let gathered = match gathered_in_shot.take() {
+                Some(parts) => gather.finish(&parts, unshot, *ambient),
+                None => gather.gather_unshot(unshot, &receipts.gains, *ambient),
+            };
             stats.phases.gather_seconds += timer.elapsed().as_secs_f64();
             let best = gathered.best;
             for (total, part) in capture.0.iter_mut().zip(gathered.captured) {
@@ -409,7 +421,9 @@ impl<'a> Solver<'a> {
                     nodes,
                 });
                 let timer = Instant::now();
-                let (share_scale, rays, counts, region) = if ranks.size() == 1 {
+                let done = if ranks.size() == 1 {
+                    let then_gather =
+                        fuse_gather.then(|| FusedGather { gather: &gather, unshot, published: &published });
                     unoccluded_and_shoot(
                         &receivers.list,
                         &mut factors,
@@ -417,6 +431,7 @@ impl<'a> Solver<'a> {
                         &task,
                         reading.as_ref(),
                         &mut receipts,
+                        then_gather,
                     )
                 } else {
                     let held = grouping.as_ref().map(|g| (g, receipts.radiosity.as_slice()));
@@ -432,12 +447,14 @@ impl<'a> Solver<'a> {
                         let shot = (form_factors.as_slice(), sent.as_slice(), nodes.as_slice());
                         read_links(reading, &receivers.list, shot, &receipts.gains, (LINK_RUN, &owned), links);
                     }
-                    (share_scale, rays, counts, None)
+                    ShotDone { share_scale, rays, counts, region: None, gathered: None }
                 };
                 stats.phases.shot_seconds += timer.elapsed().as_secs_f64();
-                if let Some(region) = region {
+                if let Some(region) = done.region {
                     stats.phases.add_region(&region);
                 }
+                let ShotDone { share_scale, rays, counts, gathered, .. } = done;
+                gathered_in_shot = gathered;
                 let task = ShotTask { share_scale, ..task };
                 stats.visibility_rays += rays;
                 stats.visibility.add(&counts);

@@ -91,3 +91,40 @@ fn patches_give_the_same_result_whatever_the_thread_count() {
         }
     });
 }
+
+/// Without mirror transport a small shot's region gathers its gains into the
+/// elements' unshot radiosity itself, a third phase; a solve observed by snapshots
+/// gathers after the shot instead (a snapshot reads the unshot radiosity before the
+/// gather). Both give the same solve bit for bit, overshooting or not, on one
+/// thread and two.
+#[test]
+fn the_gather_in_the_shots_region_is_the_gather_after_it() {
+    let scene = Scene::builtin();
+    let mesh = Mesh::build(&scene, &scene.meshing().mesh_settings(&scene));
+    each_backend(|backend| {
+        let caster = backend.build(&mesh).unwrap();
+        for overshoot in [false, true] {
+            let settings = SolverSettings {
+                max_shots: 120,
+                residual: 0.0,
+                max_seconds: f64::INFINITY,
+                mirrors: MirrorMode::Off,
+                overshoot,
+                ..Default::default()
+            };
+            let solver = Solver::new(&scene, &mesh, settings);
+            for threads in [1, 2] {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                let in_region = pool.install(|| solver.solve(caster.as_ref(), &mut |_, _| {}));
+                let after = pool.install(|| {
+                    solver.solve_observed(caster.as_ref(), &mut |_, _| {}, &[u64::MAX], &mut |_| {})
+                });
+                let what = format!("overshoot {overshoot}, {threads} threads");
+                assert_eq!(in_region.stats.shots, after.stats.shots, "{what}");
+                assert_eq!(in_region.residual, after.residual, "{what}");
+                assert_eq!(in_region.element_unshot, after.element_unshot, "{what}");
+                assert_eq!(in_region.vertex_radiosity, after.vertex_radiosity, "{what}");
+            }
+        }
+    });
+}
