@@ -116,9 +116,8 @@ fn the_gather_in_the_shots_region_is_the_gather_after_it() {
             for threads in [1, 2] {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
                 let in_region = pool.install(|| solver.solve(caster.as_ref(), &mut |_, _| {}));
-                let after = pool.install(|| {
-                    solver.solve_observed(caster.as_ref(), &mut |_, _| {}, &[u64::MAX], &mut |_| {})
-                });
+                let after =
+                    pool.install(|| solver.solve_observed(caster.as_ref(), &mut |_, _| {}, &[u64::MAX], &mut |_| {}));
                 let what = format!("overshoot {overshoot}, {threads} threads");
                 assert_eq!(in_region.stats.shots, after.stats.shots, "{what}");
                 assert_eq!(in_region.residual, after.residual, "{what}");
