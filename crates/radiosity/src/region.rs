@@ -143,10 +143,10 @@ fn wait_for(finished: &AtomicUsize, count: usize) -> std::time::Duration {
 }
 
 /// How long one region of [`three_phases`] took, and how long its workers worked in
-/// it: from taking their first index to folding their last result, less their wait
-/// at the barrier. What the workers did not work of the pool's threads times
-/// `wall_seconds` is idle: starting late, waiting at the barrier, and waiting at
-/// the end for the last worker to finish.
+/// it: from entering the region to folding their results after their last index,
+/// less their waits at the barriers. What the workers did not work of the pool's
+/// threads times `wall_seconds` is idle: starting late, waiting at the barriers,
+/// and waiting at the end for the last worker to finish.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub(crate) struct RegionTime {
     pub(crate) wall_seconds: f64,
