@@ -172,11 +172,13 @@ fn tables(runs: &[Run], backends: &[String]) -> String {
         let host = run.host_scaling.map_or_else(|| "—".to_string(), |s| format!("{s:.2}×"));
         md.push_str(&format!("| {} | {:.0} | {} | {host} |\n", run.label, run.elements, run.machine));
     }
-    md.push_str(
-        "\nThe host kernel is a register-only loop of multiply-adds run on every thread at once, timed in \
+    if runs.iter().any(|run| run.host_scaling.is_some()) {
+        md.push_str(
+            "\nThe host kernel is a register-only loop of multiply-adds run on every thread at once, timed in \
          every round beside the passes: its scaling is what the host's cores give together to work that \
          only computes, 2.00× on two cores that do not slow each other.\n",
-    );
+        );
+    }
     for (pass, svg, title) in PASSES {
         md.push_str(&format!(
             "\n**{title}**, bare loop at {threads} threads, Mrays/s (in brackets: against `embree`):\n\n![{title}]({svg})\n\n| scene |"

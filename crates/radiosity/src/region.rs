@@ -88,7 +88,8 @@ pub(crate) fn three_phases<P: Copy + Send + Sync, S: Send, R: Send, T: Send + Sy
         let shared = between(&parts);
         let mut mine = identity();
         while let Some(i) = seconds.take(front) {
-            let _finished = Finished(&finished_seconds);
+            // Counted only where a third phase waits for them.
+            let _finished = (then_count > 0).then(|| Finished(&finished_seconds));
             mine = fold(mine, second(i, &shared));
         }
         if then_count > 0 {

@@ -680,7 +680,7 @@ struct FusedChunk<'c> {
 /// region. Above it a shot is long enough that its two regions cost nothing
 /// measurable, and they are a few percent faster than the one (the Conference Room,
 /// 244 441 receivers: docs/performance.md).
-const FUSED_MAX_RECEIVERS: usize = 8192;
+pub(crate) const FUSED_MAX_RECEIVERS: usize = 8192;
 
 /// [`unoccluded_grouped`] then [`shoot`] ([`ShotDone`]); with a `reading`, each
 /// receiver's links into `factors.links` ([`read_links`]'s runs). `grouping` comes

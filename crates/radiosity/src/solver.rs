@@ -21,7 +21,8 @@ use crate::receivers::{Receipts, Receivers};
 use crate::refine::ShotLog;
 use crate::settings::SolverSettings;
 use crate::shoot::{
-    gain_room, unoccluded_and_shoot, FusedGather, Grouping, ShotDone, ShotFactors, ShotSamples, ShotTask, LINK_RUN,
+    gain_room, unoccluded_and_shoot, FusedGather, Grouping, ShotDone, ShotFactors, ShotSamples, ShotTask,
+    FUSED_MAX_RECEIVERS, LINK_RUN,
 };
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
 use crate::stochastic;
@@ -267,7 +268,11 @@ impl<'a> Solver<'a> {
         // itself where nothing changes them after it (no mirror transport) and no
         // snapshot reads the unshot radiosity before the gather: the gather is then
         // its blocks' sums and the choice of the next shooter (shoot::FusedGather).
-        let fuse_gather = self.mirrors.is_none() && snapshot_at.is_empty() && ranks.size() == 1;
+        // Larger shots run in two regions and gather after them.
+        let fuse_gather = self.mirrors.is_none()
+            && snapshot_at.is_empty()
+            && ranks.size() == 1
+            && receivers.list.len() <= FUSED_MAX_RECEIVERS;
         let published = if fuse_gather { gain_room(receivers.list.len()) } else { Vec::new() };
         let mut gathered_in_shot: Option<Vec<GatherPart>> = None;
         let (residual, stop) = loop {
