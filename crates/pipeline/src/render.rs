@@ -9,7 +9,7 @@ use std::time::Instant;
 use espelho_cluster::{Ranks, Single};
 use espelho_output::{write_exr, write_json, write_ply, write_png, PlyVertex};
 use espelho_radiosity::refine::{RefinementReport, RefiningRun};
-use espelho_radiosity::{MirrorMode, Solution, Solver, StopReason};
+use espelho_radiosity::{FirstPassMethod, JacobiSolver, MirrorMode, Solution, Solver, StopReason};
 use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path_on, PathScene, PathSettings};
@@ -123,6 +123,10 @@ pub fn solve(
     progress: &Progress,
     ranks: &dyn Ranks,
 ) -> Result<(Solution, Shown, Phase, Option<RefinementReport>), String> {
+    if p.settings.solver.method == FirstPassMethod::Jacobi {
+        let (solution, shown, setup) = solve_jacobi(p, progress);
+        return Ok((solution, shown, setup, None));
+    }
     let t = Instant::now();
     let working = progress.working("setting up");
     let solver = p
@@ -228,6 +232,59 @@ pub fn solve(
         }
     }
     Ok((solution, Shown { full, indirect }, setup, refinement))
+}
+
+/// The first pass by stochastic Jacobi iterations ([`JacobiSolver`]), with progress;
+/// every rank runs the same walks. Its mesh stays as meshed: what it leaves off
+/// (refinement) is listed by [`first_pass_off`].
+fn solve_jacobi(p: &mut Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
+    let t = Instant::now();
+    let solver = p.pool.install(|| JacobiSolver::new(&p.scene, &p.mesh, p.settings.solver)).with_interrupt(&crate::INTERRUPTED);
+    let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
+    progress.stage(&format!(
+        "first pass set up (stochastic Jacobi): {} receivers, {} rays a walk's first iteration, in {:.2}s",
+        solver.receiver_count(),
+        solver.walk_rays(),
+        setup.seconds
+    ));
+    for off in first_pass_off(&p.settings) {
+        progress.stage(&format!("first pass: {off}"));
+    }
+    let spinner = progress.spinner("first pass");
+    let mut on_iteration = |iterations: u64, unshot: f64| {
+        spinner.set_message(format!("{iterations} iterations, walk's unshot {unshot:.2e}"));
+        spinner.tick();
+    };
+    let solution = p.pool.install(|| solver.solve(p.caster.as_ref(), &mut on_iteration));
+    spinner.finish_and_clear();
+    let noise = solution.noise.as_ref().map_or_else(
+        || "no noise estimate (fewer than two walks)".to_string(),
+        |n| format!("{} walks, relative RMS standard error {:.2e}", n.walks, n.relative_rms_standard_error),
+    );
+    progress.stage(&format!(
+        "first pass (stochastic Jacobi): {} iterations, {} rays, {noise}, unshot {:.3e}, stopped by {} in {:.2}s",
+        solution.stats.shots,
+        solution.stats.stochastic.rays,
+        solution.residual,
+        solution.stop.describe(),
+        solution.stats.seconds
+    ));
+    let full = solver.shown_radiance(&solution);
+    let indirect = (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
+    (solution, Shown { full, indirect }, setup)
+}
+
+/// What the first pass leaves off of what the settings ask for, and why (for the
+/// log and `report.json`'s `first_pass.off`).
+pub fn first_pass_off(settings: &RunSettings) -> Vec<String> {
+    let mut off = Vec::new();
+    if settings.solver.method == FirstPassMethod::Jacobi && settings.refine.rounds > 0 {
+        off.push(format!(
+            "refinement ([meshing] refine = {}) is off: the stochastic Jacobi method solves on the mesh as meshed",
+            settings.refine.rounds
+        ));
+    }
+    off
 }
 
 /// The lights of `--direct pixel` (with their mirror images when the first pass
@@ -355,7 +412,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
     let partial_reason = if view_interrupted {
         Some(StopReason::Interrupted)
     } else {
-        (solution.stop != StopReason::Residual).then_some(solution.stop)
+        (!matches!(solution.stop, StopReason::Residual | StopReason::NoiseTarget)).then_some(solution.stop)
     };
     let report = Report {
         scene: &p.scene.source,
@@ -379,6 +436,9 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
             mirrors: &p.mirror_meshing,
         },
         first_pass: ReportFirstPass {
+            method: p.settings.solver.method.name(),
+            off: first_pass_off(&p.settings),
+            noise: solution.noise.clone(),
             shots: solution.stats.shots,
             residual: solution.residual,
             stop_reason: solution.stop,

@@ -76,6 +76,14 @@ pub struct ReportMesh<'a> {
 /// What the first pass did.
 #[derive(Debug, Serialize)]
 pub struct ReportFirstPass {
+    /// `progressive` or `jacobi` (`[solver] method`).
+    pub method: &'static str,
+    /// What the settings ask for that the first pass left off, and why.
+    pub off: Vec<String>,
+    /// The standard error of a Monte Carlo first pass, from its walks' spread
+    /// (`jacobi`, two walks or more); absent otherwise.
+    pub noise: Option<espelho_radiosity::NoiseReport>,
+    /// Shots (`progressive`) or iterations (`jacobi`).
     pub shots: u64,
     pub residual: f64,
     pub stop_reason: StopReason,

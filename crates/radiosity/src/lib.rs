@@ -24,6 +24,7 @@ mod dealt;
 pub mod form_factor;
 pub mod gather;
 pub mod groups;
+mod jacobi;
 mod links;
 pub mod mirrors;
 mod moments;
@@ -39,11 +40,12 @@ mod solver;
 mod stochastic;
 pub mod visibility;
 
+pub use jacobi::JacobiSolver;
 pub use mirrors::{MirrorBalance, MirrorMode};
 pub use receivers::LIMIT_OFFSET;
-pub use settings::{Accumulation, SolverSettings};
+pub use settings::{Accumulation, FirstPassMethod, SolverSettings};
 pub use solution::{
-    LinkCounts, MirrorReport, ShotPhases, Snapshot, Solution, SolverStats, StochasticCounts, StopReason,
+    LinkCounts, MirrorReport, NoiseReport, ShotPhases, Snapshot, Solution, SolverStats, StochasticCounts, StopReason,
 };
 pub use solver::Solver;
 pub use visibility::{VisibilityCounts, VisibilityMode};

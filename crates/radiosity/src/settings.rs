@@ -10,6 +10,15 @@ use crate::visibility::VisibilityMode;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
+    /// How the first pass solves: progressive shooting of one patch at a time (the paper's method), or stochastic Jacobi iterations in which every element shoots at once by rays
+    #[arg(long, value_enum, default_value_t = SolverSettings::default().method)]
+    pub method: FirstPassMethod,
+    /// `jacobi`: stop when the relative RMS standard error of the vertices' radiosity is this small (after two walks)
+    #[arg(long, default_value_t = SolverSettings::default().noise)]
+    pub noise: f64,
+    /// `jacobi`: rays of each walk's first iteration (0: four per diffuse element, at least 65 536)
+    #[arg(long, default_value_t = SolverSettings::default().jacobi_rays)]
+    pub jacobi_rays: u64,
     /// Visibility samples per shooter where its visibility is partial or its share large; a perfect square is best
     #[arg(long, default_value_t = SolverSettings::default().samples)]
     pub samples: u32,
@@ -71,6 +80,9 @@ pub struct SolverSettings {
 impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
+            method: FirstPassMethod::Progressive,
+            noise: 0.01,
+            jacobi_rays: 0,
             samples: 16,
             visibility: VisibilityMode::Adaptive,
             residual: 1e-3,
@@ -101,6 +113,9 @@ impl Settings for SolverSettings {
             return Err(Invalid::new("residual", format!("expected a fraction in [0, 1), found {}", self.residual)));
         }
         positive("max_seconds", self.max_seconds)?;
+        if !(self.noise.is_finite() && self.noise > 0.0) {
+            return Err(Invalid::new("noise", format!("expected a positive fraction, found {}", self.noise)));
+        }
         if !(self.group_tolerance.is_finite() && self.group_tolerance >= 0.0) {
             return Err(Invalid::new(
                 "group_tolerance",
@@ -121,6 +136,29 @@ impl Settings for SolverSettings {
         }
         at_least_one("stochastic_rays", self.stochastic_rays)?;
         at_least_one("mirror_depth", self.mirror_depth)
+    }
+}
+
+/// How the first pass solves (`[solver] method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum FirstPassMethod {
+    /// Progressive refinement \[CCWG88\]: the patch with the most unshot power shoots
+    /// to every receiver, by exact factors and visibility rays ([`crate::Solver`]).
+    #[default]
+    Progressive,
+    /// Stochastic Jacobi iterations \[NFKP94\]: every element shoots at once by rays
+    /// in proportion to its unshot power ([`crate::JacobiSolver`]).
+    Jacobi,
+}
+
+impl FirstPassMethod {
+    /// The method's name in settings and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            FirstPassMethod::Progressive => "progressive",
+            FirstPassMethod::Jacobi => "jacobi",
+        }
     }
 }
 

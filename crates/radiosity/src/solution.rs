@@ -18,6 +18,8 @@ pub enum StopReason {
     TimeBudget,
     /// The caller asked it to stop (Ctrl-C).
     Interrupted,
+    /// The Monte Carlo estimate's standard error reached `[solver] noise` ([`crate::JacobiSolver`]).
+    NoiseTarget,
 }
 
 impl StopReason {
@@ -28,6 +30,7 @@ impl StopReason {
             StopReason::ShotBudget => "the shot budget",
             StopReason::TimeBudget => "the time budget",
             StopReason::Interrupted => "an interrupt",
+            StopReason::NoiseTarget => "the noise target",
         }
     }
 }
@@ -144,6 +147,28 @@ pub struct Solution {
     pub mirrors: Option<MirrorReport>,
     /// The ambient term \[CCWG88\] of what is left unshot, for display ([`crate::Solver::display_radiance`]).
     pub ambient_radiosity: [f64; 3],
+    /// The estimate's noise, where the method is a Monte Carlo one that can read it
+    /// ([`crate::JacobiSolver`], from two independent walks on); `None` otherwise.
+    pub noise: Option<NoiseReport>,
+}
+
+/// The standard error of a Monte Carlo first pass's radiosity, read from the spread
+/// of its independent walks: per vertex, and summarised over the receivers.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NoiseReport {
+    /// Independent walks averaged.
+    pub walks: u64,
+    /// `sqrt(Σ_v A_v |σ_v|² / Σ_v A_v |B_v − E_v|²)` over the receivers, with σ_v the
+    /// standard error of vertex v's mean radiosity, `B_v − E_v` what it reflects
+    /// (emission is exact) and |·| the norm over channels: the relative RMS error
+    /// the noise alone gives the mesh's reflected light.
+    pub relative_rms_standard_error: f64,
+    /// The median and the largest of the receivers' relative standard errors `|σ_v| / |B_v − E_v|`.
+    pub median_relative_standard_error: f64,
+    pub max_relative_standard_error: f64,
+    /// σ_v per vertex and channel, as radiosity (zero on mirrors).
+    #[serde(skip)]
+    pub vertex_standard_error: Vec<[f64; 3]>,
 }
 
 impl Solution {

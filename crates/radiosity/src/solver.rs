@@ -578,6 +578,7 @@ impl<'a> Solver<'a> {
             stats: *stats,
             mirrors,
             ambient_radiosity,
+            noise: None,
         };
         state.radiosity = receipts.radiosity;
         state.direct = receipts.direct;

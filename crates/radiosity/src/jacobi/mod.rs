@@ -1,0 +1,335 @@
+//! Stochastic Jacobi radiosity (`[solver] method = "jacobi"`): all elements shoot at
+//! once, by rays in proportion to their unshot power \[NFKP94; Bekaert 1999, §6.3\],
+//! so that the first pass's cost follows the light, not the number of patches.
+//!
+//! A *walk* is one incremental solution: every element starts with its emission
+//! unshot and shoots it in an iteration ([`walk`]); what the rays leave on the
+//! receivers is shot in the next, until no ray is left to send. Its rays all carry
+//! one power, `φ = Φ_emitted / N` with `N` the walk's first iteration's rays
+//! (`[solver] jacobi_rays`, or from the mesh), and the count of each element's rays
+//! is rounded stochastically, so a walk ends by itself with no truncation and is
+//! unbiased for every vertex's hat-function mean radiosity (the variance reduction
+//! of equal-power rays: Bekaert 1999, §6.3.3).
+//!
+//! Walks are independent (each keyed by its index in the random streams), and the
+//! solution is their mean: an estimate whose standard error is read from the walks'
+//! spread, per vertex, with no assumption about how the noise propagates between
+//! iterations (`Solution::noise`). The solve stops when the area-weighted relative
+//! standard error is below `[solver] noise` (after at least two walks), or at a
+//! budget or an interrupt.
+//!
+//! Stopped before its first walk ends, it returns that walk so far, with the
+//! ambient term \[CCWG88\] of what it has not yet shot added for display, so an
+//! image stopped early is never darker on average by what is still in flight; once
+//! a walk has ended, an unfinished one is dropped and the mean of those that ended is
+//! unbiased.
+//!
+//! What it does not do: it follows mirrors exactly (a ray reflects where it meets
+//! one, whatever `--mirrors` names, except `off`, where mirrors only block), refines
+//! nothing, and runs the same walks on every rank of a job.
+
+mod walk;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use espelho_raycast::RayCaster;
+use espelho_scene::{Mesh, Scene};
+
+use crate::ambient::{with_ambient, Ambient};
+use crate::form_factor::emitted_radiosity;
+use crate::mirrors::MirrorMode;
+use crate::receivers::{mean_vertex_gain, Receivers};
+use crate::settings::SolverSettings;
+use crate::solution::{without_direct, NoiseReport, Solution, SolverStats, StopReason};
+use walk::{IterationCounts, Walk};
+
+/// The fewest rays of a walk's first iteration when `[solver] jacobi_rays` is 0.
+const MIN_WALK_RAYS: u64 = 1 << 16;
+
+/// Rays of a walk's first iteration per diffuse element when `[solver] jacobi_rays` is 0.
+const WALK_RAYS_PER_ELEMENT: u64 = 4;
+
+/// The stochastic Jacobi first pass over one meshed scene.
+#[derive(Debug)]
+pub struct JacobiSolver<'a> {
+    mesh: &'a Mesh,
+    settings: SolverSettings,
+    receivers: Receivers,
+    ambient: Ambient,
+    interrupt: Option<&'a AtomicBool>,
+}
+
+/// One walk: its receivers' radiosity and direct part, what it left unshot per
+/// element (zero once it ended), and whether it ended.
+struct WalkResult {
+    radiosity: Vec<[f64; 3]>,
+    direct: Vec<[f64; 3]>,
+    unshot: Vec<[f64; 3]>,
+    ended: bool,
+}
+
+/// The walks that ended, summed per receiver: Σ B and Σ B² per channel, and Σ of the direct parts.
+struct WalkSums {
+    walks: u64,
+    sum: Vec<[f64; 3]>,
+    squares: Vec<[f64; 3]>,
+    direct: Vec<[f64; 3]>,
+}
+
+/// When the solve must stop: its clock and budgets, and the iterations so far.
+struct Budget<'s> {
+    start: Instant,
+    max_seconds: f64,
+    max_iterations: u64,
+    iterations: u64,
+    interrupt: Option<&'s AtomicBool>,
+}
+
+impl Budget<'_> {
+    /// Why the solve must stop now, if it must.
+    fn exhausted(&self) -> Option<StopReason> {
+        if self.interrupt.is_some_and(|f| f.load(Ordering::Relaxed)) {
+            Some(StopReason::Interrupted)
+        } else if self.start.elapsed().as_secs_f64() >= self.max_seconds {
+            Some(StopReason::TimeBudget)
+        } else if self.iterations >= self.max_iterations {
+            Some(StopReason::ShotBudget)
+        } else {
+            None
+        }
+    }
+}
+
+impl<'a> JacobiSolver<'a> {
+    /// Prepares the solver. Precondition: `mesh` was built from `scene`.
+    pub fn new(scene: &Scene, mesh: &'a Mesh, settings: SolverSettings) -> JacobiSolver<'a> {
+        JacobiSolver { mesh, settings, receivers: Receivers::new(scene, mesh), ambient: Ambient::new(mesh), interrupt: None }
+    }
+
+    /// Stops the solve after the iteration in progress once `flag` is set.
+    pub fn with_interrupt(mut self, flag: &'a AtomicBool) -> JacobiSolver<'a> {
+        self.interrupt = Some(flag);
+        self
+    }
+
+    /// Number of receiving (diffuse) vertices.
+    pub fn receiver_count(&self) -> usize {
+        self.receivers.list.len()
+    }
+
+    /// Rays of a walk's first iteration: `[solver] jacobi_rays`, or
+    /// [`WALK_RAYS_PER_ELEMENT`] per diffuse element and at least [`MIN_WALK_RAYS`].
+    pub fn walk_rays(&self) -> u64 {
+        if self.settings.jacobi_rays > 0 {
+            return self.settings.jacobi_rays;
+        }
+        let diffuse = self.receivers.of_element.iter().filter(|r| r.is_some()).count() as u64;
+        (WALK_RAYS_PER_ELEMENT * diffuse).max(MIN_WALK_RAYS)
+    }
+
+    /// Every element's emitted radiosity, zero on mirrors: what a walk starts with unshot.
+    fn emitted(&self) -> Vec<[f64; 3]> {
+        let attributes = &self.mesh.attributes;
+        (0..self.mesh.elements.len())
+            .map(|e| if attributes.is_mirror(e) { [0.0; 3] } else { emitted_radiosity(attributes.emitted_radiance[e]) })
+            .collect()
+    }
+
+    /// Runs walks until the noise target, a budget or an interrupt (module doc).
+    /// `progress(iterations, unshot fraction of the walk in progress)` is called after every iteration.
+    pub fn solve(&self, caster: &dyn RayCaster, progress: &mut dyn FnMut(u64, f64)) -> Solution {
+        let settings = &self.settings;
+        let mut budget = Budget {
+            start: Instant::now(),
+            max_seconds: settings.max_seconds,
+            max_iterations: settings.max_shots,
+            iterations: 0,
+            interrupt: self.interrupt,
+        };
+        let walk = Walk {
+            mesh: self.mesh,
+            receivers: &self.receivers,
+            caster,
+            mirror_depth: (settings.mirrors != MirrorMode::Off).then_some(settings.mirror_depth),
+            seed: settings.seed,
+        };
+        let emitted = self.emitted();
+        let n = self.receivers.list.len();
+        let mut sums =
+            WalkSums { walks: 0, sum: vec![[0.0; 3]; n], squares: vec![[0.0; 3]; n], direct: vec![[0.0; 3]; n] };
+        let mut stats = SolverStats::default();
+        let (stop, unfinished) = loop {
+            let result = self.run_walk(&walk, &emitted, sums.walks, &mut budget, &mut stats, progress);
+            if !result.ended {
+                break (budget.exhausted().unwrap_or(StopReason::ShotBudget), Some(result));
+            }
+            sums.add(&result);
+            if sums.walks >= 2 && sums.noise(&self.receivers).relative_rms_standard_error <= settings.noise {
+                break (StopReason::NoiseTarget, None);
+            }
+            if let Some(reason) = budget.exhausted() {
+                break (reason, None);
+            }
+        };
+        stats.seconds = budget.start.elapsed().as_secs_f64();
+        self.solution(sums, unfinished, &emitted, stop, stats)
+    }
+
+    /// One walk, `index`, from every element's emission until nothing is left to shoot
+    /// or `budget` is exhausted (then it has not ended).
+    fn run_walk(
+        &self,
+        walk: &Walk,
+        emitted: &[[f64; 3]],
+        index: u64,
+        budget: &mut Budget,
+        stats: &mut SolverStats,
+        progress: &mut dyn FnMut(u64, f64),
+    ) -> WalkResult {
+        let mesh = self.mesh;
+        let power = |unshot: &[[f64; 3]]| -> f64 {
+            unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
+        };
+        let emitted_power = power(emitted);
+        let n = self.receivers.list.len();
+        let mut result = WalkResult {
+            radiosity: self.receivers.list.iter().map(|r| r.emission).collect(),
+            direct: vec![[0.0; 3]; n],
+            unshot: emitted.to_vec(),
+            ended: false,
+        };
+        if emitted_power <= 0.0 {
+            result.ended = true;
+            return result;
+        }
+        let ray_power = emitted_power / self.walk_rays() as f64;
+        let mut gains = vec![[0.0f64; 3]; n];
+        for iteration in 0u64.. {
+            if budget.exhausted().is_some() {
+                return result;
+            }
+            gains.fill([0.0; 3]);
+            let counts = walk.iterate(&result.unshot, ray_power, index << 24 | iteration, &mut gains);
+            add_counts(stats, &counts);
+            budget.iterations += 1;
+            for (b, g) in result.radiosity.iter_mut().zip(&gains) {
+                *b = [0, 1, 2].map(|c| b[c] + g[c]);
+            }
+            if iteration == 0 && self.settings.keep_direct {
+                result.direct.clone_from(&gains);
+            }
+            for (b, at) in result.unshot.iter_mut().zip(&self.receivers.of_element) {
+                *b = at.map_or([0.0; 3], |at| mean_vertex_gain(&gains, at));
+            }
+            progress(budget.iterations, power(&result.unshot) / emitted_power);
+            if counts.rays == 0 {
+                result.ended = true;
+                return result;
+            }
+        }
+        unreachable!("the loop returns")
+    }
+
+    /// The solution from the walks that ended, or from the unfinished one where none did.
+    fn solution(
+        &self,
+        sums: WalkSums,
+        unfinished: Option<WalkResult>,
+        emitted: &[[f64; 3]],
+        stop: StopReason,
+        stats: SolverStats,
+    ) -> Solution {
+        let vertices = self.mesh.positions.len();
+        let to_vertices = |values: &[[f64; 3]]| self.receivers.to_vertices(vertices, values);
+        let (radiosity, direct, unshot, noise) = match unfinished {
+            Some(walk) if sums.walks == 0 => (walk.radiosity, walk.direct, walk.unshot, None),
+            _ => {
+                let k = sums.walks.max(1) as f64;
+                let mean = |v: &[[f64; 3]]| v.iter().map(|b| b.map(|x| x / k)).collect::<Vec<_>>();
+                let noise = (sums.walks >= 2).then(|| sums.noise(&self.receivers));
+                (mean(&sums.sum), mean(&sums.direct), vec![[0.0; 3]; emitted.len()], noise)
+            }
+        };
+        let power = |u: &[[f64; 3]]| -> f64 {
+            u.iter().zip(&self.mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
+        };
+        let emitted_power = power(emitted);
+        Solution {
+            vertex_radiosity: to_vertices(&radiosity),
+            vertex_direct_radiosity: to_vertices(&direct),
+            residual: if emitted_power > 0.0 { power(&unshot) / emitted_power } else { 0.0 },
+            ambient_radiosity: self.ambient.radiosity(self.mesh, &unshot),
+            element_unshot: unshot,
+            stop,
+            stats,
+            mirrors: None,
+            noise: noise.map(|n| NoiseReport { vertex_standard_error: to_vertices(&n.vertex_standard_error), ..n }),
+        }
+    }
+
+    /// Vertex radiance to show: the solution's, with the ambient term of what an
+    /// unfinished walk left unshot (zero once a walk has ended).
+    pub fn shown_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        with_ambient(&self.receivers, solution.vertex_radiance(), solution.ambient_radiosity)
+    }
+
+    /// [`JacobiSolver::shown_radiance`] less the direct part, for `--direct pixel`.
+    pub fn shown_indirect_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        without_direct(&self.shown_radiance(solution), &solution.vertex_direct_radiance())
+    }
+}
+
+/// Adds an iteration's counts to the solve's.
+fn add_counts(stats: &mut SolverStats, counts: &IterationCounts) {
+    stats.shots += 1;
+    stats.visibility_rays += counts.segments;
+    stats.stochastic.rays += counts.rays;
+}
+
+impl WalkSums {
+    fn add(&mut self, walk: &WalkResult) {
+        self.walks += 1;
+        for (((s, q), d), (b, bd)) in
+            self.sum.iter_mut().zip(&mut self.squares).zip(&mut self.direct).zip(walk.radiosity.iter().zip(&walk.direct))
+        {
+            for c in 0..3 {
+                s[c] += b[c];
+                q[c] += b[c] * b[c];
+                d[c] += bd[c];
+            }
+        }
+    }
+
+    /// The mean's standard error per receiver and channel, from the walks' spread,
+    /// and its area-weighted summaries. Precondition: at least two walks.
+    fn noise(&self, receivers: &Receivers) -> NoiseReport {
+        let k = self.walks as f64;
+        let standard_error: Vec<[f64; 3]> = self
+            .sum
+            .iter()
+            .zip(&self.squares)
+            .map(|(s, q)| [0, 1, 2].map(|c| ((q[c] - s[c] * s[c] / k).max(0.0) / (k - 1.0) / k).sqrt()))
+            .collect();
+        let (mut error, mut signal) = (0.0, 0.0);
+        let mut relative: Vec<f64> = Vec::with_capacity(standard_error.len());
+        for ((r, se), s) in receivers.list.iter().zip(&standard_error).zip(&self.sum) {
+            // Emission is exact: the signal is what the vertex reflects.
+            let mean = [0, 1, 2].map(|c| s[c] / k - r.emission[c]);
+            let (e2, m2) = (se.iter().map(|x| x * x).sum::<f64>(), mean.iter().map(|x| x * x).sum::<f64>());
+            error += r.area * e2;
+            signal += r.area * m2;
+            if m2 > 0.0 {
+                relative.push((e2 / m2).sqrt());
+            }
+        }
+        relative.sort_by(f64::total_cmp);
+        NoiseReport {
+            walks: self.walks,
+            relative_rms_standard_error: if signal > 0.0 { (error / signal).sqrt() } else { 0.0 },
+            median_relative_standard_error: relative.get(relative.len() / 2).copied().unwrap_or(0.0),
+            max_relative_standard_error: relative.last().copied().unwrap_or(0.0),
+            vertex_standard_error: standard_error,
+        }
+    }
+}

@@ -1,0 +1,267 @@
+//! One iteration of stochastic Jacobi radiosity with incremental shooting
+//! \[NFKP94\] (Neumann, Feda, Kopp, Purgathofer, "A new stochastic radiosity
+//! method for highly complex scenes", EGWR 1994; Bekaert, *Hierarchical and
+//! stochastic algorithms for radiosity*, 1999, §6.3): every element shoots its
+//! unshot radiosity at once, by rays of one power, each left where it first lands
+//! on a diffuse surface, by way of any mirrors on the way.
+//!
+//! Element `e` holds unshot power `Φ_e = ΔB_e A_e` (summed over channels for the
+//! count). With the pass's ray power `φ`, it sends `x_e = Φ_e / φ` rays on average:
+//! `⌊x_e⌋`, and one more with probability `x_e − ⌊x_e⌋` (stochastic rounding), each
+//! carrying `ΔB_e A_e / x_e` per channel. So every ray carries about the same power,
+//! what an element sends is unbiased for what it holds, and an element holding less
+//! than a ray's worth sends one ray or none: the iteration's cost follows the light,
+//! not the number of elements, and the walk ends by itself when nothing is left,
+//! with no truncation (a light-tracing estimator over the mesh's hat functions).
+//!
+//! Each ray leaves a uniform point of its element in a cosine-distributed direction.
+//! At a mirror's front face it is reflected about the mirror's normal and its power
+//! scaled by ρ_s, up to the mirror depth (then it is lost, and counted); at a diffuse
+//! element's front face its three vertices take it by the hit's barycentric weights,
+//! each as radiosity over the area it stands for, times its reflectance:
+//! `ΔB_v += ρ_v Φ_ray w_v / A_v` (as [`crate::stochastic`]). A back face or the
+//! open sky takes it and it is gone.
+//!
+//! The error it adds is noise only, unbiased for each vertex's hat-function mean of
+//! the irradiance (not its point value): the noise falls as 1/√N in the rays, and the
+//! hat-function mean differs from the point value by the mesh's discretisation error,
+//! which falls with the element size.
+//!
+//! Every ray's stream is keyed by the seed, the iteration's key and the ray's index,
+//! and the gains are added in the rays' order: the same whatever the thread count.
+
+use espelho_raycast::offset::{ray_from, SurfacePoint};
+use espelho_raycast::sampling::{cosine_direction, Sampler};
+use espelho_raycast::{Coherence, Hit, Ray, RayCaster};
+use espelho_scene::Mesh;
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::receivers::Receivers;
+
+/// Rays per task of an iteration.
+const CHUNK: usize = 1024;
+
+/// Most rays of an iteration in flight at once (a ray, its power and what it
+/// found are about 80 bytes).
+const BATCH: usize = 1 << 20;
+
+/// The stream purpose of the rays' origins and directions.
+const RAY_STREAM: u64 = 0x4a41_434f_4249_5259;
+
+/// The stream purpose of each element's stochastic rounding.
+const COUNT_STREAM: u64 = 0x4a41_434f_4249_434e;
+
+/// What one iteration needs of the scene.
+#[derive(Clone, Copy)]
+pub(crate) struct Walk<'a> {
+    pub(crate) mesh: &'a Mesh,
+    pub(crate) receivers: &'a Receivers,
+    pub(crate) caster: &'a dyn RayCaster,
+    /// Most mirror reflections along a ray; `None` where mirrors only block (`--mirrors off`).
+    pub(crate) mirror_depth: Option<u32>,
+    pub(crate) seed: u64,
+}
+
+/// What an iteration cast and lost.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct IterationCounts {
+    /// Rays sent from elements, and segments traced (a reflection traces one more).
+    pub(crate) rays: u64,
+    pub(crate) segments: u64,
+    /// Rays stopped at the mirror depth, with their power still on them.
+    pub(crate) at_depth_cap: u64,
+}
+
+/// Where a ray came to rest on a diffuse element, and what it carried there.
+#[derive(Debug, Clone, Copy)]
+struct Landing {
+    element: u32,
+    u: f32,
+    v: f32,
+    power: [f64; 3],
+}
+
+/// How many rays each element sends at ray power `ray_power` (channels summed):
+/// `⌊x_e⌋`, plus one with probability `x_e − ⌊x_e⌋`, where `x_e = Φ_e / φ`; and
+/// the `x_e` themselves, which set each ray's power. Deterministic in `(seed, key)`.
+fn ray_counts(mesh: &Mesh, unshot: &[[f64; 3]], ray_power: f64, (seed, key): (u64, u64)) -> (Vec<u64>, Vec<f64>) {
+    unshot
+        .iter()
+        .zip(&mesh.elements)
+        .enumerate()
+        .map(|(e, (b, element))| {
+            let x = (b[0] + b[1] + b[2]) * element.area / ray_power;
+            if !(x > 0.0) {
+                return (0, 0.0);
+            }
+            let whole = x.floor();
+            let extra = Sampler::new(seed ^ COUNT_STREAM, key, e as u64).uniform() < x - whole;
+            (whole as u64 + u64::from(extra), x)
+        })
+        .unzip()
+}
+
+impl Walk<'_> {
+    /// Shoots every element's `unshot` radiosity by rays of power `ray_power`
+    /// (module doc), adding each receiver's gain into `gains` (which the caller
+    /// zeroes). `key` names the iteration in the random streams.
+    pub(crate) fn iterate(
+        &self,
+        unshot: &[[f64; 3]],
+        ray_power: f64,
+        key: u64,
+        gains: &mut [[f64; 3]],
+    ) -> IterationCounts {
+        let (counts, expected) = ray_counts(self.mesh, unshot, ray_power, (self.seed, key));
+        // Each element's first ray, and the total.
+        let mut first = Vec::with_capacity(counts.len());
+        let mut n = 0u64;
+        for &count in &counts {
+            first.push(n);
+            n += count;
+        }
+        let mut total = IterationCounts { rays: n, ..IterationCounts::default() };
+        for start in (0..n).step_by(BATCH) {
+            let end = (start + BATCH as u64).min(n);
+            let chunks: Vec<(Vec<Landing>, IterationCounts)> = (start as usize..end as usize)
+                .into_par_iter()
+                .chunks(CHUNK)
+                .map(|indices| {
+                    let rays = indices
+                        .iter()
+                        .map(|&i| {
+                            let i = i as u64;
+                            let e = first.partition_point(|&f| f <= i) - 1;
+                            self.ray(e, unshot[e].map(|b| b * self.mesh.elements[e].area / expected[e]), key, i)
+                        })
+                        .collect();
+                    self.trace(rays)
+                })
+                .collect();
+            for (landings, counts) in chunks {
+                total.segments += counts.segments;
+                total.at_depth_cap += counts.at_depth_cap;
+                self.deposit(&landings, gains);
+            }
+        }
+        total
+    }
+
+    /// Ray `i` of iteration `key`, from a uniform point of element `e`, carrying `power`.
+    fn ray(&self, e: usize, power: [f64; 3], key: u64, i: u64) -> (Ray, [f64; 3]) {
+        let mesh = self.mesh;
+        let mut rng = Sampler::new(self.seed ^ RAY_STREAM, key, i);
+        let [a, b, c] = mesh.corners(&mesh.elements[e]);
+        let (mut u, mut v) = (rng.uniform(), rng.uniform());
+        if u + v > 1.0 {
+            (u, v) = (1.0 - u, 1.0 - v);
+        }
+        let normal = mesh.attributes.normal[e];
+        let point = SurfacePoint { position: a + (b - a) * u + (c - a) * v, normal, scale: mesh.attributes.scale[e] };
+        (ray_from(&point, cosine_direction(normal, &mut rng)), power)
+    }
+
+    /// Follows `rays` to their first diffuse front face, reflecting them off mirrors
+    /// up to the mirror depth: where they came to rest, in the rays' order, those
+    /// that reflected after those that did not.
+    fn trace(&self, mut rays: Vec<(Ray, [f64; 3])>) -> (Vec<Landing>, IterationCounts) {
+        let attributes = &self.mesh.attributes;
+        let mut landings = Vec::with_capacity(rays.len());
+        let mut counts = IterationCounts::default();
+        let mut hits: Vec<Option<Hit>> = Vec::new();
+        let mut reflections = 0u32;
+        while !rays.is_empty() {
+            let segments: Vec<Ray> = rays.iter().map(|(ray, _)| *ray).collect();
+            hits.clear();
+            hits.resize(segments.len(), None);
+            self.caster.closest_hits(&segments, Coherence::Incoherent, &mut hits);
+            counts.segments += segments.len() as u64;
+            let mut next = Vec::new();
+            for (&(ray, power), hit) in rays.iter().zip(&hits) {
+                let Some(hit) = *hit else { continue };
+                let e = hit.element as usize;
+                let normal = attributes.normal[e];
+                let d = ray.direction.as_dvec3();
+                if d.dot(normal) >= 0.0 {
+                    continue; // a back face takes it
+                }
+                let Some(rho) = attributes.mirror_reflectance(e) else {
+                    landings.push(Landing { element: hit.element, u: hit.u, v: hit.v, power });
+                    continue;
+                };
+                match self.mirror_depth {
+                    None => {}
+                    Some(depth) if reflections >= depth => counts.at_depth_cap += 1,
+                    Some(_) => next.push(self.reflected(e, &hit, d, [0, 1, 2].map(|c| power[c] * rho[c]))),
+                }
+            }
+            rays = next;
+            reflections += 1;
+        }
+        (landings, counts)
+    }
+
+    /// The ray that leaves mirror element `e` where `hit` met it, travelling along
+    /// `d` reflected about the mirror's normal, carrying `power`.
+    fn reflected(&self, e: usize, hit: &Hit, d: DVec3, power: [f64; 3]) -> (Ray, [f64; 3]) {
+        let normal = self.mesh.attributes.normal[e];
+        let point = SurfacePoint {
+            position: self.mesh.point_at(e, hit.u, hit.v),
+            normal,
+            scale: self.mesh.attributes.scale[e],
+        };
+        (ray_from(&point, d - 2.0 * d.dot(normal) * normal), power)
+    }
+
+    /// Adds each landing's power to its element's three receivers' `gains` by its
+    /// barycentric weights: `ΔB_v += ρ_v Φ w_v / A_v`.
+    fn deposit(&self, landings: &[Landing], gains: &mut [[f64; 3]]) {
+        for landing in landings {
+            // A diffuse element with a vertex that receives nothing (none today) takes nothing.
+            let Some(at) = self.receivers.of_element[landing.element as usize] else { continue };
+            let (u, v) = (landing.u as f64, landing.v as f64);
+            for (r, w) in at.into_iter().zip([1.0 - u - v, u, v]) {
+                let receiver = &self.receivers.list[r as usize];
+                let gain = &mut gains[r as usize];
+                for c in 0..3 {
+                    gain[c] += receiver.reflectance[c] * landing.power[c] * w / receiver.area;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stochastic_rounding_is_unbiased_and_sends_the_whole_part() {
+        use espelho_scene::builder::ObjBuilder;
+        use espelho_scene::MeshSettings;
+        let mut obj = ObjBuilder::default();
+        obj.polygon("w", &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]);
+        let scene = obj.scene("newmtl w\nKd 0.5 0.5 0.5\n");
+        let mesh = Mesh::build(&scene, &MeshSettings::elements(1.0, 1.0));
+        let unshot = vec![[0.7, 0.0, 0.0]; mesh.elements.len()];
+        let x: Vec<f64> = mesh.elements.iter().map(|e| 0.7 * e.area / 0.1).collect();
+        let trials = 20_000u64;
+        let mut sums = vec![0u64; mesh.elements.len()];
+        for key in 0..trials {
+            let (counts, expected) = ray_counts(&mesh, &unshot, 0.1, (3, key));
+            for (e, &n) in counts.iter().enumerate() {
+                assert_eq!(expected[e], x[e]);
+                assert!(n == x[e].floor() as u64 || n == x[e].floor() as u64 + 1, "{n} rays for {}", x[e]);
+                sums[e] += n;
+            }
+        }
+        for (e, &s) in sums.iter().enumerate() {
+            let mean = s as f64 / trials as f64;
+            let frac = x[e] - x[e].floor();
+            // The extra ray is a Bernoulli trial: within four of its standard errors.
+            let bound = 4.0 * (frac * (1.0 - frac) / trials as f64).sqrt() + 1e-12;
+            assert!((mean - x[e]).abs() <= bound, "element {e}: {mean} rays on average, expected {}", x[e]);
+        }
+    }
+}
