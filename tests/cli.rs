@@ -59,7 +59,6 @@ const BAD: &[(&str, &str, &str)] = &[
     ("garbage_toml", "scene.toml", "not UTF-8"),
     ("normal_index_out_of_range", "scene.obj:14", "normal index 9 is out of range"),
     ("huge_mesh", "scene.toml: meshing would make about 1342177280 elements", "GiB available: raise --max-edge"),
-    ("crossing_face", "scene.obj:7", "the polygon crosses itself"),
     ("bad_smoothing_group", "scene.obj:3", "s: expected a smoothing group number or `off`, found `smooth`"),
     ("bad_crease_angle", "scene.toml", "crease_angle: expected degrees in [0, 180], found 270"),
     ("negative_patch_edge", "scene.toml", "patch_edge: expected a length of 0 or more, found -2"),
@@ -387,6 +386,7 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
             // Statements real files hold that a radiosity scene does not use: one warning per kind.
             ("scene.obj:26", "`l` skipped (2 statements): lines have no area"),
             ("scene.obj:29", "`cstype` skipped: free-form curves and surfaces are not supported"),
+            ("scene.obj:34", "the face crosses itself (a bow-tie): split into the fan of triangles"),
             // Materials as real files have them.
             ("scene.mtl:3", "material `white`: Kd is given again (first at line 2); the first is used"),
             ("scene.mtl:4", "material `white`: map_Kd `wood.png` cannot be read"),
@@ -401,9 +401,10 @@ fn documented_warnings_are_reported_counted_and_the_render_goes_on() {
             );
             assert!(stderr(&o).contains(says), "not on stderr: {says}");
         }
-        assert_eq!(warnings.len(), 11, "{warnings:?}");
-        // Two surfaces are left (the degenerate face dropped, the merged quad kept as a triangle) beside the floor.
-        assert_eq!(report["mesh"]["surfaces"], 3);
+        assert_eq!(warnings.len(), 12, "{warnings:?}");
+        // Two surfaces are left (the degenerate face dropped, the merged quad kept as a
+        // triangle) beside the floor, and the bow-tie's two triangles.
+        assert_eq!(report["mesh"]["surfaces"], 5);
     }
 }
 

@@ -453,7 +453,7 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
             notes.merged_corners.push(face.line);
         }
         let facets_before = facets.len();
-        add_face(&obj_path, face, material, &corners, &vertices, &mut facets, &mut notes)?;
+        add_face(face, material, &corners, &vertices, &mut facets, &mut notes);
         // Vertex normals that point against the winding: the winding decides the front.
         if let (Some(given), Some(first)) = (&given, facets.get(facets_before)) {
             if given.iter().sum::<DVec3>().dot(first.normal) < 0.0 {
@@ -482,6 +482,7 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
 struct FaceNotes {
     degenerate: Vec<usize>,
     non_planar: Vec<usize>,
+    self_crossing: Vec<usize>,
     merged_corners: Vec<usize>,
     normals_against_winding: Vec<usize>,
 }
@@ -494,6 +495,10 @@ impl FaceNotes {
         for (lines, what) in [
             (self.degenerate, "degenerate face (zero area) dropped"),
             (self.non_planar, "non-planar face split into triangles (joined again where the crease angle allows)"),
+            (
+                self.self_crossing,
+                "the face crosses itself (a bow-tie): split into the fan of triangles from its first corner, as Mitsuba 3 splits it",
+            ),
             (self.merged_corners, "corners of the face that coincide with a neighbour (duplicate vertices) were merged"),
             (
                 self.normals_against_winding,
@@ -526,24 +531,23 @@ struct Corner {
 }
 
 /// Adds one OBJ face (its welded corners, with the file's normals where it gave them)
-/// as one facet, or as one facet per triangle when it is not planar. A face whose
-/// triangles do not cover its area (edges that cross) is refused with its line.
+/// as one facet, or as one facet per triangle when it is not planar or its edges cross
+/// (then as a fan from its first corner, with a warning).
 fn add_face(
-    path: &Path,
     face: &obj::ObjFace,
     material: u32,
     corners: &[Corner],
     vertices: &[DVec3],
     facets: &mut Vec<join::Facet>,
     notes: &mut FaceNotes,
-) -> Result<(), SceneError> {
+) {
     let points: Vec<DVec3> = corners.iter().map(|c| vertices[c.vertex as usize]).collect();
     let size = polygon::diameter(&points);
     let newell = if points.len() >= 3 { polygon::newell_normal(&points) } else { DVec3::ZERO };
     // A face whose area is below rounding of its own size is degenerate.
     if newell.length() <= 1e-12 * size * size || size == 0.0 {
         notes.degenerate.push(face.line);
-        return Ok(());
+        return;
     }
     let normal = newell.normalize();
     let area = newell.length() / 2.0;
@@ -578,19 +582,30 @@ fn add_face(
         .map(|t| 0.5 * (points[t[1]] - points[t[0]]).cross(points[t[2]] - points[t[0]]).dot(normal).abs())
         .sum();
     if (covered - area).abs() > 1e-9 * area.max(size * size * 1e-3) {
-        return Err(SceneError::line(
-            path,
-            face.line,
-            format!(
-                "face: its triangles cover {covered:.6e} but the face's area is {area:.6e}: the polygon crosses itself (a face with holes must join each hole by a bridge edge that crosses nothing)"
-            ),
-        ));
+        // A face whose edges cross (a bow-tie quad) has no inside to cut into ears:
+        // it becomes the fan of triangles from its first corner, each facing as its
+        // own corners wind, as Mitsuba 3's OBJ loader splits every face.
+        notes.self_crossing.push(face.line);
+        return add_triangles(&points, (2..points.len()).map(|k| [0, k - 1, k]), size, facets, &facet);
     }
     if planar {
         facets.push(facet((0..points.len()).collect(), triangles, normal, area));
-        return Ok(());
+        return;
     }
     notes.non_planar.push(face.line);
+    add_triangles(&points, triangles, size, facets, &facet)
+}
+
+/// Adds each of `triangles` (corner indices into `points`) as a facet of its own, with
+/// its own normal from its winding; those whose area is below rounding of the face's
+/// `size` are dropped.
+fn add_triangles(
+    points: &[DVec3],
+    triangles: impl IntoIterator<Item = [usize; 3]>,
+    size: f64,
+    facets: &mut Vec<join::Facet>,
+    facet: &dyn Fn(Vec<usize>, Vec<[usize; 3]>, DVec3, f64) -> join::Facet,
+) {
     for t in triangles {
         let n = (points[t[1]] - points[t[0]]).cross(points[t[2]] - points[t[0]]);
         if n.length() <= 1e-12 * size * size {
@@ -598,7 +613,6 @@ fn add_face(
         }
         facets.push(facet(t.to_vec(), vec![[0, 1, 2]], n.normalize(), n.length() / 2.0));
     }
-    Ok(())
 }
 
 /// Resolves `[meshing.edges]`: each key names an OBJ object (or group) or a

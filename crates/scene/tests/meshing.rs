@@ -404,7 +404,7 @@ fn faces_of_different_materials_or_windings_are_not_joined() {
 }
 
 #[test]
-fn a_keyhole_face_is_triangulated_and_a_crossing_one_refused_with_its_line() {
+fn a_keyhole_face_is_triangulated_and_a_crossing_one_split_into_a_fan_with_a_warning() {
     // A 4 × 4 square with a 2 × 2 hole joined by a bridge: area 12.
     let keyhole = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 4 0 0\nv 4 4 0\nv 0 4 0\nv 1 1 0\nv 1 3 0\nv 3 3 0\nv 3 1 0\n\
                    f 1 2 3 4 1 5 6 7 8 5\n";
@@ -417,8 +417,19 @@ fn a_keyhole_face_is_triangulated_and_a_crossing_one_refused_with_its_line() {
     check_mesh(&scene, &MeshSettings::elements(0.4, 0.4));
     let bowtie =
         "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 2 2 0\nv 2 0 0\nv 0 1 0\nf 1 2 3 4\nv 3 0 0\nv 4 0 0\nv 3 1 0\nf 5 6 7\n";
-    let e = scene_with(bowtie, MTL, "").unwrap_err().to_string();
-    assert!(e.contains("s.obj:7") && e.contains("crosses itself"), "{e}");
+    let scene = scene_with(bowtie, MTL, "").unwrap_or_else(|e| panic!("{e}"));
+    let warned: Vec<&String> = scene.warnings.iter().filter(|w| w.contains("crosses itself")).collect();
+    assert!(warned.len() == 1 && warned[0].contains("s.obj:7"), "{:?}", scene.warnings);
+    // The fan from the first corner: (0,0) (2,2) (2,0), area 2, facing down as it
+    // winds, and (0,0) (2,0) (0,1), area 1, facing up; beside the triangle of line 9.
+    let mut areas: Vec<(f64, f64)> = scene.surfaces.iter().map(|s| (s.area, s.normal.z)).collect();
+    areas.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let expected = [(0.5, 1.0), (1.0, 1.0), (2.0, -1.0)];
+    assert_eq!(areas.len(), 3, "{areas:?}");
+    for ((area, z), (want_area, want_z)) in areas.iter().zip(expected) {
+        assert!((area - want_area).abs() < 1e-12 && (z - want_z).abs() < 1e-12, "{areas:?}");
+    }
+    check_mesh(&scene, &MeshSettings::elements(0.4, 0.4));
 }
 
 #[test]
