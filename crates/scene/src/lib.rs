@@ -150,6 +150,11 @@ trait Source {
     fn read(&self, path: &Path) -> Result<String, SceneError>;
     /// A binary file (a texture), as it is.
     fn read_bytes(&self, path: &Path) -> Result<Vec<u8>, std::io::Error>;
+    /// The one file beside `path` whose name differs from `path`'s only in case (an
+    /// archive's `SP_LUK.JPG` for the `sp_luk.JPG` it ships), where there is one.
+    fn same_name_but_case(&self, _path: &Path) -> Option<std::path::PathBuf> {
+        None
+    }
 }
 
 struct FileSystem;
@@ -157,6 +162,18 @@ struct FileSystem;
 impl Source for FileSystem {
     fn read_bytes(&self, path: &Path) -> Result<Vec<u8>, std::io::Error> {
         std::fs::read(path)
+    }
+
+    fn same_name_but_case(&self, path: &Path) -> Option<std::path::PathBuf> {
+        let name = path.file_name()?.to_str()?.to_lowercase();
+        let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let mut found = std::fs::read_dir(parent)
+            .ok()?
+            .filter_map(|entry| entry.ok())
+            .filter(|entry| entry.file_name().to_str().is_some_and(|n| n.to_lowercase() == name));
+        let first = found.next()?;
+        // Two files that differ only in case: no way to tell which is meant.
+        found.next().is_none().then(|| path.with_file_name(first.file_name()))
     }
 
     /// Reads a text file; one whose name ends in `.gz` is decompressed first (a large
@@ -382,14 +399,22 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
     }
 
     // Texture maps, after the overrides (a reflectance given there is the new Kd the
-    // map multiplies): read, decoded, and their mean folded into the reflectance.
+    // map multiplies): read, decoded, and their mean folded into the reflectance. A
+    // name that matches its file only up to case is found, with one warning for all.
+    let mut case_differs = Vec::new();
+    let mtl_shown = texture_maps.first().map(|(_, path, _, _)| path.display().to_string());
     for (index, mtl_path, name, line) in texture_maps {
         let material = &mut materials[index];
-        let file = mtl_path.parent().unwrap_or(Path::new("")).join(&name);
-        let decoded = source
-            .read_bytes(&file)
-            .map_err(|e| e.to_string())
-            .and_then(|bytes| texture::Texture::decode(&file, &bytes));
+        let mut file = mtl_path.parent().unwrap_or(Path::new("")).join(&name);
+        let mut bytes = source.read_bytes(&file);
+        if let (Err(e), Some(other)) = (&bytes, source.same_name_but_case(&file)) {
+            if e.kind() == std::io::ErrorKind::NotFound {
+                case_differs.push(format!("`{name}` as `{}` (line {line})", other.file_name().unwrap_or_default().display()));
+                bytes = source.read_bytes(&other);
+                file = other;
+            }
+        }
+        let decoded = bytes.map_err(|e| e.to_string()).and_then(|bytes| texture::Texture::decode(&file, &bytes));
         match decoded {
             Ok(t) if material.kind == MaterialKind::Diffuse => {
                 material.reflectance = [0, 1, 2].map(|c| material.reflectance[c] * t.mean[c]);
@@ -406,6 +431,14 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
                 material.name
             )),
         }
+    }
+    if let (Some(mtl), false) = (mtl_shown, case_differs.is_empty()) {
+        warnings.push(format!(
+            "{mtl}: {} texture file names differ from the files beside it only in case, and the files were used: {}{}",
+            case_differs.len(),
+            case_differs[..case_differs.len().min(3)].join(", "),
+            if case_differs.len() > 3 { ", …" } else { "" }
+        ));
     }
 
     // Positions welded at the scene's scale, then each face over the welded vertices.
