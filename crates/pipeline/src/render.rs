@@ -239,7 +239,8 @@ pub fn solve(
 /// (refinement) is listed by [`first_pass_off`].
 fn solve_jacobi(p: &mut Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
     let t = Instant::now();
-    let solver = p.pool.install(|| JacobiSolver::new(&p.scene, &p.mesh, p.settings.solver)).with_interrupt(&crate::INTERRUPTED);
+    let solver =
+        p.pool.install(|| JacobiSolver::new(&p.scene, &p.mesh, p.settings.solver)).with_interrupt(&crate::INTERRUPTED);
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
     progress.stage(&format!(
         "first pass set up (stochastic Jacobi): {} receivers, {} rays a walk's first iteration, in {:.2}s",

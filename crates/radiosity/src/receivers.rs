@@ -49,7 +49,7 @@ pub(crate) struct Receiver {
 pub(crate) const NOT_PLANAR: u32 = u32::MAX;
 
 /// The diffuse vertices in vertex order, and the maps between them, vertices and elements.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub(crate) struct Receivers {
     pub(crate) list: Vec<Receiver>,
     /// For each diffuse element, its vertices' indices in `list`.

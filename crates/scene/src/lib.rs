@@ -409,7 +409,10 @@ fn load_from(source: &dyn Source, toml_path: &Path, name: String) -> Result<Scen
         let mut bytes = source.read_bytes(&file);
         if let (Err(e), Some(other)) = (&bytes, source.same_name_but_case(&file)) {
             if e.kind() == std::io::ErrorKind::NotFound {
-                case_differs.push(format!("`{name}` as `{}` (line {line})", other.file_name().unwrap_or_default().display()));
+                case_differs.push(format!(
+                    "`{name}` as `{}` (line {line})",
+                    other.file_name().unwrap_or_default().to_string_lossy()
+                ));
                 bytes = source.read_bytes(&other);
                 file = other;
             }

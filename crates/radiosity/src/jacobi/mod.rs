@@ -28,6 +28,7 @@
 //! one, whatever `--mirrors` names, except `off`, where mirrors only block), refines
 //! nothing, and runs the same walks on every rank of a job.
 
+mod buried;
 mod walk;
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -104,7 +105,13 @@ impl Budget<'_> {
 impl<'a> JacobiSolver<'a> {
     /// Prepares the solver. Precondition: `mesh` was built from `scene`.
     pub fn new(scene: &Scene, mesh: &'a Mesh, settings: SolverSettings) -> JacobiSolver<'a> {
-        JacobiSolver { mesh, settings, receivers: Receivers::new(scene, mesh), ambient: Ambient::new(mesh), interrupt: None }
+        JacobiSolver {
+            mesh,
+            settings,
+            receivers: Receivers::new(scene, mesh),
+            ambient: Ambient::new(mesh),
+            interrupt: None,
+        }
     }
 
     /// Stops the solve after the iteration in progress once `flag` is set.
@@ -128,11 +135,15 @@ impl<'a> JacobiSolver<'a> {
         (WALK_RAYS_PER_ELEMENT * diffuse).max(MIN_WALK_RAYS)
     }
 
-    /// Every element's emitted radiosity, zero on mirrors: what a walk starts with unshot.
-    fn emitted(&self) -> Vec<[f64; 3]> {
+    /// Every element's emitted radiosity, zero on mirrors and on elements that
+    /// receive nothing (buried ones): what a walk starts with unshot.
+    fn emitted(&self, receivers: &Receivers) -> Vec<[f64; 3]> {
         let attributes = &self.mesh.attributes;
         (0..self.mesh.elements.len())
-            .map(|e| if attributes.is_mirror(e) { [0.0; 3] } else { emitted_radiosity(attributes.emitted_radiance[e]) })
+            .map(|e| match receivers.of_element[e] {
+                Some(_) => emitted_radiosity(attributes.emitted_radiance[e]),
+                None => [0.0; 3],
+            })
             .collect()
     }
 
@@ -140,6 +151,7 @@ impl<'a> JacobiSolver<'a> {
     /// `progress(iterations, unshot fraction of the walk in progress)` is called after every iteration.
     pub fn solve(&self, caster: &dyn RayCaster, progress: &mut dyn FnMut(u64, f64)) -> Solution {
         let settings = &self.settings;
+        let mut stats = SolverStats::default();
         let mut budget = Budget {
             start: Instant::now(),
             max_seconds: settings.max_seconds,
@@ -147,25 +159,28 @@ impl<'a> JacobiSolver<'a> {
             iterations: 0,
             interrupt: self.interrupt,
         };
+        // Elements buried under what stands on them take no part ([`buried`]).
+        let buried = buried::buried_elements(self.mesh, caster);
+        let receivers = buried::without_buried(self.mesh, self.receivers.clone(), &buried);
+        stats.visibility_rays += buried.len() as u64 * buried::PROBES as u64;
         let walk = Walk {
             mesh: self.mesh,
-            receivers: &self.receivers,
+            receivers: &receivers,
             caster,
             mirror_depth: (settings.mirrors != MirrorMode::Off).then_some(settings.mirror_depth),
             seed: settings.seed,
         };
-        let emitted = self.emitted();
-        let n = self.receivers.list.len();
+        let emitted = self.emitted(&receivers);
+        let n = receivers.list.len();
         let mut sums =
             WalkSums { walks: 0, sum: vec![[0.0; 3]; n], squares: vec![[0.0; 3]; n], direct: vec![[0.0; 3]; n] };
-        let mut stats = SolverStats::default();
         let (stop, unfinished) = loop {
             let result = self.run_walk(&walk, &emitted, sums.walks, &mut budget, &mut stats, progress);
             if !result.ended {
                 break (budget.exhausted().unwrap_or(StopReason::ShotBudget), Some(result));
             }
             sums.add(&result);
-            if sums.walks >= 2 && sums.noise(&self.receivers).relative_rms_standard_error <= settings.noise {
+            if sums.walks >= 2 && sums.noise(&receivers).relative_rms_standard_error <= settings.noise {
                 break (StopReason::NoiseTarget, None);
             }
             if let Some(reason) = budget.exhausted() {
@@ -173,7 +188,7 @@ impl<'a> JacobiSolver<'a> {
             }
         };
         stats.seconds = budget.start.elapsed().as_secs_f64();
-        self.solution(sums, unfinished, &emitted, stop, stats)
+        self.solution(&receivers, sums, unfinished, &emitted, stop, stats)
     }
 
     /// One walk, `index`, from every element's emission until nothing is left to shoot
@@ -192,9 +207,9 @@ impl<'a> JacobiSolver<'a> {
             unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
         };
         let emitted_power = power(emitted);
-        let n = self.receivers.list.len();
+        let n = walk.receivers.list.len();
         let mut result = WalkResult {
-            radiosity: self.receivers.list.iter().map(|r| r.emission).collect(),
+            radiosity: walk.receivers.list.iter().map(|r| r.emission).collect(),
             direct: vec![[0.0; 3]; n],
             unshot: emitted.to_vec(),
             ended: false,
@@ -219,7 +234,7 @@ impl<'a> JacobiSolver<'a> {
             if iteration == 0 && self.settings.keep_direct {
                 result.direct.clone_from(&gains);
             }
-            for (b, at) in result.unshot.iter_mut().zip(&self.receivers.of_element) {
+            for (b, at) in result.unshot.iter_mut().zip(&walk.receivers.of_element) {
                 *b = at.map_or([0.0; 3], |at| mean_vertex_gain(&gains, at));
             }
             progress(budget.iterations, power(&result.unshot) / emitted_power);
@@ -234,6 +249,7 @@ impl<'a> JacobiSolver<'a> {
     /// The solution from the walks that ended, or from the unfinished one where none did.
     fn solution(
         &self,
+        receivers: &Receivers,
         sums: WalkSums,
         unfinished: Option<WalkResult>,
         emitted: &[[f64; 3]],
@@ -241,13 +257,13 @@ impl<'a> JacobiSolver<'a> {
         stats: SolverStats,
     ) -> Solution {
         let vertices = self.mesh.positions.len();
-        let to_vertices = |values: &[[f64; 3]]| self.receivers.to_vertices(vertices, values);
+        let to_vertices = |values: &[[f64; 3]]| receivers.to_vertices(vertices, values);
         let (radiosity, direct, unshot, noise) = match unfinished {
             Some(walk) if sums.walks == 0 => (walk.radiosity, walk.direct, walk.unshot, None),
             _ => {
                 let k = sums.walks.max(1) as f64;
                 let mean = |v: &[[f64; 3]]| v.iter().map(|b| b.map(|x| x / k)).collect::<Vec<_>>();
-                let noise = (sums.walks >= 2).then(|| sums.noise(&self.receivers));
+                let noise = (sums.walks >= 2).then(|| sums.noise(receivers));
                 (mean(&sums.sum), mean(&sums.direct), vec![[0.0; 3]; emitted.len()], noise)
             }
         };
@@ -290,8 +306,12 @@ fn add_counts(stats: &mut SolverStats, counts: &IterationCounts) {
 impl WalkSums {
     fn add(&mut self, walk: &WalkResult) {
         self.walks += 1;
-        for (((s, q), d), (b, bd)) in
-            self.sum.iter_mut().zip(&mut self.squares).zip(&mut self.direct).zip(walk.radiosity.iter().zip(&walk.direct))
+        for (((s, q), d), (b, bd)) in self
+            .sum
+            .iter_mut()
+            .zip(&mut self.squares)
+            .zip(&mut self.direct)
+            .zip(walk.radiosity.iter().zip(&walk.direct))
         {
             for c in 0..3 {
                 s[c] += b[c];

@@ -92,7 +92,7 @@ fn ray_counts(mesh: &Mesh, unshot: &[[f64; 3]], ray_power: f64, (seed, key): (u6
         .enumerate()
         .map(|(e, (b, element))| {
             let x = (b[0] + b[1] + b[2]) * element.area / ray_power;
-            if !(x > 0.0) {
+            if x.is_nan() || x <= 0.0 {
                 return (0, 0.0);
             }
             let whole = x.floor();
@@ -223,9 +223,8 @@ impl Walk<'_> {
             let (u, v) = (landing.u as f64, landing.v as f64);
             for (r, w) in at.into_iter().zip([1.0 - u - v, u, v]) {
                 let receiver = &self.receivers.list[r as usize];
-                let gain = &mut gains[r as usize];
-                for c in 0..3 {
-                    gain[c] += receiver.reflectance[c] * landing.power[c] * w / receiver.area;
+                for (c, gain) in gains[r as usize].iter_mut().enumerate() {
+                    *gain += receiver.reflectance[c] * landing.power[c] * w / receiver.area;
                 }
             }
         }
@@ -241,7 +240,7 @@ mod tests {
         use espelho_scene::builder::ObjBuilder;
         use espelho_scene::MeshSettings;
         let mut obj = ObjBuilder::default();
-        obj.polygon("w", &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]);
+        obj.polygon("w", &espelho_scene::builder::horizontal_rect(0.0, 1.0, 0.0, 1.0, 0.0, false));
         let scene = obj.scene("newmtl w\nKd 0.5 0.5 0.5\n");
         let mesh = Mesh::build(&scene, &MeshSettings::elements(1.0, 1.0));
         let unshot = vec![[0.7, 0.0, 0.0]; mesh.elements.len()];
