@@ -241,7 +241,7 @@ mod tests {
         use espelho_scene::MeshSettings;
         let mut obj = ObjBuilder::default();
         obj.polygon("w", &espelho_scene::builder::horizontal_rect(0.0, 1.0, 0.0, 1.0, 0.0, false));
-        let scene = obj.scene("newmtl w\nKd 0.5 0.5 0.5\n");
+        let scene = obj.scene("newmtl w\nKd 0.5 0.5 0.5\nKe 1 1 1\n");
         let mesh = Mesh::build(&scene, &MeshSettings::elements(1.0, 1.0));
         let unshot = vec![[0.7, 0.0, 0.0]; mesh.elements.len()];
         let x: Vec<f64> = mesh.elements.iter().map(|e| 0.7 * e.area / 0.1).collect();
