@@ -6,8 +6,7 @@
 //! both and the mesh's discretisation error.
 
 use espelho_radiosity::{FirstPassMethod, JacobiSolver, Solution, SolverSettings};
-use espelho_raycast::offset::{ray_from, SurfacePoint};
-use espelho_raycast::sampling::{cosine_direction, Sampler};
+use espelho_raycast::sampling::{cosine_ray_from_element, Sampler};
 use espelho_raycast::{each_backend, Backend, RayCaster};
 use espelho_scene::builder::ObjBuilder;
 use espelho_scene::{Mesh, Scene};
@@ -109,14 +108,7 @@ fn path_traced_mean(mesh: &Mesh, caster: &dyn RayCaster, s: usize, points: u32, 
         let mut rng = Sampler::new(11, s as u64, i as u64);
         let pick = rng.uniform() * total;
         let e = elements[cumulative.partition_point(|&c| c <= pick).min(elements.len() - 1)];
-        let [a, b, c] = mesh.corners(&mesh.elements[e]);
-        let (mut u, mut v) = (rng.uniform(), rng.uniform());
-        if u + v > 1.0 {
-            (u, v) = (1.0 - u, 1.0 - v);
-        }
-        let normal = mesh.attributes.normal[e];
-        let point = SurfacePoint { position: a + (b - a) * u + (c - a) * v, normal, scale: mesh.attributes.scale[e] };
-        let ray = ray_from(&point, cosine_direction(normal, &mut rng));
+        let ray = cosine_ray_from_element(mesh, e, &mut rng);
         let (incoming, _) = radiance_along(&paths, caster, ray, 1, (13, (s as u64) << 32 | i as u64), 1024);
         let rho = mesh.attributes.reflectance[e];
         let le = mesh.attributes.emitted_radiance[e];

@@ -39,6 +39,24 @@ pub fn cosine_direction(n: glam::DVec3, rng: &mut Sampler) -> glam::DVec3 {
     (t * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u1).max(0.0).sqrt()).normalize()
 }
 
+/// A ray from a uniform point of element `e` of `mesh` in a cosine-distributed
+/// direction about its front normal, both drawn from `rng` (the point first): how
+/// light leaves a Lambertian element of uniform radiosity.
+pub fn cosine_ray_from_element(mesh: &espelho_scene::Mesh, e: usize, rng: &mut Sampler) -> crate::Ray {
+    let [a, b, c] = mesh.corners(&mesh.elements[e]);
+    let (mut u, mut v) = (rng.uniform(), rng.uniform());
+    if u + v > 1.0 {
+        (u, v) = (1.0 - u, 1.0 - v);
+    }
+    let normal = mesh.attributes.normal[e];
+    let point = crate::offset::SurfacePoint {
+        position: a + (b - a) * u + (c - a) * v,
+        normal,
+        scale: mesh.attributes.scale[e],
+    };
+    crate::offset::ray_from(&point, cosine_direction(normal, rng))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -31,7 +31,7 @@
 //! and the gains are added in the rays' order: the same whatever the thread count.
 
 use espelho_raycast::offset::{ray_from, SurfacePoint};
-use espelho_raycast::sampling::{cosine_direction, Sampler};
+use espelho_raycast::sampling::{cosine_ray_from_element, Sampler};
 use espelho_raycast::{Coherence, Hit, Ray, RayCaster};
 use espelho_scene::Mesh;
 use glam::DVec3;
@@ -150,16 +150,8 @@ impl Walk<'_> {
 
     /// Ray `i` of iteration `key`, from a uniform point of element `e`, carrying `power`.
     fn ray(&self, e: usize, power: [f64; 3], key: u64, i: u64) -> (Ray, [f64; 3]) {
-        let mesh = self.mesh;
         let mut rng = Sampler::new(self.seed ^ RAY_STREAM, key, i);
-        let [a, b, c] = mesh.corners(&mesh.elements[e]);
-        let (mut u, mut v) = (rng.uniform(), rng.uniform());
-        if u + v > 1.0 {
-            (u, v) = (1.0 - u, 1.0 - v);
-        }
-        let normal = mesh.attributes.normal[e];
-        let point = SurfacePoint { position: a + (b - a) * u + (c - a) * v, normal, scale: mesh.attributes.scale[e] };
-        (ray_from(&point, cosine_direction(normal, &mut rng)), power)
+        (cosine_ray_from_element(self.mesh, e, &mut rng), power)
     }
 
     /// Follows `rays` to their first diffuse front face, reflecting them off mirrors
