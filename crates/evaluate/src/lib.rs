@@ -21,6 +21,9 @@ pub struct ChannelMetrics {
     pub rel_mse: f64,
     /// mean |x − r| / (r + ε).
     pub mean_abs_rel: f64,
+    /// Σ x / Σ r: the test's mean over the reference's, whether it is as bright on
+    /// average (1 where it is, 0 where the reference is all zero).
+    pub mean_ratio: f64,
 }
 
 /// Metrics per channel (R, G, B) and over all channels pooled.
@@ -80,7 +83,8 @@ pub fn compare<T: Into<f64> + Copy>(test: &[[T; 3]], reference: &[[T; 3]]) -> Re
     if test.is_empty() {
         return Err(MetricsError("nothing to compare".into()));
     }
-    let mut sums = [[0.0f64; 3]; 3]; // per channel: squared, relative squared, absolute relative
+    // Per channel: squared, relative squared and absolute relative error; Σ x, Σ r.
+    let mut sums = [[0.0f64; 5]; 3];
     for (x, r) in test.iter().zip(reference) {
         for c in 0..3 {
             let (x, r): (f64, f64) = (x[c].into(), r[c].into());
@@ -91,12 +95,18 @@ pub fn compare<T: Into<f64> + Copy>(test: &[[T; 3]], reference: &[[T; 3]]) -> Re
             sums[c][0] += d * d;
             sums[c][1] += d * d / (r * r + EPSILON);
             sums[c][2] += d.abs() / (r.abs() + EPSILON);
+            sums[c][3] += x;
+            sums[c][4] += r;
         }
     }
     let n = test.len() as f64;
-    let channel =
-        |s: [f64; 3], n: f64| ChannelMetrics { rmse: (s[0] / n).sqrt(), rel_mse: s[1] / n, mean_abs_rel: s[2] / n };
-    let pooled = [0, 1, 2].map(|k| sums.iter().map(|s| s[k]).sum::<f64>());
+    let channel = |s: [f64; 5], n: f64| ChannelMetrics {
+        rmse: (s[0] / n).sqrt(),
+        rel_mse: s[1] / n,
+        mean_abs_rel: s[2] / n,
+        mean_ratio: if s[4] != 0.0 { s[3] / s[4] } else { 0.0 },
+    };
+    let pooled = [0, 1, 2, 3, 4].map(|k| sums.iter().map(|s| s[k]).sum::<f64>());
     Ok(Metrics { channels: sums.map(|s| channel(s, n)), overall: channel(pooled, 3.0 * n), count: test.len() })
 }
 
@@ -170,7 +180,7 @@ mod tests {
     fn identical_images_have_no_error() {
         let a = [[0.5f32, 1.0, 2.0], [0.0, 3.0, 1e-3]];
         let m = compare(&a, &a).unwrap();
-        assert_eq!(m.overall, ChannelMetrics::default());
+        assert_eq!(m.overall, ChannelMetrics { mean_ratio: 1.0, ..ChannelMetrics::default() });
         assert_eq!(m.count, 2);
     }
 
@@ -222,7 +232,11 @@ mod tests {
         assert!((r.rmse - ((0.01 + 1.0) / 2.0f64).sqrt()).abs() < 1e-12);
         assert!((r.rel_mse - (0.01 / (1.0 + EPSILON) + 1.0 / EPSILON) / 2.0).abs() < 1e-9);
         assert!((r.mean_abs_rel - (0.1 / (1.0 + EPSILON) + 1.0 / EPSILON) / 2.0).abs() < 1e-9);
-        assert_eq!(m.channels[1], ChannelMetrics::default());
+        // Red: 0.1 against 1 in all.
+        assert!((r.mean_ratio - 0.1).abs() < 1e-12);
+        assert_eq!(m.channels[1], ChannelMetrics { mean_ratio: 1.0, ..ChannelMetrics::default() });
+        // Over the six: 10.1 against 11.
+        assert!((m.overall.mean_ratio - 10.1 / 11.0).abs() < 1e-12);
         // Pooled over the six values: the red sums over six.
         assert!((m.overall.rmse - ((0.01 + 1.0) / 6.0f64).sqrt()).abs() < 1e-12);
         assert!((m.overall.rel_mse - r.rel_mse / 3.0).abs() < 1e-12);
