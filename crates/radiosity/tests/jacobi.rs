@@ -120,3 +120,33 @@ fn the_same_bits_at_any_thread_count() {
     assert_eq!(one.noise, three.noise);
     assert_eq!(one.stats.stochastic.rays, three.stats.stochastic.rays);
 }
+
+/// Stopped in its first walk (after one iteration: direct light only), the image
+/// accounts for what is still unshot by the ambient term, so it is about as bright
+/// as the converged one on average and not, as the walk so far alone would be, a
+/// fraction of it. A cube lit from its top, walls of ρ = 0.8: four fifths of the
+/// walls' light comes after the first bounce.
+#[test]
+fn stopped_in_its_first_walk_the_image_is_right_on_average() {
+    let scene = cube_scene("light", "newmtl w\nKd 0.8 0.8 0.8\nnewmtl light\nKd 0.8 0.8 0.8\nKe 1 1 1\n");
+    let mesh = Mesh::build(&scene, &MeshSettings::elements(0.1, 0.1));
+    let caster = Backend::EMBREE.build(&mesh).unwrap();
+    let area = common::vertex_areas(&mesh);
+    let walls: Vec<usize> = (0..mesh.positions.len())
+        .filter(|&v| mesh.vertex_diffuse[v] && mesh.positions[v].y < 1.0 - 1e-9 && mesh.positions[v].y > 1e-9)
+        .collect();
+    let mean = |radiance: &[[f64; 3]]| -> f64 {
+        walls.iter().map(|&v| radiance[v][0] * area[v]).sum::<f64>() / walls.iter().map(|&v| area[v]).sum::<f64>()
+    };
+    let shown = |settings: SolverSettings| {
+        let solver = JacobiSolver::new(&scene, &mesh, settings);
+        let solution = solver.solve(caster.as_ref(), &mut |_, _| {});
+        (mean(&solver.shown_radiance(&solution)), mean(&solution.vertex_radiance()), solution)
+    };
+    let (converged, _, _) = shown(jacobi_settings(0.01, 0));
+    let (early, bare, solution) = shown(SolverSettings { max_shots: 1, ..jacobi_settings(0.01, 0) });
+    assert_eq!(solution.stop, StopReason::ShotBudget);
+    assert!(solution.noise.is_none() && solution.residual > 0.5, "{} unshot", solution.residual);
+    assert!((early / converged - 1.0).abs() < 0.1, "stopped early {early}, converged {converged}");
+    assert!(bare < 0.5 * converged, "the walk so far alone: {bare} of {converged}");
+}
