@@ -1054,7 +1054,14 @@ fn compare_produces_every_file_and_a_report_that_renders_over(backend: &str) {
     let methods: Vec<&str> = report["methods"].as_array().unwrap().iter().map(|m| m.as_str().unwrap()).collect();
     assert_eq!(
         methods,
-        ["radiosity", "two-pass off", "two-pass off, pixel direct", "path"],
+        [
+            "radiosity",
+            "two-pass off",
+            "two-pass off, pixel direct",
+            "two-pass jacobi",
+            "two-pass jacobi, pixel direct",
+            "path"
+        ],
         "no mirrors: the mirror variants are skipped"
     );
     assert!(report["skipped"][0].as_str().unwrap().contains("no mirrors"));
@@ -1094,6 +1101,16 @@ fn compare_produces_every_file_and_a_report_that_renders_over(backend: &str) {
     // The CSV has one row per point.
     let csv = std::fs::read_to_string(out.join("errors.csv")).unwrap();
     assert_eq!(csv.lines().count(), points.len() + 1);
+    // The Jacobi pass reports its noise at its points from two walks on, in the
+    // summary and as the CSV's last column.
+    let noisy: Vec<&serde_json::Value> = points.iter().filter(|p| p["noise"].is_f64()).collect();
+    assert!(
+        !noisy.is_empty() && noisy.iter().all(|p| p["method"].as_str().unwrap().starts_with("two-pass jacobi")),
+        "noise at {noisy:?}"
+    );
+    assert!(noisy.iter().all(|p| p["noise"].as_f64().unwrap() > 0.0));
+    assert!(report["summary"].as_array().unwrap().iter().any(|s| s["noise"].is_f64()));
+    assert!(csv.lines().next().unwrap().ends_with(",flip,noise"));
     // A method whose name holds a comma is one quoted field.
     assert!(csv.lines().any(|l| l.starts_with("\"two-pass off, pixel direct\",")), "{csv}");
 

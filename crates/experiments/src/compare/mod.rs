@@ -11,7 +11,7 @@ use espelho_output::{read_exr, write_exr, write_json, write_png, write_png8};
 use espelho_pipeline::prepare::{check_output_dir, create_output_dir};
 use espelho_pipeline::render::direct_lights;
 use espelho_pipeline::{prepare, Flags, Prepared, Progress, RunSettings, SceneArgs};
-use espelho_radiosity::{MirrorMode, Snapshot, Solver, SolverSettings};
+use espelho_radiosity::{FirstPassMethod, JacobiSolver, MirrorMode, Snapshot, Solution, Solver, SolverSettings};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path, PathScene, PathSettings};
 use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
@@ -75,10 +75,11 @@ fn one_rank() -> usize {
     1
 }
 
-/// A first-pass method: its name, mirror mode, whether eye rays reflect, and where
-/// the view pass takes direct light from.
+/// A first-pass method: its name, how the first pass solves and its mirror mode,
+/// whether eye rays reflect, and where the view pass takes direct light from.
 struct RadiosityMethod {
     name: &'static str,
+    first_pass: FirstPassMethod,
     mirrors: MirrorMode,
     view: ViewMode,
     direct: DirectMode,
@@ -116,16 +117,31 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     create_output_dir(&args.out.join("images"))?;
     let started = Instant::now();
 
-    let two_pass = |name, mirrors, direct| RadiosityMethod { name, mirrors, view: ViewMode::ReflectMirrors, direct };
+    let two_pass = |name, mirrors, direct| RadiosityMethod {
+        name,
+        first_pass: FirstPassMethod::Progressive,
+        mirrors,
+        view: ViewMode::ReflectMirrors,
+        direct,
+    };
+    // The stochastic Jacobi pass follows mirrors exactly in any mode but `off`.
+    let jacobi_mirrors = if p.scene.has_mirrors() { MirrorMode::Flux } else { MirrorMode::Off };
+    let jacobi = |name, direct| RadiosityMethod {
+        first_pass: FirstPassMethod::Jacobi,
+        ..two_pass(name, jacobi_mirrors, direct)
+    };
     let mut methods = vec![
         RadiosityMethod {
             name: "radiosity",
+            first_pass: FirstPassMethod::Progressive,
             mirrors: MirrorMode::Off,
             view: ViewMode::FirstHit,
             direct: DirectMode::Mesh,
         },
         two_pass("two-pass off", MirrorMode::Off, DirectMode::Mesh),
         two_pass("two-pass off, pixel direct", MirrorMode::Off, DirectMode::Pixel),
+        jacobi("two-pass jacobi", DirectMode::Mesh),
+        jacobi("two-pass jacobi, pixel direct", DirectMode::Pixel),
     ];
     let mut skipped = Vec::new();
     if p.scene.has_mirrors() {
@@ -223,6 +239,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
                 seconds_to_rel_mse_0_01: mine.iter().find(|q| q.metrics.overall.rel_mse <= 0.01).map(|q| q.seconds),
                 seconds_to_rel_mse_0_002: mine.iter().find(|q| q.metrics.overall.rel_mse <= 0.002).map(|q| q.seconds),
                 lowest_rel_mse: mine.iter().map(|q| q.metrics.overall.rel_mse).fold(f64::INFINITY, f64::min),
+                noise: mine.last().and_then(|q| q.noise),
             }
         })
         .collect();
@@ -247,11 +264,12 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
 
     println!("compare: {} ({}x{}, reference {reference_name})", p.scene.source, w, h);
     println!();
-    println!("| method | seconds to relMSE 0.01 | seconds to relMSE 0.002 | lowest relMSE |");
-    println!("|---|---:|---:|---:|");
+    println!("| method | seconds to relMSE 0.01 | seconds to relMSE 0.002 | lowest relMSE | first pass's noise |");
+    println!("|---|---:|---:|---:|---:|");
     for s in &summary {
         let [t, t2] = s.seconds_to_targets();
-        println!("| {} | {t} | {t2} | {:.4} |", s.method, s.lowest_rel_mse);
+        let noise = s.noise.map_or("—".to_string(), |n| format!("{n:.2e}"));
+        println!("| {} | {t} | {t2} | {:.4} | {noise} |", s.method, s.lowest_rel_mse);
     }
     if let Some(noise) = reference_noise {
         println!();
@@ -417,8 +435,12 @@ fn run_radiosity(
     reference: &[[f32; 3]],
     progress: &Progress,
 ) -> Result<(Vec<Point>, Image), String> {
-    let settings = SolverSettings { mirrors: method.mirrors, max_seconds: 0.8 * seconds, ..p.settings.solver };
-    let solver = Solver::new(&p.scene, &p.mesh, settings);
+    let settings = SolverSettings {
+        method: method.first_pass,
+        mirrors: method.mirrors,
+        max_seconds: 0.8 * seconds,
+        ..p.settings.solver
+    };
     let view_settings = ViewSettings { mode: method.view, ..p.settings.view() };
     let run_settings = RunSettings {
         solver: settings,
@@ -430,33 +452,68 @@ fn run_radiosity(
     let ladder: Vec<u64> = (0..40).map(|k| 1u64 << k).collect();
     let mut points = Vec::new();
     let mut error = None;
-    let mut show =
-        |radiance: &[[f64; 3]], shots: u64, shooting: f64, rays: u64, points: &mut Vec<Point>| -> Option<Image> {
-            let mut view = ViewScene::new(&p.mesh, radiance);
-            if let Some(lights) = &lights {
-                view = view.with_direct(lights, light_samples);
-            }
-            let (image, stats) = render_view(&view, camera, p.caster.as_ref(), &view_settings, &|_, _| {});
-            match score(&image.pixels, reference, p) {
-                Ok((metrics, flip)) => points.push(Point {
-                    method: method.name,
-                    work: shots,
-                    seconds: shooting + stats.seconds,
-                    rays: rays + stats.camera_rays + stats.reflected_rays + stats.light_rays,
-                    metrics,
-                    flip,
-                }),
-                Err(e) => error = Some(e),
-            }
-            Some(image)
+    let mut show = |radiance: &[[f64; 3]],
+                    shots: u64,
+                    shooting: f64,
+                    rays: u64,
+                    noise: Option<f64>,
+                    points: &mut Vec<Point>|
+     -> Option<Image> {
+        let mut view = ViewScene::new(&p.mesh, radiance);
+        if let Some(lights) = &lights {
+            view = view.with_direct(lights, light_samples);
+        }
+        let (image, stats) = render_view(&view, camera, p.caster.as_ref(), &view_settings, &|_, _| {});
+        match score(&image.pixels, reference, p) {
+            Ok((metrics, flip)) => points.push(Point {
+                method: method.name,
+                work: shots,
+                seconds: shooting + stats.seconds,
+                rays: rays + stats.camera_rays + stats.reflected_rays + stats.light_rays,
+                metrics,
+                flip,
+                noise,
+            }),
+            Err(e) => error = Some(e),
+        }
+        Some(image)
+    };
+    if method.first_pass == FirstPassMethod::Jacobi {
+        let solver = JacobiSolver::new(&p.scene, &p.mesh, settings);
+        let shown = |s: &Solution| match method.direct {
+            DirectMode::Mesh => solver.shown_radiance(s),
+            DirectMode::Pixel => solver.shown_indirect_radiance(s),
         };
+        let noise = |s: &Solution| s.noise.as_ref().map(|n| n.relative_rms_standard_error);
+        let rays = |s: &Solution| s.stats.visibility_rays;
+        let solution = p.pool.install(|| {
+            solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &mut |s: &Solution| {
+                show(&shown(s), s.stats.shots, s.stats.seconds, rays(s), noise(s), &mut points);
+            })
+        });
+        let image = p.pool.install(|| {
+            show(
+                &shown(&solution),
+                solution.stats.shots,
+                solution.stats.seconds,
+                rays(&solution),
+                noise(&solution),
+                &mut points,
+            )
+        });
+        if let Some(e) = error {
+            return Err(format!("{}: {e}", method.name));
+        }
+        return Ok((points, image.expect("the final view was rendered")));
+    }
+    let solver = Solver::new(&p.scene, &p.mesh, settings);
     let solution = p.pool.install(|| {
         solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &ladder, &mut |s: Snapshot| {
             let radiance = match method.direct {
                 DirectMode::Mesh => solver.shown_radiance_of_snapshot(&s),
                 DirectMode::Pixel => solver.shown_indirect_radiance_of_snapshot(&s),
             };
-            show(&radiance, s.shots, s.seconds, s.visibility_rays, &mut points);
+            show(&radiance, s.shots, s.seconds, s.visibility_rays, None, &mut points);
         })
     });
     let radiance = match method.direct {
@@ -469,6 +526,7 @@ fn run_radiosity(
             solution.stats.shots,
             solution.stats.seconds,
             solution.stats.visibility_rays + solution.stats.mirror_rays,
+            None,
             &mut points,
         )
     });
@@ -512,6 +570,7 @@ fn run_path(
                     rays: snap.rays,
                     metrics,
                     flip,
+                    noise: None,
                 }),
                 Err(e) => error = Some(e),
             },

@@ -22,6 +22,9 @@ pub(super) struct Point {
     pub(super) metrics: Metrics,
     /// Mean LDR FLIP against the reference (as the PNGs show both).
     pub(super) flip: f64,
+    /// The first pass's own estimate of its noise, where it makes one (`jacobi`: the
+    /// relative RMS standard error of the vertices' reflected radiosity).
+    pub(super) noise: Option<f64>,
 }
 
 /// `compare.json`.
@@ -55,6 +58,8 @@ pub(super) struct Summary {
     pub(super) seconds_to_rel_mse_0_01: Option<f64>,
     pub(super) seconds_to_rel_mse_0_002: Option<f64>,
     pub(super) lowest_rel_mse: f64,
+    /// The first pass's noise estimate at the method's last point, where it makes one.
+    pub(super) noise: Option<f64>,
 }
 
 impl Summary {
@@ -83,13 +88,13 @@ pub(super) fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
     write_atomically(path, |w| {
         writeln!(
             w,
-            "method,work,seconds,rays,rmse,rel_mse,mean_abs_rel,rmse_r,rmse_g,rmse_b,rel_mse_r,rel_mse_g,rel_mse_b,flip"
+            "method,work,seconds,rays,rmse,rel_mse,mean_abs_rel,rmse_r,rmse_g,rmse_b,rel_mse_r,rel_mse_g,rel_mse_b,flip,noise"
         )?;
         for q in points {
             let m = &q.metrics;
             writeln!(
                 w,
-                "{},{},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e}",
+                "{},{},{:.6},{},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{:.6e},{}",
                 csv_field(q.method),
                 q.work,
                 q.seconds,
@@ -103,7 +108,8 @@ pub(super) fn write_csv(path: &Path, points: &[Point]) -> std::io::Result<()> {
                 m.channels[0].rel_mse,
                 m.channels[1].rel_mse,
                 m.channels[2].rel_mse,
-                q.flip
+                q.flip,
+                q.noise.map_or(String::new(), |n| format!("{n:.6e}"))
             )?;
         }
         Ok(())
@@ -140,13 +146,14 @@ pub(super) fn write_html(path: &Path, report: &CompareReport) -> std::io::Result
         writeln!(w, "<img src=\"errors.svg\" alt=\"error against run time\" width=\"760\">")?;
         writeln!(
             w,
-            "<h2>Summary</h2><table><tr><th>method</th><th>seconds to relMSE 0.01</th><th>seconds to relMSE 0.002</th><th>lowest relMSE</th></tr>"
+            "<h2>Summary</h2><table><tr><th>method</th><th>seconds to relMSE 0.01</th><th>seconds to relMSE 0.002</th><th>lowest relMSE</th><th>first pass's noise (relative RMS standard error)</th></tr>"
         )?;
         for s in &report.summary {
             let [t, t2] = s.seconds_to_targets();
+            let noise = s.noise.map_or("—".to_string(), |n| format!("{n:.2e}"));
             writeln!(
                 w,
-                "<tr><td style=\"text-align:left\">{}</td><td>{t}</td><td>{t2}</td><td>{:.4}</td></tr>",
+                "<tr><td style=\"text-align:left\">{}</td><td>{t}</td><td>{t2}</td><td>{:.4}</td><td>{noise}</td></tr>",
                 escape(s.method),
                 s.lowest_rel_mse
             )?;

@@ -150,6 +150,18 @@ impl<'a> JacobiSolver<'a> {
     /// Runs walks until the noise target, a budget or an interrupt (module doc).
     /// `progress(iterations, unshot fraction of the walk in progress)` is called after every iteration.
     pub fn solve(&self, caster: &dyn RayCaster, progress: &mut dyn FnMut(u64, f64)) -> Solution {
+        self.solve_observed(caster, progress, &mut |_| {})
+    }
+
+    /// [`JacobiSolver::solve`], handing `on_walks` the solution so far each time 1, 2,
+    /// 4, … walks have ended (its `stop` is then [`StopReason::ShotBudget`]). Time
+    /// spent in `on_walks` is not counted as the first pass's, nor against its budget.
+    pub fn solve_observed(
+        &self,
+        caster: &dyn RayCaster,
+        progress: &mut dyn FnMut(u64, f64),
+        on_walks: &mut dyn FnMut(&Solution),
+    ) -> Solution {
         let settings = &self.settings;
         let mut stats = SolverStats::default();
         let mut budget = Budget {
@@ -180,6 +192,12 @@ impl<'a> JacobiSolver<'a> {
                 break (budget.exhausted().unwrap_or(StopReason::ShotBudget), Some(result));
             }
             sums.add(&result);
+            if sums.walks.is_power_of_two() {
+                let observing = Instant::now();
+                stats.seconds = budget.start.elapsed().as_secs_f64();
+                on_walks(&self.solution(&receivers, &sums, None, &emitted, StopReason::ShotBudget, stats));
+                budget.start += observing.elapsed();
+            }
             if sums.walks >= 2 && sums.noise(&receivers).relative_rms_standard_error <= settings.noise {
                 break (StopReason::NoiseTarget, None);
             }
@@ -188,7 +206,7 @@ impl<'a> JacobiSolver<'a> {
             }
         };
         stats.seconds = budget.start.elapsed().as_secs_f64();
-        self.solution(&receivers, sums, unfinished, &emitted, stop, stats)
+        self.solution(&receivers, &sums, unfinished, &emitted, stop, stats)
     }
 
     /// One walk, `index`, from every element's emission until nothing is left to shoot
@@ -250,7 +268,7 @@ impl<'a> JacobiSolver<'a> {
     fn solution(
         &self,
         receivers: &Receivers,
-        sums: WalkSums,
+        sums: &WalkSums,
         unfinished: Option<WalkResult>,
         emitted: &[[f64; 3]],
         stop: StopReason,
