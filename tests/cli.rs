@@ -257,6 +257,10 @@ fn render_writes_every_output_with(backend: &str) {
     let vertices = header.iter().find_map(|l| l.strip_prefix("element vertex ")).unwrap();
     assert_eq!(report["mesh"]["vertices"].to_string(), vertices);
     assert_eq!(report["backend"], backend);
+    // A small scene: `auto` chose the progressive shooter, and says why.
+    assert_eq!(report["first_pass"]["method"], "progressive");
+    assert!(report["first_pass"]["method_chosen"].as_str().unwrap().starts_with("auto: "), "{}", report["first_pass"]);
+    assert_eq!(report["first_pass"]["noise"], serde_json::Value::Null);
     assert_eq!(report["first_pass"]["stop_reason"], "residual");
     assert!(report["first_pass"]["residual"].as_f64().unwrap() <= 0.02);
     assert!(report["first_pass"]["visibility_rays"].as_u64().unwrap() > 0);

@@ -47,6 +47,8 @@ pub struct Prepared {
     pub pool: rayon::ThreadPool,
     /// How each mirror surface was meshed.
     pub mirror_meshing: Vec<MirrorMeshReport>,
+    /// Why `settings.solver.method` is what it is: "given", or what `auto` weighed.
+    pub first_pass_choice: String,
 }
 
 impl std::fmt::Debug for Prepared {
@@ -117,7 +119,7 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         joined.welded,
         scene.materials.len()
     ));
-    let settings = RunSettings::resolve(&request.flags, &scene).map_err(|e| e.to_string())?;
+    let mut settings = RunSettings::resolve(&request.flags, &scene).map_err(|e| e.to_string())?;
     interrupted("loading")?;
 
     let t = Instant::now();
@@ -167,6 +169,12 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         }
     ));
 
+    // `[solver] method = "auto"` decided from the mesh, in one place (FirstPassMethod::resolve).
+    let receivers = mesh.vertex_diffuse.iter().filter(|&&d| d).count();
+    let (method, first_pass_choice) = settings.solver.method.resolve(mesh.patches.len(), receivers);
+    settings.solver.method = method;
+    progress.stage(&format!("first pass: {} ({first_pass_choice})", method.name()));
+
     let t = Instant::now();
     let working = progress.working("building");
     let caster = backend.build(&mesh);
@@ -185,6 +193,7 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         threads: pool.current_num_threads(),
         pool,
         mirror_meshing,
+        first_pass_choice,
     })
 }
 

@@ -438,6 +438,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
         },
         first_pass: ReportFirstPass {
             method: p.settings.solver.method.name(),
+            method_chosen: p.first_pass_choice.clone(),
             off: first_pass_off(&p.settings),
             noise: solution.noise.clone(),
             shots: solution.stats.shots,

@@ -76,8 +76,9 @@ pub struct ReportMesh<'a> {
 /// What the first pass did.
 #[derive(Debug, Serialize)]
 pub struct ReportFirstPass {
-    /// `progressive` or `jacobi` (`[solver] method`).
+    /// `progressive` or `jacobi` (`[solver] method`, `auto` resolved), and why.
     pub method: &'static str,
+    pub method_chosen: String,
     /// What the settings ask for that the first pass left off, and why.
     pub off: Vec<String>,
     /// The standard error of a Monte Carlo first pass, from its walks' spread

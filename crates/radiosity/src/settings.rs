@@ -10,7 +10,7 @@ use crate::visibility::VisibilityMode;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverSettings {
-    /// How the first pass solves: progressive shooting of one patch at a time (the paper's method), or stochastic Jacobi iterations in which every element shoots at once by rays
+    /// How the first pass solves: progressive shooting of one patch at a time (the paper's method), stochastic Jacobi iterations in which every element shoots at once by rays, or auto: jacobi on meshes of more than 1e7 (patch, receiver) pairs
     #[arg(long, value_enum, default_value_t = SolverSettings::default().method)]
     pub method: FirstPassMethod,
     /// `jacobi`: stop when the relative RMS standard error of the vertices' radiosity is this small (after two walks)
@@ -80,7 +80,7 @@ pub struct SolverSettings {
 impl Default for SolverSettings {
     fn default() -> Self {
         SolverSettings {
-            method: FirstPassMethod::Progressive,
+            method: FirstPassMethod::Auto,
             noise: 0.01,
             jacobi_rays: 0,
             samples: 16,
@@ -143,21 +143,52 @@ impl Settings for SolverSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum FirstPassMethod {
+    /// Chosen from the mesh by [`FirstPassMethod::resolve`].
+    #[default]
+    Auto,
     /// Progressive refinement \[CCWG88\]: the patch with the most unshot power shoots
     /// to every receiver, by exact factors and visibility rays ([`crate::Solver`]).
-    #[default]
     Progressive,
     /// Stochastic Jacobi iterations \[NFKP94\]: every element shoots at once by rays
     /// in proportion to its unshot power ([`crate::JacobiSolver`]).
     Jacobi,
 }
 
+/// Above this many (patch, receiver) pairs, one sweep of progressive shooting (every
+/// patch shooting once to every receiver) costs more than the stochastic Jacobi
+/// pass's whole solve, and `auto` chooses `jacobi`. Measured (docs/performance.md,
+/// 2026-12-25): the built-in scene, 3.0e5 pairs, is 7% closer to the path tracer with
+/// `progressive` at equal time (it refines its mesh, `jacobi` does not); Dabrovic's
+/// Sponza, 4.9e8 pairs, 3.7 times closer with `jacobi` in 24 s than with
+/// `progressive` in 60; the Conference Room, 5.5e8, likewise. The threshold lies in
+/// that gap, a decade from either side.
+pub const JACOBI_ABOVE_PAIRS: f64 = 1e7;
+
 impl FirstPassMethod {
     /// The method's name in settings and reports.
     pub fn name(self) -> &'static str {
         match self {
+            FirstPassMethod::Auto => "auto",
             FirstPassMethod::Progressive => "progressive",
             FirstPassMethod::Jacobi => "jacobi",
+        }
+    }
+
+    /// The method to run on a mesh of `patches` shooting patches and `receivers`
+    /// receiving vertices: this one where it is not `auto`, else `jacobi` above
+    /// [`JACOBI_ABOVE_PAIRS`] pairs of them and `progressive` below; with the reason.
+    pub fn resolve(self, patches: usize, receivers: usize) -> (FirstPassMethod, String) {
+        let pairs = patches as f64 * receivers as f64;
+        match self {
+            FirstPassMethod::Auto if pairs > JACOBI_ABOVE_PAIRS => (
+                FirstPassMethod::Jacobi,
+                format!("auto: {patches} patches × {receivers} receivers = {pairs:.1e} pairs, above {JACOBI_ABOVE_PAIRS:.0e}"),
+            ),
+            FirstPassMethod::Auto => (
+                FirstPassMethod::Progressive,
+                format!("auto: {patches} patches × {receivers} receivers = {pairs:.1e} pairs, at most {JACOBI_ABOVE_PAIRS:.0e}"),
+            ),
+            given => (given, "given".to_string()),
         }
     }
 }
@@ -182,6 +213,26 @@ impl Accumulation {
         match self {
             Accumulation::F64 => value,
             Accumulation::F32 => value as f32 as f64,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_chooses_by_the_pairs_of_patches_and_receivers_and_a_given_method_stands() {
+        let (small, why) = FirstPassMethod::Auto.resolve(175, 1717);
+        assert_eq!(small, FirstPassMethod::Progressive);
+        assert!(why.contains("3.0e5"), "{why}");
+        assert_eq!(FirstPassMethod::Auto.resolve(6832, 85_493).0, FirstPassMethod::Jacobi);
+        // Just either side of the threshold.
+        assert_eq!(FirstPassMethod::Auto.resolve(1000, 10_000).0, FirstPassMethod::Progressive);
+        assert_eq!(FirstPassMethod::Auto.resolve(1000, 10_001).0, FirstPassMethod::Jacobi);
+        for given in [FirstPassMethod::Progressive, FirstPassMethod::Jacobi] {
+            assert_eq!(given.resolve(6832, 85_493), (given, "given".to_string()));
+            assert_eq!(given.resolve(1, 1).0, given);
         }
     }
 }
