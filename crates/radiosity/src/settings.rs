@@ -160,8 +160,9 @@ pub enum FirstPassMethod {
 /// 2026-12-25): the built-in scene, 3.0e5 pairs, is 7% closer to the path tracer with
 /// `progressive` at equal time (it refines its mesh, `jacobi` does not); Dabrovic's
 /// Sponza, 4.9e8 pairs, 3.7 times closer with `jacobi` in 24 s than with
-/// `progressive` in 60; the Conference Room, 5.5e8, likewise. The threshold lies in
-/// that gap, a decade from either side.
+/// `progressive` in 60; the Conference Room, 2.9e9, relMSE 6.6e-3 with `jacobi` in
+/// 15 s against 1.4e-2 with `progressive` in 30 s on a scene file tuned for it. The
+/// threshold lies in that gap, a decade and more from either side.
 pub const JACOBI_ABOVE_PAIRS: f64 = 1e7;
 
 impl FirstPassMethod {
