@@ -270,6 +270,17 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress) -> (Solution, Shown, Phas
         solution.stop.describe(),
         solution.stats.seconds
     ));
+    if let Some(b) = &solution.balance {
+        progress.stage(&format!(
+            "first pass light: {:.2}% absorbed by diffuse surfaces, {:.2}% escaped, {:.2}% at back faces, {:.2}% at mirrors (and {:.2}% at the depth cap), {:.2}% on buried elements",
+            100.0 * b.absorbed,
+            100.0 * b.escaped,
+            100.0 * b.back_faces,
+            100.0 * b.mirrors,
+            100.0 * b.depth_cap,
+            100.0 * b.buried
+        ));
+    }
     let full = solver.shown_radiance(&solution);
     let indirect = (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
     (solution, Shown { full, indirect }, setup)
@@ -441,6 +452,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
             method_chosen: p.first_pass_choice.clone(),
             off: first_pass_off(&p.settings),
             noise: solution.noise.clone(),
+            balance: solution.balance,
             shots: solution.stats.shots,
             residual: solution.residual,
             stop_reason: solution.stop,

@@ -84,6 +84,8 @@ pub struct ReportFirstPass {
     /// The standard error of a Monte Carlo first pass, from its walks' spread
     /// (`jacobi`, two walks or more); absent otherwise.
     pub noise: Option<espelho_radiosity::NoiseReport>,
+    /// Where the light went (`jacobi`): fractions of the emitted power.
+    pub balance: Option<espelho_radiosity::LightBalance>,
     /// Shots (`progressive`) or iterations (`jacobi`).
     pub shots: u64,
     pub residual: f64,

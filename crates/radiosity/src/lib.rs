@@ -45,7 +45,8 @@ pub use mirrors::{MirrorBalance, MirrorMode};
 pub use receivers::LIMIT_OFFSET;
 pub use settings::{Accumulation, FirstPassMethod, SolverSettings};
 pub use solution::{
-    LinkCounts, MirrorReport, NoiseReport, ShotPhases, Snapshot, Solution, SolverStats, StochasticCounts, StopReason,
+    LightBalance, LinkCounts, MirrorReport, NoiseReport, ShotPhases, Snapshot, Solution, SolverStats, StochasticCounts,
+    StopReason,
 };
 pub use solver::Solver;
 pub use visibility::{VisibilityCounts, VisibilityMode};

@@ -150,6 +150,31 @@ pub struct Solution {
     /// The estimate's noise, where the method is a Monte Carlo one that can read it
     /// ([`crate::JacobiSolver`], from two independent walks on); `None` otherwise.
     pub noise: Option<NoiseReport>,
+    /// Where the light went, where the method follows it ray by ray ([`crate::JacobiSolver`]).
+    pub balance: Option<LightBalance>,
+}
+
+/// Where a Monte Carlo first pass's emitted power went, as fractions of it, the mean
+/// over its walks that ended: absorbed by diffuse surfaces (what a closed scene of
+/// reflectance below one ends with, all of it), and what was lost on the way. In a
+/// closed, well-modelled scene `escaped` and `back_faces` are zero; light that
+/// starts inside an object (an element partly under another) shows as `back_faces`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LightBalance {
+    pub walks: u64,
+    /// (1 − ρ)Φ of every ray that landed on a diffuse front face.
+    pub absorbed: f64,
+    /// Rays that met nothing (left an open scene).
+    pub escaped: f64,
+    /// Rays that met a back face (the inside of an object, or a one-sided face from behind).
+    pub back_faces: f64,
+    /// (1 − ρ_s)Φ at mirrors (all of it under `--mirrors off`), and rays stopped at the mirror depth.
+    pub mirrors: f64,
+    pub depth_cap: f64,
+    /// Rays that landed on elements buried under what stands on them.
+    pub buried: f64,
+    /// One less all of the above: the stochastic rounding's noise (zero on average).
+    pub unaccounted: f64,
 }
 
 /// The standard error of a Monte Carlo first pass's radiosity, read from the spread

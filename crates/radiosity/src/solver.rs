@@ -579,6 +579,7 @@ impl<'a> Solver<'a> {
             mirrors,
             ambient_radiosity,
             noise: None,
+            balance: None,
         };
         state.radiosity = receipts.radiosity;
         state.direct = receipts.direct;

@@ -38,6 +38,13 @@ fn a_furnace_gives_le_over_one_minus_rho_within_the_noise_it_reports() {
         assert_eq!(solution.stop, StopReason::NoiseTarget);
         let noise = solution.noise.as_ref().expect("a noise estimate");
         assert!(noise.walks >= 2 && noise.relative_rms_standard_error <= 0.01, "{noise:?}");
+        // Closed: every ray lands on a front face (but for the few in 1e5 that slip
+        // through the seams where the faces meet: 9e-6 measured), and all the light
+        // ends absorbed.
+        let balance = solution.balance.expect("a light balance");
+        assert!(balance.escaped + balance.back_faces < 1e-4, "{balance:?}");
+        assert_eq!((balance.mirrors, balance.buried), (0.0, 0.0));
+        assert!((balance.absorbed - 1.0).abs() < 0.01 && balance.unaccounted.abs() < 0.01, "{balance:?}");
         let exact = 1.0 / (1.0 - 0.6);
         let (mut outside, mut count, mut z2) = (0, 0, 0.0);
         for v in (0..mesh.positions.len()).filter(|&v| mesh.vertex_diffuse[v]) {

@@ -42,8 +42,8 @@ use crate::form_factor::emitted_radiosity;
 use crate::mirrors::MirrorMode;
 use crate::receivers::{mean_vertex_gain, Receivers};
 use crate::settings::SolverSettings;
-use crate::solution::{without_direct, NoiseReport, Solution, SolverStats, StopReason};
-use walk::{IterationCounts, Walk};
+use crate::solution::{without_direct, LightBalance, NoiseReport, Solution, SolverStats, StopReason};
+use walk::{IterationCounts, PowerBalance, Walk};
 
 /// The fewest rays of a walk's first iteration when `[solver] jacobi_rays` is 0.
 const MIN_WALK_RAYS: u64 = 1 << 16;
@@ -68,11 +68,15 @@ struct WalkResult {
     direct: Vec<[f64; 3]>,
     unshot: Vec<[f64; 3]>,
     ended: bool,
+    /// Where its rays' power went.
+    power: PowerBalance,
 }
 
-/// The walks that ended, summed per receiver: Σ B and Σ B² per channel, and Σ of the direct parts.
+/// The walks that ended, summed per receiver: Σ B and Σ B² per channel, and Σ of
+/// the direct parts; and where their light went.
 struct WalkSums {
     walks: u64,
+    power: PowerBalance,
     sum: Vec<[f64; 3]>,
     squares: Vec<[f64; 3]>,
     direct: Vec<[f64; 3]>,
@@ -184,8 +188,13 @@ impl<'a> JacobiSolver<'a> {
         };
         let emitted = self.emitted(&receivers);
         let n = receivers.list.len();
-        let mut sums =
-            WalkSums { walks: 0, sum: vec![[0.0; 3]; n], squares: vec![[0.0; 3]; n], direct: vec![[0.0; 3]; n] };
+        let mut sums = WalkSums {
+            walks: 0,
+            power: PowerBalance::default(),
+            sum: vec![[0.0; 3]; n],
+            squares: vec![[0.0; 3]; n],
+            direct: vec![[0.0; 3]; n],
+        };
         let (stop, unfinished) = loop {
             let result = self.run_walk(&walk, &emitted, sums.walks, &mut budget, &mut stats, progress);
             if !result.ended {
@@ -231,6 +240,7 @@ impl<'a> JacobiSolver<'a> {
             direct: vec![[0.0; 3]; n],
             unshot: emitted.to_vec(),
             ended: false,
+            power: PowerBalance::default(),
         };
         if emitted_power <= 0.0 {
             result.ended = true;
@@ -245,6 +255,7 @@ impl<'a> JacobiSolver<'a> {
             gains.fill([0.0; 3]);
             let counts = walk.iterate(&result.unshot, ray_power, index << 24 | iteration, &mut gains);
             add_counts(stats, &counts);
+            result.power.add(&counts.power);
             budget.iterations += 1;
             for (b, g) in result.radiosity.iter_mut().zip(&gains) {
                 *b = [0, 1, 2].map(|c| b[c] + g[c]);
@@ -289,6 +300,22 @@ impl<'a> JacobiSolver<'a> {
             u.iter().zip(&self.mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
         };
         let emitted_power = power(emitted);
+        let balance = (sums.walks > 0 && emitted_power > 0.0).then(|| {
+            let of_emitted = |x: f64| x / (sums.walks as f64 * emitted_power);
+            let b = &sums.power;
+            let absorbed = of_emitted(b.landed - b.reflected);
+            let lost = [b.escaped, b.back_faces, b.mirrors, b.depth_cap, b.buried].map(of_emitted);
+            LightBalance {
+                walks: sums.walks,
+                absorbed,
+                escaped: lost[0],
+                back_faces: lost[1],
+                mirrors: lost[2],
+                depth_cap: lost[3],
+                buried: lost[4],
+                unaccounted: 1.0 - absorbed - lost.iter().sum::<f64>(),
+            }
+        });
         Solution {
             vertex_radiosity: to_vertices(&radiosity),
             vertex_direct_radiosity: to_vertices(&direct),
@@ -298,6 +325,7 @@ impl<'a> JacobiSolver<'a> {
             stop,
             stats,
             mirrors: None,
+            balance,
             noise: noise.map(|n| NoiseReport { vertex_standard_error: to_vertices(&n.vertex_standard_error), ..n }),
         }
     }
@@ -324,6 +352,7 @@ fn add_counts(stats: &mut SolverStats, counts: &IterationCounts) {
 impl WalkSums {
     fn add(&mut self, walk: &WalkResult) {
         self.walks += 1;
+        self.power.add(&walk.power);
         for (((s, q), d), (b, bd)) in self
             .sum
             .iter_mut()

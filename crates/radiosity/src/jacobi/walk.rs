@@ -71,6 +71,37 @@ pub(crate) struct IterationCounts {
     pub(crate) segments: u64,
     /// Rays stopped at the mirror depth, with their power still on them.
     pub(crate) at_depth_cap: u64,
+    /// Where the rays' power went (summed over channels).
+    pub(crate) power: PowerBalance,
+}
+
+/// Where the power of a set of rays went, summed over channels: what a walk's light
+/// balance is made of ([`crate::solution::LightBalance`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct PowerBalance {
+    /// Arrived at diffuse front faces, and of that what they reflect (ρΦ).
+    pub(crate) landed: f64,
+    pub(crate) reflected: f64,
+    /// Met nothing (left an open scene), met a back face, absorbed by mirrors
+    /// ((1 − ρ_s)Φ, or all of it under `--mirrors off`), stopped at the mirror depth,
+    /// and landed on a buried element.
+    pub(crate) escaped: f64,
+    pub(crate) back_faces: f64,
+    pub(crate) mirrors: f64,
+    pub(crate) depth_cap: f64,
+    pub(crate) buried: f64,
+}
+
+impl PowerBalance {
+    pub(crate) fn add(&mut self, other: &PowerBalance) {
+        self.landed += other.landed;
+        self.reflected += other.reflected;
+        self.escaped += other.escaped;
+        self.back_faces += other.back_faces;
+        self.mirrors += other.mirrors;
+        self.depth_cap += other.depth_cap;
+        self.buried += other.buried;
+    }
 }
 
 /// Where a ray came to rest on a diffuse element, and what it carried there.
@@ -142,7 +173,8 @@ impl Walk<'_> {
             for (landings, counts) in chunks {
                 total.segments += counts.segments;
                 total.at_depth_cap += counts.at_depth_cap;
-                self.deposit(&landings, gains);
+                total.power.add(&counts.power);
+                self.deposit(&landings, gains, &mut total.power);
             }
         }
         total
@@ -171,21 +203,33 @@ impl Walk<'_> {
             counts.segments += segments.len() as u64;
             let mut next = Vec::new();
             for (&(ray, power), hit) in rays.iter().zip(&hits) {
-                let Some(hit) = *hit else { continue };
+                let total: f64 = power.iter().sum();
+                let Some(hit) = *hit else {
+                    counts.power.escaped += total;
+                    continue;
+                };
                 let e = hit.element as usize;
                 let normal = attributes.normal[e];
                 let d = ray.direction.as_dvec3();
                 if d.dot(normal) >= 0.0 {
-                    continue; // a back face takes it
+                    counts.power.back_faces += total; // a back face takes it
+                    continue;
                 }
                 let Some(rho) = attributes.mirror_reflectance(e) else {
                     landings.push(Landing { element: hit.element, u: hit.u, v: hit.v, power });
                     continue;
                 };
                 match self.mirror_depth {
-                    None => {}
-                    Some(depth) if reflections >= depth => counts.at_depth_cap += 1,
-                    Some(_) => next.push(self.reflected(e, &hit, d, [0, 1, 2].map(|c| power[c] * rho[c]))),
+                    None => counts.power.mirrors += total,
+                    Some(depth) if reflections >= depth => {
+                        counts.at_depth_cap += 1;
+                        counts.power.depth_cap += total;
+                    }
+                    Some(_) => {
+                        let kept = [0, 1, 2].map(|c| power[c] * rho[c]);
+                        counts.power.mirrors += total - kept.iter().sum::<f64>();
+                        next.push(self.reflected(e, &hit, d, kept));
+                    }
                 }
             }
             rays = next;
@@ -207,11 +251,18 @@ impl Walk<'_> {
     }
 
     /// Adds each landing's power to its element's three receivers' `gains` by its
-    /// barycentric weights: `ΔB_v += ρ_v Φ w_v / A_v`.
-    fn deposit(&self, landings: &[Landing], gains: &mut [[f64; 3]]) {
+    /// barycentric weights: `ΔB_v += ρ_v Φ w_v / A_v`; and to `balance`.
+    fn deposit(&self, landings: &[Landing], gains: &mut [[f64; 3]], balance: &mut PowerBalance) {
         for landing in landings {
-            // A diffuse element with a vertex that receives nothing (none today) takes nothing.
-            let Some(at) = self.receivers.of_element[landing.element as usize] else { continue };
+            let total: f64 = landing.power.iter().sum();
+            // A buried element takes nothing ([`super::buried`]).
+            let Some(at) = self.receivers.of_element[landing.element as usize] else {
+                balance.buried += total;
+                continue;
+            };
+            balance.landed += total;
+            let rho = self.receivers.list[at[0] as usize].reflectance;
+            balance.reflected += (0..3).map(|c| rho[c] * landing.power[c]).sum::<f64>();
             let (u, v) = (landing.u as f64, landing.v as f64);
             for (r, w) in at.into_iter().zip([1.0 - u - v, u, v]) {
                 let receiver = &self.receivers.list[r as usize];
