@@ -22,6 +22,19 @@
 //! `ΔB_v += ρ_v Φ_ray w_v / A_v` (as [`crate::stochastic`]). A back face or the
 //! open sky takes it and it is gone.
 //!
+//! **Rays that start inside something.** Where an element lies partly under another
+//! object (a table's foot on a floor that contact lines did not cut, furniture that
+//! intersects as modelled), a ray from its covered part starts inside that object and
+//! meets its back face at once; the light the element holds came to its visible part
+//! and would be lost. So a ray from an element whose first hit is a back face closer
+//! than the element's longest edge is launched again from a new point and direction
+//! of the same element, up to [`LAUNCHES`] times (then it is lost at the back face):
+//! the element sends its light from its visible part. This is an approximation: a
+//! ray from a visible point that meets a one-sided face from behind that close (the
+//! inside of an open, one-sided object right beside it) is sent again instead of
+//! absorbed. On the Conference Room a ray from an element met a back face within 10
+//! units (its elements are up to 150) for 1% of the emitted power.
+//!
 //! The error it adds is noise only, unbiased for each vertex's hat-function mean of
 //! the irradiance (not its point value): the noise falls as 1/√N in the rays, and the
 //! hat-function mean differs from the point value by the mesh's discretisation error,
@@ -48,6 +61,13 @@ const BATCH: usize = 1 << 20;
 
 /// The stream purpose of the rays' origins and directions.
 const RAY_STREAM: u64 = 0x4a41_434f_4249_5259;
+
+/// The stream purpose of a ray launched again from its element (the attempt is added).
+const RELAUNCH_STREAM: u64 = 0x4a41_434f_4249_524c;
+
+/// Launches of a ray from its element before a back face right beside it takes it
+/// (module doc, "Rays that start inside something").
+const LAUNCHES: u32 = 4;
 
 /// The stream purpose of each element's stochastic rounding.
 const COUNT_STREAM: u64 = 0x4a41_434f_4249_434e;
@@ -102,6 +122,16 @@ impl PowerBalance {
         self.depth_cap += other.depth_cap;
         self.buried += other.buried;
     }
+}
+
+/// A ray in flight, what it carries, and, until it first reflects, the element it
+/// left, its index and its launch (to launch it again: module doc).
+#[derive(Debug, Clone, Copy)]
+struct Flight {
+    ray: Ray,
+    power: [f64; 3],
+    from: Option<(u32, u64, u32)>,
+    reflections: u32,
 }
 
 /// Where a ray came to rest on a diffuse element, and what it carried there.
@@ -164,10 +194,11 @@ impl Walk<'_> {
                         .map(|&i| {
                             let i = i as u64;
                             let e = first.partition_point(|&f| f <= i) - 1;
-                            self.ray(e, unshot[e].map(|b| b * self.mesh.elements[e].area / expected[e]), key, i)
+                            let power = unshot[e].map(|b| b * self.mesh.elements[e].area / expected[e]);
+                            self.launch(e, power, key, (i, 0))
                         })
                         .collect();
-                    self.trace(rays)
+                    self.trace(rays, key)
                 })
                 .collect();
             for (landings, counts) in chunks {
@@ -180,39 +211,57 @@ impl Walk<'_> {
         total
     }
 
-    /// Ray `i` of iteration `key`, from a uniform point of element `e`, carrying `power`.
-    fn ray(&self, e: usize, power: [f64; 3], key: u64, i: u64) -> (Ray, [f64; 3]) {
-        let mut rng = Sampler::new(self.seed ^ RAY_STREAM, key, i);
-        (cosine_ray_from_element(self.mesh, e, &mut rng), power)
+    /// Ray `i` of iteration `key`, from a uniform point of element `e`, carrying
+    /// `power`: its `attempt`-th launch (0 the first).
+    fn launch(&self, e: usize, power: [f64; 3], key: u64, (i, attempt): (u64, u32)) -> Flight {
+        let mut rng = match attempt {
+            0 => Sampler::new(self.seed ^ RAY_STREAM, key, i),
+            k => Sampler::new(self.seed ^ RELAUNCH_STREAM ^ k as u64, key, i),
+        };
+        let ray = cosine_ray_from_element(self.mesh, e, &mut rng);
+        Flight { ray, power, from: Some((e as u32, i, attempt)), reflections: 0 }
     }
 
-    /// Follows `rays` to their first diffuse front face, reflecting them off mirrors
-    /// up to the mirror depth: where they came to rest, in the rays' order, those
-    /// that reflected after those that did not.
-    fn trace(&self, mut rays: Vec<(Ray, [f64; 3])>) -> (Vec<Landing>, IterationCounts) {
+    /// Whether `flight`, which met a back face at `t`, left its element from under
+    /// something and is launched again (module doc): its launch again, if so.
+    fn relaunched(&self, flight: &Flight, t: f32, key: u64) -> Option<Flight> {
+        let (e, i, attempt) = flight.from?;
+        let [a, b, c] = self.mesh.corners(&self.mesh.elements[e as usize]);
+        let longest = a.distance(b).max(b.distance(c)).max(c.distance(a));
+        ((t as f64) < longest && attempt + 1 < LAUNCHES)
+            .then(|| self.launch(e as usize, flight.power, key, (i, attempt + 1)))
+    }
+
+    /// Follows `flights` to their first diffuse front face, reflecting them off
+    /// mirrors up to the mirror depth: where they came to rest, in a fixed order
+    /// (each wave's in the rays' order, the rays of later waves after).
+    fn trace(&self, mut flights: Vec<Flight>, key: u64) -> (Vec<Landing>, IterationCounts) {
         let attributes = &self.mesh.attributes;
-        let mut landings = Vec::with_capacity(rays.len());
+        let mut landings = Vec::with_capacity(flights.len());
         let mut counts = IterationCounts::default();
         let mut hits: Vec<Option<Hit>> = Vec::new();
-        let mut reflections = 0u32;
-        while !rays.is_empty() {
-            let segments: Vec<Ray> = rays.iter().map(|(ray, _)| *ray).collect();
+        while !flights.is_empty() {
+            let segments: Vec<Ray> = flights.iter().map(|f| f.ray).collect();
             hits.clear();
             hits.resize(segments.len(), None);
             self.caster.closest_hits(&segments, Coherence::Incoherent, &mut hits);
             counts.segments += segments.len() as u64;
             let mut next = Vec::new();
-            for (&(ray, power), hit) in rays.iter().zip(&hits) {
-                let total: f64 = power.iter().sum();
+            for (flight, hit) in flights.iter().zip(&hits) {
+                let (power, total) = (flight.power, flight.power.iter().sum::<f64>());
                 let Some(hit) = *hit else {
                     counts.power.escaped += total;
                     continue;
                 };
                 let e = hit.element as usize;
                 let normal = attributes.normal[e];
-                let d = ray.direction.as_dvec3();
+                let d = flight.ray.direction.as_dvec3();
                 if d.dot(normal) >= 0.0 {
-                    counts.power.back_faces += total; // a back face takes it
+                    // A back face takes it, unless it left from under something.
+                    match self.relaunched(flight, hit.t, key) {
+                        Some(again) => next.push(again),
+                        None => counts.power.back_faces += total,
+                    }
                     continue;
                 }
                 let Some(rho) = attributes.mirror_reflectance(e) else {
@@ -221,33 +270,33 @@ impl Walk<'_> {
                 };
                 match self.mirror_depth {
                     None => counts.power.mirrors += total,
-                    Some(depth) if reflections >= depth => {
+                    Some(depth) if flight.reflections >= depth => {
                         counts.at_depth_cap += 1;
                         counts.power.depth_cap += total;
                     }
                     Some(_) => {
                         let kept = [0, 1, 2].map(|c| power[c] * rho[c]);
                         counts.power.mirrors += total - kept.iter().sum::<f64>();
-                        next.push(self.reflected(e, &hit, d, kept));
+                        let ray = self.reflected(e, &hit, d);
+                        next.push(Flight { ray, power: kept, from: None, reflections: flight.reflections + 1 });
                     }
                 }
             }
-            rays = next;
-            reflections += 1;
+            flights = next;
         }
         (landings, counts)
     }
 
     /// The ray that leaves mirror element `e` where `hit` met it, travelling along
-    /// `d` reflected about the mirror's normal, carrying `power`.
-    fn reflected(&self, e: usize, hit: &Hit, d: DVec3, power: [f64; 3]) -> (Ray, [f64; 3]) {
+    /// `d` reflected about the mirror's normal.
+    fn reflected(&self, e: usize, hit: &Hit, d: DVec3) -> Ray {
         let normal = self.mesh.attributes.normal[e];
         let point = SurfacePoint {
             position: self.mesh.point_at(e, hit.u, hit.v),
             normal,
             scale: self.mesh.attributes.scale[e],
         };
-        (ray_from(&point, d - 2.0 * d.dot(normal) * normal), power)
+        ray_from(&point, d - 2.0 * d.dot(normal) * normal)
     }
 
     /// Adds each landing's power to its element's three receivers' `gains` by its
