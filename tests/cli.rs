@@ -1356,3 +1356,30 @@ fn pixel_direct_renders_reports_its_lights_and_takes_its_own_defaults() {
         assert_eq!(off["direct_lights"]["virtual_emitters"], 0, "{}", off["direct_lights"]);
     }
 }
+
+/// `--method jacobi` on the built-in scene: the report says which method ran and why,
+/// its noise and where its light went, and what of the settings it did not use.
+#[test]
+fn a_jacobi_render_reports_its_method_noise_balance_and_what_it_left_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap().to_string();
+    let o = espelho(&["render", "--method", "jacobi", "--overshoot", "--width", "8", "--height", "8", "--out", &out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    let first = &report["first_pass"];
+    assert_eq!((&first["method"], &first["method_chosen"]), (&"jacobi".into(), &"given".into()));
+    assert_eq!(first["stop_reason"], "noise_target");
+    assert_eq!(report["partial"], false);
+    assert!(
+        first["noise"]["walks"].as_u64().unwrap() >= 2
+            && first["noise"]["relative_rms_standard_error"].as_f64().unwrap() <= 0.01
+    );
+    // The built-in box is open at its front: some light escapes, most is absorbed.
+    let absorbed = first["balance"]["absorbed"].as_f64().unwrap();
+    assert!(absorbed > 0.5 && first["balance"]["escaped"].as_f64().unwrap() > 0.0, "{first}");
+    let off: Vec<&str> = first["off"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    assert!(off.iter().any(|o| o.contains("overshoot") && o.contains("not used")), "{off:?}");
+    assert!(off.iter().any(|o| o.starts_with("refinement")), "{off:?}");
+    assert!(stderr(&o).contains("overshoot set but not used"), "{}", stderr(&o));
+}

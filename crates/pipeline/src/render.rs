@@ -145,6 +145,9 @@ pub fn solve(
         p.scene.warnings.push(warning);
     }
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
+    for off in first_pass_off(&p.settings) {
+        progress.stage(&format!("first pass: {off}"));
+    }
     progress.stage(&format!(
         "first pass set up: {} receivers{} in {:.2}s",
         solver.receiver_count(),
@@ -289,8 +292,32 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress) -> (Solution, Shown, Phas
 /// What the first pass leaves off of what the settings ask for, and why (for the
 /// log and `report.json`'s `first_pass.off`).
 pub fn first_pass_off(settings: &RunSettings) -> Vec<String> {
+    let (s, d) = (&settings.solver, espelho_radiosity::SolverSettings::default());
     let mut off = Vec::new();
-    if settings.solver.method == FirstPassMethod::Jacobi && settings.refine.rounds > 0 {
+    // The settings that only one of the two methods reads, where they differ from the defaults.
+    let progressive_only = [
+        ("samples", s.samples != d.samples),
+        ("visibility", s.visibility != d.visibility),
+        ("residual", s.residual != d.residual),
+        ("overshoot", s.overshoot != d.overshoot),
+        ("group_tolerance", s.group_tolerance != d.group_tolerance),
+        ("link_memory_mib", s.link_memory_mib != d.link_memory_mib),
+        ("link_reuse", s.link_reuse != d.link_reuse),
+        ("stochastic_below", s.stochastic_below != d.stochastic_below),
+        ("stochastic_rays", s.stochastic_rays != d.stochastic_rays),
+        ("ambient", s.ambient != d.ambient),
+    ];
+    let jacobi_only = [("noise", s.noise != d.noise), ("jacobi_rays", s.jacobi_rays != d.jacobi_rays)];
+    let unused =
+        |keys: &[(&'static str, bool)]| -> Vec<&'static str> { keys.iter().filter(|k| k.1).map(|k| k.0).collect() };
+    let (ignored, method) = match s.method {
+        FirstPassMethod::Jacobi => (unused(&progressive_only), "stochastic Jacobi"),
+        _ => (unused(&jacobi_only), "progressive"),
+    };
+    if !ignored.is_empty() {
+        off.push(format!("[solver] {} set but not used: the {method} method does not read them", ignored.join(", ")));
+    }
+    if s.method == FirstPassMethod::Jacobi && settings.refine.rounds > 0 {
         off.push(format!(
             "refinement ([meshing] refine = {}) is off: the stochastic Jacobi method solves on the mesh as meshed",
             settings.refine.rounds
