@@ -220,3 +220,39 @@ fn adaptive_subdivision_on_two_ranks_gives_the_one_process_mesh_and_bits() {
         }
     });
 }
+
+/// The stochastic Jacobi pass with its walks shared among ranks: the one process's
+/// solution, noise and stop, bit for bit, on every rank.
+#[test]
+fn jacobi_walks_shared_among_ranks_give_the_one_process_bits() {
+    let scene = Scene::builtin();
+    let mesh = Mesh::build(&scene, &mesh_settings());
+    let caster = Backend::EMBREE.build(&mesh).unwrap();
+    let settings = SolverSettings {
+        method: espelho_radiosity::FirstPassMethod::Jacobi,
+        noise: 0.02,
+        jacobi_rays: 1 << 14,
+        keep_direct: true,
+        max_seconds: f64::INFINITY,
+        ..Default::default()
+    };
+    let solve = |ranks: &dyn Ranks| {
+        espelho_radiosity::JacobiSolver::new(&scene, &mesh, settings)
+            .with_ranks(ranks)
+            .solve(caster.as_ref(), &mut |_, _| {})
+    };
+    let one = solve(&espelho_cluster::Single);
+    assert_eq!(one.stop, StopReason::NoiseTarget);
+    let walks = one.noise.as_ref().unwrap().walks;
+    assert!(walks >= 3, "{walks} walks");
+    for size in [2, 3] {
+        for (rank, s) in ThreadRanks::run(size, |ranks| solve(ranks)).iter().enumerate() {
+            let at = format!("rank {rank} of {size}");
+            assert_eq!(s.vertex_radiosity, one.vertex_radiosity, "{at}");
+            assert_eq!(s.vertex_direct_radiosity, one.vertex_direct_radiosity, "{at}");
+            assert_eq!((s.stop, &s.noise, &s.balance), (one.stop, &one.noise, &one.balance), "{at}");
+            // Every rank cast its own walks; the walks past the stop are cast and dropped.
+            assert!(s.stats.stochastic.rays >= one.stats.stochastic.rays, "{at}");
+        }
+    }
+}

@@ -124,7 +124,7 @@ pub fn solve(
     ranks: &dyn Ranks,
 ) -> Result<(Solution, Shown, Phase, Option<RefinementReport>), String> {
     if p.settings.solver.method == FirstPassMethod::Jacobi {
-        let (solution, shown, setup) = solve_jacobi(p, progress);
+        let (solution, shown, setup) = solve_jacobi(p, progress, ranks);
         return Ok((solution, shown, setup, None));
     }
     let t = Instant::now();
@@ -237,13 +237,16 @@ pub fn solve(
     Ok((solution, Shown { full, indirect }, setup, refinement))
 }
 
-/// The first pass by stochastic Jacobi iterations ([`JacobiSolver`]), with progress;
-/// every rank runs the same walks. Its mesh stays as meshed: what it leaves off
+/// The first pass by stochastic Jacobi iterations ([`JacobiSolver`]), with progress,
+/// its walks shared among `ranks`. Its mesh stays as meshed: what it leaves off
 /// (refinement) is listed by [`first_pass_off`].
-fn solve_jacobi(p: &mut Prepared, progress: &Progress) -> (Solution, Shown, Phase) {
+fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (Solution, Shown, Phase) {
     let t = Instant::now();
-    let solver =
-        p.pool.install(|| JacobiSolver::new(&p.scene, &p.mesh, p.settings.solver)).with_interrupt(&crate::INTERRUPTED);
+    let solver = p
+        .pool
+        .install(|| JacobiSolver::new(&p.scene, &p.mesh, p.settings.solver))
+        .with_interrupt(&crate::INTERRUPTED)
+        .with_ranks(ranks);
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
     progress.stage(&format!(
         "first pass set up (stochastic Jacobi): {} receivers, {} rays a walk's first iteration, in {:.2}s",

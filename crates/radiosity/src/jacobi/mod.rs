@@ -24,16 +24,19 @@
 //! a walk has ended, an unfinished one is dropped and the mean of those that ended is
 //! unbiased.
 //!
-//! What it does not do: it follows mirrors exactly (a ray reflects where it meets
-//! one, whatever `--mirrors` names, except `off`, where mirrors only block), refines
-//! nothing, and runs the same walks on every rank of a job.
+//! The walks are shared among the ranks of a job ([`shared`]), with the one
+//! process's result. What it does not do: it follows mirrors exactly (a ray reflects
+//! where it meets one, whatever `--mirrors` names, except `off`, where mirrors only
+//! block), and refines nothing. `--max-shots` counts each rank's own iterations.
 
 mod buried;
+mod shared;
 mod walk;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use espelho_cluster::{Ranks, Single};
 use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
 
@@ -59,6 +62,7 @@ pub struct JacobiSolver<'a> {
     receivers: Receivers,
     ambient: Ambient,
     interrupt: Option<&'a AtomicBool>,
+    ranks: &'a dyn Ranks,
 }
 
 /// One walk: its receivers' radiosity and direct part, what it left unshot per
@@ -115,7 +119,16 @@ impl<'a> JacobiSolver<'a> {
             receivers: Receivers::new(scene, mesh),
             ambient: Ambient::new(mesh),
             interrupt: None,
+            ranks: &Single,
         }
+    }
+
+    /// Shares the walks among `ranks` ([`shared`]): every rank holds the whole
+    /// solution at the end, the one process's bit for bit. Rank 0's clock and
+    /// interrupt flag decide a stop. Every rank of `ranks` must run the same solve.
+    pub fn with_ranks(mut self, ranks: &'a dyn Ranks) -> JacobiSolver<'a> {
+        self.ranks = ranks;
+        self
     }
 
     /// Stops the solve after the iteration in progress once `flag` is set.
@@ -168,12 +181,14 @@ impl<'a> JacobiSolver<'a> {
     ) -> Solution {
         let settings = &self.settings;
         let mut stats = SolverStats::default();
+        // Rank 0's clock and flag decide a stop: the others run every walk they start to its end.
+        let root = self.ranks.is_root();
         let mut budget = Budget {
             start: Instant::now(),
-            max_seconds: settings.max_seconds,
+            max_seconds: if root { settings.max_seconds } else { f64::INFINITY },
             max_iterations: settings.max_shots,
             iterations: 0,
-            interrupt: self.interrupt,
+            interrupt: self.interrupt.filter(|_| root),
         };
         // Elements buried under what stands on them take no part ([`buried`]).
         let buried = buried::buried_elements(self.mesh, caster);
@@ -195,25 +210,33 @@ impl<'a> JacobiSolver<'a> {
             squares: vec![[0.0; 3]; n],
             direct: vec![[0.0; 3]; n],
         };
-        let (stop, unfinished) = loop {
-            let result = self.run_walk(&walk, &emitted, sums.walks, &mut budget, &mut stats, progress);
-            if !result.ended {
-                break (budget.exhausted().unwrap_or(StopReason::ShotBudget), Some(result));
+        let size = self.ranks.size() as u64;
+        let mut round = 0u64;
+        let (stop, unfinished) = 'solve: loop {
+            let index = round * size + self.ranks.rank() as u64;
+            round += 1;
+            let mine = self.run_walk(&walk, &emitted, index, &mut budget, &mut stats, progress);
+            for result in shared::exchange(self.ranks, mine) {
+                if !result.ended {
+                    let reason = budget.exhausted().unwrap_or(StopReason::TimeBudget);
+                    break 'solve (reason, (sums.walks == 0).then_some(result));
+                }
+                sums.add(&result);
+                if sums.walks.is_power_of_two() {
+                    let observing = Instant::now();
+                    stats.seconds = budget.start.elapsed().as_secs_f64();
+                    on_walks(&self.solution(&receivers, &sums, None, &emitted, StopReason::ShotBudget, stats));
+                    budget.start += observing.elapsed();
+                }
+                if sums.walks >= 2 && sums.noise(&receivers).relative_rms_standard_error <= settings.noise {
+                    break 'solve (StopReason::NoiseTarget, None);
+                }
             }
-            sums.add(&result);
-            if sums.walks.is_power_of_two() {
-                let observing = Instant::now();
-                stats.seconds = budget.start.elapsed().as_secs_f64();
-                on_walks(&self.solution(&receivers, &sums, None, &emitted, StopReason::ShotBudget, stats));
-                budget.start += observing.elapsed();
-            }
-            if sums.walks >= 2 && sums.noise(&receivers).relative_rms_standard_error <= settings.noise {
-                break (StopReason::NoiseTarget, None);
-            }
-            if let Some(reason) = budget.exhausted() {
-                break (reason, None);
+            if self.ranks.agree(budget.exhausted().is_some()) {
+                break (budget.exhausted().unwrap_or(StopReason::TimeBudget), None);
             }
         };
+        shared::summed_counts(self.ranks, &mut stats);
         stats.seconds = budget.start.elapsed().as_secs_f64();
         self.solution(&receivers, &sums, unfinished, &emitted, stop, stats)
     }
