@@ -449,16 +449,9 @@ fn run_radiosity(
     };
     let lights = direct_lights(&p.scene, &p.mesh, &run_settings, progress);
     let light_samples = p.settings.render.light_samples;
-    let ladder: Vec<u64> = (0..40).map(|k| 1u64 << k).collect();
     let mut points = Vec::new();
     let mut error = None;
-    let mut show = |radiance: &[[f64; 3]],
-                    shots: u64,
-                    shooting: f64,
-                    rays: u64,
-                    noise: Option<f64>,
-                    points: &mut Vec<Point>|
-     -> Option<Image> {
+    let mut show = |radiance: &[[f64; 3]], work: Work| -> Option<Image> {
         let mut view = ViewScene::new(&p.mesh, radiance);
         if let Some(lights) = &lights {
             view = view.with_direct(lights, light_samples);
@@ -467,73 +460,86 @@ fn run_radiosity(
         match score(&image.pixels, reference, p) {
             Ok((metrics, flip)) => points.push(Point {
                 method: method.name,
-                work: shots,
-                seconds: shooting + stats.seconds,
-                rays: rays + stats.camera_rays + stats.reflected_rays + stats.light_rays,
+                work: work.shots,
+                seconds: work.seconds + stats.seconds,
+                rays: work.rays + stats.camera_rays + stats.reflected_rays + stats.light_rays,
                 metrics,
                 flip,
-                noise,
+                noise: work.noise,
             }),
             Err(e) => error = Some(e),
         }
         Some(image)
     };
-    if method.first_pass == FirstPassMethod::Jacobi {
-        let solver = JacobiSolver::new(&p.scene, &p.mesh, settings);
-        let shown = |s: &Solution| match method.direct {
-            DirectMode::Mesh => solver.shown_radiance(s),
-            DirectMode::Pixel => solver.shown_indirect_radiance(s),
-        };
-        let noise = |s: &Solution| s.noise.as_ref().map(|n| n.relative_rms_standard_error);
-        let rays = |s: &Solution| s.stats.visibility_rays;
-        let solution = p.pool.install(|| {
-            solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &mut |s: &Solution| {
-                show(&shown(s), s.stats.shots, s.stats.seconds, rays(s), noise(s), &mut points);
-            })
-        });
-        let image = p.pool.install(|| {
-            show(
-                &shown(&solution),
-                solution.stats.shots,
-                solution.stats.seconds,
-                rays(&solution),
-                noise(&solution),
-                &mut points,
-            )
-        });
-        if let Some(e) = error {
-            return Err(format!("{}: {e}", method.name));
-        }
-        return Ok((points, image.expect("the final view was rendered")));
-    }
-    let solver = Solver::new(&p.scene, &p.mesh, settings);
-    let solution = p.pool.install(|| {
-        solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &ladder, &mut |s: Snapshot| {
-            let radiance = match method.direct {
-                DirectMode::Mesh => solver.shown_radiance_of_snapshot(&s),
-                DirectMode::Pixel => solver.shown_indirect_radiance_of_snapshot(&s),
-            };
-            show(&radiance, s.shots, s.seconds, s.visibility_rays, None, &mut points);
-        })
-    });
-    let radiance = match method.direct {
-        DirectMode::Mesh => solver.shown_radiance(&solution),
-        DirectMode::Pixel => solver.shown_indirect_radiance(&solution),
+    let image = match method.first_pass {
+        FirstPassMethod::Jacobi => shown_by_jacobi(p, method.direct, settings, &mut show),
+        _ => shown_by_progressive(p, method.direct, settings, &mut show),
     };
-    let image = p.pool.install(|| {
-        show(
-            &radiance,
-            solution.stats.shots,
-            solution.stats.seconds,
-            solution.stats.visibility_rays + solution.stats.mirror_rays,
-            None,
-            &mut points,
-        )
-    });
     if let Some(e) = error {
         return Err(format!("{}: {e}", method.name));
     }
     Ok((points, image.expect("the final view was rendered")))
+}
+
+/// What a first pass had done when its image was shown: shots (or iterations),
+/// seconds, rays, and its noise estimate where it makes one.
+struct Work {
+    shots: u64,
+    seconds: f64,
+    rays: u64,
+    noise: Option<f64>,
+}
+
+/// Shows a first pass's vertex radiance through the view pass and scores it.
+type Show<'a> = dyn FnMut(&[[f64; 3]], Work) -> Option<Image> + Send + 'a;
+
+/// The progressive first pass, `show`n after 1, 2, 4, … shots and at its end (that image returned).
+fn shown_by_progressive(p: &Prepared, direct: DirectMode, settings: SolverSettings, show: &mut Show) -> Option<Image> {
+    let ladder: Vec<u64> = (0..40).map(|k| 1u64 << k).collect();
+    let solver = Solver::new(&p.scene, &p.mesh, settings);
+    let solution = p.pool.install(|| {
+        solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &ladder, &mut |s: Snapshot| {
+            let radiance = match direct {
+                DirectMode::Mesh => solver.shown_radiance_of_snapshot(&s),
+                DirectMode::Pixel => solver.shown_indirect_radiance_of_snapshot(&s),
+            };
+            show(&radiance, Work { shots: s.shots, seconds: s.seconds, rays: s.visibility_rays, noise: None });
+        })
+    });
+    let radiance = match direct {
+        DirectMode::Mesh => solver.shown_radiance(&solution),
+        DirectMode::Pixel => solver.shown_indirect_radiance(&solution),
+    };
+    let stats = &solution.stats;
+    let work = Work {
+        shots: stats.shots,
+        seconds: stats.seconds,
+        rays: stats.visibility_rays + stats.mirror_rays,
+        noise: None,
+    };
+    p.pool.install(|| show(&radiance, work))
+}
+
+/// The stochastic Jacobi first pass, `show`n after 1, 2, 4, … walks and at its end
+/// (that image returned), with its noise estimate.
+fn shown_by_jacobi(p: &Prepared, direct: DirectMode, settings: SolverSettings, show: &mut Show) -> Option<Image> {
+    let solver = JacobiSolver::new(&p.scene, &p.mesh, settings);
+    let shown = |s: &Solution| match direct {
+        DirectMode::Mesh => solver.shown_radiance(s),
+        DirectMode::Pixel => solver.shown_indirect_radiance(s),
+    };
+    let work = |s: &Solution| Work {
+        shots: s.stats.shots,
+        seconds: s.stats.seconds,
+        rays: s.stats.visibility_rays,
+        noise: s.noise.as_ref().map(|n| n.relative_rms_standard_error),
+    };
+    let solution = p.pool.install(|| {
+        solver.solve_observed(p.caster.as_ref(), &mut |_, _| {}, &mut |s: &Solution| {
+            show(&shown(s), work(s));
+        })
+    });
+    p.pool.install(|| show(&shown(&solution), work(&solution)))
 }
 
 /// The path tracer at doubling samples per pixel, within its share of the budget.
