@@ -43,7 +43,7 @@ use espelho_scene::{Mesh, Scene};
 use crate::ambient::{with_ambient, Ambient};
 use crate::form_factor::emitted_radiosity;
 use crate::mirrors::MirrorMode;
-use crate::receivers::{mean_vertex_gain, Receivers};
+use crate::receivers::{mean_vertex_gain, Receiver, Receivers};
 use crate::settings::SolverSettings;
 use crate::solution::{without_direct, LightBalance, NoiseReport, Solution, SolverStats, StopReason};
 use walk::{IterationCounts, PowerBalance, Walk};
@@ -228,7 +228,7 @@ impl<'a> JacobiSolver<'a> {
                     on_walks(&self.solution(&receivers, &sums, None, &emitted, StopReason::ShotBudget, stats));
                     budget.start += observing.elapsed();
                 }
-                if sums.walks >= 2 && sums.noise(&receivers).relative_rms_standard_error <= settings.noise {
+                if sums.walks >= 2 && sums.relative_rms(&receivers) <= settings.noise {
                     break 'solve (StopReason::NoiseTarget, None);
                 }
             }
@@ -253,9 +253,7 @@ impl<'a> JacobiSolver<'a> {
         progress: &mut dyn FnMut(u64, f64),
     ) -> WalkResult {
         let mesh = self.mesh;
-        let power = |unshot: &[[f64; 3]]| -> f64 {
-            unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
-        };
+        let power = |unshot: &[[f64; 3]]| unshot_power(mesh, unshot);
         let emitted_power = power(emitted);
         let n = walk.receivers.list.len();
         let mut result = WalkResult {
@@ -319,9 +317,7 @@ impl<'a> JacobiSolver<'a> {
                 (mean(&sums.sum), mean(&sums.direct), vec![[0.0; 3]; emitted.len()], noise)
             }
         };
-        let power = |u: &[[f64; 3]]| -> f64 {
-            u.iter().zip(&self.mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
-        };
+        let power = |unshot: &[[f64; 3]]| unshot_power(self.mesh, unshot);
         let emitted_power = power(emitted);
         let balance = (sums.walks > 0 && emitted_power > 0.0).then(|| {
             let of_emitted = |x: f64| x / (sums.walks as f64 * emitted_power);
@@ -365,6 +361,11 @@ impl<'a> JacobiSolver<'a> {
     }
 }
 
+/// Σ ΔB A over the elements, channels summed: the power `unshot` holds.
+fn unshot_power(mesh: &Mesh, unshot: &[[f64; 3]]) -> f64 {
+    unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
+}
+
 /// Adds an iteration's counts to the solve's.
 fn add_counts(stats: &mut SolverStats, counts: &IterationCounts) {
     stats.shots += 1;
@@ -391,24 +392,40 @@ impl WalkSums {
         }
     }
 
+    /// Receiver `r`'s standard error per channel (its `sum` and `squares` over the
+    /// walks), and the squared norms of that error and of what it reflects (emission
+    /// is exact: the signal is `B − E`). Precondition: at least two walks.
+    fn vertex_noise(&self, r: &Receiver, sum: &[f64; 3], squares: &[f64; 3]) -> ([f64; 3], f64, f64) {
+        let k = self.walks as f64;
+        let se = [0, 1, 2].map(|c| ((squares[c] - sum[c] * sum[c] / k).max(0.0) / (k - 1.0) / k).sqrt());
+        let mean = [0, 1, 2].map(|c| sum[c] / k - r.emission[c]);
+        (se, se.iter().map(|x| x * x).sum(), mean.iter().map(|x| x * x).sum())
+    }
+
+    /// [`NoiseReport::relative_rms_standard_error`] alone, without allocating: the
+    /// stopping test after every walk.
+    fn relative_rms(&self, receivers: &Receivers) -> f64 {
+        let (mut error, mut signal) = (0.0, 0.0);
+        for ((r, s), q) in receivers.list.iter().zip(&self.sum).zip(&self.squares) {
+            let (_, e2, m2) = self.vertex_noise(r, s, q);
+            error += r.area * e2;
+            signal += r.area * m2;
+        }
+        if signal > 0.0 {
+            (error / signal).sqrt()
+        } else {
+            0.0
+        }
+    }
+
     /// The mean's standard error per receiver and channel, from the walks' spread,
     /// and its area-weighted summaries. Precondition: at least two walks.
     fn noise(&self, receivers: &Receivers) -> NoiseReport {
-        let k = self.walks as f64;
-        let standard_error: Vec<[f64; 3]> = self
-            .sum
-            .iter()
-            .zip(&self.squares)
-            .map(|(s, q)| [0, 1, 2].map(|c| ((q[c] - s[c] * s[c] / k).max(0.0) / (k - 1.0) / k).sqrt()))
-            .collect();
-        let (mut error, mut signal) = (0.0, 0.0);
-        let mut relative: Vec<f64> = Vec::with_capacity(standard_error.len());
-        for ((r, se), s) in receivers.list.iter().zip(&standard_error).zip(&self.sum) {
-            // Emission is exact: the signal is what the vertex reflects.
-            let mean = [0, 1, 2].map(|c| s[c] / k - r.emission[c]);
-            let (e2, m2) = (se.iter().map(|x| x * x).sum::<f64>(), mean.iter().map(|x| x * x).sum::<f64>());
-            error += r.area * e2;
-            signal += r.area * m2;
+        let mut standard_error = Vec::with_capacity(self.sum.len());
+        let mut relative: Vec<f64> = Vec::with_capacity(self.sum.len());
+        for ((r, s), q) in receivers.list.iter().zip(&self.sum).zip(&self.squares) {
+            let (se, e2, m2) = self.vertex_noise(r, s, q);
+            standard_error.push(se);
             if m2 > 0.0 {
                 relative.push((e2 / m2).sqrt());
             }
@@ -416,7 +433,7 @@ impl WalkSums {
         relative.sort_by(f64::total_cmp);
         NoiseReport {
             walks: self.walks,
-            relative_rms_standard_error: if signal > 0.0 { (error / signal).sqrt() } else { 0.0 },
+            relative_rms_standard_error: self.relative_rms(receivers),
             median_relative_standard_error: relative.get(relative.len() / 2).copied().unwrap_or(0.0),
             max_relative_standard_error: relative.last().copied().unwrap_or(0.0),
             vertex_standard_error: standard_error,
