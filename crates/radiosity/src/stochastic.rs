@@ -29,8 +29,7 @@
 //! rank casts every ray and keeps every receiver's gain, so the ranks agree without
 //! a message.
 
-use espelho_raycast::offset::{ray_from, SurfacePoint};
-use espelho_raycast::sampling::{cosine_direction, Sampler};
+use espelho_raycast::sampling::{cosine_ray_from_element, Sampler};
 use espelho_raycast::{Coherence, Hit, RayCaster};
 use espelho_scene::Mesh;
 use rayon::prelude::*;
@@ -104,15 +103,7 @@ pub(crate) fn shoot(
                     let k = first.partition_point(|&f| f <= i) - 1;
                     let e = elements[k] as usize;
                     let mut rng = Sampler::new(seed ^ STREAM, shot, i);
-                    let [a, b, c] = mesh.corners(&mesh.elements[e]);
-                    let (mut u, mut v) = (rng.uniform(), rng.uniform());
-                    if u + v > 1.0 {
-                        (u, v) = (1.0 - u, 1.0 - v);
-                    }
-                    let normal = mesh.attributes.normal[e];
-                    let position = a + (b - a) * u + (c - a) * v;
-                    let point = SurfacePoint { position, normal, scale: mesh.attributes.scale[e] };
-                    segments.push(ray_from(&point, cosine_direction(normal, &mut rng)));
+                    segments.push(cosine_ray_from_element(mesh, e, &mut rng));
                     let area = mesh.elements[e].area;
                     carried.push(unshot[e].map(|b| b * area / counts[k] as f64));
                 }
