@@ -12,7 +12,7 @@ use espelho_scene::builder::{unit_cube_faces, ObjBuilder};
 use espelho_scene::{Mesh, MeshSettings, Scene};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::view::{render_view, Image, ViewMode, ViewScene, ViewSettings};
-use espelho_view::DirectLights;
+use espelho_view::{DirectLights, LightSelection};
 use glam::DVec3;
 
 fn scene(obj: &ObjBuilder, mtl: &str, eye: [f64; 3], target: [f64; 3], up: [f64; 3], fov: f64) -> Scene {
@@ -71,6 +71,67 @@ fn direct_light_from_a_polygon_matches_lamberts_formula_within_its_noise() {
     });
 }
 
+/// Many lights: an 8 × 8 grid of small squares 1 to 1.5 above a floor of
+/// reflectance 0.5, of five radiances, a quarter of them facing up (they light
+/// nothing). At floor points under the middle, under a corner and off to one side,
+/// the light tree and choice by power must both agree with Lambert's contour
+/// formula summed over the lights that face the floor, within 4 of their standard
+/// errors (unbiased); and the tree, which weighs a light by its distance and
+/// orientation, must be the less noisy by at least 3× at every point (measured
+/// 11–40× per sample at 4096 samples: the power estimator also wastes a quarter of
+/// its samples on the lights that face away).
+#[test]
+fn the_light_tree_is_unbiased_and_less_noisy_than_choice_by_power_among_many_lights() {
+    each_backend(|backend| {
+        let rho = 0.5;
+        let mut obj = ObjBuilder::default();
+        obj.polygon("floor", &espelho_scene::builder::horizontal_rect(-4.0, 4.0, -4.0, 4.0, 0.0, false));
+        let mut facing_floor = Vec::new();
+        for i in 0..8 {
+            for j in 0..8 {
+                let (x, z, y) = (-3.5 + i as f64, -3.5 + j as f64, 1.0 + 0.25 * ((i + 2 * j) % 3) as f64);
+                let up = (i + j) % 4 == 1;
+                let radiance = 1 + (7 * i + 3 * j) % 5;
+                let square = espelho_scene::builder::horizontal_rect(x - 0.1, x + 0.1, z - 0.1, z + 0.1, y, !up);
+                obj.polygon(&format!("l{radiance}"), &square);
+                if !up {
+                    facing_floor.push((square, radiance as f64));
+                }
+            }
+        }
+        let mut mtl = format!("newmtl floor\nKd {rho} {rho} {rho}\n");
+        for l in 1..=5 {
+            mtl += &format!("newmtl l{l}\nKd 0 0 0\nKe {l} {l} {l}\n");
+        }
+        let s = scene(&obj, &mtl, [0.0, 3.0, 6.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], 60.0);
+        let (mesh, caster) = build(backend, &s, 0.5);
+        let tree = DirectLights::choosing(LightSelection::Tree, &s, &mesh, None);
+        let power = DirectLights::choosing(LightSelection::Power, &s, &mesh, None);
+        assert_eq!(tree.summary.emitters, 128);
+        assert_eq!(tree.summary.tree_lights, 128);
+        for (i, (x, z)) in [(0.1, 0.2), (-3.4, -3.3), (3.9, 0.5)].into_iter().enumerate() {
+            let at = floor_point(x, z);
+            let exact: f64 =
+                facing_floor.iter().map(|(square, l)| rho * l * point_to_polygon(at.position, at.normal, square)).sum();
+            let (mut sigmas, samples) = (Vec::new(), 4096);
+            for lights in [&tree, &power] {
+                let (mean, variance, _) = lights.estimate_at(caster.as_ref(), &at, [rho; 3], samples, i as u64);
+                let sigma = variance[0].sqrt();
+                assert!(
+                    (mean[0] - exact).abs() <= 4.0 * sigma + 1e-5 * exact,
+                    "({x},{z}) by {}: {} vs exact {exact} (σ {sigma})",
+                    lights.summary.selection,
+                    mean[0]
+                );
+                sigmas.push(sigma);
+            }
+            let ratio = (sigmas[1] / sigmas[0]).powi(2);
+            println!("({x},{z}): variance by power / by the tree = {ratio:.1}");
+            assert!(ratio >= 3.0, "({x},{z}): the tree is only {ratio:.2}× less noisy (σ {sigmas:?})");
+        }
+    });
+}
+
 /// A corner of two mirrors: a wall x = 0 facing +x and, with `ceiling`, a ceiling
 /// y = 4 facing down, over a floor y = 0 (x ∈ [0, 6]). The light, a small square at
 /// x = 0.5 facing −x, lights the floor at x > 0.5 only by way of the mirrors: through
@@ -125,10 +186,16 @@ impl Corner {
 
 /// Renders the view pass alone (vertex radiance zero, so the image is the direct
 /// light) with `seeds` different seeds: per pixel, the mean and its standard error.
-fn direct_only_images(backend: Backend, s: &Scene, depth: u32, seeds: u64) -> (Vec<f64>, Vec<f64>, u32) {
+fn direct_only_images(
+    backend: Backend,
+    selection: LightSelection,
+    s: &Scene,
+    depth: u32,
+    seeds: u64,
+) -> (Vec<f64>, Vec<f64>, u32) {
     let (mesh, caster) = build(backend, s, 0.5);
     let zero = vec![[0.0; 3]; mesh.positions.len()];
-    let lights = DirectLights::new(s, &mesh, Some(depth));
+    let lights = DirectLights::choosing(selection, s, &mesh, Some(depth));
     let size = 8;
     let camera = PinholeCamera::new(&s.camera, size, size);
     let images: Vec<Image> = (0..seeds)
@@ -154,10 +221,16 @@ fn direct_only_images(backend: Backend, s: &Scene, depth: u32, seeds: u64) -> (V
 /// Per pixel, the mean over seeds must be within 4 standard errors of the exact
 /// radiance at the pixel's centre, plus how much the exact radiance varies across
 /// the pixel (the box filter averages over it; measured from the exact formula at
-/// the pixel's corners).
+/// the pixel's corners). Under either way of choosing lights.
 fn check_against_images(backend: Backend, ceiling: bool, depth: u32) {
+    for selection in [LightSelection::Tree, LightSelection::Power] {
+        check_selection_against_images(backend, selection, ceiling, depth);
+    }
+}
+
+fn check_selection_against_images(backend: Backend, selection: LightSelection, ceiling: bool, depth: u32) {
     let c = corner(ceiling);
-    let (mean, error, size) = direct_only_images(backend, &c.scene, depth, 6);
+    let (mean, error, size) = direct_only_images(backend, selection, &c.scene, depth, 6);
     let camera = PinholeCamera::new(&c.scene.camera, size, size);
     let on_floor = |x: f64, y: f64| {
         let d = camera.direction(x, y);
@@ -175,7 +248,7 @@ fn check_against_images(backend: Backend, ceiling: bool, depth: u32) {
             assert!(error[i] < 0.05 * exact, "pixel ({x},{y}): noise {} too large for {exact}", error[i]);
             assert!(
                 (mean[i] - exact).abs() <= 4.0 * error[i] + spread + 1e-5 * exact,
-                "pixel ({x},{y}), ceiling {ceiling}, depth {depth}: {} vs exact {exact} (σ {}, spread {spread})",
+                "pixel ({x},{y}), {selection}, ceiling {ceiling}, depth {depth}: {} vs exact {exact} (σ {}, spread {spread})",
                 mean[i],
                 error[i]
             );

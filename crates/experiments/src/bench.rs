@@ -22,7 +22,8 @@ use espelho_pipeline::{prepare, Flags, Prepared, Progress, SceneArgs};
     mut_arg("mode", |a| a.hide(true)),
     mut_arg("mirrors", |a| a.hide(true)),
     mut_arg("direct", |a| a.hide(true)),
-    mut_arg("light_samples", |a| a.hide(true))
+    mut_arg("light_samples", |a| a.hide(true)),
+    mut_arg("light_selection", |a| a.hide(true))
 )]
 pub struct BenchArgs {
     #[command(flatten)]
@@ -540,7 +541,7 @@ pub fn run(args: &BenchArgs, given: std::collections::BTreeSet<String>) -> Resul
     }
     crate::refuse_flags(
         &given,
-        &["mode", "mirrors", "direct", "light_samples"],
+        &["mode", "mirrors", "direct", "light_samples", "light_selection"],
         "bench times the first pass with mirrors off and the classic two-pass view pass (direct light from the mesh), then solves every mirror mode itself",
     )?;
     let flags = Flags { given, ..args.flags.clone() };

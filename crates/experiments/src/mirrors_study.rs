@@ -26,7 +26,8 @@ use crate::plot;
     mut_arg("mirrors", |a| a.hide(true)),
     mut_arg("mirror_adapt", |a| a.hide(true)),
     mut_arg("direct", |a| a.hide(true)),
-    mut_arg("light_samples", |a| a.hide(true))
+    mut_arg("light_samples", |a| a.hide(true)),
+    mut_arg("light_selection", |a| a.hide(true))
 )]
 pub struct StudyArgs {
     #[command(flatten)]
@@ -113,7 +114,7 @@ fn run(
 pub fn run_study(args: &StudyArgs, given: std::collections::BTreeSet<String>) -> Result<(), String> {
     crate::refuse_flags(
         &given,
-        &["ambient", "mode", "max_depth", "mirrors", "mirror_adapt", "direct", "light_samples"],
+        &["ambient", "mode", "max_depth", "mirrors", "mirror_adapt", "direct", "light_samples", "light_selection"],
         "mirrors-study compares the first pass's transport with the method of images on solved radiosity, \
          over every mirror mode and mirror mesh itself; the view pass and the display take no part",
     )?;

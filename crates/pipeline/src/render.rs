@@ -14,7 +14,7 @@ use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path_on, PathScene, PathSettings};
 use espelho_view::view::{render_view_until, Image, ViewScene, ViewStats};
-use espelho_view::{DirectLights, DirectMode, RenderMode};
+use espelho_view::{DirectLights, DirectMode, LightSelection, RenderMode};
 
 use crate::prepare::{
     check_output_dir, check_request, create_output_dir, memory_element_budget, prepare, Phase, Prepared, Request,
@@ -52,7 +52,7 @@ pub fn run_on(r: &RenderRequest, ranks: &dyn Ranks) -> Result<(), String> {
     if r.snapshots && flags.given("mode") && flags.render.mode != RenderMode::Path {
         return Err("--snapshots: only with --mode path (the path tracer's progressive images)".into());
     }
-    if (flags.given("direct") || flags.given("light_samples"))
+    if (flags.given("direct") || flags.given("light_samples") || flags.given("light_selection"))
         && flags.given("mode")
         && flags.render.mode == RenderMode::Path
     {
@@ -62,16 +62,19 @@ pub fn run_on(r: &RenderRequest, ranks: &dyn Ranks) -> Result<(), String> {
     let progress = Progress::new();
     let mut p = agreed(ranks, prepare(&r.request, &progress))?;
     if p.settings.render.mode == RenderMode::Path {
-        if flags.given("direct") || flags.given("light_samples") {
+        if flags.given("direct") || flags.given("light_samples") || flags.given("light_selection") {
             return Err(PATH_HAS_NO_DIRECT.into());
         }
         return run_path(r, &mut p, &progress, ranks);
     }
-    if flags.given("light_samples") && p.settings.render.direct != DirectMode::Pixel {
-        return Err(format!(
-            "--light-samples: only with --direct pixel; {} takes direct light from the mesh",
-            p.scene.source
-        ));
+    for flag in ["light_samples", "light_selection"] {
+        if flags.given(flag) && p.settings.render.direct != DirectMode::Pixel {
+            return Err(format!(
+                "--{}: only with --direct pixel; {} takes direct light from the mesh",
+                flag.replace('_', "-"),
+                p.scene.source
+            ));
+        }
     }
     if r.snapshots {
         return Err(format!(
@@ -340,10 +343,17 @@ pub fn direct_lights<'a>(
     if settings.render.direct != DirectMode::Pixel {
         return None;
     }
-    let lights = DirectLights::new(scene, mesh, mirror_light_depth(settings));
+    let lights = DirectLights::choosing(settings.render.light_selection, scene, mesh, mirror_light_depth(settings));
     let s = &lights.summary;
+    let chosen = match s.selection {
+        LightSelection::Tree => format!(
+            "chosen down a light tree of {} lights ({} nodes, depth {})",
+            s.tree_lights, s.tree_nodes, s.tree_depth
+        ),
+        LightSelection::Power => "chosen by power".to_string(),
+    };
     progress.stage(&format!(
-        "direct light per pixel: {} emitter elements, {} virtual emitters through {} mirrors (depth {}, {} chains cut by it, {} emitters limited to fewer), {:.2}s",
+        "direct light per pixel: {} emitter elements, {} virtual emitters through {} mirrors (depth {}, {} chains cut by it, {} emitters limited to fewer), {chosen}, {:.2}s",
         s.emitters, s.virtual_emitters, s.apertures, s.max_depth, s.chains_cut_at_depth, s.emitters_depth_limited, s.seconds
     ));
     Some(lights)

@@ -24,6 +24,35 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::emitters::Emitters;
+use crate::light_tree::{LightBounds, LightTree};
+
+/// How a light sample of `--direct pixel` chooses its light (docs/direct-light.md,
+/// "Choosing a light").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum LightSelection {
+    /// One light (an emitter element or its image through a chain of mirrors) by its importance at the point, down a light tree
+    #[default]
+    Tree,
+    /// An emitter element by its power alone, tried directly and through each of its chains of mirrors
+    Power,
+}
+
+impl LightSelection {
+    /// The spelling on the command line, in scene files and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            LightSelection::Tree => "tree",
+            LightSelection::Power => "power",
+        }
+    }
+}
+
+impl std::fmt::Display for LightSelection {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// Where the view pass takes direct light from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -73,7 +102,15 @@ pub struct LightSummary {
     pub chains_cut_at_depth: u64,
     /// Emitter elements whose chains were cut to a lower depth by [`MAX_CHAINS_PER_EMITTER`].
     pub emitters_depth_limited: usize,
-    /// Seconds spent finding the chains.
+    /// How a light sample chooses its light.
+    pub selection: LightSelection,
+    /// Lights the tree chooses among (emitter elements and virtual emitters with
+    /// power; zero under `power`).
+    pub tree_lights: usize,
+    /// Nodes of the light tree, and its deepest leaf's depth.
+    pub tree_nodes: usize,
+    pub tree_depth: u32,
+    /// Seconds spent finding the chains and building the tree.
     pub seconds: f64,
 }
 
@@ -86,8 +123,23 @@ pub struct DirectLights<'a> {
     apertures: Apertures,
     /// The chains of each emitter (indexed as [`Emitters::elements`]).
     chains: Vec<Vec<ImageChain>>,
+    /// Under [`LightSelection::Tree`]: the tree and the lights it holds.
+    tree: Option<LightTree>,
+    lights: Vec<TreeLight>,
     pub summary: LightSummary,
 }
+
+/// A light of the tree: an emitter and the chain it is seen through.
+#[derive(Debug, Clone, Copy)]
+struct TreeLight {
+    /// Index into [`Emitters::elements`].
+    emitter: u32,
+    /// Index into the emitter's chains, or [`NO_CHAIN`] for the emitter itself.
+    chain: u32,
+}
+
+/// [`TreeLight::chain`] of an emitter seen straight.
+const NO_CHAIN: u32 = u32::MAX;
 
 /// One shadow test waiting for its rays: what it adds to its pixel when all are clear.
 #[derive(Debug, Clone, Copy)]
@@ -116,8 +168,19 @@ impl LightQueue {
 impl<'a> DirectLights<'a> {
     /// The lights of `mesh`; `mirror_depth` is `Some(depth)` when light by way of
     /// mirrors is wanted (the scene has mirrors and the first pass follows them),
-    /// `None` for the emitters alone. Precondition: `mesh` was built from `scene`.
+    /// `None` for the emitters alone; lights chosen down a tree. Precondition: `mesh`
+    /// was built from `scene`.
     pub fn new(scene: &Scene, mesh: &'a Mesh, mirror_depth: Option<u32>) -> DirectLights<'a> {
+        DirectLights::choosing(LightSelection::Tree, scene, mesh, mirror_depth)
+    }
+
+    /// [`DirectLights::new`] with lights chosen as `selection` says.
+    pub fn choosing(
+        selection: LightSelection,
+        scene: &Scene,
+        mesh: &'a Mesh,
+        mirror_depth: Option<u32>,
+    ) -> DirectLights<'a> {
         let start = std::time::Instant::now();
         let emitters = Emitters::new(mesh);
         let apertures = match mirror_depth {
@@ -129,6 +192,7 @@ impl<'a> DirectLights<'a> {
             emitters: emitters.elements.len(),
             apertures: apertures.0.len(),
             max_depth,
+            selection,
             ..Default::default()
         };
         let chains: Vec<Vec<ImageChain>> = emitters
@@ -150,8 +214,19 @@ impl<'a> DirectLights<'a> {
                 bounded.chains
             })
             .collect();
+        let (tree, lights) = match selection {
+            LightSelection::Tree => {
+                let (bounds, lights) = tree_lights(mesh, &emitters, &chains);
+                let tree = LightTree::build(&bounds);
+                summary.tree_lights = lights.len();
+                summary.tree_nodes = tree.nodes();
+                summary.tree_depth = tree.depth();
+                (Some(tree), lights)
+            }
+            LightSelection::Power => (None, Vec::new()),
+        };
         summary.seconds = start.elapsed().as_secs_f64();
-        DirectLights { mesh, emitters, apertures, chains, summary }
+        DirectLights { mesh, emitters, apertures, chains, tree, lights, summary }
     }
 
     /// Whether there is any light to sample.
@@ -161,9 +236,10 @@ impl<'a> DirectLights<'a> {
 
     /// Queues the shadow tests of one light sample at the diffuse point `at` (rays
     /// offset along its face normal; cosines taken about `shading`, its shading normal)
-    /// of reflectance `reflectance`: the emitter and a point on it chosen by `u`
-    /// ([`Emitters::choose`], in proportion to power), tried directly and through each
-    /// of the emitter's chains. Each test's radiance is `weight ×` the estimate
+    /// of reflectance `reflectance`, chosen by `u` as [`LightSelection`] says: under
+    /// `tree`, one light (an emitter element or one of its images) by its importance
+    /// at `at`; under `power`, an emitter element by its power, tried directly and
+    /// through each of its chains. Each test's radiance is `weight ×` the estimate
     /// ρ/π · L_e · Π ρ_s · cos θ_x cos θ_y / r² / pdf (r on the unfolded path).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn queue(
@@ -180,64 +256,83 @@ impl<'a> DirectLights<'a> {
             return;
         }
         let mesh = self.mesh;
-        let (k, s) = self.emitters.choose(u[0]);
+        let (k, s, area_pdf, chain) = match &self.tree {
+            Some(tree) => {
+                let Some(chosen) = tree.choose(at.position, at.normal, u[0]) else { return };
+                let light = self.lights[chosen.light];
+                let area = mesh.elements[self.emitters.elements[light.emitter as usize] as usize].area;
+                (light.emitter as usize, chosen.u, chosen.probability / area, Some(light.chain))
+            }
+            None => {
+                let (k, s) = self.emitters.choose(u[0]);
+                let e = self.emitters.elements[k] as usize;
+                (k, s, self.emitters.area_pdf(mesh, e), None)
+            }
+        };
         let sample = self.emitters.sample(mesh, k, s, u[1]);
-        let y = sample.point;
-        let emitter_normal = mesh.attributes.normal[sample.element];
-        let emitted = mesh.attributes.emitted_radiance[sample.element];
-        let there = SurfacePoint { position: y, normal: emitter_normal, scale: mesh.attributes.scale[sample.element] };
-        let p = at.position;
+        let e = sample.element;
+        let there =
+            SurfacePoint { position: sample.point, normal: mesh.attributes.normal[e], scale: mesh.attributes.scale[e] };
+        let emitted = mesh.attributes.emitted_radiance[e];
         // ρ/π · L_e / pdf, times the geometry term and Π ρ_s of each way.
-        let factor = [0, 1, 2].map(|c| weight[c] * reflectance[c] / PI * emitted[c] / sample.area_pdf);
-        // Straight from the emitter.
-        let d = y - p;
+        let factor = [0, 1, 2].map(|c| weight[c] * reflectance[c] / PI * emitted[c] / area_pdf);
+        match chain {
+            Some(NO_CHAIN) => queue_straight(at, shading, &there, factor, pixel, queue),
+            Some(c) => self.queue_through(&self.chains[k][c as usize], at, shading, &there, factor, pixel, queue),
+            None => {
+                queue_straight(at, shading, &there, factor, pixel, queue);
+                for chain in &self.chains[k] {
+                    self.queue_through(chain, at, shading, &there, factor, pixel, queue);
+                }
+            }
+        }
+    }
+
+    /// Queues the test of light from the emitter point `there` by way of `chain`.
+    #[allow(clippy::too_many_arguments)]
+    fn queue_through(
+        &self,
+        chain: &ImageChain,
+        at: &SurfacePoint,
+        shading: DVec3,
+        there: &SurfacePoint,
+        factor: [f64; 3],
+        pixel: u32,
+        queue: &mut LightQueue,
+    ) {
+        let apertures = &self.apertures.0;
+        let p = at.position;
+        let last = &apertures[*chain.apertures.last().expect("a chain has a mirror")];
+        if (p - last.point).dot(last.normal) <= 0.0 {
+            return;
+        }
+        let y_virtual = self.apertures.image_of(&chain.apertures, there.position);
+        let d = y_virtual - p;
         let r2 = d.length_squared();
         let inverse_length = 1.0 / r2.sqrt();
-        let geometry = receiving_geometry(at, shading, d, inverse_length, emitter_normal, r2);
-        if geometry > 0.0 {
-            queue.tests.push(LightTest {
-                pixel,
-                radiance: factor.map(|f| f * geometry),
-                first_ray: queue.rays.len() as u32,
-                rays: 1,
-            });
-            queue.rays.push(segment_between(at, &there));
+        let geometry = receiving_geometry(at, shading, d, inverse_length, chain.normal, r2);
+        if geometry <= 0.0 {
+            return;
         }
-        // By way of each chain of mirrors.
-        let apertures = &self.apertures.0;
-        for chain in &self.chains[k] {
-            let last = &apertures[*chain.apertures.last().expect("a chain has a mirror")];
-            if (p - last.point).dot(last.normal) <= 0.0 {
-                continue;
-            }
-            let y_virtual = self.apertures.image_of(&chain.apertures, y);
-            let d = y_virtual - p;
-            let r2 = d.length_squared();
-            let inverse_length = 1.0 / r2.sqrt();
-            let geometry = receiving_geometry(at, shading, d, inverse_length, chain.normal, r2);
-            if geometry <= 0.0 {
-                continue;
-            }
-            queue.crossings.clear();
-            if !self.apertures.unfold(&chain.apertures, p, y_virtual, &mut queue.crossings) {
-                continue;
-            }
-            let first_ray = queue.rays.len() as u32;
-            let mut leg_start = at.endpoint();
-            for &(ai, x) in &queue.crossings {
-                let a = &apertures[ai];
-                let end = SurfacePoint { position: x, normal: a.normal, scale: a.scale }.endpoint();
-                queue.rays.push(segment_between_endpoints(&leg_start, &end));
-                leg_start = end;
-            }
-            queue.rays.push(segment_between_endpoints(&leg_start, &there.endpoint()));
-            queue.tests.push(LightTest {
-                pixel,
-                radiance: [0, 1, 2].map(|c| factor[c] * geometry * chain.throughput[c]),
-                first_ray,
-                rays: queue.rays.len() as u32 - first_ray,
-            });
+        queue.crossings.clear();
+        if !self.apertures.unfold(&chain.apertures, p, y_virtual, &mut queue.crossings) {
+            return;
         }
+        let first_ray = queue.rays.len() as u32;
+        let mut leg_start = at.endpoint();
+        for &(ai, x) in &queue.crossings {
+            let a = &apertures[ai];
+            let end = SurfacePoint { position: x, normal: a.normal, scale: a.scale }.endpoint();
+            queue.rays.push(segment_between_endpoints(&leg_start, &end));
+            leg_start = end;
+        }
+        queue.rays.push(segment_between_endpoints(&leg_start, &there.endpoint()));
+        queue.tests.push(LightTest {
+            pixel,
+            radiance: [0, 1, 2].map(|c| factor[c] * geometry * chain.throughput[c]),
+            first_ray,
+            rays: queue.rays.len() as u32 - first_ray,
+        });
     }
 
     /// Direct radiance leaving the diffuse point `at` (reflectance `reflectance`)
@@ -276,6 +371,55 @@ impl<'a> DirectLights<'a> {
             per_sample.iter().map(|v| (v[c] - mean[c]).powi(2)).sum::<f64>() / (n - 1.0) / n
         });
         (mean, variance, rays)
+    }
+}
+
+/// The lights of the tree, each emitter element then its chains, with their bounds:
+/// an image's corners and normal are the chain's, its power the emitter's times
+/// the chain's throughput. Lights without power are left out.
+fn tree_lights(mesh: &Mesh, emitters: &Emitters, chains: &[Vec<ImageChain>]) -> (Vec<LightBounds>, Vec<TreeLight>) {
+    let (mut bounds, mut lights) = (Vec::new(), Vec::new());
+    for (k, &e) in emitters.elements.iter().enumerate() {
+        let e = e as usize;
+        let area = mesh.elements[e].area;
+        let emitted = mesh.attributes.emitted_radiance[e];
+        let power = |throughput: [f64; 3]| area * (0..3).map(|c| emitted[c] * throughput[c]).sum::<f64>();
+        let straight =
+            LightBounds::triangle(mesh.corners(&mesh.elements[e]), mesh.attributes.normal[e], power([1.0; 3]));
+        bounds.push(straight);
+        lights.push(TreeLight { emitter: k as u32, chain: NO_CHAIN });
+        for (c, chain) in chains[k].iter().enumerate() {
+            let power = power(chain.throughput);
+            if power > 0.0 {
+                bounds.push(LightBounds::triangle(chain.corners, chain.normal, power));
+                lights.push(TreeLight { emitter: k as u32, chain: c as u32 });
+            }
+        }
+    }
+    (bounds, lights)
+}
+
+/// Queues the test of light straight from the emitter point `there` to `at`.
+fn queue_straight(
+    at: &SurfacePoint,
+    shading: DVec3,
+    there: &SurfacePoint,
+    factor: [f64; 3],
+    pixel: u32,
+    queue: &mut LightQueue,
+) {
+    let d = there.position - at.position;
+    let r2 = d.length_squared();
+    let inverse_length = 1.0 / r2.sqrt();
+    let geometry = receiving_geometry(at, shading, d, inverse_length, there.normal, r2);
+    if geometry > 0.0 {
+        queue.tests.push(LightTest {
+            pixel,
+            radiance: factor.map(|f| f * geometry),
+            first_ray: queue.rays.len() as u32,
+            rays: 1,
+        });
+        queue.rays.push(segment_between(at, there));
     }
 }
 

@@ -5,9 +5,10 @@
 pub mod camera;
 pub mod direct;
 pub mod emitters;
+pub mod light_tree;
 pub mod path;
 mod settings;
 pub mod view;
 
-pub use direct::{DirectLights, DirectMode, LightSummary};
+pub use direct::{DirectLights, DirectMode, LightSelection, LightSummary};
 pub use settings::{ImageSettings, RenderMode, RenderSettings, MAX_IMAGE_SIDE};

@@ -3,7 +3,7 @@
 use espelho_settings::{at_least_one, Invalid, Settings};
 use serde::{Deserialize, Serialize};
 
-use crate::direct::DirectMode;
+use crate::direct::{DirectMode, LightSelection};
 use crate::view::{ViewMode, ViewSettings};
 
 /// The image (`[image]`).
@@ -107,6 +107,9 @@ pub struct RenderSettings {
     /// Light samples per camera sample under `--direct pixel`
     #[arg(long, default_value_t = RenderSettings::default().light_samples)]
     pub light_samples: u32,
+    /// How a light sample under `--direct pixel` chooses its light: `tree` by its importance at the point (emitters and their mirror images in a light tree), `power` by power alone
+    #[arg(long, value_enum, default_value_t = RenderSettings::default().light_selection)]
+    pub light_selection: LightSelection,
     /// Seed of every random choice; the same seed gives the same result whatever the thread count
     #[arg(long, default_value_t = RenderSettings::default().seed)]
     pub seed: u64,
@@ -119,6 +122,7 @@ impl Default for RenderSettings {
             max_depth: 8,
             direct: DirectMode::Mesh,
             light_samples: DEFAULT_LIGHT_SAMPLES,
+            light_selection: LightSelection::Tree,
             seed: 0,
         }
     }
