@@ -1270,6 +1270,11 @@ fn a_new_users_mistakes_are_caught_before_any_work_and_leave_nothing_behind() {
             "the path tracer finds direct light",
         ),
         (vec!["render", scene, "--light-samples", "4", "--out", o], "--light-samples: only with --direct pixel"),
+        (vec!["render", scene, "--light-selection", "tree", "--out", o], "--light-selection: only with --direct pixel"),
+        (
+            vec!["render", scene, "--light-selection", "power", "--mode", "path", "--out", o],
+            "the path tracer finds direct light",
+        ),
     ];
     for (args, message) in &cases {
         let r = espelho(args);
@@ -1334,6 +1339,9 @@ fn pixel_direct_renders_reports_its_lights_and_takes_its_own_defaults() {
         assert_eq!(lights["apertures"], 2, "{lights}");
         assert!(lights["virtual_emitters"].as_u64().unwrap() > 0, "{lights}");
         assert_eq!(lights["max_depth"], 2, "{lights}");
+        // The built-in scene's few emitter elements are chosen by power under auto.
+        assert_eq!(lights["selection_asked"], "auto", "{lights}");
+        assert_eq!(lights["selection"], "power", "{lights}");
         assert!(pixel["view_pass"]["light_rays"].as_u64().unwrap() > 0);
         assert!(pixel["phases"].as_array().unwrap().iter().any(|p| p["name"] == "direct_lights"));
         let edge = |r: &serde_json::Value, key: &str| r["settings"]["mesh"][key].as_f64().unwrap();

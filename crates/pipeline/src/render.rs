@@ -12,6 +12,7 @@ use espelho_radiosity::refine::{RefinementReport, RefiningRun};
 use espelho_radiosity::{FirstPassMethod, JacobiSolver, MirrorMode, Solution, Solver, StopReason};
 use espelho_scene::{Mesh, Scene};
 use espelho_view::camera::PinholeCamera;
+use espelho_view::direct::TREE_ABOVE_EMITTERS;
 use espelho_view::path::{render_path_on, PathScene, PathSettings};
 use espelho_view::view::{render_view_until, Image, ViewScene, ViewStats};
 use espelho_view::{DirectLights, DirectMode, LightSelection, RenderMode};
@@ -345,12 +346,15 @@ pub fn direct_lights<'a>(
     }
     let lights = DirectLights::choosing(settings.render.light_selection, scene, mesh, mirror_light_depth(settings));
     let s = &lights.summary;
+    let asked = match s.selection_asked {
+        LightSelection::Auto => format!("auto: {} emitter elements, threshold {TREE_ABOVE_EMITTERS}", s.emitters),
+        given => format!("{given} given"),
+    };
     let chosen = match s.selection {
-        LightSelection::Tree => format!(
-            "chosen down a light tree of {} lights ({} nodes, depth {})",
-            s.tree_lights, s.tree_nodes, s.tree_depth
-        ),
-        LightSelection::Power => "chosen by power".to_string(),
+        LightSelection::Tree => {
+            format!("chosen down a light tree ({asked}; {} nodes, depth {})", s.tree_nodes, s.tree_depth)
+        }
+        _ => format!("chosen by power ({asked})"),
     };
     progress.stage(&format!(
         "direct light per pixel: {} emitter elements, {} virtual emitters through {} mirrors (depth {}, {} chains cut by it, {} emitters limited to fewer), {chosen}, {:.2}s",

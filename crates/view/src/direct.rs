@@ -31,8 +31,10 @@ use crate::light_tree::{LightBounds, LightTree};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum LightSelection {
-    /// One light (an emitter element or its image through a chain of mirrors) by its importance at the point, down a light tree
+    /// `tree` above [`TREE_ABOVE_EMITTERS`] emitter elements, `power` at or below (chosen by [`LightSelection::resolve`])
     #[default]
+    Auto,
+    /// An emitter element by its importance at the point (its distance, orientation and power, with its images in mirrors), down a light tree
     Tree,
     /// An emitter element by its power alone, tried directly and through each of its chains of mirrors
     Power,
@@ -42,8 +44,31 @@ impl LightSelection {
     /// The spelling on the command line, in scene files and in reports.
     pub fn name(self) -> &'static str {
         match self {
+            LightSelection::Auto => "auto",
             LightSelection::Tree => "tree",
             LightSelection::Power => "power",
+        }
+    }
+}
+
+/// Above this many emitter elements `auto` chooses lights down the tree; at or
+/// below it, by power. The tree's descent costs about 2 log₂ E importance
+/// evaluations per light sample. On the built-in scene (12 elements of one small
+/// light) it gave the same error as choice by power and made `render --direct pixel`
+/// 18% slower (median of 3, 1.57 s against 1.33 s); among 128 emitters (the test's
+/// grid) it had 11–40× less variance, and on the Conference Room (374) 34× less
+/// error at equal samples (docs/performance.md, 2026-12-25).
+pub const TREE_ABOVE_EMITTERS: usize = 32;
+
+impl LightSelection {
+    /// The way to choose among `emitters` emitter elements: this one where it is not
+    /// `auto`, else [`LightSelection::Tree`] above [`TREE_ABOVE_EMITTERS`] and
+    /// [`LightSelection::Power`] at or below; with the reason.
+    pub fn resolve(self, emitters: usize) -> LightSelection {
+        match self {
+            LightSelection::Auto if emitters > TREE_ABOVE_EMITTERS => LightSelection::Tree,
+            LightSelection::Auto => LightSelection::Power,
+            given => given,
         }
     }
 }
@@ -102,10 +127,11 @@ pub struct LightSummary {
     pub chains_cut_at_depth: u64,
     /// Emitter elements whose chains were cut to a lower depth by [`MAX_CHAINS_PER_EMITTER`].
     pub emitters_depth_limited: usize,
-    /// How a light sample chooses its light.
+    /// How a light sample chooses its light (never `auto`), and what was asked for
+    /// (`auto` resolves by the number of emitter elements: [`LightSelection::resolve`]).
     pub selection: LightSelection,
-    /// Lights the tree chooses among (emitter elements and virtual emitters with
-    /// power; zero under `power`).
+    pub selection_asked: LightSelection,
+    /// Lights the tree chooses among (emitter elements; zero under `power`).
     pub tree_lights: usize,
     /// Nodes of the light tree, and its deepest leaf's depth.
     pub tree_nodes: usize,
@@ -123,23 +149,11 @@ pub struct DirectLights<'a> {
     apertures: Apertures,
     /// The chains of each emitter (indexed as [`Emitters::elements`]).
     chains: Vec<Vec<ImageChain>>,
-    /// Under [`LightSelection::Tree`]: the tree and the lights it holds.
+    /// Under [`LightSelection::Tree`]: the tree of the emitter elements (indexed as
+    /// [`Emitters::elements`]), each bounded with its images.
     tree: Option<LightTree>,
-    lights: Vec<TreeLight>,
     pub summary: LightSummary,
 }
-
-/// A light of the tree: an emitter and the chain it is seen through.
-#[derive(Debug, Clone, Copy)]
-struct TreeLight {
-    /// Index into [`Emitters::elements`].
-    emitter: u32,
-    /// Index into the emitter's chains, or [`NO_CHAIN`] for the emitter itself.
-    chain: u32,
-}
-
-/// [`TreeLight::chain`] of an emitter seen straight.
-const NO_CHAIN: u32 = u32::MAX;
 
 /// One shadow test waiting for its rays: what it adds to its pixel when all are clear.
 #[derive(Debug, Clone, Copy)]
@@ -168,10 +182,10 @@ impl LightQueue {
 impl<'a> DirectLights<'a> {
     /// The lights of `mesh`; `mirror_depth` is `Some(depth)` when light by way of
     /// mirrors is wanted (the scene has mirrors and the first pass follows them),
-    /// `None` for the emitters alone; lights chosen down a tree. Precondition: `mesh`
-    /// was built from `scene`.
+    /// `None` for the emitters alone; lights chosen as `auto` says. Precondition:
+    /// `mesh` was built from `scene`.
     pub fn new(scene: &Scene, mesh: &'a Mesh, mirror_depth: Option<u32>) -> DirectLights<'a> {
-        DirectLights::choosing(LightSelection::Tree, scene, mesh, mirror_depth)
+        DirectLights::choosing(LightSelection::Auto, scene, mesh, mirror_depth)
     }
 
     /// [`DirectLights::new`] with lights chosen as `selection` says.
@@ -192,7 +206,8 @@ impl<'a> DirectLights<'a> {
             emitters: emitters.elements.len(),
             apertures: apertures.0.len(),
             max_depth,
-            selection,
+            selection: selection.resolve(emitters.elements.len()),
+            selection_asked: selection,
             ..Default::default()
         };
         let chains: Vec<Vec<ImageChain>> = emitters
@@ -214,19 +229,18 @@ impl<'a> DirectLights<'a> {
                 bounded.chains
             })
             .collect();
-        let (tree, lights) = match selection {
+        let tree = match summary.selection {
             LightSelection::Tree => {
-                let (bounds, lights) = tree_lights(mesh, &emitters, &chains);
-                let tree = LightTree::build(&bounds);
-                summary.tree_lights = lights.len();
+                let tree = LightTree::build(&tree_lights(mesh, &emitters, &chains));
+                summary.tree_lights = emitters.elements.len();
                 summary.tree_nodes = tree.nodes();
                 summary.tree_depth = tree.depth();
-                (Some(tree), lights)
+                Some(tree)
             }
-            LightSelection::Power => (None, Vec::new()),
+            LightSelection::Power | LightSelection::Auto => None,
         };
         summary.seconds = start.elapsed().as_secs_f64();
-        DirectLights { mesh, emitters, apertures, chains, tree, lights, summary }
+        DirectLights { mesh, emitters, apertures, chains, tree, summary }
     }
 
     /// Whether there is any light to sample.
@@ -236,10 +250,9 @@ impl<'a> DirectLights<'a> {
 
     /// Queues the shadow tests of one light sample at the diffuse point `at` (rays
     /// offset along its face normal; cosines taken about `shading`, its shading normal)
-    /// of reflectance `reflectance`, chosen by `u` as [`LightSelection`] says: under
-    /// `tree`, one light (an emitter element or one of its images) by its importance
-    /// at `at`; under `power`, an emitter element by its power, tried directly and
-    /// through each of its chains. Each test's radiance is `weight ×` the estimate
+    /// of reflectance `reflectance`: an emitter element chosen by `u` as
+    /// [`LightSelection`] says (by its importance at `at`, or by its power) and a
+    /// point on it, tried directly and through each of the element's chains. Each test's radiance is `weight ×` the estimate
     /// ρ/π · L_e · Π ρ_s · cos θ_x cos θ_y / r² / pdf (r on the unfolded path).
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn queue(
@@ -256,17 +269,15 @@ impl<'a> DirectLights<'a> {
             return;
         }
         let mesh = self.mesh;
-        let (k, s, area_pdf, chain) = match &self.tree {
+        let (k, s, area_pdf) = match &self.tree {
             Some(tree) => {
                 let Some(chosen) = tree.choose(at.position, at.normal, u[0]) else { return };
-                let light = self.lights[chosen.light];
-                let area = mesh.elements[self.emitters.elements[light.emitter as usize] as usize].area;
-                (light.emitter as usize, chosen.u, chosen.probability / area, Some(light.chain))
+                let area = mesh.elements[self.emitters.elements[chosen.light] as usize].area;
+                (chosen.light, chosen.u, chosen.probability / area)
             }
             None => {
                 let (k, s) = self.emitters.choose(u[0]);
-                let e = self.emitters.elements[k] as usize;
-                (k, s, self.emitters.area_pdf(mesh, e), None)
+                (k, s, self.emitters.area_pdf(mesh, self.emitters.elements[k] as usize))
             }
         };
         let sample = self.emitters.sample(mesh, k, s, u[1]);
@@ -276,15 +287,9 @@ impl<'a> DirectLights<'a> {
         let emitted = mesh.attributes.emitted_radiance[e];
         // ρ/π · L_e / pdf, times the geometry term and Π ρ_s of each way.
         let factor = [0, 1, 2].map(|c| weight[c] * reflectance[c] / PI * emitted[c] / area_pdf);
-        match chain {
-            Some(NO_CHAIN) => queue_straight(at, shading, &there, factor, pixel, queue),
-            Some(c) => self.queue_through(&self.chains[k][c as usize], at, shading, &there, factor, pixel, queue),
-            None => {
-                queue_straight(at, shading, &there, factor, pixel, queue);
-                for chain in &self.chains[k] {
-                    self.queue_through(chain, at, shading, &there, factor, pixel, queue);
-                }
-            }
+        queue_straight(at, shading, &there, factor, pixel, queue);
+        for chain in &self.chains[k] {
+            self.queue_through(chain, at, shading, &there, factor, pixel, queue);
         }
     }
 
@@ -374,29 +379,27 @@ impl<'a> DirectLights<'a> {
     }
 }
 
-/// The lights of the tree, each emitter element then its chains, with their bounds:
-/// an image's corners and normal are the chain's, its power the emitter's times
-/// the chain's throughput. Lights without power are left out.
-fn tree_lights(mesh: &Mesh, emitters: &Emitters, chains: &[Vec<ImageChain>]) -> (Vec<LightBounds>, Vec<TreeLight>) {
-    let (mut bounds, mut lights) = (Vec::new(), Vec::new());
-    for (k, &e) in emitters.elements.iter().enumerate() {
-        let e = e as usize;
-        let area = mesh.elements[e].area;
-        let emitted = mesh.attributes.emitted_radiance[e];
-        let power = |throughput: [f64; 3]| area * (0..3).map(|c| emitted[c] * throughput[c]).sum::<f64>();
-        let straight =
-            LightBounds::triangle(mesh.corners(&mesh.elements[e]), mesh.attributes.normal[e], power([1.0; 3]));
-        bounds.push(straight);
-        lights.push(TreeLight { emitter: k as u32, chain: NO_CHAIN });
-        for (c, chain) in chains[k].iter().enumerate() {
-            let power = power(chain.throughput);
-            if power > 0.0 {
-                bounds.push(LightBounds::triangle(chain.corners, chain.normal, power));
-                lights.push(TreeLight { emitter: k as u32, chain: c as u32 });
-            }
-        }
-    }
-    (bounds, lights)
+/// The lights of the tree: each emitter element, bounded with its images (an
+/// image's corners and normal are its chain's, its power the emitter's times the
+/// chain's throughput), so that the element is chosen wherever its light can
+/// arrive straight or by way of mirrors, and tried both ways at once.
+fn tree_lights(mesh: &Mesh, emitters: &Emitters, chains: &[Vec<ImageChain>]) -> Vec<LightBounds> {
+    emitters
+        .elements
+        .iter()
+        .zip(chains)
+        .map(|(&e, chains)| {
+            let e = e as usize;
+            let area = mesh.elements[e].area;
+            let emitted = mesh.attributes.emitted_radiance[e];
+            let power = |throughput: [f64; 3]| area * (0..3).map(|c| emitted[c] * throughput[c]).sum::<f64>();
+            let straight =
+                LightBounds::triangle(mesh.corners(&mesh.elements[e]), mesh.attributes.normal[e], power([1.0; 3]));
+            chains.iter().fold(straight, |bounds, chain| {
+                bounds.union(&LightBounds::triangle(chain.corners, chain.normal, power(chain.throughput)))
+            })
+        })
+        .collect()
 }
 
 /// Queues the test of light straight from the emitter point `there` to `at`.
@@ -492,5 +495,18 @@ fn shuffle<T>(items: &mut [T], rng: &mut Sampler) {
     for i in (1..items.len()).rev() {
         let j = ((rng.uniform() * (i + 1) as f64) as usize).min(i);
         items.swap(i, j);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_chooses_the_tree_above_its_threshold_and_a_given_choice_stands() {
+        assert_eq!(LightSelection::Auto.resolve(TREE_ABOVE_EMITTERS), LightSelection::Power);
+        assert_eq!(LightSelection::Auto.resolve(TREE_ABOVE_EMITTERS + 1), LightSelection::Tree);
+        assert_eq!(LightSelection::Tree.resolve(1), LightSelection::Tree);
+        assert_eq!(LightSelection::Power.resolve(1_000_000), LightSelection::Power);
     }
 }

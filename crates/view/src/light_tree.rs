@@ -75,26 +75,60 @@ impl LightBounds {
     /// box can reach `p` (every one faces away, or the box lies wholly behind `p`'s
     /// plane), so that choosing by it is unbiased.
     pub fn importance(&self, p: DVec3, n: DVec3) -> f64 {
-        let centre = self.centroid();
-        let half_diagonal = 0.5 * (self.hi - self.lo).length();
-        let d2 = p.distance_squared(centre).max(half_diagonal * half_diagonal);
-        if d2 <= 0.0 {
-            return self.power;
+        NodeBounds::new(self).importance(p, n)
+    }
+}
+
+/// [`LightBounds`] as the descent reads them: the box as its bounding sphere, and
+/// the sines it needs worked out once.
+#[derive(Debug, Clone, Copy)]
+struct NodeBounds {
+    centre: DVec3,
+    radius: f64,
+    radius2: f64,
+    power: f64,
+    axis: DVec3,
+    cos_theta_o: f64,
+    sin_theta_o: f64,
+}
+
+impl NodeBounds {
+    fn new(b: &LightBounds) -> NodeBounds {
+        let radius2 = 0.25 * (b.hi - b.lo).length_squared();
+        NodeBounds {
+            centre: b.centroid(),
+            radius: radius2.sqrt(),
+            radius2,
+            power: b.power,
+            axis: b.axis,
+            cos_theta_o: b.cos_theta_o,
+            sin_theta_o: (1.0 - b.cos_theta_o * b.cos_theta_o).max(0.0).sqrt(),
         }
-        let to_p = (p - centre).normalize_or_zero();
+    }
+
+    /// [`LightBounds::importance`]. The squared distance is clamped below by the
+    /// squared radius; inside the sphere every direction is possible.
+    fn importance(&self, p: DVec3, n: DVec3) -> f64 {
+        let d = p - self.centre;
+        let d2 = d.length_squared();
+        if d2 <= self.radius2 {
+            return if self.radius2 > 0.0 { self.power / self.radius2 } else { self.power };
+        }
+        let inverse_distance = 1.0 / d2.sqrt();
+        let to_p = d * inverse_distance;
         // The directions from p into the box lie within θ_b of the direction to its centre.
-        let (sin_b, cos_b) = subtended(self.lo, self.hi, p);
+        let sin_b = self.radius * inverse_distance;
+        let cos_b = (1.0 - sin_b * sin_b).max(0.0).sqrt();
         // Emitter side: the smallest angle θ′ between a normal of the cone and a direction to p.
         let cos_w = self.axis.dot(to_p).clamp(-1.0, 1.0);
         let sin_w = (1.0 - cos_w * cos_w).max(0.0).sqrt();
-        let sin_o = (1.0 - self.cos_theta_o * self.cos_theta_o).max(0.0).sqrt();
-        let (sin_x, cos_x) = angle_less(sin_w, cos_w, sin_o, self.cos_theta_o);
+        let (sin_x, cos_x) = angle_less(sin_w, cos_w, self.sin_theta_o, self.cos_theta_o);
         let (_, cos_emitter) = angle_less(sin_x, cos_x, sin_b, cos_b);
         if cos_emitter <= 0.0 {
             return 0.0;
         }
         // Receiver side: the smallest angle between n and a direction into the box.
-        let cos_i = n.dot(-to_p).clamp(-1.0, 1.0);
+        let cos_i = -n.dot(to_p).clamp(-1.0, 1.0);
         let sin_i = (1.0 - cos_i * cos_i).max(0.0).sqrt();
         let (_, cos_receiver) = angle_less(sin_i, cos_i, sin_b, cos_b);
         if cos_receiver <= 0.0 {
@@ -110,19 +144,6 @@ fn angle_less(sin_a: f64, cos_a: f64, sin_b: f64, cos_b: f64) -> (f64, f64) {
         return (0.0, 1.0);
     }
     (sin_a * cos_b - cos_a * sin_b, cos_a * cos_b + sin_a * sin_b)
-}
-
-/// (sin, cos) of the half-angle of the cone from `p` that holds the box's bounding
-/// sphere; the whole sphere of directions (0, −1) when `p` is inside it.
-fn subtended(lo: DVec3, hi: DVec3, p: DVec3) -> (f64, f64) {
-    let centre = 0.5 * (lo + hi);
-    let r2 = 0.25 * (hi - lo).length_squared();
-    let d2 = p.distance_squared(centre);
-    if d2 <= r2 {
-        return (0.0, -1.0);
-    }
-    let sin2 = r2 / d2;
-    (sin2.sqrt(), (1.0 - sin2).max(0.0).sqrt())
 }
 
 /// The smallest cone that holds cones (a, cos θ_a) and (b, cos θ_b), widened by
@@ -150,7 +171,7 @@ fn merge_cones(a: DVec3, cos_a: f64, b: DVec3, cos_b: f64) -> (DVec3, f64) {
 /// child (the first follows it).
 #[derive(Debug, Clone, Copy)]
 struct Node {
-    bounds: LightBounds,
+    bounds: NodeBounds,
     leaf: bool,
     /// The light of a leaf; the second child of an interior node.
     index: u32,
@@ -208,17 +229,17 @@ impl LightTree {
         if order.len() == 1 {
             let light = order[0];
             self.trails[light] = (trail, depth);
-            self.nodes.push(Node { bounds: lights[light], leaf: true, index: light as u32 });
+            self.nodes.push(Node { bounds: NodeBounds::new(&lights[light]), leaf: true, index: light as u32 });
             return lights[light];
         }
         let mid = split(lights, order, depth);
-        self.nodes.push(Node { bounds: lights[order[0]], leaf: false, index: 0 });
+        self.nodes.push(Node { bounds: NodeBounds::new(&lights[order[0]]), leaf: false, index: 0 });
         let (first, second) = order.split_at_mut(mid);
         let a = self.add(lights, first, trail, depth + 1);
         self.nodes[at].index = self.nodes.len() as u32;
         let b = self.add(lights, second, trail | (1 << depth), depth + 1);
         let bounds = a.union(&b);
-        self.nodes[at].bounds = bounds;
+        self.nodes[at].bounds = NodeBounds::new(&bounds);
         bounds
     }
 

@@ -107,7 +107,7 @@ pub struct RenderSettings {
     /// Light samples per camera sample under `--direct pixel`
     #[arg(long, default_value_t = RenderSettings::default().light_samples)]
     pub light_samples: u32,
-    /// How a light sample under `--direct pixel` chooses its light: `tree` by its importance at the point (emitters and their mirror images in a light tree), `power` by power alone
+    /// How a light sample under `--direct pixel` chooses its light: `tree` an emitter element by its importance at the point (distance, orientation, power; its mirror images included) down a light tree, `power` by power alone, `auto` the tree above 32 emitter elements
     #[arg(long, value_enum, default_value_t = RenderSettings::default().light_selection)]
     pub light_selection: LightSelection,
     /// Seed of every random choice; the same seed gives the same result whatever the thread count
@@ -122,7 +122,7 @@ impl Default for RenderSettings {
             max_depth: 8,
             direct: DirectMode::Mesh,
             light_samples: DEFAULT_LIGHT_SAMPLES,
-            light_selection: LightSelection::Tree,
+            light_selection: LightSelection::Auto,
             seed: 0,
         }
     }
