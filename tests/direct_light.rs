@@ -71,6 +71,33 @@ fn direct_light_from_a_polygon_matches_lamberts_formula_within_its_noise() {
     });
 }
 
+/// A large light close overhead (a 2 × 2 square 0.25 above the floor point): area
+/// sampling leaves cos θ_y / r² in the estimate, which varies over the light by a
+/// factor of about 500 here; a point chosen uniformly in the light's solid angle
+/// leaves only the receiver's cosine. The estimate must agree with Lambert's
+/// formula within its noise, and that noise must be below 10% at 256 samples
+/// (measured 5.8%; uniform in area, the same light and seed give 16.9%).
+#[test]
+fn a_light_close_overhead_is_sampled_by_solid_angle_within_its_noise() {
+    each_backend(|backend| {
+        let (l_e, rho, h) = (2.0, 0.5, 0.25);
+        let light = espelho_scene::builder::horizontal_rect(-1.0, 1.0, -1.0, 1.0, h, true);
+        let mut obj = ObjBuilder::default();
+        obj.polygon("light", &light);
+        obj.polygon("floor", &espelho_scene::builder::horizontal_rect(-3.0, 3.0, -3.0, 3.0, 0.0, false));
+        let mtl = format!("newmtl light\nKd 0 0 0\nKe {l_e} {l_e} {l_e}\nnewmtl floor\nKd {rho} {rho} {rho}\n");
+        let s = scene(&obj, &mtl, [0.0, 1.0, 4.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], 40.0);
+        let (mesh, caster) = build(backend, &s, 4.0);
+        let lights = DirectLights::new(&s, &mesh, None);
+        let at = floor_point(0.3, -0.2);
+        let (mean, variance, _) = lights.estimate_at(caster.as_ref(), &at, [rho; 3], 256, 3);
+        let exact = rho * l_e * point_to_polygon(at.position, at.normal, &light);
+        let sigma = variance[0].sqrt();
+        assert!(sigma < 0.1 * exact, "noise {sigma} against {exact}: not sampled by solid angle?");
+        assert!((mean[0] - exact).abs() <= 4.0 * sigma + 1e-5 * exact, "{} vs exact {exact} (σ {sigma})", mean[0]);
+    });
+}
+
 /// Many lights: an 8 × 8 grid of small squares 1 to 1.5 above a floor of
 /// reflectance 0.5, of five radiances, a quarter of them facing up (they light
 /// nothing). At floor points under the middle, under a corner and off to one side,

@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::emitters::Emitters;
 use crate::light_tree::{LightBounds, LightTree};
+use crate::solid_angle::{sample_solid_angle, solid_angle, MAX_SOLID_ANGLE, MIN_SOLID_ANGLE};
 
 /// How a light sample of `--direct pixel` chooses its light (docs/direct-light.md,
 /// "Choosing a light").
@@ -269,21 +270,21 @@ impl<'a> DirectLights<'a> {
             return;
         }
         let mesh = self.mesh;
-        let (k, s, area_pdf) = match &self.tree {
+        // The emitter element, the probability of choosing it, and u₀ remapped within its share.
+        let (k, probability, s) = match &self.tree {
             Some(tree) => {
                 let Some(chosen) = tree.choose(at.position, at.normal, u[0]) else { return };
-                let area = mesh.elements[self.emitters.elements[chosen.light] as usize].area;
-                (chosen.light, chosen.u, chosen.probability / area)
+                (chosen.light, chosen.probability, chosen.u)
             }
             None => {
                 let (k, s) = self.emitters.choose(u[0]);
-                (k, s, self.emitters.area_pdf(mesh, self.emitters.elements[k] as usize))
+                let e = self.emitters.elements[k] as usize;
+                (k, self.emitters.area_pdf(mesh, e) * mesh.elements[e].area, s)
             }
         };
-        let sample = self.emitters.sample(mesh, k, s, u[1]);
-        let e = sample.element;
-        let there =
-            SurfacePoint { position: sample.point, normal: mesh.attributes.normal[e], scale: mesh.attributes.scale[e] };
+        let e = self.emitters.elements[k] as usize;
+        let Some((y, area_pdf)) = self.point_on_emitter(k, at.position, [s, u[1]], probability) else { return };
+        let there = SurfacePoint { position: y, normal: mesh.attributes.normal[e], scale: mesh.attributes.scale[e] };
         let emitted = mesh.attributes.emitted_radiance[e];
         // ρ/π · L_e / pdf, times the geometry term and Π ρ_s of each way.
         let factor = [0, 1, 2].map(|c| weight[c] * reflectance[c] / PI * emitted[c] / area_pdf);
@@ -291,6 +292,36 @@ impl<'a> DirectLights<'a> {
         for chain in &self.chains[k] {
             self.queue_through(chain, at, shading, &there, factor, pixel, queue);
         }
+    }
+
+    /// A point of emitter `k` (chosen with probability `probability`) for the light
+    /// sample `u` at `p`, and its density per unit area. Where the element has no
+    /// chains of mirrors and subtends between [`MIN_SOLID_ANGLE`] and
+    /// [`MAX_SOLID_ANGLE`] from `p`, uniform in that solid angle (Arvo 1995), so
+    /// that cos θ_y / r² leaves the estimate; else uniform in area (a point tried
+    /// through mirrors needs a density over the real emitter that is positive
+    /// wherever its images could light `p`, which area sampling gives). `None`
+    /// when the point chosen faces away from `p`.
+    fn point_on_emitter(&self, k: usize, p: DVec3, u: [f64; 2], probability: f64) -> Option<(DVec3, f64)> {
+        let mesh = self.mesh;
+        let e = self.emitters.elements[k] as usize;
+        let corners = mesh.corners(&mesh.elements[e]);
+        if self.chains[k].is_empty() {
+            let omega = solid_angle(corners, p);
+            if (MIN_SOLID_ANGLE..=MAX_SOLID_ANGLE).contains(&omega) {
+                if let Some(sample) = sample_solid_angle(corners, p, u) {
+                    let d = p - sample.point;
+                    let r2 = d.length_squared();
+                    let cos_y = mesh.attributes.normal[e].dot(d) / r2.sqrt();
+                    if !(cos_y > 0.0) {
+                        return None;
+                    }
+                    return Some((sample.point, probability / sample.solid_angle * cos_y / r2));
+                }
+            }
+        }
+        let sample = self.emitters.sample(mesh, k, u[0], u[1]);
+        Some((sample.point, probability / mesh.elements[e].area))
     }
 
     /// Queues the test of light from the emitter point `there` by way of `chain`.

@@ -8,6 +8,7 @@ pub mod emitters;
 pub mod light_tree;
 pub mod path;
 mod settings;
+pub mod solid_angle;
 pub mod view;
 
 pub use direct::{DirectLights, DirectMode, LightSelection, LightSummary};
