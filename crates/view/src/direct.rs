@@ -313,7 +313,7 @@ impl<'a> DirectLights<'a> {
                     let d = p - sample.point;
                     let r2 = d.length_squared();
                     let cos_y = mesh.attributes.normal[e].dot(d) / r2.sqrt();
-                    if !(cos_y > 0.0) {
+                    if cos_y.is_nan() || cos_y <= 0.0 {
                         return None;
                     }
                     return Some((sample.point, probability / sample.solid_angle * cos_y / r2));

@@ -56,7 +56,7 @@ pub fn sample_solid_angle(corners: [DVec3; 3], from: DVec3, u: [f64; 2]) -> Opti
     let gamma = angle(n_ca, -n_bc);
     let area_plus_pi = alpha + beta + gamma;
     let solid_angle = area_plus_pi - PI;
-    if !(solid_angle > 0.0) {
+    if solid_angle.is_nan() || solid_angle <= 0.0 {
         return None;
     }
     // The sub-triangle of area u₀ · A: its third corner c′ on the arc from a to c.
