@@ -405,3 +405,47 @@ fn a_faceted_mirror_bounds_its_chains_and_reports_it() {
         assert!(without[0] > 0.0 && with[0] > without[0], "{with:?} vs {without:?}");
     });
 }
+
+/// A luminous ceiling of 882 elements (a 10 × 10 panel at height 5, facing down,
+/// as the Conference Room and Sponza are lit): at the floor's centre and corner,
+/// just under the panel, and on a wall a hundredth from the panel's edge (where the
+/// nearest elements subtend most of the hemisphere and the farthest are seen at
+/// grazing angles), the tree and choice by power both agree with Lambert's formula
+/// for the whole panel within 4 of their standard errors.
+#[test]
+fn under_a_luminous_ceiling_both_choices_agree_with_lamberts_formula() {
+    each_backend(|backend| {
+        let rho = 0.5;
+        let panel = espelho_scene::builder::horizontal_rect(-5.0, 5.0, -5.0, 5.0, 5.0, true);
+        let mut obj = ObjBuilder::default();
+        obj.polygon("light", &panel);
+        obj.polygon("floor", &espelho_scene::builder::horizontal_rect(-5.0, 5.0, -5.0, 5.0, 0.0, false));
+        let mtl = format!("newmtl light\nKd 0 0 0\nKe 1 1 1\nnewmtl floor\nKd {rho} {rho} {rho}\n");
+        let s = scene(&obj, &mtl, [0.0, 1.0, 4.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0], 40.0);
+        let (mesh, caster) = build(backend, &s, 0.7);
+        let tree = DirectLights::choosing(LightSelection::Tree, &s, &mesh, None);
+        let power = DirectLights::choosing(LightSelection::Power, &s, &mesh, None);
+        assert_eq!(tree.summary.emitters, 882);
+        let points = [
+            (DVec3::new(0.3, 0.0, 0.2), DVec3::Y),
+            (DVec3::new(4.9, 0.0, 4.8), DVec3::Y),
+            (DVec3::new(0.1, 4.8, 0.0), DVec3::Y),
+            (DVec3::new(-4.99, 4.5, 0.3), DVec3::X),
+            (DVec3::new(-4.99, 4.95, 2.0), DVec3::X),
+        ];
+        for (i, (position, normal)) in points.into_iter().enumerate() {
+            let at = SurfacePoint { position, normal, scale: 10.0 };
+            let exact = rho * point_to_polygon(at.position, at.normal, &panel);
+            for lights in [&tree, &power] {
+                let (mean, variance, _) = lights.estimate_at(caster.as_ref(), &at, [rho; 3], 16384, i as u64);
+                let sigma = variance[0].sqrt();
+                assert!(
+                    (mean[0] - exact).abs() <= 4.0 * sigma + 1e-5 * exact,
+                    "{position} by {}: {} vs exact {exact} (σ {sigma})",
+                    lights.summary.selection,
+                    mean[0]
+                );
+            }
+        }
+    });
+}
