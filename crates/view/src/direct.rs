@@ -288,9 +288,10 @@ impl<'a> DirectLights<'a> {
         let emitted = mesh.attributes.emitted_radiance[e];
         // ρ/π · L_e / pdf, times the geometry term and Π ρ_s of each way.
         let factor = [0, 1, 2].map(|c| weight[c] * reflectance[c] / PI * emitted[c] / area_pdf);
-        queue_straight(at, shading, &there, factor, pixel, queue);
+        let sample = PointPair { at, shading, there: &there, factor, pixel };
+        queue_straight(&sample, queue);
         for chain in &self.chains[k] {
-            self.queue_through(chain, at, shading, &there, factor, pixel, queue);
+            self.queue_through(chain, &sample, queue);
         }
     }
 
@@ -324,18 +325,9 @@ impl<'a> DirectLights<'a> {
         Some((sample.point, probability / mesh.elements[e].area))
     }
 
-    /// Queues the test of light from the emitter point `there` by way of `chain`.
-    #[allow(clippy::too_many_arguments)]
-    fn queue_through(
-        &self,
-        chain: &ImageChain,
-        at: &SurfacePoint,
-        shading: DVec3,
-        there: &SurfacePoint,
-        factor: [f64; 3],
-        pixel: u32,
-        queue: &mut LightQueue,
-    ) {
+    /// Queues the test of the light of `sample` by way of `chain`.
+    fn queue_through(&self, chain: &ImageChain, sample: &PointPair, queue: &mut LightQueue) {
+        let PointPair { at, shading, there, factor, pixel } = *sample;
         let apertures = &self.apertures.0;
         let p = at.position;
         let last = &apertures[*chain.apertures.last().expect("a chain has a mirror")];
@@ -433,15 +425,20 @@ fn tree_lights(mesh: &Mesh, emitters: &Emitters, chains: &[Vec<ImageChain>]) -> 
         .collect()
 }
 
-/// Queues the test of light straight from the emitter point `there` to `at`.
-fn queue_straight(
-    at: &SurfacePoint,
+/// A light sample's two ends: the receiving point `at` (cosines about `shading`)
+/// of pixel `pixel` and the emitter point `there`, with ρ/π · L_e / pdf (`factor`).
+#[derive(Clone, Copy)]
+struct PointPair<'s> {
+    at: &'s SurfacePoint,
     shading: DVec3,
-    there: &SurfacePoint,
+    there: &'s SurfacePoint,
     factor: [f64; 3],
     pixel: u32,
-    queue: &mut LightQueue,
-) {
+}
+
+/// Queues the test of the light of `sample` straight from its emitter point.
+fn queue_straight(sample: &PointPair, queue: &mut LightQueue) {
+    let PointPair { at, shading, there, factor, pixel } = *sample;
     let d = there.position - at.position;
     let r2 = d.length_squared();
     let inverse_length = 1.0 / r2.sqrt();
