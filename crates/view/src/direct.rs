@@ -24,61 +24,8 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::emitters::Emitters;
-use crate::light_tree::{LightBounds, LightTree};
-use crate::solid_angle::{sample_solid_angle, solid_angle, MAX_SOLID_ANGLE, MIN_SOLID_ANGLE};
-
-/// How a light sample of `--direct pixel` chooses its light (docs/direct-light.md,
-/// "Choosing a light").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum LightSelection {
-    /// `tree` above [`TREE_ABOVE_EMITTERS`] emitter elements, `power` at or below (chosen by [`LightSelection::resolve`])
-    #[default]
-    Auto,
-    /// An emitter element by its importance at the point (its distance, orientation and power, with its images in mirrors), down a light tree
-    Tree,
-    /// An emitter element by its power alone, tried directly and through each of its chains of mirrors
-    Power,
-}
-
-impl LightSelection {
-    /// The spelling on the command line, in scene files and in reports.
-    pub fn name(self) -> &'static str {
-        match self {
-            LightSelection::Auto => "auto",
-            LightSelection::Tree => "tree",
-            LightSelection::Power => "power",
-        }
-    }
-}
-
-/// Above this many emitter elements `auto` chooses lights down the tree; at or
-/// below it, by power. The tree's descent costs about 2 log₂ E importance
-/// evaluations per light sample. On the built-in scene (12 elements of one small
-/// light) it gave the same error as choice by power and made `render --direct pixel`
-/// 18% slower (median of 3, 1.57 s against 1.33 s); among 128 emitters (the test's
-/// grid) it had 11–40× less variance, and on the Conference Room (374) 34× less
-/// error at equal samples (docs/performance.md, 2026-12-25).
-pub const TREE_ABOVE_EMITTERS: usize = 32;
-
-impl LightSelection {
-    /// The way to choose among `emitters` emitter elements: this one where it is not
-    /// `auto`, else [`LightSelection::Tree`] above [`TREE_ABOVE_EMITTERS`] and
-    /// [`LightSelection::Power`] at or below; with the reason.
-    pub fn resolve(self, emitters: usize) -> LightSelection {
-        match self {
-            LightSelection::Auto if emitters > TREE_ABOVE_EMITTERS => LightSelection::Tree,
-            LightSelection::Auto => LightSelection::Power,
-            given => given,
-        }
-    }
-}
-
-impl std::fmt::Display for LightSelection {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+pub use crate::emitters::{LightSelection, TREE_ABOVE_EMITTERS};
+use crate::light_tree::LightBounds;
 
 /// Where the view pass takes direct light from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
@@ -150,9 +97,6 @@ pub struct DirectLights<'a> {
     apertures: Apertures,
     /// The chains of each emitter (indexed as [`Emitters::elements`]).
     chains: Vec<Vec<ImageChain>>,
-    /// Under [`LightSelection::Tree`]: the tree of the emitter elements (indexed as
-    /// [`Emitters::elements`]), each bounded with its images.
-    tree: Option<LightTree>,
     pub summary: LightSummary,
 }
 
@@ -197,7 +141,7 @@ impl<'a> DirectLights<'a> {
         mirror_depth: Option<u32>,
     ) -> DirectLights<'a> {
         let start = std::time::Instant::now();
-        let emitters = Emitters::new(mesh);
+        let mut emitters = Emitters::new(mesh);
         let apertures = match mirror_depth {
             Some(depth) if depth > 0 && scene.has_mirrors() => Apertures::from_scene(scene),
             _ => Apertures::default(),
@@ -230,18 +174,15 @@ impl<'a> DirectLights<'a> {
                 bounded.chains
             })
             .collect();
-        let tree = match summary.selection {
-            LightSelection::Tree => {
-                let tree = LightTree::build(&tree_lights(mesh, &emitters, &chains));
-                summary.tree_lights = emitters.elements.len();
-                summary.tree_nodes = tree.nodes();
-                summary.tree_depth = tree.depth();
-                Some(tree)
-            }
-            LightSelection::Power | LightSelection::Auto => None,
-        };
+        if summary.selection == LightSelection::Tree {
+            emitters.choose_by_tree(&tree_lights(mesh, &emitters, &chains));
+            let tree = emitters.tree().expect("just built");
+            summary.tree_lights = emitters.elements.len();
+            summary.tree_nodes = tree.nodes();
+            summary.tree_depth = tree.depth();
+        }
         summary.seconds = start.elapsed().as_secs_f64();
-        DirectLights { mesh, emitters, apertures, chains, tree, summary }
+        DirectLights { mesh, emitters, apertures, chains, summary }
     }
 
     /// Whether there is any light to sample.
@@ -271,19 +212,15 @@ impl<'a> DirectLights<'a> {
         }
         let mesh = self.mesh;
         // The emitter element, the probability of choosing it, and u₀ remapped within its share.
-        let (k, probability, s) = match &self.tree {
-            Some(tree) => {
-                let Some(chosen) = tree.choose(at.position, at.normal, u[0]) else { return };
-                (chosen.light, chosen.probability, chosen.u)
-            }
-            None => {
-                let (k, s) = self.emitters.choose(u[0]);
-                let e = self.emitters.elements[k] as usize;
-                (k, self.emitters.area_pdf(mesh, e) * mesh.elements[e].area, s)
-            }
-        };
+        let Some((k, probability, s)) = self.emitters.choose_at(mesh, at.position, at.normal, u[0]) else { return };
         let e = self.emitters.elements[k] as usize;
-        let Some((y, area_pdf)) = self.point_on_emitter(k, at.position, [s, u[1]], probability) else { return };
+        // A point tried through mirrors needs a density over the real emitter that is
+        // positive wherever its images could light `at`: by area, not solid angle.
+        let by_solid_angle = self.chains[k].is_empty();
+        let Some((y, density)) = self.emitters.point_at(mesh, k, at.position, [s, u[1]], by_solid_angle) else {
+            return;
+        };
+        let area_pdf = probability * density;
         let there = SurfacePoint { position: y, normal: mesh.attributes.normal[e], scale: mesh.attributes.scale[e] };
         let emitted = mesh.attributes.emitted_radiance[e];
         // ρ/π · L_e / pdf, times the geometry term and Π ρ_s of each way.
@@ -293,36 +230,6 @@ impl<'a> DirectLights<'a> {
         for chain in &self.chains[k] {
             self.queue_through(chain, &sample, queue);
         }
-    }
-
-    /// A point of emitter `k` (chosen with probability `probability`) for the light
-    /// sample `u` at `p`, and its density per unit area. Where the element has no
-    /// chains of mirrors and subtends between [`MIN_SOLID_ANGLE`] and
-    /// [`MAX_SOLID_ANGLE`] from `p`, uniform in that solid angle (Arvo 1995), so
-    /// that cos θ_y / r² leaves the estimate; else uniform in area (a point tried
-    /// through mirrors needs a density over the real emitter that is positive
-    /// wherever its images could light `p`, which area sampling gives). `None`
-    /// when the point chosen faces away from `p`.
-    fn point_on_emitter(&self, k: usize, p: DVec3, u: [f64; 2], probability: f64) -> Option<(DVec3, f64)> {
-        let mesh = self.mesh;
-        let e = self.emitters.elements[k] as usize;
-        let corners = mesh.corners(&mesh.elements[e]);
-        if self.chains[k].is_empty() {
-            let omega = solid_angle(corners, p);
-            if (MIN_SOLID_ANGLE..=MAX_SOLID_ANGLE).contains(&omega) {
-                if let Some(sample) = sample_solid_angle(corners, p, u) {
-                    let d = p - sample.point;
-                    let r2 = d.length_squared();
-                    let cos_y = mesh.attributes.normal[e].dot(d) / r2.sqrt();
-                    if cos_y.is_nan() || cos_y <= 0.0 {
-                        return None;
-                    }
-                    return Some((sample.point, probability / sample.solid_angle * cos_y / r2));
-                }
-            }
-        }
-        let sample = self.emitters.sample(mesh, k, u[0], u[1]);
-        Some((sample.point, probability / mesh.elements[e].area))
     }
 
     /// Queues the test of the light of `sample` by way of `chain`.
