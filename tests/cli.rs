@@ -848,6 +848,9 @@ fn path_mode_writes_with(backend: &str) {
     assert_eq!(report["mode"], "path");
     assert_eq!(report["backend"], backend);
     assert!(report["shadow_rays"].as_u64().unwrap() > 0);
+    // The built-in scene's 12 emitter elements: auto chooses them by power.
+    assert_eq!(report["light_selection"], "power");
+    assert_eq!(report["settings"]["render"]["light_selection"], "auto");
 }
 
 #[test]
@@ -867,6 +870,17 @@ fn path_mode_stops_at_the_time_budget_after_a_whole_pass() {
     let spp = report["spp"].as_u64().unwrap();
     assert!(spp.is_power_of_two() && spp < 65536 && report["partial"] == true, "{report}");
     assert_eq!(report["partial_reason"], "time budget");
+    // --light-selection serves the path tracer too, and the report says what it used.
+    let o = espelho(
+        &["render", "--mode", "path", "--out", out, "--width", "8", "--height", "8", "--spp", "1"]
+            .into_iter()
+            .chain(["--light-selection", "tree"])
+            .collect::<Vec<_>>(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["light_selection"], "tree", "{report}");
 }
 
 #[test]
@@ -1271,10 +1285,6 @@ fn a_new_users_mistakes_are_caught_before_any_work_and_leave_nothing_behind() {
         ),
         (vec!["render", scene, "--light-samples", "4", "--out", o], "--light-samples: only with --direct pixel"),
         (vec!["render", scene, "--light-selection", "tree", "--out", o], "--light-selection: only with --direct pixel"),
-        (
-            vec!["render", scene, "--light-selection", "power", "--mode", "path", "--out", o],
-            "the path tracer finds direct light",
-        ),
     ];
     for (args, message) in &cases {
         let r = espelho(args);

@@ -5,6 +5,7 @@ use espelho_raycast::{each_backend, Backend};
 use espelho_scene::{Mesh, MeshSettings, Scene};
 use espelho_view::camera::PinholeCamera;
 use espelho_view::path::{render_path, PathImage, PathScene, PathSettings};
+use espelho_view::LightSelection;
 use glam::DVec3;
 
 fn scene(obj: &str, mtl: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Scene {
@@ -16,9 +17,22 @@ fn scene(obj: &str, mtl: &str, eye: [f64; 3], target: [f64; 3], fov: f64) -> Sce
 }
 
 fn trace(backend: Backend, scene: &Scene, size: u32, spp: u32, seed: u64) -> PathImage {
-    let mesh = Mesh::build(scene, &MeshSettings::elements(10.0, 10.0));
+    trace_choosing(backend, scene, (10.0, LightSelection::Auto), size, spp, seed)
+}
+
+/// [`trace`] on a mesh of `max_edge`, next-event estimation choosing emitters as `selection` says.
+fn trace_choosing(
+    backend: Backend,
+    scene: &Scene,
+    (max_edge, selection): (f64, LightSelection),
+    size: u32,
+    spp: u32,
+    seed: u64,
+) -> PathImage {
+    let mesh = Mesh::build(scene, &MeshSettings::elements(max_edge, max_edge));
     let caster = backend.build(&mesh).unwrap();
-    let path_scene = PathScene::new(&mesh);
+    let path_scene = PathScene::choosing(selection, &mesh);
+    assert!(selection == LightSelection::Auto || path_scene.selection() == selection);
     let camera = PinholeCamera::new(&scene.camera, size, size);
     let settings = PathSettings {
         width: size,
@@ -54,8 +68,20 @@ fn first_hit_two_pass(backend: Backend, scene: &Scene, size: u32, max_edge: f64)
 /// reported variances must be honest: since every pixel has the same expectation,
 /// the mean squared deviation of the pixels from it estimates the same variance as
 /// the mean reported variance; their ratio must be near one.
+///
+/// Run on the cube as two triangles a face (chosen by power), and meshed into 192
+/// emitter elements chosen down the light tree and by power: where next-event
+/// estimation and the bounces that meet an emitter weigh each other (MIS), a tree
+/// whose probability of a light differed from how often it chooses it would move
+/// the mean.
 #[test]
 fn furnace_gives_le_over_one_minus_rho_within_the_reported_noise() {
+    for choice in [(10.0, LightSelection::Auto), (0.25, LightSelection::Tree), (0.25, LightSelection::Power)] {
+        furnace(choice);
+    }
+}
+
+fn furnace(choice: (f64, LightSelection)) {
     each_backend(|backend| {
         let (l_e, rho) = (1.5, 0.6);
         let obj = "mtllib s.mtl\nusemtl w\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
@@ -67,7 +93,7 @@ fn furnace_gives_le_over_one_minus_rho_within_the_reported_noise() {
             [0.5, 0.5, 1.0],
             90.0,
         );
-        let image = trace(backend, &s, 24, 64, 3);
+        let image = trace_choosing(backend, &s, choice, 24, 64, 3);
         let exact = l_e / (1.0 - rho);
         let (mut sum, mut var_sum, mut squared) = (0.0, 0.0, 0.0);
         let n = image.mean.pixels.len() as f64;
@@ -77,7 +103,10 @@ fn furnace_gives_le_over_one_minus_rho_within_the_reported_noise() {
             squared += (m[0] as f64 - exact).powi(2);
         }
         let (mean, standard_error) = (sum / n, var_sum.sqrt() / n);
-        assert!((mean - exact).abs() < 4.0 * standard_error, "mean {mean} vs {exact}, standard error {standard_error}");
+        assert!(
+            (mean - exact).abs() < 4.0 * standard_error,
+            "{choice:?}: mean {mean} vs {exact}, standard error {standard_error}"
+        );
         let ratio = squared / var_sum;
         assert!(
             (0.75..1.33).contains(&ratio),

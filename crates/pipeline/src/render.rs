@@ -53,7 +53,7 @@ pub fn run_on(r: &RenderRequest, ranks: &dyn Ranks) -> Result<(), String> {
     if r.snapshots && flags.given("mode") && flags.render.mode != RenderMode::Path {
         return Err("--snapshots: only with --mode path (the path tracer's progressive images)".into());
     }
-    if (flags.given("direct") || flags.given("light_samples") || flags.given("light_selection"))
+    if (flags.given("direct") || flags.given("light_samples"))
         && flags.given("mode")
         && flags.render.mode == RenderMode::Path
     {
@@ -63,7 +63,7 @@ pub fn run_on(r: &RenderRequest, ranks: &dyn Ranks) -> Result<(), String> {
     let progress = Progress::new();
     let mut p = agreed(ranks, prepare(&r.request, &progress))?;
     if p.settings.render.mode == RenderMode::Path {
-        if flags.given("direct") || flags.given("light_samples") || flags.given("light_selection") {
+        if flags.given("direct") || flags.given("light_samples") {
             return Err(PATH_HAS_NO_DIRECT.into());
         }
         return run_path(r, &mut p, &progress, ranks);
@@ -537,7 +537,15 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks: &dy
         interrupt: Some(&crate::INTERRUPTED),
     };
     let exposure = p.settings.image.exposure;
-    let scene = PathScene::new(&p.mesh);
+    let scene = PathScene::choosing(p.settings.render.light_selection, &p.mesh);
+    progress.stage(&format!(
+        "path tracer: next-event estimation chooses emitters {} ({} asked)",
+        match scene.selection() {
+            LightSelection::Tree => "down a light tree",
+            _ => "by power",
+        },
+        p.settings.render.light_selection
+    ));
     let camera = PinholeCamera::new(&p.scene.camera, settings.width, settings.height);
     let out = &r.out;
     let io = |name: &str, e: std::io::Error| format!("{}: cannot write: {e}", out.join(name).display());
@@ -605,6 +613,7 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks: &dy
     let mean_pixel_variance =
         [0, 1, 2].map(|c| image.variance.pixels.iter().map(|v| v[c] as f64).filter(|v| v.is_finite()).sum::<f64>() / n);
     let report = PathReport {
+        light_selection: scene.selection().name(),
         scene: &p.scene.source,
         backend: p.backend.name(),
         threads: p.threads,

@@ -127,6 +127,9 @@ pub struct PathReport<'a> {
     pub partial_reason: Option<&'static str>,
     pub seed: u64,
     pub max_bounces: u32,
+    /// How next-event estimation chose emitters: `tree` or `power`
+    /// (`settings.render.light_selection` is what was asked).
+    pub light_selection: &'static str,
     pub exposure: f64,
     pub camera_rays: u64,
     pub bounce_rays: u64,

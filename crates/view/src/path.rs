@@ -32,7 +32,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::camera::PinholeCamera;
-use crate::emitters::Emitters;
+use crate::emitters::{Emitters, LightSelection};
 use crate::view::Image;
 use espelho_raycast::caster::{Coherence, Ray, RayCaster};
 use espelho_raycast::offset::{ray_from, segment_between, SurfacePoint};
@@ -80,27 +80,61 @@ pub struct PathStats {
 pub struct PathScene<'a> {
     mesh: &'a Mesh,
     emitters: Emitters,
+    /// Each element's index into the emitters' elements, or [`NOT_EMITTER`].
+    index: Vec<u32>,
 }
 
 impl<'a> PathScene<'a> {
-    /// Precondition: the mesh has an emitter.
+    /// Emitters chosen as `auto` says ([`LightSelection::resolve`]). Precondition:
+    /// the mesh has an emitter.
     pub fn new(mesh: &'a Mesh) -> PathScene<'a> {
-        PathScene { mesh, emitters: Emitters::new(mesh) }
+        PathScene::choosing(LightSelection::Auto, mesh)
     }
 
-    /// Probability density, per unit area, of next-event estimation picking a point on element `e`.
-    fn area_pdf(&self, e: usize) -> f64 {
-        self.emitters.area_pdf(self.mesh, e)
+    /// Next-event estimation choosing emitters as `selection` says.
+    pub fn choosing(selection: LightSelection, mesh: &'a Mesh) -> PathScene<'a> {
+        let emitters = Emitters::choosing(selection, mesh);
+        let mut index = vec![NOT_EMITTER; mesh.elements.len()];
+        for (k, &e) in emitters.elements.iter().enumerate() {
+            index[e as usize] = k as u32;
+        }
+        PathScene { mesh, emitters, index }
     }
 
-    /// A point on an emitter, chosen in proportion to power: (element, point, pdf per unit area).
-    fn sample_emitter(&self, rng: &mut Sampler) -> (usize, DVec3, f64) {
-        let (k, _) = self.emitters.choose(rng.uniform());
+    /// How next-event estimation chooses emitters (never `auto`).
+    pub fn selection(&self) -> LightSelection {
+        if self.emitters.tree().is_some() {
+            LightSelection::Tree
+        } else {
+            LightSelection::Power
+        }
+    }
+
+    /// Probability density, per unit area, of next-event estimation at `from`
+    /// (unit geometric normal `normal`) picking the point `y` of element `e`.
+    fn area_pdf(&self, from: DVec3, normal: DVec3, e: usize, y: DVec3) -> f64 {
+        let k = self.index[e];
+        if k == NOT_EMITTER {
+            return 0.0;
+        }
+        let k = k as usize;
+        self.emitters.probability_at(self.mesh, from, normal, k) * self.emitters.density_at(self.mesh, k, from, y, true)
+    }
+
+    /// A point on an emitter for next-event estimation at `p` (unit geometric normal
+    /// `n`): (element, point, pdf per unit area), or `None` when no emitter can reach
+    /// `p`. Always draws three numbers from `rng`.
+    fn sample_emitter(&self, p: DVec3, n: DVec3, rng: &mut Sampler) -> Option<(usize, DVec3, f64)> {
+        let u = rng.uniform();
         let (s, t) = (rng.uniform(), rng.uniform());
-        let sample = self.emitters.sample(self.mesh, k, s, t);
-        (sample.element, sample.point, sample.area_pdf)
+        let (k, probability, _) = self.emitters.choose_at(self.mesh, p, n, u)?;
+        let (y, density) = self.emitters.point_at(self.mesh, k, p, [s, t], true)?;
+        Some((self.emitters.elements[k] as usize, y, probability * density))
     }
 }
+
+/// [`PathScene`]'s index of an element that does not emit.
+const NOT_EMITTER: u32 = u32::MAX;
 
 /// The power heuristic of two techniques' densities.
 fn power_heuristic(chosen: f64, other: f64) -> f64 {
@@ -138,6 +172,8 @@ struct PathState {
     /// and has met no mirror since: emitters it meets then are weighted by MIS.
     bounce_pdf: Option<f64>,
     origin: DVec3,
+    /// The geometric normal at `origin` (where a diffuse vertex sent the ray).
+    origin_normal: DVec3,
     travelled: f64,
     /// Vertices found so far.
     vertex: u32,
@@ -152,6 +188,7 @@ impl PathState {
             throughput: [1.0; 3],
             bounce_pdf: None,
             origin: ray.origin.as_dvec3(),
+            origin_normal: DVec3::ZERO,
             travelled: 0.0,
             vertex: 0,
         }
@@ -211,7 +248,8 @@ fn step(scene: &PathScene, path: &mut PathState, hit: Option<espelho_raycast::Hi
                 let weight = match path.bounce_pdf {
                     // Reached straight from a diffuse vertex: MIS against NEE.
                     Some(pdf) => {
-                        let light_pdf = scene.area_pdf(e) * path.travelled * path.travelled / cos_in;
+                        let area_pdf = scene.area_pdf(path.origin, path.origin_normal, e, p);
+                        let light_pdf = area_pdf * path.travelled * path.travelled / cos_in;
                         power_heuristic(pdf, light_pdf)
                     }
                     // From the camera, or by way of mirrors: only this technique finds it.
@@ -223,22 +261,23 @@ fn step(scene: &PathScene, path: &mut PathState, hit: Option<espelho_raycast::Hi
             }
             // Next-event estimation: the contribution if the shadow ray is clear.
             let rng = &mut path.rng;
-            let (k, y, area_pdf) = scene.sample_emitter(rng);
-            let to = y - p;
-            let r2 = to.length_squared();
-            let w = to / r2.sqrt();
-            let (cos_x, cos_y) = (w.dot(shading), -w.dot(attributes.normal[k]));
             let mut shadow = None;
-            if cos_x > 0.0 && cos_y > 0.0 && w.dot(n) > 0.0 {
-                let there = SurfacePoint { position: y, normal: attributes.normal[k], scale: attributes.scale[k] };
-                counters.shadow += 1;
-                let light_pdf = area_pdf * r2 / cos_y;
-                let weight = power_heuristic(light_pdf, cos_x / PI);
-                // Emitters are diffuse (a mirror cannot emit).
-                let le = attributes.emitted_radiance[k];
-                let contribution =
-                    [0, 1, 2].map(|ch| throughput[ch] * reflectance[ch] / PI * le[ch] * cos_x / light_pdf * weight);
-                shadow = Some((segment_between(&here, &there), contribution));
+            if let Some((k, y, area_pdf)) = scene.sample_emitter(p, n, rng) {
+                let to = y - p;
+                let r2 = to.length_squared();
+                let w = to / r2.sqrt();
+                let (cos_x, cos_y) = (w.dot(shading), -w.dot(attributes.normal[k]));
+                if cos_x > 0.0 && cos_y > 0.0 && w.dot(n) > 0.0 {
+                    let there = SurfacePoint { position: y, normal: attributes.normal[k], scale: attributes.scale[k] };
+                    counters.shadow += 1;
+                    let light_pdf = area_pdf * r2 / cos_y;
+                    let weight = power_heuristic(light_pdf, cos_x / PI);
+                    // Emitters are diffuse (a mirror cannot emit).
+                    let le = attributes.emitted_radiance[k];
+                    let contribution =
+                        [0, 1, 2].map(|ch| throughput[ch] * reflectance[ch] / PI * le[ch] * cos_x / light_pdf * weight);
+                    shadow = Some((segment_between(&here, &there), contribution));
+                }
             }
             let end = Step { shadow, goes_on: false };
             // The cosine bounce: f cos / pdf = ρ.
@@ -265,6 +304,7 @@ fn step(scene: &PathScene, path: &mut PathState, hit: Option<espelho_raycast::Hi
             path.ray = ray_from(&here, w);
             counters.bounce += 1;
             path.origin = p;
+            path.origin_normal = n;
             path.travelled = 0.0;
             Step { goes_on: true, ..end }
         }

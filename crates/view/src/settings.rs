@@ -107,7 +107,7 @@ pub struct RenderSettings {
     /// Light samples per camera sample under `--direct pixel`
     #[arg(long, default_value_t = RenderSettings::default().light_samples)]
     pub light_samples: u32,
-    /// How a light sample under `--direct pixel` chooses its light: `tree` an emitter element by its importance at the point (distance, orientation, power; its mirror images included) down a light tree, `power` by power alone, `auto` the tree above 32 emitter elements
+    /// How a light sample (under `--direct pixel`, and the path tracer's next-event estimation) chooses its emitter: `tree` an emitter element by its importance at the point (distance, orientation, power; its mirror images included) down a light tree, `power` by power alone, `auto` the tree above 32 emitter elements
     #[arg(long, value_enum, default_value_t = RenderSettings::default().light_selection)]
     pub light_selection: LightSelection,
     /// Seed of every random choice; the same seed gives the same result whatever the thread count
