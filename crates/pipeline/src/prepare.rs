@@ -120,6 +120,9 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         scene.materials.len()
     ));
     let mut settings = RunSettings::resolve(&request.flags, &scene).map_err(|e| e.to_string())?;
+    for adjusted in &settings.adjusted {
+        progress.stage(&format!("settings: {adjusted}"));
+    }
     interrupted("loading")?;
 
     let t = Instant::now();

@@ -53,6 +53,32 @@ pub const PIXEL_DIRECT_EDGE_FACTOR: f64 = 1.5;
 /// unless `--residual` is given: chosen by the sweep in docs/direct-light.md.
 pub const PIXEL_DIRECT_RESIDUAL: f64 = 1e-2;
 
+/// A setting that a rule of the pipeline changed from what the command line, the
+/// scene file or the defaults gave: printed when the run starts and kept in
+/// `report.json` (`settings.adjusted`), so nothing changes without a word.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Adjustment {
+    /// The setting's key (`max_edge`, …).
+    pub key: &'static str,
+    /// The value as given or defaulted.
+    pub from: f64,
+    /// The value used.
+    pub to: f64,
+    /// The rule, and how to keep the value as given.
+    pub why: &'static str,
+}
+
+impl std::fmt::Display for Adjustment {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} {} → {}: {}", self.key, self.from, self.to, self.why)
+    }
+}
+
+/// Why `--direct pixel` from the command line changes the mesh and the residual.
+const PIXEL_DIRECT_WHY: &str = "--direct pixel leaves only the smooth indirect light to the mesh \
+                                (docs/direct-light.md); give the flag, or direct = \"pixel\" in the scene file, \
+                                to keep it";
+
 /// Every stage's resolved settings for one run: what the report records.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunSettings {
@@ -66,6 +92,8 @@ pub struct RunSettings {
     pub solver: SolverSettings,
     pub image: ImageSettings,
     pub render: RenderSettings,
+    /// What a rule changed from the values given or defaulted, and why.
+    pub adjusted: Vec<Adjustment>,
 }
 
 impl RunSettings {
@@ -88,20 +116,28 @@ impl RunSettings {
             .section(RenderSettings::SECTION)
             .and_then(|(_, t)| t.get("direct"))
             .is_some_and(|v| v.as_str() == Some(DirectMode::Pixel.name()));
+        let mut adjusted = Vec::new();
         if render.direct == DirectMode::Pixel && !file_is_pixel {
-            if !flags.given("max_edge") {
-                mesh.max_edge *= PIXEL_DIRECT_EDGE_FACTOR;
-            }
-            if !flags.given("mirror_max_edge") {
-                mesh.mirror_max_edge *= PIXEL_DIRECT_EDGE_FACTOR;
-            }
-            if !flags.given("residual") {
-                solver.residual = solver.residual.max(PIXEL_DIRECT_RESIDUAL);
-            }
+            let mut adjust = |key: &'static str, value: &mut f64, rule: &dyn Fn(f64) -> f64| {
+                let to = rule(*value);
+                if !flags.given(key) && to != *value {
+                    adjusted.push(Adjustment { key, from: *value, to, why: PIXEL_DIRECT_WHY });
+                    *value = to;
+                }
+            };
+            let coarser = |edge: f64| edge * PIXEL_DIRECT_EDGE_FACTOR;
+            adjust("max_edge", &mut mesh.max_edge, &coarser);
+            adjust("mirror_max_edge", &mut mesh.mirror_max_edge, &coarser);
+            adjust("residual", &mut solver.residual, &|r: f64| r.max(PIXEL_DIRECT_RESIDUAL));
         }
         solver.keep_direct = render.direct == DirectMode::Pixel;
         let refine = meshing.refine_settings(mesh.max_edge);
-        Ok(RunSettings { mesh, refine, meshing, solver, image, render })
+        Ok(RunSettings { mesh, refine, meshing, solver, image, render, adjusted })
+    }
+
+    /// The value of `key` before a rule adjusted it (`current` where none did).
+    pub fn as_given(&self, key: &str, current: f64) -> f64 {
+        self.adjusted.iter().find(|a| a.key == key).map_or(current, |a| a.from)
     }
 
     /// The view pass's settings.
