@@ -1338,6 +1338,9 @@ fn pixel_direct_renders_reports_its_lights_and_takes_its_own_defaults() {
         let small = ["--max-shots", "40", "--mirrors", "images", "--mirror-depth", "2", "--backend", &backend];
         let mesh = render_report(&small);
         assert!(mesh["direct_lights"].is_null(), "{}", mesh["direct_lights"]);
+        // Stopped by its shot budget, the image shows the ambient term, and says so.
+        let ambient = mesh["first_pass"]["ambient"].as_str().unwrap_or_default();
+        assert!(ambient.contains("shot budget"), "{}", mesh["first_pass"]);
         assert_eq!(mesh["view_pass"]["light_rays"], 0);
         let mut args = small.to_vec();
         args.extend(["--direct", "pixel", "--light-samples", "2"]);
@@ -1364,11 +1367,28 @@ fn pixel_direct_renders_reports_its_lights_and_takes_its_own_defaults() {
             );
         }
         assert_eq!(pixel["settings"]["solver"]["residual"], 0.01);
-        // Flags win over the pixel defaults.
+        // What the rule changed is said: each key, from and to.
+        let adjusted = |r: &serde_json::Value| -> Vec<(String, f64, f64)> {
+            let list = r["settings"]["adjusted"].as_array().unwrap();
+            list.iter()
+                .map(|a| {
+                    (a["key"].as_str().unwrap().to_string(), a["from"].as_f64().unwrap(), a["to"].as_f64().unwrap())
+                })
+                .collect()
+        };
+        let said = adjusted(&pixel);
+        for key in ["max_edge", "mirror_max_edge"] {
+            assert!(said.iter().any(|a| a.0 == key && a.1 == edge(&mesh, key) && a.2 == edge(&pixel, key)), "{said:?}");
+        }
+        assert!(said.iter().any(|a| a.0 == "residual" && a.2 == 0.01), "{said:?}");
+        assert!(adjusted(&mesh).is_empty(), "{}", mesh["settings"]["adjusted"]);
+        // Flags win over the pixel defaults, and nothing they set is adjusted.
         args.extend(["--max-edge", "150", "--residual", "0.05"]);
         let given = render_report(&args);
         assert_eq!(edge(&given, "max_edge"), 150.0);
         assert_eq!(given["settings"]["solver"]["residual"], 0.05);
+        let said = adjusted(&given);
+        assert!(said.iter().all(|a| a.0 == "mirror_max_edge"), "{said:?}");
         // Mirrors off: the view pass follows the first pass and makes no virtual emitters.
         let off = render_report(&["--max-shots", "10", "--mirrors", "off", "--direct", "pixel", "--backend", &backend]);
         assert_eq!(off["direct_lights"]["virtual_emitters"], 0, "{}", off["direct_lights"]);
@@ -1400,4 +1420,14 @@ fn a_jacobi_render_reports_its_method_noise_balance_and_what_it_left_off() {
     assert!(off.iter().any(|o| o.contains("overshoot") && o.contains("not used")), "{off:?}");
     assert!(off.iter().any(|o| o.starts_with("refinement")), "{off:?}");
     assert!(stderr(&o).contains("overshoot set but not used"), "{}", stderr(&o));
+    // Under `--direct pixel` the residual its rule raises is said as adjusted, not
+    // listed as a setting the user gave and Jacobi ignores.
+    let o =
+        espelho(&["render", "--method", "jacobi", "--direct", "pixel", "--width", "8", "--height", "8", "--out", &out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    let off = report["first_pass"]["off"].as_array().unwrap();
+    assert!(off.iter().all(|o| !o.as_str().unwrap().contains("residual")), "{off:?}");
+    assert!(stderr(&o).contains("settings: residual 0.001 → 0.01"), "{}", stderr(&o));
 }

@@ -102,12 +102,15 @@ fn agreed<T>(ranks: &dyn Ranks, result: Result<T, String>) -> Result<T, String> 
 /// The vertex radiance a first pass leaves for the view pass.
 #[derive(Debug, Clone)]
 pub struct Shown {
-    /// What the first pass computed, shown (with the ambient term when asked for):
+    /// What the first pass computed, shown (with the ambient term where `ambient` says why):
     /// what `mesh.ply` holds and `--direct mesh` interpolates.
     pub full: Vec<[f64; 3]>,
     /// Under `--direct pixel`: `full` without its direct part, which the view pass
     /// computes per pixel instead.
     pub indirect: Option<Vec<[f64; 3]>>,
+    /// Why `full` adds the ambient term of what the first pass left unshot (asked
+    /// for, or stopped before its target); `None`: it does not.
+    pub ambient: Option<String>,
 }
 
 impl Shown {
@@ -165,12 +168,13 @@ pub fn solve(
             spinner.tick();
         }
     };
-    let (solution, full, indirect, refinement) = if p.settings.refine.rounds == 0 {
+    let (solution, full, indirect, ambient, refinement) = if p.settings.refine.rounds == 0 {
         let solution = p.pool.install(|| solver.solve(p.caster.as_ref(), &mut on_shot));
         let full = solver.shown_radiance(&solution);
         let indirect =
             (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
-        (solution, full, indirect, None)
+        let ambient = solver.ambient_shown(&solution);
+        (solution, full, indirect, ambient, None)
     } else {
         drop(solver);
         // The element budget, as given or four times the mesh, and never past what memory holds.
@@ -198,7 +202,7 @@ pub fn solve(
         if let Some(caster) = outcome.caster {
             p.caster = caster;
         }
-        (outcome.solution, outcome.shown, outcome.shown_indirect, Some(outcome.report))
+        (outcome.solution, outcome.shown, outcome.shown_indirect, outcome.ambient, Some(outcome.report))
     };
     spinner.finish_and_clear();
     let by_rays = &solution.stats.stochastic;
@@ -238,7 +242,10 @@ pub fn solve(
             ));
         }
     }
-    Ok((solution, Shown { full, indirect }, setup, refinement))
+    if let Some(why) = &ambient {
+        progress.stage(&format!("first pass shown with the ambient term of what is unshot: {why}"));
+    }
+    Ok((solution, Shown { full, indirect, ambient }, setup, refinement))
 }
 
 /// The first pass by stochastic Jacobi iterations ([`JacobiSolver`]), with progress,
@@ -293,7 +300,11 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (So
     }
     let full = solver.shown_radiance(&solution);
     let indirect = (p.settings.render.direct == DirectMode::Pixel).then(|| solver.shown_indirect_radiance(&solution));
-    (solution, Shown { full, indirect }, setup)
+    let ambient = solver.ambient_shown(&solution);
+    if let Some(why) = &ambient {
+        progress.stage(&format!("first pass shown with the ambient term of what is unshot: {why}"));
+    }
+    (solution, Shown { full, indirect, ambient }, setup)
 }
 
 /// What the first pass leaves off of what the settings ask for, and why (for the
@@ -305,7 +316,8 @@ pub fn first_pass_off(settings: &RunSettings) -> Vec<String> {
     let progressive_only = [
         ("samples", s.samples != d.samples),
         ("visibility", s.visibility != d.visibility),
-        ("residual", s.residual != d.residual),
+        // A residual only `--direct pixel`'s rule raised was not set by the user.
+        ("residual", settings.as_given("residual", s.residual) != d.residual),
         ("overshoot", s.overshoot != d.overshoot),
         ("group_tolerance", s.group_tolerance != d.group_tolerance),
         ("link_memory_mib", s.link_memory_mib != d.link_memory_mib),
@@ -495,6 +507,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
             method: p.settings.solver.method.name(),
             method_chosen: p.first_pass_choice.clone(),
             off: first_pass_off(&p.settings),
+            ambient: shown.ambient.clone(),
             noise: solution.noise.clone(),
             balance: solution.balance,
             shots: solution.stats.shots,
@@ -539,7 +552,7 @@ fn run_path(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks: &dy
     let exposure = p.settings.image.exposure;
     let scene = PathScene::choosing(p.settings.render.light_selection, &p.mesh);
     progress.stage(&format!(
-        "path tracer: next-event estimation chooses emitters {} ({} asked)",
+        "path tracer's lights: next-event estimation chooses emitters {} ({} asked)",
         match scene.selection() {
             LightSelection::Tree => "down a light tree",
             _ => "by power",

@@ -81,6 +81,10 @@ pub struct ReportFirstPass {
     pub method_chosen: String,
     /// What the settings ask for that the first pass left off, and why.
     pub off: Vec<String>,
+    /// Why the image and `mesh.ply` add the ambient term \[CCWG88\] of what the first
+    /// pass left unshot: asked for, or stopped by a budget or an interrupt before its
+    /// target; absent when they do not.
+    pub ambient: Option<String>,
     /// The standard error of a Monte Carlo first pass, from its walks' spread
     /// (`jacobi`, two walks or more); absent otherwise.
     pub noise: Option<espelho_radiosity::NoiseReport>,

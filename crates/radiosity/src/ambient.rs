@@ -45,25 +45,59 @@ impl Ambient {
         self.with_capture(mesh, element_unshot, [1.0; 3], DISPLAY_MAX_FACTOR)
     }
 
-    /// [`Ambient::radiosity`] once the last shot's `gains` (not yet gathered into
-    /// `element_unshot`) have arrived.
-    pub(crate) fn after_shot(
+    /// The ambient term an image shows of `element_unshot` (`[solver] ambient`, or a
+    /// solve stopped before its target): what the unshot power `P_u` will add once every
+    /// interreflection is done, if it reflects as the power shot so far did. A fraction
+    /// `a` of that power came back as reflected power (`account`, per channel), so `P_u`
+    /// will reflect `P_u · a / (1 − a)` in all; shown as `ρ_v · ambient` on the diffuse
+    /// vertices, that is `ambient = P_u · a / ((1 − a) · ρ_avg · A)`. Before any shot,
+    /// `a = ρ_avg`, and then, as in a closed scene with exact factors, this is
+    /// [`Ambient::radiosity`] (\[CCWG88\] §4).
+    ///
+    /// Approximation: the light still to come is spread uniformly over the diffuse
+    /// area in proportion to reflectance. Its total is right to the extent that what is
+    /// unshot reflects as what was shot did (in an open scene the light's first shots
+    /// may escape more or less than what they reflect later); where it lands is not
+    /// modelled, so an early image is too bright far from the light and too dark near
+    /// it; the error goes to zero with the unshot power.
+    pub(crate) fn shown(&self, mesh: &Mesh, element_unshot: &[[f64; 3]], account: &PowerAccount) -> [f64; 3] {
+        if self.diffuse_area <= 0.0 {
+            return [0.0; 3];
+        }
+        let unshot = diffuse_power(mesh, element_unshot);
+        [0, 1, 2].map(|c| {
+            let rho = self.mean_reflectance[c];
+            if rho <= 0.0 {
+                return 0.0;
+            }
+            let a = if account.shot[c] > 0.0 { (account.reflected[c] / account.shot[c]).clamp(0.0, 1.0) } else { rho };
+            let factor = (1.0 / (1.0 - a)).min(DISPLAY_MAX_FACTOR);
+            unshot[c] * a * factor / (rho * self.diffuse_area)
+        })
+    }
+
+    /// [`Ambient::shown`] once the last shot's `gains` (not yet gathered into
+    /// `element_unshot`, nor into `account`) have arrived.
+    pub(crate) fn shown_after_shot(
         &self,
         mesh: &Mesh,
         receivers: &Receivers,
         element_unshot: &[[f64; 3]],
         gains: &[[f64; 3]],
+        account: &PowerAccount,
     ) -> [f64; 3] {
         let mut after = element_unshot.to_vec();
-        for (b, receivers) in after.iter_mut().zip(&receivers.of_element) {
+        let mut account = *account;
+        for (e, (b, receivers)) in after.iter_mut().zip(&receivers.of_element).enumerate() {
             if let Some(receivers) = *receivers {
                 let gain = mean_vertex_gain(gains, receivers);
                 for c in 0..3 {
                     b[c] += gain[c];
+                    account.reflected[c] += gain[c] * mesh.elements[e].area;
                 }
             }
         }
-        self.radiosity(mesh, &after)
+        self.shown(mesh, &after, &account)
     }
 
     /// [`Ambient::radiosity`] for a scene in which a fraction `capture` of the power
@@ -79,18 +113,45 @@ impl Ambient {
         if self.diffuse_area <= 0.0 {
             return [0.0; 3];
         }
-        let mut sum = [0.0f64; 3];
-        for (e, b) in element_unshot.iter().enumerate() {
-            if !mesh.attributes.is_mirror(e) {
-                for c in 0..3 {
-                    sum[c] += b[c] * mesh.elements[e].area;
-                }
-            }
-        }
+        let sum = diffuse_power(mesh, element_unshot);
         [0, 1, 2].map(|c| {
             let factor = (1.0 / (1.0 - self.mean_reflectance[c] * capture[c])).min(max_factor);
             capture[c] * sum[c] / self.diffuse_area * factor
         })
+    }
+}
+
+/// Σ ΔB A per channel over the elements that are not mirrors.
+fn diffuse_power(mesh: &Mesh, element_unshot: &[[f64; 3]]) -> [f64; 3] {
+    let mut sum = [0.0f64; 3];
+    for (e, b) in element_unshot.iter().enumerate() {
+        if !mesh.attributes.is_mirror(e) {
+            for c in 0..3 {
+                sum[c] += b[c] * mesh.elements[e].area;
+            }
+        }
+    }
+    sum
+}
+
+/// Where the power shot so far went, per channel, over every shot of a solve (and
+/// its refinement rounds): what the ambient terms measure.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PowerAccount {
+    /// Power shot, Σ ΔB A of the shooters.
+    pub(crate) shot: [f64; 3],
+    /// Power that arrived on diffuse elements, Σ gain / ρ · A, counted only when
+    /// overshooting (it divides): overshooting's measured capture.
+    pub(crate) received: [f64; 3],
+    /// Power the receiving elements gained, Σ gain · A: what they reflected of it.
+    pub(crate) reflected: [f64; 3],
+}
+
+impl PowerAccount {
+    /// The fraction of the power shot that diffuse elements received (1 before any
+    /// shot, and at most 1), for overshooting.
+    pub(crate) fn fraction_received(&self) -> [f64; 3] {
+        [0, 1, 2].map(|c| if self.shot[c] > 0.0 { (self.received[c] / self.shot[c]).min(1.0) } else { 1.0 })
     }
 }
 

@@ -25,6 +25,9 @@ pub(crate) struct Gathered {
     pub(crate) best: usize,
     /// When overshooting, the power the last shot delivered per channel (else zero).
     pub(crate) captured: [f64; 3],
+    /// The power the last shot's gains add to the receiving elements, Σ gain · A per
+    /// channel: what they reflect of it (the shown ambient term's measured fraction).
+    pub(crate) reflected: [f64; 3],
 }
 
 /// What one block of [`Gather::gather_unshot`] finds.
@@ -34,6 +37,8 @@ pub(crate) struct GatherPart {
     power: f64,
     /// Power delivered per channel, when overshooting.
     captured: [f64; 3],
+    /// Σ gain · A per channel over the block.
+    reflected: [f64; 3],
 }
 
 /// The inputs of a gather that do not change from shot to shot.
@@ -87,14 +92,16 @@ impl Gather<'_> {
     pub(crate) fn finish(&self, parts: &[GatherPart], unshot: &[[f64; 3]], ambient: [f64; 3]) -> Gathered {
         let mut total = 0.0;
         let mut captured = [0.0f64; 3];
+        let mut reflected = [0.0f64; 3];
         for part in parts {
             total += part.power;
-            for (sum, delivered) in captured.iter_mut().zip(part.captured) {
-                *sum += delivered;
+            for c in 0..3 {
+                captured[c] += part.captured[c];
+                reflected[c] += part.reflected[c];
             }
         }
         let best = self.best_patch(unshot, ambient);
-        Gathered { power: total, best, captured }
+        Gathered { power: total, best, captured, reflected }
     }
 
     /// The patch with the most unshot power Σₑ |ΔBₑ| Aₑ over its elements (with
@@ -146,7 +153,7 @@ impl Gather<'_> {
         let receivers = &self.receivers.of_element[first..first + unshot.len()];
         let attributes = &self.mesh.attributes;
         let accumulation = self.accumulation;
-        let mut part = GatherPart { power: 0.0, captured: [0.0; 3] };
+        let mut part = GatherPart { power: 0.0, captured: [0.0; 3], reflected: [0.0; 3] };
         for (k, ((b, element), receivers)) in unshot.iter_mut().zip(elements).zip(receivers).enumerate() {
             let rho = if OVERSHOOT { attributes.diffuse_reflectance(first + k).unwrap_or([0.0; 3]) } else { [0.0; 3] };
             let area = element.area;
@@ -154,6 +161,7 @@ impl Gather<'_> {
                 let gain = gain_of(receivers);
                 for c in 0..3 {
                     b[c] = accumulation.store(b[c] + gain[c]);
+                    part.reflected[c] += gain[c] * area;
                     // What arrived, for overshooting's measured capture (only then: it divides).
                     if OVERSHOOT && rho[c] > 0.0 {
                         part.captured[c] += gain[c] / rho[c] * area;

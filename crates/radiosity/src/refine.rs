@@ -227,6 +227,8 @@ pub struct Refining {
     pub solution: Solution,
     pub shown: Vec<[f64; 3]>,
     pub shown_indirect: Option<Vec<[f64; 3]>>,
+    /// Why `shown` adds the ambient term ([`Solver::ambient_shown`]); `None`: it does not.
+    pub ambient: Option<String>,
     pub report: RefinementReport,
 }
 
@@ -318,8 +320,9 @@ impl RefiningRun<'_> {
             if last || solution.stop != StopReason::Residual || solution.residual <= self.settings.residual {
                 let shown = solver.shown_radiance(&solution);
                 let shown_indirect = self.settings.keep_direct.then(|| solver.shown_indirect_radiance(&solution));
+                let ambient = solver.ambient_shown(&solution);
                 drop(solver);
-                return Ok(Refining { mesh, caster: owned, solution, shown, shown_indirect, report });
+                return Ok(Refining { mesh, caster: owned, solution, shown, shown_indirect, ambient, report });
             }
             let t = Instant::now();
             let (candidates, causes) = candidates(&solver.receivers, &st, self.refine.tolerance);

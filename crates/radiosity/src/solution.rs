@@ -33,6 +33,12 @@ impl StopReason {
             StopReason::NoiseTarget => "the noise target",
         }
     }
+
+    /// Whether the solve stopped at a budget or an interrupt before its own target,
+    /// so that what it left unshot may be a large part of the light.
+    pub fn before_target(self) -> bool {
+        matches!(self, StopReason::ShotBudget | StopReason::TimeBudget | StopReason::Interrupted)
+    }
 }
 
 /// Counters of the first pass.

@@ -8,7 +8,7 @@ use espelho_cluster::{Ranks, Single};
 use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
 
-use crate::ambient::{with_ambient, Ambient};
+use crate::ambient::{with_ambient, Ambient, PowerAccount};
 use crate::awake;
 use crate::dealt::{shoot_dealt, unoccluded_dealt};
 use crate::form_factor::{emitted_radiosity, radiance_from_radiosity};
@@ -114,9 +114,38 @@ impl<'a> Solver<'a> {
         with_ambient(&self.receivers, snapshot.vertex_radiance.clone(), snapshot.ambient_radiosity)
     }
 
-    /// The vertex radiance to show: [`Solver::display_radiance`] when the settings ask
-    /// for the ambient term, the solution's radiance otherwise.
+    /// Why the shown image adds the ambient term of what is left unshot: asked for
+    /// (`[solver] ambient`), or the solve stopped at a budget or an interrupt before
+    /// its residual, so that the image is right on average however early it stopped
+    /// (issue 43: an anytime image is never half as dark). `None`: not added.
+    pub fn ambient_shown(&self, solution: &Solution) -> Option<String> {
+        if self.settings.ambient {
+            Some("asked for ([solver] ambient)".to_string())
+        } else if solution.stop.before_target() {
+            Some(format!(
+                "stopped by {} with {:.3e} of the emitted power unshot",
+                solution.stop.describe(),
+                solution.residual
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// The vertex radiance to show: [`Solver::display_radiance`] where
+    /// [`Solver::ambient_shown`] says why, the solution's radiance otherwise.
     pub fn shown_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        if self.ambient_shown(solution).is_some() {
+            self.display_radiance(solution)
+        } else {
+            solution.vertex_radiance()
+        }
+    }
+
+    /// The vertex radiance with the ambient term only where the settings ask for it
+    /// (`[solver] ambient`), whatever the stop: the method's own convergence, as its
+    /// snapshots show it, for studies whose curves run on from them (`compare`).
+    pub fn radiance_as_asked(&self, solution: &Solution) -> Vec<[f64; 3]> {
         if self.settings.ambient {
             self.display_radiance(solution)
         } else {
@@ -124,7 +153,12 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// [`Solver::shown_radiance`] of a snapshot. Precondition: `snapshot` is of this solver's solve.
+    /// [`Solver::radiance_as_asked`] less the direct part, for `--direct pixel`.
+    pub fn indirect_radiance_as_asked(&self, solution: &Solution) -> Vec<[f64; 3]> {
+        without_direct(&self.radiance_as_asked(solution), &solution.vertex_direct_radiance())
+    }
+
+    /// [`Solver::radiance_as_asked`] of a snapshot. Precondition: `snapshot` is of this solver's solve.
     pub fn shown_radiance_of_snapshot(&self, snapshot: &Snapshot) -> Vec<[f64; 3]> {
         if self.settings.ambient {
             self.display_radiance_of_snapshot(snapshot)
@@ -193,7 +227,7 @@ impl<'a> Solver<'a> {
             unshot,
             emitted,
             stats: SolverStats::default(),
-            capture: ([0.0; 3], [0.0; 3]),
+            capture: PowerAccount::default(),
             ambient: [0.0; 3],
             mirrors: None,
             log: record.then(|| ShotLog::new(receivers.list.len())),
@@ -283,8 +317,9 @@ impl<'a> Solver<'a> {
             };
             stats.phases.gather_seconds += timer.elapsed().as_secs_f64();
             let best = gathered.best;
-            for (total, part) in capture.0.iter_mut().zip(gathered.captured) {
-                *total += part;
+            for c in 0..3 {
+                capture.received[c] += gathered.captured[c];
+                capture.reflected[c] += gathered.reflected[c];
             }
             let residual = if emitted > 0.0 { gathered.power / emitted } else { 0.0 };
             if residual <= until {
@@ -326,7 +361,7 @@ impl<'a> Solver<'a> {
                             &mut receipts,
                             self.settings.accumulation,
                         );
-                        take_shot(mesh, unshot, unshot_emission, &mut capture.1, best);
+                        take_shot(mesh, unshot, unshot_emission, &mut capture.shot, best);
                         links.counts.reused_seconds += timer.elapsed().as_secs_f64();
                         true
                     }
@@ -352,7 +387,7 @@ impl<'a> Solver<'a> {
                     &mut receipts,
                     self.settings.accumulation,
                 );
-                take_shot(mesh, unshot, unshot_emission, &mut capture.1, best);
+                take_shot(mesh, unshot, unshot_emission, &mut capture.shot, best);
                 stats.stochastic.shots += 1;
                 stats.stochastic.rays += cast;
                 stats.stochastic.seconds += timer.elapsed().as_secs_f64();
@@ -360,9 +395,7 @@ impl<'a> Solver<'a> {
             if !reused && !stochastic {
                 if self.settings.overshoot {
                     // The fraction of the power shot so far that diffuse elements received.
-                    let fraction =
-                        [0, 1, 2]
-                            .map(|c| if capture.1[c] > 0.0 { (capture.0[c] / capture.1[c]).min(1.0) } else { 1.0 });
+                    let fraction = capture.fraction_received();
                     *ambient = self.ambient.with_capture(mesh, unshot, fraction, OVERSHOOT_MAX_FACTOR);
                 }
                 // What overshooting adds to every element of the patch (zero otherwise).
@@ -389,7 +422,7 @@ impl<'a> Solver<'a> {
                         unshot[e as usize] = extra.map(|x| -x);
                     }
                 }
-                for (total, b) in capture.1.iter_mut().zip(shot_radiosity) {
+                for (total, b) in capture.shot.iter_mut().zip(shot_radiosity) {
                     *total += b * patch_area;
                 }
                 let emission =
@@ -540,7 +573,7 @@ impl<'a> Solver<'a> {
                     vertex_radiance: vertex_radiosity.iter().map(|&b| radiance_from_radiosity(b)).collect(),
                     vertex_direct_radiance: direct.iter().map(|&b| radiance_from_radiosity(b)).collect(),
                     visibility_rays: stats.visibility_rays + stats.mirror_rays + stats.stochastic.rays,
-                    ambient_radiosity: self.ambient.after_shot(mesh, receivers, unshot, &receipts.gains),
+                    ambient_radiosity: self.ambient.shown_after_shot(mesh, receivers, unshot, &receipts.gains, capture),
                 });
                 paused += pause.elapsed();
             }
@@ -568,7 +601,7 @@ impl<'a> Solver<'a> {
             report
         });
         *mirrors_before = mirrors;
-        let ambient_radiosity = self.ambient.radiosity(mesh, unshot);
+        let ambient_radiosity = self.ambient.shown(mesh, unshot, capture);
         let solution = Solution {
             vertex_radiosity,
             vertex_direct_radiosity,
@@ -602,9 +635,9 @@ pub(crate) struct SolveState {
     /// Emitted power Σ E A over channels: what the residual is relative to.
     pub(crate) emitted: f64,
     pub(crate) stats: SolverStats,
-    /// Power received by diffuse elements and power shot, per channel, over all shots
-    /// (overshooting's measured capture).
-    pub(crate) capture: ([f64; 3], [f64; 3]),
+    /// Where the power shot went, over all shots: overshooting's measured capture
+    /// and the shown ambient term's reflected fraction.
+    pub(crate) capture: PowerAccount,
     /// The ambient term as of the last shot, when overshooting (zero otherwise).
     pub(crate) ambient: [f64; 3],
     /// Mirror transport's account over the runs so far.

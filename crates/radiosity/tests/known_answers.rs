@@ -512,3 +512,46 @@ fn overshooting_patches_converge_in_the_furnace() {
         }
     });
 }
+
+/// Stopped by a budget once its light has shot (direct light only), the progressive
+/// pass shows the ambient term of what is still unshot, so its walls are about as
+/// bright on average as converged and not, as its shots alone would be, a fraction
+/// of it; it says why ([`Solver::ambient_shown`]), and a solve that reaches its
+/// residual adds nothing. A cube lit from its top, walls of ρ = 0.8: non-uniform
+/// light, where a uniform ambient term could show a bias (it stays within 10%).
+#[test]
+fn stopped_by_a_budget_the_progressive_image_is_right_on_average() {
+    use espelho_radiosity::{Solver, StopReason};
+    let scene = cube_scene("light", "newmtl w\nKd 0.8 0.8 0.8\nnewmtl light\nKd 0.8 0.8 0.8\nKe 1 1 1\n");
+    let mesh = espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(0.1, 0.1));
+    assert_eq!(mesh.patches.len(), mesh.elements.len(), "each element its own shooting patch");
+    let caster = Backend::EMBREE.build(&mesh).unwrap();
+    let area = vertex_areas(&mesh);
+    let wall = |y: f64| y < 1.0 - 1e-9 && y > 1e-9;
+    let walls: Vec<usize> =
+        (0..mesh.positions.len()).filter(|&v| mesh.vertex_diffuse[v] && wall(mesh.positions[v].y)).collect();
+    let mean = |radiance: &[[f64; 3]]| -> f64 {
+        walls.iter().map(|&v| radiance[v][0] * area[v]).sum::<f64>() / walls.iter().map(|&v| area[v]).sum::<f64>()
+    };
+    let centroid_y =
+        |e: usize| mesh.elements[e].vertices.iter().map(|&v| mesh.positions[v as usize].y).sum::<f64>() / 3.0;
+    let light_elements = (0..mesh.elements.len()).filter(|&e| centroid_y(e) > 1.0 - 1e-9).count() as u64;
+    let run = |settings: SolverSettings| {
+        let solver = Solver::new(&scene, &mesh, settings);
+        let solution = solver.solve(caster.as_ref(), &mut |_, _| {});
+        (
+            mean(&solver.shown_radiance(&solution)),
+            mean(&solution.vertex_radiance()),
+            solver.ambient_shown(&solution),
+            solution,
+        )
+    };
+    let (converged, _, why, solution) = run(SolverSettings { residual: 1e-4, ..Default::default() });
+    assert_eq!((solution.stop, why), (StopReason::Residual, None));
+    let (early, bare, why, solution) = run(SolverSettings { max_shots: light_elements, ..Default::default() });
+    assert_eq!(solution.stop, StopReason::ShotBudget);
+    assert!(solution.residual > 0.5, "{} unshot: the light has not all shot", solution.residual);
+    assert!(why.is_some_and(|w| w.contains("shot budget")));
+    assert!((early / converged - 1.0).abs() < 0.1, "stopped early {early}, converged {converged}");
+    assert!(bare < 0.5 * converged, "the shots alone: {bare} of {converged}");
+}

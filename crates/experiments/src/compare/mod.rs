@@ -506,9 +506,10 @@ fn shown_by_progressive(p: &Prepared, direct: DirectMode, settings: SolverSettin
             show(&radiance, Work { shots: s.shots, seconds: s.seconds, rays: s.visibility_rays, noise: None });
         })
     });
+    // The last point as the snapshots before it, so that the curve is the method's.
     let radiance = match direct {
-        DirectMode::Mesh => solver.shown_radiance(&solution),
-        DirectMode::Pixel => solver.shown_indirect_radiance(&solution),
+        DirectMode::Mesh => solver.radiance_as_asked(&solution),
+        DirectMode::Pixel => solver.indirect_radiance_as_asked(&solution),
     };
     let stats = &solution.stats;
     let work = Work {

@@ -40,7 +40,7 @@ use espelho_cluster::{Ranks, Single};
 use espelho_raycast::RayCaster;
 use espelho_scene::{Mesh, Scene};
 
-use crate::ambient::{with_ambient, Ambient};
+use crate::ambient::{with_ambient, Ambient, PowerAccount};
 use crate::form_factor::emitted_radiosity;
 use crate::mirrors::MirrorMode;
 use crate::receivers::{mean_vertex_gain, Receiver, Receivers};
@@ -308,13 +308,16 @@ impl<'a> JacobiSolver<'a> {
     ) -> Solution {
         let vertices = self.mesh.positions.len();
         let to_vertices = |values: &[[f64; 3]]| receivers.to_vertices(vertices, values);
-        let (radiosity, direct, unshot, noise) = match unfinished {
-            Some(walk) if sums.walks == 0 => (walk.radiosity, walk.direct, walk.unshot, None),
+        let (radiosity, direct, unshot, noise, account) = match unfinished {
+            Some(walk) if sums.walks == 0 => {
+                let account = walk_account(&walk.power);
+                (walk.radiosity, walk.direct, walk.unshot, None, account)
+            }
             _ => {
                 let k = sums.walks.max(1) as f64;
                 let mean = |v: &[[f64; 3]]| v.iter().map(|b| b.map(|x| x / k)).collect::<Vec<_>>();
                 let noise = (sums.walks >= 2).then(|| sums.noise(receivers));
-                (mean(&sums.sum), mean(&sums.direct), vec![[0.0; 3]; emitted.len()], noise)
+                (mean(&sums.sum), mean(&sums.direct), vec![[0.0; 3]; emitted.len()], noise, PowerAccount::default())
             }
         };
         let power = |unshot: &[[f64; 3]]| unshot_power(self.mesh, unshot);
@@ -339,7 +342,7 @@ impl<'a> JacobiSolver<'a> {
             vertex_radiosity: to_vertices(&radiosity),
             vertex_direct_radiosity: to_vertices(&direct),
             residual: if emitted_power > 0.0 { power(&unshot) / emitted_power } else { 0.0 },
-            ambient_radiosity: self.ambient.radiosity(self.mesh, &unshot),
+            ambient_radiosity: self.ambient.shown(self.mesh, &unshot, &account),
             element_unshot: unshot,
             stop,
             stats,
@@ -347,6 +350,18 @@ impl<'a> JacobiSolver<'a> {
             balance,
             noise: noise.map(|n| NoiseReport { vertex_standard_error: to_vertices(&n.vertex_standard_error), ..n }),
         }
+    }
+
+    /// Why the shown image adds an ambient term: the solve stopped inside its first
+    /// walk, whose unshot light it stands for. `None` once a walk has ended.
+    pub fn ambient_shown(&self, solution: &Solution) -> Option<String> {
+        (solution.ambient_radiosity.iter().any(|&a| a > 0.0)).then(|| {
+            format!(
+                "stopped by {} inside the first walk with {:.3e} of the emitted power unshot",
+                solution.stop.describe(),
+                solution.residual
+            )
+        })
     }
 
     /// Vertex radiance to show: the solution's, with the ambient term of what an
@@ -439,4 +454,12 @@ impl WalkSums {
             vertex_standard_error: standard_error,
         }
     }
+}
+
+/// An unfinished walk's [`PowerAccount`] for its ambient term: the power its rays
+/// carried and what the diffuse elements they reached reflect of it, summed over
+/// channels (a walk keeps no more), so each channel takes the same fraction.
+fn walk_account(power: &PowerBalance) -> PowerAccount {
+    let shot = power.landed + power.escaped + power.back_faces + power.mirrors + power.depth_cap + power.buried;
+    PowerAccount { shot: [shot; 3], reflected: [power.reflected; 3], received: [0.0; 3] }
 }
