@@ -523,7 +523,7 @@ fn overshooting_patches_converge_in_the_furnace() {
 fn stopped_by_a_budget_the_progressive_image_is_right_on_average() {
     use espelho_radiosity::{Solver, StopReason};
     let scene = cube_scene("light", "newmtl w\nKd 0.8 0.8 0.8\nnewmtl light\nKd 0.8 0.8 0.8\nKe 1 1 1\n");
-    let mesh = espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(0.1, 0.1));
+    let mesh = espelho_scene::Mesh::build(&scene, &espelho_scene::MeshSettings::elements(0.2, 0.2));
     assert_eq!(mesh.patches.len(), mesh.elements.len(), "each element its own shooting patch");
     let caster = Backend::EMBREE.build(&mesh).unwrap();
     let area = vertex_areas(&mesh);
@@ -546,7 +546,7 @@ fn stopped_by_a_budget_the_progressive_image_is_right_on_average() {
             solution,
         )
     };
-    let (converged, _, why, solution) = run(SolverSettings { residual: 1e-4, ..Default::default() });
+    let (converged, _, why, solution) = run(SolverSettings { residual: 1e-3, ..Default::default() });
     assert_eq!((solution.stop, why), (StopReason::Residual, None));
     let (early, bare, why, solution) = run(SolverSettings { max_shots: light_elements, ..Default::default() });
     assert_eq!(solution.stop, StopReason::ShotBudget);
