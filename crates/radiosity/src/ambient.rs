@@ -36,15 +36,6 @@ impl Ambient {
         ambient
     }
 
-    /// `ambient = R · Σ ΔB_j A_j / Σ A_j`, with the overall interreflection factor
-    /// `R = 1 / (1 − ρ_avg)` and `ρ_avg` the area-weighted mean reflectance, over the
-    /// diffuse elements (\[CCWG88\] §4), as radiosity per channel. An estimate (exact
-    /// for a uniform closed furnace), signed when overshooting has left negative
-    /// unshot radiosity.
-    pub(crate) fn radiosity(&self, mesh: &Mesh, element_unshot: &[[f64; 3]]) -> [f64; 3] {
-        self.with_capture(mesh, element_unshot, [1.0; 3], DISPLAY_MAX_FACTOR)
-    }
-
     /// The ambient term an image shows of `element_unshot` (`[solver] ambient`, or a
     /// solve stopped before its target): what the unshot power `P_u` will add once every
     /// interreflection is done, if it reflects as the power shot so far did. A fraction
@@ -52,7 +43,8 @@ impl Ambient {
     /// will reflect `P_u · a / (1 − a)` in all; shown as `ρ_v · ambient` on the diffuse
     /// vertices, that is `ambient = P_u · a / ((1 − a) · ρ_avg · A)`. Before any shot,
     /// `a = ρ_avg`, and then, as in a closed scene with exact factors, this is
-    /// [`Ambient::radiosity`] (\[CCWG88\] §4).
+    /// \[CCWG88\] §4's `R · Σ ΔB_j A_j / Σ A_j` with `R = 1 / (1 − ρ_avg)`; signed
+    /// when overshooting has left negative unshot radiosity.
     ///
     /// Approximation: the light still to come is spread uniformly over the diffuse
     /// area in proportion to reflectance. Its total is right to the extent that what is
@@ -100,7 +92,7 @@ impl Ambient {
         self.shown(mesh, &after, &account)
     }
 
-    /// [`Ambient::radiosity`] for a scene in which a fraction `capture` of the power
+    /// \[CCWG88\] §4's term `R · Σ ΔB_j A_j / Σ A_j` for a scene in which a fraction `capture` of the power
     /// shot reaches diffuse elements (1 in a closed scene with exact form factors):
     /// `capture · Σ ΔB_j A_j / Σ A_j / (1 − ρ_avg · capture)`, the factor capped at `max_factor`.
     pub(crate) fn with_capture(

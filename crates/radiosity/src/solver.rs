@@ -98,11 +98,6 @@ impl<'a> Solver<'a> {
         self
     }
 
-    /// The ambient term of \[CCWG88\] §4 of `element_unshot`, as radiosity per channel.
-    pub fn ambient_radiosity(&self, element_unshot: &[[f64; 3]]) -> [f64; 3] {
-        self.ambient.radiosity(self.mesh, element_unshot)
-    }
-
     /// Vertex radiance for display with the ambient term: `L = (B + ρ_v · ambient) / π`
     /// on diffuse vertices (\[CCWG88\] §4), zero on mirrors. Precondition: `solution` is this solver's.
     pub fn display_radiance(&self, solution: &Solution) -> Vec<[f64; 3]> {
