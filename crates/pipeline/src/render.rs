@@ -253,12 +253,20 @@ pub fn solve(
 /// (refinement) is listed by [`first_pass_off`].
 fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (Solution, Shown, Phase) {
     let t = Instant::now();
+    let seen = p.pool.install(|| seen_by_the_camera(p));
     let solver = p
         .pool
         .install(|| JacobiSolver::new(&p.scene, &p.mesh, p.settings.solver))
+        .with_seen(&seen)
         .with_interrupt(&crate::INTERRUPTED)
         .with_ranks(ranks);
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
+    if solver.camera_driven() {
+        progress.stage(&format!(
+            "first pass: rays toward what the camera sees ({} eye rays), noise judged by it",
+            espelho_view::seen::SEEN_RAYS.min(p.settings.image.width * p.settings.image.height)
+        ));
+    }
     progress.stage(&format!(
         "first pass set up (stochastic Jacobi): {} receivers, {} rays a walk's first iteration, in {:.2}s",
         solver.receiver_count(),
@@ -277,7 +285,10 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (So
     spinner.finish_and_clear();
     let noise = solution.noise.as_ref().map_or_else(
         || "no noise estimate (fewer than two walks)".to_string(),
-        |n| format!("{} walks, relative RMS standard error {:.2e}", n.walks, n.relative_rms_standard_error),
+        |n| {
+            let seen = n.seen_relative_rms_standard_error.map_or(String::new(), |x| format!(" ({x:.2e} of what the camera sees)"));
+            format!("{} walks, relative RMS standard error {:.2e}{seen}", n.walks, n.relative_rms_standard_error)
+        },
     );
     progress.stage(&format!(
         "first pass (stochastic Jacobi): {} iterations, {} rays, {noise}, unshot {:.3e}, stopped by {} in {:.2}s",
@@ -287,6 +298,13 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (So
         solution.stop.describe(),
         solution.stats.seconds
     ));
+    let importance = solution.stats.importance;
+    if importance.rays > 0 {
+        progress.stage(&format!(
+            "first pass: camera importance by {} rays in {:.2}s (of the first pass's)",
+            importance.rays, importance.seconds
+        ));
+    }
     if let Some(b) = &solution.balance {
         progress.stage(&format!(
             "first pass light: {:.2}% absorbed by diffuse surfaces, {:.2}% escaped, {:.2}% at back faces, {:.2}% at mirrors (and {:.2}% at the depth cap), {:.2}% on buried elements",
@@ -305,6 +323,14 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (So
         progress.stage(&format!("first pass shown with the ambient term of what is unshot: {why}"));
     }
     (solution, Shown { full, indirect, ambient }, setup)
+}
+
+/// Each vertex's share of the image the run renders (`espelho_view::seen`), by way
+/// of mirrors where the view pass reflects.
+pub fn seen_by_the_camera(p: &Prepared) -> Vec<f64> {
+    let depth = if p.settings.render.mode == RenderMode::TwoPass { p.settings.render.max_depth } else { 0 };
+    let size = (p.settings.image.width, p.settings.image.height);
+    espelho_view::seen::seen_by_camera(&p.mesh, p.caster.as_ref(), &p.scene.camera, size, depth)
 }
 
 /// What the first pass leaves off of what the settings ask for, and why (for the
@@ -326,7 +352,11 @@ pub fn first_pass_off(settings: &RunSettings) -> Vec<String> {
         ("stochastic_rays", s.stochastic_rays != d.stochastic_rays),
         ("ambient", s.ambient != d.ambient),
     ];
-    let jacobi_only = [("noise", s.noise != d.noise), ("jacobi_rays", s.jacobi_rays != d.jacobi_rays)];
+    let jacobi_only = [
+        ("noise", s.noise != d.noise),
+        ("importance", s.importance != d.importance),
+        ("jacobi_rays", s.jacobi_rays != d.jacobi_rays),
+    ];
     let unused =
         |keys: &[(&'static str, bool)]| -> Vec<&'static str> { keys.iter().filter(|k| k.1).map(|k| k.0).collect() };
     let (ignored, method) = match s.method {

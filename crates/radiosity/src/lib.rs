@@ -43,9 +43,10 @@ pub mod visibility;
 pub use jacobi::JacobiSolver;
 pub use mirrors::{MirrorBalance, MirrorMode};
 pub use receivers::LIMIT_OFFSET;
-pub use settings::{Accumulation, FirstPassMethod, SolverSettings};
+pub use settings::{Accumulation, FirstPassMethod, Importance, SolverSettings};
 pub use solution::{
-    LightBalance, LinkCounts, MirrorReport, NoiseReport, ShotPhases, Snapshot, Solution, SolverStats, StochasticCounts,
+    ImportanceCounts, LightBalance, LinkCounts, MirrorReport, NoiseReport, ShotPhases, Snapshot, Solution, SolverStats,
+    StochasticCounts,
     StopReason,
 };
 pub use solver::Solver;

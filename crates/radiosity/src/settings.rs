@@ -16,6 +16,9 @@ pub struct SolverSettings {
     /// `jacobi`: stop when the relative RMS standard error of the vertices' radiosity is this small (after two walks)
     #[arg(long, default_value_t = SolverSettings::default().noise)]
     pub noise: f64,
+    /// `jacobi`: camera: send rays toward what the camera sees and stop on the noise of what it shows; uniform: by power alone, for a solution for every view
+    #[arg(long, value_enum, default_value_t = SolverSettings::default().importance)]
+    pub importance: Importance,
     /// `jacobi`: rays of each walk's first iteration (0: four per diffuse element, at least 65 536)
     #[arg(long, default_value_t = SolverSettings::default().jacobi_rays)]
     pub jacobi_rays: u64,
@@ -82,6 +85,7 @@ impl Default for SolverSettings {
         SolverSettings {
             method: FirstPassMethod::Auto,
             noise: 0.01,
+            importance: Importance::Camera,
             jacobi_rays: 0,
             samples: 16,
             visibility: VisibilityMode::Adaptive,
@@ -136,6 +140,29 @@ impl Settings for SolverSettings {
         }
         at_least_one("stochastic_rays", self.stochastic_rays)?;
         at_least_one("mirror_depth", self.mirror_depth)
+    }
+}
+
+/// Where the stochastic Jacobi pass spends its rays (`[solver] importance`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Importance {
+    /// In proportion to power times the share of the image it reaches, and the noise
+    /// judged by what the image shows ([`crate::JacobiSolver::with_seen`]); uniform
+    /// where the caller gives no camera.
+    #[default]
+    Camera,
+    /// In proportion to power alone, the noise judged over every surface by area.
+    Uniform,
+}
+
+impl Importance {
+    /// The name in settings and reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Importance::Camera => "camera",
+            Importance::Uniform => "uniform",
+        }
     }
 }
 

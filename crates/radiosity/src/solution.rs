@@ -56,6 +56,17 @@ pub struct SolverStats {
     pub stochastic: StochasticCounts,
     /// Where the shots' time went, step by step ([`ShotPhases`]).
     pub phases: ShotPhases,
+    /// The stochastic Jacobi pass's gathers of camera importance ([`ImportanceCounts`]).
+    pub importance: ImportanceCounts,
+    pub seconds: f64,
+}
+
+/// What the stochastic Jacobi pass spent finding where its rays matter to the
+/// camera (`[solver] importance = "camera"`): segments traced and seconds, within
+/// the first pass's. Zero when it did not.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ImportanceCounts {
+    pub rays: u64,
     pub seconds: f64,
 }
 
@@ -194,6 +205,10 @@ pub struct NoiseReport {
     /// (emission is exact) and |·| the norm over channels: the relative RMS error
     /// the noise alone gives the mesh's reflected light.
     pub relative_rms_standard_error: f64,
+    /// The same with each vertex weighted by the camera's share of it instead of its
+    /// area (`espelho_view::seen`): the relative noise of what the image shows, which
+    /// the solve stops on under `[solver] importance = "camera"`. `None` without a camera.
+    pub seen_relative_rms_standard_error: Option<f64>,
     /// The median and the largest of the receivers' relative standard errors `|σ_v| / |B_v − E_v|`.
     pub median_relative_standard_error: f64,
     pub max_relative_standard_error: f64,

@@ -7,6 +7,7 @@ pub mod direct;
 pub mod emitters;
 pub mod light_tree;
 pub mod path;
+pub mod seen;
 mod settings;
 pub mod solid_angle;
 pub mod view;

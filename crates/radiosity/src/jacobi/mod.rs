@@ -30,6 +30,7 @@
 //! block), and refines nothing. `--max-shots` counts each rank's own iterations.
 
 mod buried;
+mod importance;
 mod shared;
 mod walk;
 
@@ -44,8 +45,10 @@ use crate::ambient::{with_ambient, Ambient, PowerAccount};
 use crate::form_factor::emitted_radiosity;
 use crate::mirrors::MirrorMode;
 use crate::receivers::{mean_vertex_gain, Receiver, Receivers};
-use crate::settings::SolverSettings;
-use crate::solution::{without_direct, LightBalance, NoiseReport, Solution, SolverStats, StopReason};
+use crate::settings::{Importance, SolverSettings};
+use crate::solution::{
+    without_direct, ImportanceCounts, LightBalance, NoiseReport, Solution, SolverStats, StopReason,
+};
 use walk::{IterationCounts, PowerBalance, Walk};
 
 /// The fewest rays of a walk's first iteration when `[solver] jacobi_rays` is 0.
@@ -63,6 +66,8 @@ pub struct JacobiSolver<'a> {
     ambient: Ambient,
     interrupt: Option<&'a AtomicBool>,
     ranks: &'a dyn Ranks,
+    /// The camera's share of each receiver ([`JacobiSolver::with_seen`]).
+    seen: Option<Vec<f64>>,
 }
 
 /// One walk: its receivers' radiosity and direct part, what it left unshot per
@@ -120,7 +125,25 @@ impl<'a> JacobiSolver<'a> {
             ambient: Ambient::new(mesh),
             interrupt: None,
             ranks: &Single,
+            seen: None,
         }
+    }
+
+    /// What the camera sees: each vertex's share of the image (`espelho_view::seen`).
+    /// Under `[solver] importance = "camera"` the walks send their rays toward it
+    /// ([`importance`]) and the solve stops on the noise of what it shows
+    /// ([`NoiseReport::seen_relative_rms_standard_error`]); it is reported either way.
+    /// Precondition: one share per vertex of the mesh.
+    pub fn with_seen(mut self, seen_per_vertex: &[f64]) -> JacobiSolver<'a> {
+        assert_eq!(seen_per_vertex.len(), self.mesh.positions.len(), "one share per vertex");
+        let seen: Vec<f64> = self.receivers.list.iter().map(|r| seen_per_vertex[r.vertex as usize]).collect();
+        self.seen = seen.iter().any(|&w| w > 0.0).then_some(seen);
+        self
+    }
+
+    /// Whether the walks are driven by what the camera sees.
+    pub fn camera_driven(&self) -> bool {
+        self.seen.is_some() && self.settings.importance == Importance::Camera
     }
 
     /// Shares the walks among `ranks` ([`shared`]): every rank holds the whole
@@ -150,6 +173,15 @@ impl<'a> JacobiSolver<'a> {
         }
         let diffuse = self.receivers.of_element.iter().filter(|r| r.is_some()).count() as u64;
         (WALK_RAYS_PER_ELEMENT * diffuse).max(MIN_WALK_RAYS)
+    }
+
+    /// Each receiver's weight in the noise the solve stops on: the camera's share of it
+    /// under `importance = "camera"` with a camera, else its area.
+    fn noise_weights(&self, receivers: &Receivers) -> Vec<f64> {
+        match &self.seen {
+            Some(seen) if self.settings.importance == Importance::Camera => seen.clone(),
+            _ => receivers.list.iter().map(|r| r.area).collect(),
+        }
     }
 
     /// Every element's emitted radiosity, zero on mirrors and on elements that
@@ -194,13 +226,27 @@ impl<'a> JacobiSolver<'a> {
         let buried = buried::buried_elements(self.mesh, caster);
         let receivers = buried::without_buried(self.mesh, self.receivers.clone(), &buried);
         stats.visibility_rays += buried.len() as u64 * buried::PROBES as u64;
-        let walk = Walk {
+        let mut walk = Walk {
             mesh: self.mesh,
             receivers: &receivers,
             caster,
             mirror_depth: (settings.mirrors != MirrorMode::Off).then_some(settings.mirror_depth),
             seed: settings.seed,
+            weights: None,
         };
+        // Rays toward what the camera sees ([`importance`]), and the noise judged by it.
+        let weights = match &self.seen {
+            Some(seen) if settings.importance == Importance::Camera => {
+                let t = Instant::now();
+                let (weights, segments) = importance::shooting_weights(&walk, seen);
+                stats.visibility_rays += segments;
+                stats.importance = ImportanceCounts { rays: segments, seconds: t.elapsed().as_secs_f64() };
+                weights
+            }
+            _ => None,
+        };
+        walk.weights = weights.as_deref();
+        let judged = self.noise_weights(&receivers);
         let emitted = self.emitted(&receivers);
         let n = receivers.list.len();
         let mut sums = WalkSums {
@@ -228,7 +274,7 @@ impl<'a> JacobiSolver<'a> {
                     on_walks(&self.solution(&receivers, &sums, None, &emitted, StopReason::ShotBudget, stats));
                     budget.start += observing.elapsed();
                 }
-                if sums.walks >= 2 && sums.relative_rms(&receivers) <= settings.noise {
+                if sums.walks >= 2 && sums.relative_rms(&receivers, &judged) <= settings.noise {
                     break 'solve (StopReason::NoiseTarget, None);
                 }
             }
@@ -267,7 +313,12 @@ impl<'a> JacobiSolver<'a> {
             result.ended = true;
             return result;
         }
-        let ray_power = emitted_power / self.walk_rays() as f64;
+        // One ray's power in the walk's weighted units (`x_e = q_e Φ_e / φ`, [`walk`]).
+        let weighted_power = match walk.weights {
+            Some(q) => unshot_power_weighted(mesh, emitted, q),
+            None => emitted_power,
+        };
+        let ray_power = weighted_power / self.walk_rays() as f64;
         let mut gains = vec![[0.0f64; 3]; n];
         for iteration in 0u64.. {
             if budget.exhausted().is_some() {
@@ -316,7 +367,7 @@ impl<'a> JacobiSolver<'a> {
             _ => {
                 let k = sums.walks.max(1) as f64;
                 let mean = |v: &[[f64; 3]]| v.iter().map(|b| b.map(|x| x / k)).collect::<Vec<_>>();
-                let noise = (sums.walks >= 2).then(|| sums.noise(receivers));
+                let noise = (sums.walks >= 2).then(|| sums.noise(receivers, self.seen.as_deref()));
                 (mean(&sums.sum), mean(&sums.direct), vec![[0.0; 3]; emitted.len()], noise, PowerAccount::default())
             }
         };
@@ -381,6 +432,11 @@ fn unshot_power(mesh: &Mesh, unshot: &[[f64; 3]]) -> f64 {
     unshot.iter().zip(&mesh.elements).map(|(b, e)| (b[0] + b[1] + b[2]) * e.area).sum()
 }
 
+/// Σ q ΔB A: [`unshot_power`] with each element's power times its weight `q`.
+fn unshot_power_weighted(mesh: &Mesh, unshot: &[[f64; 3]], q: &[f64]) -> f64 {
+    unshot.iter().zip(&mesh.elements).zip(q).map(|((b, e), q)| q * (b[0] + b[1] + b[2]) * e.area).sum()
+}
+
 /// Adds an iteration's counts to the solve's.
 fn add_counts(stats: &mut SolverStats, counts: &IterationCounts) {
     stats.shots += 1;
@@ -417,14 +473,15 @@ impl WalkSums {
         (se, se.iter().map(|x| x * x).sum(), mean.iter().map(|x| x * x).sum())
     }
 
-    /// [`NoiseReport::relative_rms_standard_error`] alone, without allocating: the
-    /// stopping test after every walk.
-    fn relative_rms(&self, receivers: &Receivers) -> f64 {
+    /// [`NoiseReport::relative_rms_standard_error`] alone, without allocating, with
+    /// each receiver weighted by `weights` (their areas for that one): the stopping
+    /// test after every walk.
+    fn relative_rms(&self, receivers: &Receivers, weights: &[f64]) -> f64 {
         let (mut error, mut signal) = (0.0, 0.0);
-        for ((r, s), q) in receivers.list.iter().zip(&self.sum).zip(&self.squares) {
+        for (((r, s), q), w) in receivers.list.iter().zip(&self.sum).zip(&self.squares).zip(weights) {
             let (_, e2, m2) = self.vertex_noise(r, s, q);
-            error += r.area * e2;
-            signal += r.area * m2;
+            error += w * e2;
+            signal += w * m2;
         }
         if signal > 0.0 {
             (error / signal).sqrt()
@@ -434,8 +491,9 @@ impl WalkSums {
     }
 
     /// The mean's standard error per receiver and channel, from the walks' spread,
-    /// and its area-weighted summaries. Precondition: at least two walks.
-    fn noise(&self, receivers: &Receivers) -> NoiseReport {
+    /// and its summaries, by area and by the camera's share `seen` where it is given.
+    /// Precondition: at least two walks.
+    fn noise(&self, receivers: &Receivers, seen: Option<&[f64]>) -> NoiseReport {
         let mut standard_error = Vec::with_capacity(self.sum.len());
         let mut relative: Vec<f64> = Vec::with_capacity(self.sum.len());
         for ((r, s), q) in receivers.list.iter().zip(&self.sum).zip(&self.squares) {
@@ -446,9 +504,11 @@ impl WalkSums {
             }
         }
         relative.sort_by(f64::total_cmp);
+        let areas: Vec<f64> = receivers.list.iter().map(|r| r.area).collect();
         NoiseReport {
             walks: self.walks,
-            relative_rms_standard_error: self.relative_rms(receivers),
+            relative_rms_standard_error: self.relative_rms(receivers, &areas),
+            seen_relative_rms_standard_error: seen.map(|w| self.relative_rms(receivers, w)),
             median_relative_standard_error: relative.get(relative.len() / 2).copied().unwrap_or(0.0),
             max_relative_standard_error: relative.last().copied().unwrap_or(0.0),
             vertex_standard_error: standard_error,

@@ -81,6 +81,9 @@ pub(crate) struct Walk<'a> {
     /// Most mirror reflections along a ray; `None` where mirrors only block (`--mirrors off`).
     pub(crate) mirror_depth: Option<u32>,
     pub(crate) seed: u64,
+    /// Each element's rays per unit of power, relative to the others (its shooting
+    /// importance, [`super::importance`]); `None`: the same for every element.
+    pub(crate) weights: Option<&'a [f64]>,
 }
 
 /// What an iteration cast and lost.
@@ -131,6 +134,8 @@ struct Flight {
     ray: Ray,
     power: [f64; 3],
     from: Option<(u32, u64, u32)>,
+    /// The element it left (kept past reflections, for [`Walk::gather`]).
+    source: u32,
     reflections: u32,
 }
 
@@ -141,18 +146,28 @@ struct Landing {
     u: f32,
     v: f32,
     power: [f64; 3],
+    source: u32,
 }
 
 /// How many rays each element sends at ray power `ray_power` (channels summed):
-/// `⌊x_e⌋`, plus one with probability `x_e − ⌊x_e⌋`, where `x_e = Φ_e / φ`; and
-/// the `x_e` themselves, which set each ray's power. Deterministic in `(seed, key)`.
-fn ray_counts(mesh: &Mesh, unshot: &[[f64; 3]], ray_power: f64, (seed, key): (u64, u64)) -> (Vec<u64>, Vec<f64>) {
+/// `⌊x_e⌋`, plus one with probability `x_e − ⌊x_e⌋`, where `x_e = q_e Φ_e / φ` with
+/// `q_e` the element's weight (1 without `weights`); and the `x_e` themselves,
+/// which set each ray's power (`Φ_e / x_e`, so what an element sends stays unbiased
+/// whatever its weight). Deterministic in `(seed, key)`.
+fn ray_counts(
+    mesh: &Mesh,
+    unshot: &[[f64; 3]],
+    weights: Option<&[f64]>,
+    ray_power: f64,
+    (seed, key): (u64, u64),
+) -> (Vec<u64>, Vec<f64>) {
     unshot
         .iter()
         .zip(&mesh.elements)
         .enumerate()
         .map(|(e, (b, element))| {
-            let x = (b[0] + b[1] + b[2]) * element.area / ray_power;
+            let q = weights.map_or(1.0, |w| w[e]);
+            let x = q * (b[0] + b[1] + b[2]) * element.area / ray_power;
             if x.is_nan() || x <= 0.0 {
                 return (0, 0.0);
             }
@@ -174,7 +189,7 @@ impl Walk<'_> {
         key: u64,
         gains: &mut [[f64; 3]],
     ) -> IterationCounts {
-        let (counts, expected) = ray_counts(self.mesh, unshot, ray_power, (self.seed, key));
+        let (counts, expected) = ray_counts(self.mesh, unshot, self.weights, ray_power, (self.seed, key));
         // Each element's first ray, and the total.
         let mut first = Vec::with_capacity(counts.len());
         let mut n = 0u64;
@@ -219,7 +234,7 @@ impl Walk<'_> {
             k => Sampler::new(self.seed ^ RELAUNCH_STREAM ^ k as u64, key, i),
         };
         let ray = cosine_ray_from_element(self.mesh, e, &mut rng);
-        Flight { ray, power, from: Some((e as u32, i, attempt)), reflections: 0 }
+        Flight { ray, power, from: Some((e as u32, i, attempt)), source: e as u32, reflections: 0 }
     }
 
     /// Whether `flight`, which met a back face at `t`, left its element from under
@@ -265,7 +280,7 @@ impl Walk<'_> {
                     continue;
                 }
                 let Some(rho) = attributes.mirror_reflectance(e) else {
-                    landings.push(Landing { element: hit.element, u: hit.u, v: hit.v, power });
+                    landings.push(Landing { element: hit.element, u: hit.u, v: hit.v, power, source: flight.source });
                     continue;
                 };
                 match self.mirror_depth {
@@ -278,13 +293,55 @@ impl Walk<'_> {
                         let kept = [0, 1, 2].map(|c| power[c] * rho[c]);
                         counts.power.mirrors += total - kept.iter().sum::<f64>();
                         let ray = self.reflected(e, &hit, d);
-                        next.push(Flight { ray, power: kept, from: None, reflections: flight.reflections + 1 });
+                        next.push(Flight {
+                            ray,
+                            power: kept,
+                            from: None,
+                            source: flight.source,
+                            reflections: flight.reflections + 1,
+                        });
                     }
                 }
             }
             flights = next;
         }
         (landings, counts)
+    }
+
+    /// The adjoint of an iteration: for every element that receives, the mean over
+    /// `rays` cosine rays from it (launched as a shot's rays are) of `value` at the
+    /// diffuse element each lands on, times the mean reflectance of the mirrors on its
+    /// way; zero where it escapes, meets a back face or lands on a buried element.
+    /// Also the segments traced. `key` names the gather in the random streams.
+    pub(crate) fn gather(&self, value: &[f64], rays: u32, key: u64) -> (Vec<f64>, u64) {
+        let shooters: Vec<usize> = (0..self.mesh.elements.len()).filter(|&e| self.receivers.of_element[e].is_some()).collect();
+        let per_chunk = (CHUNK / rays.max(1) as usize).max(1);
+        let parts: Vec<(Vec<(u32, f64)>, u64)> = shooters
+            .par_chunks(per_chunk)
+            .map(|elements| {
+                let flights = elements
+                    .iter()
+                    .flat_map(|&e| (0..rays).map(move |j| (e, e as u64 * rays as u64 + j as u64)))
+                    .map(|(e, i)| self.launch(e, [1.0 / 3.0; 3], key, (i, 0)))
+                    .collect();
+                let (landings, counts) = self.trace(flights, key);
+                let found = landings
+                    .iter()
+                    .filter(|l| self.receivers.of_element[l.element as usize].is_some())
+                    .map(|l| (l.source, value[l.element as usize] * l.power.iter().sum::<f64>() / rays as f64))
+                    .collect();
+                (found, counts.segments)
+            })
+            .collect();
+        let mut gathered = vec![0.0; value.len()];
+        let mut segments = 0;
+        for (found, traced) in parts {
+            segments += traced;
+            for (e, x) in found {
+                gathered[e as usize] += x;
+            }
+        }
+        (gathered, segments)
     }
 
     /// The ray that leaves mirror element `e` where `hit` met it, travelling along
@@ -340,7 +397,7 @@ mod tests {
         let trials = 20_000u64;
         let mut sums = vec![0u64; mesh.elements.len()];
         for key in 0..trials {
-            let (counts, expected) = ray_counts(&mesh, &unshot, 0.1, (3, key));
+            let (counts, expected) = ray_counts(&mesh, &unshot, None, 0.1, (3, key));
             for (e, &n) in counts.iter().enumerate() {
                 assert_eq!(expected[e], x[e]);
                 assert!(n == x[e].floor() as u64 || n == x[e].floor() as u64 + 1, "{n} rays for {}", x[e]);
