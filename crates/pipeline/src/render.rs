@@ -286,7 +286,9 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (So
     let noise = solution.noise.as_ref().map_or_else(
         || "no noise estimate (fewer than two walks)".to_string(),
         |n| {
-            let seen = n.seen_relative_rms_standard_error.map_or(String::new(), |x| format!(" ({x:.2e} of what the camera sees)"));
+            let seen = n
+                .seen_relative_rms_standard_error
+                .map_or(String::new(), |x| format!(" ({x:.2e} of what the camera sees)"));
             format!("{} walks, relative RMS standard error {:.2e}{seen}", n.walks, n.relative_rms_standard_error)
         },
     );

@@ -46,8 +46,7 @@ pub use receivers::LIMIT_OFFSET;
 pub use settings::{Accumulation, FirstPassMethod, Importance, SolverSettings};
 pub use solution::{
     ImportanceCounts, LightBalance, LinkCounts, MirrorReport, NoiseReport, ShotPhases, Snapshot, Solution, SolverStats,
-    StochasticCounts,
-    StopReason,
+    StochasticCounts, StopReason,
 };
 pub use solver::Solver;
 pub use visibility::{VisibilityCounts, VisibilityMode};

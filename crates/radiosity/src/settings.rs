@@ -16,7 +16,7 @@ pub struct SolverSettings {
     /// `jacobi`: stop when the relative RMS standard error of the vertices' radiosity is this small (after two walks)
     #[arg(long, default_value_t = SolverSettings::default().noise)]
     pub noise: f64,
-    /// `jacobi`: camera: send rays toward what the camera sees and stop on the noise of what it shows; uniform: by power alone, for a solution for every view
+    /// `jacobi`: uniform: rays by power alone, a solution for every view; camera: rays toward what the camera sees, and stop on the noise of what it shows
     #[arg(long, value_enum, default_value_t = SolverSettings::default().importance)]
     pub importance: Importance,
     /// `jacobi`: rays of each walk's first iteration (0: four per diffuse element, at least 65 536)
@@ -85,7 +85,7 @@ impl Default for SolverSettings {
         SolverSettings {
             method: FirstPassMethod::Auto,
             noise: 0.01,
-            importance: Importance::Camera,
+            importance: Importance::Uniform,
             jacobi_rays: 0,
             samples: 16,
             visibility: VisibilityMode::Adaptive,
@@ -149,10 +149,12 @@ impl Settings for SolverSettings {
 pub enum Importance {
     /// In proportion to power times the share of the image it reaches, and the noise
     /// judged by what the image shows ([`crate::JacobiSolver::with_seen`]); uniform
-    /// where the caller gives no camera.
-    #[default]
+    /// where the caller gives no camera. Not the default: measured (docs/performance.md,
+    /// 2026-12-25 (night)), it lowers the seen noise a ray buys 2.2× on Sponza but not
+    /// on the Conference Room, and judged by the camera Sponza's default stop comes later.
     Camera,
     /// In proportion to power alone, the noise judged over every surface by area.
+    #[default]
     Uniform,
 }
 

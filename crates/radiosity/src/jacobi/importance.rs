@@ -49,31 +49,34 @@ pub(crate) fn shooting_weights(walk: &Walk, seen: &[f64]) -> (Option<Vec<f64>>, 
         let Some(at) = at else { continue };
         let r = receivers.list[at[0] as usize].reflectance;
         rho[e] = (r[0] + r[1] + r[2]) / 3.0;
-        direct[e] = rho[e] * at.iter().map(|&k| seen[k as usize] / (3.0 * receivers.list[k as usize].area)).sum::<f64>();
+        direct[e] =
+            rho[e] * at.iter().map(|&k| seen[k as usize] / (3.0 * receivers.list[k as usize].area)).sum::<f64>();
     }
     let mut landing = direct.clone();
-    let mut shooting = vec![0.0; mesh.elements.len()];
+    let mut spread = vec![0.0; mesh.elements.len()];
     let mut segments = 0;
+    let receives = |e: usize| receivers.of_element[e].is_some();
     for gather in 0..GATHERS {
         let (gathered, traced) = walk.gather(&landing, RAYS, GATHER_KEY | gather as u64);
         segments += traced;
-        shooting = patch_means(mesh, &gathered, |e| receivers.of_element[e].is_some());
+        let shooting = patch_means(mesh, &gathered.iter().map(|g| g[0]).collect::<Vec<_>>(), receives);
+        spread = patch_means(mesh, &gathered.iter().map(|g| g[1]).collect::<Vec<_>>(), receives);
         for e in 0..landing.len() {
             landing[e] = direct[e] + rho[e] * shooting[e];
         }
     }
+    // The root mean square of what a ray from each element brings the image.
+    let shooting: Vec<f64> = spread.iter().map(|m| m.sqrt()).collect();
     let (mut sum, mut area) = (0.0, 0.0);
-    for (e, at) in receivers.of_element.iter().enumerate() {
-        if at.is_some() {
-            sum += mesh.elements[e].area * shooting[e];
-            area += mesh.elements[e].area;
-        }
+    for e in (0..mesh.elements.len()).filter(|&e| receives(e)) {
+        sum += mesh.elements[e].area * shooting[e];
+        area += mesh.elements[e].area;
     }
     let mean = if area > 0.0 { sum / area } else { 0.0 };
     if mean.is_nan() || mean <= 0.0 {
         return (None, segments);
     }
-    let weights = shooting.iter().map(|&s| (s + DEFENSIVE * mean) / ((1.0 + DEFENSIVE) * mean)).collect();
+    let weights: Vec<f64> = shooting.iter().map(|&s| (s + DEFENSIVE * mean) / ((1.0 + DEFENSIVE) * mean)).collect();
     (Some(weights), segments)
 }
 

@@ -46,9 +46,7 @@ use crate::form_factor::emitted_radiosity;
 use crate::mirrors::MirrorMode;
 use crate::receivers::{mean_vertex_gain, Receiver, Receivers};
 use crate::settings::{Importance, SolverSettings};
-use crate::solution::{
-    without_direct, ImportanceCounts, LightBalance, NoiseReport, Solution, SolverStats, StopReason,
-};
+use crate::solution::{without_direct, ImportanceCounts, LightBalance, NoiseReport, Solution, SolverStats, StopReason};
 use walk::{IterationCounts, PowerBalance, Walk};
 
 /// The fewest rays of a walk's first iteration when `[solver] jacobi_rays` is 0.

@@ -311,10 +311,12 @@ impl Walk<'_> {
     /// The adjoint of an iteration: for every element that receives, the mean over
     /// `rays` cosine rays from it (launched as a shot's rays are) of `value` at the
     /// diffuse element each lands on, times the mean reflectance of the mirrors on its
-    /// way; zero where it escapes, meets a back face or lands on a buried element.
-    /// Also the segments traced. `key` names the gather in the random streams.
-    pub(crate) fn gather(&self, value: &[f64], rays: u32, key: u64) -> (Vec<f64>, u64) {
-        let shooters: Vec<usize> = (0..self.mesh.elements.len()).filter(|&e| self.receivers.of_element[e].is_some()).collect();
+    /// way; zero where it escapes, meets a back face or lands on a buried element;
+    /// and the mean of its square. Also the segments traced. `key` names the gather
+    /// in the random streams.
+    pub(crate) fn gather(&self, value: &[f64], rays: u32, key: u64) -> (Vec<[f64; 2]>, u64) {
+        let shooters: Vec<usize> =
+            (0..self.mesh.elements.len()).filter(|&e| self.receivers.of_element[e].is_some()).collect();
         let per_chunk = (CHUNK / rays.max(1) as usize).max(1);
         let parts: Vec<(Vec<(u32, f64)>, u64)> = shooters
             .par_chunks(per_chunk)
@@ -328,17 +330,18 @@ impl Walk<'_> {
                 let found = landings
                     .iter()
                     .filter(|l| self.receivers.of_element[l.element as usize].is_some())
-                    .map(|l| (l.source, value[l.element as usize] * l.power.iter().sum::<f64>() / rays as f64))
+                    .map(|l| (l.source, value[l.element as usize] * l.power.iter().sum::<f64>()))
                     .collect();
                 (found, counts.segments)
             })
             .collect();
-        let mut gathered = vec![0.0; value.len()];
+        let mut gathered = vec![[0.0; 2]; value.len()];
         let mut segments = 0;
         for (found, traced) in parts {
             segments += traced;
             for (e, x) in found {
-                gathered[e as usize] += x;
+                gathered[e as usize][0] += x / rays as f64;
+                gathered[e as usize][1] += x * x / rays as f64;
             }
         }
         (gathered, segments)
