@@ -263,7 +263,7 @@ fn solve_jacobi(p: &mut Prepared, progress: &Progress, ranks: &dyn Ranks) -> (So
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
     if solver.camera_driven() {
         progress.stage(&format!(
-            "first pass: rays toward what the camera sees ({} eye rays), noise judged by it",
+            "first pass: rays toward what the camera sees ({} eye rays)",
             espelho_view::seen::SEEN_RAYS.min(p.settings.image.width * p.settings.image.height)
         ));
     }

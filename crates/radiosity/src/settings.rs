@@ -16,7 +16,7 @@ pub struct SolverSettings {
     /// `jacobi`: stop when the relative RMS standard error of the vertices' radiosity is this small (after two walks)
     #[arg(long, default_value_t = SolverSettings::default().noise)]
     pub noise: f64,
-    /// `jacobi`: uniform: rays by power alone, a solution for every view; camera: rays toward what the camera sees, and stop on the noise of what it shows
+    /// `jacobi`: uniform: rays by power alone, a solution for every view; camera: more rays toward what the camera sees (the noise stop is the same)
     #[arg(long, value_enum, default_value_t = SolverSettings::default().importance)]
     pub importance: Importance,
     /// `jacobi`: rays of each walk's first iteration (0: four per diffuse element, at least 65 536)
@@ -147,15 +147,15 @@ impl Settings for SolverSettings {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum Importance {
-    /// In proportion to power times the share of the image it reaches, and the noise
-    /// judged by what the image shows ([`crate::JacobiSolver::with_seen`]); uniform
-    /// where the caller gives no camera. Not the default: measured (docs/performance.md,
-    /// 2026-12-25 (night)), it lowers the seen noise a ray buys 2.2× on Sponza but not
-    /// on the Conference Room, and judged by the camera Sponza's default stop comes later.
-    Camera,
-    /// In proportion to power alone, the noise judged over every surface by area.
+    /// In proportion to power alone.
     #[default]
     Uniform,
+    /// In proportion to power times the root mean square share of the image a ray
+    /// brings (`crate::JacobiSolver::with_seen`); by power alone where the caller gives
+    /// no camera. Not the default: measured (docs/performance.md, 2026-12-25 (night)),
+    /// it lowers Sponza's image error 1.4× at a 1.5 s first pass, leaves the Conference
+    /// Room's the same, and there costs 1.3× the rays to the same noise over every surface.
+    Camera,
 }
 
 impl Importance {

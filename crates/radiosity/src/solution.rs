@@ -206,8 +206,8 @@ pub struct NoiseReport {
     /// the noise alone gives the mesh's reflected light.
     pub relative_rms_standard_error: f64,
     /// The same with each vertex weighted by the camera's share of it instead of its
-    /// area (`espelho_view::seen`): the relative noise of what the image shows, which
-    /// the solve stops on under `[solver] importance = "camera"`. `None` without a camera.
+    /// area (`espelho_view::seen`): the relative noise of what the image shows.
+    /// `None` without a camera.
     pub seen_relative_rms_standard_error: Option<f64>,
     /// The median and the largest of the receivers' relative standard errors `|σ_v| / |B_v − E_v|`.
     pub median_relative_standard_error: f64,

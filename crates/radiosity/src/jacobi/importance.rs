@@ -2,8 +2,9 @@
 //! importance-driven stochastic Jacobi method of Bekaert 1999, §6.5 (after Neumann
 //! et al. 1996 and Bekaert & Willems 1995). Each element sends rays in proportion to
 //! its unshot power times its *shooting importance*, the share of the image that a
-//! unit of power it sends ends up in, so the walks spend their rays on the light that
-//! reaches the image, and every ray carries its element's power over its count: the
+//! unit of power it sends ends up in (its root mean square over the rays, below), so
+//! the walks spend their rays on the light that reaches the image, and every ray
+//! carries its element's power over its count: the
 //! solution stays unbiased for every vertex whatever the weights (the walk's
 //! stochastic rounding, [`super::walk`]); only where its noise falls moves.
 //!
@@ -13,13 +14,19 @@
 //! importance of landing there is `Y_e = D_e + ρ_e S_e`, with `S_e` the mean of `Y` where
 //! a cosine ray from `e` lands: the adjoint of the radiosity equation, solved by
 //! [`GATHERS`] Jacobi gathers of one ray per element, averaged over each patch to
-//! smooth their noise. The weight of `e` is `q_e = (S_e + ε S̄) / ((1 + ε) S̄)`, with
-//! `S̄` the area mean and `ε =` [`DEFENSIVE`], so that light the estimate says the
-//! camera never sees is still followed, by fewer rays of more power each.
+//! smooth their noise. With `R_e` the root mean square of `Y` where those rays land
+//! (below), the weight of `e` is `q_e = (R_e + ε R̄) / ((1 + ε) R̄)`, with `R̄` the area
+//! mean and `ε =` [`DEFENSIVE`], so that light the estimate says the camera never sees
+//! is still followed, by fewer rays of more power each.
 //!
 //! The error it may add: none to the mean. Its noise moves toward what is unseen,
-//! which a `mesh.ply` shows and the image does not; `importance = "uniform"` spends
-//! the rays by power alone, for a solution for every view.
+//! which a `mesh.ply` shows and the image does not; the solve's noise stop, over every
+//! surface by area, then comes later where the camera sees little of the scene.
+//!
+//! The weight is the root mean square of what a ray from the element brings the image,
+//! not its mean: `n_e ∝ Φ_e √E[Y²]` is the allocation that minimises `Σ Φ_e² E[Y²] / n_e`
+//! for a given number of rays, and it keeps rays on elements of which a few rays in
+//! many reach the image (a room seen through a doorway).
 
 use espelho_scene::Mesh;
 

@@ -129,8 +129,9 @@ impl<'a> JacobiSolver<'a> {
 
     /// What the camera sees: each vertex's share of the image (`espelho_view::seen`).
     /// Under `[solver] importance = "camera"` the walks send their rays toward it
-    /// ([`importance`]) and the solve stops on the noise of what it shows
-    /// ([`NoiseReport::seen_relative_rms_standard_error`]); it is reported either way.
+    /// ([`importance`]); either way the noise of what it shows is reported
+    /// ([`NoiseReport::seen_relative_rms_standard_error`]), and the solve stops on the
+    /// noise over every surface, as without a camera.
     /// Precondition: one share per vertex of the mesh.
     pub fn with_seen(mut self, seen_per_vertex: &[f64]) -> JacobiSolver<'a> {
         assert_eq!(seen_per_vertex.len(), self.mesh.positions.len(), "one share per vertex");
@@ -171,15 +172,6 @@ impl<'a> JacobiSolver<'a> {
         }
         let diffuse = self.receivers.of_element.iter().filter(|r| r.is_some()).count() as u64;
         (WALK_RAYS_PER_ELEMENT * diffuse).max(MIN_WALK_RAYS)
-    }
-
-    /// Each receiver's weight in the noise the solve stops on: the camera's share of it
-    /// under `importance = "camera"` with a camera, else its area.
-    fn noise_weights(&self, receivers: &Receivers) -> Vec<f64> {
-        match &self.seen {
-            Some(seen) if self.settings.importance == Importance::Camera => seen.clone(),
-            _ => receivers.list.iter().map(|r| r.area).collect(),
-        }
     }
 
     /// Every element's emitted radiosity, zero on mirrors and on elements that
@@ -244,7 +236,7 @@ impl<'a> JacobiSolver<'a> {
             _ => None,
         };
         walk.weights = weights.as_deref();
-        let judged = self.noise_weights(&receivers);
+        let areas: Vec<f64> = receivers.list.iter().map(|r| r.area).collect();
         let emitted = self.emitted(&receivers);
         let n = receivers.list.len();
         let mut sums = WalkSums {
@@ -272,7 +264,7 @@ impl<'a> JacobiSolver<'a> {
                     on_walks(&self.solution(&receivers, &sums, None, &emitted, StopReason::ShotBudget, stats));
                     budget.start += observing.elapsed();
                 }
-                if sums.walks >= 2 && sums.relative_rms(&receivers, &judged) <= settings.noise {
+                if sums.walks >= 2 && sums.relative_rms(&receivers, &areas) <= settings.noise {
                     break 'solve (StopReason::NoiseTarget, None);
                 }
             }
