@@ -1430,4 +1430,27 @@ fn a_jacobi_render_reports_its_method_noise_balance_and_what_it_left_off() {
     let off = report["first_pass"]["off"].as_array().unwrap();
     assert!(off.iter().all(|o| !o.as_str().unwrap().contains("residual")), "{off:?}");
     assert!(stderr(&o).contains("settings: residual 0.001 → 0.01"), "{}", stderr(&o));
+    // By power alone (the default) the noise of what the camera sees is reported and no
+    // importance was gathered; `--importance camera` gathers it and says so.
+    let first = &report["first_pass"];
+    assert!(first["noise"]["seen_relative_rms_standard_error"].as_f64().unwrap() > 0.0, "{first}");
+    assert!(first["importance"].is_null(), "{first}");
+    let o = espelho(&[
+        "render",
+        "--method",
+        "jacobi",
+        "--importance",
+        "camera",
+        "--width",
+        "8",
+        "--height",
+        "8",
+        "--out",
+        &out,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+    assert!(report["first_pass"]["importance"]["rays"].as_u64().unwrap() > 0, "{}", report["first_pass"]);
+    assert!(stderr(&o).contains("rays toward what the camera sees"), "{}", stderr(&o));
 }

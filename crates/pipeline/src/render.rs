@@ -552,6 +552,7 @@ fn run_two_pass(r: &RenderRequest, p: &mut Prepared, progress: &Progress, ranks:
             links: solution.stats.links,
             stochastic: solution.stats.stochastic,
             shot_phases: solution.stats.phases,
+            importance: (solution.stats.importance.rays > 0).then_some(solution.stats.importance),
             seconds: solution.stats.seconds,
             mirrors: solution.mirrors,
             refinement,

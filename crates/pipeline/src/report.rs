@@ -106,6 +106,9 @@ pub struct ReportFirstPass {
     pub stochastic: espelho_radiosity::StochasticCounts,
     /// The shots' seconds by step: what the threads share and what they do not.
     pub shot_phases: espelho_radiosity::ShotPhases,
+    /// The gathers of camera importance (`jacobi` under `[solver] importance =
+    /// "camera"`, within `seconds`); absent when the rays went by power alone.
+    pub importance: Option<espelho_radiosity::ImportanceCounts>,
     pub seconds: f64,
     /// Mirror transport: mode, patches and the energy balance; absent when the scene has no mirrors.
     pub mirrors: Option<MirrorReport>,
