@@ -49,8 +49,6 @@ const BAD: &[(&str, &str, &str)] = &[
     ("unknown_direct", "scene.toml: render.direct", "unknown variant `pxl`, expected `mesh` or `pixel`"),
     ("zero_mirror_depth", "scene.toml: solver.mirror_depth", "expected at least 1"),
     ("negative_group_tolerance", "scene.toml: solver.group_tolerance", "expected a fraction of at least 0"),
-    ("negative_stochastic_below", "scene.toml: solver.stochastic_below", "expected a fraction of at least 0"),
-    ("zero_stochastic_rays", "scene.toml: solver.stochastic_rays", "expected at least 1"),
     ("unknown_edge_name", "scene.toml: meshing.edges.marble", "no object or material of the mesh is called `marble`"),
     ("truncated_obj", "scene.obj:13", "needs at least 3 vertices, found 2"),
     ("truncated_mtl", "scene.mtl:5", "Ke: missing number"),

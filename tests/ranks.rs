@@ -145,40 +145,6 @@ fn links_on_two_and_three_ranks_give_the_one_process_bits() {
     });
 }
 
-/// Faint shots by rays (docs/method.md, "Stochastic tail"): every rank casts every
-/// ray and keeps every receiver's gain, so the ranks give the one process's bits
-/// without a message of their own.
-#[test]
-fn stochastic_shots_on_two_and_three_ranks_give_the_one_process_bits() {
-    each_backend(|backend| {
-        let scene = Scene::builtin();
-        let mesh = Mesh::build(&scene, &mesh_settings());
-        let caster = backend.build(&mesh).unwrap();
-        let settings = SolverSettings {
-            residual: 1e-3,
-            mirrors: espelho_radiosity::MirrorMode::Off,
-            stochastic_below: 1e-2,
-            stochastic_rays: 4_096,
-            ..Default::default()
-        };
-        let solve = |ranks: &dyn Ranks| {
-            Solver::new(&scene, &mesh, settings).with_ranks(ranks).solve(caster.as_ref(), &mut |_, _| {})
-        };
-        let one = solve(&espelho_cluster::Single);
-        let stochastic = one.stats.stochastic;
-        assert!(stochastic.shots * 4 >= one.stats.shots, "{stochastic:?} of {} shots", one.stats.shots);
-        for size in [2, 3] {
-            for (rank, s) in ThreadRanks::run(size, |ranks| solve(ranks)).iter().enumerate() {
-                let at = format!("{backend:?}, rank {rank} of {size}");
-                assert_eq!(s.vertex_radiosity, one.vertex_radiosity, "{at}");
-                assert_eq!(s.element_unshot, one.element_unshot, "{at}");
-                let counts = |s: &Solution| (s.stats.shots, s.stats.stochastic.shots, s.stats.stochastic.rays);
-                assert_eq!(counts(s), counts(&one), "{at}");
-            }
-        }
-    });
-}
-
 #[test]
 fn rank_zero_decides_when_the_first_pass_stops() {
     let backend = Backend::EMBREE;

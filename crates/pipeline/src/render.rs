@@ -142,15 +142,6 @@ pub fn solve(
         .with_interrupt(&crate::INTERRUPTED)
         .with_ranks(ranks);
     working.finish_and_clear();
-    if p.settings.solver.stochastic_below > 0.0 && !solver.links_serve() {
-        let warning = "[solver] stochastic_below is set, but no shot goes by rays: they serve only where links do \
-                       (link_memory_mib > 0, no mirror transport, no overshooting)"
-            .to_string();
-        if crate::speaks() {
-            eprintln!("espelho: warning: {warning}");
-        }
-        p.scene.warnings.push(warning);
-    }
     let setup = Phase { name: "first_pass_setup", seconds: t.elapsed().as_secs_f64(), rays: 0 };
     for off in first_pass_off(&p.settings) {
         progress.stage(&format!("first pass: {off}"));
@@ -205,18 +196,12 @@ pub fn solve(
         (outcome.solution, outcome.shown, outcome.shown_indirect, outcome.ambient, Some(outcome.report))
     };
     spinner.finish_and_clear();
-    let by_rays = &solution.stats.stochastic;
     progress.stage(&format!(
-        "first pass: {} shots, residual {:.3e}, stopped by {}, {} rays{} in {:.2}s",
+        "first pass: {} shots, residual {:.3e}, stopped by {}, {} rays in {:.2}s",
         solution.stats.shots,
         solution.residual,
         solution.stop.describe(),
         solution.stats.visibility_rays,
-        if by_rays.shots > 0 {
-            format!(" ({} shots by {} rays more, {:.2}s)", by_rays.shots, by_rays.rays, by_rays.seconds)
-        } else {
-            String::new()
-        },
         solution.stats.seconds
     ));
     if let Some(m) = &solution.mirrors {
@@ -350,8 +335,6 @@ pub fn first_pass_off(settings: &RunSettings) -> Vec<String> {
         ("group_tolerance", s.group_tolerance != d.group_tolerance),
         ("link_memory_mib", s.link_memory_mib != d.link_memory_mib),
         ("link_reuse", s.link_reuse != d.link_reuse),
-        ("stochastic_below", s.stochastic_below != d.stochastic_below),
-        ("stochastic_rays", s.stochastic_rays != d.stochastic_rays),
         ("ambient", s.ambient != d.ambient),
     ];
     let jacobi_only = [

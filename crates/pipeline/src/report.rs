@@ -102,7 +102,7 @@ pub struct ReportFirstPass {
     pub visibility: VisibilityCounts,
     /// Shots made into links and reused through them (`[solver] link_memory_mib`).
     pub links: espelho_radiosity::LinkCounts,
-    /// Faint shots by rays left where they land (`[solver] stochastic_below`).
+    /// Rays sent from elements by the stochastic Jacobi pass (`jacobi`; zero otherwise).
     pub stochastic: espelho_radiosity::StochasticCounts,
     /// The shots' seconds by step: what the threads share and what they do not.
     pub shot_phases: espelho_radiosity::ShotPhases,

@@ -37,7 +37,6 @@ mod settings;
 pub mod shoot;
 mod solution;
 mod solver;
-mod stochastic;
 pub mod visibility;
 
 pub use jacobi::JacobiSolver;

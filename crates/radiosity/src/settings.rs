@@ -55,12 +55,6 @@ pub struct SolverSettings {
     /// How much power a patch's later shots may carry through its links, over the power of the shot that made them, before it makes a shot again (0: never reuse; inf: never remake)
     #[arg(long, default_value_t = SolverSettings::default().link_reuse)]
     pub link_reuse: f64,
-    /// Shoot a patch that has no links and holds less than this fraction of the emitted power by rays left where they land, in proportion to its power (0: never)
-    #[arg(long, default_value_t = SolverSettings::default().stochastic_below)]
-    pub stochastic_below: f64,
-    /// Rays of a stochastic shot that holds `stochastic_below` of the emitted power (fewer in proportion to less)
-    #[arg(long, default_value_t = SolverSettings::default().stochastic_rays)]
-    pub stochastic_rays: u64,
     /// Show the first pass with the ambient term of what is left unshot added (CCWG88)
     #[arg(long)]
     pub ambient: bool,
@@ -98,8 +92,6 @@ impl Default for SolverSettings {
             group_tolerance: 0.05,
             link_memory_mib: 2048,
             link_reuse: 1.0,
-            stochastic_below: 0.0,
-            stochastic_rays: 100_000,
             ambient: false,
             seed: 0,
             accumulation: Accumulation::F64,
@@ -132,13 +124,6 @@ impl Settings for SolverSettings {
                 format!("expected a ratio of at least 0 (inf: never remake), found {}", self.link_reuse),
             ));
         }
-        if !(self.stochastic_below.is_finite() && self.stochastic_below >= 0.0) {
-            return Err(Invalid::new(
-                "stochastic_below",
-                format!("expected a fraction of at least 0, found {}", self.stochastic_below),
-            ));
-        }
-        at_least_one("stochastic_rays", self.stochastic_rays)?;
         at_least_one("mirror_depth", self.mirror_depth)
     }
 }

@@ -52,7 +52,7 @@ pub struct SolverStats {
     pub visibility: VisibilityCounts,
     /// Shots made into links and shots reused through them ([`LinkCounts`]).
     pub links: LinkCounts,
-    /// Faint shots by rays left where they land (`[solver] stochastic_below`).
+    /// Rays of the stochastic Jacobi pass.
     pub stochastic: StochasticCounts,
     /// Where the shots' time went, step by step ([`ShotPhases`]).
     pub phases: ShotPhases,
@@ -112,13 +112,12 @@ impl ShotPhases {
     }
 }
 
-/// What the first pass's stochastic shots did (docs/method.md, "Stochastic tail").
+/// What the stochastic Jacobi pass sent ([`crate::JacobiSolver`]); zero under
+/// progressive shooting.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct StochasticCounts {
-    pub shots: u64,
-    /// Rays cast from the shooters (closest hits), and seconds spent in those shots.
+    /// Rays sent from elements (closest hits; a reflection's segments are in `visibility_rays`).
     pub rays: u64,
-    pub seconds: f64,
 }
 
 /// What the first pass's links did (docs/method.md, "Links").

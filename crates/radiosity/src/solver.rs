@@ -25,7 +25,6 @@ use crate::shoot::{
     FUSED_MAX_RECEIVERS, LINK_RUN,
 };
 use crate::solution::{without_direct, MirrorReport, Snapshot, Solution, SolverStats, StopReason};
-use crate::stochastic;
 use crate::visibility::VisibilityMode;
 
 /// A first-pass solver over one meshed scene: its receivers, the ambient term's
@@ -72,9 +71,8 @@ impl<'a> Solver<'a> {
         }
     }
 
-    /// Whether links serve (docs/method.md, "Links"), and with them faint shots by
-    /// rays (`[solver] stochastic_below`): a link budget, no mirror transport and no
-    /// overshooting.
+    /// Whether links serve (docs/method.md, "Links"): a link budget, no mirror
+    /// transport and no overshooting.
     pub fn links_serve(&self) -> bool {
         self.settings.link_memory_mib > 0 && self.mirrors.is_none() && !self.settings.overshoot
     }
@@ -364,30 +362,7 @@ impl<'a> Solver<'a> {
                 },
                 None => false,
             };
-            // A faint shot not reused through links: by rays in proportion to its power
-            // (crate::stochastic), where links serve and the shot is not direct light.
-            let tail = self.settings.stochastic_below * emitted;
-            let stochastic = !reused && links.is_some() && !emission_left[best] && held_power < tail;
-            if stochastic {
-                let timer = Instant::now();
-                let rays = ((self.settings.stochastic_rays as f64 * held_power / tail).ceil() as u64).max(1);
-                let cast = stochastic::shoot(
-                    mesh,
-                    receivers,
-                    caster,
-                    best,
-                    unshot,
-                    (rays, stochastic::BATCH),
-                    (self.settings.seed, stats.shots),
-                    &mut receipts,
-                    self.settings.accumulation,
-                );
-                take_shot(mesh, unshot, unshot_emission, &mut capture.shot, best);
-                stats.stochastic.shots += 1;
-                stats.stochastic.rays += cast;
-                stats.stochastic.seconds += timer.elapsed().as_secs_f64();
-            }
-            if !reused && !stochastic {
+            if !reused {
                 if self.settings.overshoot {
                     // The fraction of the power shot so far that diffuse elements received.
                     let fraction = capture.fraction_received();
