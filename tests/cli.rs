@@ -1418,8 +1418,9 @@ fn a_jacobi_render_reports_its_method_noise_balance_and_what_it_left_off() {
     assert!(off.iter().any(|o| o.contains("overshoot") && o.contains("not used")), "{off:?}");
     assert!(off.iter().any(|o| o.starts_with("refinement")), "{off:?}");
     assert!(stderr(&o).contains("overshoot set but not used"), "{}", stderr(&o));
-    // Under `--direct pixel` the residual its rule raises is said as adjusted, not
-    // listed as a setting the user gave and Jacobi ignores.
+    // Under `--direct pixel` its rule (a coarser mesh, a raised residual) is for the
+    // progressive pass: Jacobi's mesh and residual stay as given, and the residual is
+    // not listed as a setting the user gave and Jacobi ignores.
     let o =
         espelho(&["render", "--method", "jacobi", "--direct", "pixel", "--width", "8", "--height", "8", "--out", &out]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -1427,7 +1428,8 @@ fn a_jacobi_render_reports_its_method_noise_balance_and_what_it_left_off() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
     let off = report["first_pass"]["off"].as_array().unwrap();
     assert!(off.iter().all(|o| !o.as_str().unwrap().contains("residual")), "{off:?}");
-    assert!(stderr(&o).contains("settings: residual 0.001 → 0.01"), "{}", stderr(&o));
+    assert!(report["settings"]["adjusted"].as_array().unwrap().is_empty(), "{}", report["settings"]);
+    assert!(!stderr(&o).contains("settings: "), "{}", stderr(&o));
     // By power alone (the default) the noise of what the camera sees is reported and no
     // importance was gathered; `--importance camera` gathers it and says so.
     let first = &report["first_pass"];

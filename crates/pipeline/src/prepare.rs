@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use crate::progress::Progress;
 use crate::settings::{Flags, RunSettings};
+use espelho_radiosity::FirstPassMethod;
 
 /// What a command that solves a scene asks for.
 #[derive(Debug, Clone, Default)]
@@ -120,28 +121,87 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
         scene.materials.len()
     ));
     let mut settings = RunSettings::resolve(&request.flags, &scene).map_err(|e| e.to_string())?;
-    for adjusted in &settings.adjusted {
-        progress.stage(&format!("settings: {adjusted}"));
-    }
     interrupted("loading")?;
 
     let t = Instant::now();
+    let (mut mesh, mut mirror_meshing, mut estimated_elements) = mesh_scene(&scene, &settings, &backend, progress)?;
+    // `[solver] method = "auto"` decided from the mesh, in one place (FirstPassMethod::resolve).
+    let (method, mut first_pass_choice) = resolve_method(&settings, &mesh);
+    // `--direct pixel`'s rule for the progressive pass: a coarser mesh, meshed again.
+    if method == FirstPassMethod::Progressive && settings.adjust_for_pixel_direct(&request.flags, &scene) {
+        (mesh, mirror_meshing, estimated_elements) = mesh_scene(&scene, &settings, &backend, progress)?;
+        first_pass_choice = resolve_method(&settings, &mesh).1;
+    }
+    settings.solver.method = method;
+    for adjusted in &settings.adjusted {
+        progress.stage(&format!("settings: {adjusted}"));
+    }
+    phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    report_meshing(&mesh, &mirror_meshing, &settings.mesh, estimated_elements, progress);
+    progress.stage(&format!("first pass: {} ({first_pass_choice})", method.name()));
+
+    let t = Instant::now();
+    let working = progress.working("building");
+    let caster = backend.build(&mesh);
+    working.finish_and_clear();
+    let caster = caster.map_err(|e| e.to_string())?;
+    phases.push(Phase { name: "build_bvh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
+    progress.stage(&format!("built the {} scene", backend.name()));
+    interrupted("building the ray-casting scene")?;
+    Ok(Prepared {
+        scene,
+        mesh,
+        settings,
+        backend,
+        caster,
+        phases,
+        threads: pool.current_num_threads(),
+        pool,
+        mirror_meshing,
+        first_pass_choice,
+    })
+}
+
+/// The scene meshed at `settings.mesh` (mirrors adapted where asked), with how each
+/// mirror surface was meshed and the estimate of elements checked against memory.
+fn mesh_scene(
+    scene: &Scene,
+    settings: &RunSettings,
+    backend: &Backend,
+    progress: &Progress,
+) -> Result<(Mesh, Vec<MirrorMeshReport>, u64), String> {
     let mesh_settings = settings.mesh;
-    let estimated_elements = Mesh::estimate_elements(&scene, &mesh_settings, &scene.edge_overrides);
+    let estimated_elements = Mesh::estimate_elements(scene, &mesh_settings, &scene.edge_overrides);
     check_memory(estimated_elements, &mesh_settings).map_err(|e| format!("{}: {e}", scene.source))?;
     let working = progress.working("meshing");
     let meshed = if scene.has_mirrors() && settings.meshing.mirror_adapt {
-        adapt_mirrors(&scene, &mesh_settings, &backend).map(|a| (a.mesh, a.reports)).map_err(|e| e.to_string())
+        adapt_mirrors(scene, &mesh_settings, backend).map(|a| (a.mesh, a.reports)).map_err(|e| e.to_string())
     } else {
-        let mesh = Mesh::build(&scene, &mesh_settings);
-        let report = fixed_mirror_report(&scene, &mesh, &mesh_settings);
+        let mesh = Mesh::build(scene, &mesh_settings);
+        let report = fixed_mirror_report(scene, &mesh, &mesh_settings);
         Ok((mesh, report))
     };
     working.finish_and_clear();
     let (mesh, mirror_meshing) = meshed?;
-    phases.push(Phase { name: "mesh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
     interrupted("meshing")?;
-    // One line per mirror surface while they are few (a tessellated mirror has hundreds).
+    Ok((mesh, mirror_meshing, estimated_elements))
+}
+
+/// The first pass's method for `mesh` (`auto` resolved), and why.
+fn resolve_method(settings: &RunSettings, mesh: &Mesh) -> (FirstPassMethod, String) {
+    let receivers = mesh.vertex_diffuse.iter().filter(|&&d| d).count();
+    settings.solver.method.resolve(mesh.patches.len(), receivers)
+}
+
+/// The stage lines of the mesh: one per mirror surface while they are few (a
+/// tessellated mirror has hundreds), then the counts.
+fn report_meshing(
+    mesh: &Mesh,
+    mirror_meshing: &[MirrorMeshReport],
+    mesh_settings: &MeshSettings,
+    estimated_elements: u64,
+    progress: &Progress,
+) {
     const EACH: usize = 4;
     for m in mirror_meshing.iter().take(if mirror_meshing.len() > EACH { EACH - 1 } else { EACH }) {
         progress.stage(&format!(
@@ -171,33 +231,6 @@ pub fn prepare(request: &Request, progress: &Progress) -> Result<Prepared, Strin
             "one element".to_string()
         }
     ));
-
-    // `[solver] method = "auto"` decided from the mesh, in one place (FirstPassMethod::resolve).
-    let receivers = mesh.vertex_diffuse.iter().filter(|&&d| d).count();
-    let (method, first_pass_choice) = settings.solver.method.resolve(mesh.patches.len(), receivers);
-    settings.solver.method = method;
-    progress.stage(&format!("first pass: {} ({first_pass_choice})", method.name()));
-
-    let t = Instant::now();
-    let working = progress.working("building");
-    let caster = backend.build(&mesh);
-    working.finish_and_clear();
-    let caster = caster.map_err(|e| e.to_string())?;
-    phases.push(Phase { name: "build_bvh", seconds: t.elapsed().as_secs_f64(), rays: 0 });
-    progress.stage(&format!("built the {} scene", backend.name()));
-    interrupted("building the ray-casting scene")?;
-    Ok(Prepared {
-        scene,
-        mesh,
-        settings,
-        backend,
-        caster,
-        phases,
-        threads: pool.current_num_threads(),
-        pool,
-        mirror_meshing,
-        first_pass_choice,
-    })
 }
 
 /// An error once Ctrl-C has been pressed during setup (`stage` names the one just

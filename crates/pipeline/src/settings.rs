@@ -44,13 +44,15 @@ impl Flags {
     }
 }
 
-/// Under `--direct pixel` (from the command line), the edges the scene's file or the
-/// defaults give are multiplied by this unless `--max-edge` (`--mirror-max-edge`) is
-/// given: chosen by the sweep in docs/direct-light.md.
+/// Under `--direct pixel` (from the command line) with the progressive first pass,
+/// the edges the scene's file or the defaults give are multiplied by this unless
+/// `--max-edge` (`--mirror-max-edge`) is given: chosen by the sweep in
+/// docs/direct-light.md ([`RunSettings::adjust_for_pixel_direct`]).
 pub const PIXEL_DIRECT_EDGE_FACTOR: f64 = 1.5;
 
-/// Under `--direct pixel` (from the command line), the residual is at least this
-/// unless `--residual` is given: chosen by the sweep in docs/direct-light.md.
+/// Under `--direct pixel` (from the command line) with the progressive first pass,
+/// the residual is at least this unless `--residual` is given: chosen by the sweep
+/// in docs/direct-light.md.
 pub const PIXEL_DIRECT_RESIDUAL: f64 = 1e-2;
 
 /// A setting that a rule of the pipeline changed from what the command line, the
@@ -106,33 +108,43 @@ impl RunSettings {
         let image = resolve(&flags.image, &given, scene.section(ImageSettings::SECTION))?;
         let render = resolve(&flags.render, &given, scene.section(RenderSettings::SECTION))?;
         solver.seed = render.seed;
-        let mut mesh = meshing.mesh_settings(scene);
-        // `--direct pixel` asked for on the command line of a scene meshed for the
-        // classic second pass: the indirect light left to the mesh is smooth, so it
-        // takes a coarser mesh and an earlier residual, unless the command line sets
-        // them or the scene file itself asks for `direct = "pixel"` (its own settings
-        // are then meant for it).
+        let mesh = meshing.mesh_settings(scene);
+        solver.keep_direct = render.direct == DirectMode::Pixel;
+        let refine = meshing.refine_settings(mesh.max_edge);
+        Ok(RunSettings { mesh, refine, meshing, solver, image, render, adjusted: Vec::new() })
+    }
+
+    /// `--direct pixel` asked for on the command line of a scene meshed for the
+    /// classic second pass, with the progressive first pass: the indirect light left
+    /// to the mesh is smooth, so it takes a coarser mesh and an earlier residual,
+    /// unless the command line sets them or the scene file itself asks for `direct =
+    /// "pixel"` (its own settings are then meant for it). Lists what it changed in
+    /// `adjusted`, and says whether it changed anything. Not for the stochastic
+    /// Jacobi pass, whose cost follows the light rather than the elements: on the
+    /// Conference Room the coarser mesh only raised its error (docs/direct-light.md).
+    pub fn adjust_for_pixel_direct(&mut self, flags: &Flags, scene: &Scene) -> bool {
         let file_is_pixel = scene
             .section(RenderSettings::SECTION)
             .and_then(|(_, t)| t.get("direct"))
             .is_some_and(|v| v.as_str() == Some(DirectMode::Pixel.name()));
-        let mut adjusted = Vec::new();
-        if render.direct == DirectMode::Pixel && !file_is_pixel {
-            let mut adjust = |key: &'static str, value: &mut f64, rule: &dyn Fn(f64) -> f64| {
-                let to = rule(*value);
-                if !flags.given(key) && to != *value {
-                    adjusted.push(Adjustment { key, from: *value, to, why: PIXEL_DIRECT_WHY });
-                    *value = to;
-                }
-            };
-            let coarser = |edge: f64| edge * PIXEL_DIRECT_EDGE_FACTOR;
-            adjust("max_edge", &mut mesh.max_edge, &coarser);
-            adjust("mirror_max_edge", &mut mesh.mirror_max_edge, &coarser);
-            adjust("residual", &mut solver.residual, &|r: f64| r.max(PIXEL_DIRECT_RESIDUAL));
+        if self.render.direct != DirectMode::Pixel || file_is_pixel {
+            return false;
         }
-        solver.keep_direct = render.direct == DirectMode::Pixel;
-        let refine = meshing.refine_settings(mesh.max_edge);
-        Ok(RunSettings { mesh, refine, meshing, solver, image, render, adjusted })
+        let before = self.adjusted.len();
+        let adjusted = &mut self.adjusted;
+        let mut adjust = |key: &'static str, value: &mut f64, rule: &dyn Fn(f64) -> f64| {
+            let to = rule(*value);
+            if !flags.given(key) && to != *value {
+                adjusted.push(Adjustment { key, from: *value, to, why: PIXEL_DIRECT_WHY });
+                *value = to;
+            }
+        };
+        let coarser = |edge: f64| edge * PIXEL_DIRECT_EDGE_FACTOR;
+        adjust("max_edge", &mut self.mesh.max_edge, &coarser);
+        adjust("mirror_max_edge", &mut self.mesh.mirror_max_edge, &coarser);
+        adjust("residual", &mut self.solver.residual, &|r: f64| r.max(PIXEL_DIRECT_RESIDUAL));
+        self.refine = self.meshing.refine_settings(self.mesh.max_edge);
+        self.adjusted.len() > before
     }
 
     /// The value of `key` before a rule adjusted it (`current` where none did).

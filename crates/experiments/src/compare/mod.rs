@@ -107,7 +107,7 @@ pub fn run(args: &CompareArgs, given: std::collections::BTreeSet<String>) -> Res
     let progress = Progress::new();
     let p = prepare(&args.scene.request(flags.clone()), &progress)?;
     // The pixel-direct methods run at their own defaults (a coarser mesh and an
-    // earlier residual where the command line does not set them, see
+    // earlier residual for the progressive pass where the command line does not set them, see
     // `espelho_pipeline::settings::PIXEL_DIRECT_EDGE_FACTOR`): each method as a user
     // would run it.
     let mut pixel_flags = flags;
