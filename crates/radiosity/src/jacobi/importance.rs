@@ -4,9 +4,9 @@
 //! its unshot power times its *shooting importance*, the share of the image that a
 //! unit of power it sends ends up in (its root mean square over the rays, below), so
 //! the walks spend their rays on the light that reaches the image, and every ray
-//! carries its element's power over its count: the
-//! solution stays unbiased for every vertex whatever the weights (the walk's
-//! stochastic rounding, [`super::walk`]); only where its noise falls moves.
+//! carries its element's power over its count: the solution stays unbiased for
+//! every vertex whatever the weights (the walk's stochastic rounding,
+//! [`super::walk`]); only where its noise falls moves.
 //!
 //! The camera's share of each receiver, `W_v` (`espelho_view::seen`), is the direct
 //! importance. A unit of power landing on element `e` raises the image by about

@@ -224,7 +224,7 @@ impl<'a> JacobiSolver<'a> {
             seed: settings.seed,
             weights: None,
         };
-        // Rays toward what the camera sees ([`importance`]), and the noise judged by it.
+        // Rays toward what the camera sees ([`importance`]), where asked and a camera given.
         let weights = match &self.seen {
             Some(seen) if settings.importance == Importance::Camera => {
                 let t = Instant::now();
