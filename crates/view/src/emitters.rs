@@ -9,7 +9,7 @@ use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 use crate::light_tree::{LightBounds, LightTree};
-use crate::solid_angle::{sample_solid_angle, solid_angle, MAX_SOLID_ANGLE, MIN_SOLID_ANGLE};
+use crate::solid_angle::{sample_solid_angle_of, solid_angle, MAX_SOLID_ANGLE, MIN_SOLID_ANGLE};
 
 /// How a light sample (of `--direct pixel`, or the path tracer's next-event
 /// estimation) chooses its emitter element (docs/direct-light.md, "Choosing a light").
@@ -207,8 +207,8 @@ impl Emitters {
     /// point faces away from `p`.
     pub fn point_at(&self, mesh: &Mesh, k: usize, p: DVec3, u: [f64; 2], by_solid_angle: bool) -> Option<(DVec3, f64)> {
         let e = self.elements[k] as usize;
-        if self.solid_angle_from(mesh, k, p, by_solid_angle).is_some() {
-            if let Some(sample) = sample_solid_angle(mesh.corners(&mesh.elements[e]), p, u) {
+        if let Some(omega) = self.solid_angle_from(mesh, k, p, by_solid_angle) {
+            if let Some(sample) = sample_solid_angle_of(mesh.corners(&mesh.elements[e]), p, u, omega) {
                 let density = solid_angle_density(mesh.attributes.normal[e], p, sample.point, sample.solid_angle);
                 return (density > 0.0).then_some((sample.point, density));
             }

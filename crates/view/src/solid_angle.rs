@@ -43,19 +43,37 @@ pub fn solid_angle(corners: [DVec3; 3], from: DVec3) -> f64 {
 /// angle it subtends from `from` (Arvo 1995). `None` where the triangle is
 /// degenerate as seen from `from` (edge-on, or `from` on it).
 pub fn sample_solid_angle(corners: [DVec3; 3], from: DVec3, u: [f64; 2]) -> Option<SolidAngleSample> {
+    sample_spherical(corners, from, u, None)
+}
+
+/// [`sample_solid_angle`] given the triangle's solid angle from `from` (as
+/// [`solid_angle`] gives it), which it then does not compute again from the
+/// spherical triangle's angles: the same point but for rounding, for two arc
+/// cosines less.
+pub fn sample_solid_angle_of(
+    corners: [DVec3; 3],
+    from: DVec3,
+    u: [f64; 2],
+    solid_angle: f64,
+) -> Option<SolidAngleSample> {
+    sample_spherical(corners, from, u, Some(solid_angle))
+}
+
+/// Arvo's construction (module doc), with the solid angle where it is known.
+fn sample_spherical(corners: [DVec3; 3], from: DVec3, u: [f64; 2], known: Option<f64>) -> Option<SolidAngleSample> {
     let [a, b, c] = corners.map(|v| (v - from).normalize_or_zero());
     let (n_ab, n_bc, n_ca) = (a.cross(b), b.cross(c), c.cross(a));
     if n_ab.length_squared() == 0.0 || n_bc.length_squared() == 0.0 || n_ca.length_squared() == 0.0 {
         return None;
     }
-    let (n_ab, n_bc, n_ca) = (n_ab.normalize(), n_bc.normalize(), n_ca.normalize());
+    let (n_ab, n_ca) = (n_ab.normalize(), n_ca.normalize());
     // The spherical triangle's angles at its corners; its area is their sum less π.
     let angle = |x: DVec3, y: DVec3| x.dot(y).clamp(-1.0, 1.0).acos();
     let alpha = angle(n_ab, -n_ca);
-    let beta = angle(n_bc, -n_ab);
-    let gamma = angle(n_ca, -n_bc);
-    let area_plus_pi = alpha + beta + gamma;
-    let solid_angle = area_plus_pi - PI;
+    let solid_angle = known.unwrap_or_else(|| {
+        let n_bc = n_bc.normalize();
+        alpha + angle(n_bc, -n_ab) + angle(n_ca, -n_bc) - PI
+    });
     if solid_angle.is_nan() || solid_angle <= 0.0 {
         return None;
     }
@@ -99,6 +117,18 @@ pub fn sample_solid_angle(corners: [DVec3; 3], from: DVec3, u: [f64; 2]) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn given_its_solid_angle_the_sample_is_the_same_point() {
+        let from = DVec3::new(0.05, -0.2, 0.1);
+        let omega = solid_angle(triangle(), from);
+        for (i, u) in [[0.1, 0.9], [0.5, 0.5], [0.93, 0.02], [0.0, 0.0]].into_iter().enumerate() {
+            let own = sample_solid_angle(triangle(), from, u).unwrap();
+            let given = sample_solid_angle_of(triangle(), from, u, omega).unwrap();
+            assert!((own.solid_angle - omega).abs() <= 1e-12 * omega, "{} against {omega}", own.solid_angle);
+            assert!(own.point.distance(given.point) <= 1e-9, "sample {i}: {} against {}", own.point, given.point);
+        }
+    }
 
     fn triangle() -> [DVec3; 3] {
         [DVec3::new(-0.4, 1.0, -0.3), DVec3::new(0.7, 1.2, -0.1), DVec3::new(0.1, 0.9, 0.6)]
