@@ -202,23 +202,30 @@ fn jacobi_walks_shared_among_ranks_give_the_one_process_bits() {
         max_seconds: f64::INFINITY,
         ..Default::default()
     };
-    let solve = |ranks: &dyn Ranks| {
-        espelho_radiosity::JacobiSolver::new(&scene, &mesh, settings)
+    // Rays toward what the camera sees, on one run of the two: the importance's gathers
+    // are each rank's own and must agree.
+    let seen = espelho_view::seen::seen_by_camera(&mesh, caster.as_ref(), &scene.camera, (64, 64), 8);
+    let solve = |ranks: &dyn Ranks, importance| {
+        espelho_radiosity::JacobiSolver::new(&scene, &mesh, SolverSettings { importance, ..settings })
+            .with_seen(&seen)
             .with_ranks(ranks)
             .solve(caster.as_ref(), &mut |_, _| {})
     };
-    let one = solve(&espelho_cluster::Single);
-    assert_eq!(one.stop, StopReason::NoiseTarget);
-    let walks = one.noise.as_ref().unwrap().walks;
-    assert!(walks >= 3, "{walks} walks");
-    for size in [2, 3] {
-        for (rank, s) in ThreadRanks::run(size, |ranks| solve(ranks)).iter().enumerate() {
-            let at = format!("rank {rank} of {size}");
-            assert_eq!(s.vertex_radiosity, one.vertex_radiosity, "{at}");
-            assert_eq!(s.vertex_direct_radiosity, one.vertex_direct_radiosity, "{at}");
-            assert_eq!((s.stop, &s.noise, &s.balance), (one.stop, &one.noise, &one.balance), "{at}");
-            // Every rank cast its own walks; the walks past the stop are cast and dropped.
-            assert!(s.stats.stochastic.rays >= one.stats.stochastic.rays, "{at}");
+    for importance in [espelho_radiosity::Importance::Uniform, espelho_radiosity::Importance::Camera] {
+        let one = solve(&espelho_cluster::Single, importance);
+        assert_eq!(one.stop, StopReason::NoiseTarget);
+        let walks = one.noise.as_ref().unwrap().walks;
+        assert!(walks >= 3, "{walks} walks");
+        assert_eq!(one.stats.importance.rays > 0, importance == espelho_radiosity::Importance::Camera);
+        for size in [2, 3] {
+            for (rank, s) in ThreadRanks::run(size, |ranks| solve(ranks, importance)).iter().enumerate() {
+                let at = format!("{importance:?}, rank {rank} of {size}");
+                assert_eq!(s.vertex_radiosity, one.vertex_radiosity, "{at}");
+                assert_eq!(s.vertex_direct_radiosity, one.vertex_direct_radiosity, "{at}");
+                assert_eq!((s.stop, &s.noise, &s.balance), (one.stop, &one.noise, &one.balance), "{at}");
+                // Every rank cast its own walks; the walks past the stop are cast and dropped.
+                assert!(s.stats.stochastic.rays >= one.stats.stochastic.rays, "{at}");
+            }
         }
     }
 }
