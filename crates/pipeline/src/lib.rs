@@ -1,6 +1,6 @@
 //! The pipeline that `render`, `compare`, `mirrors-study` and `bench` call:
 //! settings resolved (flag over scene file over default, [`settings`]), the scene
-//! loaded, meshed and checked against memory, the backend built ([`prepare`]),
+//! loaded, meshed and checked against memory, the backend built ([`mod@prepare`]),
 //! then the first pass and the view pass, or the path tracer, and the outputs
 //! with their report ([`render`], [`report`]). Progress goes to the terminal
 //! ([`progress`]); Ctrl-C sets [`INTERRUPTED`].

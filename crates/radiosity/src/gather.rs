@@ -16,7 +16,7 @@ pub(crate) const GATHER_BLOCK: usize = 512;
 /// depends on the scene's units, and the order of shots should not.
 const GATHER_TIE: f64 = 1e-12;
 
-/// What [`gather_unshot`] finds.
+/// What [`Gather::gather_unshot`] finds.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Gathered {
     /// Unshot power Σ |ΔB| A, summed over channels.

@@ -58,7 +58,7 @@ pub(crate) const GROUP_RECEIVERS: usize = 16;
 /// How far apart a group and a shooter must be for a faint shot's factors to take the
 /// far-field form: the distance between their centres over the sum of their radii.
 ///
-/// At this distance the four-node far-field factor ([`FarShooter::form_factor_from`])
+/// At this distance the four-node far-field factor ([`FarShooter::shot_from`])
 /// is within 5% of the exact contour integral, relative to the factor straight on
 /// (the unit test `the_far_field_form_is_close_beyond_the_far_ratio`: 4.9% at most,
 /// at grazing emission; 2.9% at a ratio of 2.5, 10.7% at 1.5), and the group takes

@@ -1,5 +1,5 @@
 //! Overshooting, after Feda and Purgathofer, "Accelerating radiosity by
-//! overshooting" (1992) [FP92], with the two guards stiff scenes need.
+//! overshooting" (1992) \[FP92\], with the two guards stiff scenes need.
 //!
 //! Each shooter also shoots `ρ_i · ambient`, the radiosity it will still gain from
 //! everything left unshot, estimated by the ambient term of \[CCWG88\] (signed, per

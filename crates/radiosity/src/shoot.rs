@@ -1,5 +1,5 @@
 //! One shot: the exact unoccluded form factor from every receiver to the shooter
-//! (Lambert's contour integral, [`point_to_triangle`]), its visible fraction
+//! (Lambert's contour integral, [`crate::form_factor::point_to_triangle`]), its visible fraction
 //! estimated with the shot's stratified sample rays where they can change it
 //! ([`crate::visibility`]), and the gain of Eq. 3 with the receiver's reflectance.
 

@@ -83,8 +83,8 @@ pub struct ShotPhases {
     /// The shooter's geometry and sample points (`ShotSamples`).
     pub shooter_seconds: f64,
     /// Unoccluded factors, visibility and gains, in one region or two (a made shot's
-    /// link read included); shots reused through links and shots by rays are counted
-    /// in [`LinkCounts::reused_seconds`] and [`StochasticCounts::seconds`] instead.
+    /// link read included); shots reused through links are counted in
+    /// [`LinkCounts::reused_seconds`] instead.
     pub shot_seconds: f64,
     /// Keeping a made shot's links, and the direct part's bookkeeping.
     pub keep_seconds: f64,

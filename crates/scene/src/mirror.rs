@@ -2,7 +2,7 @@
 //! of them: apertures (coplanar touching facets of one mirror material merged into
 //! one window), reflection through their planes, the chains of apertures light can
 //! follow from a source, and the unfolding of a path through a chain (the method of
-//! images, [WCG87]).
+//! images, \[WCG87\]).
 //!
 //! Nothing here casts rays: visibility along the unfolded legs is the caller's.
 

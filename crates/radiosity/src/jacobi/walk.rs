@@ -19,7 +19,7 @@
 //! scaled by ρ_s, up to the mirror depth (then it is lost, and counted); at a diffuse
 //! element's front face its three vertices take it by the hit's barycentric weights,
 //! each as radiosity over the area it stands for, times its reflectance:
-//! `ΔB_v += ρ_v Φ_ray w_v / A_v` (as [`crate::stochastic`]). A back face or the
+//! `ΔB_v += ρ_v Φ_ray w_v / A_v`. A back face or the
 //! open sky takes it and it is gone.
 //!
 //! **Rays that start inside something.** Where an element lies partly under another

@@ -1,4 +1,4 @@
-//! `images`: the exact method of images for planar mirrors ([WCG87]; Radiance's
+//! `images`: the exact method of images for planar mirrors (\[WCG87\]; Radiance's
 //! virtual light sources), the yardstick for the seed's approximation.
 //!
 //! For a chain of mirror apertures a₁ … aₙ (light going shooter → a₁ → … → aₙ →
