@@ -14,10 +14,10 @@
 //! Textures are not read.
 
 use espelho_raycast::caster::{Coherence, Hit, Ray, RayCaster};
-use espelho_raycast::offset::{ray_from, SurfacePoint};
 use espelho_scene::{Camera, Mesh};
 
 use crate::camera::PinholeCamera;
+use crate::view::mirror_reflection;
 
 /// The most eye rays [`seen_by_camera`] casts (a 320 × 200 grid).
 pub const SEEN_RAYS: u32 = 64_000;
@@ -57,8 +57,7 @@ pub fn seen_by_camera(
         let (mut next_rays, mut next_throughput) = (Vec::new(), Vec::new());
         for ((ray, &t), hit) in rays.iter().zip(&throughput).zip(&hits) {
             let Some(hit) = hit else { continue };
-            let incoming = ray.direction.as_dvec3().normalize();
-            match reflect(mesh, hit, incoming) {
+            match reflect(mesh, hit, ray.direction.as_dvec3()) {
                 Seen::Diffuse => {
                     let (u, v) = (hit.u as f64, hit.v as f64);
                     let vertices = mesh.elements[hit.element as usize].vertices;
@@ -90,20 +89,16 @@ enum Seen {
     Nothing,
 }
 
-/// As the view pass treats a hit along unit direction `incoming`: one-sided faces,
-/// mirrors reflected about the shading normal.
+/// As the view pass treats a hit along direction `incoming`: one-sided faces,
+/// mirrors reflected about the shading normal ([`crate::view::mirror_reflection`]).
 fn reflect(mesh: &Mesh, hit: &Hit, incoming: glam::DVec3) -> Seen {
     let e = hit.element as usize;
-    let attributes = &mesh.attributes;
-    let normal = attributes.normal[e];
-    if incoming.dot(normal) >= 0.0 {
+    if incoming.dot(mesh.attributes.normal[e]) >= 0.0 {
         return Seen::Nothing;
     }
-    let Some(rho) = attributes.mirror_reflectance(e) else { return Seen::Diffuse };
-    let reflected = incoming.reflect(mesh.shading_normal(e, hit.u as f64, hit.v as f64));
-    if reflected.dot(normal) <= 0.0 {
-        return Seen::Nothing;
+    let Some(rho) = mesh.attributes.mirror_reflectance(e) else { return Seen::Diffuse };
+    match mirror_reflection(mesh, hit, incoming) {
+        Some(ray) => Seen::Mirror(ray, (rho[0] + rho[1] + rho[2]) / 3.0),
+        None => Seen::Nothing,
     }
-    let from = SurfacePoint { position: mesh.point_at(e, hit.u, hit.v), normal, scale: attributes.scale[e] };
-    Seen::Mirror(ray_from(&from, reflected), (rho[0] + rho[1] + rho[2]) / 3.0)
 }

@@ -234,6 +234,20 @@ fn camera_rays(camera: &PinholeCamera, settings: &ViewSettings, x0: u32, y0: u32
     (rays, paths)
 }
 
+/// The eye ray that leaves mirror element `hit.element` where `hit` met it, along
+/// `incoming` reflected about the shading normal (the face's where the mirror is
+/// flat); `None` where that reflection goes below the true face (it is lost).
+pub(crate) fn mirror_reflection(mesh: &Mesh, hit: &Hit, incoming: glam::DVec3) -> Option<Ray> {
+    let e = hit.element as usize;
+    let normal = mesh.attributes.normal[e];
+    let reflected = incoming.normalize().reflect(mesh.shading_normal(e, hit.u as f64, hit.v as f64));
+    if reflected.dot(normal) <= 0.0 {
+        return None;
+    }
+    let from = SurfacePoint { position: mesh.point_at(e, hit.u, hit.v), normal, scale: mesh.attributes.scale[e] };
+    Some(ray_from(&from, reflected))
+}
+
 fn render_tile(
     view: &ViewScene,
     camera: &PinholeCamera,
@@ -310,17 +324,8 @@ fn render_tile(
                 Some(_) if settings.mode == ViewMode::FirstHit => {}
                 Some(_) if depth == settings.max_depth => stats.depth_cap_hits += 1,
                 Some(rho) => {
-                    // About the shading normal (the face's where the mirror is flat);
-                    // a reflection it sends below the true face is lost.
-                    let d = incoming.normalize();
-                    let shading = view.mesh.shading_normal(e, hit.u as f64, hit.v as f64);
-                    let reflected = d.reflect(shading);
-                    if reflected.dot(normal) <= 0.0 {
-                        continue;
-                    }
-                    let position = view.mesh.point_at(e, hit.u, hit.v);
-                    let from = SurfacePoint { position, normal, scale: attributes.scale[e] };
-                    next_rays.push(ray_from(&from, reflected));
+                    let Some(reflected) = mirror_reflection(view.mesh, hit, incoming) else { continue };
+                    next_rays.push(reflected);
                     next_paths.push(PathState {
                         pixel: path.pixel,
                         sample: path.sample,
